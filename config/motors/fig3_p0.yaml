@@ -1,0 +1,12 @@
+name: fig3_p0
+description: 'Fig. 3, (n1, n2) = (1 - p/4, p/4), p = 0: single right-handed helix
+  (top dashed line)'
+drag_ratio: 0.5
+helices:
+- chirality: 1
+  pitch_angle: 0.785398
+  turns: 1.0
+  radius: 1.0
+  wire_radius: 1.0
+  magnetization: 6.0
+  drag: 1.0

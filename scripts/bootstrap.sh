@@ -1,0 +1,26 @@
+# Sourced by scripts/lab and scripts/test: a venv with ROS 2 Jazzy wheels and this package in it.
+# Idempotent: a second run only checks that everything is installed.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+PYTHON="${PYTHON:-$(command -v python3.11 || command -v python3)}"
+if [ ! -x .venv/bin/python ]; then
+    echo "bootstrap: creating .venv with $("$PYTHON" --version)" >&2
+    "$PYTHON" -m venv .venv
+fi
+# shellcheck disable=SC1091
+. .venv/bin/activate
+stamp=".venv/.tugwar-installed"
+if [ ! -f "$stamp" ] || [ setup.py -nt "$stamp" ] || [ requirements-ros.txt -nt "$stamp" ]; then
+    echo "bootstrap: installing ROS 2 Jazzy wheels and tugwar_ros into .venv" >&2
+    python -m pip install --quiet --disable-pip-version-check --upgrade pip
+    python -m pip install --quiet --disable-pip-version-check -r requirements-ros.txt
+    python -m pip install --quiet --disable-pip-version-check -e '.[test]'
+    touch "$stamp"
+fi
+# The wheels put share/<pkg> and the ament index under the venv prefix; nothing else sets this.
+export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
+# DDS stays on loopback, on a domain of its own unless the caller chose one.
+export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
+export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-$(( $$ % 100 + 1 ))}"
+export MPLBACKEND=Agg

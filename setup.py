@@ -1,0 +1,34 @@
+"""ament_python package: `colcon build` installs executables into lib/tugwar_ros (setup.cfg),
+`pip install -e .` puts the same console commands on PATH."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "tugwar_ros"
+
+# Every executable is both a `ros2 run tugwar_ros <name>` target and a plain console command.
+EXECUTABLES = {
+    "tugwar": "tugwar_ros.cli.main:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "bench"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/motors", glob("config/motors/*.yaml")),
+    ],
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "tqdm", "mcap", "mcap-ros2-support"],
+    extras_require={"test": ["pytest"]},
+    zip_safe=True,
+    maintainer="tugwar_ros developers",
+    maintainer_email="tugwar-ros@example.com",
+    description="ROS 2 lab for selective control of multi-helical magnetic micro-swimmers",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
+)

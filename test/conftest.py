@@ -1,0 +1,35 @@
+"""Shared fixtures. DDS stays on loopback: every test gets its own ROS domain and a private Context."""
+
+import itertools
+import os
+import sys
+from pathlib import Path
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("ROS_DOMAIN_ID", str(os.getpid() % 100 + 1))
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)  # the ROS wheels install share/ under the venv
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import pytest  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+MOTORS = REPO / "config" / "motors"
+
+# Domain ids 1..101 are safe on Linux; start from this run's id and wrap, one per test.
+_domains = itertools.cycle([(int(os.environ["ROS_DOMAIN_ID"]) + k) % 101 + 1 for k in range(101)])
+
+
+@pytest.fixture
+def domain_id():
+    return next(_domains)
+
+
+@pytest.fixture
+def ros_context(domain_id):
+    """An initialized private rclpy Context on a domain of its own, shut down afterwards."""
+    import rclpy
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    yield context
+    context.try_shutdown()

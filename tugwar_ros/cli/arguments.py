@@ -1,0 +1,79 @@
+"""Argument parsing helpers shared by the subcommands: frequency grids, lists, motor files."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.motor_file import load_motor
+from tugwar_ros.io.paths import resolve_motor_path
+from tugwar_ros.model.motor import Motor
+
+MAX_FREQUENCIES = 1_000_000
+
+
+def number_list(text: str) -> list[float]:
+    """'1,2.5,3' -> [1.0, 2.5, 3.0]; argparse type."""
+    values = []
+    for item in text.split(","):
+        try:
+            value = float(item)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{item.strip()!r} is not a number; expected a comma-separated list "
+                                             "such as 1,2.5,3") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{item.strip()!r} is not finite; expected finite numbers")
+        values.append(value)
+    return values
+
+
+def finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not finite")
+    return value
+
+
+def add_frequency_grid(parser: argparse.ArgumentParser, required: bool = True) -> None:
+    group = parser.add_mutually_exclusive_group(required=required)
+    group.add_argument("--range", nargs=3, metavar=("START", "STOP", "COUNT"),
+                       help="COUNT evenly spaced nondimensional frequencies from START to STOP (inclusive)")
+    group.add_argument("--frequencies", type=number_list, metavar="F1,F2,...",
+                       help="explicit nondimensional frequencies, comma-separated")
+
+
+def frequency_grid(args) -> np.ndarray:
+    if args.frequencies is not None:
+        return np.asarray(args.frequencies, dtype=float)
+    start, stop, count = args.range
+    try:
+        start, stop = float(start), float(stop)
+    except ValueError:
+        raise TugwarInputError(f"--range START STOP COUNT: {args.range[0]!r} {args.range[1]!r} must be numbers") from None
+    if not (math.isfinite(start) and math.isfinite(stop)):
+        raise TugwarInputError("--range START STOP COUNT: START and STOP must be finite")
+    try:
+        count = int(count)
+    except ValueError:
+        raise TugwarInputError(f"--range START STOP COUNT: COUNT = {count!r} must be an integer >= 1") from None
+    if not 1 <= count <= MAX_FREQUENCIES:
+        raise TugwarInputError(f"--range START STOP COUNT: COUNT = {count} is out of range; allowed: 1..{MAX_FREQUENCIES}")
+    return np.linspace(start, stop, count)
+
+
+def load_motors(names: list[str]) -> list[Motor]:
+    """Motor files (or shipped motor names); names must be unique, they label the output columns."""
+    motors = [load_motor(resolve_motor_path(name)) for name in names]
+    seen = {}
+    for name, motor in zip(names, motors):
+        if motor.name in seen:
+            raise TugwarInputError(f"{name}: motor name '{motor.name}' is also the name in {seen[motor.name]}; "
+                                   "allowed: distinct motor names")
+        seen[motor.name] = name
+    return motors

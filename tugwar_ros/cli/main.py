@@ -1,0 +1,50 @@
+"""``tugwar``: the model's command line (also ``ros2 run tugwar_ros tugwar ...``).
+
+Exit status: 0 on success, 2 on bad input (one line on stderr naming what is wrong).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from tugwar_ros import __version__
+from tugwar_ros.errors import TugwarInputError
+
+# each module has register(subparsers), which adds its parser and sets ``func``
+SUBCOMMANDS = (
+    "tugwar_ros.cli.profile",
+    "tugwar_ros.cli.design",
+    "tugwar_ros.cli.montecarlo",
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="tugwar", description="Multi-helical magnetic micro-swimmers: profiles, design, Monte Carlo, lab.")
+    parser.add_argument("--version", action="version", version=f"tugwar_ros {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for module in SUBCOMMANDS:
+        importlib.import_module(module).register(subparsers)
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except TugwarInputError as error:
+        print(f"tugwar {args.command}: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"tugwar {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

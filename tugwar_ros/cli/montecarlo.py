@@ -1,0 +1,58 @@
+"""``tugwar montecarlo``: fabrication-error ensemble of one design (the protocol of Fig. 8)."""
+
+from __future__ import annotations
+
+import sys
+
+from tugwar_ros.cli.arguments import add_frequency_grid, finite_float, frequency_grid, load_motors
+from tugwar_ros.cli.output import csv_text, emit, json_text
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model import MODELS, monte_carlo
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "montecarlo", help="fabrication-error Monte Carlo of a motor",
+        description="K realizations of MOTOR with every design feature (theta, n, R, r, M of every helix) "
+                    "drawn from a Gaussian with 3 sigma = ERROR x value; per frequency the design's velocity, "
+                    "the ensemble mean and spread, and the fraction moving against the design.")
+    parser.add_argument("motor", metavar="MOTOR.yaml", help="motor file or shipped motor name")
+    parser.add_argument("--count", type=int, required=True, metavar="K", help="number of realizations")
+    parser.add_argument("--error", type=finite_float, required=True, metavar="E",
+                        help="relative fabrication error, 3 sigma = E x value (0.05 in Fig. 8)")
+    parser.add_argument("--seed", type=int, required=True, metavar="S", help="random seed (reproducible)")
+    add_frequency_grid(parser)
+    parser.add_argument("--model", choices=MODELS, default="coupled", help="default: coupled")
+    parser.add_argument("--format", choices=("csv", "json"), default="csv", help="default: csv")
+    parser.add_argument("--out", metavar="FILE", help="write the table here instead of stdout")
+    parser.add_argument("--plot", metavar="FILE.png", help="also plot every realization to this PNG")
+    parser.add_argument("--tolerance", type=float, default=5e-4,
+                        help="coupled model: target absolute error per average (default: 5e-4)")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    if not (args.tolerance > 0):
+        raise TugwarInputError(f"--tolerance = {args.tolerance!r} is out of range; allowed: > 0")
+    (motor,) = load_motors([args.motor])
+    frequencies = frequency_grid(args)
+    solver = {"tolerance": args.tolerance} if args.model == "coupled" else {}
+    result = monte_carlo(motor, frequencies, count=args.count, error=args.error, seed=args.seed,
+                         model=args.model, **solver)
+    if args.format == "csv":
+        text = csv_text(["frequency", "design", "mean", "spread", "wrong_way_fraction"],
+                        [frequencies, result.nominal, result.mean, result.spread, result.wrong_way])
+    else:
+        text = json_text({"motor": motor.name, "count": args.count, "error": args.error, "seed": args.seed,
+                          "model": args.model, "frequencies": frequencies, "design": result.nominal,
+                          "mean": result.mean, "spread": result.spread, "wrong_way_fraction": result.wrong_way,
+                          "realizations": result.velocities})
+    emit(text, args.out)
+    if args.plot:
+        from tugwar_ros.plotting import plot_ensemble
+
+        plot_ensemble(args.plot, frequencies, result.velocities, result.nominal,
+                      title=f"{motor.name}: {args.count} realizations, 3 sigma = {args.error:g} x value")
+    print(f"tugwar montecarlo: {args.count} realizations of '{motor.name}' x {frequencies.size} frequencies "
+          f"({args.model} model, seed {args.seed})", file=sys.stderr)
+    return 0

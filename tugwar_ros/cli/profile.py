@@ -1,0 +1,69 @@
+"""``tugwar profile``: nondimensional <U_hat> per frequency for one or more motors."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from tugwar_ros.cli.arguments import add_frequency_grid, frequency_grid, load_motors
+from tugwar_ros.cli.output import csv_text, emit, json_text
+from tugwar_ros.model import MODELS, motor_coefficients, transition_points, velocity_profile
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "profile", help="velocity-frequency profile of motors",
+        description="Mean nondimensional swimming velocity <U_hat> at each nondimensional frequency "
+                    "f = omega_h / Omega (negative f: the field turns the other way).")
+    parser.add_argument("motors", nargs="+", metavar="MOTOR.yaml",
+                        help="motor files, or names of shipped motors (fig5, fig6, ...)")
+    add_frequency_grid(parser)
+    parser.add_argument("--model", choices=MODELS, default="coupled",
+                        help="coupled: Eq (18) integrated and averaged; decoupled: Eq (31) (default: coupled)")
+    parser.add_argument("--format", choices=("csv", "json"), default="csv", help="output format (default: csv)")
+    parser.add_argument("--out", metavar="FILE", help="write the table here instead of stdout")
+    parser.add_argument("--plot", metavar="FILE.png", help="also plot the profiles to this PNG")
+    parser.add_argument("--tolerance", type=float, default=2e-4,
+                        help="coupled model: target absolute error per average (default: 2e-4)")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from tugwar_ros.errors import TugwarInputError
+
+    if not (args.tolerance > 0):
+        raise TugwarInputError(f"--tolerance = {args.tolerance!r} is out of range; allowed: > 0")
+    motors = load_motors(args.motors)
+    frequencies = frequency_grid(args)
+    coefficients = motor_coefficients(motors)
+    solver = {"tolerance": args.tolerance} if args.model == "coupled" else {}
+    profile = velocity_profile(coefficients, frequencies, model=args.model, **solver)
+    if not profile.converged.all():
+        bad = frequencies[~profile.converged.all(axis=0)]
+        print(f"tugwar profile: warning: {int((~profile.converged).sum())} averages did not converge "
+              f"(f = {', '.join(f'{f:g}' for f in bad[:5])}{' ...' if bad.size > 5 else ''}); see the error column",
+              file=sys.stderr)
+    names = [motor.name for motor in motors]
+    critical = [transition_points(coefficients, row).frequencies for row in range(len(motors))]
+    if args.format == "csv":
+        text = csv_text(["frequency"] + names, [frequencies] + list(profile.velocity))
+    else:
+        text = json_text({
+            "model": args.model,
+            "frequencies": frequencies,
+            "motors": {name: {"velocity": profile.velocity[row], "error": profile.error[row],
+                              "critical_frequencies": critical[row]}
+                       for row, name in enumerate(names)},
+        })
+    emit(text, args.out)
+    if args.plot:
+        from tugwar_ros.model import decoupled_velocity
+        from tugwar_ros.plotting import plot_profiles
+
+        analytic = None
+        if args.model == "coupled":
+            analytic = dict(zip(names, decoupled_velocity(coefficients, frequencies)))
+        plot_profiles(args.plot, frequencies, dict(zip(names, profile.velocity)), analytic=analytic,
+                      title=f"velocity-frequency profile ({args.model} model)")
+    return 0

@@ -1,0 +1,119 @@
+"""Motor files (YAML): reading with one-line errors, and writing.
+
+```yaml
+name: fig6_triple
+drag_ratio: 0.5            # rho = c_par / c_perp, optional, default 0.5
+helices:
+  - chirality: 1           # h: +1 right-handed, -1 left-handed
+    pitch_angle: 0.785398  # theta, rad, 0 < theta < pi/2
+    turns: 4               # n > 0
+    radius: 1.0            # R_hat > 0, optional, default 1
+    wire_radius: 1.0       # r_hat > 0, optional, default 1
+    magnetization: 6.0     # M_hat >= 0
+    drag: 1.0              # c_perp_hat > 0, optional, default 1
+```
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import yaml
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO, HELIX_FIELDS, REQUIRED_HELIX_FIELDS, Helix, Motor
+
+MOTOR_KEYS = ("name", "drag_ratio", "helices", "description")
+
+
+def read_yaml(path: Path | str, what: str = "file"):
+    """Parse a YAML file; every failure becomes a one-line :class:`TugwarInputError`."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise TugwarInputError(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise TugwarInputError(f"{path}: is a directory; allowed: a YAML {what}") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise TugwarInputError(f"{path}: cannot read ({error}); allowed: a UTF-8 YAML {what}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(error, "problem", None) or "invalid syntax"
+        raise TugwarInputError(f"{path}: not valid YAML{where}: {problem}") from None
+
+
+def _number(value, where: str, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise TugwarInputError(f"{where}: {name} = {value!r} is not a finite number")
+    return value
+
+
+def motor_from_mapping(data, source: str = "motor") -> Motor:
+    """Build a :class:`Motor` from parsed YAML; ``source`` (a file name) prefixes every error."""
+    if not isinstance(data, dict):
+        kind = "empty" if data is None else type(data).__name__
+        raise TugwarInputError(f"{source}: the motor must be a mapping with keys name, helices; got {kind}")
+    unknown = sorted(set(map(str, data)) - set(MOTOR_KEYS))
+    if unknown:
+        raise TugwarInputError(f"{source}: unknown key '{unknown[0]}'; allowed: {', '.join(MOTOR_KEYS)}")
+    for key in ("name", "helices"):
+        if key not in data:
+            raise TugwarInputError(f"{source}: missing key '{key}'; required: name, helices")
+    name = data["name"]
+    if not isinstance(name, str) or not name.strip():
+        raise TugwarInputError(f"{source}: name = {name!r} is invalid; allowed: a non-empty string")
+    where = f"{source}: motor '{name}'"
+    helices_data = data["helices"]
+    if not isinstance(helices_data, list) or not helices_data:
+        raise TugwarInputError(f"{where}: helices must be a non-empty list of mappings")
+    helices = []
+    for index, entry in enumerate(helices_data, start=1):
+        here = f"{where}, helix {index}"
+        if not isinstance(entry, dict):
+            raise TugwarInputError(f"{here}: must be a mapping with keys {', '.join(REQUIRED_HELIX_FIELDS)}")
+        unknown = sorted(set(map(str, entry)) - set(HELIX_FIELDS))
+        if unknown:
+            raise TugwarInputError(f"{here}: unknown key '{unknown[0]}'; allowed: {', '.join(HELIX_FIELDS)}")
+        missing = [key for key in REQUIRED_HELIX_FIELDS if key not in entry]
+        if missing:
+            raise TugwarInputError(
+                f"{here}: missing key '{missing[0]}'; required: {', '.join(REQUIRED_HELIX_FIELDS)}")
+        values = {key: _number(value, here, key) for key, value in entry.items()}
+        helices.append(Helix(**values))
+    drag_ratio = _number(data.get("drag_ratio", DEFAULT_DRAG_RATIO), where, "drag_ratio")
+    description = str(data.get("description", ""))
+    try:
+        return Motor(name=name, helices=tuple(helices), drag_ratio=drag_ratio, description=description)
+    except TugwarInputError as error:
+        raise TugwarInputError(f"{source}: {error}") from None
+
+
+def load_motor(path: Path | str) -> Motor:
+    """Read and validate one motor file."""
+    return motor_from_mapping(read_yaml(path, "motor file"), str(path))
+
+
+def motor_to_mapping(motor: Motor) -> dict:
+    data = {"name": motor.name}
+    if motor.description:
+        data["description"] = motor.description
+    data["drag_ratio"] = float(motor.drag_ratio)
+    data["helices"] = [
+        {name: (int(getattr(h, name)) if name == "chirality" else float(getattr(h, name))) for name in HELIX_FIELDS}
+        for h in motor.helices
+    ]
+    return data
+
+
+def dump_motor(motor: Motor) -> str:
+    """The motor as YAML text that :func:`load_motor` reads back to an equal motor."""
+    return yaml.safe_dump(motor_to_mapping(motor), sort_keys=False, default_flow_style=False)
+
+
+def save_motor(motor: Motor, path: Path | str) -> None:
+    Path(path).write_text(dump_motor(motor), encoding="utf-8")

@@ -1,0 +1,42 @@
+"""Where the package's shipped files live: the ament share directory, or the source tree."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+PACKAGE = "tugwar_ros"
+
+
+def share_directory() -> Path:
+    """share/tugwar_ros of a colcon or pip install, else the source checkout (editable install)."""
+    try:
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+        try:
+            return Path(get_package_share_directory(PACKAGE))
+        except (PackageNotFoundError, LookupError, ValueError, KeyError):
+            pass
+    except ImportError:
+        pass
+    source = Path(__file__).resolve().parents[2]
+    if (source / "package.xml").is_file() and (source / "config").is_dir():
+        return source
+    return Path(sys.prefix) / "share" / PACKAGE
+
+
+def config_directory() -> Path:
+    return share_directory() / "config"
+
+
+def motor_directory() -> Path:
+    return config_directory() / "motors"
+
+
+def resolve_motor_path(name_or_path: str) -> Path:
+    """A motor file path as given, or the shipped motor of that name (``fig5`` -> motors/fig5.yaml)."""
+    path = Path(name_or_path)
+    if path.exists() or path.suffix in (".yaml", ".yml") or "/" in name_or_path:
+        return path
+    shipped = motor_directory() / f"{name_or_path}.yaml"
+    return shipped if shipped.is_file() else path

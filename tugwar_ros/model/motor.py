@@ -1,0 +1,103 @@
+"""Motor description: N >= 1 magnetized helices in series on free rotary joints.
+
+All quantities are nondimensional, as in the paper's Sec. II C: lengths in units of a typical
+helix radius R, wire radii in units of a typical wire radius r, magnetizations in units of a
+typical remanent magnetization M, drag coefficients in units of a typical c_perp.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from tugwar_ros.errors import TugwarInputError
+
+DEFAULT_DRAG_RATIO = 0.5
+
+
+@dataclass(frozen=True)
+class Helix:
+    """One magnetized helix of a motor (paper Fig. 2).
+
+    Attributes:
+        chirality: helicity index h, +1 right-handed, -1 left-handed.
+        pitch_angle: theta, angle between the local tangent and the helix axis, rad, 0 < theta < pi/2.
+        turns: number of turns n > 0.
+        radius: helix radius R_hat > 0.
+        wire_radius: wire cross-section radius r_hat > 0.
+        magnetization: remanent magnetization M_hat >= 0.
+        drag: perpendicular resistance coefficient c_perp_hat > 0.
+    """
+
+    chirality: int
+    pitch_angle: float
+    turns: float
+    magnetization: float
+    radius: float = 1.0
+    wire_radius: float = 1.0
+    drag: float = 1.0
+
+
+# field name -> (predicate, description of the allowed range); one table drives all validation
+_HELIX_RULES = {
+    "chirality": (lambda v: v in (1, -1), "+1 (right-handed) or -1 (left-handed)"),
+    "pitch_angle": (lambda v: 0.0 < v < math.pi / 2, "0 < pitch_angle < pi/2 (1.5708) rad"),
+    "turns": (lambda v: v > 0.0, "turns > 0"),
+    "radius": (lambda v: v > 0.0, "radius > 0"),
+    "wire_radius": (lambda v: v > 0.0, "wire_radius > 0"),
+    "magnetization": (lambda v: v >= 0.0, "magnetization >= 0"),
+    "drag": (lambda v: v > 0.0, "drag > 0"),
+}
+HELIX_FIELDS = tuple(_HELIX_RULES)
+REQUIRED_HELIX_FIELDS = ("chirality", "pitch_angle", "turns", "magnetization")
+
+
+@dataclass(frozen=True)
+class Motor:
+    """A multi-helical motor: helices in series, free to rotate relative to each other.
+
+    Attributes:
+        name: identifier used in outputs, file names and ROS topic names.
+        helices: the helices in series, N >= 1.
+        drag_ratio: rho = c_parallel / c_perp, shared by all helices, 0 < rho <= 1.
+    """
+
+    name: str
+    helices: tuple[Helix, ...]
+    drag_ratio: float = DEFAULT_DRAG_RATIO
+    description: str = field(default="", compare=False)
+
+    def __post_init__(self):
+        object.__setattr__(self, "helices", tuple(self.helices))
+        validate_motor(self)
+
+    @property
+    def helix_count(self) -> int:
+        return len(self.helices)
+
+    def with_helices(self, helices, name: str | None = None) -> "Motor":
+        return replace(self, helices=tuple(helices), name=self.name if name is None else name)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def validate_motor(motor: Motor) -> None:
+    """Raise :class:`TugwarInputError` naming the motor, helix, field, value and allowed range."""
+    where = f"motor '{motor.name}'"
+    if not isinstance(motor.name, str) or not motor.name.strip():
+        raise TugwarInputError(f"motor name {motor.name!r} is invalid; allowed: a non-empty string")
+    if not _is_number(motor.drag_ratio) or not 0.0 < motor.drag_ratio <= 1.0:
+        raise TugwarInputError(
+            f"{where}: drag_ratio = {motor.drag_ratio!r} is out of range; allowed: 0 < drag_ratio <= 1"
+        )
+    if len(motor.helices) == 0:
+        raise TugwarInputError(f"{where}: has no helices; allowed: at least one helix")
+    for index, helix in enumerate(motor.helices, start=1):
+        for name, (allowed, description) in _HELIX_RULES.items():
+            value = getattr(helix, name)
+            if not _is_number(value) or not allowed(value):
+                raise TugwarInputError(
+                    f"{where}, helix {index}: {name} = {value!r} is out of range; allowed: {description}"
+                )

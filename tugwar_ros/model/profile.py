@@ -1,0 +1,38 @@
+"""Velocity-frequency profiles: the one entry point that picks the coupled or decoupled model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.analytic import decoupled_velocity
+from tugwar_ros.model.coefficients import MotorCoefficients
+from tugwar_ros.model.coupled import coupled_velocity
+
+MODELS = ("coupled", "decoupled")
+
+
+@dataclass(frozen=True)
+class Profile:
+    """<U_hat>(f) for a batch of motors, shape (motors, frequencies)."""
+
+    frequencies: np.ndarray
+    velocity: np.ndarray
+    error: np.ndarray  # estimated absolute error; zero for the closed-form decoupled model
+    converged: np.ndarray
+    model: str
+
+
+def velocity_profile(coefficients: MotorCoefficients, frequencies, *, model: str = "coupled",
+                     **solver) -> Profile:
+    """Nondimensional mean velocity of every motor at every frequency (Eq 18/23 or Eq 31)."""
+    frequencies = np.asarray(frequencies, dtype=float)
+    if model == "coupled":
+        result = coupled_velocity(coefficients, frequencies, **solver)
+        return Profile(frequencies, result.velocity, result.error, result.converged, model)
+    if model == "decoupled":
+        velocity = decoupled_velocity(coefficients, frequencies)
+        return Profile(frequencies, velocity, np.zeros_like(velocity), np.ones(velocity.shape, bool), model)
+    raise TugwarInputError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")

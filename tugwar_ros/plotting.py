@@ -1,0 +1,62 @@
+"""Plots with matplotlib's Agg backend (no display needed): profiles and Monte Carlo ensembles."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+FREQUENCY_LABEL = r"$f = \omega_h / \Omega$"
+VELOCITY_LABEL = r"$\langle \hat U \rangle$"
+
+
+def new_axes(title: str = "", width: float = 6.4, height: float = 4.4):
+    figure, axes = plt.subplots(figsize=(width, height), constrained_layout=True)
+    axes.axhline(0.0, color="0.6", linewidth=0.8)
+    axes.set_xlabel(FREQUENCY_LABEL)
+    axes.set_ylabel(VELOCITY_LABEL)
+    if title:
+        axes.set_title(title)
+    return figure, axes
+
+
+def save(figure, path: Path | str) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
+
+
+def plot_profiles(path, frequencies, curves: Mapping[str, np.ndarray], *, title: str = "",
+                  analytic: Mapping[str, np.ndarray] | None = None,
+                  points: Mapping[str, tuple[Sequence[float], Sequence[float]]] | None = None) -> Path:
+    """Velocity against frequency: solid ``curves``, dashed ``analytic`` ones, starred ``points``."""
+    figure, axes = new_axes(title)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (name, velocity) in enumerate(curves.items()):
+        color = colors[k % len(colors)]
+        axes.plot(frequencies, velocity, color=color, linewidth=1.6, label=name)
+        if analytic and name in analytic:
+            axes.plot(frequencies, analytic[name], color=color, linestyle="--", linewidth=1.2)
+        if points and name in points:
+            axes.plot(*points[name], linestyle="none", marker="*", markersize=11, color="tab:red")
+    if analytic:
+        axes.plot([], [], color="0.3", linestyle="--", label="decoupled, Eq (31)")
+    axes.legend(fontsize="small")
+    return save(figure, path)
+
+
+def plot_ensemble(path, frequencies, velocities: np.ndarray, nominal: np.ndarray, *, title: str = "") -> Path:
+    """Every realization (thin grey), their mean and the design (Fig. 8 style)."""
+    figure, axes = new_axes(title)
+    axes.plot(frequencies, velocities.T, color="0.55", linewidth=0.4, alpha=0.5)
+    axes.plot(frequencies, velocities.mean(axis=0), color="tab:blue", linewidth=1.8, label="ensemble mean")
+    axes.plot(frequencies, nominal, color="tab:red", linestyle="--", linewidth=1.4, label="design")
+    axes.legend(fontsize="small")
+    return save(figure, path)
