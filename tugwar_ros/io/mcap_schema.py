@@ -1,0 +1,133 @@
+"""Message definitions for MCAP schemas, as rosbag2's ``rosbag2_storage_mcap`` writes them.
+
+A schema is named ``pkg/msg/Type``, has encoding ``ros2msg`` and holds the full definition text:
+the root ``.msg`` file as installed in ``share/<pkg>/msg/``, then every message it depends on,
+each after a line of 80 ``=`` and a ``MSG: pkg/Type`` line (dependencies depth first, each
+package's dependencies in sorted order, each type once), which is what ``mcap_ros2`` (Foxglove)
+and ``ros2 bag`` parse.  The RIHS01 type hash comes from the ``.json`` type description that
+rosidl installs next to the ``.msg`` file.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import json
+import re
+from pathlib import Path
+
+from tugwar_ros.errors import TugwarInputError
+
+SCHEMA_ENCODING = "ros2msg"
+MESSAGE_ENCODING = "cdr"
+SEPARATOR = "=" * 80
+
+PRIMITIVE_TYPES = frozenset({
+    "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
+    "int32", "uint32", "int64", "uint64", "string", "wstring"})
+
+_TYPE_NAME = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(?:msg/)?([A-Za-z][A-Za-z0-9_]*)$")
+_FIELD_TYPE = re.compile(r"^([A-Za-z][A-Za-z0-9_/]*)")
+
+
+def split_type_name(type_name: str) -> tuple[str, str]:
+    """``pkg/msg/Type`` or ``pkg/Type`` -> (pkg, Type); anything else is a TugwarInputError."""
+    match = _TYPE_NAME.match(type_name)
+    if not match:
+        raise TugwarInputError(f"message type {type_name!r} is not of the form pkg/msg/Type")
+    return match.group(1), match.group(2)
+
+
+def full_type_name(type_name: str) -> str:
+    """The ``pkg/msg/Type`` spelling rosbag2 uses for schema names and topic types."""
+    package, name = split_type_name(type_name)
+    return f"{package}/msg/{name}"
+
+
+def _share_directory(package: str) -> Path:
+    from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
+    try:
+        return Path(get_package_share_directory(package, print_warning=False))
+    except (PackageNotFoundError, LookupError, ValueError) as error:
+        raise TugwarInputError(f"message package {package!r} is not installed (ament index: {error})") from None
+
+
+@functools.lru_cache(maxsize=None)
+def message_file_text(type_name: str) -> str:
+    """The installed ``share/<pkg>/msg/<Type>.msg`` text of one message type."""
+    package, name = split_type_name(type_name)
+    path = _share_directory(package) / "msg" / f"{name}.msg"
+    try:
+        return path.read_text(encoding="utf-8")
+    except OSError:
+        raise TugwarInputError(f"no message definition {path} for {type_name}") from None
+
+
+def dependencies(text: str, package: str) -> list[str]:
+    """Non-primitive field types of one ``.msg`` text as sorted ``pkg/Type`` names."""
+    found = set()
+    for raw_line in text.splitlines():
+        line = raw_line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        match = _FIELD_TYPE.match(line)
+        if not match:
+            continue
+        field_type = match.group(1)
+        if field_type in PRIMITIVE_TYPES:
+            continue
+        if "/" in field_type:
+            dependency_package, dependency_name = split_type_name(field_type)
+            found.add(f"{dependency_package}/{dependency_name}")
+        elif field_type == "Header":
+            found.add("std_msgs/Header")
+        else:
+            found.add(f"{package}/{field_type}")
+    return sorted(found)
+
+
+@functools.lru_cache(maxsize=None)
+def message_definition(type_name: str) -> str:
+    """The full ``ros2msg`` definition text of ``type_name`` with all its dependencies."""
+    seen: set[str] = set()
+
+    def append(name: str) -> str:
+        package, _ = split_type_name(name)
+        text = message_file_text(name)
+        result = text
+        for dependency in dependencies(text, package):
+            if dependency in seen:
+                continue
+            seen.add(dependency)
+            result += f"\n{SEPARATOR}\nMSG: {dependency}\n" + append(dependency)
+        return result
+
+    return append(type_name)
+
+
+@functools.lru_cache(maxsize=None)
+def type_hash(type_name: str) -> str:
+    """The RIHS01 type-description hash of ``type_name`` from its installed ``.json``, or ''."""
+    package, name = split_type_name(type_name)
+    path = _share_directory(package) / "msg" / f"{name}.json"
+    try:
+        description = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return ""
+    wanted = full_type_name(type_name)
+    for entry in description.get("type_hashes", []):
+        if entry.get("type_name") == wanted:
+            return str(entry.get("hash_string", ""))
+    return ""
+
+
+@functools.lru_cache(maxsize=None)
+def message_class(type_name: str):
+    """The generated Python class of ``type_name`` (needed for type support, not for decoding)."""
+    package, name = split_type_name(type_name)
+    try:
+        module = importlib.import_module(f"{package}.msg")
+        return getattr(module, name)
+    except (ImportError, AttributeError):
+        raise TugwarInputError(f"message type {type_name} is not installed (no Python module {package}.msg.{name})") from None
