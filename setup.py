@@ -10,6 +10,8 @@ PACKAGE = "tugwar_ros"
 # Every executable is both a `ros2 run tugwar_ros <name>` target and a plain console command.
 EXECUTABLES = {
     "tugwar": "tugwar_ros.cli.main:main",
+    "recorder": "tugwar_ros.nodes.recorder:main",
+    "replay": "tugwar_ros.nodes.replay:main",
 }
 
 setup(

@@ -1,0 +1,26 @@
+"""``tugwar recover IN OUT``: rewrite a truncated or damaged recording into a valid MCAP file."""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "recover", help="rewrite a truncated/damaged recording into a valid one",
+        description="Copy every schema, channel, metadata record, attachment and every message of every intact "
+                    "chunk of IN (for example a recording whose recorder was killed) into a new, complete, "
+                    "indexed MCAP file OUT.")
+    parser.add_argument("input", metavar="IN.mcap", help="damaged or unfinished recording")
+    parser.add_argument("output", metavar="OUT.mcap", help="file to write (must differ from IN)")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from tugwar_ros.io.mcap_reader import recover
+
+    report = recover(args.input, args.output)
+    state = "it was complete" if report.had_footer else f"it was cut short ({report.reason})"
+    damaged = f", skipped {report.damaged_chunks} damaged chunk(s)" if report.damaged_chunks else ""
+    print(f"recovered {report.messages} messages in {report.chunks} chunks on {report.channels} channels, "
+          f"{report.metadata} metadata records and {report.attachments} attachments into {args.output}; "
+          f"{state}{damaged}")
+    return 0

@@ -1,0 +1,31 @@
+"""``tugwar report FILE.mcap [--out DIR]``: summary, plots and an HTML page of a recording."""
+
+from __future__ import annotations
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "report", help="summarize a recording: topics, motors, frequency timeline (PNG + HTML)",
+        description="Summarize a recording like `ros2 bag info`, then the experiment: per motor its trajectory, "
+                    "goal and final error, and the frequency timeline with each motor's band shaded. Writes "
+                    "summary.json, PNG plots and index.html. The file is streamed, never loaded whole.")
+    parser.add_argument("file", metavar="FILE.mcap", help="recording")
+    parser.add_argument("--out", metavar="DIR", help="output directory (default: <FILE>_report next to the file)")
+    parser.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from tugwar_ros.io.mcap_reader import read_summary
+    from tugwar_ros.report import build_report, summary_text
+
+    result = build_report(args.file, args.out)
+    print(summary_text(read_summary(args.file)))
+    for name, motor in result["motors"].items():
+        error = motor["final_error_m"]
+        print(f"motor {name}: {motor['samples']} poses, final error "
+              f"{'n/a' if error is None else f'{error * 1e6:.2f} um'}, band(s) {result['bands_hz'].get(name, 'n/a')}")
+    out = Path(args.out) if args.out else Path(args.file).with_name(Path(args.file).stem + "_report")
+    print(f"report: {out / 'index.html'}")
+    return 0

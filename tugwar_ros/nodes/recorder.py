@@ -1,0 +1,328 @@
+"""``recorder``: record the lab's topics into one MCAP file per run, like ``ros2 bag record -s mcap``.
+
+The node discovers topics and their types from the ROS graph (every ``discovery_period``),
+subscribes raw to each selected topic once it has a publisher (QoS adapted to the publishers'
+offers, as rosbag2 does) and hands the serialized bytes unchanged to
+:class:`~tugwar_ros.io.mcap_writer.McapRecordingWriter`; log time = receive time (the ROS clock
+when ``use_sim_time`` is set), publish time = the DDS source timestamp.
+
+Use it in any executor (``RecorderNode(context=..., parameter_overrides=[...])``) and call
+``close()`` (or ``destroy_node()``) when the run ends; the executable (``main``) also finalizes
+the file on SIGINT and SIGTERM.  After SIGKILL, ``tugwar recover`` restores every completed chunk.
+"""
+
+from __future__ import annotations
+
+import atexit
+import re
+import signal
+import sys
+import time
+import weakref
+from datetime import datetime
+from pathlib import Path
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io import mcap_metadata, mcap_qos, mcap_schema
+from tugwar_ros.io.mcap_writer import McapRecordingWriter
+
+DEFAULT_EXCLUDE = r"/rosout|/parameter_events|.*/_action/.*|.*/_service_event"
+
+
+def default_output_path(directory: str = "runs") -> Path:
+    """``runs/<YYYYmmdd-HHMMSS>.mcap`` (with a counter if that name is taken)."""
+    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
+    path = Path(directory) / f"{stamp}.mcap"
+    counter = 1
+    while path.exists():
+        path = Path(directory) / f"{stamp}-{counter}.mcap"
+        counter += 1
+    return path
+
+
+class _ChannelSink:
+    """The raw-subscription callback of one channel: (bytes, MessageInfo) -> writer."""
+
+    __slots__ = ("writer", "channel_id", "clock", "count")
+
+    def __init__(self, writer: McapRecordingWriter, channel_id: int, clock):
+        self.writer = writer
+        self.channel_id = channel_id
+        self.clock = clock
+        self.count = 0
+
+    def __call__(self, data, info):
+        log_time = self.clock.now().nanoseconds if self.clock is not None else info["received_timestamp"]
+        self.count += 1
+        if not self.writer.closed:
+            self.writer.add_message(self.channel_id, log_time, info["source_timestamp"], data,
+                                    info.get("publication_sequence_number", 0))
+
+
+class RecorderNode(Node):
+    """Record topics of the graph into an MCAP file (see the module docstring)."""
+
+    def __init__(self, node_name: str = "recorder", **kwargs):
+        super().__init__(node_name, **kwargs)
+
+        def declare(name, default, description):
+            return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
+
+        output = declare("output", "", "MCAP file to write; empty: runs/<date-time>.mcap")
+        self._topics = [self._absolute(name) for name in declare(
+            "topics", [""], "topics to record (relative names resolve in this node's namespace); empty: all") if name]
+        regex = declare("topic_regex", "", "record topics whose full name matches this regex (with `topics`: either)")
+        exclude = declare("exclude_regex", DEFAULT_EXCLUDE, "never record topics whose full name matches this regex")
+        self._discovery_period = declare("discovery_period", 0.25, "seconds between graph scans for new topics")
+        chunk_size = declare("chunk_size", 256 * 1024, "bytes of messages per MCAP chunk at most")
+        chunk_seconds = declare("chunk_seconds", 0.5, "seconds of data per chunk at most (what a crash can lose)")
+        compression = declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
+        fsync = declare("fsync", True, "fsync every completed chunk (durable against power loss)")
+        self._queue_depth = declare("queue_depth", 1000, "subscription queue depth (keep-last)")
+        lab_file = declare("lab_file", "", "lab file to save in the recording, with every motor file it names")
+        extra_files = [name for name in declare("metadata_files", [""], "other files to attach to the recording") if name]
+        self._record_parameters = declare("record_parameters", True, "save every discovered node's parameters")
+        try:
+            self._topic_regex = re.compile(regex) if regex else None
+            self._exclude = re.compile(exclude) if exclude else None
+        except re.error as error:
+            raise TugwarInputError(f"recorder: bad topic regex: {error}") from None
+        if not self._discovery_period > 0:
+            raise TugwarInputError(f"recorder: discovery_period = {self._discovery_period}; allowed: > 0")
+        if self._queue_depth < 1:
+            raise TugwarInputError(f"recorder: queue_depth = {self._queue_depth}; allowed: >= 1")
+
+        from tugwar_ros import __version__
+
+        self.output_path = Path(output) if output else default_output_path()
+        self._writer = McapRecordingWriter(self.output_path, chunk_size=chunk_size, chunk_seconds=chunk_seconds,
+                                           compression=compression, fsync=fsync,
+                                           library=f"tugwar_ros {__version__} recorder")
+        self._channels: dict[str, int] = {}
+        self._sinks: dict[str, _ChannelSink] = {}
+        self._raw_subscriptions: dict = {}
+        self._warned: set[str] = set()
+        self._known_nodes: set[str] = set()
+        self._parameter_requests: dict = {}
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._writer.add_metadata(mcap_metadata.RUN_METADATA, mcap_metadata.run_metadata(self.context.get_domain_id()))
+        if lab_file:
+            for name, data, media_type in mcap_metadata.lab_files(lab_file):
+                self._writer.add_attachment(name, data, media_type)
+        for path in extra_files:
+            self.add_file(path)
+        self._discovery_timer = self.create_timer(self._discovery_period, self._discover)
+        self._flush_timer = self.create_timer(min(chunk_seconds / 2, 0.25), self._writer.flush_if_due)
+        _open_recorders.add(self)
+        self.get_logger().info(f"recording to {self.output_path}")
+        self._discover()
+
+    # -- public API ------------------------------------------------------------------------------
+    @property
+    def message_count(self) -> int:
+        """Messages received so far (all channels)."""
+        return sum(sink.count for sink in self._sinks.values())
+
+    @property
+    def recorded_topics(self) -> list[str]:
+        return sorted(self._channels)
+
+    def add_metadata(self, name: str, data: dict) -> None:
+        """Save a string -> string Metadata record (for example the lab's results)."""
+        self._writer.add_metadata(name, data)
+
+    def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
+        """Save a whole file's bytes as an Attachment."""
+        self._writer.add_attachment(name, data, media_type)
+
+    def add_file(self, path, name: str | None = None, media_type: str | None = None) -> None:
+        """Attach a file from disk (under ``files/<name>`` unless a name is given)."""
+        path = Path(path)
+        try:
+            data = path.read_bytes()
+        except OSError as error:
+            raise TugwarInputError(f"recorder: cannot attach {path}: {error.strerror or error}") from None
+        if media_type is None:
+            media_type = "application/yaml" if path.suffix in (".yaml", ".yml") else "application/octet-stream"
+        self._writer.add_attachment(name or mcap_metadata.FILE_PREFIX + path.name, data, media_type)
+
+    def add_node_parameters(self, node: Node) -> None:
+        """Save an in-process node's parameters as metadata ``parameters/<namespace>/<node>``."""
+        values = {name: parameter.value for name, parameter in node.get_parameters_by_prefix('').items()}
+        self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + node.get_fully_qualified_name(),
+                                  mcap_metadata.parameters_metadata(values))
+        self._known_nodes.add(node.get_fully_qualified_name())
+
+    def close(self) -> None:
+        """Finish the file (last chunk, summary, footer). Idempotent; the node stays usable."""
+        if self._writer.closed:
+            return
+        for subscription in list(self._raw_subscriptions.values()):
+            self.destroy_subscription(subscription)
+        self._raw_subscriptions.clear()
+        self._writer.close()
+        _open_recorders.discard(self)
+        self.get_logger().info(f"wrote {self._writer.message_count} messages on {len(self._channels)} topics "
+                               f"to {self.output_path}")
+
+    def destroy_node(self):
+        self.close()
+        return super().destroy_node()
+
+    # -- discovery -------------------------------------------------------------------------------
+    def _absolute(self, name: str) -> str:
+        if name.startswith("/"):
+            return name
+        namespace = self.get_namespace().rstrip("/")
+        return f"{namespace}/{name}"
+
+    def _selected(self, topic: str) -> bool:
+        if self._exclude is not None and self._exclude.fullmatch(topic) and topic not in self._topics:
+            return False
+        if not self._topics and self._topic_regex is None:
+            return True
+        return topic in self._topics or bool(self._topic_regex and self._topic_regex.fullmatch(topic))
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.get_logger().warning(text)
+
+    def _discover(self) -> None:
+        if self._writer.closed:
+            return
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._channels or not self._selected(topic):
+                continue
+            if len(types) != 1:
+                self._warn_once(topic, f"not recording {topic}: it has several types {types}")
+                continue
+            publishers = [info for info in self.get_publishers_info_by_topic(topic)
+                          if not (info.node_name == self.get_name() and info.node_namespace == self.get_namespace())]
+            if not publishers:
+                continue
+            try:
+                self._subscribe(topic, types[0], publishers)
+            except TugwarInputError as error:
+                self._warn_once(topic, f"not recording {topic}: {error}")
+        if self._record_parameters:
+            self._request_parameters()
+
+    def _subscribe(self, topic: str, type_name: str, publishers) -> None:
+        message_type = mcap_schema.message_class(type_name)
+        definition = mcap_schema.message_definition(type_name)
+        offered = [info.qos_profile for info in publishers]
+        hashes = {str(info.topic_type_hash) for info in publishers if str(getattr(info, "topic_type_hash", ""))}
+        type_hash = sorted(hashes)[0] if len(hashes) == 1 else mcap_schema.type_hash(type_name)
+        schema_id = self._writer.add_schema(mcap_schema.full_type_name(type_name), mcap_schema.SCHEMA_ENCODING,
+                                            definition.encode())
+        channel_id = self._writer.add_channel(topic, mcap_schema.MESSAGE_ENCODING, schema_id, {
+            "offered_qos_profiles": mcap_qos.profiles_yaml(offered), "topic_type_hash": type_hash})
+        sink = _ChannelSink(self._writer, channel_id, self.get_clock() if self._sim_time else None)
+        self._channels[topic] = channel_id
+        self._sinks[topic] = sink
+        self._raw_subscriptions[topic] = self.create_subscription(
+            message_type, topic, sink, mcap_qos.subscription_profile(offered, self._queue_depth), raw=True)
+        self.get_logger().info(f"recording {topic} [{type_name}]")
+
+    def _request_parameters(self) -> None:
+        """Ask every node in the graph once for its parameters (asynchronously, never blocking)."""
+        from rcl_interfaces.srv import GetParameters, ListParameters
+
+        own = self.get_fully_qualified_name()
+        for name, namespace in self.get_node_names_and_namespaces():
+            full_name = f"{namespace.rstrip('/')}/{name}"
+            if full_name == own or full_name in self._known_nodes or name.startswith("_"):
+                continue
+            self._known_nodes.add(full_name)
+            self._parameter_requests[full_name] = (
+                self.create_client(ListParameters, f"{full_name}/list_parameters"),
+                self.create_client(GetParameters, f"{full_name}/get_parameters"), time.monotonic())
+        for full_name, (list_client, get_client, created) in list(self._parameter_requests.items()):
+            if list_client.service_is_ready() and get_client.service_is_ready():
+                del self._parameter_requests[full_name]
+
+                def on_list(future, full_name=full_name, get_client=get_client):
+                    if self._writer.closed or future.result() is None:
+                        return
+                    names = list(future.result().result.names)
+                    get_client.call_async(GetParameters.Request(names=names)).add_done_callback(
+                        lambda reply: self._save_parameters(full_name, names, reply))
+
+                list_client.call_async(ListParameters.Request()).add_done_callback(on_list)
+            elif time.monotonic() - created > 10.0:
+                del self._parameter_requests[full_name]
+                self.destroy_client(list_client)
+                self.destroy_client(get_client)
+
+    def _save_parameters(self, full_name: str, names, future) -> None:
+        if self._writer.closed or future.result() is None:
+            return
+        values = {name: mcap_metadata.parameter_value(value) for name, value in zip(names, future.result().values)}
+        self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name, mcap_metadata.parameters_metadata(values))
+
+
+_open_recorders: "weakref.WeakSet[RecorderNode]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_recorders() -> None:
+    """A recorder left open at interpreter exit still gets its summary written."""
+    for recorder in list(_open_recorders):
+        try:
+            recorder.close()
+        except Exception:  # noqa: BLE001 - best effort at exit
+            pass
+
+
+def run(parameter_overrides=None, args=None, duration: float | None = None, context=None) -> Path:
+    """Record until SIGINT/SIGTERM (or ``duration`` seconds); return the file written."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    own_context = context is None
+    if own_context:
+        context = rclpy.Context()
+        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"requested": False}
+
+    def request_stop(signum, frame):
+        stop["requested"] = True
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    recorder = None
+    try:
+        recorder = RecorderNode(context=context, parameter_overrides=parameter_overrides or [])
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(recorder)
+        deadline = None if duration is None else time.monotonic() + duration
+        while not stop["requested"] and context.ok() and (deadline is None or time.monotonic() < deadline):
+            executor.spin_once(timeout_sec=0.1)
+        return recorder.output_path
+    finally:
+        if recorder is not None:
+            recorder.close()
+            recorder.destroy_node()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if own_context:
+            context.try_shutdown()
+
+
+def main(args=None) -> int:
+    """``ros2 run tugwar_ros recorder --ros-args -p output:=run.mcap -p lab_file:=config/lab.yaml``."""
+    try:
+        path = run(args=args if args is not None else sys.argv)
+    except TugwarInputError as error:
+        print(f"recorder: error: {error}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,286 @@
+"""``tugwar report FILE.mcap``: what a recording holds and what the experiment did.
+
+One streaming pass over the lab topics (``field/frequency``, ``swimmers/<name>/pose`` and
+``swimmers/<name>/goal``; decoded with rclpy, one chunk in memory at a time) gives per motor its
+trajectory, goal and final error and the frequency timeline; each motor's operating band (the
+frequencies where it is the fastest motor, decoupled model Eq 31) is computed from the lab and
+motor files saved in the recording and shaded on the timeline.  Output: ``summary.json``,
+``trajectories.png``, ``frequency.png`` and ``index.html`` in the output directory, and an
+``info``-like text summary on stdout.  Times are log times (receive time, or the ROS clock when the
+recorder ran with ``use_sim_time``) in seconds from the start of the recording.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import re
+from array import array
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io import mcap_metadata, mcap_reader
+
+_POSE = re.compile(r"^(?:.*/)?swimmers/([^/]+)/pose$")
+_GOAL = re.compile(r"^(?:.*/)?swimmers/([^/]+)/goal$")
+_FREQUENCY = re.compile(r"^(?:.*/)?field/frequency$")
+MAX_PLOT_POINTS = 20000
+
+
+@dataclass
+class MotorTrack:
+    """Everything recorded about one motor."""
+    name: str
+    times: array = field(default_factory=lambda: array("d"))
+    positions: array = field(default_factory=lambda: array("d"))  # x, y, z interleaved
+    goal: tuple | None = None
+
+    def position_matrix(self) -> np.ndarray:
+        return np.frombuffer(self.positions, dtype=float).reshape(-1, 3) if len(self.positions) else np.zeros((0, 3))
+
+    def final_error(self) -> float | None:
+        if self.goal is None or not len(self.positions):
+            return None
+        return float(np.linalg.norm(self.position_matrix()[-1] - np.asarray(self.goal)))
+
+
+@dataclass
+class Experiment:
+    motors: dict = field(default_factory=dict)
+    frequency_times: array = field(default_factory=lambda: array("d"))
+    frequencies: array = field(default_factory=lambda: array("d"))
+    bands: dict = field(default_factory=dict)  # motor -> list of (low Hz, high Hz)
+
+
+def _track(experiment: Experiment, name: str) -> MotorTrack:
+    if name not in experiment.motors:
+        experiment.motors[name] = MotorTrack(name)
+    return experiment.motors[name]
+
+
+def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
+    """Stream the lab topics of the recording into an Experiment."""
+    from rclpy.serialization import deserialize_message
+
+    from tugwar_ros.io.mcap_schema import message_class
+
+    experiment = Experiment()
+    kinds = {}
+    for topic in summary.topics:
+        for kind, pattern, type_name in (("pose", _POSE, "geometry_msgs/msg/PoseStamped"),
+                                         ("goal", _GOAL, "geometry_msgs/msg/PointStamped"),
+                                         ("frequency", _FREQUENCY, "std_msgs/msg/Float64")):
+            match = pattern.match(topic.topic)
+            if match and topic.type_name == type_name:
+                kinds[topic.topic] = (kind, match.group(1) if match.groups() else None, message_class(type_name))
+    if not kinds:
+        return experiment
+    start = summary.start_time
+    for message in mcap_reader.iter_messages(path, topics=list(kinds)):
+        kind, name, message_type = kinds[message.topic]
+        try:
+            decoded = deserialize_message(message.data, message_type)
+        except Exception as error:  # noqa: BLE001 - bytes that do not match the schema
+            raise TugwarInputError(f"{path}: a {message.type_name} message on {message.topic} does not decode "
+                                   f"({type(error).__name__})") from None
+        seconds = (message.log_time - start) / 1e9
+        if kind == "frequency":
+            experiment.frequency_times.append(seconds)
+            experiment.frequencies.append(decoded.data)
+        elif kind == "pose":
+            track = _track(experiment, name)
+            position = decoded.pose.position
+            track.times.append(seconds)
+            track.positions.extend((position.x, position.y, position.z))
+        else:
+            _track(experiment, name).goal = (decoded.point.x, decoded.point.y, decoded.point.z)
+    return experiment
+
+
+def operating_bands(lab_text: bytes, motor_files: dict, names, max_hertz: float) -> dict:
+    """Per fleet member: frequency ranges (Hz, signed) where it is the fastest motor (Eq 31)."""
+    from tugwar_ros.io.motor_file import motor_from_mapping
+    from tugwar_ros.model import decoupled_velocity, motor_coefficients
+    from tugwar_ros.model.units import to_nondimensional_frequency
+
+    lab = yaml.safe_load(lab_text) or {}
+    omega = float(lab.get("characteristic_frequency", 2 * np.pi))
+    members = [member for member in lab.get("fleet", []) if isinstance(member, dict)]
+    motors, member_names = [], []
+    for member in members:
+        data = motor_files.get(mcap_metadata.MOTOR_PREFIX + Path(str(member.get("motor", ""))).name)
+        if data is None:
+            continue
+        motors.append(motor_from_mapping(yaml.safe_load(data), str(member.get("motor"))))
+        member_names.append(str(member.get("name", motors[-1].name)))
+    if len(motors) < 2:
+        return {}
+    hertz = np.linspace(-max_hertz, max_hertz, 4001)
+    speed = np.abs(decoupled_velocity(motor_coefficients(motors), to_nondimensional_frequency(hertz, omega)))
+    bands = {}
+    for row, name in enumerate(member_names):
+        if name not in names:
+            continue
+        others = np.delete(speed, row, axis=0).max(axis=0)
+        inside = (speed[row] > others) & (speed[row] >= 0.1 * speed[row].max())
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], inside.astype(int), [0]))))
+        bands[name] = [(float(hertz[a]), float(hertz[b - 1])) for a, b in zip(edges[::2], edges[1::2]) if b - 1 > a]
+    return bands
+
+
+def _decimate(times, values):
+    times = np.frombuffer(times, dtype=float) if isinstance(times, array) else np.asarray(times)
+    step = max(len(times) // MAX_PLOT_POINTS, 1)
+    return times[::step], values[::step]
+
+
+def plot_report(experiment: Experiment, out: Path) -> list[Path]:
+    """trajectories.png and frequency.png (only those with data)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    colors = {name: f"C{index}" for index, name in enumerate(sorted(experiment.motors))}
+    if experiment.motors:
+        all_positions = np.vstack([track.position_matrix() for track in experiment.motors.values()])
+        axis = int(np.argmax(np.ptp(all_positions, axis=0))) if len(all_positions) else 2
+        figure, axes = plt.subplots(figsize=(8, 4.5))
+        for name in sorted(experiment.motors):
+            track = experiment.motors[name]
+            times, positions = _decimate(track.times, track.position_matrix()[:, axis] * 1e6)
+            axes.plot(times, positions, color=colors[name], label=name)
+            if track.goal is not None:
+                axes.axhline(track.goal[axis] * 1e6, color=colors[name], linestyle="--", linewidth=0.8)
+        axes.set_xlabel("time (s)")
+        axes.set_ylabel(f"position {'xyz'[axis]} (µm); dashed: goal")
+        axes.set_title("motor trajectories")
+        axes.legend(loc="best")
+        axes.grid(True, alpha=0.3)
+        figure.tight_layout()
+        figure.savefig(out / "trajectories.png", dpi=110)
+        plt.close(figure)
+        written.append(out / "trajectories.png")
+    if len(experiment.frequencies):
+        figure, axes = plt.subplots(figsize=(8, 4.5))
+        for name, ranges in sorted(experiment.bands.items()):
+            for index, (low, high) in enumerate(ranges):
+                axes.axhspan(low, high, color=colors.get(name, "grey"), alpha=0.15,
+                             label=f"{name} band" if index == 0 else None)
+        times, values = _decimate(experiment.frequency_times, np.frombuffer(experiment.frequencies, dtype=float))
+        axes.plot(times, values, color="black", linewidth=1.0, label="field frequency")
+        axes.set_xlabel("time (s)")
+        axes.set_ylabel("frequency (Hz, signed)")
+        axes.set_title("field frequency; shaded: each motor's operating band")
+        axes.legend(loc="best")
+        axes.grid(True, alpha=0.3)
+        figure.tight_layout()
+        figure.savefig(out / "frequency.png", dpi=110)
+        plt.close(figure)
+        written.append(out / "frequency.png")
+    return written
+
+
+def summary_text(summary: mcap_reader.RecordingSummary) -> str:
+    """``ros2 bag info``-like text."""
+    lines = [
+        f"Files:             {summary.path}",
+        f"Bag size:          {summary.size_bytes / 1024:.1f} KiB",
+        f"Storage id:        mcap (profile {summary.profile}, {summary.library})",
+        f"Duration:          {summary.duration_seconds:.3f}s",
+        f"Start:             {summary.start_time / 1e9:.3f}",
+        f"End:               {summary.end_time / 1e9:.3f}",
+        f"Messages:          {summary.message_count}",
+        f"Chunks:            {summary.chunk_count} ({summary.compression})",
+        "Topic information:",
+    ]
+    for topic in summary.topics:
+        lines.append(f"  {topic.topic} | {topic.type_name} | count {topic.message_count} | "
+                     f"{topic.rate(summary.duration_seconds):.1f} Hz")
+    return "\n".join(lines)
+
+
+def build_report(path, out=None) -> dict:
+    """Write the report files into ``out`` (default: ``<file>_report/``); return the summary dict."""
+    summary = mcap_reader.read_summary(path)
+    out = Path(out) if out else summary.path.with_name(summary.path.stem + "_report")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise TugwarInputError(f"--out {out}: {error.strerror or error}") from None
+    metadata = mcap_reader.read_metadata(path)
+    attachments = mcap_reader.read_attachments(path)
+    experiment = read_experiment(path, summary)
+    lab = [name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX)]
+    if lab and experiment.motors:
+        recorded = np.abs(np.frombuffer(experiment.frequencies, dtype=float)) if len(experiment.frequencies) else np.zeros(1)
+        try:
+            experiment.bands = operating_bands(attachments[lab[0]], attachments, set(experiment.motors),
+                                               max(float(recorded.max()) * 1.2, 1.0))
+        except TugwarInputError:
+            experiment.bands = {}
+    images = plot_report(experiment, out)
+    result = {
+        "file": str(summary.path), "size_bytes": summary.size_bytes, "duration_s": summary.duration_seconds,
+        "start_time_ns": summary.start_time, "end_time_ns": summary.end_time,
+        "message_count": summary.message_count, "chunk_count": summary.chunk_count,
+        "compression": summary.compression, "profile": summary.profile,
+        "topics": [{"topic": t.topic, "type": t.type_name, "count": t.message_count,
+                    "rate_hz": t.rate(summary.duration_seconds)} for t in summary.topics],
+        "run": metadata.get(mcap_metadata.RUN_METADATA, {}),
+        "attachments": sorted(attachments),
+        "parameters": {name[len(mcap_metadata.PARAMETERS_PREFIX):]: values for name, values in metadata.items()
+                       if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/")},
+        "motors": {},
+        "bands_hz": {name: ranges for name, ranges in experiment.bands.items()},
+        "images": [image.name for image in images],
+    }
+    for name, track in sorted(experiment.motors.items()):
+        positions = track.position_matrix()
+        result["motors"][name] = {
+            "samples": len(track.times),
+            "start_m": positions[0].tolist() if len(positions) else None,
+            "final_m": positions[-1].tolist() if len(positions) else None,
+            "goal_m": list(track.goal) if track.goal is not None else None,
+            "final_error_m": track.final_error(),
+        }
+    (out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
+    (out / "index.html").write_text(_html(summary, result))
+    return result
+
+
+def _html(summary: mcap_reader.RecordingSummary, result: dict) -> str:
+    def cell(value):
+        if isinstance(value, float):
+            return f"{value:.6g}"
+        if isinstance(value, list):
+            return ", ".join(f"{v:.3g}" if isinstance(v, float) else str(v) for v in value)
+        return html.escape("" if value is None else str(value))
+
+    topic_rows = "".join(f"<tr><td>{cell(t['topic'])}</td><td>{cell(t['type'])}</td><td>{t['count']}</td>"
+                         f"<td>{t['rate_hz']:.1f}</td></tr>" for t in result["topics"])
+    motor_rows = "".join(
+        f"<tr><td>{cell(name)}</td><td>{cell(m['start_m'])}</td><td>{cell(m['goal_m'])}</td><td>{cell(m['final_m'])}</td>"
+        f"<td>{cell(m['final_error_m'])}</td><td>{cell(result['bands_hz'].get(name))}</td></tr>"
+        for name, m in result["motors"].items())
+    run_rows = "".join(f"<tr><td>{cell(k)}</td><td>{cell(v)}</td></tr>" for k, v in result["run"].items())
+    images = "".join(f'<p><img src="{html.escape(name)}" alt="{html.escape(name)}"></p>' for name in result["images"])
+    return f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>tugwar report: {html.escape(summary.path.name)}</title>
+<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:3px 8px}}</style>
+</head><body>
+<h1>{html.escape(summary.path.name)}</h1>
+<p>{summary.duration_seconds:.3f} s, {summary.message_count} messages, {summary.chunk_count} chunks ({html.escape(summary.compression)}),
+{summary.size_bytes / 1024:.1f} KiB</p>
+<h2>Topics</h2><table><tr><th>topic</th><th>type</th><th>count</th><th>rate (Hz)</th></tr>{topic_rows}</table>
+<h2>Motors</h2><table><tr><th>motor</th><th>start (m)</th><th>goal (m)</th><th>final (m)</th><th>final error (m)</th><th>band (Hz)</th></tr>{motor_rows}</table>
+{images}
+<h2>Run</h2><table>{run_rows}</table>
+<p>Attachments: {cell(result['attachments'])}</p>
+</body></html>
+"""
