@@ -15,13 +15,30 @@ FREQUENCY_LABEL = r"$f = \omega_h / \Omega$"
 VELOCITY_LABEL = r"$\langle \hat U \rangle$"
 
 
-def new_axes(title: str = "", width: float = 6.4, height: float = 4.4):
-    figure, axes = plt.subplots(figsize=(width, height), constrained_layout=True)
+def style_axes(axes, title: str = "", *, ylabel: str = VELOCITY_LABEL):
+    """A velocity-frequency panel: zero line, axis labels, optional title."""
     axes.axhline(0.0, color="0.6", linewidth=0.8)
     axes.set_xlabel(FREQUENCY_LABEL)
-    axes.set_ylabel(VELOCITY_LABEL)
+    axes.set_ylabel(ylabel)
     if title:
         axes.set_title(title)
+    return axes
+
+
+def new_axes(title: str = "", width: float = 6.4, height: float = 4.4):
+    figure, axes = plt.subplots(figsize=(width, height), constrained_layout=True)
+    style_axes(axes, title)
+    return figure, axes
+
+
+def new_grid(rows: int, columns: int, *, width: float, height: float, title: str = "", **subplots):
+    """A figure of rows x columns velocity-frequency panels; returns (figure, 2-D array of axes)."""
+    figure, axes = plt.subplots(rows, columns, figsize=(width, height), constrained_layout=True,
+                                squeeze=False, **subplots)
+    for panel in axes.flat:
+        style_axes(panel)
+    if title:
+        figure.suptitle(title)
     return figure, axes
 
 

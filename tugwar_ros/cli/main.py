@@ -21,6 +21,7 @@ SUBCOMMANDS = (
     "tugwar_ros.cli.replay",
     "tugwar_ros.cli.report",
     "tugwar_ros.cli.recover",
+    "tugwar_ros.cli.figures",
 )
 
 
