@@ -1,0 +1,252 @@
+"""The recorder over real DDS: every published message recorded (count, order, bytes), read back
+with the plain mcap reader, mcap_ros2's decoder (as Foxglove) and rclpy; metadata; topic selection;
+SIGTERM and SIGKILL of a recorder process."""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io import mcap_qos, mcap_reader, mcap_schema
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_mcap_io import LAB_TYPES, sample_message  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
+TOPICS = {
+    "field/state": "sensor_msgs/msg/JointState", "field/frequency": "std_msgs/msg/Float64",
+    "field/vector": "sensor_msgs/msg/MagneticField", "swimmers/poses": "geometry_msgs/msg/PoseArray",
+    "swimmers/low/pose": "geometry_msgs/msg/PoseStamped", "swimmers/low/goal": "geometry_msgs/msg/PointStamped",
+    "swimmers/markers": "visualization_msgs/msg/MarkerArray", "selector/status": "diagnostic_msgs/msg/DiagnosticArray",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+assert sorted(TOPICS.values()) == sorted(LAB_TYPES)
+
+
+def wait_for(condition, timeout, interval=0.02):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(interval)
+    return condition()
+
+
+@contextmanager
+def spinning(context, *nodes):
+    """Spin the nodes in a background executor; stop and join it on exit."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        yield executor
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        assert not thread.is_alive()
+
+
+def make_publishers(node, qos_depth=1000):
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+
+    publishers = {}
+    for topic, type_name in TOPICS.items():
+        durability = DurabilityPolicy.TRANSIENT_LOCAL if topic.endswith("goal") else DurabilityPolicy.VOLATILE
+        publishers[topic] = node.create_publisher(mcap_schema.message_class(type_name), topic,
+                                                  QoSProfile(depth=qos_depth, durability=durability))
+    return publishers
+
+
+def recorder_node(context, path, **parameters):
+    from rclpy.parameter import Parameter
+
+    from tugwar_ros.nodes.recorder import RecorderNode
+
+    overrides = [Parameter("output", value=str(path)), Parameter("fsync", value=False),
+                 Parameter("discovery_period", value=0.05)]
+    overrides += [Parameter(name, value=value) for name, value in parameters.items()]
+    return RecorderNode(context=context, parameter_overrides=overrides)
+
+
+def test_live_recording_is_exact_and_readable_everywhere(ros_context, tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.node import Node
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    path = tmp_path / "run.mcap"
+    lab = Node("lab_publisher", context=ros_context, parameter_overrides=[])
+    lab.declare_parameter("publish_rate", 200.0)
+    publishers = make_publishers(lab)
+    recorder = recorder_node(ros_context, path, lab_file=str(REPO / "config" / "lab.yaml"), chunk_size=8192)
+    expected = {("/" + topic).replace("//", "/"): [] for topic in TOPICS}
+    with spinning(ros_context, recorder, lab):
+        assert wait_for(lambda: len(recorder.recorded_topics) == len(TOPICS), 10), recorder.recorded_topics
+        assert wait_for(lambda: all(p.get_subscription_count() > 0 for p in publishers.values()), 10)
+        for index in range(40):
+            for topic, type_name in TOPICS.items():
+                # publish serialized bytes: exactly these bytes go on the wire and must come back
+                data = serialize_message(sample_message(type_name, index))
+                publishers[topic].publish(data)
+                expected[("/" + topic).replace("//", "/")].append(data)
+            time.sleep(0.002)
+        total = sum(len(values) for values in expected.values())
+        assert wait_for(lambda: recorder.message_count >= total, 10), (recorder.message_count, total)
+        assert wait_for(lambda: "/lab_publisher" in recorder._known_nodes, 5)
+        time.sleep(0.3)  # the parameter replies
+    recorder.close()
+    recorder.destroy_node()
+    lab.destroy_node()
+
+    # plain mcap reader: topics, counts, order and bytes exactly as published
+    recorded = {topic: [] for topic in expected}
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, validate_crcs=True)
+        summary = reader.get_summary()
+        assert reader.get_header().profile == "ros2"
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
+            recorded[channel.topic].append((message.data, message.log_time, message.publish_time))
+            assert schema.name == TOPICS[channel.topic.lstrip("/") if channel.topic != "/clock" else "/clock"]
+    for topic, data in expected.items():
+        assert [item[0] for item in recorded[topic]] == data, topic
+        assert all(0 < publish <= log for _, log, publish in recorded[topic]), topic
+        logs = [log for _, log, _ in recorded[topic]]
+        assert logs == sorted(logs)
+    assert summary.statistics.message_count == total and len(summary.chunk_indexes) > 1
+    # channel metadata as rosbag2 writes it
+    for channel in summary.channels.values():
+        type_name = summary.schemas[channel.schema_id].name
+        assert channel.message_encoding == "cdr" and summary.schemas[channel.schema_id].encoding == "ros2msg"
+        assert channel.metadata["topic_type_hash"] == mcap_schema.type_hash(type_name)
+        (offer,) = mcap_qos.parse_profiles(channel.metadata["offered_qos_profiles"])
+        assert offer.durability == (1 if channel.topic.endswith("goal") else 2)
+        assert offer.reliability == 1
+    # Foxglove's way: mcap_ros2 decoders built from the schema text; and rclpy
+    with open(path, "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        decoded = {}
+        for _, channel, message, ros_message in reader.iter_decoded_messages():
+            decoded.setdefault(channel.topic, []).append(ros_message)
+    assert {topic: len(values) for topic, values in decoded.items()} == {t: len(v) for t, v in expected.items()}
+    assert decoded["/field/state"][5].position == [0.5] and decoded["/field/state"][5].header.frame_id == "lab"
+    assert decoded["/swimmers/markers"][3].markers[0].points[2].x == 2.0
+    assert decoded["/selector/status"][9].status[0].message == "step 9"
+    for message in mcap_reader.iter_messages(path):
+        decoded_by_rclpy = deserialize_message(message.data, mcap_schema.message_class(message.type_name))
+        index = recorded[message.topic].index(next(item for item in recorded[message.topic] if item[0] == message.data))
+        assert decoded_by_rclpy == sample_message(TOPICS[message.topic.lstrip("/") if message.topic != "/clock" else "/clock"], index)
+    # what the run needs to be understood later
+    attachments = mcap_reader.read_attachments(path)
+    assert attachments["lab/lab.yaml"] == (REPO / "config" / "lab.yaml").read_bytes()
+    assert {"motors/lab_low.yaml", "motors/lab_mid.yaml", "motors/lab_high.yaml"} <= set(attachments)
+    metadata = mcap_reader.read_metadata(path)
+    assert metadata["tugwar_ros"]["package_version"] and metadata["tugwar_ros"]["ros_domain_id"] == str(ros_context.get_domain_id())
+    assert metadata["parameters/lab_publisher"]["publish_rate"] == "200.0"
+
+
+def test_topic_list_and_regex_select(ros_context, tmp_path):
+    from rclpy.node import Node
+
+    lab = Node("lab_publisher", context=ros_context)
+    make_publishers(lab)
+    by_list = recorder_node(ros_context, tmp_path / "list.mcap", topics=["field/frequency", "/clock"],
+                            record_parameters=False)
+    by_regex = recorder_node(ros_context, tmp_path / "regex.mcap", topic_regex="/swimmers/.*",
+                             record_parameters=False)
+    with spinning(ros_context, lab, by_list, by_regex):
+        assert wait_for(lambda: len(by_list.recorded_topics) == 2 and len(by_regex.recorded_topics) == 4, 10)
+        time.sleep(0.3)
+    assert by_list.recorded_topics == ["/clock", "/field/frequency"]
+    assert by_regex.recorded_topics == ["/swimmers/low/goal", "/swimmers/low/pose", "/swimmers/markers", "/swimmers/poses"]
+    for node in (by_list, by_regex):
+        node.close()
+        node.destroy_node()
+    assert sorted(t.topic for t in mcap_reader.read_summary(tmp_path / "list.mcap").topics) == ["/clock", "/field/frequency"]
+    lab.destroy_node()
+
+
+def test_bad_parameters_are_refused(ros_context, tmp_path):
+    with pytest.raises(TugwarInputError, match="regex"):
+        recorder_node(ros_context, tmp_path / "a.mcap", topic_regex="(")
+    with pytest.raises(TugwarInputError, match="compression"):
+        recorder_node(ros_context, tmp_path / "b.mcap", compression="gzip")
+    with pytest.raises(TugwarInputError, match="lab file"):
+        recorder_node(ros_context, tmp_path / "c.mcap", lab_file=str(tmp_path / "missing.yaml"))
+
+
+def _recorder_process(path, domain_id, *extra):
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    command = [sys.executable, "-m", "tugwar_ros.nodes.recorder", "--ros-args", "-p", f"output:={path}",
+               "-p", "topics:=[/test/data]", "-p", "chunk_seconds:=0.2", "-p", "discovery_period:=0.05",
+               "-p", "record_parameters:=false", *extra]
+    return subprocess.Popen(command, env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def _publish_batch(publisher, start, count):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    data = []
+    for index in range(start, start + count):
+        serialized = serialize_message(Float64(data=float(index)))
+        publisher.publish(serialized)
+        data.append(serialized)
+        time.sleep(0.001)
+    return data
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "SIGKILL"])
+def test_recorder_process_survives_signals(ros_context, domain_id, tmp_path, how):
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64
+
+    path = tmp_path / "run.mcap"
+    process = _recorder_process(path, domain_id)
+    try:
+        node = Node("signal_publisher", context=ros_context)
+        publisher = node.create_publisher(Float64, "/test/data", QoSProfile(depth=1000))
+        assert wait_for(lambda: publisher.get_subscription_count() > 0, 20), process.stderr.read1().decode()
+        first = _publish_batch(publisher, 0, 300)
+        time.sleep(0.8)  # > chunk_seconds + flush period: every chunk of the first batch is complete
+        second = _publish_batch(publisher, 300, 100)
+        if how != "SIGKILL":
+            time.sleep(0.3)  # let the second batch arrive; a graceful stop must keep all of it
+        process.send_signal(getattr(signal, how))
+        process.wait(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    published = first + second
+    if how == "SIGKILL":
+        with pytest.raises(TugwarInputError, match="truncated.*tugwar recover"):
+            mcap_reader.read_summary(path)
+        fixed = tmp_path / "fixed.mcap"
+        report = mcap_reader.recover(path, fixed)
+        assert not report.had_footer
+        recorded = [message.data for message in mcap_reader.iter_messages(fixed)]
+        assert len(recorded) >= len(first)
+    else:
+        assert process.returncode == 0, process.stderr.read().decode()
+        recorded = [message.data for message in mcap_reader.iter_messages(path)]
+        assert len(recorded) == len(published)  # everything received before the signal is kept
+    assert recorded == published[: len(recorded)]
+    node.destroy_node()
