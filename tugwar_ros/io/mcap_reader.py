@@ -170,7 +170,7 @@ def iter_messages(path, topics=None, start_time: int | None = None, end_time: in
         wanted = None if topics is None else list(topics)
         try:
             for schema, channel, message in reader.iter_messages(
-                    topics=wanted, start_time=start_time, end_time=end_time, log_time_order=True):
+                    topics=wanted, starting_at=start_time, ending_before=end_time, log_time_order=True):
                 yield RecordedMessage(channel.topic, type_names.get(channel.schema_id, ""), message.log_time,
                                       message.publish_time, message.data, message.sequence, channel.id)
         except TugwarInputError:

@@ -1,0 +1,156 @@
+"""Replay into real subscribers: bytes, order, timing, rate, offset, topics, QoS, /clock, loop."""
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io import mcap_qos, mcap_schema
+from tugwar_ros.io.mcap_writer import McapRecordingWriter
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_mcap_io import sample_message  # noqa: E402
+from test_recorder import spinning, wait_for  # noqa: E402
+
+PERIOD_NS = 10_000_000  # 100 Hz
+
+
+def write_recording(path, count=60):
+    """/field/frequency at 100 Hz, /swimmers/low/goal (transient local) at 10 Hz; returns {topic: [(t, bytes)]}."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from rclpy.serialization import serialize_message
+
+    writer = McapRecordingWriter(path, chunk_size=2048, fsync=False)
+    plan = {"/field/frequency": ("std_msgs/msg/Float64", QoSProfile(depth=10), 1),
+            "/swimmers/low/goal": ("geometry_msgs/msg/PointStamped",
+                                   QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL), 10)}
+    channels, written = {}, {topic: [] for topic in plan}
+    for topic, (type_name, profile, _) in plan.items():
+        schema = writer.add_schema(type_name, "ros2msg", mcap_schema.message_definition(type_name).encode())
+        channels[topic] = writer.add_channel(topic, "cdr", schema, {
+            "offered_qos_profiles": mcap_qos.profiles_yaml([profile]), "topic_type_hash": mcap_schema.type_hash(type_name)})
+    start = 5_000_000_000
+    for index in range(count):
+        for topic, (type_name, _, every) in plan.items():
+            if index % every == 0:
+                data = serialize_message(sample_message(type_name, index))
+                log_time = start + index * PERIOD_NS
+                writer.add_message(channels[topic], log_time, log_time, data, index)
+                written[topic].append((log_time, data))
+    writer.close()
+    return written
+
+
+def subscribe(node, topic, type_name, received, durability=None):
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+
+    profile = QoSProfile(depth=1000, durability=durability or DurabilityPolicy.VOLATILE)
+    return node.create_subscription(mcap_schema.message_class(type_name), topic,
+                                    lambda data, info: received.append((time.monotonic(), data)), profile, raw=True)
+
+
+def test_replay_bytes_order_timing_and_qos(ros_context, tmp_path):
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy
+
+    from tugwar_ros.nodes.replay import ReplayNode
+
+    path = tmp_path / "run.mcap"
+    written = write_recording(path)
+    listener = Node("listener", context=ros_context)
+    frequency, goals = [], []
+    subscribe(listener, "/field/frequency", "std_msgs/msg/Float64", frequency)
+    subscribe(listener, "/swimmers/low/goal", "geometry_msgs/msg/PointStamped", goals, DurabilityPolicy.TRANSIENT_LOCAL)
+    replay = ReplayNode(path, context=ros_context)
+    with spinning(ros_context, listener):
+        assert replay.wait_for_subscribers(10)
+        offers = {info.topic_type: info.qos_profile for info in listener.get_publishers_info_by_topic("/swimmers/low/goal")}
+        assert offers["geometry_msgs/msg/PointStamped"].durability == DurabilityPolicy.TRANSIENT_LOCAL
+        statistics = replay.play()
+        assert wait_for(lambda: len(frequency) == 60 and len(goals) == 6, 5)
+    assert statistics.messages == 66
+    assert [data for _, data in frequency] == [data for _, data in written["/field/frequency"]]
+    assert [data for _, data in goals] == [data for _, data in written["/swimmers/low/goal"]]
+    arrival = np.array([t for t, _ in frequency]) - frequency[0][0]
+    schedule = (np.array([t for t, _ in written["/field/frequency"]]) - written["/field/frequency"][0][0]) / 1e9
+    error = np.abs(arrival - schedule)
+    assert np.median(error) < 0.005 and error.max() < 0.05, (np.median(error), error.max())
+    replay.destroy_node()
+    listener.destroy_node()
+
+
+def test_rate_offset_and_topic_filter(ros_context, tmp_path):
+    from rclpy.node import Node
+
+    from tugwar_ros.nodes.replay import ReplayNode
+
+    path = tmp_path / "run.mcap"
+    written = write_recording(path)
+    listener = Node("listener", context=ros_context)
+    frequency = []
+    subscribe(listener, "/field/frequency", "std_msgs/msg/Float64", frequency)
+    replay = ReplayNode(path, rate=2.0, start_offset=0.3, topics=["/field/frequency"], context=ros_context)
+    assert list(replay.publishers_by_topic) == ["/field/frequency"]
+    with spinning(ros_context, listener):
+        assert replay.wait_for_subscribers(10)
+        started = time.monotonic()
+        replay.play()
+        took = time.monotonic() - started
+        assert wait_for(lambda: len(frequency) == 30, 5)
+    expected = [data for t, data in written["/field/frequency"] if t >= written["/field/frequency"][0][0] + 300_000_000]
+    assert [data for _, data in frequency] == expected
+    assert 0.29 / 2 - 0.01 < took < 0.29 / 2 + 0.1  # 0.29 s of recording at twice the speed
+    with pytest.raises(TugwarInputError, match="/no/such/topic not in"):
+        ReplayNode(path, topics=["/no/such/topic"], context=ros_context)
+    with pytest.raises(TugwarInputError, match="rate"):
+        ReplayNode(path, rate=0.0, context=ros_context)
+    with pytest.raises(TugwarInputError, match="past the end"):
+        ReplayNode(path, start_offset=100.0, context=ros_context).play()
+    replay.destroy_node()
+    listener.destroy_node()
+
+
+def test_clock_and_loop(ros_context, tmp_path):
+    from rclpy.node import Node
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+
+    from tugwar_ros.nodes.replay import ReplayNode
+
+    path = tmp_path / "run.mcap"
+    write_recording(path, count=20)
+    listener = Node("listener", context=ros_context)
+    frequency, clock = [], []
+    subscribe(listener, "/field/frequency", "std_msgs/msg/Float64", frequency)
+    subscribe(listener, "/clock", "rosgraph_msgs/msg/Clock", clock)
+    replay = ReplayNode(path, loop=True, clock_frequency=200.0, topics=["/field/frequency"], context=ros_context)
+    with spinning(ros_context, listener):
+        assert replay.wait_for_subscribers(10)
+        assert wait_for(lambda: replay._clock_publisher.get_subscription_count() > 0, 10)
+        replay.start()
+        assert wait_for(lambda: len(frequency) >= 45, 10)  # more than two passes of 20
+        replay.stop()
+        replay.join(5)
+    assert replay.statistics.loops >= 2
+    assert [data for _, data in frequency[:20]] == [data for _, data in frequency[20:40]]
+    times = [deserialize_message(data, Clock).clock for _, data in clock]
+    seconds = [t.sec + t.nanosec / 1e9 for t in times]
+    assert len(seconds) > 20 and 5.0 <= min(seconds) and max(seconds) < 5.3
+    replay.destroy_node()
+    listener.destroy_node()
+
+
+def test_cli_replay_and_unknown_topic(tmp_path, capsys, domain_id, monkeypatch):
+    from tugwar_ros.cli.main import main
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    path = tmp_path / "run.mcap"
+    write_recording(path, count=10)
+    assert main(["replay", str(path), "--rate", "5", "--delay", "0"]) == 0
+    assert "replayed 11 messages" in capsys.readouterr().out
+    assert main(["replay", str(path), "--topics", "/nope"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "/nope not in" in error and "\n" not in error
