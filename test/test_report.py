@@ -1,0 +1,113 @@
+"""``tugwar report`` on a synthetic lab run: summary, per-motor results, bands, plots, HTML."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from tugwar_ros.io import mcap_metadata, mcap_qos, mcap_schema
+from tugwar_ros.io.mcap_writer import McapRecordingWriter
+
+REPO = Path(__file__).resolve().parents[1]
+LAB = REPO / "config" / "lab.yaml"
+GOALS = {"low": (-2.0e-5, 0.0, 3.0e-5), "mid": (0.0, 0.0, -2.5e-5), "high": (2.0e-5, 0.0, 2.0e-5)}
+
+
+def write_lab_run(path, seconds=4.0):
+    """Three motors moving linearly towards their goals (20 Hz), goals, a frequency staircase (100 Hz)."""
+    from geometry_msgs.msg import Point, PointStamped, Pose, PoseStamped
+    from rclpy.qos import QoSProfile
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    writer = McapRecordingWriter(path, chunk_size=8192, fsync=False)
+    for name, data, media_type in mcap_metadata.lab_files(LAB):
+        writer.add_attachment(name, data, media_type)
+
+    def channel(topic, type_name):
+        schema = writer.add_schema(type_name, "ros2msg", mcap_schema.message_definition(type_name).encode())
+        return writer.add_channel(topic, "cdr", schema, {"offered_qos_profiles": mcap_qos.profiles_yaml([QoSProfile(depth=10)]),
+                                                        "topic_type_hash": mcap_schema.type_hash(type_name)})
+
+    frequency = channel("/field/frequency", "std_msgs/msg/Float64")
+    poses = {name: channel(f"/swimmers/{name}/pose", "geometry_msgs/msg/PoseStamped") for name in GOALS}
+    goals = {name: channel(f"/swimmers/{name}/goal", "geometry_msgs/msg/PointStamped") for name in GOALS}
+    start = 2_000_000_000
+    for name, goal in GOALS.items():
+        writer.add_message(goals[name], start, start, serialize_message(PointStamped(point=Point(x=goal[0], y=goal[1], z=goal[2]))))
+    steps = int(seconds * 100)
+    for step in range(steps + 1):
+        t = start + step * 10_000_000
+        writer.add_message(frequency, t, t, serialize_message(Float64(data=[1.5, 4.0, -7.0, 0.5][step * 4 // (steps + 1)])))
+        if step % 5 == 0:
+            fraction = step / steps
+            for index, (name, goal) in enumerate(GOALS.items()):
+                x0 = (-2.0e-5, 0.0, 2.0e-5)[index]
+                position = Point(x=x0, y=0.0, z=goal[2] * fraction * 0.9)  # 90 % of the way
+                writer.add_message(poses[name], t, t, serialize_message(PoseStamped(pose=Pose(position=position))))
+    writer.add_metadata("tugwar_ros", mcap_metadata.run_metadata())
+    writer.add_metadata("parameters/lab/selector", {"goal_tolerance": "1.0e-06"})
+    writer.close()
+
+
+def test_report_summarizes_the_experiment(tmp_path):
+    from tugwar_ros.report import build_report, summary_text
+    from tugwar_ros.io.mcap_reader import read_summary
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path)
+    out = tmp_path / "report"
+    result = build_report(path, out)
+    assert result["message_count"] == 3 + 401 + 3 * 81
+    assert result["duration_s"] == pytest.approx(4.0)
+    rates = {topic["topic"]: topic["rate_hz"] for topic in result["topics"]}
+    assert rates["/field/frequency"] == pytest.approx(100.0) and rates["/swimmers/low/pose"] == pytest.approx(20.0)
+    for name, goal in GOALS.items():
+        motor = result["motors"][name]
+        assert motor["samples"] == 81 and motor["goal_m"] == list(goal)
+        assert motor["final_error_m"] == pytest.approx(abs(goal[2]) * 0.1, rel=1e-6)
+    bands = result["bands_hz"]
+    assert set(bands) == set(GOALS)
+    # config/lab.yaml: bands about 1-2.4 Hz, 2.8-5 Hz, 5.6-9.5 Hz (either sense of rotation)
+    centers = {name: max(abs(low + high) / 2 for low, high in ranges) for name, ranges in bands.items()}
+    assert centers["low"] < centers["mid"] < centers["high"]
+    assert 0.8 < centers["low"] < 3.0 and 2.5 < centers["mid"] < 5.5
+    assert result["parameters"]["/lab/selector"] == {"goal_tolerance": "1.0e-06"}
+    assert "lab/lab.yaml" in result["attachments"]
+    for image in ("trajectories.png", "frequency.png"):
+        data = (out / image).read_bytes()
+        assert data.startswith(b"\x89PNG") and len(data) > 10_000
+        assert f'src="{image}"' in (out / "index.html").read_text()
+    assert json.loads((out / "summary.json").read_text())["motors"]["mid"]["samples"] == 81
+    text = summary_text(read_summary(path))
+    assert "/swimmers/high/pose | geometry_msgs/msg/PoseStamped | count 81 | 20.0 Hz" in text
+
+
+def test_report_command_and_bad_input(tmp_path, capsys):
+    from tugwar_ros.cli.main import main
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, seconds=1.0)
+    assert main(["report", str(path)]) == 0
+    output = capsys.readouterr().out
+    assert "Messages:" in output and "motor low:" in output
+    assert (tmp_path / "run_report" / "index.html").is_file()
+    truncated = tmp_path / "cut.mcap"
+    truncated.write_bytes(path.read_bytes()[:3000])
+    assert main(["report", str(truncated)]) == 2
+    error = capsys.readouterr().err.strip()
+    assert "tugwar recover" in error and "\n" not in error
+
+
+def test_report_of_a_recording_without_lab_topics(tmp_path):
+    from tugwar_ros.report import build_report
+
+    path = tmp_path / "other.mcap"
+    writer = McapRecordingWriter(path, fsync=False)
+    channel = writer.add_channel("/chatter", "cdr", writer.add_schema("std_msgs/msg/String", "ros2msg",
+                                                                      mcap_schema.message_definition("std_msgs/msg/String").encode()), {})
+    writer.add_message(channel, 1, 1, b"\x00\x01\x00\x00\x03\x00\x00\x00hi\x00")
+    writer.close()
+    result = build_report(path, tmp_path / "out")
+    assert result["motors"] == {} and result["images"] == []
+    assert "/chatter" in (tmp_path / "out" / "index.html").read_text()
