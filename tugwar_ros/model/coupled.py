@@ -16,15 +16,22 @@ weighted by the smooth bump w(s) = exp(-1 / (s (1 - s))) over the window s = (t 
 of T (Das, Saiki, Sander & Yorke, "Quantitative quasiperiodicity", Nonlinearity 30, 2017), and
 the bump also suppresses what is left of the transient at the window's start.
 
-Each case gets a window sized from the decoupled model (enough slip cycles of its slowest slipping
-helix, enough relaxation time of its slowest locked one).  The error estimate is the difference
-between the bump average over the whole window and over its second half.  Near a critical
-frequency the slip period diverges and the decoupled estimate of it is off, so a window is also
-rejected unless every helix has either slipped ``min_cycles`` times in it or shows no slip and a
-mean lag rate so small that a slip it might still make could not move <U_hat> by more than the
-tolerance.  A rejected window is followed by one twice as long.  Every case has its own RK4 step,
-scaled to the fastest rate its phases can reach, and finished cases leave the batch, so the
-cost goes where the dynamics are slow.
+Each case gets a first window sized from the decoupled model: enough slip cycles of its slowest
+slipping helix, enough relaxation time of its slowest locked one, and enough of the slowest beat
+between two slipping helices (they beat at the difference of their lag rates).  The error
+estimate is the difference between the bump averages over the whole window and over its second
+half.  The decoupled guess can be off, most of all near a critical frequency, where the slip
+period diverges, so a window is accepted only if
+
+- every helix has slipped ``min_cycles`` times in it, or is locked: no slip, and a mean lag rate
+  far below what a helix crawling through a slip bottleneck must have (Adler: a bottleneck
+  approached with stiffness kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c));
+- it spans ``BEAT_CYCLES`` periods of the slowest beat between the *measured* lag rates;
+- the whole-window and second-half averages agree to the tolerance.
+
+Otherwise the next window is twice as long (or as long as the beat asks).  Every case has its
+own RK4 step, scaled to the fastest rate its phases can reach, and finished cases leave the
+batch, so the cost goes where the dynamics are slow.
 """
 
 from __future__ import annotations
@@ -36,7 +43,9 @@ import numpy as np
 from tugwar_ros.model.coefficients import MotorCoefficients
 
 TWO_PI = 2.0 * np.pi
-SLIP_CYCLES, WARM, RELAX = 8, 0.5, 25.0
+# first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
+# before the first window as a fraction of it
+SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 2.0, 0.5
 
 
 @dataclass(frozen=True)
@@ -80,10 +89,11 @@ def helix_rates(response: np.ndarray, field_phase, helix_angle: np.ndarray) -> n
 
 
 def bump(s: np.ndarray) -> np.ndarray:
-    """exp(-1 / (s (1 - s))) inside (0, 1), zero outside: the Birkhoff averaging weight."""
-    inside = (s > 0.0) & (s < 1.0)
-    safe = np.where(inside, s, 0.5)
-    return np.where(inside, np.exp(-1.0 / (safe * (1.0 - safe))), 0.0)
+    """exp(-1 / (s (1 - s))) inside (0, 1), zero outside: the Birkhoff averaging weight.
+
+    Where s (1 - s) < 1e-3 the weight is below exp(-1000), zero in double precision anyway.
+    """
+    return np.exp(-1.0 / np.maximum(s * (1.0 - s), 1e-3))
 
 
 class _Batch:
@@ -99,22 +109,26 @@ class _Batch:
         self.time = np.zeros(count)
         self.phase = np.zeros((count, width))
         self.rate = self.rhs(self.phase)
-        self.level = np.zeros((count, width))
+        self.window_level = np.zeros((count, width))
         self.steps = np.zeros(count, dtype=np.int64)
         self.window_start = WARM * window  # let the transient go first
-        self.crossings = np.zeros((count, width), dtype=np.int64)
         self.full_sum, self.half_sum = np.zeros((count, width)), np.zeros((count, width))
         self.full_weight, self.half_weight = np.zeros(count), np.zeros(count)
 
     def rhs(self, phase):
         return phase_rates(self.gain, self.correction, self.propulsion, self.drive, phase)
 
-    def restart(self, which, factor=2.0):
-        """Start a new window ``factor`` times longer for the cases in ``which``."""
+    def restart(self, which, factor):
+        """Start a new window ``factor`` (scalar or per case) times longer for the cases in ``which``."""
         self.window = np.where(which, factor * self.window, self.window)
         self.window_start = np.where(which, self.time, self.window_start)
-        for total in (self.crossings, self.full_sum, self.half_sum, self.full_weight, self.half_weight):
+        self.window_level = np.where(which[:, None], self.level(), self.window_level)
+        for total in (self.full_sum, self.half_sum, self.full_weight, self.half_weight):
             total[which] = 0
+
+    def level(self):
+        """Lag phases in whole turns: their change over a window counts the slips in it."""
+        return np.floor(self.phase / TWO_PI)
 
     def keep(self, which):
         for name, value in list(vars(self).items()):
@@ -136,9 +150,6 @@ class _Batch:
             # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
             offset = (self.time + 0.5 * self.dt - self.window_start) / self.window
             self.time = self.time + self.dt
-            level = np.floor(self.phase / TWO_PI)
-            self.crossings += level != self.level
-            self.level = level
             full, half = bump(offset), bump(2.0 * offset - 1.0)
             self.full_sum += full[:, None] * increment
             self.half_sum += half[:, None] * increment
@@ -151,7 +162,8 @@ class _Batch:
         with np.errstate(invalid="ignore", divide="ignore"):
             full = self.full_sum / (self.full_weight * self.dt)[:, None]
             half = self.half_sum / (self.half_weight * self.dt)[:, None]
-        slipped = self.crossings >= min_cycles
+        crossings = np.abs(self.level() - self.window_level)
+        slipped = crossings >= min_cycles
         # A helix that did not slip is either locked or crawling through a slip bottleneck.  In
         # the Adler picture dphi/dtau = f - f_c sin(phi), a bottleneck approached with stiffness
         # kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c), while a locked helix only
@@ -159,10 +171,20 @@ class _Batch:
         # bound and too small to bias U_hat.
         stiffness = self.own_gain * np.cos(self.phase)
         bottleneck_rate = stiffness**2 / (2.0 * self.own_gain)
-        locked = ((self.crossings == 0) & (stiffness > 0) & (np.abs(full) <= 0.01 * bottleneck_rate)
+        locked = ((crossings == 0) & (stiffness > 0) & (np.abs(full) <= 0.01 * bottleneck_rate)
                   & (np.abs(self.propulsion * full) <= self.lock_threshold))
         trusted = np.all(~self.mask | slipped | locked, axis=1)
-        return full, half, trusted
+        # Two helices slipping at different mean rates beat at their difference frequency; the
+        # average has converged only over several beat periods.  Rates equal to rounding are
+        # mutually locked and do not beat.
+        moving = self.mask & ~locked
+        with np.errstate(invalid="ignore"):
+            beat = np.abs(full[:, :, None] - full[:, None, :])
+        scale = np.abs(full).max(axis=1)[:, None, None]
+        beating = moving[:, :, None] & moving[:, None, :] & (beat > 1e-7 * scale)
+        slowest_beat = np.where(beating, beat, np.inf).min(axis=(1, 2))
+        needed = BEAT_CYCLES * TWO_PI / slowest_beat
+        return full, half, trusted, needed
 
 
 def coupled_velocity(
@@ -204,13 +226,18 @@ def coupled_velocity(
     propulsion = coefficients.propulsion[motor_of]
     mask = coefficients.mask[motor_of]
     critical = coefficients.critical_frequencies[motor_of]
-    # window from the decoupled picture: slip cycles of the slowest slipper, relaxation of the
-    # slowest locked helix (Adler: lag rate sqrt(f^2 - f_c^2) above, decay rate sqrt(f_c^2 - f^2) below)
+    # First window from the decoupled picture (Adler): a helix above its critical frequency slips
+    # at the lag rate nu = sqrt(f^2 - f_c^2), one below relaxes at sqrt(f_c^2 - f^2); two slipping
+    # helices beat at |nu_i - nu_k|.  The window covers enough of each of these time scales.
+    above = mask & (magnitude[:, None] > critical)
     gap = np.sqrt(np.abs(magnitude[:, None] ** 2 - critical**2))
-    gap = np.where(mask, np.maximum(gap, 1e-3 * np.maximum(magnitude[:, None], critical)), np.inf)
-    slip_time = np.where(magnitude[:, None] > critical, SLIP_CYCLES * TWO_PI / gap, 0.0)
-    relax_time = np.where(magnitude[:, None] <= critical, RELAX / gap, 0.0)
-    window = np.clip(np.maximum(slip_time, relax_time).max(axis=1), 8 * TWO_PI / magnitude, 2e3)
+    gap = np.maximum(gap, 1e-3 * np.maximum(magnitude[:, None], critical))
+    slip_time = np.where(above, SLIP_CYCLES * TWO_PI / gap, 0.0).max(axis=1)
+    relax_time = np.where(mask & ~above, RELAX / gap, 0.0).max(axis=1)
+    beat = np.abs(gap[:, :, None] - gap[:, None, :])
+    beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
+    beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
+    window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
     rate_bound = magnitude + np.abs(response).sum(axis=2).max(axis=1)
     lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
     batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, mask,
@@ -225,10 +252,11 @@ def coupled_velocity(
         window_over = batch.time >= batch.window_start + batch.window
         if not window_over.any():
             continue
-        full, half, trusted = batch.verdict(min_cycles)
+        full, half, trusted, needed = batch.verdict(min_cycles)
         velocity = np.einsum("bn,bn->b", batch.propulsion, batch.frequency[:, None] - full)
         error = np.abs(np.einsum("bn,bn->b", batch.propulsion, full - half))
-        passed = window_over & trusted & (error <= tolerance)
+        long_enough = batch.window >= needed
+        passed = window_over & trusted & long_enough & (error <= tolerance)
         exhausted = window_over & ~passed & (batch.steps >= max_steps)
         done = passed | exhausted
         if done.any():
@@ -238,7 +266,8 @@ def coupled_velocity(
             flat["steps"][target] = batch.steps[done]
             flat_converged[target] = passed[done]
             flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - full[done], 0.0)
-        batch.restart(window_over & ~done)
+        again = window_over & ~done
+        batch.restart(again, np.where(long_enough, 2.0, np.minimum(needed / batch.window, 64.0)))
         if done.any():
             batch.keep(~done)
 
