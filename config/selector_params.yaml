@@ -1,0 +1,18 @@
+# selector parameters (ros2 run tugwar_ros selector --ros-args --params-file this)
+selector:
+  ros__parameters:
+    lab_file: ""               # empty: the shipped config/lab.yaml (fleet and goals)
+    model: decoupled           # the selector's velocity model: decoupled (Eq 31) or coupled (Eq 18)
+    max_frequency: 15.0        # Hz
+    frequency_resolution: 0.02 # Hz
+    goal_tolerance: 1.0e-6     # m
+    stop_fraction: 0.5
+    control_rate: 20.0         # Hz
+    approach_time: 2.0         # s
+    min_speed: 2.0e-7          # m/s
+    selectivity_target: 50.0
+    min_selectivity: 5.0
+    rest_frequency: -1.0       # Hz; < 0 automatic
+    settle_time: 0.5           # s
+    max_passes: 3
+    autostart: true

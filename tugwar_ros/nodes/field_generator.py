@@ -1,0 +1,203 @@
+"""``field_generator``: the lab's rotating magnetic field source.
+
+The field B(t) = B (cos psi e1 + sin psi e2) turns about ``rotation_axis`` (right-handed for a
+positive frequency).  Its phase psi is integrated from the frequency, exactly for the slew-limited
+(piecewise linear) frequency history, so a frequency change never makes the phase jump.
+
+Subscribes ``field/frequency_command`` (std_msgs/Float64, Hz, signed): clamped to
++-``max_frequency`` (with a warning); NaN/inf rejected and counted.  The frequency follows the
+setpoint at most ``max_slew_rate`` Hz/s.  With ``command_timeout`` > 0 the setpoint falls to 0 Hz
+when no command came for that long (an interlock for a silent controller).
+
+Publishes at ``publish_rate``: ``field/state`` (sensor_msgs/JointState: position [psi rad], velocity
+[2 pi F rad/s], effort [B T]), ``field/frequency`` (std_msgs/Float64, Hz) and ``field/vector``
+(sensor_msgs/MagneticField, T, frame ``frame_id``).  Service ``field/stop`` (std_srvs/Trigger):
+setpoint 0 Hz now.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState, MagneticField
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from tugwar_ros.nodes import parameters as params
+from tugwar_ros.nodes.parameters import Spec
+
+TWO_PI = 2.0 * math.pi
+
+SPECS = (
+    Spec("publish_rate", 200.0, "rate of field/state, field/frequency and field/vector, Hz", 1.0, 5000.0),
+    Spec("max_frequency", 15.0, "largest |rotation frequency| the coils may run, Hz; commands beyond are clamped",
+         0.0, 1000.0),
+    Spec("max_slew_rate", 50.0, "largest rate of change of the rotation frequency, Hz/s", 1e-3, 1e6),
+    Spec("amplitude", 0.005, "field amplitude B = mu0 |h|, T", 0.0, 1.0),
+    Spec("rotation_axis", [0.0, 0.0, 1.0], "axis the field turns about (right-handed for F > 0), lab frame, "
+         "3 numbers, normalized", vector_length=3),
+    Spec("command_timeout", 1.0, "ramp to 0 Hz when no command arrived for this long, s; 0 = hold the last command",
+         0.0, 3600.0),
+    Spec("initial_frequency", 0.0, "setpoint before the first command, Hz", -1000.0, 1000.0),
+    Spec("frame_id", "lab", "frame of field/vector and of the stamps"),
+)
+
+
+def rotation_basis(axis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Unit (e1, e2, a) with e1 x e2 = a: the field is B (cos psi e1 + sin psi e2)."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = helper - (helper @ a) * a
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(a, e1), a
+
+
+def slew_step(frequency: float, setpoint: float, slew_rate: float, dt: float) -> tuple[float, float]:
+    """(new frequency, phase advance in rad) over ``dt`` for a slew-limited ramp toward ``setpoint``.
+
+    The frequency moves linearly at ``slew_rate`` until it reaches the setpoint, then holds; the
+    phase advance is the exact integral 2 pi int F dt of that piecewise-linear history.
+    """
+    gap = setpoint - frequency
+    reach = abs(gap) / slew_rate if slew_rate > 0 else math.inf
+    if reach <= dt:
+        area = 0.5 * (frequency + setpoint) * reach + setpoint * (dt - reach)
+        return setpoint, TWO_PI * area
+    new = frequency + math.copysign(slew_rate * dt, gap)
+    return new, TWO_PI * 0.5 * (frequency + new) * dt
+
+
+class FieldGenerator(Node):
+    """Rotating-field source with frequency limits, slew limit and a command-timeout interlock."""
+
+    def __init__(self, **node_options):
+        super().__init__("field_generator", **node_options)
+        params.declare(self, SPECS)
+        self.add_on_set_parameters_callback(params.validator(SPECS, self._check))
+        self.add_post_set_parameters_callback(self._apply)
+        p = params.values(self, SPECS)
+        self.config = p
+        self.basis = rotation_basis(p["rotation_axis"])
+        self.phase = 0.0  # rad, kept in [0, 2 pi)
+        self.frequency = 0.0  # Hz, signed, what the coils run now
+        self.setpoint = float(np.clip(p["initial_frequency"], -p["max_frequency"], p["max_frequency"]))
+        self.rejected_commands = 0
+        self.clamped_commands = 0
+        self.timed_out = False
+        self.last_command_time = None
+        self.last_tick = None
+        self.state_publisher = self.create_publisher(JointState, "field/state", 10)
+        self.frequency_publisher = self.create_publisher(Float64, "field/frequency", 10)
+        self.vector_publisher = self.create_publisher(MagneticField, "field/vector", 10)
+        self.create_subscription(Float64, "field/frequency_command", self.on_command, 10)
+        self.create_service(Trigger, "field/stop", self.on_stop)
+        self.timer = self.create_timer(1.0 / p["publish_rate"], self.tick)
+        self.get_logger().info(
+            f"rotating field {p['amplitude'] * 1e3:g} mT about {np.round(self.basis[2], 4).tolist()}, "
+            f"|F| <= {p['max_frequency']:g} Hz, slew <= {p['max_slew_rate']:g} Hz/s, "
+            f"timeout {p['command_timeout']:g} s, publishing at {p['publish_rate']:g} Hz")
+
+    # parameters ---------------------------------------------------------------------------
+    def _check(self, changed: dict) -> str | None:
+        if "initial_frequency" in changed and self.has_parameter("max_frequency"):
+            limit = changed.get("max_frequency", self.get_parameter("max_frequency").value)
+            if abs(changed["initial_frequency"]) > limit:
+                return f"initial_frequency = {changed['initial_frequency']!r} exceeds max_frequency = {limit:g} Hz"
+        return None
+
+    def _apply(self, parameters) -> None:
+        names = {parameter.name for parameter in parameters}
+        self.config = params.values(self, SPECS)
+        if "rotation_axis" in names:
+            self.basis = rotation_basis(self.config["rotation_axis"])
+        if "max_frequency" in names:
+            limit = self.config["max_frequency"]
+            self.setpoint = float(np.clip(self.setpoint, -limit, limit))
+        if "publish_rate" in names:
+            self.timer.cancel()
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(1.0 / self.config["publish_rate"], self.tick)
+
+    # inputs -------------------------------------------------------------------------------
+    def on_command(self, message: Float64) -> None:
+        value = message.data
+        if not math.isfinite(value):
+            self.rejected_commands += 1
+            self.get_logger().warning(
+                f"rejected frequency command {value!r}: not a finite number ({self.rejected_commands} rejected so far)",
+                throttle_duration_sec=1.0)
+            return
+        limit = self.config["max_frequency"]
+        if abs(value) > limit:
+            self.clamped_commands += 1
+            self.get_logger().warning(
+                f"frequency command {value:g} Hz exceeds max_frequency; clamped to {math.copysign(limit, value):g} Hz",
+                throttle_duration_sec=1.0)
+            value = math.copysign(limit, value)
+        self.setpoint = float(value)
+        self.last_command_time = self.get_clock().now()
+        if self.timed_out:
+            self.get_logger().info(f"commands are back: setpoint {value:g} Hz")
+            self.timed_out = False
+
+    def on_stop(self, request, response):
+        self.setpoint = 0.0
+        self.last_command_time = None
+        response.success = True
+        response.message = f"setpoint 0 Hz; ramping down from {self.frequency:g} Hz"
+        self.get_logger().info(response.message)
+        return response
+
+    # output -------------------------------------------------------------------------------
+    def tick(self) -> None:
+        now = self.get_clock().now()
+        if self.last_tick is None or now < self.last_tick:  # first tick, or sim time went back (reset)
+            self.last_tick = now
+            self.publish(now)
+            return
+        dt = (now - self.last_tick).nanoseconds * 1e-9
+        if dt <= 0.0:
+            return
+        self.last_tick = now
+        timeout = self.config["command_timeout"]
+        if (timeout > 0 and self.last_command_time is not None and not self.timed_out
+                and (now - self.last_command_time).nanoseconds * 1e-9 > timeout and self.setpoint != 0.0):
+            self.timed_out = True
+            self.setpoint = 0.0
+            self.get_logger().warning(f"no frequency command for {timeout:g} s: ramping the field to 0 Hz (interlock)")
+        self.frequency, advance = slew_step(self.frequency, self.setpoint, self.config["max_slew_rate"], dt)
+        self.phase = math.fmod(self.phase + advance, TWO_PI)
+        if self.phase < 0.0:
+            self.phase += TWO_PI
+        self.publish(now)
+
+    def publish(self, now) -> None:
+        stamp = now.to_msg()
+        amplitude = self.config["amplitude"]
+        state = JointState()
+        state.header.stamp = stamp
+        state.header.frame_id = self.config["frame_id"]
+        state.name = ["field"]
+        state.position = [self.phase]
+        state.velocity = [TWO_PI * self.frequency]
+        state.effort = [amplitude]
+        self.state_publisher.publish(state)
+        self.frequency_publisher.publish(Float64(data=self.frequency))
+        e1, e2, _ = self.basis
+        vector = amplitude * (math.cos(self.phase) * e1 + math.sin(self.phase) * e2)
+        field = MagneticField()
+        field.header = state.header
+        field.magnetic_field.x, field.magnetic_field.y, field.magnetic_field.z = (float(v) for v in vector)
+        self.vector_publisher.publish(field)
+
+
+def main(args=None) -> int:
+    return params.run(lambda: FieldGenerator(), "field_generator", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,180 @@
+"""Shared node plumbing: declared parameters with descriptions and ranges, run-time validation,
+params-file loading for in-process nodes, and a ``main()`` that shuts down cleanly.
+
+Every parameter is a :class:`Spec`; :func:`declare` declares them with a ParameterDescriptor
+(description with the SI unit, FloatingPointRange / IntegerRange), and :func:`validator` builds the
+``add_on_set_parameters_callback`` that rejects a bad value with a reason (NaN, out of range, a
+string outside its choices, a malformed vector, or a node-specific check).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+from typing import Callable, Iterable, Sequence
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+
+from tugwar_ros.errors import TugwarInputError
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One ROS parameter: name, default, description (with unit) and allowed values.
+
+    ``low``/``high`` bound numbers (inclusive); ``choices`` bound strings; ``vector_length`` makes a
+    double array of that length, finite and not all zero.
+    """
+
+    name: str
+    default: object
+    description: str
+    low: float | None = None
+    high: float | None = None
+    choices: tuple[str, ...] = ()
+    vector_length: int = 0
+    read_only: bool = False
+
+    def descriptor(self) -> ParameterDescriptor:
+        text = self.description
+        if self.choices:
+            text += f" (one of: {', '.join(self.choices)})"
+        descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
+        if self.low is not None and isinstance(self.default, bool) is False:
+            if isinstance(self.default, int):
+                descriptor.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=0)]
+            elif isinstance(self.default, float):
+                descriptor.floating_point_range = [
+                    FloatingPointRange(from_value=float(self.low), to_value=float(self.high), step=0.0)]
+        return descriptor
+
+    def problem(self, value) -> str | None:
+        """Why ``value`` is not allowed, or None."""
+        if self.vector_length:
+            values = list(value) if isinstance(value, (list, tuple)) or hasattr(value, "__len__") else None
+            if (values is None or len(values) != self.vector_length
+                    or not all(isinstance(v, float) and math.isfinite(v) for v in values)):
+                return f"{self.name} = {value!r}: allowed: {self.vector_length} finite numbers"
+            if all(v == 0.0 for v in values):
+                return f"{self.name} = {list(values)!r}: allowed: a nonzero vector"
+            return None
+        if isinstance(self.default, float):
+            if not math.isfinite(value):
+                return f"{self.name} = {value!r} is not finite; allowed: {self.low:g} .. {self.high:g}"
+            if not (self.low <= value <= self.high):
+                return f"{self.name} = {value!r} is out of range; allowed: {self.low:g} .. {self.high:g}"
+        if isinstance(self.default, int) and not isinstance(self.default, bool) and self.low is not None:
+            if not (self.low <= value <= self.high):
+                return f"{self.name} = {value!r} is out of range; allowed: {int(self.low)} .. {int(self.high)}"
+        if self.choices and value not in self.choices:
+            return f"{self.name} = {value!r} is not allowed; allowed: {', '.join(self.choices)}"
+        return None
+
+
+def declare(node, specs: Sequence[Spec]) -> None:
+    """Declare every parameter; a bad override (params file, -p, parameter_overrides) raises one line."""
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+
+    for spec in specs:
+        try:
+            node.declare_parameter(spec.name, spec.default, spec.descriptor())
+        except InvalidParameterTypeException as error:
+            kind = type(spec.default).__name__ if not spec.vector_length else "list of floats"
+            raise TugwarInputError(f"{node.get_name()}: parameter {spec.name}: wrong type ({error}); "
+                                   f"allowed: {kind}, e.g. {spec.default!r}") from None
+        except InvalidParameterValueException as error:
+            raise TugwarInputError(f"{node.get_name()}: parameter {spec.name}: {error}".replace("\n", " ")) from None
+        problem = spec.problem(node.get_parameter(spec.name).value)
+        if problem:
+            raise TugwarInputError(f"{node.get_name()}: parameter {problem}")
+
+
+def values(node, specs: Sequence[Spec]) -> dict:
+    """Current values of ``specs``, vectors as lists of float."""
+    result = {}
+    for spec in specs:
+        value = node.get_parameter(spec.name).value
+        result[spec.name] = [float(v) for v in value] if spec.vector_length else value
+    return result
+
+
+def validator(specs: Sequence[Spec], check: Callable[[dict], str | None] | None = None):
+    """An on-set-parameters callback: each Spec's rule, then ``check(new_values)`` across parameters.
+
+    ``check`` receives only the parameters being set (name -> value) and returns a reason or None.
+    """
+    by_name = {spec.name: spec for spec in specs}
+
+    def callback(parameters) -> SetParametersResult:
+        changed = {}
+        for parameter in parameters:
+            spec = by_name.get(parameter.name)
+            if spec is None:
+                continue
+            problem = spec.problem(parameter.value)
+            if problem:
+                return SetParametersResult(successful=False, reason=problem)
+            changed[parameter.name] = parameter.value
+        if check is not None and changed:
+            problem = check(changed)
+            if problem:
+                return SetParametersResult(successful=False, reason=problem)
+        return SetParametersResult(successful=True)
+
+    return callback
+
+
+def parameters_from_file(path, node_name: str) -> list:
+    """rclpy Parameters for ``node_name`` from a ROS params file (``node:`` or ``/**:`` sections).
+
+    This is how the in-process ``tugwar lab`` uses the same params files as ``--params-file``.
+    """
+    from rclpy.parameter import Parameter
+
+    from tugwar_ros.io.motor_file import read_yaml
+
+    data = read_yaml(path, "params file") or {}
+    if not isinstance(data, dict):
+        raise TugwarInputError(f"{path}: a params file must be a mapping of node names to ros__parameters")
+    merged = {}
+    for key in ("/**", node_name, f"/{node_name}"):
+        section = data.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, dict) or not isinstance(section.get("ros__parameters", {}), dict):
+            raise TugwarInputError(f"{path}: section '{key}' must hold a 'ros__parameters' mapping")
+        merged.update(section.get("ros__parameters", {}))
+    return [Parameter(name, value=value) for name, value in merged.items()]
+
+
+def overrides(mapping: dict) -> list:
+    from rclpy.parameter import Parameter
+
+    return [Parameter(name, value=value) for name, value in mapping.items()]
+
+
+def run(node_factory: Callable, program: str, args: Iterable[str] | None = None) -> int:
+    """Init rclpy, spin the node, and shut down cleanly on Ctrl-C or external shutdown.
+
+    Bad input at start-up (a parameter, the lab file) prints one line and returns 2.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except TugwarInputError as error:
+        print(f"{program}: error: {error}", file=sys.stderr)
+        status = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

@@ -1,0 +1,496 @@
+"""``selector``: band-based selective control of a fleet, in closed loop on ``swimmers/poses``.
+
+From each motor's design it computes the velocity table U_n(F) over the lab's frequency range,
+both senses of rotation (``velocity_profile``, decoupled or coupled model, at the field amplitude
+``field/state`` reports), and per motor its selectivity
+
+    S_n(F) = |U_n(F)| / max_{m != n} |U_m(F)|
+
+and operating band (where S_n >= ``min_selectivity``).  It brings the motors to their goals one at
+a time: for the selected motor it picks the frequency (and sense) that moves it toward its goal
+with the largest selectivity (capped at ``selectivity_target``; among near-equals, the fastest
+that does not exceed |distance| / ``approach_time``), re-decides at ``control_rate`` from the
+measured poses, stops it within ``goal_tolerance``, rests the field (below every band, where a
+balanced tug-of-war motor does not move) for ``settle_time``, then moves on.  After a pass over the
+fleet, motors pushed out of tolerance by the others' moves are visited again (``max_passes``).
+Feedback, not dead reckoning: the model only ranks frequencies; progress is measured.
+
+Publishes ``field/frequency_command`` (std_msgs/Float64, Hz) and ``selector/status``
+(diagnostic_msgs/DiagnosticArray).  Goals: the lab file, the ``goals`` parameter, or
+``swimmers/<name>/goal`` (geometry_msgs/PointStamped).  Service ``selector/restart``
+(std_srvs/Trigger) starts the plan over.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped, PoseArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from tugwar_ros.io.lab_file import Lab, load_lab
+from tugwar_ros.model import MODELS, motor_coefficients, transition_points, velocity_profile
+from tugwar_ros.nodes import parameters as params
+from tugwar_ros.nodes.parameters import Spec
+
+TWO_PI = 2.0 * math.pi
+
+SPECS = (
+    Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True),
+    Spec("model", "decoupled", "model of the velocity tables", choices=MODELS),
+    Spec("max_frequency", 15.0, "largest |frequency| the selector commands (table range), Hz", 0.1, 1000.0),
+    Spec("frequency_resolution", 0.02, "spacing of the velocity table, Hz", 1e-4, 10.0),
+    Spec("goal_tolerance", 1.0e-6, "a motor within this distance of its goal is there, m", 1e-9, 1.0),
+    Spec("stop_fraction", 0.5, "stop a move once the error is below this fraction of goal_tolerance", 0.05, 1.0),
+    Spec("control_rate", 20.0, "decisions per second (ROS time), Hz", 0.1, 1000.0),
+    Spec("approach_time", 2.0, "speed cap |distance| / approach_time near a goal, s", 0.01, 1e4),
+    Spec("min_speed", 2.0e-7, "slowest predicted speed worth commanding, m/s", 0.0, 1.0),
+    Spec("selectivity_target", 50.0, "selectivity above which frequencies count as equally clean", 1.0, 1e9),
+    Spec("min_selectivity", 5.0, "a motor's operating band: where its selectivity is at least this", 1.0, 1e9),
+    Spec("rest_frequency", -1.0, "field frequency between moves, Hz; < 0: automatic (below every band, or 0)",
+         -1.0, 1000.0),
+    Spec("settle_time", 0.5, "rest between moves before checking the goal again, s", 0.0, 60.0),
+    Spec("max_passes", 3, "passes over the fleet to fix motors the others' moves displaced", 1, 100),
+    Spec("goals", [0.0], "goals, x y z per motor in fleet order, m; [0.0]: the lab file's goals",
+         vector_length=0),
+    Spec("autostart", True, "start moving as soon as poses and field arrive"),
+)
+
+
+@dataclass(frozen=True)
+class VelocityTable:
+    """U_n(F) for every motor on a symmetric frequency grid, SI, at one field amplitude."""
+
+    frequencies: np.ndarray  # (F,) Hz, signed
+    velocity: np.ndarray  # (M, F) m/s along the rotation axis
+    selectivity: np.ndarray  # (M, F)
+    amplitude: float  # T
+    critical_frequencies: np.ndarray  # (M, N) Hz, sorted per motor, NaN padding
+
+
+@dataclass(frozen=True)
+class Decision:
+    frequency: float  # Hz
+    velocity: float  # m/s, predicted for the selected motor
+    selectivity: float
+    others: float  # m/s, largest predicted |velocity| of the others
+    index: int = -1  # in the table's frequency grid
+
+
+def velocity_table(lab: Lab, amplitude: float, max_frequency: float, resolution: float,
+                   model: str = "decoupled") -> VelocityTable:
+    """The selector's model: velocity of every motor design at every frequency (Eqs 15, 24, 31 or 18)."""
+    count = max(2, int(round(max_frequency / resolution)))
+    positive = np.linspace(0.0, max_frequency, count + 1)
+    frequencies = np.concatenate([-positive[:0:-1], positive])
+    omega = lab.characteristic_frequency_at(amplitude)
+    coefficients = motor_coefficients(lab.motors)
+    nondimensional = TWO_PI * frequencies / omega  # f = 2 pi F / Omega_B
+    profile = velocity_profile(coefficients, nondimensional, model=model)
+    velocity = lab.length_scale * omega * profile.velocity  # U = R Omega_B U_hat
+    magnitude = np.abs(velocity)
+    if velocity.shape[0] > 1:
+        others = np.stack([np.delete(magnitude, row, axis=0).max(axis=0) for row in range(velocity.shape[0])])
+    else:
+        others = np.zeros_like(magnitude)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        selectivity = np.where(magnitude > 0, magnitude / others, 0.0)
+    width = coefficients.mask.shape[1]
+    critical = np.full((velocity.shape[0], width), np.nan)
+    for row in range(velocity.shape[0]):
+        points = transition_points(coefficients, row).frequencies * omega / TWO_PI
+        critical[row, : points.size] = points
+    return VelocityTable(frequencies, velocity, selectivity, amplitude, critical)
+
+
+def operating_band(table: VelocityTable, row: int, min_selectivity: float) -> tuple[float, float, float]:
+    """(low Hz, high Hz, best selectivity) of the widest positive-frequency run with S >= min_selectivity."""
+    positive = table.frequencies > 0
+    frequencies, good = table.frequencies[positive], table.selectivity[row, positive] >= min_selectivity
+    best = float(np.max(table.selectivity[row, positive], initial=0.0))
+    if not good.any():
+        return math.nan, math.nan, best
+    edges = np.diff(np.concatenate([[0], good.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    widest = int(np.argmax(frequencies[stops] - frequencies[starts]))
+    return float(frequencies[starts[widest]]), float(frequencies[stops[widest]]), best
+
+
+def rest_frequency(table: VelocityTable, fraction: float = 0.5, quiet: float = 1e-3) -> float:
+    """Below every band: ``fraction`` of the lowest step-out frequency if every motor is (nearly)
+    still there (tug-of-war balance, Eq 34), else 0 Hz (no rotation, no motion)."""
+    lowest = float(np.nanmin(table.critical_frequencies))
+    candidate = fraction * lowest
+    index = int(np.argmin(np.abs(table.frequencies - candidate)))
+    fastest = np.abs(table.velocity).max()
+    if fastest > 0 and np.abs(table.velocity[:, index]).max() <= quiet * fastest:
+        return float(table.frequencies[index])
+    return 0.0
+
+
+def candidate_mask(table: VelocityTable, row: int, error: float, min_speed: float) -> np.ndarray:
+    """Frequencies at which motor ``row`` is predicted to move toward its goal at >= ``min_speed``."""
+    velocity = table.velocity[row]
+    return (np.sign(velocity) == np.sign(error)) & (np.abs(velocity) >= max(min_speed, 1e-30))
+
+
+def run_around(mask: np.ndarray, index: int) -> np.ndarray:
+    """The contiguous run of True in ``mask`` that contains ``index``: one band, one sense."""
+    run = np.zeros_like(mask)
+    if not mask[index]:
+        return run
+    low, high = index, index
+    while low > 0 and mask[low - 1]:
+        low -= 1
+    while high < mask.size - 1 and mask[high + 1]:
+        high += 1
+    run[low:high + 1] = True
+    return run
+
+
+def choose_frequency(table: VelocityTable, row: int, error: float, speed_cap: float, *,
+                     selectivity_target: float, min_speed: float, min_selectivity: float = 1.0,
+                     region: np.ndarray | None = None, previous: float | None = None) -> Decision | None:
+    """The frequency that moves motor ``row`` by ``error`` (m, along the axis, signed) most selectively.
+
+    Candidates move it the right way at >= ``min_speed`` (and lie in ``region`` if given);
+    selectivity counts up to ``selectivity_target``.  Among candidates within 10 % of the best
+    selectivity, those at or below ``speed_cap`` are preferred, the fastest of them (of nearly
+    fast ones (>= 80 %), the nearest to ``previous`` Hz, so the command does not chatter); if none
+    is that slow, the most selective slow-enough candidate with selectivity >= ``min_selectivity``;
+    failing that, the slowest near-best one.  None if the motor cannot move that way.
+    """
+    velocity = table.velocity[row]
+    candidates = candidate_mask(table, row, error, min_speed)
+    if region is not None:
+        candidates &= region
+    if not candidates.any():
+        return None
+    score = np.where(candidates, np.minimum(table.selectivity[row], selectivity_target), -1.0)
+    near_best = candidates & (score >= 0.9 * score.max())
+    speed = np.abs(velocity)
+    slow_enough = near_best & (speed <= speed_cap)
+    slow_selective = candidates & (speed <= speed_cap) & (score >= min_selectivity)
+    if slow_enough.any():
+        fast = slow_enough & (speed >= 0.8 * speed[slow_enough].max())
+        if previous is None:
+            index = int(np.argmax(np.where(fast, speed, -1.0)))
+        else:
+            index = int(np.argmin(np.where(fast, np.abs(table.frequencies - previous), np.inf)))
+    elif slow_selective.any():
+        index = int(np.argmax(np.where(slow_selective, score + 1e-9 * speed, -np.inf)))
+    else:
+        index = int(np.argmin(np.where(near_best, speed, np.inf)))
+    magnitude = np.abs(table.velocity[:, index])
+    others = float(np.delete(magnitude, row).max()) if magnitude.size > 1 else 0.0
+    return Decision(float(table.frequencies[index]), float(velocity[index]), float(table.selectivity[row, index]),
+                    others, index)
+
+
+class Selector(Node):
+    """Brings each motor of the fleet to its goal in turn, by frequency choice and pose feedback."""
+
+    def __init__(self, lab: Lab | None = None, **node_options):
+        super().__init__("selector", **node_options)
+        params.declare(self, SPECS)
+        self.add_on_set_parameters_callback(params.validator(SPECS, self._check))
+        self.add_post_set_parameters_callback(self._apply)
+        self.config = params.values(self, SPECS)
+        self.lab = lab if lab is not None else load_lab(self.config["lab_file"] or None)
+        self.names = self.lab.names
+        self.axis = self.lab.rotation_axis
+        problem = self._check({"goals": self.config["goals"]})
+        if problem:
+            from tugwar_ros.errors import TugwarInputError
+
+            raise TugwarInputError(f"selector: parameter {problem}")
+        self.goals = self._goals_from_parameter(self.config["goals"])
+        self.positions = None
+        self.position_time = None
+        self.amplitude = None
+        self.table = None
+        self.rejected_poses = 0
+        self.command_publisher = self.create_publisher(Float64, "field/frequency_command", 10)
+        self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
+        self.create_subscription(PoseArray, "swimmers/poses", self.on_poses, 10)
+        self.create_subscription(JointState, "field/state", self.on_field, 10)
+        for row, name in enumerate(self.names):
+            self.create_subscription(PointStamped, f"swimmers/{name}/goal",
+                                     lambda message, row=row: self.on_goal(row, message), 10)
+        self.create_service(Trigger, "selector/restart", self.on_restart)
+        self.restart()
+        self.timer = self.create_timer(1.0 / self.config["control_rate"], self.tick)
+
+    # parameters ---------------------------------------------------------------------------
+    def _check(self, changed: dict) -> str | None:
+        if "goals" in changed:
+            goals = list(changed["goals"])
+            if not all(isinstance(v, float) and math.isfinite(v) for v in goals):
+                return f"goals = {goals!r}: allowed: finite numbers (m)"
+            if goals != [0.0] and hasattr(self, "names") and len(goals) != 3 * len(self.names):
+                return (f"goals has {len(goals)} numbers; allowed: [0.0] (the lab file's goals) or "
+                        f"3 per motor = {3 * len(self.names)}")
+        return None
+
+    def _apply(self, parameters) -> None:
+        names = {parameter.name for parameter in parameters}
+        self.config = params.values(self, SPECS)
+        if names & {"model", "max_frequency", "frequency_resolution"}:
+            self.table = None  # rebuilt at the next decision
+            self.region = None
+        if "goals" in names:
+            self.goals = self._goals_from_parameter(self.config["goals"])
+            self.restart()
+        if "control_rate" in names:
+            self.timer.cancel()
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(1.0 / self.config["control_rate"], self.tick)
+
+    def _goals_from_parameter(self, goals) -> np.ndarray:
+        goals = list(goals)
+        if goals == [0.0]:
+            return self.lab.goals()
+        return self._onto_lines(np.asarray(goals, dtype=float).reshape(-1, 3))
+
+    def _onto_lines(self, goals: np.ndarray) -> np.ndarray:
+        """Goals projected onto each motor's swimming line (start + s axis): motors swim only along it."""
+        start = self.lab.positions()
+        return start + ((goals - start) @ self.axis)[:, None] * self.axis
+
+    # inputs -------------------------------------------------------------------------------
+    def on_poses(self, message: PoseArray) -> None:
+        if len(message.poses) != len(self.names):
+            self.rejected_poses += 1
+            self.get_logger().warning(f"ignored swimmers/poses with {len(message.poses)} poses; the fleet has "
+                                      f"{len(self.names)}", throttle_duration_sec=2.0)
+            return
+        positions = np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses])
+        if not np.all(np.isfinite(positions)):
+            self.rejected_poses += 1
+            self.get_logger().warning("ignored swimmers/poses with non-finite positions", throttle_duration_sec=2.0)
+            return
+        self.positions = positions
+        self.position_time = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+
+    def on_field(self, message: JointState) -> None:
+        if message.effort and math.isfinite(message.effort[0]) and message.effort[0] > 0:
+            self.amplitude = float(message.effort[0])
+
+    def on_goal(self, row: int, message: PointStamped) -> None:
+        goal = np.array([message.point.x, message.point.y, message.point.z])
+        if not np.all(np.isfinite(goal)):
+            self.get_logger().warning(f"ignored goal for '{self.names[row]}': not finite")
+            return
+        goals = self.goals.copy()
+        goals[row] = goal
+        goals = self._onto_lines(goals)
+        if np.linalg.norm(goals[row] - goal) > self.config["goal_tolerance"]:
+            self.get_logger().warning(f"goal for '{self.names[row]}' is off its swimming line; using its projection")
+        self.goals = goals
+        self.get_logger().info(f"new goal for '{self.names[row]}': z = {goals[row] @ self.axis * 1e6:.2f} um")
+        self.restart()
+
+    def on_restart(self, request, response):
+        self.restart()
+        response.success, response.message = True, "plan restarted from the first motor"
+        return response
+
+    def restart(self) -> None:
+        self.mode = "waiting"
+        self.selected = 0
+        self.passes = 1
+        self.reached = np.zeros(len(self.names), dtype=bool)
+        self.reached_time = np.full(len(self.names), math.nan)
+        self.mode_since = None
+        self.decision = None
+        self.command = 0.0
+        self.region = None  # the band and sense of the current move (a mask over the table)
+        self.region_sign = 0.0
+        self.region_motor = None
+
+    # decisions ----------------------------------------------------------------------------
+    def now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def ensure_table(self) -> None:
+        amplitude = self.amplitude if self.amplitude is not None else self.lab.reference_field
+        if self.table is None or abs(amplitude - self.table.amplitude) > 0.01 * self.table.amplitude:
+            c = self.config
+            self.table = velocity_table(self.lab, amplitude, c["max_frequency"], c["frequency_resolution"], c["model"])
+            self.region = None
+            self.rest = (rest_frequency(self.table) if c["rest_frequency"] < 0
+                         else min(c["rest_frequency"], c["max_frequency"]))
+            bands = []
+            for row, name in enumerate(self.names):
+                low, high, best = operating_band(self.table, row, c["min_selectivity"])
+                bands.append(f"{name} {low:.2f}-{high:.2f} Hz (S <= {best:.3g})")
+            self.get_logger().info(f"{c['model']} velocity tables at {amplitude * 1e3:g} mT; bands: "
+                                   + "; ".join(bands) + f"; rest at {self.rest:g} Hz")
+
+    def errors(self) -> np.ndarray:
+        """Signed distance to goal along the axis, m, per motor."""
+        return (self.goals - self.positions) @ self.axis
+
+    def set_mode(self, mode: str) -> None:
+        self.mode = mode
+        self.mode_since = self.now()
+
+    def tick(self) -> None:
+        if self.positions is None or (self.amplitude is None and self.mode == "waiting"):
+            self.command = 0.0 if self.table is None else self.rest
+            self.publish()
+            return
+        self.ensure_table()
+        c = self.config
+        error = self.errors()
+        tolerance = c["goal_tolerance"]
+        if self.mode == "waiting":
+            if not c["autostart"]:
+                self.command = self.rest
+                self.publish()
+                return
+            self.selected = self.next_motor(error, start=0)
+            self.set_mode("done" if self.selected is None else "moving")
+            if self.selected is None:
+                self.get_logger().info("every motor is at its goal already")
+        if self.mode == "moving":
+            e = error[self.selected]
+            if abs(e) <= c["stop_fraction"] * tolerance:
+                self.reached[self.selected] = True
+                self.reached_time[self.selected] = self.now()
+                self.get_logger().info(f"'{self.names[self.selected]}' reached its goal ({abs(e) * 1e6:.2f} um off); "
+                                       f"resting the field at {self.rest:g} Hz")
+                self.command = self.rest
+                self.set_mode("settling")
+            else:
+                decision = self.decide(e)
+                if decision is None:
+                    self.get_logger().error(f"'{self.names[self.selected]}' cannot move "
+                                            f"{'forward' if e > 0 else 'backward'} below {c['max_frequency']:g} Hz; skipping it")
+                    self.reached[self.selected] = True
+                    self.set_mode("settling")
+                    self.command = self.rest
+                else:
+                    self.log_decision(decision, e)
+                    self.decision = decision
+                    self.command = decision.frequency
+        elif self.mode == "settling":
+            self.command = self.rest
+            if self.now() - self.mode_since >= c["settle_time"]:
+                if abs(error[self.selected]) > tolerance:
+                    self.get_logger().info(f"'{self.names[self.selected]}' drifted to {abs(error[self.selected]) * 1e6:.2f}"
+                                           " um from its goal while settling; moving it again")
+                    self.set_mode("moving")
+                else:
+                    following = self.next_motor(error, start=self.selected + 1)
+                    if following is None:
+                        self.get_logger().info(f"every motor within {tolerance * 1e6:g} um of its goal: done")
+                        self.set_mode("done")
+                    elif following == "passes":
+                        self.get_logger().warning(f"gave up after {c['max_passes']} passes; "
+                                                  "some motors are out of tolerance")
+                        self.set_mode("done")
+                    else:
+                        self.selected = following
+                        self.set_mode("moving")
+        elif self.mode == "done":
+            self.command = self.rest
+        self.publish()
+
+    def decide(self, error: float) -> Decision | None:
+        """This tick's frequency for the selected motor.
+
+        A move keeps to one band and sense (the contiguous run of good frequencies around the most
+        selective one), chosen afresh when a move starts or the error changes sign (overshoot);
+        within it the speed follows |error| / approach_time.  Jumping between bands would sweep
+        the field through the other motors' bands.
+        """
+        c = self.config
+        sign = math.copysign(1.0, error)
+        if self.region is None or self.region_sign != sign or self.region_motor != self.selected:
+            best = choose_frequency(self.table, self.selected, error, math.inf,
+                                    selectivity_target=c["selectivity_target"], min_speed=c["min_speed"])
+            if best is None:
+                return None
+            mask = candidate_mask(self.table, self.selected, error, c["min_speed"])
+            self.region, self.region_sign, self.region_motor = run_around(mask, best.index), sign, self.selected
+            self.decision = None  # a new move: no previous frequency to stay near
+        cap = max(abs(error) / c["approach_time"], c["min_speed"])
+        previous = self.decision.frequency if self.decision is not None else None
+        return choose_frequency(self.table, self.selected, error, cap, selectivity_target=c["selectivity_target"],
+                                min_speed=c["min_speed"], min_selectivity=c["min_selectivity"], region=self.region,
+                                previous=previous)
+
+    def next_motor(self, error: np.ndarray, start: int):
+        """The next motor (cyclic from ``start``) out of tolerance; a wrap-around starts a new pass."""
+        count = len(self.names)
+        out = np.abs(error) > self.config["goal_tolerance"]
+        for offset in range(count):
+            row = (start + offset) % count
+            if out[row]:
+                if start + offset >= count and self.mode != "waiting":
+                    self.passes += 1
+                    if self.passes > self.config["max_passes"]:
+                        return "passes"
+                    self.get_logger().info(f"pass {self.passes}: '{self.names[row]}' was pushed "
+                                           f"{abs(error[row]) * 1e6:.2f} um off its goal")
+                return row
+        return None
+
+    def log_decision(self, decision: Decision, error: float) -> None:
+        previous = self.decision
+        if (previous is not None and self.mode == "moving" and abs(previous.frequency - decision.frequency) < 0.25
+                and getattr(self, "_logged_motor", None) == self.selected):
+            return
+        self._logged_motor = self.selected
+        self.get_logger().info(
+            f"'{self.names[self.selected]}' {error * 1e6:+.2f} um from goal -> {decision.frequency:+.2f} Hz: "
+            f"predicted {decision.velocity * 1e6:+.3f} um/s, others <= {decision.others * 1e6:.3f} um/s "
+            f"(selectivity {decision.selectivity:.3g})")
+
+    def publish(self) -> None:
+        self.command_publisher.publish(Float64(data=float(self.command)))
+        stamp = self.get_clock().now().to_msg()
+        array = DiagnosticArray()
+        array.header.stamp = stamp
+        summary = DiagnosticStatus(name="selector", hardware_id="tugwar_lab")
+        selected = self.names[self.selected] if self.mode in ("moving", "settling") else ""
+        summary.level = DiagnosticStatus.OK if self.mode != "waiting" else DiagnosticStatus.WARN
+        summary.message = f"{self.mode} {selected}".strip()
+        decision = self.decision if self.mode == "moving" else None
+        summary.values = [
+            KeyValue(key="mode", value=self.mode),
+            KeyValue(key="selected", value=selected),
+            KeyValue(key="frequency_command_hz", value=f"{self.command:.6g}"),
+            KeyValue(key="selectivity", value=f"{decision.selectivity:.6g}" if decision else ""),
+            KeyValue(key="predicted_velocity_m_s", value=f"{decision.velocity:.6g}" if decision else ""),
+            KeyValue(key="pass", value=str(self.passes)),
+        ]
+        array.status.append(summary)
+        if self.positions is not None:
+            distance = np.linalg.norm(self.goals - self.positions, axis=1)
+            for row, name in enumerate(self.names):
+                status = DiagnosticStatus(name=f"selector/{name}", hardware_id=name)
+                inside = distance[row] <= self.config["goal_tolerance"]
+                status.level = DiagnosticStatus.OK if inside else DiagnosticStatus.WARN
+                status.message = "at goal" if inside else "away from goal"
+                status.values = [KeyValue(key="distance_to_goal_m", value=f"{distance[row]:.6g}"),
+                                 KeyValue(key="reached", value=str(bool(self.reached[row])).lower()),
+                                 KeyValue(key="reached_time_s", value=f"{self.reached_time[row]:.6g}")]
+                array.status.append(status)
+        self.status_publisher.publish(array)
+
+
+def main(args=None) -> int:
+    return params.run(lambda: Selector(), "selector", args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
