@@ -12,6 +12,9 @@ EXECUTABLES = {
     "tugwar": "tugwar_ros.cli.main:main",
     "recorder": "tugwar_ros.nodes.recorder:main",
     "replay": "tugwar_ros.nodes.replay:main",
+    "field_generator": "tugwar_ros.nodes.field_generator:main",
+    "swimmer_simulator": "tugwar_ros.nodes.swimmer_simulator:main",
+    "selector": "tugwar_ros.nodes.selector:main",
 }
 
 setup(
