@@ -1,0 +1,224 @@
+"""field_generator over real DDS: phase continuity, slew, clamping, NaN, timeout, parameters, CLI."""
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from sensor_msgs.msg import JointState, MagneticField  # noqa: E402
+from std_msgs.msg import Float64  # noqa: E402
+
+from tugwar_ros.errors import TugwarInputError  # noqa: E402
+from tugwar_ros.nodes.field_generator import FieldGenerator, slew_step  # noqa: E402
+
+from conftest import REPO  # noqa: E402
+
+TWO_PI = 2 * math.pi
+
+
+def spin_until(executor, predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+        if predicate():
+            return True
+    return False
+
+
+class Listener:
+    """Collects field/state and field/vector; publishes commands."""
+
+    def __init__(self, context):
+        self.node = Node("field_listener", context=context)
+        self.states, self.vectors = [], []
+        self.node.create_subscription(JointState, "field/state", self.states.append, 100)
+        self.node.create_subscription(MagneticField, "field/vector", self.vectors.append, 100)
+        self.command = self.node.create_publisher(Float64, "field/frequency_command", 10)
+
+    def send(self, hertz):
+        self.command.publish(Float64(data=hertz))
+
+
+@pytest.fixture
+def lab(ros_context):
+    created = []
+
+    def make(**parameters):
+        generator = FieldGenerator(context=ros_context, parameter_overrides=[
+            Parameter(name, value=value) for name, value in parameters.items()])
+        listener = Listener(ros_context)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(generator)
+        executor.add_node(listener.node)
+        created.append((executor, generator, listener))
+        spin_until(executor, lambda: generator.count_subscribers("field/frequency_command") >= 0
+                   and listener.command.get_subscription_count() > 0 and listener.states, 10.0)
+        return executor, generator, listener
+
+    yield make
+    for executor, generator, listener in created:
+        executor.shutdown(timeout_sec=1.0)
+        generator.destroy_node()
+        listener.node.destroy_node()
+
+
+def stamp(message):
+    """Stamp in s; integer nanoseconds first, so differences keep their precision."""
+    return (message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec - 1_700_000_000 * 10**9) * 1e-9
+
+
+def test_slew_step_integrates_the_ramp_exactly():
+    # ramp 0 -> 2 Hz at 10 Hz/s reaches in 0.2 s; over dt = 0.5 s: area 0.2 * 1 + 0.3 * 2 = 0.8 turns
+    frequency, advance = slew_step(0.0, 2.0, 10.0, 0.5)
+    assert frequency == 2.0
+    assert advance == pytest.approx(TWO_PI * 0.8)
+    frequency, advance = slew_step(0.0, 2.0, 10.0, 0.1)
+    assert frequency == pytest.approx(1.0) and advance == pytest.approx(TWO_PI * 0.05)
+
+
+def test_phase_is_continuous_across_frequency_steps_and_slew_is_limited(lab):
+    executor, generator, listener = lab(publish_rate=200.0, max_slew_rate=20.0, command_timeout=0.0,
+                                        max_frequency=10.0)
+    listener.states.clear()
+    for command, duration in ((4.0, 0.4), (-3.0, 0.6), (6.0, 0.7)):
+        listener.send(command)
+        spin_until(executor, lambda: False, duration)
+    states = list(listener.states)
+    assert len(states) > 100
+    worst_phase, worst_slew = 0.0, 0.0
+    for a, b in zip(states, states[1:]):
+        dt = stamp(b) - stamp(a)
+        assert dt > 0
+        predicted = 0.5 * (a.velocity[0] + b.velocity[0]) * dt
+        jump = (b.position[0] - a.position[0] - predicted + math.pi) % TWO_PI - math.pi
+        worst_phase = max(worst_phase, abs(jump))
+        worst_slew = max(worst_slew, abs(b.velocity[0] - a.velocity[0]) / TWO_PI / dt)
+    # trapezoid vs the exact piecewise-linear integral: at most slew * dt^2 / 8 turns per sample
+    assert worst_phase < 1e-3
+    assert worst_slew <= 20.0 * (1 + 1e-4)  # 1e-4: float seconds of a 1.8e9 s epoch
+    # it did reverse: both senses of rotation were run, and the last setpoint was reached
+    speeds = [s.velocity[0] / TWO_PI for s in states]
+    assert min(speeds) < -2.9 and speeds[-1] == pytest.approx(6.0)
+    assert all(0.0 <= s.position[0] < TWO_PI for s in states)
+    assert states[-1].effort[0] == pytest.approx(0.005)
+
+
+def test_vector_turns_about_the_axis_with_the_amplitude(lab):
+    executor, generator, listener = lab(rotation_axis=[1.0, 0.0, 0.0], amplitude=0.002, initial_frequency=2.0,
+                                        command_timeout=0.0)
+    spin_until(executor, lambda: len(listener.vectors) > 20, 5.0)
+    for message in listener.vectors[-10:]:
+        b = message.magnetic_field
+        assert b.x == pytest.approx(0.0, abs=1e-12)
+        assert math.hypot(b.y, b.z) == pytest.approx(0.002)
+        assert message.header.frame_id == "lab"
+
+
+def test_clamps_out_of_range_and_rejects_nan(lab):
+    executor, generator, listener = lab(max_frequency=5.0, max_slew_rate=1000.0, command_timeout=0.0)
+    listener.send(80.0)
+    assert spin_until(executor, lambda: generator.frequency == 5.0, 5.0)
+    assert generator.clamped_commands == 1 and generator.setpoint == 5.0
+    listener.send(-80.0)
+    assert spin_until(executor, lambda: generator.frequency == -5.0, 5.0)
+    for bad in (math.nan, math.inf, -math.inf):
+        listener.send(bad)
+    assert spin_until(executor, lambda: generator.rejected_commands == 3, 5.0)
+    spin_until(executor, lambda: False, 0.1)
+    assert generator.setpoint == -5.0 and generator.frequency == -5.0
+
+
+def test_command_timeout_ramps_to_zero_like_an_interlock(lab):
+    executor, generator, listener = lab(command_timeout=0.3, max_slew_rate=40.0)
+    listener.send(3.0)
+    assert spin_until(executor, lambda: generator.frequency == 3.0, 5.0)
+    started = time.monotonic()
+    assert spin_until(executor, lambda: generator.timed_out, 5.0)
+    assert time.monotonic() - started >= 0.1  # not at once: only after the silence
+    assert spin_until(executor, lambda: generator.frequency == 0.0, 2.0)
+    listener.send(1.0)  # commands are back
+    assert spin_until(executor, lambda: generator.frequency == 1.0 and not generator.timed_out, 5.0)
+
+
+def test_zero_timeout_holds_the_last_command(lab):
+    executor, generator, listener = lab(command_timeout=0.0, max_slew_rate=100.0)
+    listener.send(2.0)
+    assert spin_until(executor, lambda: generator.frequency == 2.0, 5.0)
+    spin_until(executor, lambda: False, 0.6)
+    assert generator.frequency == 2.0 and not generator.timed_out
+
+
+def test_run_time_parameters_are_validated_with_a_reason(lab):
+    executor, generator, listener = lab()
+    cases = {
+        "max_slew_rate": -1.0, "publish_rate": math.nan, "amplitude": 2.0, "command_timeout": math.inf,
+        "rotation_axis": [0.0, 0.0, 0.0],
+    }
+    for name, value in cases.items():
+        result = generator.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful, name
+        assert result.reason, name
+    result = generator.set_parameters([Parameter("rotation_axis", value=[0.0, 1.0])])[0]
+    assert not result.successful and "3 finite numbers" in result.reason
+    # a good change is applied
+    assert generator.set_parameters([Parameter("max_frequency", value=3.0)])[0].successful
+    listener.send(9.0)
+    assert spin_until(executor, lambda: generator.setpoint == 3.0, 5.0)
+    assert generator.set_parameters([Parameter("publish_rate", value=50.0)])[0].successful
+
+
+def test_bad_override_at_start_is_one_line(ros_context):
+    with pytest.raises(TugwarInputError) as error:
+        FieldGenerator(context=ros_context, parameter_overrides=[Parameter("max_slew_rate", value=-5.0)])
+    assert "max_slew_rate" in str(error.value) and "\n" not in str(error.value)
+    with pytest.raises(TugwarInputError) as error:
+        FieldGenerator(context=ros_context, parameter_overrides=[Parameter("publish_rate", value=100)])
+    assert "publish_rate" in str(error.value) and "wrong type" in str(error.value)
+
+
+def _environment(domain_id):
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    environment["PYTHONUNBUFFERED"] = "1"
+    return environment
+
+
+def test_console_command_with_params_file_and_clean_ctrl_c(ros_context, domain_id):
+    executable = os.path.join(os.path.dirname(sys.executable), "field_generator")
+    process = subprocess.Popen(
+        [executable, "--ros-args", "--params-file", str(REPO / "config" / "field_generator_params.yaml"),
+         "-p", "publish_rate:=100.0"], env=_environment(domain_id), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        text=True)
+    try:
+        listener = Listener(ros_context)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(listener.node)
+        assert spin_until(executor, lambda: len(listener.states) >= 20, 20.0)
+        times = [stamp(m) for m in listener.states[-20:]]
+        rate = (len(times) - 1) / (times[-1] - times[0])
+        assert 60.0 < rate < 140.0  # publish_rate:=100.0 overrode the file's 200
+        executor.shutdown(timeout_sec=1.0)
+        listener.node.destroy_node()
+    finally:
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=15)
+    assert process.returncode == 0, err
+    assert "Traceback" not in err
+
+
+def test_console_command_refuses_a_bad_parameter(domain_id):
+    executable = os.path.join(os.path.dirname(sys.executable), "field_generator")
+    result = subprocess.run([executable, "--ros-args", "-p", "max_slew_rate:=-1.0"], env=_environment(domain_id),
+                            capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if "error" in line]
+    assert len(lines) == 1 and "max_slew_rate" in lines[0]
