@@ -24,6 +24,7 @@ from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
@@ -45,22 +46,48 @@ def default_output_path(directory: str = "runs") -> Path:
 
 
 class _ChannelSink:
-    """The raw-subscription callback of one channel: (bytes, MessageInfo) -> writer."""
+    """The raw-subscription callback of one channel: (bytes, MessageInfo) -> writer.
 
-    __slots__ = ("writer", "channel_id", "clock", "count")
+    After the message the executor hands over, it takes up to ``DRAIN_LIMIT`` more messages
+    already waiting on the same subscription directly from its handle: a burst costs one executor
+    dispatch instead of one per message (the executor's own per-callback overhead is what limits
+    a Python subscriber), and the limit keeps the other callbacks of the executor served.
+    """
 
-    def __init__(self, writer: McapRecordingWriter, channel_id: int, clock):
+    DRAIN_LIMIT = 500
+    __slots__ = ("writer", "channel_id", "clock", "count", "subscription", "message_type")
+
+    def __init__(self, writer: McapRecordingWriter, channel_id: int, clock, message_type):
         self.writer = writer
         self.channel_id = channel_id
         self.clock = clock
         self.count = 0
+        self.subscription = None
+        self.message_type = message_type
 
-    def __call__(self, data, info):
+    def _write(self, data, info) -> None:
         log_time = self.clock.now().nanoseconds if self.clock is not None else info["received_timestamp"]
         self.count += 1
-        if not self.writer.closed:
-            self.writer.add_message(self.channel_id, log_time, info["source_timestamp"], data,
-                                    info.get("publication_sequence_number", 0))
+        self.writer.add_message(self.channel_id, log_time, info["source_timestamp"], data,
+                                info.get("publication_sequence_number", 0))
+
+    def __call__(self, data, info):
+        if self.writer.closed:
+            return
+        self._write(data, info)
+        subscription = self.subscription
+        if subscription is None:
+            return
+        try:
+            with subscription.handle:
+                take = subscription.handle.take_message
+                for _ in range(self.DRAIN_LIMIT):
+                    taken = take(self.message_type, True)
+                    if taken is None:
+                        break
+                    self._write(*taken)
+        except InvalidHandle:
+            pass  # destroyed while draining: the recording is closing
 
 
 class RecorderNode(Node):
@@ -161,7 +188,8 @@ class RecorderNode(Node):
         """Finish the file (last chunk, summary, footer). Idempotent; the node stays usable."""
         if self._writer.closed:
             return
-        for subscription in list(self._raw_subscriptions.values()):
+        for topic, subscription in list(self._raw_subscriptions.items()):
+            self._sinks[topic].subscription = None
             self.destroy_subscription(subscription)
         self._raw_subscriptions.clear()
         self._writer.close()
@@ -222,10 +250,10 @@ class RecorderNode(Node):
                                             definition.encode())
         channel_id = self._writer.add_channel(topic, mcap_schema.MESSAGE_ENCODING, schema_id, {
             "offered_qos_profiles": mcap_qos.profiles_yaml(offered), "topic_type_hash": type_hash})
-        sink = _ChannelSink(self._writer, channel_id, self.get_clock() if self._sim_time else None)
+        sink = _ChannelSink(self._writer, channel_id, self.get_clock() if self._sim_time else None, message_type)
         self._channels[topic] = channel_id
         self._sinks[topic] = sink
-        self._raw_subscriptions[topic] = self.create_subscription(
+        self._raw_subscriptions[topic] = sink.subscription = self.create_subscription(
             message_type, topic, sink, mcap_qos.subscription_profile(offered, self._queue_depth), raw=True)
         self.get_logger().info(f"recording {topic} [{type_name}]")
 

@@ -140,9 +140,11 @@ class ReplayNode(Node):
                                    f"({self.summary.duration_seconds:.3f} s)")
         publishers = self.publishers_by_topic
         while not self._stop.is_set():
-            wall_start = time.monotonic()
-            state = {"next_clock": wall_start}
+            wall_start = None
             for message in mcap_reader.iter_messages(self.path, topics=self.topics, start_time=first):
+                if wall_start is None:  # the clock starts when the first message is in hand
+                    wall_start = time.monotonic()
+                    state = {"next_clock": wall_start}
                 due = wall_start + (message.log_time - first) / 1e9 / self.rate
                 self._wait_until(due, wall_start, first, state)
                 if self._stop.is_set():

@@ -1,0 +1,374 @@
+"""Benchmark of the recording side: throughput, size, replay timing; each against a baseline.
+
+1. Sustained recording throughput with zero loss.  A publisher *process* sends small messages
+   (std_msgs/Float64, 16 bytes serialized) at increasing rates for a few seconds each, over DDS
+   (LOCALHOST, reliable, deep queues); the recorder (RecorderNode in a SingleThreadedExecutor, one
+   core) must receive and write every one.  Baseline: a plain raw subscription that only counts,
+   same executor.  Printed: the highest rate with zero loss, messages/s and MB/s actually handled.
+2. Bytes per recorded lab-second for a synthetic lab-like message mix at the lab's rates (field/*
+   200 Hz, swimmers/* 50 Hz, markers and status 10 Hz, /clock 100 Hz, 3 motors), written through
+   the recorder's writer (zstd, lz4, none).  Baseline: the raw serialized bytes of the same messages.
+3. Replay timing error: a 3 s lab-like recording replayed into a subscriber; |arrival - schedule|
+   median and 99th percentile.  Baseline: the same messages published from memory by a plain
+   sleep-until loop in the same process.
+
+Usage: ``python bench/bench_recording.py [--quick]``.  Uses its own ROS domain id.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
+
+import numpy as np  # noqa: E402
+
+DOMAIN = int(os.environ.get("BENCH_DOMAIN_ID", "87"))
+TOPIC = "/bench/data"
+
+PUBLISHER_SCRIPT = r"""
+import sys, time, rclpy
+from rclpy.qos import QoSProfile
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Float64
+rate, seconds = float(sys.argv[1]), float(sys.argv[2])
+context = rclpy.Context(); rclpy.init(context=context, domain_id=int(sys.argv[3]))
+node = rclpy.create_node("bench_publisher", context=context)
+publisher = node.create_publisher(Float64, sys.argv[4], QoSProfile(depth=20000))
+deadline = time.monotonic() + 20
+while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+    time.sleep(0.01)
+time.sleep(0.5)
+payloads = [serialize_message(Float64(data=float(i))) for i in range(1000)]
+total = int(rate * seconds)
+start = time.monotonic()
+sent = 0
+while sent < total:
+    due = int((time.monotonic() - start) * rate) + 1
+    while sent < min(due, total):
+        publisher.publish(payloads[sent % 1000])
+        sent += 1
+    time.sleep(0.0005)
+elapsed = time.monotonic() - start
+print(sent, elapsed, flush=True)
+time.sleep(1.0)
+context.try_shutdown()
+"""
+
+
+def _spin_until(executor, condition, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not condition():
+        executor.spin_once(timeout_sec=0.05)
+    return condition()
+
+
+def throughput_trial(kind: str, rate: float, seconds: float, directory: Path) -> dict:
+    """One publisher process at ``rate`` for ``seconds``; ``kind`` = recorder or baseline."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64
+
+    from tugwar_ros.nodes.recorder import RecorderNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    executor = SingleThreadedExecutor(context=context)
+    counter = {"n": 0, "bytes": 0, "first": None, "last": None}
+    path = directory / f"throughput_{int(rate)}.mcap"
+    if kind == "recorder":
+        node = RecorderNode(context=context, parameter_overrides=[
+            Parameter("output", value=str(path)), Parameter("topics", value=[TOPIC]),
+            Parameter("queue_depth", value=20000), Parameter("record_parameters", value=False),
+            Parameter("discovery_period", value=0.05)])
+    else:
+        node = rclpy.create_node("bench_baseline", context=context)
+
+        def count(data, info):
+            counter["n"] += 1
+            counter["bytes"] += len(data)
+
+        node.create_subscription(Float64, TOPIC, count, QoSProfile(depth=20000), raw=True)
+    executor.add_node(node)
+    publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER_SCRIPT, str(rate), str(seconds), str(DOMAIN), TOPIC],
+                                 stdout=subprocess.PIPE, text=True)
+    total = int(rate * seconds)
+
+    def received():
+        return node.message_count if kind == "recorder" else counter["n"]
+
+    started = None
+    last_count, last_change = 0, time.monotonic()
+    deadline = time.monotonic() + seconds + 30
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        count_now = received()
+        if count_now and started is None:
+            started = time.monotonic()
+        if count_now != last_count:
+            last_count, last_change = count_now, time.monotonic()
+        if count_now >= total or (count_now and time.monotonic() - last_change > 1.5):
+            break
+    finished = last_change
+    output, _ = publisher.communicate(timeout=30)
+    sent, publish_seconds = output.split()
+    result = {"kind": kind, "rate": rate, "sent": int(sent), "received": received(),
+              "seconds": max(finished - (started or finished), 1e-9), "publish_seconds": float(publish_seconds)}
+    if kind == "recorder":
+        node.close()
+        result["file_bytes"] = path.stat().st_size
+        result["payload_bytes"] = 16 * result["received"]
+    else:
+        result["payload_bytes"] = counter["bytes"]
+    node.destroy_node()
+    executor.shutdown()
+    context.try_shutdown()
+    return result
+
+
+def bench_throughput(rates, seconds, directory) -> None:
+    print("1. sustained recording throughput (Float64, 16-byte messages, publisher in another process)")
+    print(f"   {'rate/s':>8} {'kind':>9} {'sent':>7} {'received':>8} {'loss':>6} {'msg/s':>8} {'MB/s':>6}")
+    best = {"recorder": None, "baseline": None}
+    for rate in rates:
+        for kind in ("baseline", "recorder"):
+            trial = throughput_trial(kind, rate, seconds, directory)
+            loss = trial["sent"] - trial["received"]
+            handled = trial["received"] / trial["seconds"]
+            megabytes = (trial.get("file_bytes", trial["payload_bytes"])) / trial["seconds"] / 1e6
+            print(f"   {rate:8.0f} {kind:>9} {trial['sent']:7d} {trial['received']:8d} {loss:6d} {handled:8.0f} {megabytes:6.2f}",
+                  flush=True)
+            if loss == 0 and trial["sent"] > 0 and (best[kind] is None or rate > best[kind][0]):
+                best[kind] = rate, handled, megabytes
+    for kind in ("baseline", "recorder"):
+        if best[kind]:
+            rate, handled, megabytes = best[kind]
+            print(f"   {kind}: zero loss up to {rate:.0f} msg/s (handled {handled:.0f} msg/s, {megabytes:.2f} MB/s)")
+        else:
+            print(f"   {kind}: lost messages at every rate tried")
+    if best["recorder"] and best["baseline"]:
+        print(f"   ratio recorder/baseline (highest zero-loss rate): {best['recorder'][0] / best['baseline'][0]:.2f}")
+
+
+def lab_mix(seconds: float):
+    """(topic, type, log time ns, serialized bytes) of a lab-like run, in time order."""
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped, Vector3
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState, MagneticField
+    from std_msgs.msg import ColorRGBA, Float64
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    motors = ("low", "mid", "high")
+    rng = np.random.default_rng(1)
+    events = []
+
+    def add(rate, topic, type_name, make):
+        for k in range(int(seconds * rate)):
+            t = k / rate
+            events.append((t, topic, type_name, make(t, k)))
+
+    def stamp(t):
+        return Time(sec=int(t), nanosec=int((t % 1) * 1e9))
+
+    def joint_state(t, k):
+        m = JointState(name=["field"], position=[math.fmod(2 * math.pi * 3.0 * t, 2 * math.pi)], velocity=[2 * math.pi * 3.0],
+                       effort=[0.005])
+        m.header.stamp, m.header.frame_id = stamp(t), "lab"
+        return m
+
+    def vector(t, k):
+        m = MagneticField(magnetic_field=Vector3(x=0.005 * math.cos(6 * math.pi * t), y=0.005 * math.sin(6 * math.pi * t)))
+        m.header.stamp, m.header.frame_id = stamp(t), "lab"
+        return m
+
+    def position(index, t):
+        return Point(x=(index - 1) * 2e-5, y=rng.normal(0, 1e-8), z=1e-6 * t * (index + 1) + rng.normal(0, 1e-8))
+
+    def poses(t, k):
+        m = PoseArray(poses=[Pose(position=position(i, t)) for i in range(3)])
+        m.header.stamp, m.header.frame_id = stamp(t), "lab"
+        return m
+
+    def markers(t, k):
+        array = MarkerArray()
+        for i, name in enumerate(motors):
+            for helix in range(3):
+                marker = Marker(ns=name, id=helix, type=Marker.LINE_STRIP, action=Marker.ADD, color=ColorRGBA(r=1.0, a=1.0))
+                marker.header.stamp, marker.header.frame_id = stamp(t), "lab"
+                marker.scale.x = 1e-7
+                marker.points = [Point(x=(i - 1) * 2e-5 + 2e-6 * math.cos(a / 3 + 5 * t), y=2e-6 * math.sin(a / 3 + 5 * t),
+                                       z=1e-6 * t + a * 1e-7) for a in range(40)]
+                array.markers.append(marker)
+        return array
+
+    def status(t, k):
+        values = [KeyValue(key=f"{name}.distance_m", value=f"{1e-5 * (1 - t / seconds):.6e}") for name in motors]
+        values += [KeyValue(key="mode", value="moving"), KeyValue(key="selected", value="mid"),
+                   KeyValue(key="frequency_hz", value=f"{3.0 + 0.01 * k:.4f}")]
+        return DiagnosticArray(status=[DiagnosticStatus(name="selector", message="moving mid", values=values)])
+
+    add(200, "/field/state", "sensor_msgs/msg/JointState", joint_state)
+    add(200, "/field/frequency", "std_msgs/msg/Float64", lambda t, k: Float64(data=3.0 + 0.001 * k))
+    add(200, "/field/vector", "sensor_msgs/msg/MagneticField", vector)
+    add(10, "/field/frequency_command", "std_msgs/msg/Float64", lambda t, k: Float64(data=3.0))
+    add(50, "/swimmers/poses", "geometry_msgs/msg/PoseArray", poses)
+    for i, name in enumerate(motors):
+        def pose(t, k, i=i):
+            m = PoseStamped(pose=Pose(position=position(i, t)))
+            m.header.stamp, m.header.frame_id = stamp(t), "lab"
+            return m
+
+        def helices(t, k, i=i):
+            m = JointState(name=["h0", "h1", "h2"], position=[math.fmod(5.0 * t * (j + 1), 6.28) for j in range(3)],
+                           velocity=[5.0 * (j + 1) for j in range(3)])
+            m.header.stamp = stamp(t)
+            return m
+
+        add(50, f"/swimmers/{name}/pose", "geometry_msgs/msg/PoseStamped", pose)
+        add(50, f"/swimmers/{name}/helices", "sensor_msgs/msg/JointState", helices)
+        add(1, f"/swimmers/{name}/goal", "geometry_msgs/msg/PointStamped", lambda t, k: PointStamped(point=Point(z=3e-5)))
+    add(10, "/swimmers/markers", "visualization_msgs/msg/MarkerArray", markers)
+    add(10, "/selector/status", "diagnostic_msgs/msg/DiagnosticArray", status)
+    add(100, "/clock", "rosgraph_msgs/msg/Clock", lambda t, k: Clock(clock=stamp(t)))
+    events.sort(key=lambda event: event[0])
+    start = 1_700_000_000_000_000_000
+    return [(topic, type_name, start + int(t * 1e9), serialize_message(message)) for t, topic, type_name, message in events]
+
+
+def write_mix(path, mix, compression="zstd"):
+    from rclpy.qos import QoSProfile
+
+    from tugwar_ros.io import mcap_qos, mcap_schema
+    from tugwar_ros.io.mcap_writer import McapRecordingWriter
+
+    writer = McapRecordingWriter(path, compression=compression, fsync=False)
+    channels = {}
+    for topic, type_name, log_time, data in mix:
+        if topic not in channels:
+            schema = writer.add_schema(type_name, "ros2msg", mcap_schema.message_definition(type_name).encode())
+            channels[topic] = writer.add_channel(topic, "cdr", schema, {
+                "offered_qos_profiles": mcap_qos.profiles_yaml([QoSProfile(depth=10)]),
+                "topic_type_hash": mcap_schema.type_hash(type_name)})
+        writer.add_message(channels[topic], log_time, log_time, data)
+    writer.close()
+
+
+def bench_size(seconds, directory) -> None:
+    mix = lab_mix(seconds)
+    raw = sum(len(data) for *_, data in mix)
+    print(f"2. bytes per recorded lab-second (synthetic lab mix: {len(mix) / seconds:.0f} msg/s, 3 motors, {seconds:.0f} s)")
+    print(f"   baseline (raw serialized bytes): {raw / seconds:10.0f} B/s")
+    for compression in ("zstd", "lz4", "none"):
+        path = directory / f"lab_{compression}.mcap"
+        started = time.perf_counter()
+        write_mix(path, mix, compression)
+        took = time.perf_counter() - started
+        size = path.stat().st_size
+        print(f"   {compression:>5}: {size / seconds:10.0f} B/s  ratio to baseline {size / raw:5.3f}  "
+              f"(written at {len(mix) / took:,.0f} msg/s by the writer alone)")
+
+
+def bench_replay(seconds, directory) -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile
+
+    from tugwar_ros.io import mcap_schema
+    from tugwar_ros.nodes.replay import ReplayNode
+
+    mix = [event for event in lab_mix(seconds) if event[0] in ("/field/state", "/field/frequency", "/swimmers/poses",
+                                                               "/swimmers/markers")]
+    path = directory / "replay.mcap"
+    write_mix(path, mix)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    listener = rclpy.create_node("bench_listener", context=context)
+    arrivals = []
+    topics = sorted({topic for topic, *_ in mix})
+    types = {topic: type_name for topic, type_name, *_ in mix}
+    for topic in topics:
+        listener.create_subscription(mcap_schema.message_class(types[topic]), topic,
+                                     lambda data, info: arrivals.append(time.monotonic()), QoSProfile(depth=5000), raw=True)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    schedule = (np.array([log for _, _, log, _ in mix]) - mix[0][2]) / 1e9
+
+    def errors():
+        times = np.array(arrivals[: len(schedule)])
+        return np.abs((times - times[0]) - schedule[: len(times)])
+
+    # baseline: the same messages from memory, sleep-until loop
+    baseline_node = rclpy.create_node("bench_baseline_player", context=context)
+    publishers = {topic: baseline_node.create_publisher(mcap_schema.message_class(types[topic]), topic, QoSProfile(depth=1000))
+                  for topic in topics}
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and not all(p.get_subscription_count() for p in publishers.values()):
+        time.sleep(0.01)
+    start = time.monotonic()
+    for (topic, _, _, data), offset in zip(mix, schedule):
+        remaining = start + offset - time.monotonic()
+        if remaining > 0:
+            time.sleep(remaining)
+        publishers[topic].publish(data)
+    time.sleep(0.5)
+    baseline = errors()
+    received_baseline = len(arrivals)
+    baseline_node.destroy_node()
+    arrivals.clear()
+    time.sleep(0.3)
+    replay = ReplayNode(path, context=context)
+    replay.wait_for_subscribers(10)
+    replay.play()
+    time.sleep(0.5)
+    replayed = errors()
+    received_replay = len(arrivals)
+    stop.set()
+    thread.join(5)
+    replay.destroy_node()
+    listener.destroy_node()
+    context.try_shutdown()
+    print(f"3. replay timing error, {len(mix)} messages over {seconds:.0f} s (|arrival - recorded schedule|)")
+    for name, values, received in (("baseline", baseline, received_baseline), ("replay", replayed, received_replay)):
+        print(f"   {name:>8}: received {received}/{len(mix)}  median {np.median(values) * 1e3:6.3f} ms  "
+              f"p99 {np.percentile(values, 99) * 1e3:6.3f} ms")
+    print(f"   ratio replay/baseline: median {np.median(replayed) / max(np.median(baseline), 1e-9):.2f}, "
+          f"p99 {np.percentile(replayed, 99) / max(np.percentile(baseline, 99), 1e-9):.2f}")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer, shorter trials")
+    args = parser.parse_args(argv)
+    rates = (5000, 10000, 20000) if args.quick else (5000, 10000, 15000, 20000, 30000)
+    with tempfile.TemporaryDirectory(prefix="tugwar_bench_") as directory:
+        directory = Path(directory)
+        bench_throughput(rates, 2.0 if args.quick else 3.0, directory)
+        bench_size(10.0 if args.quick else 30.0, directory)
+        bench_replay(3.0, directory)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
