@@ -1,0 +1,114 @@
+"""Lab files: the shipped lab, physical units, and one-line errors naming file, key, value, allowed."""
+
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.lab_file import load_lab
+from tugwar_ros.model.units import PhysicalScales
+
+from conftest import MOTORS, REPO
+
+
+def write(tmp_path, data, name="lab.yaml"):
+    path = tmp_path / name
+    path.write_text(data if isinstance(data, str) else yaml.safe_dump(data), encoding="utf-8")
+    return path
+
+
+def good(**changes):
+    data = {
+        "length_scale": 1.0e-6, "characteristic_frequency": 6.2832, "reference_field": 0.005,
+        "fleet": [{"name": "alpha", "motor": str(MOTORS / "fig5.yaml"), "position": [0.0, 0.0, 0.0],
+                   "goal": [0.0, 0.0, 1.0e-5]}],
+    }
+    data.update(changes)
+    return data
+
+
+def test_shipped_lab_has_three_motors_with_goals_on_their_lines():
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    assert lab.names == ["low", "mid", "high"]
+    offsets = lab.goals() - lab.positions()
+    along = offsets @ lab.rotation_axis
+    assert np.allclose(offsets, along[:, None] * lab.rotation_axis)
+    assert np.all(np.abs(along) > 1e-5)
+    assert lab.characteristic_frequency_at(2 * lab.reference_field) == pytest.approx(2 * lab.characteristic_frequency)
+
+
+def test_motor_paths_resolve_next_to_the_lab_and_by_shipped_name(tmp_path):
+    (tmp_path / "motors").mkdir()
+    (tmp_path / "motors" / "mine.yaml").write_text((MOTORS / "fig6.yaml").read_text())
+    data = good()
+    data["fleet"] = [{"name": "a", "motor": "motors/mine.yaml", "position": [0.0, 0.0, 0.0]},
+                     {"name": "b", "motor": "fig5", "position": [1e-5, 0.0, 0.0]}]
+    lab = load_lab(write(tmp_path, data))
+    assert [m.motor.name for m in lab.fleet] == ["fig6", "fig5"]
+    assert lab.fleet[0].goal is None and np.allclose(lab.goals()[0], lab.positions()[0])
+
+
+def test_physical_units_give_omega_from_eq_15(tmp_path):
+    data = good(physical={"magnetization": 100.0, "wire_radius": 1.0e-7, "viscosity": 1.0e-3}, temperature=293.0)
+    del data["characteristic_frequency"]
+    lab = load_lab(write(tmp_path, data))
+    expected = PhysicalScales(field=0.005, magnetization=100.0, length_scale=1e-6, wire_radius=1e-7,
+                              viscosity=1e-3).characteristic_frequency
+    assert lab.characteristic_frequency == pytest.approx(expected)
+    assert lab.temperature == 293.0 and lab.physical is not None
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"fleet": []}, ["fleet", "non-empty list"]),
+    ({"length_scale": -1.0}, ["length_scale", "-1.0", "allowed: a number > 0"]),
+    ({"reference_field": math.nan}, ["reference_field", "allowed"]),
+    ({"colour": "red"}, ["unknown key 'colour'", "allowed:"]),
+    ({"rotation_axis": [0.0, 0.0]}, ["rotation_axis", "3 finite numbers"]),
+    ({"rotation_axis": [0.0, 0.0, 0.0]}, ["rotation_axis", "nonzero"]),
+    ({"temperature": 300.0}, ["temperature", "physical"]),
+    ({"seed": -3}, ["seed", "-3", "integer >= 0"]),
+    ({"physical": {"magnetization": 1.0, "wire_radius": 1e-7}}, ["exactly one of"]),
+])
+def test_bad_top_level_values_are_one_line(tmp_path, change, words):
+    path = write(tmp_path, good(**change))
+    with pytest.raises(TugwarInputError) as error:
+        load_lab(path)
+    message = str(error.value)
+    assert "\n" not in message and str(path) in message
+    for word in words:
+        assert word in message
+
+
+@pytest.mark.parametrize("entry, words", [
+    ({"name": "alpha", "motor": "fig5"}, ["fleet[1]", "missing key 'position'"]),
+    ({"name": "9lives", "motor": "fig5", "position": [0, 0, 0]}, ["name = '9lives'", "topic name"]),
+    ({"name": "a", "motor": "nope.yaml", "position": [0, 0, 0]}, ["motor = 'nope.yaml'", "no such file"]),
+    ({"name": "a", "motor": "fig5", "position": [0, 0, "x"]}, ["position", "3 finite numbers"]),
+    ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "goal": [1e-5, 0, 0]}, ["goal", "off the motor's swimming line"]),
+    ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "fabrication_error": 1.5}, ["fabrication_error", "0 <= error < 1"]),
+    ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "speed": 1}, ["unknown key 'speed'"]),
+])
+def test_bad_fleet_entries_are_one_line(tmp_path, entry, words):
+    path = write(tmp_path, good(fleet=[entry]))
+    with pytest.raises(TugwarInputError) as error:
+        load_lab(path)
+    message = str(error.value)
+    assert "\n" not in message and str(path) in message
+    for word in words:
+        assert word in message
+
+
+def test_duplicate_names_bad_yaml_missing_file_and_bad_motor(tmp_path):
+    entry = {"name": "a", "motor": "fig5", "position": [0.0, 0.0, 0.0]}
+    with pytest.raises(TugwarInputError, match="used twice"):
+        load_lab(write(tmp_path, good(fleet=[entry, entry])))
+    with pytest.raises(TugwarInputError, match="not valid YAML at line"):
+        load_lab(write(tmp_path, "fleet: [unclosed", "broken.yaml"))
+    with pytest.raises(TugwarInputError, match="no such lab file"):
+        load_lab(tmp_path / "missing.yaml")
+    bad_motor = write(tmp_path, "name: m\nhelices:\n- {chirality: 2, pitch_angle: 0.5, turns: 1, magnetization: 1}\n",
+                      "motor.yaml")
+    with pytest.raises(TugwarInputError, match="chirality = 2"):
+        load_lab(write(tmp_path, good(fleet=[{"name": "a", "motor": str(bad_motor), "position": [0, 0, 0]}])))
