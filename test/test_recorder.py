@@ -182,6 +182,29 @@ def test_topic_list_and_regex_select(ros_context, tmp_path):
     lab.destroy_node()
 
 
+def test_context_shutdown_finalizes_the_file(tmp_path, domain_id):
+    """Like rclpy's own SIGINT handler in `tugwar lab`: shutting the context down writes the summary."""
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = Node("lab_publisher", context=context)
+    publisher = node.create_publisher(Float64, "field/frequency", QoSProfile(depth=100))
+    recorder = recorder_node(context, tmp_path / "run.mcap", record_parameters=False)
+    with spinning(context, node, recorder):
+        assert wait_for(lambda: publisher.get_subscription_count() > 0, 10)
+        for index in range(20):
+            publisher.publish(serialize_message(Float64(data=float(index))))
+        assert wait_for(lambda: recorder.message_count == 20, 5)
+    context.shutdown()
+    summary = mcap_reader.read_summary(tmp_path / "run.mcap")
+    assert summary.message_count == 20 and summary.topic("/field/frequency").message_count == 20
+
+
 def test_bad_parameters_are_refused(ros_context, tmp_path):
     with pytest.raises(TugwarInputError, match="regex"):
         recorder_node(ros_context, tmp_path / "a.mcap", topic_regex="(")

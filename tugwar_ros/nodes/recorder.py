@@ -17,6 +17,7 @@ import atexit
 import re
 import signal
 import sys
+import threading
 import time
 import weakref
 from datetime import datetime
@@ -55,9 +56,10 @@ class _ChannelSink:
     """
 
     DRAIN_LIMIT = 500
-    __slots__ = ("writer", "channel_id", "clock", "count", "subscription", "message_type")
+    __slots__ = ("writer", "channel_id", "clock", "count", "subscription", "message_type", "lock")
 
-    def __init__(self, writer: McapRecordingWriter, channel_id: int, clock, message_type):
+    def __init__(self, writer: McapRecordingWriter, channel_id: int, clock, message_type, lock):
+        self.lock = lock
         self.writer = writer
         self.channel_id = channel_id
         self.clock = clock
@@ -72,22 +74,23 @@ class _ChannelSink:
                                 info.get("publication_sequence_number", 0))
 
     def __call__(self, data, info):
-        if self.writer.closed:
-            return
-        self._write(data, info)
-        subscription = self.subscription
-        if subscription is None:
-            return
-        try:
-            with subscription.handle:
-                take = subscription.handle.take_message
-                for _ in range(self.DRAIN_LIMIT):
-                    taken = take(self.message_type, True)
-                    if taken is None:
-                        break
-                    self._write(*taken)
-        except InvalidHandle:
-            pass  # destroyed while draining: the recording is closing
+        with self.lock:
+            if self.writer.closed:
+                return
+            self._write(data, info)
+            subscription = self.subscription
+            if subscription is None:
+                return
+            try:
+                with subscription.handle:
+                    take = subscription.handle.take_message
+                    for _ in range(self.DRAIN_LIMIT):
+                        taken = take(self.message_type, True)
+                        if taken is None:
+                            break
+                        self._write(*taken)
+            except InvalidHandle:
+                pass  # destroyed while draining: the recording is closing
 
 
 class RecorderNode(Node):
@@ -129,6 +132,7 @@ class RecorderNode(Node):
         self._writer = McapRecordingWriter(self.output_path, chunk_size=chunk_size, chunk_seconds=chunk_seconds,
                                            compression=compression, fsync=fsync,
                                            library=f"tugwar_ros {__version__} recorder")
+        self._lock = threading.RLock()  # the writer is shared with close() from other threads
         self._channels: dict[str, int] = {}
         self._sinks: dict[str, _ChannelSink] = {}
         self._raw_subscriptions: dict = {}
@@ -143,8 +147,9 @@ class RecorderNode(Node):
         for path in extra_files:
             self.add_file(path)
         self._discovery_timer = self.create_timer(self._discovery_period, self._discover)
-        self._flush_timer = self.create_timer(min(chunk_seconds / 2, 0.25), self._writer.flush_if_due)
+        self._flush_timer = self.create_timer(min(chunk_seconds / 2, 0.25), self._flush_if_due)
         _open_recorders.add(self)
+        self.context.on_shutdown(self._close_writer)
         self.get_logger().info(f"recording to {self.output_path}")
         self._discover()
 
@@ -160,11 +165,13 @@ class RecorderNode(Node):
 
     def add_metadata(self, name: str, data: dict) -> None:
         """Save a string -> string Metadata record (for example the lab's results)."""
-        self._writer.add_metadata(name, data)
+        with self._lock:
+            self._writer.add_metadata(name, data)
 
     def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream") -> None:
         """Save a whole file's bytes as an Attachment."""
-        self._writer.add_attachment(name, data, media_type)
+        with self._lock:
+            self._writer.add_attachment(name, data, media_type)
 
     def add_file(self, path, name: str | None = None, media_type: str | None = None) -> None:
         """Attach a file from disk (under ``files/<name>`` unless a name is given)."""
@@ -175,13 +182,13 @@ class RecorderNode(Node):
             raise TugwarInputError(f"recorder: cannot attach {path}: {error.strerror or error}") from None
         if media_type is None:
             media_type = "application/yaml" if path.suffix in (".yaml", ".yml") else "application/octet-stream"
-        self._writer.add_attachment(name or mcap_metadata.FILE_PREFIX + path.name, data, media_type)
+        self.add_attachment(name or mcap_metadata.FILE_PREFIX + path.name, data, media_type)
 
     def add_node_parameters(self, node: Node) -> None:
         """Save an in-process node's parameters as metadata ``parameters/<namespace>/<node>``."""
         values = {name: parameter.value for name, parameter in node.get_parameters_by_prefix('').items()}
-        self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + node.get_fully_qualified_name(),
-                                  mcap_metadata.parameters_metadata(values))
+        self.add_metadata(mcap_metadata.PARAMETERS_PREFIX + node.get_fully_qualified_name(),
+                          mcap_metadata.parameters_metadata(values))
         self._known_nodes.add(node.get_fully_qualified_name())
 
     def close(self) -> None:
@@ -190,12 +197,30 @@ class RecorderNode(Node):
             return
         for topic, subscription in list(self._raw_subscriptions.items()):
             self._sinks[topic].subscription = None
-            self.destroy_subscription(subscription)
+            try:
+                self.destroy_subscription(subscription)
+            except Exception:  # noqa: BLE001 - context already shut down: nothing left to destroy
+                pass
         self._raw_subscriptions.clear()
-        self._writer.close()
+        self._close_writer()
+
+    def _close_writer(self) -> None:
+        """Write the summary (also called when the context shuts down, e.g. by rclpy's SIGINT handler)."""
+        with self._lock:
+            if self._writer.closed:
+                return
+            self._writer.close()
         _open_recorders.discard(self)
-        self.get_logger().info(f"wrote {self._writer.message_count} messages on {len(self._channels)} topics "
-                               f"to {self.output_path}")
+        try:
+            self.get_logger().info(f"wrote {self._writer.message_count} messages on {len(self._channels)} topics "
+                                   f"to {self.output_path}")
+        except Exception:  # noqa: BLE001 - logging may be finalized at shutdown
+            pass
+
+    def _flush_if_due(self) -> None:
+        with self._lock:
+            if not self._writer.closed:
+                self._writer.flush_if_due()
 
     def destroy_node(self):
         self.close()
@@ -221,8 +246,11 @@ class RecorderNode(Node):
             self.get_logger().warning(text)
 
     def _discover(self) -> None:
-        if self._writer.closed:
-            return
+        with self._lock:
+            if not self._writer.closed:
+                self._discover_locked()
+
+    def _discover_locked(self) -> None:
         for topic, types in self.get_topic_names_and_types():
             if topic in self._channels or not self._selected(topic):
                 continue
@@ -250,7 +278,8 @@ class RecorderNode(Node):
                                             definition.encode())
         channel_id = self._writer.add_channel(topic, mcap_schema.MESSAGE_ENCODING, schema_id, {
             "offered_qos_profiles": mcap_qos.profiles_yaml(offered), "topic_type_hash": type_hash})
-        sink = _ChannelSink(self._writer, channel_id, self.get_clock() if self._sim_time else None, message_type)
+        sink = _ChannelSink(self._writer, channel_id, self.get_clock() if self._sim_time else None, message_type,
+                            self._lock)
         self._channels[topic] = channel_id
         self._sinks[topic] = sink
         self._raw_subscriptions[topic] = sink.subscription = self.create_subscription(
@@ -291,7 +320,10 @@ class RecorderNode(Node):
         if self._writer.closed or future.result() is None:
             return
         values = {name: mcap_metadata.parameter_value(value) for name, value in zip(names, future.result().values)}
-        self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name, mcap_metadata.parameters_metadata(values))
+        with self._lock:
+            if not self._writer.closed:
+                self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name,
+                                          mcap_metadata.parameters_metadata(values))
 
 
 _open_recorders: "weakref.WeakSet[RecorderNode]" = weakref.WeakSet()
