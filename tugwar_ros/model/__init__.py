@@ -14,7 +14,7 @@ from tugwar_ros.model.analytic import (
     transition_points,
 )
 from tugwar_ros.model.coefficients import HelixArrays, MotorCoefficients, compute_coefficients, motor_coefficients
-from tugwar_ros.model.coupled import CoupledResult, coupled_velocity, helix_rates
+from tugwar_ros.model.coupled import CoupledResult, coupled_velocity, helix_rates, locking_frequency
 from tugwar_ros.model.design import Prescription, design_motor
 from tugwar_ros.model.montecarlo import MonteCarloResult, fabricate, monte_carlo
 from tugwar_ros.model.motor import Helix, Motor, validate_motor
@@ -25,7 +25,7 @@ __all__ = [
     "CoupledResult", "Helix", "HelixArrays", "MODELS", "MonteCarloResult", "Motor", "MotorCoefficients",
     "PhysicalScales", "Prescription", "Profile", "TransitionPoints", "balance_residual", "balanced_turns",
     "brownian_covariance", "compute_coefficients", "coupled_velocity", "crossover_frequency",
-    "decoupled_velocity", "design_motor", "fabricate", "gray_hancock_drag", "helix_rates",
+    "decoupled_velocity", "design_motor", "fabricate", "gray_hancock_drag", "helix_rates", "locking_frequency",
     "mean_rotation_rate", "monte_carlo", "motor_coefficients", "transition_points", "validate_motor",
     "velocity_profile",
 ]

@@ -88,6 +88,20 @@ def helix_rates(response: np.ndarray, field_phase, helix_angle: np.ndarray) -> n
     return np.einsum("bij,bj->bi", response, np.sin(lag))
 
 
+def locking_frequency(coefficients: MotorCoefficients) -> np.ndarray:
+    """The coupled model's first transition, exactly: the largest |f| at which every helix turns
+    with the field, per motor.
+
+    A synchronous state of Eq (18) has dTheta_i/dtau = f for all i, i.e. M_i V_i sin(phi_i) =
+    f sum_k alpha_ik, which exists while |f sum_k alpha_ik| <= M_i V_i for every helix.  The
+    decoupled model's f_1 (Eq 28) drops the off-diagonal alpha_ik.
+    """
+    row_sums = np.abs(np.where(coefficients.mask, coefficients.coupling.sum(axis=2), 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):  # padded slots: 0 / 0, masked out
+        limits = np.where(coefficients.mask, coefficients.torque / row_sums, np.inf)
+    return limits.min(axis=1)
+
+
 def bump(s: np.ndarray) -> np.ndarray:
     """exp(-1 / (s (1 - s))) inside (0, 1), zero outside: the Birkhoff averaging weight.
 
