@@ -288,3 +288,22 @@ def test_message_fields_survive_exactly(tmp_path):
         ((_, read_channel, message),) = list(make_reader(stream, validate_crcs=True).iter_messages())
     assert (read_channel.topic, message.log_time, message.publish_time, message.sequence) == ("/x", 123, 45, 7)
     assert message.data == payload
+
+
+def test_undecodable_schema_is_refused(tmp_path, ros_context):
+    from tugwar_ros.nodes.replay import ReplayNode
+    from tugwar_ros.report import build_report
+
+    path = tmp_path / "bad_schema.mcap"
+    writer = McapRecordingWriter(path, fsync=False)
+    schema = writer.add_schema("std_msgs/msg/Float64", "ros2msg", b"flot64 data\nthis is not a definition ][\n")
+    channel = writer.add_channel("/field/frequency", "cdr", schema, {})
+    writer.add_message(channel, 1, 1, b"\x00\x01\x00\x00" + struct.pack("<d", 1.0))
+    writer.close()
+    with pytest.raises(TugwarInputError, match="schema std_msgs/msg/Float64 cannot be decoded") as caught:
+        ReplayNode(path, context=ros_context)
+    assert "\n" not in str(caught.value)
+    with pytest.raises(TugwarInputError, match="cannot be decoded"):
+        build_report(path, tmp_path / "out")
+    mcap_schema.check_schema("/ok", "std_msgs/msg/Float64", "ros2msg",
+                             mcap_schema.message_definition("std_msgs/msg/Float64").encode())

@@ -66,7 +66,7 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
     """Stream the lab topics of the recording into an Experiment."""
     from rclpy.serialization import deserialize_message
 
-    from tugwar_ros.io.mcap_schema import message_class
+    from tugwar_ros.io.mcap_schema import check_schema, message_class
 
     experiment = Experiment()
     kinds = {}
@@ -76,6 +76,7 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
                                          ("frequency", _FREQUENCY, "std_msgs/msg/Float64")):
             match = pattern.match(topic.topic)
             if match and topic.type_name == type_name:
+                check_schema(topic.topic, topic.type_name, topic.schema_encoding, topic.schema_data)
                 kinds[topic.topic] = (kind, match.group(1) if match.groups() else None, message_class(type_name))
     if not kinds:
         return experiment

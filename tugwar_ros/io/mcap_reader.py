@@ -36,6 +36,7 @@ class TopicSummary:
     message_encoding: str
     offered_qos_profiles: str = ""
     topic_type_hash: str = ""
+    schema_data: bytes = field(default=b"", repr=False)
 
     def rate(self, duration_seconds: float) -> float:
         """Mean message rate over the recording (Hz); 0 for an instant."""
@@ -142,7 +143,7 @@ def read_summary(path) -> RecordingSummary:
             channel_id=channel_id, schema_encoding=schema.encoding if schema else "",
             message_encoding=channel.message_encoding,
             offered_qos_profiles=channel.metadata.get("offered_qos_profiles", ""),
-            topic_type_hash=channel.metadata.get("topic_type_hash", "")))
+            topic_type_hash=channel.metadata.get("topic_type_hash", ""), schema_data=schema.data if schema else b""))
     compressions = sorted({index.compression or "none" for index in summary.chunk_indexes})
     return RecordingSummary(
         path=path, size_bytes=path.stat().st_size, profile=header.profile, library=header.library,

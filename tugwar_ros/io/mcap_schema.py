@@ -131,3 +131,18 @@ def message_class(type_name: str):
         return getattr(module, name)
     except (ImportError, AttributeError):
         raise TugwarInputError(f"message type {type_name} is not installed (no Python module {package}.msg.{name})") from None
+
+
+def check_schema(topic: str, name: str, encoding: str, data: bytes) -> None:
+    """Refuse a schema that a ros2msg decoder (mcap_ros2, Foxglove) cannot build a decoder from."""
+    if encoding != SCHEMA_ENCODING:
+        raise TugwarInputError(f"{topic}: schema {name!r} has encoding {encoding!r}; only {SCHEMA_ENCODING} is supported")
+    try:
+        from mcap_ros2._dynamic import generate_dynamic
+
+        text = bytes(data).decode("utf-8")
+        if name not in generate_dynamic(name, text):
+            raise ValueError("root type missing")
+    except Exception as error:  # noqa: BLE001 - any parse failure of the definition text
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise TugwarInputError(f"{topic}: schema {name} cannot be decoded ({reason[:120]})") from None

@@ -57,6 +57,7 @@ class ReplayNode(Node):
             if topic.message_encoding != mcap_schema.MESSAGE_ENCODING:
                 raise TugwarInputError(f"{topic.topic}: message encoding {topic.message_encoding!r} cannot be "
                                        f"published (only cdr)")
+            mcap_schema.check_schema(topic.topic, topic.type_name, topic.schema_encoding, topic.schema_data)
             mcap_schema.message_class(topic.type_name)
         super().__init__(node_name, **kwargs)
         self.path = self.summary.path
