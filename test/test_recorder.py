@@ -205,6 +205,33 @@ def test_context_shutdown_finalizes_the_file(tmp_path, domain_id):
     assert summary.message_count == 20 and summary.topic("/field/frequency").message_count == 20
 
 
+def test_sim_time_log_times_follow_clock(ros_context, tmp_path):
+    """With use_sim_time the log time is the ROS clock (from /clock), as rosbag2 records in sim time."""
+    from builtin_interfaces.msg import Time
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from rclpy.serialization import serialize_message
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64
+
+    node = Node("sim_publisher", context=ros_context)
+    clock = node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
+    publisher = node.create_publisher(Float64, "field/frequency", QoSProfile(depth=100))
+    recorder = recorder_node(ros_context, tmp_path / "sim.mcap", use_sim_time=True, topics=["field/frequency"],
+                             record_parameters=False)
+    with spinning(ros_context, node, recorder):
+        assert wait_for(lambda: publisher.get_subscription_count() > 0 and clock.get_subscription_count() > 0, 10)
+        for second in (1000, 1001, 1002):
+            clock.publish(Clock(clock=Time(sec=second)))
+            assert wait_for(lambda: recorder.get_clock().now().nanoseconds == second * 10**9, 5)
+            publisher.publish(serialize_message(Float64(data=float(second))))
+            assert wait_for(lambda: recorder.message_count == second - 999, 5)
+    recorder.close()
+    assert [m.log_time for m in mcap_reader.iter_messages(tmp_path / "sim.mcap")] == [1000 * 10**9, 1001 * 10**9, 1002 * 10**9]
+    recorder.destroy_node()
+    node.destroy_node()
+
+
 def test_bad_parameters_are_refused(ros_context, tmp_path):
     with pytest.raises(TugwarInputError, match="regex"):
         recorder_node(ros_context, tmp_path / "a.mcap", topic_regex="(")
