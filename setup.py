@@ -34,6 +34,5 @@ setup(
     maintainer_email="tugwar-ros@example.com",
     description="ROS 2 lab for selective control of multi-helical magnetic micro-swimmers",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
 )

@@ -1,0 +1,110 @@
+"""The `tugwar` command: outputs, and one clean line with exit 2 for every bad input."""
+
+import csv
+import io
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tugwar_ros.cli.main import main
+from tugwar_ros.io.motor_file import motor_from_mapping
+
+from conftest import MOTORS
+
+TUGWAR = str(Path(sys.executable).parent / "tugwar")
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_profile_csv_has_a_column_per_motor(capsys):
+    code, out, _ = run(capsys, "profile", str(MOTORS / "fig5.yaml"), "fig6", "--range", "0", "12", "7")
+    assert code == 0
+    rows = list(csv.reader(io.StringIO(out)))
+    assert rows[0] == ["frequency", "fig5", "fig6"]
+    assert len(rows) == 8
+    assert float(rows[1][1]) == 0.0  # f = 0
+
+
+def test_profile_json_with_critical_frequencies_and_symmetry(capsys, tmp_path):
+    plot = tmp_path / "profile.png"
+    code, out, _ = run(capsys, "profile", "fig6", "--frequencies", "7.5,-7.5,2", "--format", "json",
+                       "--model", "decoupled", "--plot", str(plot))
+    assert code == 0
+    data = json.loads(out)
+    assert data["frequencies"] == [7.5, -7.5, 2.0]
+    fig6 = data["motors"]["fig6"]
+    np.testing.assert_allclose(fig6["critical_frequencies"], [3.667, 5.967, 8.371], atol=1e-3)
+    assert fig6["velocity"][1] == -fig6["velocity"][0]
+    assert plot.stat().st_size > 10_000
+
+
+def test_design_writes_a_motor_and_verifies_it(capsys, tmp_path):
+    out_file = tmp_path / "m.yaml"
+    code, out, err = run(capsys, "design", "--frequencies", "3,5,8", "--velocities", "0,-0.4,0.6",
+                         "--pitch-angle", "0.7854", "--name", "rev", "--out", str(out_file))
+    assert code == 0 and out == ""
+    motor = motor_from_mapping(yaml.safe_load(out_file.read_text()), "m.yaml")
+    assert motor.name == "rev" and motor.helix_count == 3
+    assert "verification" in err and "largest |coupled - prescribed|" in err
+    code, out, _ = run(capsys, "design", "--frequencies", "3,5", "--velocities", "0,0.5", "--pitch-angle", "0.6")
+    assert code == 0 and yaml.safe_load(out)["name"] == "design"
+
+
+def test_montecarlo_is_reproducible(capsys):
+    argv = ["montecarlo", "fig8", "--count", "4", "--error", "0.05", "--seed", "3", "--range", "2", "20", "4",
+            "--model", "decoupled"]
+    first, second = run(capsys, *argv)[1], run(capsys, *argv)[1]
+    assert first == second
+    assert first.splitlines()[0] == "frequency,design,mean,spread,wrong_way_fraction"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["profile", "no_such_motor.yaml", "--range", "0", "1", "3"], "no_such_motor.yaml: no such motor file"),
+    (["profile", "fig5", "--range", "0", "1", "zero"], "COUNT = 'zero' must be an integer"),
+    (["profile", "fig5", "--range", "0", "1", "0"], "COUNT = 0 is out of range"),
+    (["profile", "fig5", "fig5", "--range", "0", "1", "3"], "distinct motor names"),
+    (["profile", "fig5", "--range", "0", "1", "3", "--tolerance", "-1"], "--tolerance = -1.0 is out of range"),
+    (["design", "--frequencies", "5,3", "--velocities", "0,1", "--pitch-angle", "0.7"], "not strictly increasing"),
+    (["design", "--frequencies", "3,5", "--velocities", "0,0", "--pitch-angle", "0.7"], "non-physical"),
+    (["design", "--frequencies", "3,5", "--velocities", "0,1", "--pitch-angle", "1.7"], "pitch_angle = 1.7"),
+    (["montecarlo", "fig8", "--count", "0", "--error", "0.05", "--seed", "1", "--range", "1", "2", "2"],
+     "count = 0"),
+])
+def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert message in err
+    assert len(err.strip().splitlines()) == 1 and err.startswith("tugwar ")
+
+
+@pytest.mark.parametrize("argv", [
+    ["profile", "fig5"],  # no frequency grid
+    ["profile", "fig5", "--frequencies", "1,x"],
+    ["design", "--frequencies", "1,2", "--velocities", "0,1"],  # no pitch angle
+    ["profile", "fig5", "--frequencies", "1", "--model", "exact"],
+])
+def test_usage_errors_exit_2(capsys, argv):
+    with pytest.raises(SystemExit) as exit_info:
+        main(argv)
+    assert exit_info.value.code == 2
+    assert "error:" in capsys.readouterr().err
+
+
+def test_bad_motor_file_from_the_shell_has_no_traceback(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: m\nhelices:\n  - {chirality: 1, pitch_angle: 1.7, turns: 4, magnetization: 6}\n")
+    result = subprocess.run([TUGWAR, "profile", str(bad), "--range", "0", "1", "2"], capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    assert result.stderr.strip() == (f"tugwar profile: error: {bad}: motor 'm', helix 1: pitch_angle = 1.7 is out "
+                                     "of range; allowed: 0 < pitch_angle < pi/2 (1.5708) rad")

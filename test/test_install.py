@@ -1,0 +1,103 @@
+"""Both installs: pip editable (console commands) and colcon build (what `ros2 run` finds)."""
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO
+
+BIN = Path(sys.executable).parent
+
+
+def declared_executables():
+    """The EXECUTABLES dict of setup.py, read without running it."""
+    tree = ast.parse((REPO / "setup.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") == "EXECUTABLES":
+            return ast.literal_eval(node.value)
+    raise AssertionError("setup.py has no EXECUTABLES")
+
+
+def test_pip_install_puts_every_executable_on_path():
+    from importlib.metadata import entry_points
+
+    scripts = {entry.name: entry.value for entry in entry_points(group="console_scripts")}
+    for name, target in declared_executables().items():
+        assert scripts.get(name) == target, f"{name} is not installed as a console command"
+        assert (BIN / name).is_file()
+    result = subprocess.run([str(BIN / "tugwar"), "--version"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and "tugwar_ros" in result.stdout
+
+
+def test_package_layout_for_ament():
+    assert (REPO / "resource" / "tugwar_ros").is_file()
+    config = (REPO / "setup.cfg").read_text()
+    assert "script_dir=$base/lib/tugwar_ros" in config and "install_scripts=$base/lib/tugwar_ros" in config
+    package = (REPO / "package.xml").read_text()
+    assert '<package format="3">' in package and "<build_type>ament_python</build_type>" in package
+
+
+@pytest.fixture(scope="module")
+def colcon_install(tmp_path_factory):
+    colcon = shutil.which("colcon", path=str(BIN)) or shutil.which("colcon")
+    assert colcon, "colcon is installed by scripts/bootstrap.sh (requirements-ros.txt)"
+    workspace = tmp_path_factory.mktemp("workspace")
+    ignore = shutil.ignore_patterns(".venv", ".git", "build", "install", "log", "runs", "figures",
+                                    "__pycache__", "*.egg-info", ".pytest_cache")
+    shutil.copytree(REPO, workspace / "src" / "tugwar_ros", ignore=ignore)
+    result = subprocess.run(
+        [colcon, "build", "--base-paths", "src", "--build-base", "build", "--install-base", "install"],
+        cwd=workspace, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    return workspace / "install"
+
+
+def run_in_install(install: Path, code: str):
+    """Python in an environment with the colcon install sourced, as `ros2 run` would have it."""
+    script = f'source "{install}/setup.bash" && "{sys.executable}" -c "$CODE"'
+    environment = dict(os.environ, CODE=code)
+    return subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=120, env=environment)
+
+
+def test_colcon_build_installs_what_ros2_run_finds(colcon_install):
+    names = sorted(declared_executables())
+    code = f"""
+import os
+from ament_index_python.packages import get_package_prefix, get_package_share_directory, get_packages_with_prefixes
+prefix = get_package_prefix('tugwar_ros')
+share = get_package_share_directory('tugwar_ros')
+assert 'tugwar_ros' in get_packages_with_prefixes()
+assert os.path.isfile(os.path.join(share, 'package.xml'))
+assert os.path.isfile(os.path.join(share, 'config', 'motors', 'fig5.yaml'))
+for name in {names!r}:
+    path = os.path.join(prefix, 'lib', 'tugwar_ros', name)
+    assert os.access(path, os.X_OK), path
+print(prefix)
+"""
+    result = run_in_install(colcon_install, code)
+    assert result.returncode == 0, result.stderr
+    assert Path(result.stdout.strip()).resolve() == (colcon_install / "tugwar_ros").resolve()
+
+
+def test_colcon_installed_tugwar_runs_from_the_install(colcon_install):
+    """`ros2 run tugwar_ros tugwar profile fig5 ...` is lib/tugwar_ros/tugwar with the install sourced."""
+    code = """
+import subprocess, sys
+from ament_index_python.packages import get_package_prefix
+exe = get_package_prefix('tugwar_ros') + '/lib/tugwar_ros/tugwar'
+out = subprocess.run([exe, 'profile', 'fig5', '--frequencies', '2,7', '--model', 'decoupled'],
+                     capture_output=True, text=True, timeout=60)
+assert out.returncode == 0, out.stderr
+print(out.stdout)
+"""
+    result = run_in_install(colcon_install, code)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().splitlines()[0] == "frequency,fig5"
+    # the install carries the package itself (this venv's editable install would shadow it here)
+    installed = list((colcon_install / "tugwar_ros" / "lib").glob("python3*/site-packages/tugwar_ros/model/coupled.py"))
+    assert installed, "colcon did not install the tugwar_ros package"
