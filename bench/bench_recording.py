@@ -361,7 +361,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer, shorter trials")
     args = parser.parse_args(argv)
-    rates = (5000, 10000, 20000) if args.quick else (5000, 10000, 15000, 20000, 30000)
+    rates = (5000, 10000, 20000) if args.quick else (5000, 10000, 20000, 30000, 45000)
     with tempfile.TemporaryDirectory(prefix="tugwar_bench_") as directory:
         directory = Path(directory)
         bench_throughput(rates, 2.0 if args.quick else 3.0, directory)

@@ -232,6 +232,59 @@ def test_sim_time_log_times_follow_clock(ros_context, tmp_path):
     node.destroy_node()
 
 
+def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
+    """The real lab nodes (`tugwar lab`'s list) for a few wall seconds in sim time, recorded with an
+    independent raw listener on every lab topic: per topic the recording is exactly the listener's
+    byte sequence from the recorder's first message on; the report then finds every motor."""
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+
+    from tugwar_ros.cli.lab import build_lab_nodes
+    from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.report import build_report
+
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    path = tmp_path / "lab.mcap"
+    recorder = recorder_node(ros_context, path, use_sim_time=True, lab_file=str(lab.path))
+    listener = Node("independent_listener", context=ros_context)
+    heard = {}
+    lab_nodes = build_lab_nodes(ros_context, lab, time_scale=20.0)
+    with spinning(ros_context, recorder, listener, *lab_nodes):
+        def subscribe_new():
+            for topic, types in listener.get_topic_names_and_types():
+                if topic not in heard and topic not in ("/rosout", "/parameter_events") and len(types) == 1:
+                    heard[topic] = []
+                    listener.create_subscription(mcap_schema.message_class(types[0]), topic,
+                                                 lambda data, info, topic=topic: heard[topic].append(data),
+                                                 QoSProfile(depth=1000), raw=True)
+            return len(heard) >= 10
+
+        assert wait_for(subscribe_new, 10, interval=0.05)
+        assert wait_for(lambda: recorder.message_count > 500, 20)
+        time.sleep(2.0)
+        for node in lab_nodes:
+            node.destroy_node()  # publishing stops; what is in flight is delivered to both
+        time.sleep(0.5)
+    recorder.close()
+    recorded = {}
+    for message in mcap_reader.iter_messages(path):
+        recorded.setdefault(message.topic, []).append(message.data)
+    lab_topics = [t for t in recorded if "field" in t or "swimmers" in t or "selector" in t]
+    assert {"/field/state", "/field/frequency", "/swimmers/poses", "/selector/status"} <= set(lab_topics)
+    for topic in lab_topics:
+        ours, theirs = recorded[topic], heard.get(topic, [])
+        assert ours and theirs, topic
+        # whoever subscribed later has a suffix of the other's sequence; after that, every message
+        # is the same, in the same order (payloads repeat, so try every alignment)
+        longer, shorter = (theirs, ours) if len(theirs) >= len(ours) else (ours, theirs)
+        assert longer[len(longer) - len(shorter):] == shorter, (topic, len(ours), len(theirs))
+    result = build_report(path, tmp_path / "report")
+    assert set(result["motors"]) == set(lab.names) and all(m["samples"] > 10 for m in result["motors"].values())
+    assert set(result["bands_hz"]) == set(lab.names)
+    recorder.destroy_node()
+    listener.destroy_node()
+
+
 def test_bad_parameters_are_refused(ros_context, tmp_path):
     with pytest.raises(TugwarInputError, match="regex"):
         recorder_node(ros_context, tmp_path / "a.mcap", topic_regex="(")
