@@ -16,3 +16,6 @@ selector:
     settle_time: 0.5           # s
     max_passes: 3
     autostart: true
+    robustness: 0.05           # trust the model to +-5 % in frequency
+    progress_window: 1.5       # s
+    progress_fraction: 0.25

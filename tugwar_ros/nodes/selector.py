@@ -57,6 +57,11 @@ SPECS = (
     Spec("rest_frequency", -1.0, "field frequency between moves, Hz; < 0: automatic (below every band, or 0)",
          -1.0, 1000.0),
     Spec("settle_time", 0.5, "rest between moves before checking the goal again, s", 0.0, 60.0),
+    Spec("robustness", 0.05, "trust the model only to +- this fraction of the frequency (fabrication error)",
+         0.0, 0.5),
+    Spec("progress_window", 1.5, "a move that makes less than progress_fraction of its predicted progress "
+         "in this time gets its frequency blocked, s", 0.05, 600.0),
+    Spec("progress_fraction", 0.25, "see progress_window", 0.0, 1.0),
     Spec("max_passes", 3, "passes over the fleet to fix motors the others' moves displaced", 1, 100),
     Spec("goals", [0.0], "goals, x y z per motor in fleet order, m; [0.0]: the lab file's goals",
          vector_length=0),
@@ -108,6 +113,32 @@ def velocity_table(lab: Lab, amplitude: float, max_frequency: float, resolution:
         points = transition_points(coefficients, row).frequencies * omega / TWO_PI
         critical[row, : points.size] = points
     return VelocityTable(frequencies, velocity, selectivity, amplitude, critical)
+
+
+def robust_table(table: VelocityTable, margin: float) -> VelocityTable:
+    """The table as the selector trusts it: each entry the worst case within +-``margin`` x |F|.
+
+    A real motor's step-out frequencies differ from its design (fabrication error, the coupled
+    dynamics), so the peak of a profile, a cusp at a step-out frequency, is the least reliable
+    place to run.  Here the speed is the smallest |U| and the selectivity the smallest S within the
+    window, and a sign change inside the window makes the speed 0.
+    """
+    if margin <= 0:
+        return table
+    frequencies, velocity = table.frequencies, table.velocity
+    spacing = float(np.min(np.diff(frequencies)))
+    robust_velocity = np.zeros_like(velocity)
+    robust_selectivity = np.zeros_like(table.selectivity)
+    size = frequencies.size
+    for index, frequency in enumerate(frequencies):
+        half = int(math.ceil(margin * abs(frequency) / spacing))
+        window = slice(max(0, index - half), min(size, index + half + 1))
+        chunk = velocity[:, window]
+        consistent = np.all(np.sign(chunk) == np.sign(velocity[:, index:index + 1]), axis=1)
+        robust_velocity[:, index] = np.where(consistent, np.sign(velocity[:, index]) * np.abs(chunk).min(axis=1), 0.0)
+        robust_selectivity[:, index] = table.selectivity[:, window].min(axis=1)
+    return VelocityTable(frequencies, robust_velocity, robust_selectivity, table.amplitude,
+                         table.critical_frequencies)
 
 
 def operating_band(table: VelocityTable, row: int, min_selectivity: float) -> tuple[float, float, float]:
@@ -242,7 +273,7 @@ class Selector(Node):
     def _apply(self, parameters) -> None:
         names = {parameter.name for parameter in parameters}
         self.config = params.values(self, SPECS)
-        if names & {"model", "max_frequency", "frequency_resolution"}:
+        if names & {"model", "max_frequency", "frequency_resolution", "robustness"}:
             self.table = None  # rebuilt at the next decision
             self.region = None
         if "goals" in names:
@@ -314,6 +345,9 @@ class Selector(Node):
         self.region = None  # the band and sense of the current move (a mask over the table)
         self.region_sign = 0.0
         self.region_motor = None
+        self.progress_start = None
+        if getattr(self, "table", None) is not None:
+            self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
 
     # decisions ----------------------------------------------------------------------------
     def now(self) -> float:
@@ -323,13 +357,16 @@ class Selector(Node):
         amplitude = self.amplitude if self.amplitude is not None else self.lab.reference_field
         if self.table is None or abs(amplitude - self.table.amplitude) > 0.01 * self.table.amplitude:
             c = self.config
-            self.table = velocity_table(self.lab, amplitude, c["max_frequency"], c["frequency_resolution"], c["model"])
+            self.model_table = velocity_table(self.lab, amplitude, c["max_frequency"], c["frequency_resolution"],
+                                              c["model"])
+            self.table = robust_table(self.model_table, c["robustness"])
+            self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
             self.region = None
             self.rest = (rest_frequency(self.table) if c["rest_frequency"] < 0
                          else min(c["rest_frequency"], c["max_frequency"]))
             bands = []
             for row, name in enumerate(self.names):
-                low, high, best = operating_band(self.table, row, c["min_selectivity"])
+                low, high, best = operating_band(self.model_table, row, c["min_selectivity"])
                 bands.append(f"{name} {low:.2f}-{high:.2f} Hz (S <= {best:.3g})")
             self.get_logger().info(f"{c['model']} velocity tables at {amplitude * 1e3:g} mT; bands: "
                                    + "; ".join(bands) + f"; rest at {self.rest:g} Hz")
@@ -341,6 +378,9 @@ class Selector(Node):
     def set_mode(self, mode: str) -> None:
         self.mode = mode
         self.mode_since = self.now()
+        if mode == "moving":  # a new move: its progress is measured from here
+            self.decision = None
+            self.progress_start = None
 
     def tick(self) -> None:
         if self.positions is None or (self.amplitude is None and self.mode == "waiting"):
@@ -414,19 +454,58 @@ class Selector(Node):
         """
         c = self.config
         sign = math.copysign(1.0, error)
+        self.check_progress(error)
+        allowed = ~self.blocked[self.selected]
         if self.region is None or self.region_sign != sign or self.region_motor != self.selected:
             best = choose_frequency(self.table, self.selected, error, math.inf,
-                                    selectivity_target=c["selectivity_target"], min_speed=c["min_speed"])
+                                    selectivity_target=c["selectivity_target"], min_speed=c["min_speed"],
+                                    region=allowed)
             if best is None:
                 return None
-            mask = candidate_mask(self.table, self.selected, error, c["min_speed"])
+            mask = candidate_mask(self.table, self.selected, error, c["min_speed"]) & allowed
             self.region, self.region_sign, self.region_motor = run_around(mask, best.index), sign, self.selected
             self.decision = None  # a new move: no previous frequency to stay near
+            self.progress_start = None
         cap = max(abs(error) / c["approach_time"], c["min_speed"])
         previous = self.decision.frequency if self.decision is not None else None
         return choose_frequency(self.table, self.selected, error, cap, selectivity_target=c["selectivity_target"],
                                 min_speed=c["min_speed"], min_selectivity=c["min_selectivity"], region=self.region,
                                 previous=previous)
+
+    def check_progress(self, error: float) -> None:
+        """Feedback on the model: a frequency that does not move the motor as predicted is blocked.
+
+        Every ``progress_window`` s of a move, the measured progress toward the goal is compared
+        with the predicted |U| x time; below ``progress_fraction`` of it, the commanded frequency
+        (both senses, +- ``robustness``) is blocked for this motor and the band chosen again.
+        """
+        c, now = self.config, self.now()
+        decision = self.decision
+        if decision is None or self.mode != "moving":
+            self.progress_start = None
+            return
+        drifted = self.progress_start is not None and abs(decision.frequency - self.progress_start[2]) > (
+            c["robustness"] * abs(self.progress_start[2]) + c["frequency_resolution"])
+        if self.progress_start is None or drifted:  # a new frequency: measure afresh
+            self.progress_start = (now, abs(error), decision.frequency)
+            return
+        started, distance, _ = self.progress_start
+        elapsed = now - started
+        if elapsed < c["progress_window"]:
+            return
+        predicted = abs(decision.velocity) * elapsed
+        progress = distance - abs(error)
+        self.progress_start = (now, abs(error), decision.frequency)
+        if progress >= c["progress_fraction"] * min(predicted, distance):
+            return
+        frequency = abs(decision.frequency)
+        width = max(c["robustness"] * frequency, 2 * c["frequency_resolution"])
+        self.blocked[self.selected] |= np.abs(np.abs(self.table.frequencies) - frequency) <= width
+        self.region = None
+        self.get_logger().warning(
+            f"'{self.names[self.selected]}' moved {progress * 1e6:+.2f} um toward its goal in {elapsed:.2g} s at "
+            f"{decision.frequency:+.2f} Hz; the model predicted {predicted * 1e6:.2f} um: avoiding "
+            f"|F| = {frequency - width:.2f}..{frequency + width:.2f} Hz for it")
 
     def next_motor(self, error: np.ndarray, start: int):
         """The next motor (cyclic from ``start``) out of tolerance; a wrap-around starts a new pass."""

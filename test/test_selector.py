@@ -1,0 +1,160 @@
+"""selector: its tables and choices, and the closed loop over DDS in sim time (decoupled model in
+the selector, coupled model with fabrication error in the simulator)."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+import yaml
+
+rclpy = pytest.importorskip("rclpy")
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from geometry_msgs.msg import PointStamped  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from tugwar_ros.cli.lab import build_lab_nodes, largest_drift  # noqa: E402
+from tugwar_ros.errors import TugwarInputError  # noqa: E402
+from tugwar_ros.io.lab_file import load_lab  # noqa: E402
+from tugwar_ros.nodes.selector import (  # noqa: E402
+    Selector, choose_frequency, operating_band, rest_frequency, velocity_table)
+
+from conftest import MOTORS, REPO  # noqa: E402
+
+
+def spin_until(executor, predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+        if predicate():
+            return True
+    return False
+
+
+@pytest.fixture(scope="module")
+def lab():
+    return load_lab(REPO / "config" / "lab.yaml")
+
+
+@pytest.fixture(scope="module")
+def table(lab):
+    return velocity_table(lab, lab.reference_field, 15.0, 0.02)
+
+
+def test_table_is_odd_in_frequency_and_bands_are_separated(lab, table):
+    assert np.allclose(table.velocity, -table.velocity[:, ::-1], atol=1e-15)  # U(-F) = -U(F)
+    bands = [operating_band(table, row, 5.0) for row in range(3)]
+    for (low, high, best), (next_low, _, _) in zip(bands, bands[1:]):
+        assert low < high < next_low  # each band below the next motor's
+    assert all(best > 40 for _, _, best in bands)
+    # the field rests below every band, where these balanced motors do not move
+    rest = rest_frequency(table)
+    assert 0 < rest < bands[0][0]
+    index = int(np.argmin(np.abs(table.frequencies - rest)))
+    assert np.abs(table.velocity[:, index]).max() < 1e-3 * np.abs(table.velocity).max()
+
+
+def test_amplitude_scales_the_frequencies(lab, table):
+    doubled = velocity_table(lab, 2 * lab.reference_field, 15.0, 0.02)
+    assert np.allclose(doubled.critical_frequencies, 2 * table.critical_frequencies)
+
+
+@pytest.mark.parametrize("row, error", [(0, 1e-5), (1, -1e-5), (2, 1e-5), (2, -1e-5)])
+def test_choice_moves_the_selected_motor_the_right_way_most_selectively(table, row, error):
+    decision = choose_frequency(table, row, error, math.inf, selectivity_target=50.0, min_speed=2e-7)
+    assert math.copysign(1.0, decision.velocity) == math.copysign(1.0, error)
+    assert decision.selectivity >= 0.9 * min(50.0, table.selectivity[row][
+        np.sign(table.velocity[row]) == np.sign(error)].max())
+    assert decision.others * 20 < abs(decision.velocity)
+    slow = choose_frequency(table, row, error, 0.5e-6, selectivity_target=50.0, min_speed=2e-7, min_selectivity=5.0)
+    assert abs(slow.velocity) <= 0.5e-6 + 1e-12 and slow.selectivity >= 5.0  # near a goal: slow but selective
+
+
+def test_choice_is_none_when_the_motor_cannot_move_that_way(lab):
+    table = velocity_table(lab, lab.reference_field, 0.5, 0.02)  # every band is above 0.5 Hz
+    assert choose_frequency(table, 1, 1e-5, math.inf, selectivity_target=50.0, min_speed=2e-7) is None
+
+
+def test_parameters_are_validated_and_goals_come_from_a_topic(ros_context, lab):
+    selector = Selector(lab=lab, context=ros_context)
+    try:
+        for name, value in (("model", "magic"), ("goal_tolerance", 0.0), ("goals", [1.0, 2.0]),
+                            ("control_rate", math.nan), ("max_passes", 0)):
+            result = selector.set_parameters([Parameter(name, value=value)])[0]
+            assert not result.successful and result.reason, name
+        goals = [0.0, 0.0, 1e-5, 0.0, 0.0, 2e-5, 2e-5, 0.0, 3e-5]
+        assert selector.set_parameters([Parameter("goals", value=goals)])[0].successful
+        assert np.allclose(selector.goals[:, 2], [1e-5, 2e-5, 3e-5])
+        assert np.allclose(selector.goals[:, 0], lab.positions()[:, 0])  # projected onto each swimming line
+        publisher_node = Node("goal_sender", context=ros_context)
+        publisher = publisher_node.create_publisher(PointStamped, "swimmers/mid/goal", 10)
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(selector)
+        executor.add_node(publisher_node)
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, 5.0)
+        message = PointStamped()
+        message.point.x, message.point.z = 0.0, -7e-6
+        publisher.publish(message)
+        assert spin_until(executor, lambda: abs(selector.goals[1, 2] + 7e-6) < 1e-12, 5.0)
+        message.point.z = math.nan
+        publisher.publish(message)
+        spin_until(executor, lambda: False, 0.2)
+        assert selector.goals[1, 2] == pytest.approx(-7e-6)
+        executor.shutdown(timeout_sec=1.0)
+        publisher_node.destroy_node()
+    finally:
+        selector.destroy_node()
+    with pytest.raises(TugwarInputError, match="goals has 2 numbers"):
+        Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("goals", value=[1.0, 2.0])])
+
+
+def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
+    """Closed loop: coupled simulator with 2 % fabrication error, decoupled selector, 20x sim time."""
+    data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
+    for entry in data["fleet"]:
+        entry["motor"] = str(MOTORS / f"{entry['motor'].split('/')[-1]}")
+    data["seed"] = 11
+    path = tmp_path / "lab.yaml"
+    path.write_text(yaml.safe_dump(data))
+    lab = load_lab(path)
+    nodes = build_lab_nodes(ros_context, lab, time_scale=20.0)
+    watcher = Node("status_watcher", context=ros_context)
+    status = {}
+    watcher.create_subscription(DiagnosticArray, "selector/status",
+                                lambda m: status.update({s.name: {v.key: v.value for v in s.values} for s in m.status}),
+                                10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    for node in nodes + [watcher]:
+        executor.add_node(node)
+    field, simulator, selector = nodes
+    tracks, selected = [], []
+
+    def done():
+        if selector.positions is not None:
+            tracks.append(simulator.fleet.displacement().copy())
+            selected.append(selector.selected if selector.mode == "moving" else -1)
+        return selector.mode == "done"
+
+    try:
+        assert spin_until(executor, done, 60.0), f"not done: mode {selector.mode}, sim time {simulator.now:.1f} s"
+        final = simulator.fleet.positions()
+        error = np.linalg.norm(final - lab.goals(), axis=1)
+        assert np.all(error <= 1.0e-6), error
+        # the selector really moved them: each went far, and while another moved, drift stayed small
+        tracks = np.array(tracks)
+        names = [lab.names[k] if k >= 0 else "" for k in selected]
+        drift = largest_drift(np.arange(len(tracks)), tracks, names, lab.names)
+        travel = np.abs(lab.goals()[:, 2] - lab.positions()[:, 2])
+        assert np.all(travel > 1.5e-5)
+        assert np.all(drift < 0.25 * travel), (drift, travel)  # bounded: far less than its own trip
+        assert np.all(drift > 0)  # they did drift a little: the model is not the simulator
+        assert spin_until(executor, lambda: status.get("selector", {}).get("mode") == "done", 5.0)
+        assert all(status[f"selector/{n}"]["reached"] == "true" for n in lab.names)
+        assert simulator.now < 200.0  # sim seconds
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        for node in nodes + [watcher]:
+            node.destroy_node()
