@@ -1,0 +1,82 @@
+"""``tugwar lab`` as a user runs it: a subprocess over DDS on this machine, in sim time."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from conftest import MOTORS, REPO
+
+TUGWAR = os.path.join(os.path.dirname(sys.executable), "tugwar")
+
+
+def run_lab(domain_id, *arguments, timeout=90):
+    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
+    return subprocess.run([TUGWAR, "lab", "--domain-id", str(domain_id), *arguments], capture_output=True,
+                          text=True, timeout=timeout, env=environment)
+
+
+def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path, domain_id):
+    results, plot = tmp_path / "lab.json", tmp_path / "lab.png"
+    result = run_lab(domain_id, "--time-scale", "20", "--json", str(results), "--plot", str(plot))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].split()[:7] == ["motor", "start", "um", "goal", "um", "final", "um"]
+    assert [line.split()[0] for line in lines[1:4]] == ["low", "mid", "high"]
+    assert "every motor at its goal" in lines[4]
+    data = json.loads(results.read_text())
+    assert data["finished"] is True
+    assert data["sim_time_s"] < 200 and data["wall_time_s"] < 60
+    for motor in data["motors"]:
+        assert motor["error_m"] <= 1.0e-6
+        assert abs(motor["final_m"] - motor["goal_m"]) <= 1.0e-6
+        assert motor["largest_drift_m"] < 0.25 * abs(motor["goal_m"] - motor["start_m"])
+        assert 0 < motor["time_s"] <= data["sim_time_s"]
+    assert len(data["time_s"]) == len(data["positions_m"]) > 100
+    assert min(data["frequency_hz"]) < 0 < max(data["frequency_hz"])  # both senses of rotation were used
+    assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
+    data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
+    del data["characteristic_frequency"]
+    data["physical"] = {"magnetization": 94.243, "wire_radius": 1.0e-7, "viscosity": 1.0e-3}  # Omega = 2 pi rad/s
+    data["temperature"] = 293.0
+    for entry in data["fleet"]:
+        entry["motor"] = str(MOTORS / entry["motor"].split("/")[-1])
+    path = tmp_path / "thermal.yaml"
+    path.write_text(yaml.safe_dump(data))
+    results = tmp_path / "thermal.json"
+    result = run_lab(domain_id, "--lab", str(path), "--time-scale", "20", "--json", str(results))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "thermal noise at 293 K" in result.stderr
+    assert all(m["error_m"] <= 1.0e-6 for m in json.loads(results.read_text())["motors"])
+
+
+@pytest.mark.parametrize("arguments, words", [
+    (["--time-scale", "0"], ["--time-scale", "allowed"]),
+    (["--lab", "/nonexistent/lab.yaml"], ["no such lab file"]),
+])
+def test_bad_options_are_one_line_errors(domain_id, arguments, words):
+    result = run_lab(domain_id, *arguments, timeout=30)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tugwar lab: error:")
+    for word in words:
+        assert word in lines[0]
+
+
+def test_lab_without_goals_is_refused(tmp_path, domain_id):
+    data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
+    for entry in data["fleet"]:
+        entry["motor"] = str(MOTORS / entry["motor"].split("/")[-1])
+    del data["fleet"][1]["goal"]
+    path = tmp_path / "nogoal.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = run_lab(domain_id, "--lab", str(path), timeout=30)
+    assert result.returncode == 2 and "motor 'mid' has no goal" in result.stderr
