@@ -214,13 +214,15 @@ def test_sim_time_log_times_follow_clock(ros_context, tmp_path):
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
 
-    node = Node("sim_publisher", context=ros_context)
-    clock = node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
-    publisher = node.create_publisher(Float64, "field/frequency", QoSProfile(depth=100))
     recorder = recorder_node(ros_context, tmp_path / "sim.mcap", use_sim_time=True, topics=["field/frequency"],
                              record_parameters=False)
+    node = Node("sim_publisher", context=ros_context)  # publishers appear after the recorder started
+    clock = node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
+    publisher = node.create_publisher(Float64, "field/frequency", QoSProfile(depth=100))
     with spinning(ros_context, node, recorder):
+        # discovery runs on the wall clock: the topic is found before any /clock message
         assert wait_for(lambda: publisher.get_subscription_count() > 0 and clock.get_subscription_count() > 0, 10)
+        assert recorder.get_clock().now().nanoseconds == 0
         for second in (1000, 1001, 1002):
             clock.publish(Clock(clock=Time(sec=second)))
             assert wait_for(lambda: recorder.get_clock().now().nanoseconds == second * 10**9, 5)

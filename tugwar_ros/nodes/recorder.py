@@ -25,6 +25,7 @@ from pathlib import Path
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 
@@ -146,8 +147,10 @@ class RecorderNode(Node):
                 self._writer.add_attachment(name, data, media_type)
         for path in extra_files:
             self.add_file(path)
-        self._discovery_timer = self.create_timer(self._discovery_period, self._discover)
-        self._flush_timer = self.create_timer(min(chunk_seconds / 2, 0.25), self._flush_if_due)
+        # wall-clock (steady) timers: in sim time they must run before /clock starts and not 20x faster
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._discovery_timer = self.create_timer(self._discovery_period, self._discover, clock=steady)
+        self._flush_timer = self.create_timer(min(chunk_seconds / 2, 0.25), self._flush_if_due, clock=steady)
         _open_recorders.add(self)
         self.context.on_shutdown(self._close_writer)
         self.get_logger().info(f"recording to {self.output_path}")
