@@ -80,3 +80,49 @@ def test_lab_without_goals_is_refused(tmp_path, domain_id):
     path.write_text(yaml.safe_dump(data))
     result = run_lab(domain_id, "--lab", str(path), timeout=30)
     assert result.returncode == 2 and "motor 'mid' has no goal" in result.stderr
+
+
+def test_the_same_experiment_as_three_processes_with_params_files(ros_context, domain_id):
+    """The README's separate-process recipe: each node with its params file, sim time, Ctrl-C."""
+    import signal
+    import time
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
+    binaries = os.path.dirname(sys.executable)
+    commands = {
+        "swimmer_simulator": ["-p", "use_sim_time:=true", "-p", "time_scale:=20.0"],
+        "field_generator": ["-p", "use_sim_time:=true"],
+        "selector": ["-p", "use_sim_time:=true"],
+    }
+    processes = {
+        name: subprocess.Popen([os.path.join(binaries, name), "--ros-args", "--params-file",
+                                str(REPO / "config" / f"{name}_params.yaml"), *extra],
+                               env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for name, extra in commands.items()}
+    node = Node("recipe_watcher", context=ros_context)
+    modes = []
+    node.create_subscription(DiagnosticArray, "selector/status",
+                             lambda m: modes.extend(s.message for s in m.status if s.name == "selector"), 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and not (modes and modes[-1] == "done"):
+            executor.spin_once(timeout_sec=0.05)
+        assert modes and modes[-1] == "done", modes[-5:]
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        outputs = {}
+        for name, process in processes.items():
+            process.send_signal(signal.SIGINT)
+        for name, process in processes.items():
+            outputs[name] = process.communicate(timeout=20)
+    for name, process in processes.items():
+        assert process.returncode == 0, (name, outputs[name][1][-2000:])
+        assert "Traceback" not in outputs[name][1], name
+    assert "every motor within" in outputs["selector"][1]
