@@ -154,3 +154,27 @@ def test_cli_replay_and_unknown_topic(tmp_path, capsys, domain_id, monkeypatch):
     assert main(["replay", str(path), "--topics", "/nope"]) == 2
     error = capsys.readouterr().err.strip()
     assert "/nope not in" in error and "\n" not in error
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
+def test_replay_process_stops_cleanly_on_signals(tmp_path, domain_id, how):
+    import os
+    import signal
+    import subprocess
+
+    path = tmp_path / "run.mcap"
+    write_recording(path, count=50)
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    process = subprocess.Popen([sys.executable, "-m", "tugwar_ros.nodes.replay", str(path), "--loop", "--delay", "0"],
+                               env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(2.0)
+        assert process.poll() is None  # looping
+        process.send_signal(getattr(signal, how))
+        output, errors = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    assert process.returncode == 0, errors
+    assert output.startswith("replayed ") and "Traceback" not in errors

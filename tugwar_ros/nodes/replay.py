@@ -174,22 +174,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args, context=None) -> ReplayStatistics:
-    """Replay as the command line asked; SIGINT stops it cleanly."""
+    """Replay as the command line asked; SIGINT and SIGTERM stop it cleanly after the current message."""
+    import signal
+
+    from rclpy.signals import SignalHandlerOptions
+
     own_context = context is None
     if own_context:
         context = rclpy.Context()
-        rclpy.init(context=context)
+        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = None
+    previous = {}
     try:
         node = ReplayNode(args.file, rate=args.rate, start_offset=args.start_offset, loop=args.loop,
                           topics=args.topics, clock_frequency=args.clock or 0.0, context=context)
+        if threading.current_thread() is threading.main_thread():
+            previous = {sig: signal.signal(sig, lambda signum, frame: node.stop())
+                        for sig in (signal.SIGINT, signal.SIGTERM)}
         node.wait_for_subscribers(max(args.delay, 0.0))
-        try:
-            return node.play()
-        except KeyboardInterrupt:
-            node.stop()
-            return node.statistics
+        return node.play()
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if node is not None:
             node.destroy_node()
         if own_context:
