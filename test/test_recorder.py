@@ -349,6 +349,7 @@ def test_recorder_process_survives_signals(ros_context, domain_id, tmp_path, how
         assert not report.had_footer
         recorded = [message.data for message in mcap_reader.iter_messages(fixed)]
         assert len(recorded) >= len(first)
+        assert mcap_reader.read_metadata(fixed)["tugwar_ros"]["package_version"]  # written at start: kept
     else:
         assert process.returncode == 0, process.stderr.read().decode()
         recorded = [message.data for message in mcap_reader.iter_messages(path)]
