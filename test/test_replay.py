@@ -92,7 +92,7 @@ def test_rate_offset_and_topic_filter(ros_context, tmp_path):
     listener = Node("listener", context=ros_context)
     frequency = []
     subscribe(listener, "/field/frequency", "std_msgs/msg/Float64", frequency)
-    replay = ReplayNode(path, rate=2.0, start_offset=0.3, topics=["/field/frequency"], context=ros_context)
+    replay = ReplayNode(path, rate=2.0, start_offset=0.3, topics=["field/frequency"], context=ros_context)
     assert list(replay.publishers_by_topic) == ["/field/frequency"]
     with spinning(ros_context, listener):
         assert replay.wait_for_subscribers(10)
