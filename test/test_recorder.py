@@ -356,3 +356,46 @@ def test_recorder_process_survives_signals(ros_context, domain_id, tmp_path, how
         assert len(recorded) == len(published)  # everything received before the signal is kept
     assert recorded == published[: len(recorded)]
     node.destroy_node()
+
+
+def test_cli_record_for_a_duration(tmp_path, domain_id, monkeypatch, capsys):
+    """`tugwar record --duration` records what another node publishes and exits 0 with a valid file."""
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    from tugwar_ros.cli.main import main
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    node = Node("cli_publisher", context=context)
+    publisher = node.create_publisher(Float64, "/field/frequency", QoSProfile(depth=100))
+    stop = threading.Event()
+    sent = []
+
+    def publish():
+        while not stop.is_set():
+            if publisher.get_subscription_count():
+                data = serialize_message(Float64(data=float(len(sent))))
+                publisher.publish(data)
+                sent.append(data)
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=publish, daemon=True)
+    thread.start()
+    path = tmp_path / "cli.mcap"
+    try:
+        assert main(["record", "--duration", "2", "-o", str(path), "--topics", "field/frequency",
+                     "--lab", str(REPO / "config" / "lab.yaml")]) == 0
+    finally:
+        stop.set()
+        thread.join(5)
+        node.destroy_node()
+        context.try_shutdown()
+    assert capsys.readouterr().out.strip() == str(path)
+    recorded = [message.data for message in mcap_reader.iter_messages(path)]
+    assert len(recorded) > 20 and recorded == sent[: len(recorded)]
+    assert "lab/lab.yaml" in mcap_reader.read_summary(path).attachment_names
