@@ -278,7 +278,15 @@ class SwimmerSimulator(Node):
         self.pose_array.poses = [Pose(orientation=orientation) for _ in self.names]
         self.helix_names = [[f"{name}/helix_{k + 1}" for k in np.flatnonzero(self.fleet.mask[row])]
                             for row, name in enumerate(self.names)]
-        self.marker_geometry = self._marker_geometry()
+        self.motor_messages = []  # reused each publish: only stamps and numbers change
+        for row in range(len(self.names)):
+            pose, helices = PoseStamped(), JointState()
+            pose.header.frame_id = helices.header.frame_id = frame
+            helices.name = self.helix_names[row]
+            self.motor_messages.append((pose, helices))
+        self.marker_array = None  # built at the first markers publish
+        q = axis_quaternion(self.lab.rotation_axis)
+        self.axis_rotation = np.array([q.x, q.y, q.z, q.w])
         self.timer = self.create_timer(1.0 / self.config["clock_rate"], self.tick, clock=self.steady)
         noise = f", thermal noise at {self.lab.temperature:g} K" if self.fleet.noise_factor is not None else ""
         errors = [m.fabrication_error for m in self.lab.fleet]
@@ -382,15 +390,12 @@ class SwimmerSimulator(Node):
         if self.pose_publishers:
             angles = self.fleet.angle.tolist()
             rates = self.fleet.rate.tolist()
-            for row, name in enumerate(self.names):
-                message = PoseStamped()
-                message.header.stamp, message.header.frame_id = stamp, frame
-                message.pose = self.pose_array.poses[row]
-                self.pose_publishers[row].publish(message)
-                helices = JointState()
-                helices.header.stamp, helices.header.frame_id = stamp, frame
+            for row, (pose, helices) in enumerate(self.motor_messages):
+                pose.header.stamp = stamp
+                pose.pose = self.pose_array.poses[row]
+                self.pose_publishers[row].publish(pose)
                 count = len(self.helix_names[row])
-                helices.name = self.helix_names[row]
+                helices.header.stamp = stamp
                 helices.position = angles[row][:count]
                 helices.velocity = rates[row][:count]
                 self.helix_publishers[row].publish(helices)
@@ -398,47 +403,55 @@ class SwimmerSimulator(Node):
             self.last_markers = self.state_time
             self.markers_publisher.publish(self.markers(stamp))
 
-    def _marker_geometry(self):
-        """Per real helix: (row, helix, local points (K, 3) in units of R before rotation by Theta)."""
-        arrays, geometry = self.fleet.helix_arrays, []
+    def _make_markers(self) -> MarkerArray:
+        """One LINE_STRIP per real helix, its points fixed in the helix's own frame (z = swimming
+        axis, lengths in m); each publish only moves and turns the marker's pose by Theta_i."""
+        arrays, length = self.fleet.helix_arrays, self.lab.length_scale
+        palette = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74)]
+        array, rows, helices = MarkerArray(), [], []
         for row in range(self.fleet.count):
             offset = 0.0
             for k in np.flatnonzero(self.fleet.mask[row]):
                 radius, turns = arrays.radius[row, k], arrays.turns[row, k]
                 wavelength = TWO_PI * radius / math.tan(arrays.pitch_angle[row, k])
-                s = np.linspace(0.0, turns, max(8, int(24 * turns)) + 1)
-                local = np.stack([radius * np.cos(TWO_PI * s * arrays.chirality[row, k]),
-                                  radius * np.sin(TWO_PI * s * arrays.chirality[row, k]),
-                                  offset + wavelength * s], axis=1)
-                geometry.append((row, int(k), local))
+                s = np.linspace(0.0, turns, max(8, int(16 * turns)) + 1)
+                turn = TWO_PI * s * arrays.chirality[row, k]
+                local = length * np.stack([radius * np.cos(turn), radius * np.sin(turn), offset + wavelength * s], 1)
                 offset += wavelength * turns
-        return geometry
+                marker = Marker()
+                marker.header.frame_id = self.config["frame_id"]
+                marker.ns, marker.id = self.names[row], int(k)
+                marker.type, marker.action = Marker.LINE_STRIP, Marker.ADD
+                marker.scale.x = 0.3 * length
+                r, g, b = palette[row % len(palette)]
+                marker.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
+                marker.points = [Point(x=x, y=y, z=z) for x, y, z in local.tolist()]
+                array.markers.append(marker)
+                rows.append(row)
+                helices.append(int(k))
+        self.marker_rows, self.marker_helices = np.array(rows, dtype=int), np.array(helices, dtype=int)
+        return array
 
     def markers(self, stamp) -> MarkerArray:
         """Each helix as a LINE_STRIP, turned by its angle Theta_i and moved with its motor."""
-        from tugwar_ros.nodes.field_generator import rotation_basis
-
-        e1, e2, axis = rotation_basis(self.lab.rotation_axis)
-        positions = self.fleet.positions()
-        length = self.lab.length_scale
-        palette = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74)]
-        array = MarkerArray()
-        for row, k, local in self.marker_geometry:
-            angle = self.fleet.angle[row, k]
-            c, s = math.cos(angle), math.sin(angle)
-            x, y = c * local[:, 0] - s * local[:, 1], s * local[:, 0] + c * local[:, 1]
-            points = positions[row] + length * (x[:, None] * e1 + y[:, None] * e2 + local[:, 2:3] * axis)
-            marker = Marker()
-            marker.header.stamp, marker.header.frame_id = stamp, self.config["frame_id"]
-            marker.ns, marker.id = self.names[row], k
-            marker.type, marker.action = Marker.LINE_STRIP, Marker.ADD
-            marker.pose.orientation.w = 1.0
-            marker.scale.x = 0.3 * length
-            r, g, b = palette[row % len(palette)]
-            marker.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
-            marker.points = [Point(x=px, y=py, z=pz) for px, py, pz in points.tolist()]
-            array.markers.append(marker)
-        return array
+        if self.marker_array is None:
+            self.marker_array = self._make_markers()
+        rows, helices = self.marker_rows, self.marker_helices
+        positions = self.fleet.positions()[rows]
+        half = 0.5 * self.fleet.angle[rows, helices]
+        a = self.axis_rotation  # (x, y, z, w): z -> swimming axis, then a turn by Theta about it
+        turn = np.stack([np.zeros_like(half), np.zeros_like(half), np.sin(half), np.cos(half)], axis=1)
+        x = a[3] * turn[:, 0] + a[0] * turn[:, 3] + a[1] * turn[:, 2] - a[2] * turn[:, 1]
+        y = a[3] * turn[:, 1] - a[0] * turn[:, 2] + a[1] * turn[:, 3] + a[2] * turn[:, 0]
+        z = a[3] * turn[:, 2] + a[0] * turn[:, 1] - a[1] * turn[:, 0] + a[2] * turn[:, 3]
+        w = a[3] * turn[:, 3] - a[0] * turn[:, 0] - a[1] * turn[:, 1] - a[2] * turn[:, 2]
+        for marker, (px, py, pz), qx, qy, qz, qw in zip(self.marker_array.markers, positions.tolist(), x.tolist(),
+                                                        y.tolist(), z.tolist(), w.tolist()):
+            marker.header.stamp = stamp
+            pose = marker.pose
+            pose.position.x, pose.position.y, pose.position.z = px, py, pz
+            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = qx, qy, qz, qw
+        return self.marker_array
 
 
 def main(args=None) -> int:
