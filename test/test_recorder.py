@@ -251,6 +251,8 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     listener = Node("independent_listener", context=ros_context)
     heard = {}
     lab_nodes = build_lab_nodes(ros_context, lab, time_scale=20.0)
+    for node in lab_nodes:  # what `tugwar lab` should do: save each node's parameters directly
+        recorder.add_node_parameters(node)
     with spinning(ros_context, recorder, listener, *lab_nodes):
         def subscribe_new():
             for topic, types in listener.get_topic_names_and_types():
@@ -280,6 +282,9 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
         # is the same, in the same order (payloads repeat, so try every alignment)
         longer, shorter = (theirs, ours) if len(theirs) >= len(ours) else (ours, theirs)
         assert longer[len(longer) - len(shorter):] == shorter, (topic, len(ours), len(theirs))
+    names = mcap_reader.read_summary(path).metadata_names
+    assert len(names) == len(set(names))  # each node's parameters once, though the services answered too
+    assert {"parameters/field_generator", "parameters/swimmer_simulator", "parameters/selector"} <= set(names)
     result = build_report(path, tmp_path / "report")
     assert set(result["motors"]) == set(lab.names) and all(m["samples"] > 10 for m in result["motors"].values())
     assert set(result["bands_hz"]) == set(lab.names)

@@ -140,6 +140,7 @@ class RecorderNode(Node):
         self._warned: set[str] = set()
         self._known_nodes: set[str] = set()
         self._parameter_requests: dict = {}
+        self._saved_parameters: set[str] = set()
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._writer.add_metadata(mcap_metadata.RUN_METADATA, mcap_metadata.run_metadata(self.context.get_domain_id()))
         if lab_file:
@@ -190,9 +191,11 @@ class RecorderNode(Node):
     def add_node_parameters(self, node: Node) -> None:
         """Save an in-process node's parameters as metadata ``parameters/<namespace>/<node>``."""
         values = {name: parameter.value for name, parameter in node.get_parameters_by_prefix('').items()}
-        self.add_metadata(mcap_metadata.PARAMETERS_PREFIX + node.get_fully_qualified_name(),
-                          mcap_metadata.parameters_metadata(values))
-        self._known_nodes.add(node.get_fully_qualified_name())
+        full_name = node.get_fully_qualified_name()
+        with self._lock:
+            self._known_nodes.add(full_name)
+            self._saved_parameters.add(full_name)  # a service request still in flight is ignored
+            self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name, mcap_metadata.parameters_metadata(values))
 
     def close(self) -> None:
         """Finish the file (last chunk, summary, footer). Idempotent; the node stays usable."""
@@ -324,7 +327,8 @@ class RecorderNode(Node):
             return
         values = {name: mcap_metadata.parameter_value(value) for name, value in zip(names, future.result().values)}
         with self._lock:
-            if not self._writer.closed:
+            if not self._writer.closed and full_name not in self._saved_parameters:
+                self._saved_parameters.add(full_name)
                 self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name,
                                           mcap_metadata.parameters_metadata(values))
 
