@@ -121,7 +121,7 @@ class _Batch:
         self.drive = np.where(mask, frequency[:, None], 0.0)  # padded slots stay still
         self.own_gain = np.where(mask, gain - correction * propulsion * gain, 1.0)  # G_jj
         self.time = np.zeros(count)
-        self.phase = np.zeros((count, width))
+        self.phase = np.zeros((count, width))  # every helix starts aligned with the field
         self.rate = self.rhs(self.phase)
         self.window_level = np.zeros((count, width))
         self.steps = np.zeros(count, dtype=np.int64)
@@ -206,7 +206,7 @@ def coupled_velocity(
     frequencies,
     *,
     tolerance: float = 2e-4,
-    step: float = 0.5,
+    step: float = 0.8,
     min_cycles: int = 4,
     max_steps: int = 200_000,
     chunk: int = 16,
@@ -233,7 +233,17 @@ def coupled_velocity(
     motor_of, frequency_of = (a.ravel() for a in np.meshgrid(np.arange(motors), np.arange(frequencies.size),
                                                               indexing="ij"))
     magnitude = np.abs(frequencies[frequency_of])
-    index = np.flatnonzero(magnitude > 0)  # f = 0: nothing turns, U = 0
+    # Below the locking frequency the synchronous state exists and is stable: every helix turns with
+    # the field and <U_hat> = f sum_j A_j exactly (Eq 33).  It is the state a lab reaches by raising
+    # the frequency from rest, and it needs no integration.  f = 0: nothing turns.
+    synchronous = magnitude <= locking_frequency(coefficients)[motor_of]
+    index = np.flatnonzero(~synchronous)
+    flat = {name: np.zeros(motors * frequencies.size) for name in ("velocity", "error", "steps")}
+    flat_converged = np.ones(motors * frequencies.size, dtype=bool)
+    flat_rates = np.zeros((motors * frequencies.size, width))
+    locked = np.flatnonzero(synchronous)
+    flat["velocity"][locked] = magnitude[locked] * coefficients.propulsion_sum[motor_of[locked]]
+    flat_rates[locked] = np.where(coefficients.mask[motor_of[locked]], magnitude[locked, None], 0.0)
     motor_of, magnitude = motor_of[index], magnitude[index]
 
     response = coefficients.response[motor_of]
@@ -257,10 +267,6 @@ def coupled_velocity(
     batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, mask,
                    magnitude, step / rate_bound, window, lock_threshold, index)
 
-    flat = {name: np.zeros(motors * frequencies.size) for name in ("velocity", "error", "steps")}
-    flat_converged = np.ones(motors * frequencies.size, dtype=bool)
-    flat_rates = np.zeros((motors * frequencies.size, width))
-
     while batch.index.size:
         batch.advance(chunk)
         window_over = batch.time >= batch.window_start + batch.window
@@ -281,7 +287,7 @@ def coupled_velocity(
             flat_converged[target] = passed[done]
             flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - full[done], 0.0)
         again = window_over & ~done
-        batch.restart(again, np.where(long_enough, 2.0, np.minimum(needed / batch.window, 64.0)))
+        batch.restart(again, np.clip(needed / batch.window, 2.0, 64.0))
         if done.any():
             batch.keep(~done)
 
