@@ -126,3 +126,35 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
         assert process.returncode == 0, (name, outputs[name][1][-2000:])
         assert "Traceback" not in outputs[name][1], name
     assert "every motor within" in outputs["selector"][1]
+
+
+def test_ctrl_c_stops_tugwar_lab_cleanly(domain_id):
+    import signal
+    import time
+
+    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
+    process = subprocess.Popen([TUGWAR, "lab", "--time-scale", "1", "--domain-id", str(domain_id)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environment)
+    time.sleep(2.5)
+    process.send_signal(signal.SIGINT)
+    out, err = process.communicate(timeout=20)
+    assert process.returncode == 130
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "tugwar lab: interrupted"
+
+
+@pytest.mark.parametrize("command, arguments, words", [
+    ("swimmer_simulator", ["-p", "lab_file:=/nonexistent/lab.yaml"], ["no such lab file"]),
+    ("swimmer_simulator", ["-p", "max_step:=0.5"], ["max_step", "0.5"]),
+    ("selector", ["-p", "model:=magic"], ["model = 'magic'", "allowed: coupled, decoupled"]),
+    ("selector", ["-p", "goal_tolerance:=1"], ["goal_tolerance", "wrong type"]),
+])
+def test_node_commands_refuse_bad_input_in_one_line(domain_id, command, arguments, words):
+    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
+    result = subprocess.run([os.path.join(os.path.dirname(sys.executable), command), "--ros-args", *arguments],
+                            capture_output=True, text=True, timeout=30, env=environment)
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"{command}: error: ")
+    for word in words:
+        assert word in lines[0]

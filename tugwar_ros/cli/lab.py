@@ -149,7 +149,7 @@ def largest_drift(times: np.ndarray, axial: np.ndarray, selected: list[str], nam
 
 def run(args) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from tugwar_ros.io.lab_file import load_lab
 
@@ -166,8 +166,12 @@ def run(args) -> int:
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
+    from rclpy.signals import SignalHandlerOptions
+
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
+    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the spin loop below, which stops
+    # the lab and shuts its private context down cleanly
+    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
     nodes, executor = [], None
     recording = Recording()
     try:
@@ -185,7 +189,7 @@ def run(args) -> int:
         wall = time.monotonic() - start
         finished = recording.mode == "done"
         sim_time = simulator.now
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):
         print("tugwar lab: interrupted", file=sys.stderr)
         return 130
     finally:

@@ -169,7 +169,9 @@ def run(node_factory: Callable, program: str, args: Iterable[str] | None = None)
         node = node_factory()
         rclpy.spin(node)
     except TugwarInputError as error:
-        print(f"{program}: error: {error}", file=sys.stderr)
+        message = str(error)
+        message = message[len(program) + 2:] if message.startswith(f"{program}: ") else message
+        print(f"{program}: error: {message}", file=sys.stderr)
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
