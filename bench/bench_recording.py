@@ -4,10 +4,14 @@
    (std_msgs/Float64, 16 bytes serialized) at increasing rates for a few seconds each, over DDS
    (LOCALHOST, reliable, deep queues); the recorder (RecorderNode in a SingleThreadedExecutor, one
    core) must receive and write every one.  Baseline: a plain raw subscription that only counts,
-   same executor.  Printed: the highest rate with zero loss, messages/s and MB/s actually handled.
+   same executor.  Printed per trial: the rate really offered by the publisher, what arrived, the
+   loss and the rate handled; then the highest sustained rate (min of offered and handled) with
+   zero loss, and MB/s (file bytes written for the recorder, payload for the baseline).
 2. Bytes per recorded lab-second for a synthetic lab-like message mix at the lab's rates (field/*
    200 Hz, swimmers/* 50 Hz, markers and status 10 Hz, /clock 100 Hz, 3 motors), written through
    the recorder's writer (zstd, lz4, none).  Baseline: the raw serialized bytes of the same messages.
+   2b. The same for a short run of the real lab nodes (``tugwar lab``'s list, sim time x20),
+   recorded live by the recorder in sim time.
 3. Replay timing error: a 3 s lab-like recording replayed into a subscriber; |arrival - schedule|
    median and 99th percentile.  Baseline: the same messages published from memory by a plain
    sleep-until loop in the same process.
@@ -139,26 +143,29 @@ def throughput_trial(kind: str, rate: float, seconds: float, directory: Path) ->
 
 def bench_throughput(rates, seconds, directory) -> None:
     print("1. sustained recording throughput (Float64, 16-byte messages, publisher in another process)")
-    print(f"   {'rate/s':>8} {'kind':>9} {'sent':>7} {'received':>8} {'loss':>6} {'msg/s':>8} {'MB/s':>6}")
+    print(f"   {'target/s':>8} {'kind':>9} {'sent':>7} {'offered/s':>9} {'received':>8} {'loss':>6} {'handled/s':>9} {'MB/s':>6}")
     best = {"recorder": None, "baseline": None}
     for rate in rates:
         for kind in ("baseline", "recorder"):
             trial = throughput_trial(kind, rate, seconds, directory)
             loss = trial["sent"] - trial["received"]
             handled = trial["received"] / trial["seconds"]
+            offered = trial["sent"] / trial["publish_seconds"]
             megabytes = (trial.get("file_bytes", trial["payload_bytes"])) / trial["seconds"] / 1e6
-            print(f"   {rate:8.0f} {kind:>9} {trial['sent']:7d} {trial['received']:8d} {loss:6d} {handled:8.0f} {megabytes:6.2f}",
-                  flush=True)
-            if loss == 0 and trial["sent"] > 0 and (best[kind] is None or rate > best[kind][0]):
-                best[kind] = rate, handled, megabytes
+            print(f"   {rate:8.0f} {kind:>9} {trial['sent']:7d} {offered:9.0f} {trial['received']:8d} {loss:6d} "
+                  f"{handled:9.0f} {megabytes:6.2f}", flush=True)
+            sustained = min(offered, handled)  # what was really offered and kept up with
+            if loss == 0 and trial["sent"] > 0 and (best[kind] is None or sustained > best[kind][0]):
+                best[kind] = sustained, handled, megabytes
     for kind in ("baseline", "recorder"):
         if best[kind]:
             rate, handled, megabytes = best[kind]
-            print(f"   {kind}: zero loss up to {rate:.0f} msg/s (handled {handled:.0f} msg/s, {megabytes:.2f} MB/s)")
+            print(f"   {kind}: sustained {rate:.0f} msg/s with zero loss ({megabytes:.2f} MB/s"
+                  f"{' written to the file' if kind == 'recorder' else ' of payload'})")
         else:
             print(f"   {kind}: lost messages at every rate tried")
     if best["recorder"] and best["baseline"]:
-        print(f"   ratio recorder/baseline (highest zero-loss rate): {best['recorder'][0] / best['baseline'][0]:.2f}")
+        print(f"   ratio recorder/baseline (sustained zero-loss msg/s): {best['recorder'][0] / best['baseline'][0]:.2f}")
 
 
 def lab_mix(seconds: float):
@@ -282,6 +289,50 @@ def bench_size(seconds, directory) -> None:
               f"(written at {len(mix) / took:,.0f} msg/s by the writer alone)")
 
 
+def bench_real_lab(wall_seconds, directory) -> None:
+    """The real lab nodes (``tugwar lab``'s list, sim time x20) recorded for ``wall_seconds``."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from tugwar_ros.io import mcap_reader
+    from tugwar_ros.nodes.recorder import RecorderNode
+
+    try:
+        from tugwar_ros.cli.lab import build_lab_nodes
+        from tugwar_ros.io.lab_file import load_lab
+    except ImportError as error:
+        print(f"2b. real lab run: skipped ({error})")
+        return
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=DOMAIN)
+    lab = load_lab(None)
+    nodes = build_lab_nodes(context, lab, time_scale=20.0)
+    path = directory / "real_lab.mcap"
+    recorder = RecorderNode(context=context, parameter_overrides=[
+        Parameter("output", value=str(path)), Parameter("use_sim_time", value=True),
+        Parameter("lab_file", value=str(lab.path))])
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes + [recorder]:
+        executor.add_node(node)
+    started = time.monotonic()
+    while time.monotonic() - started < wall_seconds:
+        executor.spin_once(timeout_sec=0.05)
+    recorder.close()
+    for node in nodes + [recorder]:
+        node.destroy_node()
+    executor.shutdown()
+    context.try_shutdown()
+    summary = mcap_reader.read_summary(path)
+    raw = sum(len(message.data) for message in mcap_reader.iter_messages(path))
+    seconds = max(summary.duration_seconds, 1e-9)
+    print(f"2b. real lab run (tugwar lab's nodes, x20 sim time, {wall_seconds:.0f} s wall = {seconds:.0f} lab-s, "
+          f"{summary.message_count} messages on {len(summary.topics)} topics)")
+    print(f"   baseline (raw serialized bytes): {raw / seconds:10.0f} B/lab-s")
+    print(f"   recorded file (zstd, with schemas, indexes, lab and motor files): {summary.size_bytes / seconds:10.0f} B/lab-s"
+          f"  ratio {summary.size_bytes / max(raw, 1):5.3f}")
+
+
 def bench_replay(seconds, directory) -> None:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -366,6 +417,7 @@ def main(argv=None) -> int:
         directory = Path(directory)
         bench_throughput(rates, 2.0 if args.quick else 3.0, directory)
         bench_size(10.0 if args.quick else 30.0, directory)
+        bench_real_lab(3.0 if args.quick else 6.0, directory)
         bench_replay(3.0, directory)
     return 0
 
