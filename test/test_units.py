@@ -33,6 +33,19 @@ def test_step_out_frequencies_in_hertz_scale_with_the_field():
     np.testing.assert_allclose(to_hertz(to_nondimensional_frequency(hertz, 62.8), 62.8), hertz)
 
 
+def test_conversions_round_trip_and_step_out_in_hertz():
+    from tugwar_ros.model import motor_coefficients, transition_points
+
+    f = np.array([0.5, 5.965, -8.48])
+    np.testing.assert_allclose(SCALES.frequency(SCALES.hertz(f)), f)
+    u = np.array([0.0, 1.02, -0.3])
+    np.testing.assert_allclose(SCALES.velocity(SCALES.metres_per_second(u)), u)
+    assert SCALES.metres_per_second(1.0) == pytest.approx(SCALES.length_scale * SCALES.characteristic_frequency)
+    step_out = transition_points(motor_coefficients([load_motor(MOTORS / "fig5.yaml")])).frequencies
+    hertz = SCALES.hertz(step_out)
+    np.testing.assert_allclose(SCALES.at_field(3 * SCALES.field).hertz(step_out), 3 * hertz)
+
+
 def test_gray_hancock_coefficients():
     perpendicular, parallel = gray_hancock_drag(1e-3, 1e-7, 4e-6)
     log = math.log(80.0)

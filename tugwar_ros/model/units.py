@@ -95,6 +95,22 @@ class PhysicalScales:
     def at_field(self, field: float) -> "PhysicalScales":
         return replace(self, field=field)
 
+    def hertz(self, frequency):
+        """Nondimensional f -> field rotation frequency in Hz, F = f Omega / (2 pi)."""
+        return to_hertz(frequency, self.characteristic_frequency)
+
+    def frequency(self, hertz):
+        """Field rotation frequency in Hz -> nondimensional f = 2 pi F / Omega."""
+        return to_nondimensional_frequency(hertz, self.characteristic_frequency)
+
+    def metres_per_second(self, velocity):
+        """Nondimensional U_hat -> m/s, U = U_hat R Omega."""
+        return np.asarray(velocity, dtype=float) * self.velocity_scale
+
+    def velocity(self, metres_per_second):
+        """m/s -> nondimensional U_hat = U / (R Omega)."""
+        return np.asarray(metres_per_second, dtype=float) / self.velocity_scale
+
 
 def to_nondimensional_frequency(hertz, characteristic_frequency: float):
     """f = omega_h / Omega = 2 pi F / Omega."""
