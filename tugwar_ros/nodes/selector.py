@@ -41,6 +41,7 @@ from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
 TWO_PI = 2.0 * math.pi
+COUPLED_POINTS = 150  # positive frequencies at which the coupled model is averaged for a table
 
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True),
@@ -97,9 +98,17 @@ def velocity_table(lab: Lab, amplitude: float, max_frequency: float, resolution:
     frequencies = np.concatenate([-positive[:0:-1], positive])
     omega = lab.characteristic_frequency_at(amplitude)
     coefficients = motor_coefficients(lab.motors)
-    nondimensional = TWO_PI * frequencies / omega  # f = 2 pi F / Omega_B
-    profile = velocity_profile(coefficients, nondimensional, model=model)
-    velocity = lab.length_scale * omega * profile.velocity  # U = R Omega_B U_hat
+    if model == "coupled" and count > COUPLED_POINTS:
+        # the coupled averages cost seconds per hundred frequencies: compute them on a coarser
+        # grid of |F| and interpolate (U is odd in F: U(-F) = -U(F))
+        coarse = np.linspace(0.0, max_frequency, COUPLED_POINTS + 1)
+        profile = velocity_profile(coefficients, TWO_PI * coarse / omega, model=model)
+        magnitude = np.stack([np.interp(np.abs(frequencies), coarse, row) for row in profile.velocity])
+        velocity_hat = np.sign(frequencies) * magnitude
+    else:
+        nondimensional = TWO_PI * frequencies / omega  # f = 2 pi F / Omega_B
+        velocity_hat = velocity_profile(coefficients, nondimensional, model=model).velocity
+    velocity = lab.length_scale * omega * velocity_hat  # U = R Omega_B U_hat
     magnitude = np.abs(velocity)
     if velocity.shape[0] > 1:
         others = np.stack([np.delete(magnitude, row, axis=0).max(axis=0) for row in range(velocity.shape[0])])
@@ -257,6 +266,7 @@ class Selector(Node):
                                      lambda message, row=row: self.on_goal(row, message), 10)
         self.create_service(Trigger, "selector/restart", self.on_restart)
         self.restart()
+        self.ensure_table()  # at the lab's reference field, before spinning (the coupled model takes seconds)
         self.timer = self.create_timer(1.0 / self.config["control_rate"], self.tick)
 
     # parameters ---------------------------------------------------------------------------
@@ -384,7 +394,7 @@ class Selector(Node):
 
     def tick(self) -> None:
         if self.positions is None or (self.amplitude is None and self.mode == "waiting"):
-            self.command = 0.0 if self.table is None else self.rest
+            self.command = self.rest
             self.publish()
             return
         self.ensure_table()
