@@ -158,3 +158,36 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
         executor.shutdown(timeout_sec=1.0)
         for node in nodes + [watcher]:
             node.destroy_node()
+
+
+def test_follows_the_field_amplitude_and_rejects_nan_poses(ros_context, lab):
+    """Omega is linear in B (Eq 15): a stronger field moves every band up; NaN poses are ignored."""
+    from geometry_msgs.msg import Pose, PoseArray
+
+    from tugwar_ros.nodes.field_generator import FieldGenerator
+
+    generator = FieldGenerator(context=ros_context, parameter_overrides=[Parameter("command_timeout", value=0.0)])
+    selector = Selector(lab=lab, context=ros_context)
+    sender = Node("pose_sender", context=ros_context)
+    poses = sender.create_publisher(PoseArray, "swimmers/poses", 10)
+    executor = SingleThreadedExecutor(context=ros_context)
+    for node in (generator, selector, sender):
+        executor.add_node(node)
+    try:
+        message = PoseArray(poses=[Pose() for _ in lab.names])
+        message.poses[0].position.z = math.nan
+        assert spin_until(executor, lambda: poses.get_subscription_count() > 0, 5.0)
+        poses.publish(message)
+        assert spin_until(executor, lambda: selector.rejected_poses == 1, 5.0)
+        assert selector.positions is None
+        message.poses[0].position.z = 0.0
+        poses.publish(message)
+        assert spin_until(executor, lambda: selector.positions is not None and selector.table is not None, 5.0)
+        before = selector.table.critical_frequencies.copy()
+        assert generator.set_parameters([Parameter("amplitude", value=0.0075)])[0].successful
+        assert spin_until(executor, lambda: selector.table.amplitude == pytest.approx(0.0075), 5.0)
+        assert np.allclose(selector.table.critical_frequencies, 1.5 * before)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        for node in (generator, selector, sender):
+            node.destroy_node()
