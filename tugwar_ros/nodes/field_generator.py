@@ -33,10 +33,10 @@ TWO_PI = 2.0 * math.pi
 
 SPECS = (
     Spec("publish_rate", 200.0, "rate of field/state, field/frequency and field/vector, Hz", 1.0, 5000.0),
-    Spec("max_frequency", 15.0, "largest |rotation frequency| the coils may run, Hz; commands beyond are clamped",
+    Spec("max_frequency", 15.0, "largest magnitude of the rotation frequency, Hz; commands beyond are clamped",
          0.0, 1000.0),
     Spec("max_slew_rate", 50.0, "largest rate of change of the rotation frequency, Hz/s", 1e-3, 1e6),
-    Spec("amplitude", 0.005, "field amplitude B = mu0 |h|, T", 0.0, 1.0),
+    Spec("amplitude", 0.005, "field amplitude B (= mu0 times the field strength), T", 0.0, 1.0),
     Spec("rotation_axis", [0.0, 0.0, 1.0], "axis the field turns about (right-handed for F > 0), lab frame, "
          "3 numbers, normalized", vector_length=3),
     Spec("command_timeout", 1.0, "ramp to 0 Hz when no command arrived for this long, s; 0 = hold the last command",
