@@ -299,6 +299,9 @@ def test_bad_parameters_are_refused(ros_context, tmp_path):
         recorder_node(ros_context, tmp_path / "b.mcap", compression="gzip")
     with pytest.raises(TugwarInputError, match="lab file"):
         recorder_node(ros_context, tmp_path / "c.mcap", lab_file=str(tmp_path / "missing.yaml"))
+    with pytest.raises(TugwarInputError, match="file to attach"):
+        recorder_node(ros_context, tmp_path / "d.mcap", metadata_files=[str(tmp_path / "missing.txt")])
+    assert not list(tmp_path.glob("*.mcap"))  # refused before any file was created
 
 
 def _recorder_process(path, domain_id, *extra):

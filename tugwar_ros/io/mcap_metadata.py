@@ -79,6 +79,14 @@ def lab_files(lab_path) -> list[tuple[str, bytes, str]]:
     return files
 
 
+def extra_file(path) -> tuple[str, bytes, str]:
+    """(``files/<file name>``, bytes, media type) of any other file to save with a run."""
+    path = Path(path)
+    data = _read(path, "file to attach")
+    media_type = "application/yaml" if path.suffix in (".yaml", ".yml") else "application/octet-stream"
+    return FILE_PREFIX + path.name, data, media_type
+
+
 def parameters_metadata(parameters: dict) -> dict[str, str]:
     """name -> value as one-line YAML (what ``ros2 param dump`` would print)."""
     return {name: yaml.safe_dump(value, default_flow_style=True, width=10**9).strip().removesuffix("...").strip()

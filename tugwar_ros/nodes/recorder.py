@@ -129,6 +129,9 @@ class RecorderNode(Node):
 
         from tugwar_ros import __version__
 
+        # read every file to save before the recording file exists: a bad one refuses the run cleanly
+        attachments = mcap_metadata.lab_files(lab_file) if lab_file else []
+        attachments += [mcap_metadata.extra_file(path) for path in extra_files]
         self.output_path = Path(output) if output else default_output_path()
         self._writer = McapRecordingWriter(self.output_path, chunk_size=chunk_size, chunk_seconds=chunk_seconds,
                                            compression=compression, fsync=fsync,
@@ -143,11 +146,8 @@ class RecorderNode(Node):
         self._saved_parameters: set[str] = set()
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         self._writer.add_metadata(mcap_metadata.RUN_METADATA, mcap_metadata.run_metadata(self.context.get_domain_id()))
-        if lab_file:
-            for name, data, media_type in mcap_metadata.lab_files(lab_file):
-                self._writer.add_attachment(name, data, media_type)
-        for path in extra_files:
-            self.add_file(path)
+        for name, data, media_type in attachments:
+            self._writer.add_attachment(name, data, media_type)
         # wall-clock (steady) timers: in sim time they must run before /clock starts and not 20x faster
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery_timer = self.create_timer(self._discovery_period, self._discover, clock=steady)
@@ -178,15 +178,9 @@ class RecorderNode(Node):
             self._writer.add_attachment(name, data, media_type)
 
     def add_file(self, path, name: str | None = None, media_type: str | None = None) -> None:
-        """Attach a file from disk (under ``files/<name>`` unless a name is given)."""
-        path = Path(path)
-        try:
-            data = path.read_bytes()
-        except OSError as error:
-            raise TugwarInputError(f"recorder: cannot attach {path}: {error.strerror or error}") from None
-        if media_type is None:
-            media_type = "application/yaml" if path.suffix in (".yaml", ".yml") else "application/octet-stream"
-        self.add_attachment(name or mcap_metadata.FILE_PREFIX + path.name, data, media_type)
+        """Attach a file from disk (under ``files/<file name>`` unless a name is given)."""
+        default_name, data, default_type = mcap_metadata.extra_file(path)
+        self.add_attachment(name or default_name, data, media_type or default_type)
 
     def add_node_parameters(self, node: Node) -> None:
         """Save an in-process node's parameters as metadata ``parameters/<namespace>/<node>``."""
