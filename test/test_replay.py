@@ -126,6 +126,14 @@ def test_clock_and_loop(ros_context, tmp_path):
     frequency, clock = [], []
     subscribe(listener, "/field/frequency", "std_msgs/msg/Float64", frequency)
     subscribe(listener, "/clock", "rosgraph_msgs/msg/Clock", clock)
+    with_clock = tmp_path / "with_clock.mcap"
+    writer = McapRecordingWriter(with_clock, fsync=False)
+    for topic, type_name in (("/clock", "rosgraph_msgs/msg/Clock"), ("/field/frequency", "std_msgs/msg/Float64")):
+        schema = writer.add_schema(type_name, "ros2msg", mcap_schema.message_definition(type_name).encode())
+        writer.add_message(writer.add_channel(topic, "cdr", schema, {}), 1, 1, b"\x00\x01\x00\x00" + bytes(8))
+    writer.close()
+    assert ReplayNode(with_clock, context=ros_context, node_name="a").topics == ["/clock", "/field/frequency"]
+    assert ReplayNode(with_clock, clock_frequency=100.0, context=ros_context, node_name="b").topics == ["/field/frequency"]
     replay = ReplayNode(path, loop=True, clock_frequency=200.0, topics=["/field/frequency"], context=ros_context)
     with spinning(ros_context, listener):
         assert replay.wait_for_subscribers(10)

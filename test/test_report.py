@@ -79,6 +79,7 @@ def test_report_summarizes_the_experiment(tmp_path):
         assert data.startswith(b"\x89PNG") and len(data) > 10_000
         assert f'src="{image}"' in (out / "index.html").read_text()
     assert json.loads((out / "summary.json").read_text())["motors"]["mid"]["samples"] == 81
+    assert "<td>/lab/selector</td><td>goal_tolerance</td><td>1.0e-06</td>" in (out / "index.html").read_text()
     text = summary_text(read_summary(path))
     assert "/swimmers/high/pose | geometry_msgs/msg/PoseStamped | count 81 | 20.0 Hz" in text
 

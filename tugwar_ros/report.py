@@ -270,6 +270,9 @@ def _html(summary: mcap_reader.RecordingSummary, result: dict) -> str:
         f"<td>{cell(m['final_error_m'])}</td><td>{cell(result['bands_hz'].get(name))}</td></tr>"
         for name, m in result["motors"].items())
     run_rows = "".join(f"<tr><td>{cell(k)}</td><td>{cell(v)}</td></tr>" for k, v in result["run"].items())
+    parameter_rows = "".join(f"<tr><td>{cell(node)}</td><td>{cell(name)}</td><td>{cell(value)}</td></tr>"
+                             for node, values in sorted(result["parameters"].items())
+                             for name, value in sorted(values.items()))
     images = "".join(f'<p><img src="{html.escape(name)}" alt="{html.escape(name)}"></p>' for name in result["images"])
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>tugwar report: {html.escape(summary.path.name)}</title>
@@ -282,6 +285,7 @@ def _html(summary: mcap_reader.RecordingSummary, result: dict) -> str:
 <h2>Motors</h2><table><tr><th>motor</th><th>start (m)</th><th>goal (m)</th><th>final (m)</th><th>final error (m)</th><th>band (Hz)</th></tr>{motor_rows}</table>
 {images}
 <h2>Run</h2><table>{run_rows}</table>
+<h2>Node parameters</h2><table><tr><th>node</th><th>parameter</th><th>value</th></tr>{parameter_rows}</table>
 <p>Attachments: {cell(result['attachments'])}</p>
 </body></html>
 """

@@ -54,6 +54,8 @@ class ReplayNode(Node):
             selected = [recorded[name] for name in topics]
         else:
             selected = list(recorded.values())
+        if clock_frequency > 0:  # our /clock replaces a recorded one: two clocks would fight
+            selected = [topic for topic in selected if topic.topic != "/clock"]
         for topic in selected:
             if topic.message_encoding != mcap_schema.MESSAGE_ENCODING:
                 raise TugwarInputError(f"{topic.topic}: message encoding {topic.message_encoding!r} cannot be "
