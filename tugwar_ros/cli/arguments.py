@@ -67,6 +67,26 @@ def frequency_grid(args) -> np.ndarray:
     return np.linspace(start, stop, count)
 
 
+def add_model_options(parser: argparse.ArgumentParser, *, tolerance: float, plot_help: str) -> None:
+    """--model, --tolerance, --format, --out, --plot: what every table-producing command takes."""
+    from tugwar_ros.model import MODELS
+
+    parser.add_argument("--model", choices=MODELS, default="coupled",
+                        help="coupled: Eq (18) integrated and averaged; decoupled: Eq (31) (default: coupled)")
+    parser.add_argument("--tolerance", type=finite_float, default=tolerance,
+                        help=f"coupled model: target absolute error per average (default: {tolerance:g})")
+    parser.add_argument("--format", choices=("csv", "json"), default="csv", help="output format (default: csv)")
+    parser.add_argument("--out", metavar="FILE", help="write the table here instead of stdout")
+    parser.add_argument("--plot", metavar="FILE.png", help=plot_help)
+
+
+def solver_options(args) -> dict:
+    """Keyword arguments for the chosen model; the tolerance applies to the coupled one only."""
+    if not args.tolerance > 0:
+        raise TugwarInputError(f"--tolerance = {args.tolerance!r} is out of range; allowed: > 0")
+    return {"model": args.model, **({"tolerance": args.tolerance} if args.model == "coupled" else {})}
+
+
 def load_motors(names: list[str]) -> list[Motor]:
     """Motor files (or shipped motor names); names must be unique, they label the output columns."""
     motors = [load_motor(resolve_motor_path(name)) for name in names]

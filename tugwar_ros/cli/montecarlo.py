@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import sys
 
-from tugwar_ros.cli.arguments import add_frequency_grid, finite_float, frequency_grid, load_motors
+from tugwar_ros.cli.arguments import (add_frequency_grid, add_model_options, finite_float, frequency_grid,
+                                      load_motors, solver_options)
 from tugwar_ros.cli.output import csv_text, emit, json_text
-from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.model import MODELS, monte_carlo
+from tugwar_ros.model import monte_carlo
 
 
 def register(subparsers) -> None:
@@ -22,23 +22,15 @@ def register(subparsers) -> None:
                         help="relative fabrication error, 3 sigma = E x value (0.05 in Fig. 8)")
     parser.add_argument("--seed", type=int, required=True, metavar="S", help="random seed (reproducible)")
     add_frequency_grid(parser)
-    parser.add_argument("--model", choices=MODELS, default="coupled", help="default: coupled")
-    parser.add_argument("--format", choices=("csv", "json"), default="csv", help="default: csv")
-    parser.add_argument("--out", metavar="FILE", help="write the table here instead of stdout")
-    parser.add_argument("--plot", metavar="FILE.png", help="also plot every realization to this PNG")
-    parser.add_argument("--tolerance", type=float, default=5e-4,
-                        help="coupled model: target absolute error per average (default: 5e-4)")
+    add_model_options(parser, tolerance=5e-4, plot_help="also plot every realization to this PNG")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    if not (args.tolerance > 0):
-        raise TugwarInputError(f"--tolerance = {args.tolerance!r} is out of range; allowed: > 0")
+    solver = solver_options(args)
     (motor,) = load_motors([args.motor])
     frequencies = frequency_grid(args)
-    solver = {"tolerance": args.tolerance} if args.model == "coupled" else {}
-    result = monte_carlo(motor, frequencies, count=args.count, error=args.error, seed=args.seed,
-                         model=args.model, **solver)
+    result = monte_carlo(motor, frequencies, count=args.count, error=args.error, seed=args.seed, **solver)
     if args.format == "csv":
         text = csv_text(["frequency", "design", "mean", "spread", "wrong_way_fraction"],
                         [frequencies, result.nominal, result.mean, result.spread, result.wrong_way])

@@ -6,9 +6,9 @@ import sys
 
 import numpy as np
 
-from tugwar_ros.cli.arguments import add_frequency_grid, frequency_grid, load_motors
+from tugwar_ros.cli.arguments import add_frequency_grid, add_model_options, frequency_grid, load_motors, solver_options
 from tugwar_ros.cli.output import csv_text, emit, json_text
-from tugwar_ros.model import MODELS, motor_coefficients, transition_points, velocity_profile
+from tugwar_ros.model import motor_coefficients, transition_points, velocity_profile
 
 
 def register(subparsers) -> None:
@@ -19,26 +19,16 @@ def register(subparsers) -> None:
     parser.add_argument("motors", nargs="+", metavar="MOTOR.yaml",
                         help="motor files, or names of shipped motors (fig5, fig6, ...)")
     add_frequency_grid(parser)
-    parser.add_argument("--model", choices=MODELS, default="coupled",
-                        help="coupled: Eq (18) integrated and averaged; decoupled: Eq (31) (default: coupled)")
-    parser.add_argument("--format", choices=("csv", "json"), default="csv", help="output format (default: csv)")
-    parser.add_argument("--out", metavar="FILE", help="write the table here instead of stdout")
-    parser.add_argument("--plot", metavar="FILE.png", help="also plot the profiles to this PNG")
-    parser.add_argument("--tolerance", type=float, default=2e-4,
-                        help="coupled model: target absolute error per average (default: 2e-4)")
+    add_model_options(parser, tolerance=2e-4, plot_help="also plot the profiles to this PNG")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from tugwar_ros.errors import TugwarInputError
-
-    if not (args.tolerance > 0):
-        raise TugwarInputError(f"--tolerance = {args.tolerance!r} is out of range; allowed: > 0")
+    solver = solver_options(args)
     motors = load_motors(args.motors)
     frequencies = frequency_grid(args)
     coefficients = motor_coefficients(motors)
-    solver = {"tolerance": args.tolerance} if args.model == "coupled" else {}
-    profile = velocity_profile(coefficients, frequencies, model=args.model, **solver)
+    profile = velocity_profile(coefficients, frequencies, **solver)
     if not profile.converged.all():
         bad = frequencies[~profile.converged.all(axis=0)]
         print(f"tugwar profile: warning: {int((~profile.converged).sum())} averages did not converge "
