@@ -13,7 +13,7 @@ LAB = REPO / "config" / "lab.yaml"
 GOALS = {"low": (-2.0e-5, 0.0, 3.0e-5), "mid": (0.0, 0.0, -2.5e-5), "high": (2.0e-5, 0.0, 2.0e-5)}
 
 
-def write_lab_run(path, seconds=4.0):
+def write_lab_run(path, seconds=4.0, publish_goals=True):
     """Three motors moving linearly towards their goals (20 Hz), goals, a frequency staircase (100 Hz)."""
     from geometry_msgs.msg import Point, PointStamped, Pose, PoseStamped
     from rclpy.qos import QoSProfile
@@ -33,7 +33,7 @@ def write_lab_run(path, seconds=4.0):
     poses = {name: channel(f"/swimmers/{name}/pose", "geometry_msgs/msg/PoseStamped") for name in GOALS}
     goals = {name: channel(f"/swimmers/{name}/goal", "geometry_msgs/msg/PointStamped") for name in GOALS}
     start = 2_000_000_000
-    for name, goal in GOALS.items():
+    for name, goal in GOALS.items() if publish_goals else ():
         writer.add_message(goals[name], start, start, serialize_message(PointStamped(point=Point(x=goal[0], y=goal[1], z=goal[2]))))
     steps = int(seconds * 100)
     for step in range(steps + 1):
@@ -98,6 +98,16 @@ def test_report_command_and_bad_input(tmp_path, capsys):
     assert main(["report", str(truncated)]) == 2
     error = capsys.readouterr().err.strip()
     assert "tugwar recover" in error and "\n" not in error
+
+
+def test_goals_from_the_saved_lab_file_when_not_published(tmp_path):
+    from tugwar_ros.report import build_report
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, seconds=1.0, publish_goals=False)
+    result = build_report(path, tmp_path / "out")
+    assert result["motors"]["mid"]["goal_m"] == [0.0, 0.0, -2.5e-5]  # config/lab.yaml
+    assert result["motors"]["mid"]["final_error_m"] == pytest.approx(2.5e-5 * 0.1, rel=1e-6)
 
 
 def test_report_of_a_recording_without_lab_topics(tmp_path):

@@ -4,7 +4,8 @@ One streaming pass over the lab topics (``field/frequency``, ``swimmers/<name>/p
 ``swimmers/<name>/goal``; decoded with rclpy, one chunk in memory at a time) gives per motor its
 trajectory, goal and final error and the frequency timeline; each motor's operating band (the
 frequencies where it is the fastest motor, decoupled model Eq 31) is computed from the lab and
-motor files saved in the recording and shaded on the timeline.  Output: ``summary.json``,
+motor files saved in the recording and shaded on the timeline; a motor whose goal was not
+published takes the goal of its fleet entry in the saved lab file.  Output: ``summary.json``,
 ``trajectories.png``, ``frequency.png`` and ``index.html`` in the output directory, and an
 ``info``-like text summary on stdout.  Times are log times (receive time, or the ROS clock when the
 recorder ran with ``use_sim_time``) in seconds from the start of the recording.
@@ -100,6 +101,24 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
         else:
             _track(experiment, name).goal = (decoded.point.x, decoded.point.y, decoded.point.z)
     return experiment
+
+
+def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
+    """Motors without a recorded ``goal`` topic take the goal of their fleet entry in the saved lab file."""
+    try:
+        lab = yaml.safe_load(lab_text) or {}
+    except yaml.YAMLError:
+        return
+    for member in lab.get("fleet", []) if isinstance(lab, dict) else []:
+        if not isinstance(member, dict) or member.get("name") not in experiment.motors:
+            continue
+        track = experiment.motors[member["name"]]
+        goal = member.get("goal")
+        if track.goal is None and isinstance(goal, (list, tuple)) and len(goal) == 3:
+            try:
+                track.goal = tuple(float(value) for value in goal)
+            except (TypeError, ValueError):
+                continue
 
 
 def operating_bands(lab_text: bytes, motor_files: dict, names, max_hertz: float) -> dict:
@@ -218,6 +237,8 @@ def build_report(path, out=None) -> dict:
     attachments = mcap_reader.read_attachments(path)
     experiment = read_experiment(path, summary)
     lab = [name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX)]
+    if lab:
+        apply_lab_goals(experiment, attachments[lab[0]])
     if lab and experiment.motors:
         recorded = np.abs(np.frombuffer(experiment.frequencies, dtype=float)) if len(experiment.frequencies) else np.zeros(1)
         try:
