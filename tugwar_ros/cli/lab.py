@@ -107,10 +107,12 @@ def node_parameters(node_name: str, params_dir: Path, extra: dict) -> list:
 
 
 def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path | None = None,
-                    selector_overrides: dict | None = None) -> list:
+                    selector_overrides: dict | None = None, extra_nodes=()) -> list:
     """The lab's nodes, in sim time, sharing ``context`` and the parsed ``lab``.
 
-    This is the one list of the lab's nodes: add a recorder here and ``tugwar lab`` spins it too.
+    This is the one list of the lab's nodes; ``tugwar lab`` adds them all to one executor.
+    ``extra_nodes`` are callables ``factory(context, sim_parameters) -> Node`` appended after the
+    three (the hook for a recorder: ``sim_parameters`` is ``{"use_sim_time": True}``).
     """
     from tugwar_ros.io.paths import config_directory
     from tugwar_ros.nodes.field_generator import FieldGenerator
@@ -128,7 +130,7 @@ def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path 
             "swimmer_simulator", params_dir, {**sim, "time_scale": float(time_scale), "lab_file": lab_file})),
         Selector(lab=lab, context=context, parameter_overrides=node_parameters(
             "selector", params_dir, {**sim, "lab_file": lab_file, **(selector_overrides or {})})),
-    ]
+    ] + [factory(context, dict(sim)) for factory in extra_nodes]
 
 
 def largest_drift(times: np.ndarray, axial: np.ndarray, selected: list[str], names: list[str]) -> np.ndarray:
@@ -183,7 +185,9 @@ def run(args) -> int:
         for node in nodes:
             executor.add_node(node)
         start = time.monotonic()
-        simulator = nodes[1]
+        from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
+
+        simulator = next(node for node in nodes if isinstance(node, SwimmerSimulator))
         while recording.mode != "done" and time.monotonic() - start < args.timeout:
             executor.spin_once(timeout_sec=0.05)
         wall = time.monotonic() - start
