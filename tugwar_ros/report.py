@@ -152,6 +152,13 @@ def operating_bands(lab_text: bytes, motor_files: dict, names, max_hertz: float)
     return bands
 
 
+def format_bands(ranges) -> str:
+    """``1.01..1.88, 2.06..2.69 Hz`` (signed; negative: the other sense of rotation)."""
+    if not ranges:
+        return "n/a"
+    return ", ".join(f"{low:.2f}..{high:.2f}" for low, high in ranges) + " Hz"
+
+
 def _decimate(times, values):
     times = np.frombuffer(times, dtype=float) if isinstance(times, array) else np.asarray(times)
     step = max(len(times) // MAX_PLOT_POINTS, 1)
@@ -288,7 +295,7 @@ def _html(summary: mcap_reader.RecordingSummary, result: dict) -> str:
                          f"<td>{t['rate_hz']:.1f}</td></tr>" for t in result["topics"])
     motor_rows = "".join(
         f"<tr><td>{cell(name)}</td><td>{cell(m['start_m'])}</td><td>{cell(m['goal_m'])}</td><td>{cell(m['final_m'])}</td>"
-        f"<td>{cell(m['final_error_m'])}</td><td>{cell(result['bands_hz'].get(name))}</td></tr>"
+        f"<td>{cell(m['final_error_m'])}</td><td>{cell(format_bands(result['bands_hz'].get(name)))}</td></tr>"
         for name, m in result["motors"].items())
     run_rows = "".join(f"<tr><td>{cell(k)}</td><td>{cell(v)}</td></tr>" for k, v in result["run"].items())
     parameter_rows = "".join(f"<tr><td>{cell(node)}</td><td>{cell(name)}</td><td>{cell(value)}</td></tr>"
