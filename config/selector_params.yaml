@@ -5,8 +5,8 @@ selector:
     model: decoupled           # the selector's velocity model: decoupled (Eq 31) or coupled (Eq 18)
     max_frequency: 15.0        # Hz
     frequency_resolution: 0.02 # Hz
-    goal_tolerance: 1.0e-6     # m
-    stop_fraction: 0.5
+    goal_tolerance: 2.0e-6     # m (the stopping kick of a tug-of-war motor is up to R |A_j| pi, 1.3 um for lab_low)
+    stop_fraction: 0.25
     control_rate: 20.0         # Hz
     approach_time: 2.0         # s
     min_speed: 2.0e-7          # m/s
@@ -14,6 +14,7 @@ selector:
     min_selectivity: 5.0
     rest_frequency: -1.0       # Hz; < 0 automatic
     settle_time: 0.5           # s
+    max_corrections: 3
     max_passes: 3
     autostart: true
     robustness: 0.05           # trust the model to +-5 % in frequency

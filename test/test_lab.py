@@ -32,8 +32,8 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert data["finished"] is True
     assert data["sim_time_s"] < 200 and data["wall_time_s"] < 60
     for motor in data["motors"]:
-        assert motor["error_m"] <= 1.0e-6
-        assert abs(motor["final_m"] - motor["goal_m"]) <= 1.0e-6
+        assert motor["error_m"] <= 2.0e-6  # goal_tolerance in selector_params.yaml
+        assert abs(motor["final_m"] - motor["goal_m"]) <= 2.0e-6
         assert motor["largest_drift_m"] < 0.25 * abs(motor["goal_m"] - motor["start_m"])
         assert 0 < motor["time_s"] <= data["sim_time_s"]
     assert len(data["time_s"]) == len(data["positions_m"]) > 100
@@ -54,7 +54,7 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     result = run_lab(domain_id, "--lab", str(path), "--time-scale", "20", "--json", str(results))
     assert result.returncode == 0, result.stdout + result.stderr
     assert "thermal noise at 293 K" in result.stderr
-    assert all(m["error_m"] <= 1.0e-6 for m in json.loads(results.read_text())["motors"])
+    assert all(m["error_m"] <= 2.0e-6 for m in json.loads(results.read_text())["motors"])
 
 
 @pytest.mark.parametrize("arguments, words", [

@@ -142,7 +142,7 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
         assert spin_until(executor, done, 60.0), f"not done: mode {selector.mode}, sim time {simulator.now:.1f} s"
         final = simulator.fleet.positions()
         error = np.linalg.norm(final - lab.goals(), axis=1)
-        assert np.all(error <= 1.0e-6), error
+        assert np.all(error <= 2.0e-6), error  # the selector's goal_tolerance
         # the selector really moved them: each went far, and while another moved, drift stayed small
         tracks = np.array(tracks)
         names = [lab.names[k] if k >= 0 else "" for k in selected]

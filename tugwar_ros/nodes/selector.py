@@ -48,8 +48,9 @@ SPECS = (
     Spec("model", "decoupled", "model of the velocity tables", choices=MODELS),
     Spec("max_frequency", 15.0, "largest frequency magnitude the selector commands (table range), Hz", 0.1, 1000.0),
     Spec("frequency_resolution", 0.02, "spacing of the velocity table, Hz", 1e-4, 10.0),
-    Spec("goal_tolerance", 1.0e-6, "a motor within this distance of its goal is there, m", 1e-9, 1.0),
-    Spec("stop_fraction", 0.5, "stop a move once the error is below this fraction of goal_tolerance", 0.05, 1.0),
+    Spec("goal_tolerance", 2.0e-6, "a motor within this distance of its goal is there, m", 1e-9, 1.0),
+    Spec("stop_fraction", 0.25, "stop a move once the error is below this fraction of goal_tolerance", 0.05, 1.0),
+    Spec("max_corrections", 3, "corrections of one motor after it settled off its goal, before moving on", 0, 100),
     Spec("control_rate", 20.0, "decisions per second (ROS time), Hz", 0.1, 1000.0),
     Spec("approach_time", 2.0, "near a goal the speed is capped at distance / approach_time, s", 0.01, 1e4),
     Spec("min_speed", 2.0e-7, "slowest predicted speed worth commanding, m/s", 0.0, 1.0),
@@ -265,6 +266,7 @@ class Selector(Node):
             self.create_subscription(PointStamped, f"swimmers/{name}/goal",
                                      lambda message, row=row: self.on_goal(row, message), 10)
         self.create_service(Trigger, "selector/restart", self.on_restart)
+        self.warn_about_stopping_kicks()
         self.restart()
         self.ensure_table()  # at the lab's reference field, before spinning (the coupled model takes seconds)
         self.timer = self.create_timer(1.0 / self.config["control_rate"], self.tick)
@@ -304,6 +306,20 @@ class Selector(Node):
         """Goals projected onto each motor's swimming line (start + s axis): motors swim only along it."""
         start = self.lab.positions()
         return start + ((goals - start) @ self.axis)[:, None] * self.axis
+
+    def warn_about_stopping_kicks(self) -> None:
+        """Tug-of-war motors move by slipping; when the field stops, a slipping helix re-locks,
+        which moves its motor by up to R |A_j| pi (Eq 23): the position resolution of frequency
+        control.  Warn when the tolerance leaves no room for it."""
+        coefficients = motor_coefficients(self.lab.motors)
+        kick = self.lab.length_scale * math.pi * np.abs(coefficients.propulsion).max(axis=1)
+        room = (1.0 - self.config["stop_fraction"]) * self.config["goal_tolerance"]
+        worst = int(np.argmax(kick))
+        if kick[worst] > room:
+            self.get_logger().info(
+                f"goal_tolerance {self.config['goal_tolerance'] * 1e6:g} um leaves {room * 1e6:.2f} um for the "
+                f"re-locking kick when a move stops, up to {kick[worst] * 1e6:.2f} um for '{self.names[worst]}' "
+                "(R |A_j| pi): expect corrections")
 
     # inputs -------------------------------------------------------------------------------
     def on_poses(self, message: PoseArray) -> None:
@@ -349,6 +365,7 @@ class Selector(Node):
         self.passes = 1
         self.reached = np.zeros(len(self.names), dtype=bool)
         self.reached_time = np.full(len(self.names), math.nan)
+        self.corrections = 0
         self.mode_since = None
         self.decision = None
         self.command = 0.0
@@ -434,11 +451,18 @@ class Selector(Node):
         elif self.mode == "settling":
             self.command = self.rest
             if self.now() - self.mode_since >= c["settle_time"]:
-                if abs(error[self.selected]) > tolerance:
-                    self.get_logger().info(f"'{self.names[self.selected]}' drifted to {abs(error[self.selected]) * 1e6:.2f}"
-                                           " um from its goal while settling; moving it again")
+                off = abs(error[self.selected])
+                if off > tolerance and self.corrections < c["max_corrections"]:
+                    self.corrections += 1
+                    self.get_logger().info(f"'{self.names[self.selected]}' settled {off * 1e6:.2f} um from its goal; "
+                                           f"correction {self.corrections} of {c['max_corrections']}")
                     self.set_mode("moving")
                 else:
+                    if off > tolerance:
+                        self.get_logger().warning(
+                            f"'{self.names[self.selected]}' still {off * 1e6:.2f} um from its goal after "
+                            f"{c['max_corrections']} corrections; moving on (a later pass returns to it)")
+                    self.corrections = 0
                     following = self.next_motor(error, start=self.selected + 1)
                     if following is None:
                         self.get_logger().info(f"every motor within {tolerance * 1e6:g} um of its goal: done")
