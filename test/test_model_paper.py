@@ -71,7 +71,9 @@ def test_fig3_family_from_right_to_left_handed_helix():
     assert np.all(np.diff(slopes) < 0)  # initial slope falls from the right- to the left-handed helix
     assert slopes[0] > 0 > slopes[4]
     assert slopes[2] == pytest.approx(0.0, abs=1e-12)  # n1 = n2, equal angles: Eq (36) holds exactly
-    grid = np.linspace(0.25, 15.0, 60)
+    # a grid that avoids f = 4.5 and 9 exactly: there the single helices sit a hair above their
+    # step-out frequency (pitch angles are rounded), where a slip takes thousands of time units
+    grid = np.linspace(0.2, 15.0, 60)
     coupled = coupled_velocity(coefficients, grid, tolerance=5e-4).velocity
     # the banded (red) profile: no motion below its first transition, motion inside its band
     first = transition_points(coefficients, 2).frequencies[0]

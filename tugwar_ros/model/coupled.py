@@ -187,6 +187,13 @@ class _Batch:
         bottleneck_rate = stiffness**2 / (2.0 * self.own_gain)
         locked = ((crossings == 0) & (stiffness > 0) & (np.abs(full) <= 0.01 * bottleneck_rate)
                   & (np.abs(self.propulsion * full) <= self.lock_threshold))
+        # At a critical frequency itself the ghost of the locked state has no stiffness and the
+        # slip may never come.  A helix whose lag rate stays below delta in a bottleneck has a
+        # mean lag rate of at most sqrt(2 f_c delta) (Adler), so whether it slips or not cannot
+        # move U_hat by more than |A_j| sqrt(2 f_c delta): accept it when that is negligible.
+        harmless = (crossings == 0) & (
+            np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * np.abs(full)) <= self.lock_threshold)
+        locked = locked | harmless
         trusted = np.all(~self.mask | slipped | locked, axis=1)
         # Two helices slipping at different mean rates beat at their difference frequency; the
         # average has converged only over several beat periods.  Rates equal to rounding are
