@@ -11,8 +11,11 @@ a time: for the selected motor it picks the frequency (and sense) that moves it 
 with the largest selectivity (capped at ``selectivity_target``; among near-equals, the fastest
 that does not exceed |distance| / ``approach_time``), re-decides at ``control_rate`` from the
 measured poses, stops it within ``goal_tolerance``, rests the field (below every band, where a
-balanced tug-of-war motor does not move) for ``settle_time``, then moves on.  After a pass over the
-fleet, motors pushed out of tolerance by the others' moves are visited again (``max_passes``).
+balanced tug-of-war motor does not move) for ``settle_time``, corrects a motor that settled off its
+goal (at most ``max_corrections`` times: when the field stops, a slipping helix re-locks and moves
+its motor by up to R |A_j| pi, the position resolution of frequency control), then moves on.  After
+a pass over the fleet, motors pushed out of tolerance by the others' moves are visited again
+(``max_passes``).
 Feedback, not dead reckoning: the model only ranks frequencies; progress is measured.
 
 Publishes ``field/frequency_command`` (std_msgs/Float64, Hz) and ``selector/status``
