@@ -1,7 +1,7 @@
 """Benchmark: the lab's swimmer simulator and selector, on one core.
 
 Prints, all measured in this run:
-  - the simulator's real-time factor (sim seconds per wall second) with 10, 100 and 1000
+  - the simulator's real-time factor (and, apart, that of its physics alone) (sim seconds per wall second) with 10, 100 and 1000
     three-helix motors (lab_mid, 2 % fabrication error each), field samples at 200 Hz, fixed
     RK4 step ``max_step``, publishing over DDS at 50 Hz of sim time: every topic
     (swimmers/poses, per-motor pose and helices, markers at 10 Hz), and swimmers/poses only;
@@ -44,7 +44,7 @@ def fleet_lab(count: int):
                   for k in range(count)]}, "bench")
 
 
-def simulate(simulator, sim_seconds: float) -> float:
+def simulate(simulator, sim_seconds: float, publish: bool = True) -> float:
     """Wall seconds the node spends on ``sim_seconds``: field samples in, integration, publishing."""
     omega = 2 * math.pi * FREQUENCY
     field_step, publish_step = 1.0 / FIELD_RATE, 1.0 / PUBLISH_RATE
@@ -59,7 +59,8 @@ def simulate(simulator, sim_seconds: float) -> float:
             simulator.field.append(t_field, math.fmod(omega * t_field, 2 * math.pi), omega, 0.005)
         simulator.now = now
         simulator.advance_to(now)
-        simulator.publish()
+        if publish:
+            simulator.publish()
     return time.perf_counter() - started
 
 
@@ -104,8 +105,8 @@ def main() -> None:
     try:
         print(f"swimmer_simulator: three-helix motors (lab_mid), field {FREQUENCY:g} Hz sampled at {FIELD_RATE:g} Hz, "
               f"publishing at {PUBLISH_RATE:g} Hz, {args.sim_seconds:g} s of sim time, one core")
-        print(f"{'motors':>7} {'topics':>8} {'step ms':>8} {'real-time factor':>17} {'naive RTF':>10} "
-              f"{'vectorized / naive':>19}")
+        print(f"{'motors':>7} {'topics':>8} {'step ms':>8} {'real-time factor':>17} {'physics only':>13} "
+              f"{'naive physics':>14} {'physics: vectorized / naive':>28}")
         for count in counts:
             lab = fleet_lab(count)
             naive = None
@@ -118,10 +119,11 @@ def main() -> None:
                 simulate(simulator, 0.2)  # warm up
                 wall = simulate(simulator, args.sim_seconds)
                 factor = args.sim_seconds / wall
+                physics = args.sim_seconds / simulate(simulator, args.sim_seconds, publish=False)
                 if naive is None:
                     naive = 1.0 / naive_seconds_per_sim_second(simulator, args.naive_seconds)
                 print(f"{count:7d} {topics:>8} {simulator.config['max_step'] * 1e3:8.3g} {factor:16.1f}x "
-                      f"{naive:9.2f}x {factor / naive:18.1f}x")
+                      f"{physics:12.1f}x {naive:13.2f}x {physics / naive:27.1f}x")
                 simulator.destroy_node()
 
         lab = load_lab()
