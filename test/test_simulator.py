@@ -131,6 +131,12 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     markers = watcher.markers[-1].markers
     assert len(markers) == 5  # 2 + 3 helices, each a line strip
     assert all(m.type == m.LINE_STRIP and len(m.points) > 8 for m in markers)
+    # turning: the line strips' orientations differ between two publishes; moving: with the motor
+    earlier = watcher.markers[-2].markers
+    assert any(abs(a.pose.orientation.z - b.pose.orientation.z) > 1e-3 for a, b in zip(earlier, markers))
+    assert all(abs(m.pose.orientation.x ** 2 + m.pose.orientation.y ** 2 + m.pose.orientation.z ** 2
+                   + m.pose.orientation.w ** 2 - 1.0) < 1e-9 for m in markers)
+    assert [m.ns for m in markers] == ["m0", "m0", "m1", "m1", "m1"]
     assert np.abs(simulator.fleet.displacement()).max() > 1e-6
     # reset service: every motor back at its start
     client = watcher.node.create_client(Empty, "reset")
