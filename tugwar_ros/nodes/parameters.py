@@ -175,6 +175,11 @@ def run(node_factory: Callable, program: str, args: Iterable[str] | None = None)
         status = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        # Ctrl-C shuts the context down under a running executor; rclpy can then fail inside a
+        # message take ("Unable to convert call argument ...").  That is shutdown, not an error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
