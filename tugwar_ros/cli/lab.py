@@ -42,7 +42,8 @@ def register(subparsers) -> None:
     parser.add_argument("--plot", metavar="FILE.png", help="plot positions and frequency against time")
     parser.add_argument("--json", metavar="FILE.json", help="write the results as JSON")
     parser.add_argument("--domain-id", type=int, default=None,
-                        help="ROS domain id (default: ROS_DOMAIN_ID or 0); discovery stays on this machine")
+                        help="ROS domain id (default: ROS_DOMAIN_ID or 0); discovery is LOCALHOST unless "
+                             "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise")
     parser.set_defaults(func=run)
 
 
