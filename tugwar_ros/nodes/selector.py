@@ -311,9 +311,10 @@ class Selector(Node):
         return start + ((goals - start) @ self.axis)[:, None] * self.axis
 
     def warn_about_stopping_kicks(self) -> None:
-        """Tug-of-war motors move by slipping; when the field stops, a slipping helix re-locks,
-        which moves its motor by up to R |A_j| pi (Eq 23): the position resolution of frequency
-        control.  Warn when the tolerance leaves no room for it."""
+        """Tug-of-war motors move by slipping; when the field stops, a slipping helix re-locks to
+        the nearest lock phase, so (with sum_j A_j = 0, Eq 23) the motor settles on a lattice of
+        spacing 2 pi R |A_j|: up to R |A_j| pi from where it was, the position resolution of
+        frequency control.  Say so when the tolerance leaves no room for it."""
         coefficients = motor_coefficients(self.lab.motors)
         kick = self.lab.length_scale * math.pi * np.abs(coefficients.propulsion).max(axis=1)
         room = (1.0 - self.config["stop_fraction"]) * self.config["goal_tolerance"]
