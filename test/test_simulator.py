@@ -222,3 +222,30 @@ def test_fabrication_error_gives_each_motor_its_own_helices(tmp_path):
     assert np.allclose(nominal.propulsion[0], nominal.propulsion[1])
     assert np.allclose(Fleet(fab).propulsion, fleet.propulsion)  # seeded: the same realization again
     assert np.allclose(fleet.propulsion, nominal.propulsion, rtol=0.5, atol=0.05)
+
+
+def test_a_stopped_tug_of_war_motor_settles_on_the_lattice_of_its_slipping_helix():
+    """In lab_low's first band only helix 1 slips; when the field slows below every step-out, it
+    re-locks to the nearest lock phase, and with sum_j A_j = 0 (Eq 23) the motor settles on a
+    lattice of spacing 2 pi R |A_1|, whenever it was stopped: the selector's position resolution."""
+    from tugwar_ros.io.lab_file import lab_from_mapping
+    from tugwar_ros.nodes.field_generator import slew_step
+
+    lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": OMEGA, "reference_field": FIELD,
+                            "fleet": [{"name": "a", "motor": str(MOTORS / "lab_low.yaml"),
+                                       "position": [0.0, 0.0, 0.0]}]}, "lattice")
+    step, settled = 0.004, []
+    for stop in np.linspace(3.0, 5.0, 6):  # run at 1.3 Hz for `stop` s, then rest at 0.5 Hz for 3 s
+        fleet, frequency, phase, t, phases = Fleet(lab), 0.0, 0.0, 0.0, [0.0]
+        for _ in range(2 * int((stop + 3.0) / step)):
+            frequency, advance = slew_step(frequency, 1.3 if t < stop else 0.5, 50.0, 0.5 * step)
+            phase += advance
+            t += 0.5 * step
+            phases.append(phase)
+        fleet.advance(np.array(phases), np.full(len(phases), FIELD), step)
+        settled.append(fleet.displacement()[0])
+    spacing = 2 * math.pi * LENGTH * abs(fleet.propulsion[0, 0])
+    settled = np.array(settled)
+    assert np.ptp(settled) > spacing  # it did move on between the stops ...
+    residue = (settled - settled[0]) / spacing
+    assert np.allclose(residue, np.round(residue), atol=0.02)  # ... but always stopped on the lattice
