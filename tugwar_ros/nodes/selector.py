@@ -74,6 +74,11 @@ SPECS = (
 )
 
 
+def selectivity_text(value: float) -> str:
+    """Selectivity for people: where the others do not move at all it is huge or infinite."""
+    return "> 1e6, others still" if value > 1e6 else f"{value:.3g}"
+
+
 @dataclass(frozen=True)
 class VelocityTable:
     """U_n(F) for every motor on a symmetric frequency grid, SI, at one field amplitude."""
@@ -398,7 +403,7 @@ class Selector(Node):
             bands = []
             for row, name in enumerate(self.names):
                 low, high, best = operating_band(self.model_table, row, c["min_selectivity"])
-                bands.append(f"{name} {low:.2f}-{high:.2f} Hz (S <= {best:.3g})")
+                bands.append(f"{name} {low:.2f}-{high:.2f} Hz (best selectivity {selectivity_text(best)})")
             self.get_logger().info(f"{c['model']} velocity tables at {amplitude * 1e3:g} mT; bands: "
                                    + "; ".join(bands) + f"; rest at {self.rest:g} Hz")
 
@@ -570,7 +575,7 @@ class Selector(Node):
         self.get_logger().info(
             f"'{self.names[self.selected]}' {error * 1e6:+.2f} um from goal -> {decision.frequency:+.2f} Hz: "
             f"predicted {decision.velocity * 1e6:+.3f} um/s, others <= {decision.others * 1e6:.3f} um/s "
-            f"(selectivity {decision.selectivity:.3g})")
+            f"(selectivity {selectivity_text(decision.selectivity)})")
 
     def publish(self) -> None:
         self.command_publisher.publish(Float64(data=float(self.command)))
