@@ -183,28 +183,28 @@ def iter_messages(path, topics=None, start_time: int | None = None, end_time: in
                                    f"{_recover_hint(path)}") from None
 
 
-def read_metadata(path) -> dict[str, dict[str, str]]:
-    """Every Metadata record by name (a later record of the same name replaces an earlier one)."""
+def _read_records(path, kind: str, records):
+    """``records(reader)`` over the summary's index, with one-line errors for a damaged ``kind``."""
     path = check_file(path)
     stream, reader = _open_reader(path)
     with stream:
         _summary_of(path, reader)
         try:
-            return {record.name: dict(record.metadata) for record in reader.iter_metadata()}
-        except Exception as error:  # noqa: BLE001
-            raise TugwarInputError(f"{path}: corrupted metadata record ({type(error).__name__}: {error})") from None
+            return records(reader)
+        except Exception as error:  # noqa: BLE001 - CRC/struct/decompression errors: a damaged record
+            raise TugwarInputError(f"{path}: corrupted {kind} record ({type(error).__name__}: {error})") from None
+
+
+def read_metadata(path) -> dict[str, dict[str, str]]:
+    """Every Metadata record by name (a later record of the same name replaces an earlier one)."""
+    return _read_records(path, "metadata",
+                         lambda reader: {record.name: dict(record.metadata) for record in reader.iter_metadata()})
 
 
 def read_attachments(path) -> dict[str, bytes]:
     """Every Attachment by name: the lab file, the motor files and anything else saved."""
-    path = check_file(path)
-    stream, reader = _open_reader(path)
-    with stream:
-        _summary_of(path, reader)
-        try:
-            return {record.name: bytes(record.data) for record in reader.iter_attachments()}
-        except Exception as error:  # noqa: BLE001
-            raise TugwarInputError(f"{path}: corrupted attachment record ({type(error).__name__}: {error})") from None
+    return _read_records(path, "attachment",
+                         lambda reader: {record.name: bytes(record.data) for record in reader.iter_attachments()})
 
 
 # -- recovery ------------------------------------------------------------------------------------
