@@ -15,7 +15,7 @@ def share_directory() -> Path:
 
         try:
             return Path(get_package_share_directory(PACKAGE))
-        except (PackageNotFoundError, LookupError, ValueError, KeyError):
+        except (PackageNotFoundError, LookupError, ValueError, KeyError, OSError):  # e.g. no AMENT_PREFIX_PATH
             pass
     except ImportError:
         pass
