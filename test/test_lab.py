@@ -14,14 +14,17 @@ TUGWAR = os.path.join(os.path.dirname(sys.executable), "tugwar")
 
 
 def run_lab(domain_id, *arguments, timeout=90):
+    """``tugwar lab`` as a subprocess; it records only when the arguments say where (``--record``)."""
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
-    return subprocess.run([TUGWAR, "lab", "--domain-id", str(domain_id), *arguments], capture_output=True,
-                          text=True, timeout=timeout, env=environment)
+    recording = [] if "--record" in arguments else ["--no-record"]
+    return subprocess.run([TUGWAR, "lab", "--domain-id", str(domain_id), *recording, *arguments],
+                          capture_output=True, text=True, timeout=timeout, env=environment)
 
 
 def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path, domain_id):
-    results, plot = tmp_path / "lab.json", tmp_path / "lab.png"
-    result = run_lab(domain_id, "--time-scale", "20", "--json", str(results), "--plot", str(plot))
+    results, plot, mcap = tmp_path / "lab.json", tmp_path / "lab.png", tmp_path / "run.mcap"
+    result = run_lab(domain_id, "--time-scale", "20", "--json", str(results), "--plot", str(plot),
+                     "--record", str(mcap))
     assert result.returncode == 0, result.stdout + result.stderr
     assert "Traceback" not in result.stderr
     lines = result.stdout.splitlines()
@@ -39,6 +42,20 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert len(data["time_s"]) == len(data["positions_m"]) > 100
     assert min(data["frequency_hz"]) < 0 < max(data["frequency_hz"])  # both senses of rotation were used
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
+    # the run was recorded: every lab topic, the lab and motor files, every node's parameters
+    from tugwar_ros.io.mcap_reader import read_attachments, read_metadata, read_summary
+
+    summary = read_summary(mcap)
+    topics = {topic.topic for topic in summary.topics}
+    for name in ("/field/state", "/field/frequency", "/field/vector", "/field/frequency_command", "/clock",
+                 "/swimmers/poses", "/swimmers/markers", "/swimmers/mid/pose", "/swimmers/mid/helices",
+                 "/selector/status"):
+        assert name in topics and summary.topic(name).message_count > 0, name
+    assert f"recorded {summary.message_count} messages to {mcap}" in result.stderr
+    attachments = read_attachments(mcap)
+    assert "lab/lab.yaml" in attachments and "motors/lab_mid.yaml" in attachments
+    metadata = read_metadata(mcap)
+    assert {"parameters/field_generator", "parameters/swimmer_simulator", "parameters/selector"} <= set(metadata)
 
 
 def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
@@ -128,18 +145,24 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     assert "every motor within" in outputs["selector"][1]
 
 
-def test_ctrl_c_stops_tugwar_lab_cleanly(domain_id):
+def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
     import signal
     import time
 
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
-    process = subprocess.Popen([TUGWAR, "lab", "--time-scale", "1", "--domain-id", str(domain_id)],
+    mcap = tmp_path / "interrupted.mcap"
+    process = subprocess.Popen([TUGWAR, "lab", "--time-scale", "1", "--domain-id", str(domain_id),
+                                "--record", str(mcap)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environment)
     time.sleep(2.5)
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=20)
     assert process.returncode == 130
-    assert "Traceback" not in err and err.strip().splitlines()[-1] == "tugwar lab: interrupted"
+    assert "Traceback" not in err and "tugwar lab: interrupted" in err.splitlines()
+    # nothing recorded is lost: the file was finished and reads back whole
+    from tugwar_ros.io.mcap_reader import read_summary
+
+    assert read_summary(mcap).topic("/swimmers/poses").message_count > 0
 
 
 @pytest.mark.parametrize("command, arguments, words", [

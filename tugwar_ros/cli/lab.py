@@ -1,8 +1,10 @@
 """``tugwar lab``: the whole experiment in one process, in sim time.
 
 The field generator, the swimmer simulator and the selector (built by :func:`build_lab_nodes`, the
-one place that lists the lab's nodes: a recorder node can be appended there) spin in one executor,
-over DDS on this machine.  A small observer node records poses, frequency and the selector's
+one place that lists the lab's nodes) and, unless ``--no-record``, the recorder spin in one
+executor, over DDS on this machine.  The recorder writes every topic of the run to one MCAP file
+(``runs/<date-time>.mcap`` or ``--record FILE``) with the lab file, the motor files and every
+node's parameters.  A small observer node records poses, frequency and the selector's
 status; at the end a table per motor is printed (start, goal, final, error, time, largest drift
 while another motor was selected), optionally with a plot and a JSON of the results.
 Each node takes its parameters from ``config/<node>_params.yaml`` (the same files
@@ -41,6 +43,10 @@ def register(subparsers) -> None:
                         help="directory of <node>_params.yaml files (default: the shipped config/)")
     parser.add_argument("--plot", metavar="FILE.png", help="plot positions and frequency against time")
     parser.add_argument("--json", metavar="FILE.json", help="write the results as JSON")
+    recording = parser.add_mutually_exclusive_group()
+    recording.add_argument("--record", metavar="FILE.mcap", default="",
+                           help="record the run here (default: runs/<date-time>.mcap)")
+    recording.add_argument("--no-record", action="store_true", help="do not record the run")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS domain id (default: ROS_DOMAIN_ID or 0); discovery is LOCALHOST unless "
                              "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise")
@@ -134,6 +140,21 @@ def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path 
     ] + [factory(context, dict(sim)) for factory in extra_nodes]
 
 
+def recorder_factory(lab, output: str):
+    """The hook for :func:`build_lab_nodes`: a recorder of every topic, in sim time, with the lab saved."""
+
+    def make(context, sim_parameters):
+        from rclpy.parameter import Parameter
+
+        from tugwar_ros.nodes.recorder import RecorderNode
+
+        overrides = [Parameter(name, value=value) for name, value in sim_parameters.items()]
+        overrides += [Parameter("lab_file", value=str(lab.path)), Parameter("output", value=output)]
+        return RecorderNode(context=context, parameter_overrides=overrides)
+
+    return make
+
+
 def largest_drift(times: np.ndarray, axial: np.ndarray, selected: list[str], names: list[str]) -> np.ndarray:
     """Per motor: the largest |displacement| within one interval while another motor was selected, m."""
     drift = np.zeros(len(names))
@@ -179,8 +200,16 @@ def run(args) -> int:
     recording = Recording()
     try:
         selector_overrides = {"model": args.model} if args.model else {}
+        recorders = [] if args.no_record else [recorder_factory(lab, args.record)]
         nodes = build_lab_nodes(context, lab, time_scale=args.time_scale, params_dir=args.params_dir,
-                                selector_overrides=selector_overrides)
+                                selector_overrides=selector_overrides, extra_nodes=recorders)
+        from tugwar_ros.nodes.recorder import RecorderNode
+
+        recorder = next((node for node in nodes if isinstance(node, RecorderNode)), None)
+        if recorder is not None:
+            for node in nodes:
+                if node is not recorder:
+                    recorder.add_node_parameters(node)
         nodes.append(make_observer(context, recording, lab.names))
         executor = SingleThreadedExecutor(context=context)
         for node in nodes:
@@ -194,6 +223,10 @@ def run(args) -> int:
         wall = time.monotonic() - start
         finished = recording.mode == "done"
         sim_time = simulator.now
+        if recorder is not None:
+            recorder.close()
+            print(f"tugwar lab: recorded {recorder.message_count} messages to {recorder.output_path} "
+                  f"(tugwar report {recorder.output_path})", file=sys.stderr)
     except (KeyboardInterrupt, ExternalShutdownException):
         print("tugwar lab: interrupted", file=sys.stderr)
         return 130
