@@ -22,7 +22,8 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
 from tugwar_ros.model import brownian_covariance, motor_coefficients, velocity_profile  # noqa: E402
 from tugwar_ros.nodes.field_generator import FieldGenerator  # noqa: E402
-from tugwar_ros.nodes.swimmer_simulator import FieldHistory, Fleet, SwimmerSimulator  # noqa: E402
+from tugwar_ros.model.fleet import FieldHistory, Fleet  # noqa: E402
+from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator  # noqa: E402
 
 from conftest import MOTORS  # noqa: E402
 

@@ -1,21 +1,12 @@
 """``swimmer_simulator``: the fleet of multi-helical motors in the rotating field.
 
-Every motor's coupled phase dynamics, Eq (18), in physical time
-
-    dTheta/dt = Omega_B G sin(psi(t) - Theta),    Omega_B = Omega B(t) / B_ref    (Eq 15),
-
-with ``tugwar_ros.model.coupled.helix_rates`` as the right-hand side, all motors in one (M, N)
-state array, classic RK4 with a fixed step ``max_step``.  The field phase psi(t) and amplitude B(t)
-are reconstructed from the ``field/state`` samples (cubic Hermite through each sample's phase and
-angular frequency), so the physics is driven by the field generator, not by this node's clock; the
-state is integrated up to the newest field sample.  A field older than ``field_timeout`` counts as
-no field (B = 0), with a warning.  Each motor swims along the rotation axis by
-z = R sum_j A_j Theta_j (Eq 23 integrated; A from Eq 24 of its own, possibly fabricated, helices).
-
-Options from the lab file: a fabrication error per motor (``fabricate``, the Monte Carlo's
-protocol, seeded) and thermal noise: with ``temperature`` > 0 and physical units, Gaussian
-increments of (z, Theta_1..N) with the covariance of ``brownian_covariance`` (Eq 46) are added each
-step (Euler-Maruyama for the noise, seeded).
+The physics is :mod:`tugwar_ros.model.fleet`: every motor's coupled phase dynamics, Eq (18), in
+physical time, all motors in one (M, N) state array, classic RK4 with a fixed step ``max_step``,
+driven by the field phase psi(t) and amplitude B(t) reconstructed from the ``field/state`` samples
+(so the field generator drives the physics, not this node's clock); the state is integrated up to
+the newest field sample.  A field older than ``field_timeout`` counts as no field (B = 0), with a
+warning.  Motors swim along the rotation axis.  Options from the lab file: a fabrication error per
+motor (seeded) and thermal noise (Eq 46, seeded; needs the lab's physical units).
 
 Sim time: with ``use_sim_time`` true this node is the clock: it advances time by ``time_scale`` x
 the wall time every 1 / ``clock_rate`` wall seconds and publishes ``/clock``; the other nodes follow.
@@ -40,8 +31,7 @@ from std_srvs.srv import Empty
 from visualization_msgs.msg import Marker, MarkerArray
 
 from tugwar_ros.io.lab_file import Lab, load_lab
-from tugwar_ros.model import HelixArrays, brownian_covariance, compute_coefficients, fabricate
-from tugwar_ros.model.coupled import helix_rates
+from tugwar_ros.model.fleet import FieldHistory, Fleet
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
@@ -61,160 +51,6 @@ SPECS = (
     Spec("publish_markers", True, "publish swimmers/markers (helices as line strips)"),
     Spec("marker_rate", 10.0, "rate of swimmers/markers, Hz", 0.1, 100.0),
 )
-
-
-def wrap_to_pi(angle):
-    return (np.asarray(angle) + math.pi) % TWO_PI - math.pi
-
-
-class FieldHistory:
-    """Recent ``field/state`` samples, and psi(t), B(t) between them.
-
-    Phases arrive wrapped; each is unwrapped against the phase the previous sample predicts
-    (trapezoid of the two angular frequencies).  Between samples psi is the cubic Hermite
-    interpolant of (psi, omega) at both ends: continuous with a continuous rate, exact at samples.
-    """
-
-    def __init__(self, keep: int = 512):
-        self.keep = keep
-        self.clear()
-
-    def clear(self) -> None:
-        self.time = np.zeros(0)
-        self.phase = np.zeros(0)
-        self.omega = np.zeros(0)
-        self.amplitude = np.zeros(0)
-
-    @property
-    def last_time(self) -> float | None:
-        return float(self.time[-1]) if self.time.size else None
-
-    def append(self, t: float, phase: float, omega: float, amplitude: float) -> None:
-        if self.time.size:
-            last = self.time[-1]
-            if t <= last:
-                if t < last:  # time went back (a sim-time reset): start over
-                    self.clear()
-                else:
-                    return
-        if self.time.size:
-            predicted = self.phase[-1] + 0.5 * (self.omega[-1] + omega) * (t - self.time[-1])
-            phase = predicted + float(wrap_to_pi(phase - predicted))
-        self.time = np.append(self.time, t)[-self.keep:]
-        self.phase = np.append(self.phase, phase)[-self.keep:]
-        self.omega = np.append(self.omega, omega)[-self.keep:]
-        self.amplitude = np.append(self.amplitude, amplitude)[-self.keep:]
-
-    def forget_before(self, t: float) -> None:
-        """Drop samples no longer needed for times >= t (keep the one at or before t)."""
-        index = int(np.searchsorted(self.time, t, side="right")) - 1
-        if index > 0:
-            for name in ("time", "phase", "omega", "amplitude"):
-                setattr(self, name, getattr(self, name)[index:])
-
-    def evaluate(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(psi rad, B T) at ``times``; B = 0 outside the sampled interval (no field known)."""
-        times = np.asarray(times, dtype=float)
-        if self.time.size == 0:
-            return np.zeros_like(times), np.zeros_like(times)
-        if self.time.size == 1:
-            inside = np.isclose(times, self.time[0])
-            return np.full_like(times, self.phase[0]), np.where(inside, self.amplitude[0], 0.0)
-        index = np.clip(np.searchsorted(self.time, times, side="right") - 1, 0, self.time.size - 2)
-        t0, t1 = self.time[index], self.time[index + 1]
-        span = t1 - t0
-        s = (times - t0) / span
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        phase = (h00 * self.phase[index] + h10 * span * self.omega[index]
-                 + h01 * self.phase[index + 1] + h11 * span * self.omega[index + 1])
-        amplitude = self.amplitude[index] + s * (self.amplitude[index + 1] - self.amplitude[index])
-        inside = (times >= self.time[0] - 1e-12) & (times <= self.time[-1] + 1e-12)
-        return phase, np.where(inside, amplitude, 0.0)
-
-
-class Fleet:
-    """Every motor's helix angles in one (M, N) array, advanced by RK4 on Eq (18); no ROS here.
-
-    The motors are the lab's designs, each fabricated once with its ``fabrication_error`` (seeded).
-    """
-
-    def __init__(self, lab: Lab, seed: int | None = None):
-        self.lab = lab
-        self.seed = lab.seed if seed is None else seed
-        rng = np.random.default_rng(self.seed)
-        realized = []
-        for member in lab.fleet:
-            if member.fabrication_error > 0:
-                arrays = fabricate(member.motor, 1, member.fabrication_error, rng)
-                realized.append(arrays.motor(0, member.name))
-            else:
-                realized.append(member.motor)
-        self.realized_motors = realized
-        self.helix_arrays = HelixArrays.from_motors(realized)
-        self.coefficients = compute_coefficients(self.helix_arrays)
-        self.response = self.coefficients.response
-        self.propulsion = self.coefficients.propulsion
-        self.mask = self.coefficients.mask
-        self.start = lab.positions()  # (M, 3) m
-        self.axis = lab.rotation_axis
-        self.length_scale = lab.length_scale
-        self.omega_per_tesla = lab.characteristic_frequency / lab.reference_field  # Omega_B / B, rad/(s T)
-        self.noise_factor = None
-        if lab.temperature > 0:
-            covariance = brownian_covariance(self.helix_arrays, lab.physical, lab.temperature)  # (M, N+1, N+1)
-            keep = np.concatenate([np.ones((len(realized), 1), bool), self.mask], axis=1)
-            padded = covariance + np.eye(keep.shape[1]) * (~keep)[:, None, :]  # keep Cholesky defined
-            self.noise_factor = np.linalg.cholesky(padded) * keep[:, :, None]
-        self.reset()
-
-    @property
-    def count(self) -> int:
-        return self.mask.shape[0]
-
-    def reset(self) -> None:
-        self.rng = np.random.default_rng(self.seed + 1)
-        self.angle = np.zeros(self.mask.shape)  # Theta_i, rad
-        self.rate = np.zeros(self.mask.shape)  # dTheta_i/dt of the last step, rad/s
-        self.noise_angle = np.zeros(self.mask.shape)  # Brownian part of Theta
-        self.noise_displacement = np.zeros(self.count)  # Brownian part of z, m
-
-    def displacement(self) -> np.ndarray:
-        """z along the axis from the start, m: R sum_j A_j (Theta_j - Brownian part) + Brownian z."""
-        deterministic = np.einsum("mn,mn->m", self.propulsion, self.angle - self.noise_angle)
-        return self.length_scale * deterministic + self.noise_displacement
-
-    def positions(self) -> np.ndarray:
-        return self.start + self.displacement()[:, None] * self.axis
-
-    def advance(self, phase: np.ndarray, amplitude: np.ndarray, step: float) -> None:
-        """RK4 steps of ``step`` s; ``phase``/``amplitude`` at the 2n+1 half-step nodes t0 + k step / 2."""
-        steps = (phase.size - 1) // 2
-        if steps <= 0:
-            return
-        omega = self.omega_per_tesla * amplitude  # Omega_B(t), rad/s
-        response, angle, half = self.response, self.angle, 0.5 * step
-        noise = None
-        if self.noise_factor is not None:
-            draws = self.rng.standard_normal((steps,) + self.noise_factor.shape[:2])
-            noise = np.einsum("mij,kmj->kmi", self.noise_factor, draws) * math.sqrt(step)
-        for k in range(steps):
-            start = angle
-            if omega[2 * k] != 0.0 or omega[2 * k + 1] != 0.0 or omega[2 * k + 2] != 0.0:
-                p0, p1, p2 = phase[2 * k], phase[2 * k + 1], phase[2 * k + 2]
-                o0, o1, o2 = omega[2 * k], omega[2 * k + 1], omega[2 * k + 2]
-                k1 = o0 * helix_rates(response, p0, angle)
-                k2 = o1 * helix_rates(response, p1, angle + half * k1)
-                k3 = o1 * helix_rates(response, p1, angle + half * k2)
-                k4 = o2 * helix_rates(response, p2, angle + step * k3)
-                angle = angle + (step / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-            if noise is not None:
-                angle = angle + noise[k, :, 1:]
-                self.noise_angle += noise[k, :, 1:]
-                self.noise_displacement += noise[k, :, 0]
-            if k == steps - 1:
-                self.rate = (angle - start) / step
-        self.angle = angle
 
 
 def axis_quaternion(axis) -> Quaternion:
