@@ -89,7 +89,8 @@ def main() -> None:
     import rclpy
     from rclpy.parameter import Parameter
 
-    from tugwar_ros.nodes.selector import Selector, velocity_table
+    from tugwar_ros.nodes.selector import Selector
+    from tugwar_ros.selection import velocity_table
     from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -19,8 +19,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from tugwar_ros.cli.lab import build_lab_nodes, largest_drift  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
-from tugwar_ros.nodes.selector import (  # noqa: E402
-    Selector, choose_frequency, operating_band, rest_frequency, velocity_table)
+from tugwar_ros.nodes.selector import Selector  # noqa: E402
+from tugwar_ros.selection import choose_frequency, operating_band, rest_frequency, velocity_table  # noqa: E402
 
 from conftest import MOTORS, REPO  # noqa: E402
 

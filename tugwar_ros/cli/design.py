@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 
 from tugwar_ros.cli.arguments import finite_float, number_list
 from tugwar_ros.cli.output import emit

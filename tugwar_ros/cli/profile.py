@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-import numpy as np
 
 from tugwar_ros.cli.arguments import add_frequency_grid, add_model_options, frequency_grid, load_motors, solver_options
 from tugwar_ros.cli.output import csv_text, emit, json_text

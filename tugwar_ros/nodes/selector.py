@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -39,12 +38,12 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tugwar_ros.io.lab_file import Lab, load_lab
-from tugwar_ros.model import MODELS, motor_coefficients, transition_points, velocity_profile
+from tugwar_ros.model import MODELS, motor_coefficients
+from tugwar_ros.selection import (Decision, candidate_mask, choose_frequency, operating_band, rest_frequency,
+                                  robust_table, run_around, selectivity_text, velocity_table)
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
-TWO_PI = 2.0 * math.pi
-COUPLED_POINTS = 150  # positive frequencies at which the coupled model is averaged for a table
 
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True),
@@ -72,175 +71,6 @@ SPECS = (
          vector_length=0),
     Spec("autostart", True, "start moving as soon as poses and field arrive"),
 )
-
-
-def selectivity_text(value: float) -> str:
-    """Selectivity for people: where the others do not move at all it is huge or infinite."""
-    return "> 1e6, others still" if value > 1e6 else f"{value:.3g}"
-
-
-@dataclass(frozen=True)
-class VelocityTable:
-    """U_n(F) for every motor on a symmetric frequency grid, SI, at one field amplitude."""
-
-    frequencies: np.ndarray  # (F,) Hz, signed
-    velocity: np.ndarray  # (M, F) m/s along the rotation axis
-    selectivity: np.ndarray  # (M, F)
-    amplitude: float  # T
-    critical_frequencies: np.ndarray  # (M, N) Hz, sorted per motor, NaN padding
-
-
-@dataclass(frozen=True)
-class Decision:
-    frequency: float  # Hz
-    velocity: float  # m/s, predicted for the selected motor
-    selectivity: float
-    others: float  # m/s, largest predicted |velocity| of the others
-    index: int = -1  # in the table's frequency grid
-
-
-def velocity_table(lab: Lab, amplitude: float, max_frequency: float, resolution: float,
-                   model: str = "decoupled") -> VelocityTable:
-    """The selector's model: velocity of every motor design at every frequency (Eqs 15, 24, 31 or 18)."""
-    count = max(2, int(round(max_frequency / resolution)))
-    positive = np.linspace(0.0, max_frequency, count + 1)
-    frequencies = np.concatenate([-positive[:0:-1], positive])
-    omega = lab.characteristic_frequency_at(amplitude)
-    coefficients = motor_coefficients(lab.motors)
-    if model == "coupled" and count > COUPLED_POINTS:
-        # the coupled averages cost seconds per hundred frequencies: compute them on a coarser
-        # grid of |F| and interpolate (U is odd in F: U(-F) = -U(F))
-        coarse = np.linspace(0.0, max_frequency, COUPLED_POINTS + 1)
-        profile = velocity_profile(coefficients, TWO_PI * coarse / omega, model=model)
-        magnitude = np.stack([np.interp(np.abs(frequencies), coarse, row) for row in profile.velocity])
-        velocity_hat = np.sign(frequencies) * magnitude
-    else:
-        nondimensional = TWO_PI * frequencies / omega  # f = 2 pi F / Omega_B
-        velocity_hat = velocity_profile(coefficients, nondimensional, model=model).velocity
-    velocity = lab.length_scale * omega * velocity_hat  # U = R Omega_B U_hat
-    magnitude = np.abs(velocity)
-    if velocity.shape[0] > 1:
-        others = np.stack([np.delete(magnitude, row, axis=0).max(axis=0) for row in range(velocity.shape[0])])
-    else:
-        others = np.zeros_like(magnitude)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        selectivity = np.where(magnitude > 0, magnitude / others, 0.0)
-    width = coefficients.mask.shape[1]
-    critical = np.full((velocity.shape[0], width), np.nan)
-    for row in range(velocity.shape[0]):
-        points = transition_points(coefficients, row).frequencies * omega / TWO_PI
-        critical[row, : points.size] = points
-    return VelocityTable(frequencies, velocity, selectivity, amplitude, critical)
-
-
-def robust_table(table: VelocityTable, margin: float) -> VelocityTable:
-    """The table as the selector trusts it: each entry the worst case within +-``margin`` x |F|.
-
-    A real motor's step-out frequencies differ from its design (fabrication error, the coupled
-    dynamics), so the peak of a profile, a cusp at a step-out frequency, is the least reliable
-    place to run.  Here the speed is the smallest |U| and the selectivity the smallest S within the
-    window, and a sign change inside the window makes the speed 0.
-    """
-    if margin <= 0:
-        return table
-    frequencies, velocity = table.frequencies, table.velocity
-    spacing = float(np.min(np.diff(frequencies)))
-    robust_velocity = np.zeros_like(velocity)
-    robust_selectivity = np.zeros_like(table.selectivity)
-    size = frequencies.size
-    for index, frequency in enumerate(frequencies):
-        half = int(math.ceil(margin * abs(frequency) / spacing))
-        window = slice(max(0, index - half), min(size, index + half + 1))
-        chunk = velocity[:, window]
-        consistent = np.all(np.sign(chunk) == np.sign(velocity[:, index:index + 1]), axis=1)
-        robust_velocity[:, index] = np.where(consistent, np.sign(velocity[:, index]) * np.abs(chunk).min(axis=1), 0.0)
-        robust_selectivity[:, index] = table.selectivity[:, window].min(axis=1)
-    return VelocityTable(frequencies, robust_velocity, robust_selectivity, table.amplitude,
-                         table.critical_frequencies)
-
-
-def operating_band(table: VelocityTable, row: int, min_selectivity: float) -> tuple[float, float, float]:
-    """(low Hz, high Hz, best selectivity) of the widest positive-frequency run with S >= min_selectivity."""
-    positive = table.frequencies > 0
-    frequencies, good = table.frequencies[positive], table.selectivity[row, positive] >= min_selectivity
-    best = float(np.max(table.selectivity[row, positive], initial=0.0))
-    if not good.any():
-        return math.nan, math.nan, best
-    edges = np.diff(np.concatenate([[0], good.astype(int), [0]]))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
-    widest = int(np.argmax(frequencies[stops] - frequencies[starts]))
-    return float(frequencies[starts[widest]]), float(frequencies[stops[widest]]), best
-
-
-def rest_frequency(table: VelocityTable, fraction: float = 0.5, quiet: float = 1e-3) -> float:
-    """Below every band: ``fraction`` of the lowest step-out frequency if every motor is (nearly)
-    still there (tug-of-war balance, Eq 34), else 0 Hz (no rotation, no motion)."""
-    lowest = float(np.nanmin(table.critical_frequencies))
-    candidate = fraction * lowest
-    index = int(np.argmin(np.abs(table.frequencies - candidate)))
-    fastest = np.abs(table.velocity).max()
-    if fastest > 0 and np.abs(table.velocity[:, index]).max() <= quiet * fastest:
-        return float(table.frequencies[index])
-    return 0.0
-
-
-def candidate_mask(table: VelocityTable, row: int, error: float, min_speed: float) -> np.ndarray:
-    """Frequencies at which motor ``row`` is predicted to move toward its goal at >= ``min_speed``."""
-    velocity = table.velocity[row]
-    return (np.sign(velocity) == np.sign(error)) & (np.abs(velocity) >= max(min_speed, 1e-30))
-
-
-def run_around(mask: np.ndarray, index: int) -> np.ndarray:
-    """The contiguous run of True in ``mask`` that contains ``index``: one band, one sense."""
-    run = np.zeros_like(mask)
-    if not mask[index]:
-        return run
-    low, high = index, index
-    while low > 0 and mask[low - 1]:
-        low -= 1
-    while high < mask.size - 1 and mask[high + 1]:
-        high += 1
-    run[low:high + 1] = True
-    return run
-
-
-def choose_frequency(table: VelocityTable, row: int, error: float, speed_cap: float, *,
-                     selectivity_target: float, min_speed: float, min_selectivity: float = 1.0,
-                     region: np.ndarray | None = None, previous: float | None = None) -> Decision | None:
-    """The frequency that moves motor ``row`` by ``error`` (m, along the axis, signed) most selectively.
-
-    Candidates move it the right way at >= ``min_speed`` (and lie in ``region`` if given);
-    selectivity counts up to ``selectivity_target``.  Among candidates within 10 % of the best
-    selectivity, those at or below ``speed_cap`` are preferred, the fastest of them (of nearly
-    fast ones (>= 80 %), the nearest to ``previous`` Hz, so the command does not chatter); if none
-    is that slow, the most selective slow-enough candidate with selectivity >= ``min_selectivity``;
-    failing that, the slowest near-best one.  None if the motor cannot move that way.
-    """
-    velocity = table.velocity[row]
-    candidates = candidate_mask(table, row, error, min_speed)
-    if region is not None:
-        candidates &= region
-    if not candidates.any():
-        return None
-    score = np.where(candidates, np.minimum(table.selectivity[row], selectivity_target), -1.0)
-    near_best = candidates & (score >= 0.9 * score.max())
-    speed = np.abs(velocity)
-    slow_enough = near_best & (speed <= speed_cap)
-    slow_selective = candidates & (speed <= speed_cap) & (score >= min_selectivity)
-    if slow_enough.any():
-        fast = slow_enough & (speed >= 0.8 * speed[slow_enough].max())
-        if previous is None:
-            index = int(np.argmax(np.where(fast, speed, -1.0)))
-        else:
-            index = int(np.argmin(np.where(fast, np.abs(table.frequencies - previous), np.inf)))
-    elif slow_selective.any():
-        index = int(np.argmax(np.where(slow_selective, score + 1e-9 * speed, -np.inf)))
-    else:
-        index = int(np.argmin(np.where(near_best, speed, np.inf)))
-    magnitude = np.abs(table.velocity[:, index])
-    others = float(np.delete(magnitude, row).max()) if magnitude.size > 1 else 0.0
-    return Decision(float(table.frequencies[index]), float(velocity[index]), float(table.selectivity[row, index]),
-                    others, index)
 
 
 class Selector(Node):

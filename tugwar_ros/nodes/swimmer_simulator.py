@@ -216,7 +216,6 @@ class SwimmerSimulator(Node):
     # outputs ------------------------------------------------------------------------------
     def publish(self) -> None:
         stamp = stamp_of(self.state_time, self.origin_ns)
-        frame = self.config["frame_id"]
         positions = self.fleet.positions().tolist()
         self.pose_array.header.stamp = stamp
         for pose, (x, y, z) in zip(self.pose_array.poses, positions):

@@ -1,0 +1,218 @@
+"""Band-based selective control: the selector's velocity tables and decisions (numpy only, no ROS).
+
+From each motor's design, the velocity U_n(F) of every motor over a symmetric grid of field
+frequencies F (Hz, both senses of rotation; the decoupled Eq 31 or coupled Eq 18 model, in SI
+units through Eq 15 at the field amplitude), the selectivity
+
+    S_n(F) = |U_n(F)| / max_{m != n} |U_m(F)|,
+
+each motor's operating band (where S_n >= a threshold), a rest frequency below every band, and the
+choice of the frequency that moves one motor toward its goal most selectively.  The selector node
+(:mod:`tugwar_ros.nodes.selector`) runs these in closed loop on the measured poses.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from tugwar_ros.model import motor_coefficients, transition_points, velocity_profile
+
+if TYPE_CHECKING:
+    from tugwar_ros.io.lab_file import Lab
+
+TWO_PI = 2.0 * math.pi
+COUPLED_POINTS = 150  # positive frequencies at which the coupled model is averaged for a table
+
+
+def selectivity_text(value: float) -> str:
+    """Selectivity for people: where the others do not move at all it is huge or infinite."""
+    return "> 1e6, others still" if value > 1e6 else f"{value:.3g}"
+
+
+@dataclass(frozen=True)
+class VelocityTable:
+    """U_n(F) for every motor on a symmetric frequency grid, SI, at one field amplitude."""
+
+    frequencies: np.ndarray  # (F,) Hz, signed
+    velocity: np.ndarray  # (M, F) m/s along the rotation axis
+    selectivity: np.ndarray  # (M, F)
+    amplitude: float  # T
+    critical_frequencies: np.ndarray  # (M, N) Hz, sorted per motor, NaN padding
+
+
+@dataclass(frozen=True)
+class Decision:
+    frequency: float  # Hz
+    velocity: float  # m/s, predicted for the selected motor
+    selectivity: float
+    others: float  # m/s, largest predicted |velocity| of the others
+    index: int = -1  # in the table's frequency grid
+
+
+def velocity_table(lab: "Lab", amplitude: float, max_frequency: float, resolution: float,
+                   model: str = "decoupled") -> VelocityTable:
+    """The selector's model: velocity of every motor design at every frequency (Eqs 15, 24, 31 or 18)."""
+    count = max(2, int(round(max_frequency / resolution)))
+    positive = np.linspace(0.0, max_frequency, count + 1)
+    frequencies = np.concatenate([-positive[:0:-1], positive])
+    omega = lab.characteristic_frequency_at(amplitude)
+    coefficients = motor_coefficients(lab.motors)
+    if model == "coupled" and count > COUPLED_POINTS:
+        # the coupled averages cost seconds per hundred frequencies: compute them on a coarser
+        # grid of |F| and interpolate (U is odd in F: U(-F) = -U(F))
+        coarse = np.linspace(0.0, max_frequency, COUPLED_POINTS + 1)
+        profile = velocity_profile(coefficients, TWO_PI * coarse / omega, model=model)
+        magnitude = np.stack([np.interp(np.abs(frequencies), coarse, row) for row in profile.velocity])
+        velocity_hat = np.sign(frequencies) * magnitude
+    else:
+        nondimensional = TWO_PI * frequencies / omega  # f = 2 pi F / Omega_B
+        velocity_hat = velocity_profile(coefficients, nondimensional, model=model).velocity
+    velocity = lab.length_scale * omega * velocity_hat  # U = R Omega_B U_hat
+    magnitude = np.abs(velocity)
+    if velocity.shape[0] > 1:
+        others = np.stack([np.delete(magnitude, row, axis=0).max(axis=0) for row in range(velocity.shape[0])])
+    else:
+        others = np.zeros_like(magnitude)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        selectivity = np.where(magnitude > 0, magnitude / others, 0.0)
+    width = coefficients.mask.shape[1]
+    critical = np.full((velocity.shape[0], width), np.nan)
+    for row in range(velocity.shape[0]):
+        points = transition_points(coefficients, row).frequencies * omega / TWO_PI
+        critical[row, : points.size] = points
+    return VelocityTable(frequencies, velocity, selectivity, amplitude, critical)
+
+
+def robust_table(table: VelocityTable, margin: float) -> VelocityTable:
+    """The table as the selector trusts it: each entry the worst case within +-``margin`` x |F|.
+
+    A real motor's step-out frequencies differ from its design (fabrication error, the coupled
+    dynamics), so the peak of a profile, a cusp at a step-out frequency, is the least reliable
+    place to run.  Here the speed is the smallest |U| and the selectivity the smallest S within the
+    window, and a sign change inside the window makes the speed 0.
+    """
+    if margin <= 0:
+        return table
+    frequencies, velocity = table.frequencies, table.velocity
+    spacing = float(np.min(np.diff(frequencies)))
+    size = frequencies.size
+    index = np.arange(size)
+    half = np.ceil(margin * np.abs(frequencies) / spacing).astype(int)
+    low, high = np.maximum(index - half, 0), np.minimum(index + half, size - 1)
+    sign = np.sign(velocity)
+    consistent = (window_extreme(sign, low, high, np.minimum) == sign) & (window_extreme(sign, low, high, np.maximum)
+                                                                         == sign)
+    slowest = window_extreme(np.abs(velocity), low, high, np.minimum)
+    robust_velocity = np.where(consistent, sign * slowest, 0.0)
+    robust_selectivity = window_extreme(table.selectivity, low, high, np.minimum)
+    return VelocityTable(frequencies, robust_velocity, robust_selectivity, table.amplitude,
+                         table.critical_frequencies)
+
+
+def window_extreme(values: np.ndarray, low: np.ndarray, high: np.ndarray, extreme) -> np.ndarray:
+    """``extreme`` (np.minimum or np.maximum) of ``values[:, low[k]:high[k] + 1]`` for every k, vectorized.
+
+    A sparse table: level j holds the extreme over windows of 2^j entries; any window is covered by
+    two overlapping power-of-two windows (range-extreme queries in O(log F) numpy operations).
+    """
+    levels = [values]
+    width = 1
+    while 2 * width <= values.shape[1]:
+        previous = levels[-1]
+        levels.append(extreme(previous[:, :-width], previous[:, width:]))
+        width *= 2
+    length = high - low + 1
+    level = np.floor(np.log2(length)).astype(int)
+    result = np.empty((values.shape[0], low.size))
+    for j in np.unique(level):  # at most log2(F) distinct levels
+        chosen = level == j
+        table = levels[j]
+        span = 1 << int(j)
+        result[:, chosen] = extreme(table[:, low[chosen]], table[:, high[chosen] - span + 1])
+    return result
+
+
+def operating_band(table: VelocityTable, row: int, min_selectivity: float) -> tuple[float, float, float]:
+    """(low Hz, high Hz, best selectivity) of the widest positive-frequency run with S >= min_selectivity."""
+    positive = table.frequencies > 0
+    frequencies, good = table.frequencies[positive], table.selectivity[row, positive] >= min_selectivity
+    best = float(np.max(table.selectivity[row, positive], initial=0.0))
+    if not good.any():
+        return math.nan, math.nan, best
+    edges = np.diff(np.concatenate([[0], good.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    widest = int(np.argmax(frequencies[stops] - frequencies[starts]))
+    return float(frequencies[starts[widest]]), float(frequencies[stops[widest]]), best
+
+
+def rest_frequency(table: VelocityTable, fraction: float = 0.5, quiet: float = 1e-3) -> float:
+    """Below every band: ``fraction`` of the lowest step-out frequency if every motor is (nearly)
+    still there (tug-of-war balance, Eq 34), else 0 Hz (no rotation, no motion)."""
+    lowest = float(np.nanmin(table.critical_frequencies))
+    candidate = fraction * lowest
+    index = int(np.argmin(np.abs(table.frequencies - candidate)))
+    fastest = np.abs(table.velocity).max()
+    if fastest > 0 and np.abs(table.velocity[:, index]).max() <= quiet * fastest:
+        return float(table.frequencies[index])
+    return 0.0
+
+
+def candidate_mask(table: VelocityTable, row: int, error: float, min_speed: float) -> np.ndarray:
+    """Frequencies at which motor ``row`` is predicted to move toward its goal at >= ``min_speed``."""
+    velocity = table.velocity[row]
+    return (np.sign(velocity) == np.sign(error)) & (np.abs(velocity) >= max(min_speed, 1e-30))
+
+
+def run_around(mask: np.ndarray, index: int) -> np.ndarray:
+    """The contiguous run of True in ``mask`` that contains ``index``: one band, one sense."""
+    run = np.zeros_like(mask)
+    if not mask[index]:
+        return run
+    gaps = np.flatnonzero(~mask)
+    low = int(gaps[gaps < index].max(initial=-1)) + 1
+    high = int(gaps[gaps > index].min(initial=mask.size))
+    run[low:high] = True
+    return run
+
+
+def choose_frequency(table: VelocityTable, row: int, error: float, speed_cap: float, *,
+                     selectivity_target: float, min_speed: float, min_selectivity: float = 1.0,
+                     region: np.ndarray | None = None, previous: float | None = None) -> Decision | None:
+    """The frequency that moves motor ``row`` by ``error`` (m, along the axis, signed) most selectively.
+
+    Candidates move it the right way at >= ``min_speed`` (and lie in ``region`` if given);
+    selectivity counts up to ``selectivity_target``.  Among candidates within 10 % of the best
+    selectivity, those at or below ``speed_cap`` are preferred, the fastest of them (of nearly
+    fast ones (>= 80 %), the nearest to ``previous`` Hz, so the command does not chatter); if none
+    is that slow, the most selective slow-enough candidate with selectivity >= ``min_selectivity``;
+    failing that, the slowest near-best one.  None if the motor cannot move that way.
+    """
+    velocity = table.velocity[row]
+    candidates = candidate_mask(table, row, error, min_speed)
+    if region is not None:
+        candidates &= region
+    if not candidates.any():
+        return None
+    score = np.where(candidates, np.minimum(table.selectivity[row], selectivity_target), -1.0)
+    near_best = candidates & (score >= 0.9 * score.max())
+    speed = np.abs(velocity)
+    slow_enough = near_best & (speed <= speed_cap)
+    slow_selective = candidates & (speed <= speed_cap) & (score >= min_selectivity)
+    if slow_enough.any():
+        fast = slow_enough & (speed >= 0.8 * speed[slow_enough].max())
+        if previous is None:
+            index = int(np.argmax(np.where(fast, speed, -1.0)))
+        else:
+            index = int(np.argmin(np.where(fast, np.abs(table.frequencies - previous), np.inf)))
+    elif slow_selective.any():
+        index = int(np.argmax(np.where(slow_selective, score + 1e-9 * speed, -np.inf)))
+    else:
+        index = int(np.argmin(np.where(near_best, speed, np.inf)))
+    magnitude = np.abs(table.velocity[:, index])
+    others = float(np.delete(magnitude, row).max()) if magnitude.size > 1 else 0.0
+    return Decision(float(table.frequencies[index]), float(velocity[index]), float(table.selectivity[row, index]),
+                    others, index)
