@@ -121,34 +121,34 @@ def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
                 continue
 
 
-def operating_bands(lab_text: bytes, motor_files: dict, names, max_hertz: float) -> dict:
-    """Per fleet member: frequency ranges (Hz, signed) where it is the fastest motor (Eq 31)."""
-    from tugwar_ros.io.motor_file import motor_from_mapping
-    from tugwar_ros.model import decoupled_velocity, motor_coefficients
-    from tugwar_ros.model.units import to_nondimensional_frequency
+def operating_bands(attachments: dict, names, max_hertz: float) -> dict:
+    """Per fleet member: its operating band (Hz, both senses of rotation) as the selector sees it
+    (:func:`tugwar_ros.selection.operating_band`, the widest run with selectivity >= the selector's
+    default threshold), from the lab and motor files saved in the recording."""
+    import tempfile
 
-    lab = yaml.safe_load(lab_text) or {}
-    omega = float(lab.get("characteristic_frequency", 2 * np.pi))
-    members = [member for member in lab.get("fleet", []) if isinstance(member, dict)]
-    motors, member_names = [], []
-    for member in members:
-        data = motor_files.get(mcap_metadata.MOTOR_PREFIX + Path(str(member.get("motor", ""))).name)
-        if data is None:
-            continue
-        motors.append(motor_from_mapping(yaml.safe_load(data), str(member.get("motor"))))
-        member_names.append(str(member.get("name", motors[-1].name)))
-    if len(motors) < 2:
+    from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.selection import DEFAULT_MIN_SELECTIVITY, operating_band, velocity_table
+
+    lab_names = [name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX)]
+    if not lab_names:
         return {}
-    hertz = np.linspace(-max_hertz, max_hertz, 4001)
-    speed = np.abs(decoupled_velocity(motor_coefficients(motors), to_nondimensional_frequency(hertz, omega)))
+    with tempfile.TemporaryDirectory() as directory:  # the saved files, laid out as they were
+        root = Path(directory)
+        for name, data in attachments.items():
+            if name.startswith((mcap_metadata.LAB_PREFIX, mcap_metadata.MOTOR_PREFIX)):
+                target = root / (Path(name).name if name in lab_names else name)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                target.write_bytes(data)
+        lab = load_lab(root / Path(lab_names[0]).name)
+    if len(lab.fleet) < 2:
+        return {}
+    table = velocity_table(lab, lab.reference_field, max_hertz, max_hertz / 2000.0)
     bands = {}
-    for row, name in enumerate(member_names):
-        if name not in names:
-            continue
-        others = np.delete(speed, row, axis=0).max(axis=0)
-        inside = (speed[row] > others) & (speed[row] >= 0.1 * speed[row].max())
-        edges = np.flatnonzero(np.diff(np.concatenate(([0], inside.astype(int), [0]))))
-        bands[name] = [(float(hertz[a]), float(hertz[b - 1])) for a, b in zip(edges[::2], edges[1::2]) if b - 1 > a]
+    for row, name in enumerate(lab.names):
+        low, high, _ = operating_band(table, row, DEFAULT_MIN_SELECTIVITY)
+        if name in names and np.isfinite(low):
+            bands[name] = [(-high, -low), (low, high)]  # U(-F) = -U(F): the same band turning the other way
     return bands
 
 
@@ -249,7 +249,7 @@ def build_report(path, out=None) -> dict:
     if lab and experiment.motors:
         recorded = np.abs(np.frombuffer(experiment.frequencies, dtype=float)) if len(experiment.frequencies) else np.zeros(1)
         try:
-            experiment.bands = operating_bands(attachments[lab[0]], attachments, set(experiment.motors),
+            experiment.bands = operating_bands(attachments, set(experiment.motors),
                                                max(float(recorded.max()) * 1.2, 1.0))
         except TugwarInputError:
             experiment.bands = {}

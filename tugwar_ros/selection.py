@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 
 TWO_PI = 2.0 * math.pi
 COUPLED_POINTS = 150  # positive frequencies at which the coupled model is averaged for a table
+DEFAULT_MIN_SELECTIVITY = 5.0  # a motor's operating band: where its selectivity is at least this
 
 
 def selectivity_text(value: float) -> str:
@@ -136,17 +137,23 @@ def window_extreme(values: np.ndarray, low: np.ndarray, high: np.ndarray, extrem
     return result
 
 
+def operating_ranges(table: VelocityTable, row: int, min_selectivity: float) -> list[tuple[float, float]]:
+    """Every run of frequencies (low Hz, high Hz; signed) where motor ``row`` has S >= ``min_selectivity``."""
+    good = table.selectivity[row] >= min_selectivity
+    edges = np.diff(np.concatenate([[0], good.astype(int), [0]]))
+    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    return [(float(table.frequencies[a]), float(table.frequencies[b])) for a, b in zip(starts, stops) if b > a]
+
+
 def operating_band(table: VelocityTable, row: int, min_selectivity: float) -> tuple[float, float, float]:
     """(low Hz, high Hz, best selectivity) of the widest positive-frequency run with S >= min_selectivity."""
     positive = table.frequencies > 0
-    frequencies, good = table.frequencies[positive], table.selectivity[row, positive] >= min_selectivity
     best = float(np.max(table.selectivity[row, positive], initial=0.0))
-    if not good.any():
+    ranges = [(low, high) for low, high in operating_ranges(table, row, min_selectivity) if low > 0]
+    if not ranges:
         return math.nan, math.nan, best
-    edges = np.diff(np.concatenate([[0], good.astype(int), [0]]))
-    starts, stops = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
-    widest = int(np.argmax(frequencies[stops] - frequencies[starts]))
-    return float(frequencies[starts[widest]]), float(frequencies[stops[widest]]), best
+    low, high = max(ranges, key=lambda band: band[1] - band[0])
+    return low, high, best
 
 
 def rest_frequency(table: VelocityTable, fraction: float = 0.5, quiet: float = 1e-3) -> float:

@@ -39,8 +39,9 @@ from std_srvs.srv import Trigger
 
 from tugwar_ros.io.lab_file import Lab, load_lab
 from tugwar_ros.model import MODELS, motor_coefficients
-from tugwar_ros.selection import (Decision, candidate_mask, choose_frequency, operating_band, rest_frequency,
-                                  robust_table, run_around, selectivity_text, velocity_table)
+from tugwar_ros.selection import (DEFAULT_MIN_SELECTIVITY, Decision, candidate_mask, choose_frequency,
+                                  operating_band, rest_frequency, robust_table, run_around, selectivity_text,
+                                  velocity_table)
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
@@ -57,7 +58,8 @@ SPECS = (
     Spec("approach_time", 2.0, "near a goal the speed is capped at distance / approach_time, s", 0.01, 1e4),
     Spec("min_speed", 2.0e-7, "slowest predicted speed worth commanding, m/s", 0.0, 1.0),
     Spec("selectivity_target", 50.0, "selectivity above which frequencies count as equally clean", 1.0, 1e9),
-    Spec("min_selectivity", 5.0, "a motor's operating band: where its selectivity is at least this", 1.0, 1e9),
+    Spec("min_selectivity", DEFAULT_MIN_SELECTIVITY, "a motor's operating band: where its selectivity is at least "
+         "this", 1.0, 1e9),
     Spec("rest_frequency", -1.0, "field frequency between moves, Hz; < 0: automatic (below every band, or 0)",
          -1.0, 1000.0),
     Spec("settle_time", 0.5, "rest between moves before checking the goal again, s", 0.0, 60.0),
