@@ -3,6 +3,7 @@
 import itertools
 import os
 import sys
+import time
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -33,3 +34,13 @@ def ros_context(domain_id):
     rclpy.init(context=context, domain_id=domain_id)
     yield context
     context.try_shutdown()
+
+
+def spin_until(executor, predicate, timeout: float) -> bool:
+    """Spin ``executor`` until ``predicate()`` holds or ``timeout`` wall seconds pass; whether it held."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+        if predicate():
+            return True
+    return False

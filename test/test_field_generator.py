@@ -20,18 +20,9 @@ from std_msgs.msg import Float64  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.nodes.field_generator import FieldGenerator, slew_step  # noqa: E402
 
-from conftest import REPO  # noqa: E402
+from conftest import REPO, spin_until  # noqa: E402
 
 TWO_PI = 2 * math.pi
-
-
-def spin_until(executor, predicate, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.01)
-        if predicate():
-            return True
-    return False
 
 
 class Listener:

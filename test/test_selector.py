@@ -2,7 +2,6 @@
 the selector, coupled model with fabrication error in the simulator)."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -22,16 +21,7 @@ from tugwar_ros.io.lab_file import load_lab  # noqa: E402
 from tugwar_ros.nodes.selector import Selector  # noqa: E402
 from tugwar_ros.selection import choose_frequency, operating_band, rest_frequency, velocity_table  # noqa: E402
 
-from conftest import MOTORS, REPO  # noqa: E402
-
-
-def spin_until(executor, predicate, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.01)
-        if predicate():
-            return True
-    return False
+from conftest import MOTORS, REPO, spin_until  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 NaN input, thermal noise (Eq 46) and fabrication error."""
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -25,18 +24,9 @@ from tugwar_ros.nodes.field_generator import FieldGenerator  # noqa: E402
 from tugwar_ros.model.fleet import FieldHistory, Fleet  # noqa: E402
 from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator  # noqa: E402
 
-from conftest import MOTORS  # noqa: E402
+from conftest import MOTORS, spin_until  # noqa: E402
 
 LENGTH, OMEGA, FIELD = 1.0e-6, 2 * math.pi, 0.005  # Omega = 2 pi rad/s: f (nondimensional) = F (Hz)
-
-
-def spin_until(executor, predicate, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.01)
-        if predicate():
-            return True
-    return False
 
 
 def make_lab(tmp_path, motors, **extra):

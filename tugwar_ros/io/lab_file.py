@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.mapping import check_keys
 from tugwar_ros.io.motor_file import load_motor, read_yaml
 from tugwar_ros.io.paths import config_directory
 from tugwar_ros.model.motor import Motor
@@ -146,9 +147,7 @@ def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
         kind = "empty" if data is None else type(data).__name__
         raise TugwarInputError(f"{source}: the lab must be a mapping with keys length_scale, reference_field, fleet; "
                                f"got {kind}")
-    unknown = sorted(set(map(str, data)) - set(LAB_KEYS))
-    if unknown:
-        raise TugwarInputError(f"{source}: unknown key '{unknown[0]}'; allowed: {', '.join(LAB_KEYS)}")
+    check_keys(data, source, LAB_KEYS)
     length_scale = _positive(data, "length_scale", source)
     reference_field = _positive(data, "reference_field", source)
     physical = None
@@ -159,9 +158,7 @@ def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
         block, here = data["physical"], f"{source}: physical"
         if not isinstance(block, dict):
             raise TugwarInputError(f"{here}: must be a mapping with keys {', '.join(PHYSICAL_KEYS)}")
-        unknown = sorted(set(map(str, block)) - set(PHYSICAL_KEYS))
-        if unknown:
-            raise TugwarInputError(f"{here}: unknown key '{unknown[0]}'; allowed: {', '.join(PHYSICAL_KEYS)}")
+        check_keys(block, here, PHYSICAL_KEYS)
         physical = PhysicalScales(
             field=reference_field, length_scale=length_scale,
             magnetization=_positive(block, "magnetization", here),
@@ -195,12 +192,7 @@ def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
         here = f"{source}: fleet[{index}]"
         if not isinstance(entry, dict):
             raise TugwarInputError(f"{here}: must be a mapping with keys name, motor, position")
-        unknown = sorted(set(map(str, entry)) - set(FLEET_KEYS))
-        if unknown:
-            raise TugwarInputError(f"{here}: unknown key '{unknown[0]}'; allowed: {', '.join(FLEET_KEYS)}")
-        for key in ("name", "motor", "position"):
-            if key not in entry:
-                raise TugwarInputError(f"{here}: missing key '{key}'; required: name, motor, position")
+        check_keys(entry, here, FLEET_KEYS, required=("name", "motor", "position"))
         name = entry["name"]
         if not isinstance(name, str) or not NAME_PATTERN.match(name):
             raise TugwarInputError(f"{here}: name = {name!r} is invalid; allowed: a letter followed by letters, "

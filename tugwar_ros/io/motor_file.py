@@ -22,6 +22,7 @@ from pathlib import Path
 import yaml
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.mapping import check_keys
 from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO, HELIX_FIELDS, REQUIRED_HELIX_FIELDS, Helix, Motor
 
 MOTOR_KEYS = ("name", "drag_ratio", "helices", "description")
@@ -58,12 +59,7 @@ def motor_from_mapping(data, source: str = "motor") -> Motor:
     if not isinstance(data, dict):
         kind = "empty" if data is None else type(data).__name__
         raise TugwarInputError(f"{source}: the motor must be a mapping with keys name, helices; got {kind}")
-    unknown = sorted(set(map(str, data)) - set(MOTOR_KEYS))
-    if unknown:
-        raise TugwarInputError(f"{source}: unknown key '{unknown[0]}'; allowed: {', '.join(MOTOR_KEYS)}")
-    for key in ("name", "helices"):
-        if key not in data:
-            raise TugwarInputError(f"{source}: missing key '{key}'; required: name, helices")
+    check_keys(data, source, MOTOR_KEYS, required=("name", "helices"))
     name = data["name"]
     if not isinstance(name, str) or not name.strip():
         raise TugwarInputError(f"{source}: name = {name!r} is invalid; allowed: a non-empty string")
@@ -76,13 +72,7 @@ def motor_from_mapping(data, source: str = "motor") -> Motor:
         here = f"{where}, helix {index}"
         if not isinstance(entry, dict):
             raise TugwarInputError(f"{here}: must be a mapping with keys {', '.join(REQUIRED_HELIX_FIELDS)}")
-        unknown = sorted(set(map(str, entry)) - set(HELIX_FIELDS))
-        if unknown:
-            raise TugwarInputError(f"{here}: unknown key '{unknown[0]}'; allowed: {', '.join(HELIX_FIELDS)}")
-        missing = [key for key in REQUIRED_HELIX_FIELDS if key not in entry]
-        if missing:
-            raise TugwarInputError(
-                f"{here}: missing key '{missing[0]}'; required: {', '.join(REQUIRED_HELIX_FIELDS)}")
+        check_keys(entry, here, HELIX_FIELDS, required=REQUIRED_HELIX_FIELDS)
         values = {key: _number(value, here, key) for key, value in entry.items()}
         helices.append(Helix(**values))
     drag_ratio = _number(data.get("drag_ratio", DEFAULT_DRAG_RATIO), where, "drag_ratio")
