@@ -167,10 +167,7 @@ def _decimate(times, values):
 
 def plot_report(experiment: Experiment, out: Path) -> list[Path]:
     """trajectories.png and frequency.png (only those with data)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from tugwar_ros.plotting import plt, save
 
     written = []
     colors = {name: f"C{index}" for index, name in enumerate(sorted(experiment.motors))}
@@ -190,9 +187,7 @@ def plot_report(experiment: Experiment, out: Path) -> list[Path]:
         axes.legend(loc="best")
         axes.grid(True, alpha=0.3)
         figure.tight_layout()
-        figure.savefig(out / "trajectories.png", dpi=110)
-        plt.close(figure)
-        written.append(out / "trajectories.png")
+        written.append(save(figure, out / "trajectories.png"))
     if len(experiment.frequencies):
         figure, axes = plt.subplots(figsize=(8, 4.5))
         for name, ranges in sorted(experiment.bands.items()):
@@ -207,9 +202,7 @@ def plot_report(experiment: Experiment, out: Path) -> list[Path]:
         axes.legend(loc="best")
         axes.grid(True, alpha=0.3)
         figure.tight_layout()
-        figure.savefig(out / "frequency.png", dpi=110)
-        plt.close(figure)
-        written.append(out / "frequency.png")
+        written.append(save(figure, out / "frequency.png"))
     return written
 
 
