@@ -186,3 +186,72 @@ def test_replay_process_stops_cleanly_on_signals(tmp_path, domain_id, how):
             process.wait(timeout=10)
     assert process.returncode == 0, errors
     assert output.startswith("replayed ") and "Traceback" not in errors
+
+
+def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, domain_id):
+    """A live `tugwar lab` run, recorded; its /clock, field/state and swimmers/poses replayed into a
+    fresh selector: it must command the field as the live selector did, decision for decision."""
+    import os
+    import subprocess
+
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64
+
+    from tugwar_ros.cli.lab import node_parameters
+    from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.io.mcap_reader import iter_messages
+    from tugwar_ros.io.paths import config_directory
+    from tugwar_ros.nodes.replay import ReplayNode
+    from tugwar_ros.nodes.selector import Selector
+
+    recording = tmp_path / "live.mcap"
+    live_domain = (domain_id + 50) % 101 + 1  # the live run talks on a domain of its own
+    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(live_domain))
+    tugwar = os.path.join(os.path.dirname(sys.executable), "tugwar")
+    live = subprocess.run([tugwar, "lab", "--time-scale", "10", "--record", str(recording),
+                           "--domain-id", str(live_domain)], capture_output=True, text=True, timeout=120,
+                          env=environment)
+    assert live.returncode == 0, live.stderr[-2000:]
+    from rclpy.serialization import deserialize_message
+
+    recorded = [(message.log_time / 1e9, deserialize_message(message.data, Float64).data)
+                for message in iter_messages(recording, topics=["/field/frequency_command"])]
+    assert len(recorded) > 100
+
+    lab = load_lab(None)
+    selector = Selector(lab=lab, context=ros_context, parameter_overrides=node_parameters(
+        "selector", config_directory(), {"use_sim_time": True, "lab_file": str(lab.path)}))
+    listener = Node("command_listener", context=ros_context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    replayed = []
+    listener.create_subscription(Float64, "field/frequency_command",
+                                 lambda message: replayed.append((listener.get_clock().now().nanoseconds / 1e9,
+                                                                  message.data)), 1000)
+    replay = ReplayNode(recording, rate=10.0, topics=["/clock", "/field/state", "/swimmers/poses"],
+                        context=ros_context)
+    with spinning(ros_context, selector, listener, replay):
+        assert replay.wait_for_subscribers(10)
+        replay.play()
+        time.sleep(0.3)
+    replay.destroy_node()
+    listener.destroy_node()
+    selector.destroy_node()
+
+    assert replayed, "the replayed selector commanded nothing"
+    times = np.array([t for t, _ in replayed])
+    values = np.array([v for _, v in replayed])
+    # the replayed selector's command in force at each of the live run's commands
+    agree = 0
+    for t, value in recorded:
+        index = np.searchsorted(times, t + 1e-6, side="right") - 1
+        if index >= 0 and abs(values[index] - value) <= 0.05:
+            agree += 1
+    print(f"replayed selector agrees with the live one at {agree} of {len(recorded)} commands")
+    assert agree >= 0.9 * len(recorded), (agree, len(recorded))
+    # and the same moves in the same order: the senses of rotation of its runs above the rest frequency
+    def moves(series):
+        senses = [int(np.sign(value)) for _, value in series if abs(value) > 1.0]
+        return [sense for k, sense in enumerate(senses) if k == 0 or sense != senses[k - 1]]
+
+    print("senses of the moves, live:", moves(recorded), "replayed:", moves(replayed))
+    assert len(moves(recorded)) >= 3 and moves(replayed) == moves(recorded)
