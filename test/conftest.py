@@ -16,6 +16,15 @@ import pytest  # noqa: E402
 REPO = Path(__file__).resolve().parents[1]
 MOTORS = REPO / "config" / "motors"
 
+
+def pytest_sessionstart(session):
+    """Compile the package once: in a fresh clone the editable install has no bytecode yet, and
+    every command the tests start as a subprocess would compile it again, seconds on a busy
+    machine, which tests that signal a running process must not mistake for start-up."""
+    import compileall
+
+    compileall.compile_dir(REPO / "tugwar_ros", quiet=1)
+
 # Domain ids 1..101 are safe on Linux; start from this run's id and wrap, one per test.
 _domains = itertools.cycle([(int(os.environ["ROS_DOMAIN_ID"]) + k) % 101 + 1 for k in range(101)])
 

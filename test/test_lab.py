@@ -150,14 +150,19 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
     import time
 
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
-    mcap = tmp_path / "interrupted.mcap"
-    process = subprocess.Popen([TUGWAR, "lab", "--time-scale", "1", "--domain-id", str(domain_id),
-                                "--record", str(mcap)],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=environment)
-    time.sleep(2.5)
-    process.send_signal(signal.SIGINT)
-    out, err = process.communicate(timeout=20)
-    assert process.returncode == 130
+    mcap, log = tmp_path / "interrupted.mcap", tmp_path / "stderr.txt"
+    with open(log, "w") as stderr:
+        process = subprocess.Popen([TUGWAR, "lab", "--time-scale", "1", "--domain-id", str(domain_id),
+                                    "--record", str(mcap)], stdout=subprocess.PIPE, stderr=stderr, text=True,
+                                   env=environment)
+        deadline = time.monotonic() + 60  # a fresh venv compiles every module on first import
+        while "[selector]" not in log.read_text() and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.1)
+        time.sleep(1.0)  # the lab is running: the selector is moving motors
+        process.send_signal(signal.SIGINT)
+        out, _ = process.communicate(timeout=20)
+    err = log.read_text()
+    assert process.returncode == 130, err[-3000:]
     assert "Traceback" not in err and "tugwar lab: interrupted" in err.splitlines()
     # nothing recorded is lost: the file was finished and reads back whole
     from tugwar_ros.io.mcap_reader import read_summary

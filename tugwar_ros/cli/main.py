@@ -38,15 +38,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    try:
+    command = "tugwar"
+    try:  # Ctrl-C while the subcommands are still being imported is an interruption too
+        args = build_parser().parse_args(argv)
+        command = f"tugwar {args.command}"
         return int(args.func(args) or 0)
     except TugwarInputError as error:
-        print(f"tugwar {args.command}: error: {error}", file=sys.stderr)
+        print(f"{command}: error: {error}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"tugwar {args.command}: interrupted", file=sys.stderr)
+        print(f"{command}: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:
         return 0
