@@ -134,10 +134,20 @@ def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path 
         FieldGenerator(context=context, parameter_overrides=node_parameters(
             "field_generator", params_dir, {**sim, "rotation_axis": axis, "amplitude": lab.reference_field})),
         SwimmerSimulator(lab=lab, context=context, parameter_overrides=node_parameters(
-            "swimmer_simulator", params_dir, {**sim, "time_scale": float(time_scale), "lab_file": lab_file})),
+            "swimmer_simulator", params_dir, {**sim, "time_scale": float(time_scale), "lab_file": lab_file,
+                                              "clock_rate": lab_clock_rate(time_scale)})),
         Selector(lab=lab, context=context, parameter_overrides=node_parameters(
             "selector", params_dir, {**sim, "lab_file": lab_file, **(selector_overrides or {})})),
     ] + [factory(context, dict(sim)) for factory in extra_nodes]
+
+
+def lab_clock_rate(time_scale: float) -> float:
+    """/clock ticks per wall second for ``time_scale``: 50 per sim second (at most 1000 per wall second).
+
+    In sim time a timer fires at most once per /clock tick, so 50 Hz topics need 50 ticks per sim
+    second, or the 200 Hz field samples and 50 Hz poses are recorded at 10 Hz (x10, 100 Hz ticks).
+    """
+    return float(min(1000.0, max(100.0, 50.0 * time_scale)))
 
 
 def recorder_factory(lab, output: str):
