@@ -13,7 +13,7 @@ LAB = REPO / "config" / "lab.yaml"
 GOALS = {"low": (-2.0e-5, 0.0, 3.0e-5), "mid": (0.0, 0.0, -2.5e-5), "high": (2.0e-5, 0.0, 2.0e-5)}
 
 
-def write_lab_run(path, seconds=4.0, publish_goals=True):
+def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda files: files):
     """Three motors moving linearly towards their goals (20 Hz), goals, a frequency staircase (100 Hz)."""
     from geometry_msgs.msg import Point, PointStamped, Pose, PoseStamped
     from rclpy.qos import QoSProfile
@@ -21,7 +21,7 @@ def write_lab_run(path, seconds=4.0, publish_goals=True):
     from std_msgs.msg import Float64
 
     writer = McapRecordingWriter(path, chunk_size=8192, fsync=False)
-    for name, data, media_type in mcap_metadata.lab_files(LAB):
+    for name, data, media_type in attachments(mcap_metadata.lab_files(LAB)):
         writer.add_attachment(name, data, media_type)
 
     def channel(topic, type_name):
@@ -122,3 +122,21 @@ def test_report_of_a_recording_without_lab_topics(tmp_path):
     result = build_report(path, tmp_path / "out")
     assert result["motors"] == {} and result["images"] == []
     assert "/chatter" in (tmp_path / "out" / "index.html").read_text()
+
+
+def test_report_without_the_motor_files_says_why_it_has_no_bands(tmp_path, capsys):
+    from tugwar_ros.report import build_report
+
+    def lab_without_its_motor(files):
+        """The lab names a motor file that was not saved and exists nowhere else."""
+        return [(name, data.replace(b"motors/lab_low.yaml", b"motors/lost_low.yaml"), media_type)
+                for name, data, media_type in files if name != "motors/lab_low.yaml"]
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, attachments=lab_without_its_motor)
+    result = build_report(path, tmp_path / "report")
+    assert result["bands_hz"] == {}
+    warning = capsys.readouterr().err.strip().splitlines()
+    assert len(warning) == 1 and warning[0].startswith("tugwar report: warning: no operating bands:")
+    assert "lost_low.yaml" in warning[0]
+    assert (tmp_path / "report" / "index.html").is_file()

@@ -16,6 +16,7 @@ from __future__ import annotations
 import html
 import json
 import re
+import sys
 from array import array
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -244,7 +245,8 @@ def build_report(path, out=None) -> dict:
         try:
             experiment.bands = operating_bands(attachments, set(experiment.motors),
                                                max(float(recorded.max()) * 1.2, 1.0))
-        except TugwarInputError:
+        except TugwarInputError as error:  # the saved lab no longer loads: report without bands, say why
+            print(f"tugwar report: warning: no operating bands: {error}", file=sys.stderr)
             experiment.bands = {}
     images = plot_report(experiment, out)
     result = {
