@@ -46,6 +46,8 @@ from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
 
+SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many settle_time
+
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True),
     Spec("model", "decoupled", "model of the velocity tables", choices=MODELS),
@@ -249,6 +251,23 @@ class Selector(Node):
         if mode == "moving":  # a new move: its progress is measured from here
             self.decision = None
             self.progress_start = None
+        if mode == "settling":
+            self.settle_started, self.settle_position = self.mode_since, None
+
+    def still_settling(self, error: float, tolerance: float) -> bool:
+        """True while the selected motor is still moving after its move stopped.
+
+        When the field drops to the rest frequency the slipping helix re-locks and kicks its motor
+        (up to R |A_j| pi) for a while; judging the goal before that is over claims a position the
+        motor then leaves.  The settling time restarts while the motor moved more than 1 % of the
+        tolerance since the last check, for at most ``SETTLE_EXTENSIONS`` settling times (thermal
+        noise never stops)."""
+        moved = self.settle_position is not None and abs(error - self.settle_position) > 0.01 * tolerance
+        self.settle_position = error
+        if moved and self.now() - self.settle_started < SETTLE_EXTENSIONS * self.config["settle_time"]:
+            self.mode_since = self.now()
+            return True
+        return False
 
     def tick(self) -> None:
         if self.positions is None or (self.amplitude is None and self.mode == "waiting"):
@@ -291,7 +310,8 @@ class Selector(Node):
                     self.command = decision.frequency
         elif self.mode == "settling":
             self.command = self.rest
-            if self.now() - self.mode_since >= c["settle_time"]:
+            moving = self.still_settling(error[self.selected], tolerance)
+            if not moving and self.now() - self.mode_since >= c["settle_time"]:
                 off = abs(error[self.selected])
                 if off > tolerance and self.corrections < c["max_corrections"]:
                     self.corrections += 1
