@@ -234,6 +234,26 @@ def test_sim_time_log_times_follow_clock(ros_context, tmp_path):
     node.destroy_node()
 
 
+def aligned_with_edges(ours: list, theirs: list, edge: int) -> bool:
+    """Some shift d (|d| <= edge) makes ``ours[i] == theirs[i + d]`` wherever both exist, and the
+    overlap leaves at most ``edge`` messages of either sequence unmatched at each end."""
+    for shift in range(-edge, edge + 1):
+        start, stop = max(0, -shift), min(len(ours), len(theirs) - shift)
+        if stop - start < max(len(ours), len(theirs)) - 2 * edge:
+            continue
+        if all(ours[i] == theirs[i + shift] for i in range(start, stop)):
+            return True
+    return False
+
+
+def test_alignment_allows_edges_but_not_a_loss_in_between():
+    sequence = [bytes([k % 251, k // 251]) for k in range(600)]
+    assert aligned_with_edges(sequence[1:], sequence[:-1], edge=10)  # one earlier start, one earlier stop
+    assert aligned_with_edges(sequence, sequence[5:], edge=10)
+    assert not aligned_with_edges(sequence[:300] + sequence[301:], sequence, edge=10)  # one lost mid-run
+    assert not aligned_with_edges(sequence, sequence[50:], edge=10)  # 50 missing: more than an edge
+
+
 def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     """The real lab nodes (`tugwar lab`'s list) for a few wall seconds in sim time, recorded with an
     independent raw listener on every lab topic: per topic the recording is exactly the listener's
@@ -278,10 +298,9 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     for topic in lab_topics:
         ours, theirs = recorded[topic], heard.get(topic, [])
         assert ours and theirs, topic
-        # whoever subscribed later has a suffix of the other's sequence; after that, every message
-        # is the same, in the same order (payloads repeat, so try every alignment)
-        longer, shorter = (theirs, ours) if len(theirs) >= len(ours) else (ours, theirs)
-        assert longer[len(longer) - len(shorter):] == shorter, (topic, len(ours), len(theirs))
+        # the two subscriptions start and stop at slightly different moments, so either may have a
+        # few more messages at either end; in between, every message is the same, in the same order
+        assert aligned_with_edges(ours, theirs, edge=10), (topic, len(ours), len(theirs))
     names = mcap_reader.read_summary(path).metadata_names
     assert len(names) == len(set(names))  # each node's parameters once, though the services answered too
     assert {"parameters/field_generator", "parameters/swimmer_simulator", "parameters/selector"} <= set(names)
