@@ -13,7 +13,8 @@ LAB = REPO / "config" / "lab.yaml"
 GOALS = {"low": (-2.0e-5, 0.0, 3.0e-5), "mid": (0.0, 0.0, -2.5e-5), "high": (2.0e-5, 0.0, 2.0e-5)}
 
 
-def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda files: files):
+def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda files: files,
+                  staircase=(1.5, 4.0, -7.0, 0.5), selector_parameters=None):
     """Three motors moving linearly towards their goals (20 Hz), goals, a frequency staircase (100 Hz)."""
     from geometry_msgs.msg import Point, PointStamped, Pose, PoseStamped
     from rclpy.qos import QoSProfile
@@ -38,7 +39,7 @@ def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda file
     steps = int(seconds * 100)
     for step in range(steps + 1):
         t = start + step * 10_000_000
-        writer.add_message(frequency, t, t, serialize_message(Float64(data=[1.5, 4.0, -7.0, 0.5][step * 4 // (steps + 1)])))
+        writer.add_message(frequency, t, t, serialize_message(Float64(data=staircase[step * len(staircase) // (steps + 1)])))
         if step % 5 == 0:
             fraction = step / steps
             for index, (name, goal) in enumerate(GOALS.items()):
@@ -46,7 +47,7 @@ def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda file
                 position = Point(x=x0, y=0.0, z=goal[2] * fraction * 0.9)  # 90 % of the way
                 writer.add_message(poses[name], t, t, serialize_message(PoseStamped(pose=Pose(position=position))))
     writer.add_metadata("tugwar_ros", mcap_metadata.run_metadata())
-    writer.add_metadata("parameters/lab/selector", {"goal_tolerance": "1.0e-06"})
+    writer.add_metadata("parameters/lab/selector", selector_parameters or {"goal_tolerance": "1.0e-06"})
     writer.close()
 
 
@@ -140,3 +141,28 @@ def test_report_without_the_motor_files_says_why_it_has_no_bands(tmp_path, capsy
     assert len(warning) == 1 and warning[0].startswith("tugwar report: warning: no operating bands:")
     assert "lost_low.yaml" in warning[0]
     assert (tmp_path / "report" / "index.html").is_file()
+
+
+def test_bands_are_the_selectors_own_whatever_frequencies_the_run_visited(tmp_path):
+    """A run that never left 0.5-1.5 Hz still shows every motor's band: the report rebuilds the
+    selector's table from its recorded max_frequency, frequency_resolution and min_selectivity."""
+    from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.report import build_report
+    from tugwar_ros.selection import DEFAULT_MIN_SELECTIVITY, operating_band, velocity_table
+
+    lab = load_lab(LAB)
+    slow = tmp_path / "slow.mcap"
+    write_lab_run(slow, seconds=1.0, staircase=(1.5, 0.5))
+    bands = build_report(slow, tmp_path / "slow")["bands_hz"]
+    table = velocity_table(lab, lab.reference_field, 15.0, 0.02)  # the selector's defaults
+    for row, name in enumerate(lab.names):
+        low, high, _ = operating_band(table, row, DEFAULT_MIN_SELECTIVITY)
+        assert bands[name] == [(-high, -low), (low, high)]
+    assert max(high for _, high in bands["high"]) > 5.0  # far above anything the run commanded
+
+    narrow = tmp_path / "narrow.mcap"  # a selector told to stay below 4 Hz: 'high' has no band there
+    write_lab_run(narrow, seconds=1.0, staircase=(1.5, 0.5),
+                  selector_parameters={"max_frequency": "4.0", "frequency_resolution": "0.01", "min_selectivity": "5.0"})
+    narrow_bands = build_report(narrow, tmp_path / "narrow")["bands_hz"]
+    assert "high" not in narrow_bands and max(h for _, h in narrow_bands["mid"]) <= 4.0
+    assert narrow_bands["low"][1][0] == pytest.approx(bands["low"][1][0], abs=0.02)

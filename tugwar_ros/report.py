@@ -122,14 +122,33 @@ def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
                 continue
 
 
-def operating_bands(attachments: dict, names, max_hertz: float) -> dict:
+def selector_band_settings(metadata: dict) -> dict:
+    """The selector parameters that fix its operating bands, as recorded (its defaults where the
+    recording holds no selector, or a value does not parse as a number)."""
+    from tugwar_ros.selection import DEFAULT_MIN_SELECTIVITY
+
+    settings = {"max_frequency": 15.0, "frequency_resolution": 0.02, "min_selectivity": DEFAULT_MIN_SELECTIVITY}
+    for name, values in metadata.items():
+        if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/") and name.rsplit("/", 1)[-1] == "selector":
+            for key in settings:
+                try:
+                    value = float(yaml.safe_load(values.get(key, "")))
+                except (TypeError, ValueError, yaml.YAMLError):
+                    continue
+                if np.isfinite(value) and value > 0:
+                    settings[key] = value
+    return settings
+
+
+def operating_bands(attachments: dict, names, max_frequency: float, frequency_resolution: float,
+                    min_selectivity: float) -> dict:
     """Per fleet member: its operating band (Hz, both senses of rotation) as the selector sees it
-    (:func:`tugwar_ros.selection.operating_band`, the widest run with selectivity >= the selector's
-    default threshold), from the lab and motor files saved in the recording."""
+    (:func:`tugwar_ros.selection.operating_band`, the widest run with selectivity >= min_selectivity
+    in a table up to max_frequency), from the lab and motor files saved in the recording."""
     import tempfile
 
     from tugwar_ros.io.lab_file import load_lab
-    from tugwar_ros.selection import DEFAULT_MIN_SELECTIVITY, operating_band, velocity_table
+    from tugwar_ros.selection import operating_band, velocity_table
 
     lab_names = [name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX)]
     if not lab_names:
@@ -144,10 +163,10 @@ def operating_bands(attachments: dict, names, max_hertz: float) -> dict:
         lab = load_lab(root / Path(lab_names[0]).name)
     if len(lab.fleet) < 2:
         return {}
-    table = velocity_table(lab, lab.reference_field, max_hertz, max_hertz / 2000.0)
+    table = velocity_table(lab, lab.reference_field, max_frequency, frequency_resolution)
     bands = {}
     for row, name in enumerate(lab.names):
-        low, high, _ = operating_band(table, row, DEFAULT_MIN_SELECTIVITY)
+        low, high, _ = operating_band(table, row, min_selectivity)
         if name in names and np.isfinite(low):
             bands[name] = [(-high, -low), (low, high)]  # U(-F) = -U(F): the same band turning the other way
     return bands
@@ -241,10 +260,8 @@ def build_report(path, out=None) -> dict:
     if lab:
         apply_lab_goals(experiment, attachments[lab[0]])
     if lab and experiment.motors:
-        recorded = np.abs(np.frombuffer(experiment.frequencies, dtype=float)) if len(experiment.frequencies) else np.zeros(1)
-        try:
-            experiment.bands = operating_bands(attachments, set(experiment.motors),
-                                               max(float(recorded.max()) * 1.2, 1.0))
+        try:  # the selector's own bands, whatever frequencies this run happened to visit
+            experiment.bands = operating_bands(attachments, set(experiment.motors), **selector_band_settings(metadata))
         except TugwarInputError as error:  # the saved lab no longer loads: report without bands, say why
             print(f"tugwar report: warning: no operating bands: {error}", file=sys.stderr)
             experiment.bands = {}
