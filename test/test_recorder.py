@@ -273,7 +273,7 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     lab_nodes = build_lab_nodes(ros_context, lab, time_scale=20.0)
     for node in lab_nodes:  # what `tugwar lab` should do: save each node's parameters directly
         recorder.add_node_parameters(node)
-    with spinning(ros_context, recorder, listener, *lab_nodes):
+    with spinning(ros_context, recorder, listener, *lab_nodes) as executor:
         def subscribe_new():
             for topic, types in listener.get_topic_names_and_types():
                 if topic not in heard and topic not in ("/rosout", "/parameter_events") and len(types) == 1:
@@ -286,8 +286,13 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
         assert wait_for(subscribe_new, 10, interval=0.05)
         assert wait_for(lambda: recorder.message_count > 500, 20)
         time.sleep(2.0)
-        for node in lab_nodes:
-            node.destroy_node()  # publishing stops; what is in flight is delivered to both
+        def stop_lab():  # on the executor's thread, so no lab callback runs while its node goes
+            for node in lab_nodes:
+                executor.remove_node(node)
+                node.destroy_node()  # publishing stops; what is in flight is delivered to both
+
+        stopped = executor.create_task(stop_lab)
+        assert wait_for(stopped.done, 5) and stopped.exception() is None
         time.sleep(0.5)
     recorder.close()
     recorded = {}
