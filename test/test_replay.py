@@ -255,3 +255,10 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
 
     print("senses of the moves, live:", moves(recorded), "replayed:", moves(replayed))
     assert len(moves(recorded)) >= 3 and moves(replayed) == moves(recorded)
+
+    def distinct(series):  # the run of commands, repeats collapsed
+        return [round(v, 6) for k, (_, v) in enumerate(series) if k == 0 or v != series[k - 1][1]]
+
+    live_run, replayed_run = distinct(recorded), distinct(replayed)
+    print("distinct commands, live:", live_run, "\nreplayed:", replayed_run)
+    assert replayed_run == live_run

@@ -181,3 +181,40 @@ def test_follows_the_field_amplitude_and_rejects_nan_poses(ros_context, lab):
         executor.shutdown(timeout_sec=1.0)
         for node in (generator, selector, sender):
             node.destroy_node()
+
+
+def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
+    """Decisions are a function of the pose stream: one per 1/control_rate of the poses' stamps,
+    timed by the stamp, the same for two selectors fed the same poses; poses that go back in time
+    restart the plan."""
+    from geometry_msgs.msg import Pose, PoseArray
+    from sensor_msgs.msg import JointState
+
+    def run(selector, nanoseconds):
+        decisions = []
+        commands = []
+        tick, publish = selector.tick, selector.publish
+        selector.tick = lambda: (decisions.append(selector.decision_time), tick())
+        selector.publish = lambda: (commands.append(selector.command), publish())
+        selector.on_field(JointState(effort=[lab.reference_field]))
+        for stamp in nanoseconds:
+            message = PoseArray(poses=[Pose() for _ in lab.names])
+            message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 10**9)
+            for pose, (x, y, z) in zip(message.poses, lab.positions()):
+                pose.position.x, pose.position.y, pose.position.z = x, y, z
+            selector.on_poses(message)
+        return decisions, commands
+
+    stamps = [100 * 10**9 + k * 10_000_000 for k in range(21)]  # 100 Hz poses, 100.00 .. 100.20 s
+    first, second = (Selector(lab=lab, context=ros_context) for _ in range(2))
+    try:
+        decisions, commands = run(first, stamps)
+        assert decisions == pytest.approx([100.0, 100.05, 100.10, 100.15, 100.20], abs=1e-9)  # 20 Hz
+        assert first.mode == "moving" and first.mode_since == pytest.approx(100.0)
+        assert (decisions, commands) == run(second, stamps)  # same poses, same decisions
+        assert abs(commands[-1]) > 1.0  # moving the first motor, above the rest frequency
+        decisions, _ = run(first, [50 * 10**9])  # a replay looping back
+        assert decisions == [50.0] and first.mode_since == pytest.approx(50.0) and first.passes == 1
+    finally:
+        first.destroy_node()
+        second.destroy_node()

@@ -10,7 +10,8 @@ and operating band (where S_n >= ``min_selectivity``).  It brings the motors to 
 a time: for the selected motor it picks the frequency (and sense) that moves it toward its goal
 with the largest selectivity (capped at ``selectivity_target``; among near-equals, the fastest
 that does not exceed |distance| / ``approach_time``), re-decides at ``control_rate`` from the
-measured poses, stops it within ``goal_tolerance``, rests the field (below every band, where a
+measured poses (on the first ``swimmers/poses`` of each 1/``control_rate`` slot of their stamps, so
+its decisions are a function of the pose stream: a replayed recording drives it as the live run did), stops it within ``goal_tolerance``, rests the field (below every band, where a
 balanced tug-of-war motor does not move) for ``settle_time``, corrects a motor that settled off its
 goal (at most ``max_corrections`` times: when the field stops, a slipping helix re-locks and moves
 its motor by up to R |A_j| pi, the position resolution of frequency control), then moves on.  After
@@ -56,7 +57,7 @@ SPECS = (
     Spec("goal_tolerance", 2.0e-6, "a motor within this distance of its goal is there, m", 1e-9, 1.0),
     Spec("stop_fraction", 0.25, "stop a move once the error is below this fraction of goal_tolerance", 0.05, 1.0),
     Spec("max_corrections", 3, "corrections of one motor after it settled off its goal, before moving on", 0, 100),
-    Spec("control_rate", 20.0, "decisions per second (ROS time), Hz", 0.1, 1000.0),
+    Spec("control_rate", 20.0, "decisions per second (of the poses' stamps), Hz", 0.1, 1000.0),
     Spec("approach_time", 2.0, "near a goal the speed is capped at distance / approach_time, s", 0.01, 1e4),
     Spec("min_speed", 2.0e-7, "slowest predicted speed worth commanding, m/s", 0.0, 1.0),
     Spec("selectivity_target", 50.0, "selectivity above which frequencies count as equally clean", 1.0, 1e9),
@@ -100,6 +101,9 @@ class Selector(Node):
         self.amplitude = None
         self.table = None
         self.rejected_poses = 0
+        self.decision_time = None  # the stamp of the poses the current decision is made on, s
+        self.decision_slot = None  # floor(decision_time * control_rate)
+        self.last_publish = -math.inf  # ROS time of the last command, s
         self.command_publisher = self.create_publisher(Float64, "field/frequency_command", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
         self.create_subscription(PoseArray, "swimmers/poses", self.on_poses, 10)
@@ -111,7 +115,7 @@ class Selector(Node):
         self.warn_about_stopping_kicks()
         self.restart()
         self.ensure_table()  # at the lab's reference field, before spinning (the coupled model takes seconds)
-        self.timer = self.create_timer(1.0 / self.config["control_rate"], self.tick)
+        self.timer = self.create_timer(1.0 / self.config["control_rate"], self.heartbeat)
 
     # parameters ---------------------------------------------------------------------------
     def _check(self, changed: dict) -> str | None:
@@ -136,7 +140,8 @@ class Selector(Node):
         if "control_rate" in names:
             self.timer.cancel()
             self.destroy_timer(self.timer)
-            self.timer = self.create_timer(1.0 / self.config["control_rate"], self.tick)
+            self.timer = self.create_timer(1.0 / self.config["control_rate"], self.heartbeat)
+            self.decision_slot = None
 
     def _goals_from_parameter(self, goals) -> np.ndarray:
         goals = list(goals)
@@ -177,7 +182,17 @@ class Selector(Node):
             self.get_logger().warning("ignored swimmers/poses with non-finite positions", throttle_duration_sec=2.0)
             return
         self.positions = positions
-        self.position_time = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        self.position_time = stamp if stamp > 0 else self.clock_seconds()  # unstamped: timed on arrival
+        if self.decision_time is not None and self.position_time < self.decision_time - 1e-9:
+            self.get_logger().warning(f"swimmers/poses went back in time by {self.decision_time - self.position_time:.3g} s "
+                                      "(a simulator restart, a replay looping): plan restarted")
+            self.restart()
+            self.decision_slot = None
+        slot = math.floor(self.position_time * self.config["control_rate"] + 1e-6)
+        if slot != self.decision_slot:  # the first poses of this control slot: decide on them
+            self.decision_slot, self.decision_time = slot, self.position_time
+            self.tick()
 
     def on_field(self, message: JointState) -> None:
         if message.effort and math.isfinite(message.effort[0]) and message.effort[0] > 0:
@@ -220,8 +235,23 @@ class Selector(Node):
             self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
 
     # decisions ----------------------------------------------------------------------------
-    def now(self) -> float:
+    def clock_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def now(self) -> float:
+        """The time a decision is made at: the stamp of the poses it is made on."""
+        return self.decision_time if self.decision_time is not None else self.clock_seconds()
+
+    def heartbeat(self) -> None:
+        """At ``control_rate`` of ROS time: follow the field amplitude, and repeat the command when
+        no poses arrived to decide on (rest before the first poses), so the field generator's
+        ``command_timeout`` interlock only trips when the selector itself is gone."""
+        self.ensure_table()
+        if 0.0 <= self.clock_seconds() - self.last_publish < 1.5 / self.config["control_rate"]:
+            return
+        if self.positions is None:
+            self.command = self.rest
+        self.publish()
 
     def ensure_table(self) -> None:
         amplitude = self.amplitude if self.amplitude is not None else self.lab.reference_field
@@ -431,6 +461,7 @@ class Selector(Node):
 
     def publish(self) -> None:
         self.command_publisher.publish(Float64(data=float(self.command)))
+        self.last_publish = self.clock_seconds()
         stamp = self.get_clock().now().to_msg()
         array = DiagnosticArray()
         array.header.stamp = stamp
