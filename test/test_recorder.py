@@ -235,23 +235,35 @@ def test_sim_time_log_times_follow_clock(ros_context, tmp_path):
 
 
 def aligned_with_edges(ours: list, theirs: list, edge: int) -> bool:
-    """Some shift d (|d| <= edge) makes ``ours[i] == theirs[i + d]`` wherever both exist, and the
-    overlap leaves at most ``edge`` messages of either sequence unmatched at each end."""
-    for shift in range(-edge, edge + 1):
-        start, stop = max(0, -shift), min(len(ours), len(theirs) - shift)
-        if stop - start < max(len(ours), len(theirs)) - 2 * edge:
-            continue
-        if all(ours[i] == theirs[i + shift] for i in range(start, stop)):
-            return True
-    return False
+    """The two subscriptions hear one stream from different first messages (each was created when
+    its node discovered the topic) and stop within ``edge`` messages of each other: from the later
+    start on, ``ours[i] == theirs[i + d]`` for every message both hold, with at most ``edge``
+    messages of either left over at the end, and an overlap of at least half the longer one."""
+    if not ours or not theirs:
+        return False
+    if ours[0] in theirs:
+        shift = theirs.index(ours[0])  # they started first
+    elif theirs[0] in ours:
+        shift = -ours.index(theirs[0])  # we started first
+    else:
+        return False
+    start, stop = max(0, -shift), min(len(ours), len(theirs) - shift)
+    if stop - start < max(len(ours), len(theirs)) // 2:
+        return False
+    if len(ours) - stop > edge or len(theirs) - (stop + shift) > edge:
+        return False
+    return all(ours[i] == theirs[i + shift] for i in range(start, stop))
 
 
 def test_alignment_allows_edges_but_not_a_loss_in_between():
     sequence = [bytes([k % 251, k // 251]) for k in range(600)]
     assert aligned_with_edges(sequence[1:], sequence[:-1], edge=10)  # one earlier start, one earlier stop
     assert aligned_with_edges(sequence, sequence[5:], edge=10)
+    assert aligned_with_edges(sequence[50:], sequence, edge=10)  # we subscribed 50 messages later
     assert not aligned_with_edges(sequence[:300] + sequence[301:], sequence, edge=10)  # one lost mid-run
-    assert not aligned_with_edges(sequence, sequence[50:], edge=10)  # 50 missing: more than an edge
+    assert not aligned_with_edges(sequence, sequence[:-50], edge=10)  # they lost the last 50
+    assert not aligned_with_edges(sequence[:-50], sequence, edge=10)  # we lost the last 50
+    assert not aligned_with_edges(sequence[:100], sequence, edge=10)  # too little overlap to judge
 
 
 def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
