@@ -241,18 +241,17 @@ def aligned_with_edges(ours: list, theirs: list, edge: int) -> bool:
     messages of either left over at the end, and an overlap of at least half the longer one."""
     if not ours or not theirs:
         return False
-    if ours[0] in theirs:
-        shift = theirs.index(ours[0])  # they started first
-    elif theirs[0] in ours:
-        shift = -ours.index(theirs[0])  # we started first
-    else:
-        return False
-    start, stop = max(0, -shift), min(len(ours), len(theirs) - shift)
-    if stop - start < max(len(ours), len(theirs)) // 2:
-        return False
-    if len(ours) - stop > edge or len(theirs) - (stop + shift) > edge:
-        return False
-    return all(ours[i] == theirs[i + shift] for i in range(start, stop))
+    shifts = [d for d, message in enumerate(theirs) if message == ours[0]]  # they started first
+    shifts += [-d for d, message in enumerate(ours) if message == theirs[0] and d > 0]  # we did
+    for shift in shifts:  # a message may repeat (a constant frequency): try every match
+        start, stop = max(0, -shift), min(len(ours), len(theirs) - shift)
+        if stop - start < max(len(ours), len(theirs)) // 2:
+            continue
+        if len(ours) - stop > edge or len(theirs) - (stop + shift) > edge:
+            continue
+        if all(ours[i] == theirs[i + shift] for i in range(start, stop)):
+            return True
+    return False
 
 
 def test_alignment_allows_edges_but_not_a_loss_in_between():
@@ -264,6 +263,9 @@ def test_alignment_allows_edges_but_not_a_loss_in_between():
     assert not aligned_with_edges(sequence, sequence[:-50], edge=10)  # they lost the last 50
     assert not aligned_with_edges(sequence[:-50], sequence, edge=10)  # we lost the last 50
     assert not aligned_with_edges(sequence[:100], sequence, edge=10)  # too little overlap to judge
+    constant = [b"a"] * 20 + [b"b"] * 30 + [b"a"] * 200  # repeats: the first match is not the shift
+    assert aligned_with_edges(constant[10:], constant, edge=10)
+    assert not aligned_with_edges(constant[10:], constant[:30] + constant[31:], edge=10)  # a 'b' lost
 
 
 def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
