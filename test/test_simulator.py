@@ -141,8 +141,8 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
 def test_stale_field_is_no_field_and_nan_field_state_is_rejected(tmp_path, running):
     lab = make_lab(tmp_path, ["lab_mid"])
     executor, generator, simulator, watcher = running(lab, 3.8, field_timeout=0.5)
-    assert spin_until(executor, lambda: simulator.state_time > 3.0, 20.0)
-    assert not simulator.field_stale
+    # at x20 the 0.5 s timeout is 25 ms of wall time: a loaded machine may flag a gap for a moment
+    assert spin_until(executor, lambda: simulator.state_time > 3.0 and not simulator.field_stale, 20.0)
     executor.remove_node(generator)
     generator.destroy_node()
     assert spin_until(executor, lambda: simulator.field_stale, 10.0)
