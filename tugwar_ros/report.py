@@ -125,9 +125,10 @@ def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
 def selector_band_settings(metadata: dict) -> dict:
     """The selector parameters that fix its operating bands, as recorded (its defaults where the
     recording holds no selector, or a value does not parse as a number)."""
-    from tugwar_ros.selection import DEFAULT_MIN_SELECTIVITY
+    from tugwar_ros.selection import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY
 
-    settings = {"max_frequency": 15.0, "frequency_resolution": 0.02, "min_selectivity": DEFAULT_MIN_SELECTIVITY}
+    settings = {"max_frequency": DEFAULT_MAX_FREQUENCY, "frequency_resolution": DEFAULT_FREQUENCY_RESOLUTION,
+                "min_selectivity": DEFAULT_MIN_SELECTIVITY}
     for name, values in metadata.items():
         if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/") and name.rsplit("/", 1)[-1] == "selector":
             for key in settings:

@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 TWO_PI = 2.0 * math.pi
 COUPLED_POINTS = 150  # positive frequencies at which the coupled model is averaged for a table
 DEFAULT_MIN_SELECTIVITY = 5.0  # a motor's operating band: where its selectivity is at least this
+DEFAULT_MAX_FREQUENCY = 15.0  # Hz, the selector's table range
+DEFAULT_FREQUENCY_RESOLUTION = 0.02  # Hz, the selector's table spacing
 
 
 def selectivity_text(value: float) -> str:

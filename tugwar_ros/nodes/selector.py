@@ -11,8 +11,8 @@ a time: for the selected motor it picks the frequency (and sense) that moves it 
 with the largest selectivity (capped at ``selectivity_target``; among near-equals, the fastest
 that does not exceed |distance| / ``approach_time``), re-decides at ``control_rate`` from the
 measured poses (on the first ``swimmers/poses`` of each 1/``control_rate`` slot of their stamps, so
-its decisions are a function of the pose stream: a replayed recording drives it as the live run did), stops it within ``goal_tolerance``, rests the field (below every band, where a
-balanced tug-of-war motor does not move) for ``settle_time``, corrects a motor that settled off its
+its decisions are a function of the pose stream: a replayed recording drives it as the live run
+did), stops it within ``goal_tolerance``, rests the field (below every band, where a balanced tug-of-war motor does not move) for ``settle_time``, corrects a motor that settled off its
 goal (at most ``max_corrections`` times: when the field stops, a slipping helix re-locks and moves
 its motor by up to R |A_j| pi, the position resolution of frequency control), then moves on.  After
 a pass over the fleet, motors pushed out of tolerance by the others' moves are visited again
@@ -40,7 +40,8 @@ from std_srvs.srv import Trigger
 
 from tugwar_ros.io.lab_file import Lab, load_lab
 from tugwar_ros.model import MODELS, motor_coefficients
-from tugwar_ros.selection import (DEFAULT_MIN_SELECTIVITY, Decision, candidate_mask, choose_frequency,
+from tugwar_ros.selection import (DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY,
+                                  Decision, candidate_mask, choose_frequency,
                                   operating_band, rest_frequency, robust_table, run_around, selectivity_text,
                                   velocity_table)
 from tugwar_ros.nodes import parameters as params
@@ -52,8 +53,8 @@ SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many sett
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True),
     Spec("model", "decoupled", "model of the velocity tables", choices=MODELS),
-    Spec("max_frequency", 15.0, "largest frequency magnitude the selector commands (table range), Hz", 0.1, 1000.0),
-    Spec("frequency_resolution", 0.02, "spacing of the velocity table, Hz", 1e-4, 10.0),
+    Spec("max_frequency", DEFAULT_MAX_FREQUENCY, "largest frequency magnitude the selector commands (table range), Hz", 0.1, 1000.0),
+    Spec("frequency_resolution", DEFAULT_FREQUENCY_RESOLUTION, "spacing of the velocity table, Hz", 1e-4, 10.0),
     Spec("goal_tolerance", 2.0e-6, "a motor within this distance of its goal is there, m", 1e-9, 1.0),
     Spec("stop_fraction", 0.25, "stop a move once the error is below this fraction of goal_tolerance", 0.05, 1.0),
     Spec("max_corrections", 3, "corrections of one motor after it settled off its goal, before moving on", 0, 100),
@@ -97,7 +98,6 @@ class Selector(Node):
             raise TugwarInputError(f"selector: parameter {problem}")
         self.goals = self._goals_from_parameter(self.config["goals"])
         self.positions = None
-        self.position_time = None
         self.amplitude = None
         self.table = None
         self.rejected_poses = 0
@@ -183,15 +183,16 @@ class Selector(Node):
             return
         self.positions = positions
         stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
-        self.position_time = stamp if stamp > 0 else self.clock_seconds()  # unstamped: timed on arrival
-        if self.decision_time is not None and self.position_time < self.decision_time - 1e-9:
-            self.get_logger().warning(f"swimmers/poses went back in time by {self.decision_time - self.position_time:.3g} s "
+        if stamp <= 0:  # unstamped: timed on arrival
+            stamp = self.clock_seconds()
+        if self.decision_time is not None and stamp < self.decision_time - 1e-9:
+            self.get_logger().warning(f"swimmers/poses went back in time by {self.decision_time - stamp:.3g} s "
                                       "(a simulator restart, a replay looping): plan restarted")
             self.restart()
             self.decision_slot = None
-        slot = math.floor(self.position_time * self.config["control_rate"] + 1e-6)
+        slot = math.floor(stamp * self.config["control_rate"] + 1e-6)
         if slot != self.decision_slot:  # the first poses of this control slot: decide on them
-            self.decision_slot, self.decision_time = slot, self.position_time
+            self.decision_slot, self.decision_time = slot, stamp
             self.tick()
 
     def on_field(self, message: JointState) -> None:
@@ -461,10 +462,10 @@ class Selector(Node):
 
     def publish(self) -> None:
         self.command_publisher.publish(Float64(data=float(self.command)))
-        self.last_publish = self.clock_seconds()
-        stamp = self.get_clock().now().to_msg()
+        now = self.get_clock().now()
+        self.last_publish = now.nanoseconds * 1e-9
         array = DiagnosticArray()
-        array.header.stamp = stamp
+        array.header.stamp = now.to_msg()
         summary = DiagnosticStatus(name="selector", hardware_id="tugwar_lab")
         selected = self.names[self.selected] if self.mode in ("moving", "settling") else ""
         summary.level = DiagnosticStatus.OK if self.mode != "waiting" else DiagnosticStatus.WARN
