@@ -39,10 +39,11 @@ SPECS = (
     Spec("amplitude", 0.005, "field amplitude B (= mu0 times the field strength), T", 0.0, 1.0),
     Spec("rotation_axis", [0.0, 0.0, 1.0], "axis the field turns about (right-handed for F > 0), lab frame, "
          "3 numbers, normalized", vector_length=3),
-    Spec("command_timeout", 1.0, "ramp to 0 Hz when no command arrived for this long, s; 0 = hold the last command",
+    Spec("command_timeout", 1.0, "ramp to 0 Hz when no command arrived for this long, s of ROS time (sim seconds "
+         "with use_sim_time); 0 = hold the last command",
          0.0, 3600.0),
     Spec("initial_frequency", 0.0, "setpoint before the first command, Hz", -1000.0, 1000.0),
-    Spec("frame_id", "lab", "frame of field/vector and of the stamps"),
+    Spec("frame_id", "lab", "frame of field/vector and of the stamps", nonempty=True),
 )
 
 

@@ -24,7 +24,8 @@ class Spec:
     """One ROS parameter: name, default, description (with unit) and allowed values.
 
     ``low``/``high`` bound numbers (inclusive); ``choices`` bound strings; ``vector_length`` makes a
-    double array of that length, finite and not all zero.
+    double array of that length, finite and not all zero; ``nonempty`` refuses ''; ``constraint``
+    says in words what a node-specific check allows (``ros2 param describe``'s additional_constraints).
     """
 
     name: str
@@ -35,12 +36,30 @@ class Spec:
     choices: tuple[str, ...] = ()
     vector_length: int = 0
     read_only: bool = False
+    nonempty: bool = False
+    constraint: str = ""
+
+    def allowed(self) -> str:
+        """What values are allowed, in words: the docs' "allowed" column and additional_constraints."""
+        if self.constraint:
+            return self.constraint
+        if self.vector_length:
+            return f"{self.vector_length} numbers, nonzero"
+        if self.choices:
+            return f"one of {', '.join(self.choices)}"
+        if isinstance(self.default, bool):
+            return "true or false"
+        if isinstance(self.default, int) and self.low is not None:
+            return f"{int(self.low)} .. {int(self.high)}"
+        if isinstance(self.default, float):
+            return f"{self.low:g} .. {self.high:g}"
+        if isinstance(self.default, str):
+            return "a non-empty string" if self.nonempty else "a string"
+        return "any"
 
     def descriptor(self) -> ParameterDescriptor:
-        text = self.description
-        if self.choices:
-            text += f" (one of: {', '.join(self.choices)})"
-        descriptor = ParameterDescriptor(description=text, read_only=self.read_only)
+        descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only,
+                                         additional_constraints=self.allowed())
         if self.low is not None and isinstance(self.default, bool) is False:
             if isinstance(self.default, int):
                 descriptor.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=0)]
@@ -69,6 +88,8 @@ class Spec:
                 return f"{self.name} = {value!r} is out of range; allowed: {int(self.low)} .. {int(self.high)}"
         if self.choices and value not in self.choices:
             return f"{self.name} = {value!r} is not allowed; allowed: {', '.join(self.choices)}"
+        if self.nonempty and not value:
+            return f"{self.name} = {value!r} is empty; allowed: {self.allowed()}"
         return None
 
 

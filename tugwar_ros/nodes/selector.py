@@ -51,7 +51,8 @@ from tugwar_ros.nodes.parameters import Spec
 SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many settle_time
 
 SPECS = (
-    Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True),
+    Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True,
+         constraint="a lab YAML path, or empty"),
     Spec("model", "decoupled", "model of the velocity tables", choices=MODELS),
     Spec("max_frequency", DEFAULT_MAX_FREQUENCY, "largest frequency magnitude the selector commands (table range), Hz", 0.1, 1000.0),
     Spec("frequency_resolution", DEFAULT_FREQUENCY_RESOLUTION, "spacing of the velocity table, Hz", 1e-4, 10.0),
@@ -74,7 +75,7 @@ SPECS = (
     Spec("progress_fraction", 0.25, "see progress_window", 0.0, 1.0),
     Spec("max_passes", 3, "passes over the fleet to fix motors the others' moves displaced", 1, 100),
     Spec("goals", [0.0], "goals, x y z per motor in fleet order, m; [0.0]: the lab file's goals",
-         vector_length=0),
+         constraint="3 finite numbers per motor, or [0.0]"),
     Spec("autostart", True, "start moving as soon as poses and field arrive"),
 )
 

@@ -38,7 +38,8 @@ from tugwar_ros.nodes.parameters import Spec
 TWO_PI = 2.0 * math.pi
 
 SPECS = (
-    Spec("lab_file", "", "lab YAML with the fleet (empty: the shipped config/lab.yaml)", read_only=True),
+    Spec("lab_file", "", "lab YAML with the fleet (empty: the shipped config/lab.yaml)", read_only=True,
+         constraint="a lab YAML path, or empty"),
     Spec("publish_rate", 50.0, "rate of swimmers/* topics, Hz (of ROS time: sim time when use_sim_time)",
          0.1, 1000.0),
     Spec("max_step", 0.004, "fixed RK4 step of the phase dynamics, s", 1e-5, 0.1),
@@ -46,7 +47,7 @@ SPECS = (
     Spec("clock_rate", 100.0, "wall-clock rate of the integration loop (and of /clock with use_sim_time), Hz",
          1.0, 5000.0),
     Spec("field_timeout", 1.0, "a field/state older than this counts as no field, s", 1e-3, 60.0),
-    Spec("frame_id", "lab", "frame of every pose and marker"),
+    Spec("frame_id", "lab", "frame of every pose and marker", nonempty=True),
     Spec("per_motor_topics", True, "also publish swimmers/<name>/pose and swimmers/<name>/helices", read_only=True),
     Spec("publish_markers", True, "publish swimmers/markers (helices as line strips)"),
     Spec("marker_rate", 10.0, "rate of swimmers/markers, Hz", 0.1, 100.0),

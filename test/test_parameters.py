@@ -1,0 +1,125 @@
+"""Parameter specs: allowed values in words (additional_constraints) seen over DDS as `ros2 param
+describe` sees them, enforced on set, and the shipped params files and generated docs in step with them."""
+
+import importlib.util
+
+import pytest
+import yaml
+
+rclpy = pytest.importorskip("rclpy")
+
+from conftest import REPO, spin_until  # noqa: E402
+from rcl_interfaces.msg import Parameter as ParameterMessage  # noqa: E402
+from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import DescribeParameters, SetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+
+from tugwar_ros.errors import TugwarInputError  # noqa: E402
+from tugwar_ros.nodes.field_generator import FieldGenerator  # noqa: E402
+from tugwar_ros.nodes.parameters import Spec  # noqa: E402
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("parameter_docs", REPO / "scripts" / "parameter_docs.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_allowed_values_in_words_for_every_kind():
+    assert Spec("model", "decoupled", "m", choices=("decoupled", "coupled")).allowed() == "one of decoupled, coupled"
+    assert Spec("rotation_axis", [0.0, 0.0, 1.0], "a", vector_length=3).allowed() == "3 numbers, nonzero"
+    assert Spec("autostart", True, "a").allowed() == "true or false"
+    assert Spec("rate", 2.0, "r", 0.5, 1e6).allowed() == "0.5 .. 1e+06"
+    assert Spec("count", 3, "c", 0, 100).allowed() == "0 .. 100"
+    assert Spec("frame_id", "lab", "f", nonempty=True).allowed() == "a non-empty string"
+    assert Spec("goals", [0.0], "g", constraint="3 per motor").allowed() == "3 per motor"
+    descriptor = Spec("autostart", True, "start").descriptor()
+    assert descriptor.additional_constraints == "true or false" and descriptor.description == "start"
+
+
+def test_empty_frame_id_is_refused_with_a_reason():
+    spec = Spec("frame_id", "lab", "f", nonempty=True)
+    assert spec.problem("lab") is None
+    assert spec.problem("") == "frame_id = '' is empty; allowed: a non-empty string"
+    assert Spec("lab_file", "", "l").problem("") is None
+
+
+def test_empty_frame_id_override_at_start_is_one_line(ros_context):
+    with pytest.raises(TugwarInputError, match="field_generator: parameter frame_id = '' is empty"):
+        FieldGenerator(context=ros_context, parameter_overrides=[Parameter("frame_id", value="")])
+
+
+def test_describe_and_set_over_dds_show_and_enforce_the_constraints(ros_context):
+    """What `ros2 param describe /field_generator ...` and `ros2 param set` do: the node's own services."""
+    generator = FieldGenerator(context=ros_context)
+    client_node = Node("param_client", context=ros_context)
+    describe = client_node.create_client(DescribeParameters, "/field_generator/describe_parameters")
+    set_parameters = client_node.create_client(SetParameters, "/field_generator/set_parameters")
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(generator)
+    executor.add_node(client_node)
+    try:
+        assert spin_until(executor, lambda: describe.service_is_ready() and set_parameters.service_is_ready(), 20.0)
+        future = describe.call_async(DescribeParameters.Request(names=["rotation_axis", "frame_id", "amplitude"]))
+        assert spin_until(executor, future.done, 20.0)
+        described = {d.name: d for d in future.result().descriptors}
+        assert described["rotation_axis"].additional_constraints == "3 numbers, nonzero"
+        assert described["rotation_axis"].type == ParameterType.PARAMETER_DOUBLE_ARRAY
+        assert described["frame_id"].additional_constraints == "a non-empty string"
+        assert described["amplitude"].floating_point_range[0].to_value == 1.0
+
+        empty = ParameterMessage(name="frame_id", value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                                     string_value=""))
+        future = set_parameters.call_async(SetParameters.Request(parameters=[empty]))
+        assert spin_until(executor, future.done, 20.0)
+        result = future.result().results[0]
+        assert not result.successful and "allowed: a non-empty string" in result.reason
+        assert generator.get_parameter("frame_id").value == "lab"
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        generator.destroy_node()
+        client_node.destroy_node()
+
+
+def test_selector_model_constraint_names_its_choices():
+    from tugwar_ros.nodes.selector import SPECS
+
+    model = next(spec for spec in SPECS if spec.name == "model")
+    assert model.descriptor().additional_constraints == "one of coupled, decoupled"
+    assert "allowed: coupled, decoupled" in model.problem("linear")
+
+
+def test_every_spec_says_what_it_allows():
+    for node, specs in load_script().node_specs().items():
+        for spec in specs:
+            assert spec.allowed() not in ("", "any", "a string"), f"{node}.{spec.name} says nothing it allows"
+            assert spec.problem(spec.default) is None, f"{node}.{spec.name}: its default is not allowed"
+
+
+def test_params_files_hold_allowed_values_of_declared_parameters():
+    for node, specs in load_script().node_specs().items():
+        path = REPO / "config" / f"{node}_params.yaml"
+        values = yaml.safe_load(path.read_text())[node]["ros__parameters"]
+        by_name = {spec.name: spec for spec in specs}
+        assert set(values) <= set(by_name), f"{path.name}: undeclared {sorted(set(values) - set(by_name))}"
+        for name, value in values.items():
+            spec = by_name[name]
+            assert type(value) is type(spec.default), f"{path.name}: {name} = {value!r} has the wrong type"
+            assert spec.problem(value) is None, f"{path.name}: {spec.problem(value)}"
+            assert value == spec.default, f"{path.name}: {name} = {value!r}, the spec's default is {spec.default!r}"
+        missing = set(by_name) - set(values) - {"goals"}  # goals: the lab file's, unless given
+        assert not missing, f"{path.name} does not set {sorted(missing)}"
+
+
+def test_generated_parameter_docs_are_current():
+    script = load_script()
+    text = script.render()
+    assert (REPO / "docs" / "parameters.md").read_text() == text, "run python scripts/parameter_docs.py"
+    for node, specs in script.node_specs().items():
+        for spec in specs:
+            assert f"| `{spec.name}` |" in text.split(f"## {node}")[1].split("\n## ")[0]
+    assert "| `model` | `decoupled` | one of coupled, decoupled |" in text
+    assert script.main(["--check"]) == 0
