@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 import numpy as np
 
@@ -13,6 +14,21 @@ from tugwar_ros.io.paths import resolve_motor_path
 from tugwar_ros.model.motor import Motor
 
 MAX_FREQUENCIES = 1_000_000
+
+# A word with a leading minus is an option to argparse unless it looks like a negative number, and
+# its own test knows only "-1" and "-.5": "--velocities -0.044,0.5" and "--range -1e-3 ..." became
+# "expected one argument".  A minus followed by a digit (or ".digit") is a value here: no option of
+# the tugwar command starts like that.
+NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser that takes negative numbers and number lists as option values; subcommand
+    parsers made with ``add_subparsers().add_parser`` are of this class too."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_VALUE
 
 
 def number_list(text: str) -> list[float]:

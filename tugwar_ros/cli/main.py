@@ -27,7 +27,9 @@ SUBCOMMANDS = (
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from tugwar_ros.cli.arguments import ArgumentParser  # takes negative number lists as option values
+
+    parser = ArgumentParser(
         prog="tugwar", description="Multi-helical magnetic micro-swimmers: profiles, design, Monte Carlo, lab.")
     parser.add_argument("--version", action="version", version=f"tugwar_ros {__version__}")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
