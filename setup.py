@@ -15,6 +15,7 @@ EXECUTABLES = {
     "field_generator": "tugwar_ros.nodes.field_generator:main",
     "swimmer_simulator": "tugwar_ros.nodes.swimmer_simulator:main",
     "selector": "tugwar_ros.nodes.selector:main",
+    "live_view": "tugwar_ros.nodes.live_view:main",
 }
 
 setup(
@@ -26,9 +27,12 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/motors", glob("config/motors/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py") + glob("launch/*.launch.xml")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "tqdm", "mcap", "mcap-ros2-support"],
-    extras_require={"test": ["pytest"]},
+    # package.xml declares each of these as an exec_depend (test_install.py compares the two)
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "tqdm", "zstandard", "lz4", "mcap",
+                      "mcap-ros2-support", "foxglove-sdk"],
+    extras_require={"test": ["pytest", "websockets"]},
     zip_safe=True,
     maintainer="tugwar_ros developers",
     maintainer_email="tugwar-ros@example.com",

@@ -23,6 +23,70 @@ def declared_executables():
     raise AssertionError("setup.py has no EXECUTABLES")
 
 
+def setup_keyword(keyword: str):
+    """A literal keyword argument of setup() in setup.py, read without running it."""
+    tree = ast.parse((REPO / "setup.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, "id", "") == "setup":
+            for argument in node.keywords:
+                if argument.arg == keyword:
+                    return ast.literal_eval(argument.value)
+    raise AssertionError(f"setup.py's setup() has no literal {keyword}")
+
+
+def package_xml_depends(kind: str) -> set[str]:
+    import xml.etree.ElementTree as ElementTree
+
+    root = ElementTree.parse(REPO / "package.xml").getroot()
+    return {element.text.strip() for element in root.iter(kind)}
+
+
+# rosdep keys of PyPI distributions: python3-<name>, except these; and pip keys (python3-<name>-pip,
+# rosdep's convention) for what no Debian/Ubuntu release packages
+ROSDEP_KEY_NAMES = {"pyyaml": "yaml"}
+PIP_ONLY = {"mcap", "mcap-ros2-support", "foxglove-sdk"}
+
+
+def rosdep_key(requirement: str) -> str:
+    name = requirement.lower().replace("_", "-")
+    name = ROSDEP_KEY_NAMES.get(name, name)
+    return f"python3-{name}-pip" if name in PIP_ONLY else f"python3-{name}"
+
+
+def test_package_xml_declares_what_setup_py_requires():
+    python_keys = {key for key in package_xml_depends("exec_depend") if key.startswith("python3-")}
+    assert python_keys == {rosdep_key(name) for name in setup_keyword("install_requires")}
+    test_keys = {key for key in package_xml_depends("test_depend") if key.startswith("python3-")}
+    assert test_keys == {rosdep_key(name) for name in setup_keyword("extras_require")["test"]}
+
+
+def test_every_imported_package_is_declared():
+    """Each module the package imports is the standard library, a ROS package in package.xml, or a
+    PyPI distribution in install_requires (what made `ros2 run` fail with "No module named 'scipy'")."""
+    from importlib.metadata import packages_distributions
+
+    distributions = packages_distributions()
+    requires = {name.lower().replace("_", "-") for name in setup_keyword("install_requires")}
+    ros_depends = package_xml_depends("exec_depend")
+    imported = set()
+    for path in (REPO / "tugwar_ros").rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                imported.add(node.module.split(".")[0])
+    undeclared = []
+    for module in sorted(imported - set(sys.stdlib_module_names) - {"tugwar_ros", "__future__"}):
+        names = [name.lower().replace("_", "-") for name in distributions.get(module, [])]
+        assert names, f"{module} is imported but not installed"
+        if any(name.startswith("ros-") for name in names):
+            if module not in ros_depends:
+                undeclared.append(f"{module} (ROS package: exec_depend)")
+        elif not set(names) & requires:
+            undeclared.append(f"{module} (from {names[0]}: install_requires and package.xml)")
+    assert not undeclared, f"imported but not declared: {undeclared}"
+
+
 def test_pip_install_puts_every_executable_on_path():
     from importlib.metadata import entry_points
 

@@ -47,6 +47,8 @@ def register(subparsers) -> None:
     recording.add_argument("--record", metavar="FILE.mcap", default="",
                            help="record the run here (default: runs/<date-time>.mcap)")
     recording.add_argument("--no-record", action="store_true", help="do not record the run")
+    parser.add_argument("--live", type=int, nargs="?", const=8765, default=None, metavar="PORT",
+                        help="watch the run in Foxglove: a WebSocket server on 127.0.0.1:PORT (default PORT: 8765)")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS domain id (default: ROS_DOMAIN_ID or 0); discovery is LOCALHOST unless "
                              "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise")
@@ -211,6 +213,10 @@ def run(args) -> int:
     try:
         selector_overrides = {"model": args.model} if args.model else {}
         recorders = [] if args.no_record else [recorder_factory(lab, args.record)]
+        if args.live is not None:
+            from tugwar_ros.nodes.live_view import live_view_factory
+
+            recorders.append(live_view_factory(args.live))
         nodes = build_lab_nodes(context, lab, time_scale=args.time_scale, params_dir=args.params_dir,
                                 selector_overrides=selector_overrides, extra_nodes=recorders)
         from tugwar_ros.nodes.recorder import RecorderNode

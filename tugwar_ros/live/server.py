@@ -1,0 +1,82 @@
+"""The Foxglove WebSocket server of the live view, without ROS: topics in, CDR bytes through.
+
+Foxglove (protocol ``foxglove.websocket.v1``) gets one channel per topic, advertised with the
+topic's ``pkg/msg/Type`` schema in ``ros2msg`` encoding (the text :mod:`tugwar_ros.io.mcap_schema`
+builds, the same the recorder writes into MCAP files) and message encoding ``cdr``; every message
+is the serialized bytes as received, so Foxglove decodes it exactly as it decodes a recording.
+"""
+
+from __future__ import annotations
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io import mcap_schema
+
+DEFAULT_HOST = "127.0.0.1"  # loopback: nothing leaves this machine unless asked for
+DEFAULT_PORT = 8765  # Foxglove's default WebSocket port
+MAX_TOPICS = 1000  # channels at most (each advertised to every client)
+MESSAGE_BACKLOG = 1024  # outgoing messages buffered per client; the oldest is dropped beyond
+
+
+def check_port(port) -> int:
+    """A TCP port for the server: 0 (any free port) .. 65535."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+        raise TugwarInputError(f"live view port = {port!r} is out of range; allowed: 0 .. 65535 (0: any free port)")
+    return port
+
+
+class LiveServer:
+    """One Foxglove WebSocket server with a channel per forwarded topic."""
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, name: str = "tugwar_ros live view",
+                 max_topics: int = MAX_TOPICS):
+        import foxglove
+
+        if not host:
+            raise TugwarInputError("live view host = '': allowed: an address to listen on, e.g. 127.0.0.1")
+        self.max_topics = max_topics
+        self.channels: dict[str, object] = {}
+        self.message_counts: dict[str, int] = {}
+        self._foxglove = foxglove
+        self._context = foxglove.Context()
+        try:
+            self._server = foxglove.start_server(name=name, host=host, port=check_port(port), context=self._context,
+                                                 message_backlog_size=MESSAGE_BACKLOG)
+        except RuntimeError as error:
+            raise TugwarInputError(f"live view: cannot listen on {host}:{port} ({error}); allowed: a free port "
+                                   "on an address of this machine") from None
+        self.host = host
+        self.port = self._server.port
+
+    @property
+    def url(self) -> str:
+        return f"ws://{self.host}:{self.port}"
+
+    def add_topic(self, topic: str, type_name: str) -> bool:
+        """Advertise ``topic``; False if it is already there or the topic limit is reached.
+
+        Raises TugwarInputError if the type's definition cannot be found (not installed).
+        """
+        if topic in self.channels or len(self.channels) >= self.max_topics:
+            return False
+        schema = self._foxglove.Schema(name=mcap_schema.full_type_name(type_name),
+                                       encoding=mcap_schema.SCHEMA_ENCODING,
+                                       data=mcap_schema.message_definition(type_name).encode())
+        self.channels[topic] = self._foxglove.Channel(topic, schema=schema,
+                                                      message_encoding=mcap_schema.MESSAGE_ENCODING,
+                                                      context=self._context)
+        self.message_counts[topic] = 0
+        return True
+
+    def forward(self, topic: str, data: bytes, log_time: int) -> None:
+        """Send one serialized message (CDR bytes) of ``topic``, stamped ``log_time`` ns, to its subscribers."""
+        channel = self.channels.get(topic)
+        if channel is None:
+            return
+        self.message_counts[topic] += 1
+        channel.log(bytes(data), log_time=int(log_time))
+
+    def close(self) -> None:
+        for channel in self.channels.values():
+            channel.close()
+        self.channels.clear()
+        self._server.stop()
