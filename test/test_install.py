@@ -165,3 +165,24 @@ print(out.stdout)
     # the install carries the package itself (this venv's editable install would shadow it here)
     installed = list((colcon_install / "tugwar_ros" / "lib").glob("python3*/site-packages/tugwar_ros/model/coupled.py"))
     assert installed, "colcon did not install the tugwar_ros package"
+
+
+def test_colcon_install_has_the_launch_files_and_what_they_name(colcon_install):
+    """`ros2 launch tugwar_ros lab.launch.py|xml`: both files in share/tugwar_ros/launch/, and every
+    executable and params file the XML names (test_launch.py: the Python file names the same) installed."""
+    from test_launch import parse_xml_launch
+
+    result = run_in_install(colcon_install, "from ament_index_python.packages import get_package_share_directory, "
+                                            "get_package_prefix; print(get_package_share_directory('tugwar_ros')); "
+                                            "print(get_package_prefix('tugwar_ros'))")
+    assert result.returncode == 0, result.stderr
+    share, prefix = (Path(line) for line in result.stdout.split())
+    for name in ("lab.launch.py", "lab.launch.xml"):
+        assert (share / "launch" / name).read_text() == (REPO / "launch" / name).read_text()
+    launch = parse_xml_launch(share / "launch" / "lab.launch.xml", share=str(share))
+    for executable, node in launch["nodes"].items():
+        assert node["package"] == "tugwar_ros"
+        assert os.access(prefix / "lib" / "tugwar_ros" / executable, os.X_OK), executable
+        for params_file in node["params_files"]:
+            assert Path(params_file).is_file(), params_file
+    assert Path(launch["arguments"]["lab_file"]).is_file()
