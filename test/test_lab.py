@@ -100,7 +100,7 @@ def test_lab_without_goals_is_refused(tmp_path, domain_id):
 
 
 def test_the_same_experiment_as_three_processes_with_params_files(ros_context, domain_id):
-    """The README's separate-process recipe: each node with its params file, sim time, Ctrl-C."""
+    """docs/lab.md's separate-process recipe: each node with its params file, sim time, Ctrl-C."""
     import signal
     import time
 
@@ -111,7 +111,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     binaries = os.path.dirname(sys.executable)
     commands = {
-        "swimmer_simulator": ["-p", "use_sim_time:=true", "-p", "time_scale:=20.0"],
+        "swimmer_simulator": ["-p", "use_sim_time:=true", "-p", "time_scale:=20.0", "-p", "clock_rate:=1000.0"],
         "field_generator": ["-p", "use_sim_time:=true"],
         "selector": ["-p", "use_sim_time:=true"],
     }
