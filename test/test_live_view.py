@@ -143,6 +143,14 @@ def test_live_view_executable_refuses_a_bad_port(domain_id):
     assert len(lines) == 1 and lines[0].startswith("live_view: error: ") and "port" in lines[0]
 
 
+def test_tugwar_lab_refuses_a_bad_live_port_before_starting(domain_id):
+    result = subprocess.run([sys.executable, "-m", "tugwar_ros.cli.main", "lab", "--live", "70000", "--no-record",
+                             "--domain-id", str(domain_id)], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert result.stderr.strip() == ("tugwar lab: error: live view port = 70000 is out of range; "
+                                     "allowed: 0 .. 65535 (0: any free port)")
+
+
 def test_tugwar_lab_takes_live_with_and_without_a_port():
     from tugwar_ros.cli.main import build_parser
 

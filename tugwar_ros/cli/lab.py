@@ -214,9 +214,10 @@ def run(args) -> int:
         selector_overrides = {"model": args.model} if args.model else {}
         recorders = [] if args.no_record else [recorder_factory(lab, args.record)]
         if args.live is not None:
+            from tugwar_ros.live import check_port
             from tugwar_ros.nodes.live_view import live_view_factory
 
-            recorders.append(live_view_factory(args.live))
+            recorders.append(live_view_factory(check_port(args.live)))
         nodes = build_lab_nodes(context, lab, time_scale=args.time_scale, params_dir=args.params_dir,
                                 selector_overrides=selector_overrides, extra_nodes=recorders)
         from tugwar_ros.nodes.recorder import RecorderNode
