@@ -22,6 +22,7 @@ NODES = {
     "field_generator": "tugwar_ros.nodes.field_generator",
     "swimmer_simulator": "tugwar_ros.nodes.swimmer_simulator",
     "selector": "tugwar_ros.nodes.selector",
+    "live_view": "tugwar_ros.nodes.live_view",
 }
 
 HEADER = """# Node parameters
@@ -62,11 +63,14 @@ def render() -> str:
     """The whole of docs/parameters.md."""
     parts = [HEADER]
     for node, specs in node_specs().items():
-        parts.append(f"\n## {node}\n\n`config/{node}_params.yaml`\n\n"
+        params_file = f"config/{node}_params.yaml"
+        source = f"`{params_file}`" if (REPO / params_file).is_file() else "no params file: `-p name:=value`"
+        parts.append(f"\n## {node}\n\n{source}\n\n"
                      "| parameter | default | allowed | meaning |\n|---|---|---|---|\n")
         for spec in specs:
             allowed = spec.allowed() + (" (read-only)" if spec.read_only else "")
-            parts.append(f"| `{spec.name}` | `{_literal(spec.default)}` | {_cell(allowed)} | "
+            default = _literal(spec.default).replace("|", "\\|")  # a pipe ends a table cell, even in code
+            parts.append(f"| `{spec.name}` | `{default}` | {_cell(allowed)} | "
                          f"{_cell(spec.description)} |\n")
     return "".join(parts)
 

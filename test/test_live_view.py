@@ -15,13 +15,13 @@ import time
 import pytest
 
 rclpy = pytest.importorskip("rclpy")
-websockets_client = pytest.importorskip("websockets.sync.client")
 
 from geometry_msgs.msg import PoseArray  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
+from websockets.sync import client as websockets_client  # noqa: E402  (setup.py's test extra)
 
 from tugwar_ros.cli.lab import build_lab_nodes  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402

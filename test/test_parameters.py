@@ -100,7 +100,11 @@ def test_every_spec_says_what_it_allows():
 
 
 def test_params_files_hold_allowed_values_of_declared_parameters():
-    for node, specs in load_script().node_specs().items():
+    nodes = load_script().node_specs()
+    with_files = {node for node in nodes if (REPO / "config" / f"{node}_params.yaml").is_file()}
+    assert with_files == {"field_generator", "swimmer_simulator", "selector"}
+    for node in sorted(with_files):
+        specs = nodes[node]
         path = REPO / "config" / f"{node}_params.yaml"
         values = yaml.safe_load(path.read_text())[node]["ros__parameters"]
         by_name = {spec.name: spec for spec in specs}

@@ -9,7 +9,8 @@ with the topic's ``ros2msg`` schema.  Connect Foxglove to ``ws://localhost:8765`
     ros2 run tugwar_ros live_view --ros-args -p port:=8766 -p use_sim_time:=true
     tugwar lab --live                                  # the same node inside the lab's process
 
-Messages are stamped with the node's ROS clock (sim time with ``use_sim_time``).
+Messages are stamped with the node's ROS clock (sim time with ``use_sim_time``; in sim time,
+messages that arrive before the first ``/clock`` are not forwarded).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ class LiveViewNode(Node):
         self.server = LiveServer(self.config["host"], self.config["port"], max_topics=self.config["max_topics"])
         self._subscriptions_by_topic: dict[str, object] = {}
         self._skipped: set[str] = set()
+        self.before_clock = 0  # messages not forwarded: they arrived in sim time before the first /clock
         self.get_logger().info(f"live view on {self.server.url} (Foxglove: open connection, Foxglove WebSocket)")
         self._discover()
         self._timer = self.create_timer(self.config["discovery_period"], self._discover,
@@ -101,8 +103,13 @@ class LiveViewNode(Node):
 
     def _forward(self, topic: str, data: bytes) -> None:
         server = self.server
-        if server is not None:
-            server.forward(topic, data, self.get_clock().now().nanoseconds)
+        if server is None:
+            return
+        now = self.get_clock().now().nanoseconds
+        if now == 0:  # sim time before the first /clock: no time to show it at
+            self.before_clock += 1
+            return
+        server.forward(topic, data, now)
 
     def destroy_node(self):
         server = getattr(self, "server", None)
