@@ -185,3 +185,39 @@ def test_colcon_install_has_the_launch_files_and_what_they_name(colcon_install):
         for params_file in node["params_files"]:
             assert Path(params_file).is_file(), params_file
     assert Path(launch["arguments"]["lab_file"]).is_file()
+
+
+# one bad input per executable: each must start from the install (import all it needs) and refuse it
+BAD_INPUT = {
+    "recorder": ["--ros-args", "-p", "compression:=bogus"],
+    "replay": ["/nonexistent/run.mcap"],
+    "selector": ["--ros-args", "-p", "model:=magic"],
+    "field_generator": ["--ros-args", "-p", "publish_rate:=0.0"],
+    "swimmer_simulator": ["--ros-args", "-p", "max_step:=0.5"],
+    "live_view": ["--ros-args", "-p", "port:=70000"],
+    "tugwar": ["profile", "fig5", "--frequencies", "2", "--tolerance", "-1"],
+}
+
+
+def test_every_installed_executable_starts_and_refuses_bad_input_in_one_line(colcon_install, domain_id):
+    assert set(BAD_INPUT) == set(declared_executables())
+    code = f"""
+import json, subprocess
+from ament_index_python.packages import get_package_prefix
+prefix = get_package_prefix('tugwar_ros')
+results = {{}}
+for name, arguments in {BAD_INPUT!r}.items():
+    out = subprocess.run([prefix + '/lib/tugwar_ros/' + name, *arguments], capture_output=True, text=True, timeout=90)
+    results[name] = [out.returncode, out.stderr]
+print(json.dumps(results))
+"""
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id))
+    script = f'source "{colcon_install}/setup.bash" && "{sys.executable}" -c "$CODE"'
+    result = subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=600,
+                            env=dict(environment, CODE=code))
+    assert result.returncode == 0, result.stderr
+    import json
+
+    for name, (status, stderr) in json.loads(result.stdout.strip().splitlines()[-1]).items():
+        lines = stderr.strip().splitlines()
+        assert status == 2 and len(lines) == 1 and lines[0].startswith(f"{name}"), (name, status, stderr[-2000:])
