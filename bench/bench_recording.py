@@ -259,8 +259,8 @@ def lab_mix(seconds: float):
 def write_mix(path, mix, compression="zstd"):
     from rclpy.qos import QoSProfile
 
-    from tugwar_ros.io import mcap_qos, mcap_schema
-    from tugwar_ros.io.mcap_writer import McapRecordingWriter
+    from tugwar_ros.recording import qos as mcap_qos, schema as mcap_schema
+    from tugwar_ros.recording.writer import McapRecordingWriter
 
     writer = McapRecordingWriter(path, compression=compression, fsync=False)
     channels = {}
@@ -295,7 +295,7 @@ def bench_real_lab(wall_seconds, directory) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from tugwar_ros.io import mcap_reader
+    from tugwar_ros.recording import reader as mcap_reader
     from tugwar_ros.nodes.recorder import RecorderNode
 
     try:
@@ -338,7 +338,7 @@ def bench_replay(seconds, directory) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
 
-    from tugwar_ros.io import mcap_schema
+    from tugwar_ros.recording import schema as mcap_schema
     from tugwar_ros.nodes.replay import ReplayNode
 
     mix = [event for event in lab_mix(seconds) if event[0] in ("/field/state", "/field/frequency", "/swimmers/poses",

@@ -43,7 +43,7 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert min(data["frequency_hz"]) < 0 < max(data["frequency_hz"])  # both senses of rotation were used
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
     # the run was recorded: every lab topic, the lab and motor files, every node's parameters
-    from tugwar_ros.io.mcap_reader import read_attachments, read_metadata, read_summary
+    from tugwar_ros.recording.reader import read_attachments, read_metadata, read_summary
 
     summary = read_summary(mcap)
     topics = {topic.topic for topic in summary.topics}
@@ -165,7 +165,7 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
     assert process.returncode == 130, err[-3000:]
     assert "Traceback" not in err and "tugwar lab: interrupted" in err.splitlines()
     # nothing recorded is lost: the file was finished and reads back whole
-    from tugwar_ros.io.mcap_reader import read_summary
+    from tugwar_ros.recording.reader import read_summary
 
     assert read_summary(mcap).topic("/swimmers/poses").message_count > 0
 

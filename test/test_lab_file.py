@@ -103,7 +103,7 @@ def test_bad_fleet_entries_are_one_line(tmp_path, entry, words):
 def test_duplicate_names_bad_yaml_missing_file_and_bad_motor(tmp_path):
     entry = {"name": "a", "motor": "fig5", "position": [0.0, 0.0, 0.0]}
     with pytest.raises(TugwarInputError, match="used twice"):
-        load_lab(write(tmp_path, good(fleet=[entry, entry])))
+        load_lab(write(tmp_path, good(fleet=[entry, dict(entry)])))
     with pytest.raises(TugwarInputError, match="not valid YAML at line"):
         load_lab(write(tmp_path, "fleet: [unclosed", "broken.yaml"))
     with pytest.raises(TugwarInputError, match="no such lab file"):
@@ -112,3 +112,28 @@ def test_duplicate_names_bad_yaml_missing_file_and_bad_motor(tmp_path):
                       "motor.yaml")
     with pytest.raises(TugwarInputError, match="chirality = 2"):
         load_lab(write(tmp_path, good(fleet=[{"name": "a", "motor": str(bad_motor), "position": [0, 0, 0]}])))
+
+
+def test_numbers_as_people_write_them_and_duplicate_keys(tmp_path):
+    text = (f"length_scale: 1e-6\ncharacteristic_frequency: 6.2832\nreference_field: 5e-3\n"
+            f"fleet:\n  - {{name: a, motor: {MOTORS / 'fig5.yaml'}, position: [0, 0, 0], goal: [0, 0, 2e-5]}}\n")
+    lab = load_lab(write(tmp_path, text))
+    assert lab.length_scale == 1e-6 and lab.reference_field == 5e-3 and lab.fleet[0].goal[2] == 2e-5
+    with pytest.raises(TugwarInputError, match="line 2, column 1: duplicate key 'length_scale'"):
+        load_lab(write(tmp_path, text.replace("characteristic_frequency", "length_scale"), "twice.yaml"))
+
+
+def test_axis_overflow_far_positions_and_bombs_are_refused(tmp_path):
+    with pytest.raises(TugwarInputError, match="rotation_axis.*3 finite numbers"):
+        load_lab(write(tmp_path, good(rotation_axis=[1e308, 1e308, 1e308])))
+    far = good()
+    far["fleet"][0]["goal"] = [0.0, 0.0, 5.0]
+    with pytest.raises(TugwarInputError, match="goal.*norm <= 1"):
+        load_lab(write(tmp_path, far))
+    bomb = "\n".join([f"x0: &x0 [{', '.join(['1'] * 9)}]"]
+                     + [f"x{k}: &x{k} [{', '.join([f'*x{k - 1}'] * 9)}]" for k in range(1, 10)])
+    with pytest.raises(TugwarInputError, match="aliases expand it"):
+        load_lab(write(tmp_path, bomb + "\n", "bomb.yaml"))
+    many = good(fleet=[{"name": f"m{k}", "motor": "fig5", "position": [0, 0, 0]} for k in range(65)])
+    with pytest.raises(TugwarInputError, match="65 motors; allowed: 1..64"):
+        load_lab(write(tmp_path, many))

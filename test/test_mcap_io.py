@@ -5,8 +5,8 @@ import struct
 import pytest
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io import mcap_qos, mcap_reader, mcap_schema
-from tugwar_ros.io.mcap_writer import McapRecordingWriter
+from tugwar_ros.recording import qos as mcap_qos, reader as mcap_reader, schema as mcap_schema
+from tugwar_ros.recording.writer import McapRecordingWriter
 
 LAB_TYPES = [
     "sensor_msgs/msg/JointState", "std_msgs/msg/Float64", "sensor_msgs/msg/MagneticField",

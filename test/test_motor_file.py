@@ -79,3 +79,28 @@ def test_pitch_angle_limits_are_open():
     for angle in (0.0, math.pi / 2):
         with pytest.raises(TugwarInputError, match="pitch_angle"):
             Motor("m", (Helix(1, angle, 1.0, 1.0),))
+
+
+def test_device_fifo_huge_and_many_helices_are_refused(tmp_path):
+    import os
+
+    for device in ("/dev/zero", "/dev/urandom"):
+        with pytest.raises(TugwarInputError, match="not a regular file"):
+            load_motor(device)
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)
+    with pytest.raises(TugwarInputError, match="not a regular file"):
+        load_motor(fifo)  # opened without blocking: no writer needed to get an answer
+    with pytest.raises(TugwarInputError, match="100 helices; allowed: 1..64"):
+        load_motor(write(tmp_path, "name: m\nhelices:\n" + GOOD_HELIX * 100))
+    with pytest.raises(TugwarInputError, match="larger than 1048576 bytes"):
+        load_motor(write(tmp_path, "name: m\nhelices:\n" + GOOD_HELIX * 20000))
+
+
+def test_yaml12_numbers_and_duplicate_keys(tmp_path):
+    motor = load_motor(write(tmp_path, "name: m\ndrag_ratio: 5e-1\nhelices:\n"
+                                       "  - {chirality: 1, pitch_angle: 7.85398e-1, turns: 4, magnetization: 6e0}\n"))
+    assert motor.drag_ratio == 0.5 and motor.helices[0].magnetization == 6.0
+    with pytest.raises(TugwarInputError, match="duplicate key 'turns'"):
+        load_motor(write(tmp_path, "name: m\nhelices:\n  - {chirality: 1, pitch_angle: 0.7, turns: 4, turns: 5, "
+                                   "magnetization: 6}\n"))

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io import mcap_qos, mcap_reader, mcap_schema
+from tugwar_ros.recording import qos as mcap_qos, reader as mcap_reader, schema as mcap_schema
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_mcap_io import LAB_TYPES, sample_message  # noqa: E402

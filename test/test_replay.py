@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io import mcap_qos, mcap_schema
-from tugwar_ros.io.mcap_writer import McapRecordingWriter
+from tugwar_ros.recording import qos as mcap_qos, schema as mcap_schema
+from tugwar_ros.recording.writer import McapRecordingWriter
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_mcap_io import sample_message  # noqa: E402
@@ -200,7 +200,7 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
 
     from tugwar_ros.cli.lab import node_parameters
     from tugwar_ros.io.lab_file import load_lab
-    from tugwar_ros.io.mcap_reader import iter_messages
+    from tugwar_ros.recording.reader import iter_messages
     from tugwar_ros.io.paths import config_directory
     from tugwar_ros.nodes.replay import ReplayNode
     from tugwar_ros.nodes.selector import Selector

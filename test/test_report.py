@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from tugwar_ros.io import mcap_metadata, mcap_qos, mcap_schema
-from tugwar_ros.io.mcap_writer import McapRecordingWriter
+from tugwar_ros.recording import metadata as mcap_metadata, qos as mcap_qos, schema as mcap_schema
+from tugwar_ros.recording.writer import McapRecordingWriter
 
 REPO = Path(__file__).resolve().parents[1]
 LAB = REPO / "config" / "lab.yaml"
@@ -53,7 +53,7 @@ def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda file
 
 def test_report_summarizes_the_experiment(tmp_path):
     from tugwar_ros.report import build_report, summary_text
-    from tugwar_ros.io.mcap_reader import read_summary
+    from tugwar_ros.recording.reader import read_summary
 
     path = tmp_path / "run.mcap"
     write_lab_run(path)

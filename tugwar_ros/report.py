@@ -25,7 +25,7 @@ import numpy as np
 import yaml
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io import mcap_metadata, mcap_reader
+from tugwar_ros.recording import metadata as mcap_metadata, reader as mcap_reader
 
 _POSE = re.compile(r"^(?:.*/)?swimmers/([^/]+)/pose$")
 _GOAL = re.compile(r"^(?:.*/)?swimmers/([^/]+)/goal$")
@@ -68,7 +68,7 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
     """Stream the lab topics of the recording into an Experiment."""
     from rclpy.serialization import deserialize_message
 
-    from tugwar_ros.io.mcap_schema import check_schema, message_class
+    from tugwar_ros.recording.schema import check_schema, message_class
 
     experiment = Experiment()
     kinds = {}

@@ -15,7 +15,7 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from tugwar_ros.io.mcap_reader import recover
+    from tugwar_ros.recording.reader import recover
 
     report = recover(args.input, args.output)
     state = "it was complete" if report.had_footer else f"it was cut short ({report.reason})"

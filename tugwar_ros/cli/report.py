@@ -17,7 +17,7 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from pathlib import Path
 
-    from tugwar_ros.io.mcap_reader import read_summary
+    from tugwar_ros.recording.reader import read_summary
     from tugwar_ros.report import build_report, format_bands, summary_text
 
     result = build_report(args.file, args.out)

@@ -22,7 +22,6 @@ allowed.
 
 from __future__ import annotations
 
-import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,9 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.mapping import check_keys
-from tugwar_ros.io.motor_file import load_motor, read_yaml
+from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import config_directory
+from tugwar_ros.io.schema import check_keys, integer, number, read_yaml, vector3
 from tugwar_ros.model.motor import Motor
 from tugwar_ros.model.units import WATER_VISCOSITY, PhysicalScales
 
@@ -42,6 +41,8 @@ FLEET_KEYS = ("name", "motor", "position", "goal", "fabrication_error")
 PHYSICAL_KEYS = ("magnetization", "wire_radius", "viscosity")
 NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")  # a valid ROS topic name token
 AXIS_TOLERANCE = 1e-9  # m: how far off its swimming line a goal may lie
+MAX_FLEET = 64  # motors in one lab (every control slot's table has a row per motor)
+MAX_DISTANCE = 1.0  # m: positions and goals lie within a metre of the origin (the lab is micrometres)
 
 
 @dataclass(frozen=True)
@@ -107,20 +108,11 @@ def _positive(data: dict, key: str, where: str, *, default=None, allow_zero: boo
         if default is None:
             raise TugwarInputError(f"{where}: missing key '{key}'; required: a number > 0")
         return default
-    value = data[key]
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-    if not ok or value < 0 or (value == 0 and not allow_zero):
-        allowed = "a number >= 0" if allow_zero else "a number > 0"
-        raise TugwarInputError(f"{where}: {key} = {value!r} is out of range; allowed: {allowed}")
-    return float(value)
+    return number(data[key], where, key, 0.0, low_open=not allow_zero)
 
 
 def _vector(value, where: str, key: str) -> np.ndarray:
-    ok = (isinstance(value, (list, tuple)) and len(value) == 3
-          and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value))
-    if not ok:
-        raise TugwarInputError(f"{where}: {key} = {value!r} is invalid; allowed: a list of 3 finite numbers (m)")
-    return np.asarray(value, dtype=float)
+    return vector3(value, where, key, max_norm=MAX_DISTANCE)
 
 
 def _resolve_motor(value, lab_path: Path, where: str) -> Path:
@@ -139,8 +131,12 @@ def _resolve_motor(value, lab_path: Path, where: str) -> Path:
                            f"{config_directory()}); allowed: a motor file path or a shipped motor name")
 
 
-def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
-    """Build a :class:`Lab` from parsed YAML; every error names ``path``."""
+def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
+    """Build a :class:`Lab` from parsed YAML; every error names ``path``.
+
+    ``motor_loader(value, where) -> (path, Motor)`` replaces reading the fleet's motor files from
+    disk (``tugwar report`` loads them from a recording's attachments, in memory).
+    """
     path = Path(path)
     source = str(path)
     if not isinstance(data, dict):
@@ -170,9 +166,10 @@ def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
             raise TugwarInputError(f"{here}: {error}") from None
     else:
         characteristic_frequency = _positive(data, "characteristic_frequency", source)
-    axis = _vector(data.get("rotation_axis", [0.0, 0.0, 1.0]), source, "rotation_axis")
+    axis = vector3(data.get("rotation_axis", [0.0, 0.0, 1.0]), source, "rotation_axis", unit="a direction")
     if np.linalg.norm(axis) < 1e-12:
-        raise TugwarInputError(f"{source}: rotation_axis = {data['rotation_axis']!r} is zero; allowed: a nonzero vector")
+        raise TugwarInputError(f"{source}: rotation_axis = {data['rotation_axis']!r} is zero; "
+                               "allowed: a nonzero vector")
     axis = axis / np.linalg.norm(axis)
     temperature = _positive(data, "temperature", source, default=0.0, allow_zero=True)
     if temperature > 0 and physical is None:
@@ -180,13 +177,13 @@ def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
                                "fluctuation-dissipation relation (Eq 46); allowed: add 'physical' "
                                "(magnetization, wire_radius, viscosity) instead of characteristic_frequency, "
                                "or temperature: 0")
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise TugwarInputError(f"{source}: seed = {seed!r} is invalid; allowed: an integer >= 0")
+    seed = integer(data.get("seed", 0), source, "seed", 0, 2**32 - 1)
     fleet_data = data.get("fleet")
     if not isinstance(fleet_data, list) or not fleet_data:
-        raise TugwarInputError(f"{source}: fleet = {fleet_data!r} is invalid; allowed: a non-empty list of "
+        raise TugwarInputError(f"{source}: fleet = {str(fleet_data)[:60]} is invalid; allowed: a non-empty list of "
                                f"mappings with keys {', '.join(FLEET_KEYS)}")
+    if len(fleet_data) > MAX_FLEET:
+        raise TugwarInputError(f"{source}: fleet has {len(fleet_data)} motors; allowed: 1..{MAX_FLEET}")
     fleet, seen = [], set()
     for index, entry in enumerate(fleet_data, start=1):
         here = f"{source}: fleet[{index}]"
@@ -201,8 +198,11 @@ def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
             raise TugwarInputError(f"{here}: name = {name!r} is used twice; allowed: distinct names")
         seen.add(name)
         here = f"{source}: fleet[{index}] '{name}'"
-        motor_path = _resolve_motor(entry["motor"], path, here)
-        motor = load_motor(motor_path)
+        if motor_loader is None:
+            motor_path = _resolve_motor(entry["motor"], path, here)
+            motor = load_motor(motor_path)
+        else:
+            motor_path, motor = motor_loader(entry["motor"], here)
         position = _vector(entry["position"], here, "position")
         goal = None
         if entry.get("goal") is not None:

@@ -16,42 +16,18 @@ helices:
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import yaml
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.mapping import check_keys
+from tugwar_ros.io.schema import check_keys, number, read_yaml
 from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO, HELIX_FIELDS, REQUIRED_HELIX_FIELDS, Helix, Motor
 
 MOTOR_KEYS = ("name", "drag_ratio", "helices", "description")
 
 
-def read_yaml(path: Path | str, what: str = "file"):
-    """Parse a YAML file; every failure becomes a one-line :class:`TugwarInputError`."""
-    path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise TugwarInputError(f"{path}: no such {what}") from None
-    except IsADirectoryError:
-        raise TugwarInputError(f"{path}: is a directory; allowed: a YAML {what}") from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise TugwarInputError(f"{path}: cannot read ({error}); allowed: a UTF-8 YAML {what}") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(error, "problem", None) or "invalid syntax"
-        raise TugwarInputError(f"{path}: not valid YAML{where}: {problem}") from None
-
-
-def _number(value, where: str, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise TugwarInputError(f"{where}: {name} = {value!r} is not a finite number")
-    return value
+MAX_HELICES = 64  # a multi-helical motor has a handful; the model's cost grows with the count
 
 
 def motor_from_mapping(data, source: str = "motor") -> Motor:
@@ -61,21 +37,24 @@ def motor_from_mapping(data, source: str = "motor") -> Motor:
         raise TugwarInputError(f"{source}: the motor must be a mapping with keys name, helices; got {kind}")
     check_keys(data, source, MOTOR_KEYS, required=("name", "helices"))
     name = data["name"]
-    if not isinstance(name, str) or not name.strip():
-        raise TugwarInputError(f"{source}: name = {name!r} is invalid; allowed: a non-empty string")
+    if not isinstance(name, str) or not name.strip() or len(name) > 200:
+        raise TugwarInputError(f"{source}: name = {str(name)[:60]!r} is invalid; allowed: a non-empty string of "
+                               "at most 200 characters")
     where = f"{source}: motor '{name}'"
     helices_data = data["helices"]
     if not isinstance(helices_data, list) or not helices_data:
         raise TugwarInputError(f"{where}: helices must be a non-empty list of mappings")
+    if len(helices_data) > MAX_HELICES:
+        raise TugwarInputError(f"{where}: {len(helices_data)} helices; allowed: 1..{MAX_HELICES}")
     helices = []
     for index, entry in enumerate(helices_data, start=1):
         here = f"{where}, helix {index}"
         if not isinstance(entry, dict):
             raise TugwarInputError(f"{here}: must be a mapping with keys {', '.join(REQUIRED_HELIX_FIELDS)}")
         check_keys(entry, here, HELIX_FIELDS, required=REQUIRED_HELIX_FIELDS)
-        values = {key: _number(value, here, key) for key, value in entry.items()}
+        values = {key: number(value, here, key) for key, value in entry.items()}
         helices.append(Helix(**values))
-    drag_ratio = _number(data.get("drag_ratio", DEFAULT_DRAG_RATIO), where, "drag_ratio")
+    drag_ratio = number(data.get("drag_ratio", DEFAULT_DRAG_RATIO), where, "drag_ratio")
     description = str(data.get("description", ""))
     try:
         return Motor(name=name, helices=tuple(helices), drag_ratio=drag_ratio, description=description)

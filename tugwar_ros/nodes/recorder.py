@@ -3,7 +3,7 @@
 The node discovers topics and their types from the ROS graph (every ``discovery_period``),
 subscribes raw to each selected topic once it has a publisher (QoS adapted to the publishers'
 offers, as rosbag2 does) and hands the serialized bytes unchanged to
-:class:`~tugwar_ros.io.mcap_writer.McapRecordingWriter`; log time = receive time (the ROS clock
+:class:`~tugwar_ros.recording.writer.McapRecordingWriter`; log time = receive time (the ROS clock
 when ``use_sim_time`` is set), publish time = the DDS source timestamp.
 
 Use it in any executor (``RecorderNode(context=..., parameter_overrides=[...])``) and call
@@ -30,8 +30,8 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io import mcap_metadata, mcap_qos, mcap_schema
-from tugwar_ros.io.mcap_writer import McapRecordingWriter
+from tugwar_ros.recording import metadata as mcap_metadata, qos as mcap_qos, schema as mcap_schema
+from tugwar_ros.recording.writer import McapRecordingWriter
 
 DEFAULT_EXCLUDE = r"/rosout|/parameter_events|.*/_action/.*|.*/_service_event"
 

@@ -20,7 +20,7 @@ import rclpy
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io import mcap_qos, mcap_reader, mcap_schema
+from tugwar_ros.recording import qos as mcap_qos, reader as mcap_reader, schema as mcap_schema
 
 
 @dataclass

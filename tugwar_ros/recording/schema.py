@@ -53,7 +53,7 @@ def _share_directory(package: str) -> Path:
         raise TugwarInputError(f"message package {package!r} is not installed (ament index: {error})") from None
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_file_text(type_name: str) -> str:
     """The installed ``share/<pkg>/msg/<Type>.msg`` text of one message type."""
     package, name = split_type_name(type_name)
@@ -87,7 +87,7 @@ def dependencies(text: str, package: str) -> list[str]:
     return sorted(found)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_definition(type_name: str) -> str:
     """The full ``ros2msg`` definition text of ``type_name`` with all its dependencies."""
     seen: set[str] = set()
@@ -106,7 +106,7 @@ def message_definition(type_name: str) -> str:
     return append(type_name)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def type_hash(type_name: str) -> str:
     """The RIHS01 type-description hash of ``type_name`` from its installed ``.json``, or ''."""
     package, name = split_type_name(type_name)
@@ -122,7 +122,7 @@ def type_hash(type_name: str) -> str:
     return ""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_class(type_name: str):
     """The generated Python class of ``type_name`` (needed for type support, not for decoding)."""
     package, name = split_type_name(type_name)

@@ -11,12 +11,13 @@ from __future__ import annotations
 import io
 import os
 import struct
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterator, NamedTuple
+from typing import NamedTuple
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.mcap_writer import MAGIC
+from tugwar_ros.recording.writer import MAGIC
 
 FOOTER_RECORD_SIZE = 1 + 8 + 20
 
@@ -291,7 +292,7 @@ def recover(source, destination, **writer_options) -> RecoveryReport:
     from mcap.data_stream import ReadDataStream
     from mcap.records import Attachment, Channel, Message, Metadata, Schema
 
-    from tugwar_ros.io.mcap_writer import McapRecordingWriter
+    from tugwar_ros.recording.writer import McapRecordingWriter
 
     source, destination = Path(source), Path(destination)
     if not source.exists():

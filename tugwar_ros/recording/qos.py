@@ -73,8 +73,7 @@ def _duration(node, field: str):
 
 def parse_profiles(text: str) -> list:
     """``offered_qos_profiles`` YAML -> rclpy QoSProfiles (unknown history taken as keep_last)."""
-    from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
-                           ReliabilityPolicy)
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
     if not text or not text.strip():
         return []

@@ -1,0 +1,270 @@
+"""One home for input validation: bounded YAML reading and the checks every reader shares.
+
+* :func:`read_regular_file`: only a regular file is read (never a device, FIFO or directory), and
+  at most ``max_bytes`` of it, so ``/dev/zero`` or a FIFO named as a motor file is one line;
+* :func:`load_yaml_text` / :func:`read_yaml`: YAML with caps -- at most :data:`MAX_NODES` values
+  with every alias expanded (an alias bomb is a few bytes that expand into gigabytes), nesting at
+  most :data:`MAX_DEPTH` deep, no self-referring anchors, duplicate mapping keys refused (PyYAML
+  lets the last one win silently), and numbers as YAML 1.2 and ROS 2's parameter parser read
+  them (``1e-6`` is a float, not the string PyYAML's YAML 1.1 resolver makes of it);
+* :func:`number`, :func:`integer`, :func:`vector3`, :func:`check_keys`: a value checked against its
+  allowed range, with one :class:`TugwarInputError` line naming where, the key, the value and what
+  is allowed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import stat
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from tugwar_ros.errors import TugwarInputError
+
+MAX_YAML_BYTES = 1 << 20  # 1 MiB: a lab, motor or params file is a few kB
+MAX_DEPTH = 64            # nesting levels of mappings and lists
+MAX_NODES = 200_000       # scalars, lists and mappings in one document
+
+# YAML 1.2 (and rcl's parameter parser) floats: 1e-6, 1.0e300, .5, -.inf, .nan
+_YAML12_FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)
+                              |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                              |[-+]?\.(?:inf|Inf|INF)
+                              |\.(?:nan|NaN|NAN))$""", re.X)
+
+
+def _children(node):
+    if isinstance(node, yaml.MappingNode):
+        return [child for pair in node.value for child in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return node.value
+    return ()
+
+
+def _check_expansion(root) -> None:
+    """Refuse a document whose aliases expand it beyond MAX_NODES values or MAX_DEPTH levels, or
+    that refers to itself (an alias bomb is a few bytes whose expansion is gigabytes).
+
+    Iterative, with each node measured once: linear in the document as written."""
+    size, depth, on_path = {}, {}, set()
+    stack = [(root, False)]
+    while stack:
+        node, finished = stack.pop()
+        key = id(node)
+        if finished:
+            on_path.discard(key)
+            children = _children(node)
+            size[key] = 1 + sum(size[id(child)] for child in children)
+            depth[key] = 1 + max((depth[id(child)] for child in children), default=0)
+            if size[key] > MAX_NODES or depth[key] > MAX_DEPTH:
+                problem = (f"aliases expand it to more than {MAX_NODES} values" if size[key] > MAX_NODES
+                           else f"aliases nest it more than {MAX_DEPTH} levels deep")
+                raise yaml.composer.ComposerError(None, None, problem, node.start_mark)
+            continue
+        if key in size:
+            continue
+        if key in on_path:
+            raise yaml.composer.ComposerError(None, None, "an alias refers to its own anchor", node.start_mark)
+        on_path.add(key)
+        stack.append((node, True))
+        stack.extend((child, False) for child in _children(node) if id(child) not in size)
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """SafeLoader with depth, node-count (aliases expanded) and duplicate-key checks."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+        self._nodes = 0
+
+    def compose_document(self):
+        node = super().compose_document()
+        if node is not None:
+            _check_expansion(node)
+        return node
+
+    def compose_node(self, parent, index):
+        event = self.peek_event()
+        self._nodes += 1
+        if self._nodes > MAX_NODES:
+            raise yaml.composer.ComposerError(None, None, f"more than {MAX_NODES} values", event.start_mark)
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise yaml.composer.ComposerError(None, None, f"nested more than {MAX_DEPTH} levels deep",
+                                                  event.start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    duplicate = key in seen
+                except TypeError:  # an unhashable key: SafeConstructor refuses it below
+                    continue
+                if duplicate:
+                    raise yaml.constructor.ConstructorError(None, None, f"duplicate key {key!r}",
+                                                            key_node.start_mark)
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:map", _BoundedLoader.construct_yaml_map)
+_BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT, list("-+0123456789."))
+
+
+def read_regular_file(path: Path | str, what: str = "file", max_bytes: int = MAX_YAML_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``; anything else is one line.
+
+    The file is opened without blocking (a FIFO does not hang) and checked with ``fstat`` on the
+    open descriptor (no race between the check and the read).
+    """
+    path = Path(path)
+    try:
+        descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+    except FileNotFoundError:
+        raise TugwarInputError(f"{path}: no such {what}") from None
+    except IsADirectoryError:
+        raise TugwarInputError(f"{path}: is a directory; allowed: a regular {what}") from None
+    except OSError as error:
+        raise TugwarInputError(f"{path}: cannot open ({error.strerror or error}); allowed: a readable {what}") from None
+    try:
+        mode = os.fstat(descriptor).st_mode
+        if stat.S_ISDIR(mode):
+            raise TugwarInputError(f"{path}: is a directory; allowed: a regular {what}")
+        if not stat.S_ISREG(mode):
+            raise TugwarInputError(f"{path}: is not a regular file (a device, FIFO or socket); "
+                                   f"allowed: a regular {what}")
+        chunks, size = [], 0
+        while size <= max_bytes:
+            chunk = os.read(descriptor, max_bytes + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        data = b"".join(chunks)
+    except OSError as error:
+        raise TugwarInputError(f"{path}: cannot read ({error.strerror or error})") from None
+    finally:
+        os.close(descriptor)
+    if len(data) > max_bytes:
+        raise TugwarInputError(f"{path}: larger than {max_bytes} bytes; allowed: a {what} of at most {max_bytes} bytes")
+    return data
+
+
+def load_yaml_text(text: str | bytes, where: str):
+    """Parse YAML text with the caps of this module; every failure is one line naming ``where``."""
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError:
+            raise TugwarInputError(f"{where}: not UTF-8 text; allowed: a UTF-8 YAML file") from None
+    loader = _BoundedLoader(text)
+    try:
+        return loader.get_single_data()
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(error, "problem", None) or "invalid syntax"
+        raise TugwarInputError(f"{where}: not valid YAML{at}: {problem}") from None
+    except (ValueError, RecursionError, MemoryError) as error:  # e.g. an integer of 5000 digits
+        problem = ("an integer with more digits than Python converts" if "integer string conversion" in str(error)
+                   else str(error).splitlines()[0][:120] if str(error) else type(error).__name__)
+        raise TugwarInputError(f"{where}: not valid YAML: {problem}") from None
+    finally:
+        loader.dispose()
+
+
+def read_yaml(path: Path | str, what: str = "file", max_bytes: int = MAX_YAML_BYTES):
+    """Parse a YAML file (a regular file of at most ``max_bytes``) with the caps of this module."""
+    return load_yaml_text(read_regular_file(path, what, max_bytes), str(path))
+
+
+def _describe(low, high, low_open: bool, high_open: bool, kind: str = "a number") -> str:
+    parts = []
+    if low is not None:
+        parts.append(f"{'>' if low_open else '>='} {low:g}")
+    if high is not None:
+        parts.append(f"{'<' if high_open else '<='} {high:g}")
+    return f"{kind} {' and '.join(parts)}" if parts else f"a finite {kind.removeprefix('a ').removeprefix('an ')}"
+
+
+def _shown(value, limit: int = 40) -> str:
+    """repr of a value from a file, cut short (a 5000-digit integer or a huge list stays one short line)."""
+    if isinstance(value, int) and abs(value) >= 10**30:  # repr of a 5000-digit int fails (int max str digits)
+        text = f"<an integer of about {int(abs(value).bit_length() * 0.30103) + 1} digits>"
+    else:
+        text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def number(value, where: str, key: str, low: float | None = None, high: float | None = None, *,
+           low_open: bool = False, high_open: bool = False) -> int | float:
+    """``value`` (an int stays an int) if it is a finite, non-bool number within [low, high] (open ends if asked)."""
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    if ok:
+        try:
+            result = float(value)
+        except OverflowError:  # an int beyond float range
+            ok = False
+        else:
+            ok = math.isfinite(result)
+    shown = _shown(value)
+    allowed = _describe(low, high, low_open, high_open)
+    if not ok:
+        raise TugwarInputError(f"{where}: {key} = {shown} is not a finite number; allowed: {allowed}")
+    if not ((low is None or (result > low if low_open else result >= low))
+            and (high is None or (result < high if high_open else result <= high))):
+        raise TugwarInputError(f"{where}: {key} = {shown} is out of range; allowed: {allowed}")
+    return int(value) if isinstance(value, (int, np.integer)) else result
+
+
+def integer(value, where: str, key: str, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an int if it is a non-bool integer within [low, high]."""
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if ok:
+        ok = (low is None or value >= low) and (high is None or value <= high)
+    if not ok:
+        raise TugwarInputError(f"{where}: {key} = {_shown(value)} is out of range; allowed: "
+                               f"{_describe(low, high, False, False, 'an integer')}")
+    return int(value)
+
+
+def vector3(value, where: str, key: str, *, max_norm: float | None = None, nonzero: bool = False,
+            unit: str = "m") -> np.ndarray:
+    """A list of 3 finite numbers (optionally nonzero, and of norm at most ``max_norm``) as an array."""
+    ok = isinstance(value, (list, tuple)) and len(value) == 3
+    if ok:
+        try:
+            array = np.array([number(v, where, key) for v in value], dtype=float)
+        except TugwarInputError:
+            ok = False
+    limit = f" of norm <= {max_norm:g}" if max_norm is not None else ""
+    allowed = f"a list of 3 finite numbers ({unit}){limit}{', not all zero' if nonzero else ''}"
+    if ok:
+        with np.errstate(over="ignore"):
+            norm = float(np.linalg.norm(array))
+        ok = math.isfinite(norm) and (max_norm is None or norm <= max_norm) and (not nonzero or norm > 0)
+    if not ok:
+        raise TugwarInputError(f"{where}: {key} = {_shown(value, 80)} is invalid; allowed: {allowed}")
+    return array
+
+
+def check_keys(entry: dict, where: str, allowed: Iterable[str], required: Iterable[str] = ()) -> None:
+    """Refuse, in one line naming ``where``, the first unknown key, then the first missing one."""
+    allowed, required = tuple(allowed), tuple(required)
+    unknown = sorted(set(map(str, entry)) - set(allowed))
+    if unknown:
+        raise TugwarInputError(f"{where}: unknown key '{unknown[0][:60]}'; allowed: {', '.join(allowed)}")
+    missing = [key for key in required if key not in entry]
+    if missing:
+        raise TugwarInputError(f"{where}: missing key '{missing[0]}'; required: {', '.join(required)}")
