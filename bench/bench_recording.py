@@ -259,7 +259,8 @@ def lab_mix(seconds: float):
 def write_mix(path, mix, compression="zstd"):
     from rclpy.qos import QoSProfile
 
-    from tugwar_ros.recording import qos as mcap_qos, schema as mcap_schema
+    from tugwar_ros.recording import qos as mcap_qos
+    from tugwar_ros.recording import schema as mcap_schema
     from tugwar_ros.recording.writer import McapRecordingWriter
 
     writer = McapRecordingWriter(path, compression=compression, fsync=False)
@@ -295,8 +296,8 @@ def bench_real_lab(wall_seconds, directory) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from tugwar_ros.recording import reader as mcap_reader
     from tugwar_ros.nodes.recorder import RecorderNode
+    from tugwar_ros.recording import reader as mcap_reader
 
     try:
         from tugwar_ros.cli.lab import build_lab_nodes
@@ -338,8 +339,8 @@ def bench_replay(seconds, directory) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
 
-    from tugwar_ros.recording import schema as mcap_schema
     from tugwar_ros.nodes.replay import ReplayNode
+    from tugwar_ros.recording import schema as mcap_schema
 
     mix = [event for event in lab_mix(seconds) if event[0] in ("/field/state", "/field/frequency", "/swimmers/poses",
                                                                "/swimmers/markers")]

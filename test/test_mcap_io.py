@@ -6,6 +6,7 @@ import pytest
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.recording import qos as mcap_qos, reader as mcap_reader, schema as mcap_schema
+from tugwar_ros.recording.recover import recover
 from tugwar_ros.recording.writer import McapRecordingWriter
 
 LAB_TYPES = [
@@ -202,7 +203,7 @@ def test_corrupted_chunk_is_reported_and_skipped_by_recover(tmp_path):
     with pytest.raises(TugwarInputError, match="corrupted"):
         list(mcap_reader.iter_messages(broken))
     fixed = tmp_path / "fixed.mcap"
-    report = mcap_reader.recover(broken, fixed)
+    report = recover(broken, fixed)
     assert report.damaged_chunks == 1 and report.had_footer
     recovered = [(m.topic, m.log_time, m.data) for m in mcap_reader.iter_messages(fixed)]
     assert 0 < len(recovered) < len(written)
@@ -218,7 +219,7 @@ def test_recover_truncated_file_keeps_every_completed_chunk(tmp_path):
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[:cut_at])
     fixed = tmp_path / "fixed.mcap"
-    report = mcap_reader.recover(cut, fixed)
+    report = recover(cut, fixed)
     assert not report.had_footer and report.chunks == len(offsets) - 3
     recovered = [(m.topic, m.log_time, m.data) for m in mcap_reader.iter_messages(fixed)]
     assert recovered == written[: len(recovered)] and len(recovered) == report.messages > len(written) // 2
@@ -226,11 +227,11 @@ def test_recover_truncated_file_keeps_every_completed_chunk(tmp_path):
     assert summary.message_count == len(recovered) and len(summary.topics) == 2
     assert mcap_reader.read_metadata(fixed) == {}  # metadata came after the last message: cut off
     with pytest.raises(TugwarInputError, match="different file"):
-        mcap_reader.recover(fixed, fixed)
+        recover(fixed, fixed)
     notes = tmp_path / "notes.txt"
     notes.write_text("hello")
     with pytest.raises(TugwarInputError, match="not an MCAP file"):
-        mcap_reader.recover(notes, tmp_path / "x.mcap")
+        recover(notes, tmp_path / "x.mcap")
 
 
 def test_iteration_streams_one_chunk_at_a_time(tmp_path):

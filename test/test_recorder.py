@@ -15,6 +15,7 @@ import pytest
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.recording import qos as mcap_qos, reader as mcap_reader, schema as mcap_schema
+from tugwar_ros.recording.recover import recover
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_mcap_io import LAB_TYPES, sample_message  # noqa: E402
@@ -342,6 +343,33 @@ def test_bad_parameters_are_refused(ros_context, tmp_path):
     assert not list(tmp_path.glob("*.mcap"))  # refused before any file was created
 
 
+def test_only_valid_lab_and_motor_files_are_attached(ros_context, tmp_path):
+    """A lab naming any readable file as a motor does not carry it off into the recording."""
+    import os
+
+    from tugwar_ros.recording import metadata as mcap_metadata
+
+    secret = tmp_path / "secret.txt"
+    secret.write_text("root:$6$hash:19000:0:99999:7:::\n")
+    lab_text = (REPO / "config" / "lab.yaml").read_text().replace("motors/lab_low.yaml", str(secret))
+    lab = tmp_path / "lab.yaml"
+    lab.write_text(lab_text)
+    with pytest.raises(TugwarInputError, match="secret.txt"):
+        mcap_metadata.lab_files(lab)
+    with pytest.raises(TugwarInputError, match="secret.txt"):
+        recorder_node(ros_context, tmp_path / "run.mcap", lab_file=str(lab))
+    fifo = tmp_path / "motor_fifo.yaml"
+    os.mkfifo(fifo)
+    lab.write_text(lab_text.replace(str(secret), str(fifo)))
+    with pytest.raises(TugwarInputError, match="not a regular file"):
+        mcap_metadata.lab_files(lab)
+    with pytest.raises(TugwarInputError, match="not a regular file"):
+        mcap_metadata.extra_file("/dev/zero")
+    assert not list(tmp_path.glob("*.mcap"))
+    names = [name for name, _, _ in mcap_metadata.lab_files(REPO / "config" / "lab.yaml")]
+    assert names[0] == "lab/lab.yaml" and all(name.startswith("motors/") for name in names[1:]) and len(names) == 4
+
+
 def _recorder_process(path, domain_id, *extra):
     environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     command = [sys.executable, "-m", "tugwar_ros.nodes.recorder", "--ros-args", "-p", f"output:={path}",
@@ -391,7 +419,7 @@ def test_recorder_process_survives_signals(ros_context, domain_id, tmp_path, how
         with pytest.raises(TugwarInputError, match="truncated.*tugwar recover"):
             mcap_reader.read_summary(path)
         fixed = tmp_path / "fixed.mcap"
-        report = mcap_reader.recover(path, fixed)
+        report = recover(path, fixed)
         assert not report.had_footer
         recorded = [message.data for message in mcap_reader.iter_messages(fixed)]
         assert len(recorded) >= len(first)

@@ -167,3 +167,51 @@ def test_bands_are_the_selectors_own_whatever_frequencies_the_run_visited(tmp_pa
     narrow_bands = build_report(narrow, tmp_path / "narrow")["bands_hz"]
     assert "high" not in narrow_bands and max(h for _, h in narrow_bands["mid"]) <= 4.0
     assert narrow_bands["low"][1][0] == pytest.approx(bands["low"][1][0], abs=0.02)
+
+
+def test_attachment_names_never_become_paths(tmp_path):
+    """A recording whose attachment names climb out of any directory (or are absolute) writes nothing
+    outside the report directory: the lab and motor files are read from memory."""
+    from tugwar_ros.report import build_report
+
+    target = tmp_path / "victim" / "pwned.yaml"
+    climbing = "motors/" + "../" * 40 + str(target).lstrip("/")
+
+    def hostile(files):
+        files = list(files)
+        lab_name, lab_data, _ = files[0]
+        motor_name, motor_data, _ = files[1]
+        return files + [(climbing, motor_data, "application/yaml"),
+                        ("motors/" + str(tmp_path / "absolute.yaml"), motor_data, "application/yaml"),
+                        ("lab/../../" + str(tmp_path / "lab_copy.yaml").lstrip("/"), lab_data, "application/yaml")]
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, attachments=hostile)
+    before = sorted(p for p in tmp_path.rglob("*"))
+    result = build_report(path, tmp_path / "report")
+    after = sorted(p for p in tmp_path.rglob("*") if not p.is_relative_to(tmp_path / "report"))
+    assert after == [p for p in before if not p.is_relative_to(tmp_path / "report")]
+    assert not target.exists() and not (tmp_path / "victim").exists()
+    assert set(result["bands_hz"]) == set(GOALS)  # the bands still come from the saved lab, in memory
+
+
+def test_html_escapes_everything_from_the_recording(tmp_path):
+    from tugwar_ros.report import build_report
+
+    script = '<img src=x onerror="alert(1)">'
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, attachments=lambda files: list(files) + [("files/" + script, b"x", "text/plain")],
+                  selector_parameters={"goal_tolerance": script})
+    build_report(path, tmp_path / "report")
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert script not in page and "<img src=x" not in page
+    assert page.count("&lt;img src=x onerror=&quot;alert(1)&quot;&gt;") == 2
+
+
+def test_recorded_selector_settings_cannot_make_the_band_table_huge(tmp_path, capsys):
+    from tugwar_ros.report import build_report
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, seconds=1.0, selector_parameters={"max_frequency": "1000", "frequency_resolution": "1e-4"})
+    assert build_report(path, tmp_path / "report")["bands_hz"] == {}
+    assert "1e+07 frequencies; allowed: at most 1000000" in capsys.readouterr().err

@@ -22,15 +22,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.recording import metadata as mcap_metadata, reader as mcap_reader
+from tugwar_ros.io.schema import load_yaml_text
+from tugwar_ros.recording import metadata as mcap_metadata
+from tugwar_ros.recording import reader as mcap_reader
 
 _POSE = re.compile(r"^(?:.*/)?swimmers/([^/]+)/pose$")
 _GOAL = re.compile(r"^(?:.*/)?swimmers/([^/]+)/goal$")
 _FREQUENCY = re.compile(r"^(?:.*/)?field/frequency$")
 MAX_PLOT_POINTS = 20000
+MAX_BAND_FREQUENCIES = 1_000_000  # a recording's selector settings cannot make the band table take gigabytes
 
 
 @dataclass
@@ -107,8 +109,8 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
 def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
     """Motors without a recorded ``goal`` topic take the goal of their fleet entry in the saved lab file."""
     try:
-        lab = yaml.safe_load(lab_text) or {}
-    except yaml.YAMLError:
+        lab = load_yaml_text(lab_text, "recorded lab file") or {}
+    except TugwarInputError:
         return
     for member in lab.get("fleet", []) if isinstance(lab, dict) else []:
         if not isinstance(member, dict) or member.get("name") not in experiment.motors:
@@ -133,12 +135,41 @@ def selector_band_settings(metadata: dict) -> dict:
         if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/") and name.rsplit("/", 1)[-1] == "selector":
             for key in settings:
                 try:
-                    value = float(yaml.safe_load(values.get(key, "")))
-                except (TypeError, ValueError, yaml.YAMLError):
+                    value = float(load_yaml_text(values.get(key, ""), "recorded parameter"))
+                except (TypeError, ValueError, OverflowError, TugwarInputError):
                     continue
                 if np.isfinite(value) and value > 0:
                     settings[key] = value
     return settings
+
+
+def lab_from_attachments(attachments: dict):
+    """The lab saved in a recording (``lab/<name>``, its motors from ``motors/<name>``), parsed in
+    memory: a name from the file never becomes a path.  None if the recording saved no lab."""
+    from pathlib import PurePosixPath
+
+    from tugwar_ros.io.lab_file import lab_from_mapping
+    from tugwar_ros.io.motor_file import motor_from_mapping
+
+    lab_names = sorted(name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX))
+    if not lab_names:
+        return None
+    lab_name = lab_names[0]
+    motors = {name[len(mcap_metadata.MOTOR_PREFIX):]: data for name, data in attachments.items()
+              if name.startswith(mcap_metadata.MOTOR_PREFIX)}
+
+    def motor_loader(value, where):
+        if isinstance(value, str) and value.strip():
+            base = PurePosixPath(value).name
+            for candidate in (base, f"{base}.yaml"):  # a path's file name, or a shipped motor's name (fig5)
+                if candidate in motors:
+                    label = f"recorded {mcap_metadata.MOTOR_PREFIX}{candidate}"
+                    return Path(candidate), motor_from_mapping(load_yaml_text(motors[candidate], label), label)
+        raise TugwarInputError(f"{where}: motor = {str(value)[:80]!r} is not among the recording's motor "
+                               f"attachments ({', '.join(sorted(motors)) or 'none'})")
+
+    label = f"recorded {lab_name}"
+    return lab_from_mapping(load_yaml_text(attachments[lab_name], label), Path(label), motor_loader=motor_loader)
 
 
 def operating_bands(attachments: dict, names, max_frequency: float, frequency_resolution: float,
@@ -146,23 +177,14 @@ def operating_bands(attachments: dict, names, max_frequency: float, frequency_re
     """Per fleet member: its operating band (Hz, both senses of rotation) as the selector sees it
     (:func:`tugwar_ros.selection.operating_band`, the widest run with selectivity >= min_selectivity
     in a table up to max_frequency), from the lab and motor files saved in the recording."""
-    import tempfile
-
-    from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.selection import operating_band, velocity_table
 
-    lab_names = [name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX)]
-    if not lab_names:
-        return {}
-    with tempfile.TemporaryDirectory() as directory:  # the saved files, laid out as they were
-        root = Path(directory)
-        for name, data in attachments.items():
-            if name.startswith((mcap_metadata.LAB_PREFIX, mcap_metadata.MOTOR_PREFIX)):
-                target = root / (Path(name).name if name in lab_names else name)
-                target.parent.mkdir(parents=True, exist_ok=True)
-                target.write_bytes(data)
-        lab = load_lab(root / Path(lab_names[0]).name)
-    if len(lab.fleet) < 2:
+    count = max_frequency / frequency_resolution
+    if not count <= MAX_BAND_FREQUENCIES:
+        raise TugwarInputError(f"the recorded selector's max_frequency / frequency_resolution = {count:.3g} "
+                               f"frequencies; allowed: at most {MAX_BAND_FREQUENCIES}")
+    lab = lab_from_attachments(attachments)
+    if lab is None or len(lab.fleet) < 2:
         return {}
     table = velocity_table(lab, lab.reference_field, max_frequency, frequency_resolution)
     bands = {}
@@ -301,7 +323,7 @@ def _html(summary: mcap_reader.RecordingSummary, result: dict) -> str:
         if isinstance(value, float):
             return f"{value:.6g}"
         if isinstance(value, list):
-            return ", ".join(f"{v:.3g}" if isinstance(v, float) else str(v) for v in value)
+            return ", ".join(f"{v:.3g}" if isinstance(v, float) else html.escape(str(v)) for v in value)
         return html.escape("" if value is None else str(value))
 
     topic_rows = "".join(f"<tr><td>{cell(t['topic'])}</td><td>{cell(t['type'])}</td><td>{t['count']}</td>"

@@ -8,19 +8,20 @@ def register(subparsers) -> None:
         "recover", help="rewrite a truncated/damaged recording into a valid one",
         description="Copy every schema, channel, metadata record, attachment and every message of every intact "
                     "chunk of IN (for example a recording whose recorder was killed) into a new, complete, "
-                    "indexed MCAP file OUT.")
+                    "indexed MCAP file OUT. Damaged records are skipped: the scan resynchronizes at the next "
+                    "readable record (chunks and attachments checked by CRC) and says how much it skipped.")
     parser.add_argument("input", metavar="IN.mcap", help="damaged or unfinished recording")
-    parser.add_argument("output", metavar="OUT.mcap", help="file to write (must differ from IN)")
+    parser.add_argument("output", metavar="OUT.mcap", help="file to write (a new file; never IN)")
+    parser.add_argument("--force", action="store_true", help="replace OUT if it is an existing regular file")
     parser.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from tugwar_ros.recording.reader import recover
+    from tugwar_ros.recording.recover import recover
 
-    report = recover(args.input, args.output)
+    report = recover(args.input, args.output, force=args.force)
     state = "it was complete" if report.had_footer else f"it was cut short ({report.reason})"
-    damaged = f", skipped {report.damaged_chunks} damaged chunk(s)" if report.damaged_chunks else ""
     print(f"recovered {report.messages} messages in {report.chunks} chunks on {report.channels} channels, "
           f"{report.metadata} metadata records and {report.attachments} attachments into {args.output}; "
-          f"{state}{damaged}")
+          f"{state}{report.damage()}")
     return 0

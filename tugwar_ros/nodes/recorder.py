@@ -30,7 +30,9 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.recording import metadata as mcap_metadata, qos as mcap_qos, schema as mcap_schema
+from tugwar_ros.recording import metadata as mcap_metadata
+from tugwar_ros.recording import qos as mcap_qos
+from tugwar_ros.recording import schema as mcap_schema
 from tugwar_ros.recording.writer import McapRecordingWriter
 
 DEFAULT_EXCLUDE = r"/rosout|/parameter_events|.*/_action/.*|.*/_service_event"

@@ -20,7 +20,9 @@ import rclpy
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.recording import qos as mcap_qos, reader as mcap_reader, schema as mcap_schema
+from tugwar_ros.recording import qos as mcap_qos
+from tugwar_ros.recording import reader as mcap_reader
+from tugwar_ros.recording import schema as mcap_schema
 
 
 @dataclass

@@ -6,7 +6,8 @@ Conventions (read back by ``tugwar report``):
 * Attachment ``lab/<file name>``: the lab file as it was; ``motors/<file name>``: every motor file
   the lab's fleet names (resolved like ``tugwar lab`` does: relative to the lab file, else a
   shipped motor name); other files given by the user under ``files/<file name>``;
-* Metadata ``parameters/<namespace>/<node>`` (``parameters`` + the fully qualified node name): each node's parameters, name -> YAML value.
+* Metadata ``parameters/<namespace>/<node>`` (``parameters`` + the fully qualified node name): each
+  node's parameters, name -> YAML value.
 """
 
 from __future__ import annotations
@@ -19,8 +20,6 @@ import time
 from pathlib import Path
 
 import yaml
-
-from tugwar_ros.errors import TugwarInputError
 
 RUN_METADATA = "tugwar_ros"
 PARAMETERS_PREFIX = "parameters"  # + the node's fully qualified name, "/lab/selector"
@@ -46,43 +45,42 @@ def run_metadata(domain_id: int | None = None) -> dict[str, str]:
     }
 
 
-def _read(path: Path, what: str) -> bytes:
-    try:
-        return path.read_bytes()
-    except OSError as error:
-        raise TugwarInputError(f"{what} {path}: {error.strerror or error}") from None
+MAX_ATTACHMENT_BYTES = 64 << 20  # a file given with --attach: at most 64 MiB, read whole into the recording
 
 
 def lab_files(lab_path) -> list[tuple[str, bytes, str]]:
-    """(attachment name, bytes, media type) for the lab file and every motor file of its fleet."""
-    from tugwar_ros.io.paths import resolve_motor_path
+    """(attachment name, bytes, media type) for the lab file and every motor file of its fleet.
+
+    Only what parsed as a valid lab and valid motor files is attached, and exactly the bytes that
+    were parsed (each file read once, regular files only): a lab naming ``/etc/shadow`` as a motor
+    is refused, not carried off into the recording.
+    """
+    from tugwar_ros.io.lab_file import lab_from_mapping
+    from tugwar_ros.io.motor_file import motor_from_mapping
+    from tugwar_ros.io.schema import load_yaml_text, read_regular_file
 
     lab_path = Path(lab_path)
-    text = _read(lab_path, "lab file")
+    text = read_regular_file(lab_path, "lab file")
+    lab = lab_from_mapping(load_yaml_text(text, str(lab_path)), lab_path)
     files = [(LAB_PREFIX + lab_path.name, text, "application/yaml")]
-    try:
-        lab = yaml.safe_load(text) or {}
-    except yaml.YAMLError as error:
-        raise TugwarInputError(f"lab file {lab_path}: not YAML ({str(error).splitlines()[0]})") from None
-    fleet = lab.get("fleet", []) if isinstance(lab, dict) else []
     seen = set()
-    for member in fleet if isinstance(fleet, list) else []:
-        motor = member.get("motor") if isinstance(member, dict) else None
-        if not isinstance(motor, str):
+    for member in lab.fleet:
+        if member.motor_path in seen:
             continue
-        candidate = (lab_path.parent / motor)
-        path = candidate if candidate.is_file() else resolve_motor_path(motor)
-        if path in seen:
-            continue
-        seen.add(path)
-        files.append((MOTOR_PREFIX + Path(path).name, _read(Path(path), "motor file"), "application/yaml"))
+        seen.add(member.motor_path)
+        data = read_regular_file(member.motor_path, "motor file")
+        motor_from_mapping(load_yaml_text(data, str(member.motor_path)), str(member.motor_path))
+        files.append((MOTOR_PREFIX + member.motor_path.name, data, "application/yaml"))
     return files
 
 
 def extra_file(path) -> tuple[str, bytes, str]:
-    """(``files/<file name>``, bytes, media type) of any other file to save with a run."""
+    """(``files/<file name>``, bytes, media type) of any other file to save with a run (a regular file
+    of at most 64 MiB)."""
+    from tugwar_ros.io.schema import read_regular_file
+
     path = Path(path)
-    data = _read(path, "file to attach")
+    data = read_regular_file(path, "file to attach", MAX_ATTACHMENT_BYTES)
     media_type = "application/yaml" if path.suffix in (".yaml", ".yml") else "application/octet-stream"
     return FILE_PREFIX + path.name, data, media_type
 

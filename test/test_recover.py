@@ -1,0 +1,185 @@
+"""``tugwar recover``: resynchronizes past damaged records (lengths of 2^63, zeroed chunks, huge
+metadata lengths), checks attachment CRCs, and never clobbers what it must not."""
+
+import os
+import struct
+import sys
+from pathlib import Path
+
+import pytest
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.recording import reader as mcap_reader
+from tugwar_ros.recording.recover import recover
+from tugwar_ros.recording.writer import McapRecordingWriter
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_mcap_io import sample_message  # noqa: E402
+
+LAB_TEXT = b"length_scale: 1.0e-6\nfleet: []\n" * 20
+
+
+def write_recording(path, chunks=40, per_chunk=25):
+    """Metadata and the lab attachment first (as the recorder writes them), then ``chunks`` chunks of
+    ``per_chunk`` messages, a metadata record half way; returns (messages, chunk offsets, record offsets)."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import serialize_message
+
+    from tugwar_ros.recording import schema as mcap_schema
+
+    writer = McapRecordingWriter(path, chunk_size=1 << 20, fsync=False)
+    writer.add_metadata("tugwar_ros", {"package_version": "test"})
+    writer.add_attachment("lab/lab.yaml", LAB_TEXT, "application/yaml")
+    type_name = "geometry_msgs/msg/PoseStamped"
+    schema = writer.add_schema(type_name, "ros2msg", mcap_schema.message_definition(type_name).encode())
+    channel = writer.add_channel("/swimmers/a/pose", "cdr", schema, {})
+    written = []
+    time = 1_000_000_000
+    for chunk in range(chunks):
+        for index in range(per_chunk):
+            time += 1_000_000
+            data = serialize_message(sample_message(type_name, chunk * per_chunk + index))
+            writer.add_message(channel, time, time, data, len(written))
+            written.append((time, data))
+        writer.flush()
+        if chunk == chunks // 2:
+            writer.add_metadata("half_way", {"chunk": str(chunk)})
+    writer.close()
+    with open(path, "rb") as stream:
+        summary = make_reader(stream).get_summary()
+    chunk_offsets = [index.chunk_start_offset for index in summary.chunk_indexes]
+    metadata_offsets = {index.name: index.offset for index in summary.metadata_indexes}
+    attachment_offset = summary.attachment_indexes[0].offset
+    return written, chunk_offsets, metadata_offsets, attachment_offset
+
+
+def damaged(path, tmp_path, change, name="damaged.mcap"):
+    data = bytearray(path.read_bytes())
+    change(data)
+    out = tmp_path / name
+    out.write_bytes(bytes(data))
+    return out
+
+
+def recovered(source, tmp_path, name="fixed.mcap"):
+    fixed = tmp_path / name
+    report = recover(source, fixed)
+    messages = [(m.log_time, m.data) for m in mcap_reader.iter_messages(fixed)]
+    return report, messages, fixed
+
+
+def test_a_chunk_length_of_2_63_skips_that_chunk_only(tmp_path):
+    path = tmp_path / "run.mcap"
+    written, chunks, _, _ = write_recording(path)
+    broken = damaged(path, tmp_path, lambda d: d.__setitem__(slice(chunks[3] + 1, chunks[3] + 9),
+                                                             struct.pack("<Q", 2**63)))
+    report, messages, _ = recovered(broken, tmp_path)
+    assert messages == written[:3 * 25] + written[4 * 25:]  # 39 of 40 chunks, in order, byte-identical
+    assert report.chunks == 39 and report.skipped_regions == 1 and report.skipped_bytes > 0
+    assert "unreadable byte(s) in 1 region(s)" in report.damage()
+
+
+def test_a_zeroed_chunk_keeps_every_chunk_after_it(tmp_path):
+    path = tmp_path / "run.mcap"
+    written, chunks, _, _ = write_recording(path)
+    broken = damaged(path, tmp_path, lambda d: d.__setitem__(slice(chunks[5], chunks[6]), bytes(chunks[6] - chunks[5])))
+    report, messages, fixed = recovered(broken, tmp_path)
+    assert messages == written[:5 * 25] + written[6 * 25:]
+    assert report.chunks == 39 and report.had_footer
+    assert set(mcap_reader.read_metadata(fixed)) == {"tugwar_ros", "half_way"}
+
+
+def test_a_metadata_length_of_2_40_loses_that_record_only(tmp_path):
+    path = tmp_path / "run.mcap"
+    written, _, metadata, _ = write_recording(path)
+    at = metadata["tugwar_ros"]
+    broken = damaged(path, tmp_path, lambda d: d.__setitem__(slice(at + 1, at + 9), struct.pack("<Q", 2**40)))
+    report, messages, fixed = recovered(broken, tmp_path)
+    assert messages == written and report.chunks == 40
+    assert set(mcap_reader.read_metadata(fixed)) == {"half_way"}
+    assert mcap_reader.read_attachments(fixed) == {"lab/lab.yaml": LAB_TEXT}
+
+
+def test_a_flipped_byte_in_an_attachment_is_caught_by_its_crc(tmp_path):
+    path = tmp_path / "run.mcap"
+    written, _, _, attachment = write_recording(path)
+    data = path.read_bytes()
+    inside = data.index(LAB_TEXT, attachment) + 10
+    broken = damaged(path, tmp_path, lambda d: d.__setitem__(inside, d[inside] ^ 0x01))
+    report, messages, fixed = recovered(broken, tmp_path)
+    assert report.damaged_attachments == 1 and report.attachments == 0
+    assert mcap_reader.read_attachments(fixed) == {}  # never rewritten under a fresh CRC
+    assert messages == written and "1 damaged attachment(s)" in report.damage()
+
+
+def test_random_damage_never_yields_a_message_that_was_not_written(tmp_path):
+    import random
+
+    path = tmp_path / "run.mcap"
+    written, _, _, _ = write_recording(path, chunks=12)
+    original = set(written)
+    rng = random.Random(8)
+    size = path.stat().st_size
+    for trial in range(12):
+        def scramble(data):
+            for _ in range(rng.randint(1, 4)):
+                start = rng.randrange(8, size - 1)
+                length = rng.choice((1, 8, 64, 4096))
+                data[start: start + length] = bytes(rng.getrandbits(8) for _ in range(len(data[start: start + length])))
+
+        broken = damaged(path, tmp_path, scramble, f"scrambled{trial}.mcap")
+        try:
+            _, messages, _ = recovered(broken, tmp_path, f"fixed{trial}.mcap")
+        except TugwarInputError as error:
+            assert "\n" not in str(error)
+            continue
+        assert set(messages) <= original and messages == sorted(messages)
+
+
+def test_output_is_never_the_input_a_device_a_directory_or_an_existing_file(tmp_path, capsys):
+    from tugwar_ros.cli.main import main
+
+    path = tmp_path / "run.mcap"
+    write_recording(path, chunks=3)
+    original = path.read_bytes()
+    link = tmp_path / "link.mcap"
+    os.link(path, link)
+    existing = tmp_path / "existing.mcap"
+    existing.write_bytes(b"keep me")
+    cases = [
+        ([str(path), str(path)], "different file from the input"),
+        ([str(path), str(link)], "different file from the input"),
+        ([str(path), "/dev/full"], "not a regular file"),
+        ([str(path), "/dev/null"], "not a regular file"),
+        ([str(path), str(tmp_path)], "is a directory"),
+        ([str(path), str(existing)], "exists; allowed: a new file path, or --force"),
+        ([str(path), str(tmp_path / "no" / "such" / "x.mcap")], "no such directory"),
+        ([str(tmp_path), str(tmp_path / "x.mcap")], "is a directory"),
+        (["/dev/zero", str(tmp_path / "x.mcap")], "not a regular file"),
+    ]
+    for arguments, words in cases:
+        assert main(["recover", *arguments]) == 2, arguments
+        error = capsys.readouterr().err
+        assert error.count("\n") == 1 and words in error, (arguments, error)
+    assert path.read_bytes() == original and existing.read_bytes() == b"keep me"
+    assert not (tmp_path / "x.mcap").exists() and not list(tmp_path.glob("*.partial"))
+    import stat
+
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    assert main(["recover", str(path), str(existing), "--force"]) == 0
+    assert "recovered 75 messages in 3 chunks" in capsys.readouterr().out
+    assert mcap_reader.read_summary(existing).message_count == 75 and path.read_bytes() == original
+
+
+def test_a_file_of_only_magic_or_garbage_is_one_line(tmp_path):
+    from tugwar_ros.recording.writer import MAGIC
+
+    only_magic = tmp_path / "magic.mcap"
+    only_magic.write_bytes(MAGIC)
+    with pytest.raises(TugwarInputError, match="nothing to recover"):
+        recover(only_magic, tmp_path / "a.mcap")
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(MAGIC + bytes(range(256)) * 64)
+    with pytest.raises(TugwarInputError, match="nothing to recover"):
+        recover(garbage, tmp_path / "b.mcap")
+    assert not list(tmp_path.glob("*.partial")) and not (tmp_path / "b.mcap").exists()
