@@ -262,3 +262,78 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
     live_run, replayed_run = distinct(recorded), distinct(replayed)
     print("distinct commands, live:", live_run, "\nreplayed:", replayed_run)
     assert replayed_run == live_run
+
+
+def _damage_chunk(path, number):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as stream:
+        indexes = sorted(make_reader(stream).get_summary().chunk_indexes, key=lambda index: index.chunk_start_offset)
+    data = bytearray(path.read_bytes())
+    inside = indexes[number].chunk_start_offset + indexes[number].chunk_length - 20  # in its compressed records
+    data[inside: inside + 8] = b"\xde\xad\xbe\xef" * 2
+    path.write_bytes(bytes(data))
+
+
+def test_replay_says_how_many_messages_were_unreadable(tmp_path, capsys, domain_id, monkeypatch):
+    from tugwar_ros.cli.main import main
+    from tugwar_ros.recording.reader import ReadDamage, iter_messages, read_summary
+
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id))
+    path = tmp_path / "run.mcap"
+    write_recording(path, count=200)
+    _damage_chunk(path, 2)
+    damage = ReadDamage()
+    readable = sum(1 for _ in iter_messages(path, damage=damage))
+    total = read_summary(path).message_count
+    assert damage.damaged_chunks == 1 and damage.unreadable_messages == total - readable > 0
+    assert main(["replay", str(path), "--rate", "100", "--delay", "0"]) == 0
+    out = capsys.readouterr().out
+    assert (f"replayed {readable} messages (1 pass); {total - readable} messages in 1 damaged chunk(s) were "
+            "unreadable and not replayed") in out
+
+
+@pytest.mark.parametrize("option, value, words", [
+    ("--delay", "inf", "--delay = inf is not a finite number"), ("--delay", "nan", "--delay = nan"),
+    ("--delay", "-1", "--delay = -1.0 is out of range"), ("--start-offset", "nan", "--start-offset = nan"),
+    ("--start-offset", "inf", "--start-offset = inf"), ("--clock", "nan", "--clock = nan"),
+    ("--rate", "0", "--rate = 0.0 is out of range"), ("--rate", "inf", "--rate = inf"),
+])
+def test_bad_replay_options_are_one_line(tmp_path, capsys, option, value, words):
+    from tugwar_ros.cli.main import main
+
+    path = tmp_path / "run.mcap"
+    write_recording(path, count=5)
+    started = time.monotonic()
+    assert main(["replay", str(path), option, value]) == 2
+    assert time.monotonic() - started < 30  # refused, not waited on
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and words in error, error
+
+
+def test_replay_waits_until_each_topic_has_matched_its_subscribers(ros_context, tmp_path):
+    """A subscriber that appears while replay waits gets the recording from its first message; a topic
+    nobody subscribes to is named when the wait (``--delay``) runs out."""
+    from rclpy.node import Node
+
+    from tugwar_ros.nodes.replay import ReplayNode
+
+    path = tmp_path / "run.mcap"
+    written = write_recording(path, count=40)
+    replay = ReplayNode(path, rate=4.0, topics=["/field/frequency"], context=ros_context)
+    assert replay.unmatched_topics() == ["/field/frequency"]
+    listener = Node("late_listener", context=ros_context)
+    received = []
+    with spinning(ros_context, replay, listener):
+        subscribe(listener, "/field/frequency", "std_msgs/msg/Float64", received)
+        assert replay.wait_for_subscribers(30.0)
+        assert replay.statistics.unmatched_topics == []
+        replay.play()
+        assert wait_for(lambda: len(received) == len(written["/field/frequency"]), 10)
+    assert [data for _, data in received] == [data for _, data in written["/field/frequency"]]
+    both = ReplayNode(path, rate=4.0, context=ros_context, node_name="replay_both")
+    assert not both.wait_for_subscribers(0.3)  # the goal topic has no subscriber anywhere
+    assert "/swimmers/low/goal" in both.statistics.unmatched_topics
+    both.destroy_node()
+    replay.destroy_node()
+    listener.destroy_node()

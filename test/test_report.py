@@ -215,3 +215,28 @@ def test_recorded_selector_settings_cannot_make_the_band_table_huge(tmp_path, ca
     write_lab_run(path, seconds=1.0, selector_parameters={"max_frequency": "1000", "frequency_resolution": "1e-4"})
     assert build_report(path, tmp_path / "report")["bands_hz"] == {}
     assert "1e+07 frequencies; allowed: at most 1000000" in capsys.readouterr().err
+
+
+def test_report_says_how_many_messages_were_unreadable(tmp_path, capsys):
+    from mcap.reader import make_reader
+
+    from tugwar_ros.report import build_report
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path)
+    with open(path, "rb") as stream:
+        indexes = sorted(make_reader(stream).get_summary().chunk_indexes, key=lambda index: index.chunk_start_offset)
+    data = bytearray(path.read_bytes())
+    inside = indexes[3].chunk_start_offset + indexes[3].chunk_length - 20
+    data[inside: inside + 8] = b"\xde\xad\xbe\xef" * 2
+    path.write_bytes(bytes(data))
+    result = build_report(path, tmp_path / "report")
+    counted = sum(motor["samples"] for motor in result["motors"].values())
+    poses = sum(topic["count"] for topic in result["topics"] if topic["topic"].endswith("/pose"))
+    assert 0 < counted < poses and result["damaged_chunks"] == 1
+    frequencies = sum(topic["count"] for topic in result["topics"] if topic["topic"] == "/field/frequency")
+    goals = sum(topic["count"] for topic in result["topics"] if topic["topic"].endswith("/goal"))
+    assert result["unreadable_messages"] > 0
+    warning = capsys.readouterr().err.strip().splitlines()
+    assert len(warning) == 1 and f"{result['unreadable_messages']} messages in 1 damaged chunk(s) were unreadable" in warning[0]
+    assert result["unreadable_messages"] <= poses + frequencies + goals - counted

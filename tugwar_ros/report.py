@@ -58,6 +58,7 @@ class Experiment:
     frequency_times: array = field(default_factory=lambda: array("d"))
     frequencies: array = field(default_factory=lambda: array("d"))
     bands: dict = field(default_factory=dict)  # motor -> list of (low Hz, high Hz)
+    unreadable: mcap_reader.ReadDamage = field(default_factory=mcap_reader.ReadDamage)  # damaged chunks skipped
 
 
 def _track(experiment: Experiment, name: str) -> MotorTrack:
@@ -85,7 +86,7 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
     if not kinds:
         return experiment
     start = summary.start_time
-    for message in mcap_reader.iter_messages(path, topics=list(kinds)):
+    for message in mcap_reader.iter_messages(path, topics=list(kinds), damage=experiment.unreadable):
         kind, name, message_type = kinds[message.topic]
         try:
             decoded = deserialize_message(message.data, message_type)
@@ -288,11 +289,16 @@ def build_report(path, out=None) -> dict:
         except TugwarInputError as error:  # the saved lab no longer loads: report without bands, say why
             print(f"tugwar report: warning: no operating bands: {error}", file=sys.stderr)
             experiment.bands = {}
+    if experiment.unreadable:
+        print(f"tugwar report: warning: {experiment.unreadable.describe()} (the report shows the rest; "
+              f"`tugwar recover` rewrites the file from its intact chunks)", file=sys.stderr)
     images = plot_report(experiment, out)
     result = {
         "file": str(summary.path), "size_bytes": summary.size_bytes, "duration_s": summary.duration_seconds,
         "start_time_ns": summary.start_time, "end_time_ns": summary.end_time,
         "message_count": summary.message_count, "chunk_count": summary.chunk_count,
+        "damaged_chunks": experiment.unreadable.damaged_chunks,
+        "unreadable_messages": experiment.unreadable.unreadable_messages,
         "compression": summary.compression, "profile": summary.profile,
         "topics": [{"topic": t.topic, "type": t.type_name, "count": t.message_count,
                     "rate_hz": t.rate(summary.duration_seconds)} for t in summary.topics],

@@ -202,13 +202,17 @@ def run(args) -> int:
     domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
     from rclpy.signals import SignalHandlerOptions
 
+    from tugwar_ros.signals import StopSignals
+
     context = rclpy.Context()
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the spin loop below, which stops
-    # the lab and shuts its private context down cleanly
+    # no rclpy signal handler: SIGINT, SIGTERM and SIGHUP stop the spin loop below (StopSignals),
+    # the recording is finished, and further signals are ignored while the lab is torn down
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    nodes, executor = [], None
+    nodes, executor, recorder = [], None, None
     recording = Recording()
+    stop = StopSignals()
     try:
+        stop.__enter__()
         selector_overrides = {"model": args.model} if args.model else {}
         recorders = [] if args.no_record else [recorder_factory(lab, args.record)]
         nodes = build_lab_nodes(context, lab, time_scale=args.time_scale, params_dir=args.params_dir,
@@ -228,24 +232,35 @@ def run(args) -> int:
         from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
 
         simulator = next(node for node in nodes if isinstance(node, SwimmerSimulator))
-        while recording.mode != "done" and time.monotonic() - start < args.timeout:
+        while (recording.mode != "done" and time.monotonic() - start < args.timeout and not stop.received
+               and not (recorder is not None and recorder.failed)):
             executor.spin_once(timeout_sec=0.05)
         wall = time.monotonic() - start
         finished = recording.mode == "done"
         sim_time = simulator.now
+        stop.teardown()
         if recorder is not None:
+            recorder.raise_if_failed()  # disk full: the file finished as far as possible, one line
             recorder.close()
             print(f"tugwar lab: recorded {recorder.message_count} messages to {recorder.output_path} "
                   f"(tugwar report {recorder.output_path})", file=sys.stderr)
+        if stop.received:
+            print("tugwar lab: interrupted" if stop.name == "SIGINT" else f"tugwar lab: stopped by {stop.name}",
+                  file=sys.stderr)
+            return stop.exit_status
     except (KeyboardInterrupt, ExternalShutdownException):
         print("tugwar lab: interrupted", file=sys.stderr)
         return 130
     finally:
+        stop.teardown()
+        if recorder is not None:
+            recorder.close()
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         for node in nodes:
             node.destroy_node()
         context.try_shutdown()
+        stop.__exit__(None, None, None)
     return report(args, lab, recording, finished, wall, sim_time)
 
 

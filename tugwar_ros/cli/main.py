@@ -37,6 +37,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    status = _main(argv)
+    if argv is None:  # the process exits now: a late signal must not turn a clean exit into -2
+        from tugwar_ros.signals import ignore_stop_signals
+
+        ignore_stop_signals()
+    return status
+
+
+def _main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     command = "tugwar"
     try:  # Ctrl-C while the subcommands are still being imported is an interruption too

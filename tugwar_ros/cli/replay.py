@@ -16,7 +16,8 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from tugwar_ros.nodes.replay import run as replay
+    from tugwar_ros.nodes.replay import summary_line
 
     statistics = replay(args)
-    print(f"replayed {statistics.messages} messages ({statistics.loops} pass{'es' if statistics.loops != 1 else ''})")
+    print(summary_line(statistics))
     return 0

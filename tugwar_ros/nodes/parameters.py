@@ -155,33 +155,44 @@ def overrides(mapping: dict) -> list:
 
 
 def run(node_factory: Callable, program: str, args: Iterable[str] | None = None) -> int:
-    """Init rclpy, spin the node, and shut down cleanly on Ctrl-C or external shutdown.
+    """Init rclpy, spin the node, and shut down cleanly on SIGINT, SIGTERM, SIGHUP or external shutdown.
 
-    Bad input at start-up (a parameter, the lab file) prints one line and returns 2.
+    Bad input at start-up (a parameter, the lab file) prints one line and returns 2.  After the
+    first stop signal further ones are ignored (``ros2 launch`` sends SIGINT twice), so teardown
+    is never interrupted by a KeyboardInterrupt.
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
+    from tugwar_ros.signals import StopSignals, ignore_stop_signals
+
     node = None
     status = 0
-    try:
-        node = node_factory()
-        rclpy.spin(node)
-    except TugwarInputError as error:
-        message = str(error)
-        message = message[len(program) + 2:] if message.startswith(f"{program}: ") else message
-        print(f"{program}: error: {message}", file=sys.stderr)
-        status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # Ctrl-C shuts the context down under a running executor; rclpy can then fail inside a
-        # message take ("Unable to convert call argument ...").  That is shutdown, not an error.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    with StopSignals() as stop:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = node_factory()
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while not stop.received and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except TugwarInputError as error:
+            message = str(error)
+            message = message[len(program) + 2:] if message.startswith(f"{program}: ") else message
+            print(f"{program}: error: {message}", file=sys.stderr)
+            status = 2
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except RuntimeError:
+            # an external shutdown under a running executor can fail inside a message take
+            # ("Unable to convert call argument ...").  That is shutdown, not an error.
+            if rclpy.ok():
+                raise
+        finally:
+            stop.teardown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
+    ignore_stop_signals()  # the process exits now: a late signal must not turn a clean exit into -2
     return status

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import atexit
 import re
-import signal
 import sys
 import threading
 import time
@@ -33,7 +32,7 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.recording import metadata as mcap_metadata
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import schema as mcap_schema
-from tugwar_ros.recording.writer import McapRecordingWriter
+from tugwar_ros.recording.writer import McapRecordingWriter, RecordingWriteError
 
 DEFAULT_EXCLUDE = r"/rosout|/parameter_events|.*/_action/.*|.*/_service_event"
 
@@ -78,22 +77,28 @@ class _ChannelSink:
 
     def __call__(self, data, info):
         with self.lock:
-            if self.writer.closed:
-                return
-            self._write(data, info)
-            subscription = self.subscription
-            if subscription is None:
+            if self.writer.closed or self.writer.failure:
                 return
             try:
-                with subscription.handle:
-                    take = subscription.handle.take_message
-                    for _ in range(self.DRAIN_LIMIT):
-                        taken = take(self.message_type, True)
-                        if taken is None:
-                            break
-                        self._write(*taken)
-            except InvalidHandle:
-                pass  # destroyed while draining: the recording is closing
+                self._write(data, info)
+                self._drain()
+            except RecordingWriteError:
+                pass  # the writer keeps the failure; the recorder's owner sees ``failed`` and stops
+
+    def _drain(self) -> None:
+        subscription = self.subscription
+        if subscription is None:
+            return
+        try:
+            with subscription.handle:
+                take = subscription.handle.take_message
+                for _ in range(self.DRAIN_LIMIT):
+                    taken = take(self.message_type, True)
+                    if taken is None:
+                        break
+                    self._write(*taken)
+        except InvalidHandle:
+            pass  # destroyed while draining: the recording is closing
 
 
 class RecorderNode(Node):
@@ -166,6 +171,17 @@ class RecorderNode(Node):
         return sum(sink.count for sink in self._sinks.values())
 
     @property
+    def failed(self) -> bool:
+        """True once a write failed (disk full, I/O error): the recording has stopped."""
+        return bool(self._writer.failure)
+
+    def raise_if_failed(self) -> None:
+        """Finish the file as far as possible and raise the failure as one line, if a write failed."""
+        if self._writer.failure:
+            self.close()
+            raise RecordingWriteError(self._writer.failure)
+
+    @property
     def recorded_topics(self) -> list[str]:
         return sorted(self._channels)
 
@@ -211,7 +227,10 @@ class RecorderNode(Node):
         with self._lock:
             if self._writer.closed:
                 return
-            self._writer.close()
+            try:
+                self._writer.close()
+            except RecordingWriteError:
+                pass  # kept in the writer's ``failure``; the file ends at its last complete record
         _open_recorders.discard(self)
         try:
             self.get_logger().info(f"wrote {self._writer.message_count} messages on {len(self._channels)} topics "
@@ -221,8 +240,11 @@ class RecorderNode(Node):
 
     def _flush_if_due(self) -> None:
         with self._lock:
-            if not self._writer.closed:
-                self._writer.flush_if_due()
+            if not self._writer.closed and not self._writer.failure:
+                try:
+                    self._writer.flush_if_due()
+                except RecordingWriteError:
+                    pass  # kept in ``failed``
 
     def destroy_node(self):
         self.close()
@@ -249,8 +271,11 @@ class RecorderNode(Node):
 
     def _discover(self) -> None:
         with self._lock:
-            if not self._writer.closed:
-                self._discover_locked()
+            if not self._writer.closed and not self._writer.failure:
+                try:
+                    self._discover_locked()
+                except RecordingWriteError:
+                    pass  # kept in ``failed``
 
     def _discover_locked(self) -> None:
         for topic, types in self.get_topic_names_and_types():
@@ -323,13 +348,16 @@ class RecorderNode(Node):
             return
         values = {name: mcap_metadata.parameter_value(value) for name, value in zip(names, future.result().values)}
         with self._lock:
-            if not self._writer.closed and full_name not in self._saved_parameters:
+            if not self._writer.closed and not self._writer.failure and full_name not in self._saved_parameters:
                 self._saved_parameters.add(full_name)
-                self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name,
-                                          mcap_metadata.parameters_metadata(values))
+                try:
+                    self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name,
+                                              mcap_metadata.parameters_metadata(values))
+                except RecordingWriteError:
+                    pass  # kept in ``failed``
 
 
-_open_recorders: "weakref.WeakSet[RecorderNode]" = weakref.WeakSet()
+_open_recorders: weakref.WeakSet[RecorderNode] = weakref.WeakSet()
 
 
 @atexit.register
@@ -343,46 +371,51 @@ def _close_open_recorders() -> None:
 
 
 def run(parameter_overrides=None, args=None, duration: float | None = None, context=None) -> Path:
-    """Record until SIGINT/SIGTERM (or ``duration`` seconds); return the file written."""
+    """Record until SIGINT/SIGTERM/SIGHUP (or ``duration`` seconds); return the file written.
+
+    After the first signal further ones are ignored until the file is finished.
+    """
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from tugwar_ros.signals import StopSignals
+
     own_context = context is None
-    if own_context:
-        context = rclpy.Context()
-        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"requested": False}
-
-    def request_stop(signum, frame):
-        stop["requested"] = True
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    recorder = None
-    try:
-        recorder = RecorderNode(context=context, parameter_overrides=parameter_overrides or [])
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(recorder)
-        deadline = None if duration is None else time.monotonic() + duration
-        while not stop["requested"] and context.ok() and (deadline is None or time.monotonic() < deadline):
-            executor.spin_once(timeout_sec=0.1)
-        return recorder.output_path
-    finally:
-        if recorder is not None:
-            recorder.close()
-            recorder.destroy_node()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+    with StopSignals() as stop:
         if own_context:
-            context.try_shutdown()
+            context = rclpy.Context()
+            rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+        recorder = None
+        try:
+            recorder = RecorderNode(context=context, parameter_overrides=parameter_overrides or [])
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(recorder)
+            deadline = None if duration is None else time.monotonic() + duration
+            while (not stop.received and context.ok() and not recorder.failed
+                   and (deadline is None or time.monotonic() < deadline)):
+                executor.spin_once(timeout_sec=0.1)
+            recorder.raise_if_failed()
+            return recorder.output_path
+        finally:
+            stop.teardown()
+            if recorder is not None:
+                recorder.close()
+                recorder.destroy_node()
+            if own_context:
+                context.try_shutdown()
 
 
 def main(args=None) -> int:
     """``ros2 run tugwar_ros recorder --ros-args -p output:=run.mcap -p lab_file:=config/lab.yaml``."""
+    from tugwar_ros.signals import ignore_stop_signals
+
     try:
         path = run(args=args if args is not None else sys.argv)
     except TugwarInputError as error:
         print(f"recorder: error: {error}", file=sys.stderr)
         return 2
+    finally:
+        ignore_stop_signals()  # the process exits now: a late signal must not turn a clean exit into -2
     print(path)
     return 0
 

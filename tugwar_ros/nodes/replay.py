@@ -20,9 +20,16 @@ import rclpy
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.schema import number
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import reader as mcap_reader
 from tugwar_ros.recording import schema as mcap_schema
+
+MAX_RATE = 1000.0  # playback speed factor
+MAX_CLOCK_FREQUENCY = 10000.0  # Hz of /clock
+MAX_DELAY = 3600.0  # s to wait for subscribers
+DEFAULT_DELAY = 5.0  # s: at most this long for the replayed topics to match their subscribers
+SETTLE_SECONDS = 0.2  # after matching: discovery is two-sided, let the subscribers match us back
 
 
 @dataclass
@@ -31,6 +38,8 @@ class ReplayStatistics:
     messages: int = 0
     loops: int = 0
     late_seconds: list = field(default_factory=list)  # publish time - schedule, per message (s)
+    unreadable: mcap_reader.ReadDamage = field(default_factory=mcap_reader.ReadDamage)  # damaged chunks skipped
+    unmatched_topics: list = field(default_factory=list)  # topics with no subscriber when playback began
 
 
 class ReplayNode(Node):
@@ -39,12 +48,9 @@ class ReplayNode(Node):
     def __init__(self, path, *, rate: float = 1.0, start_offset: float = 0.0, loop: bool = False,
                  topics=None, clock_frequency: float = 0.0, queue_depth: int = 1000,
                  node_name: str = "replay", **kwargs):
-        if not rate > 0:
-            raise TugwarInputError(f"--rate = {rate}; allowed: > 0")
-        if start_offset < 0:
-            raise TugwarInputError(f"--start-offset = {start_offset}; allowed: >= 0")
-        if clock_frequency < 0:
-            raise TugwarInputError(f"--clock = {clock_frequency}; allowed: >= 0 Hz (0: no /clock)")
+        number(rate, "replay", "--rate", 0.0, MAX_RATE, low_open=True)
+        number(start_offset, "replay", "--start-offset", 0.0)
+        number(clock_frequency, "replay", "--clock", 0.0, MAX_CLOCK_FREQUENCY)
         self.summary = mcap_reader.read_summary(path)
         recorded = {topic.topic: topic for topic in self.summary.topics}
         if topics:
@@ -88,14 +94,33 @@ class ReplayNode(Node):
         self.statistics = ReplayStatistics()
 
     # -- control ---------------------------------------------------------------------------------
+    def unmatched_topics(self) -> list[str]:
+        """Replayed topics whose publisher has not yet matched every subscription the graph shows (or none)."""
+        unmatched = []
+        for topic, publisher in self.publishers_by_topic.items():
+            matched = publisher.get_subscription_count()
+            if matched == 0 or matched < self.count_subscribers(topic):
+                unmatched.append(topic)
+        return unmatched
+
     def wait_for_subscribers(self, timeout: float) -> bool:
-        """Wait until every publisher has a matched subscription (or ``timeout`` s); True if all did."""
+        """Wait until every replayed topic has matched its subscribers, at most ``timeout`` s.
+
+        A topic counts as matched when its publisher has matched at least one subscription and
+        every subscription the ROS graph knows on that topic.  Then ``SETTLE_SECONDS`` more (within
+        the timeout), since the subscribers discover the publisher independently.  Returns True if
+        every topic matched; ``statistics.unmatched_topics`` lists the others.
+        """
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline and not self._stop.is_set():
-            if all(publisher.get_subscription_count() > 0 for publisher in self.publishers_by_topic.values()):
-                return True
+        unmatched = self.unmatched_topics()
+        while unmatched and time.monotonic() < deadline and not self._stop.is_set():
             time.sleep(0.01)
-        return all(publisher.get_subscription_count() > 0 for publisher in self.publishers_by_topic.values())
+            unmatched = self.unmatched_topics()
+        if not unmatched and self.publishers_by_topic:
+            settle = min(SETTLE_SECONDS, max(deadline - time.monotonic(), 0.0))
+            self._stop.wait(settle)
+        self.statistics.unmatched_topics = unmatched
+        return not unmatched
 
     def stop(self) -> None:
         """Ask a running ``play()`` to return after the current message."""
@@ -147,7 +172,8 @@ class ReplayNode(Node):
         publishers = self.publishers_by_topic
         while not self._stop.is_set():
             wall_start = None
-            for message in mcap_reader.iter_messages(self.path, topics=self.topics, start_time=first):
+            for message in mcap_reader.iter_messages(self.path, topics=self.topics, start_time=first,
+                                                     damage=statistics.unreadable):
                 if wall_start is None:  # the clock starts when the first message is in hand
                     wall_start = time.monotonic()
                     state = {"next_clock": wall_start}
@@ -167,44 +193,54 @@ class ReplayNode(Node):
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``tugwar replay`` and of the ``replay`` executable."""
     parser.add_argument("file", metavar="FILE.mcap", help="recording to replay")
-    parser.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default: 1)")
+    parser.add_argument("--rate", type=float, default=1.0, help=f"playback speed factor, 0 < R <= {MAX_RATE:g} "
+                        "(default: 1)")
     parser.add_argument("--start-offset", type=float, default=0.0, metavar="SECONDS",
                         help="start this many seconds into the recording (default: 0)")
     parser.add_argument("--loop", action="store_true", help="play again from the start when done")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics (names as recorded; a missing leading / is added)")
     parser.add_argument("--clock", type=float, default=0.0, metavar="HZ", nargs="?", const=100.0,
                         help="publish /clock at this rate (default without value: 100 Hz)")
-    parser.add_argument("--delay", type=float, default=0.5, metavar="SECONDS",
-                        help="wait up to this long for every topic to have a subscriber before playing (default: 0.5)")
+    parser.add_argument("--delay", type=float, default=DEFAULT_DELAY, metavar="SECONDS",
+                        help="before playing, wait until every replayed topic has matched its subscribers, at most "
+                             f"this long (default: {DEFAULT_DELAY:g}; 0: start at once)")
+
+
+
+def check_arguments(args) -> None:
+    """One line for each bad option value (NaN, infinity, negative) before anything starts."""
+    number(args.rate, "replay", "--rate", 0.0, MAX_RATE, low_open=True)
+    number(args.start_offset, "replay", "--start-offset", 0.0)
+    number(args.delay, "replay", "--delay", 0.0, MAX_DELAY)
+    number(args.clock or 0.0, "replay", "--clock", 0.0, MAX_CLOCK_FREQUENCY)
 
 
 def run(args, context=None) -> ReplayStatistics:
-    """Replay as the command line asked; SIGINT and SIGTERM stop it cleanly after the current message."""
-    import signal
-
+    """Replay as the command line asked; SIGINT, SIGTERM and SIGHUP stop it cleanly after the current
+    message (further signals are ignored while it stops)."""
     from rclpy.signals import SignalHandlerOptions
 
+    from tugwar_ros.signals import StopSignals
+
+    check_arguments(args)
     own_context = context is None
-    if own_context:
-        context = rclpy.Context()
-        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    previous = {}
-    try:
-        node = ReplayNode(args.file, rate=args.rate, start_offset=args.start_offset, loop=args.loop,
-                          topics=args.topics, clock_frequency=args.clock or 0.0, context=context)
-        if threading.current_thread() is threading.main_thread():
-            previous = {sig: signal.signal(sig, lambda signum, frame: node.stop())
-                        for sig in (signal.SIGINT, signal.SIGTERM)}
-        node.wait_for_subscribers(max(args.delay, 0.0))
-        return node.play()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if node is not None:
-            node.destroy_node()
+    with StopSignals(on_stop=lambda: node.stop() if node is not None else None) as stop:
         if own_context:
-            context.try_shutdown()
+            context = rclpy.Context()
+            rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            node = ReplayNode(args.file, rate=args.rate, start_offset=args.start_offset, loop=args.loop,
+                              topics=args.topics, clock_frequency=args.clock or 0.0, context=context)
+            if not stop.received:
+                node.wait_for_subscribers(args.delay)
+            return node.play() if not stop.received else node.statistics
+        finally:
+            stop.teardown()
+            if node is not None:
+                node.destroy_node()
+            if own_context:
+                context.try_shutdown()
 
 
 def main(argv=None) -> int:
@@ -215,13 +251,29 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="replay", description=__doc__.splitlines()[0])
     add_arguments(parser)
     args = parser.parse_args(argv)
+    from tugwar_ros.signals import ignore_stop_signals
+
     try:
         statistics = run(args)
     except TugwarInputError as error:
         print(f"replay: error: {error}", file=sys.stderr)
         return 2
-    print(f"replayed {statistics.messages} messages ({statistics.loops} pass{'es' if statistics.loops != 1 else ''})")
+    finally:
+        ignore_stop_signals()  # the process exits now: a late signal must not turn a clean exit into -2
+    print(summary_line(statistics))
     return 0
+
+
+def summary_line(statistics: ReplayStatistics) -> str:
+    """``replayed N messages (1 pass)``, with what was unreadable or unmatched."""
+    passes = f"{statistics.loops} pass{'es' if statistics.loops != 1 else ''}"
+    line = f"replayed {statistics.messages} messages ({passes})"
+    if statistics.unreadable:
+        line += f"; {statistics.unreadable.describe()} and not replayed"
+    if statistics.unmatched_topics:
+        shown = ", ".join(statistics.unmatched_topics[:5]) + (", ..." if len(statistics.unmatched_topics) > 5 else "")
+        line += f"; no subscriber matched {shown} before playback began"
+    return line
 
 
 if __name__ == "__main__":

@@ -156,31 +156,117 @@ def read_summary(path) -> RecordingSummary:
         attachment_names=[index.name for index in summary.attachment_indexes])
 
 
-def iter_messages(path, topics=None, start_time: int | None = None, end_time: int | None = None
-                  ) -> Iterator[RecordedMessage]:
+@dataclass
+class ReadDamage:
+    """What a tolerant read (``iter_messages(..., damage=ReadDamage())``) could not read."""
+    damaged_chunks: int = 0
+    unreadable_messages: int = 0  # counted from the damaged chunks' message indexes (wanted topics, times)
+    uncounted_chunks: int = 0  # damaged chunks whose message index was unreadable too
+
+    def __bool__(self) -> bool:
+        return bool(self.damaged_chunks)
+
+    def describe(self) -> str:
+        """``N messages in K damaged chunks were unreadable`` (one clause for a one-line message)."""
+        count = f"{self.unreadable_messages}{' or more' if self.uncounted_chunks else ''}"
+        return f"{count} messages in {self.damaged_chunks} damaged chunk(s) were unreadable"
+
+
+_MESSAGE_FIXED = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
+
+
+def _indexed_count(stream, index, channel_ids, start_time, end_time) -> int | None:
+    """Messages of ``channel_ids`` in [start, end) per the chunk's MessageIndex records; None if unreadable."""
+    total = 0
+    for channel_id, offset in index.message_index_offsets.items():
+        if channel_ids is not None and channel_id not in channel_ids:
+            continue
+        stream.seek(offset)
+        head = stream.read(9 + 2 + 4)
+        if len(head) < 15 or head[0] != 0x07:
+            return None
+        _, _, entries_length = struct.unpack_from("<QHI", head, 1)
+        if entries_length % 16 or entries_length > index.message_index_length:
+            return None
+        body = stream.read(entries_length)
+        if len(body) != entries_length:
+            return None
+        times = struct.unpack(f"<{entries_length // 16 * 2}Q", body)[0::2]
+        total += sum(1 for t in times if (start_time is None or t >= start_time)
+                     and (end_time is None or t < end_time))
+    return total
+
+
+def iter_messages(path, topics=None, start_time: int | None = None, end_time: int | None = None,
+                  damage: ReadDamage | None = None) -> Iterator[RecordedMessage]:
     """Stream the recording's messages in log-time order, one chunk in memory at a time.
 
     ``topics``: names to keep (None: all); ``start_time``/``end_time``: log-time bounds (ns,
-    end exclusive).  A corrupted chunk stops the iteration with a TugwarInputError.
+    end exclusive).  A damaged chunk (bad CRC, bad compressed data, bad records) stops the
+    iteration with a TugwarInputError, unless ``damage`` is given: then it is skipped and its
+    messages are counted in ``damage`` (from the chunk's message index), so the caller can say how
+    many were unreadable.
     """
+    import heapq
+
+    from tugwar_ros.recording.recover import _decompressed_records, _inner_records
+
     path = check_file(path)
     stream, reader = _open_reader(path)
     with stream:
         _, summary = _summary_of(path, reader)
         type_names = {schema_id: schema.name for schema_id, schema in summary.schemas.items()}
-        wanted = None if topics is None else list(topics)
-        try:
-            for schema, channel, message in reader.iter_messages(
-                    topics=wanted, starting_at=start_time, ending_before=end_time, log_time_order=True):
-                yield RecordedMessage(channel.topic, type_names.get(channel.schema_id, ""), message.log_time,
-                                      message.publish_time, message.data, message.sequence, channel.id)
-        except TugwarInputError:
-            raise
-        except GeneratorExit:
-            raise
-        except Exception as error:  # noqa: BLE001 - zstd/lz4/CRC/struct errors: a damaged chunk
-            raise TugwarInputError(f"{path}: corrupted MCAP data ({type(error).__name__}: {error}); "
-                                   f"{_recover_hint(path)}") from None
+        channels = summary.channels
+        wanted = None if topics is None else set(topics)
+        channel_ids = None if wanted is None else {cid for cid, channel in channels.items() if channel.topic in wanted}
+        indexes = sorted((index for index in summary.chunk_indexes
+                          if (end_time is None or index.message_start_time < end_time)
+                          and (start_time is None or index.message_end_time >= start_time)),
+                         key=lambda index: (index.message_start_time, index.chunk_start_offset))
+
+        def load(index):  # messages as (log time, chunk offset, position, ...): the mcap library's order
+            stream.seek(index.chunk_start_offset)
+            raw = stream.read(index.chunk_length)
+            try:
+                if len(raw) != index.chunk_length or raw[0] != 0x06:
+                    raise ValueError("no chunk record at the indexed offset")
+                messages = []
+                for opcode, body in _inner_records(_decompressed_records(raw[9:])):
+                    if opcode != 0x05:
+                        continue
+                    channel_id, sequence, log_time, publish_time = _MESSAGE_FIXED.unpack_from(body, 0)
+                    if channel_id not in channels:
+                        raise ValueError(f"message on unknown channel {channel_id}")
+                    if ((channel_ids is None or channel_id in channel_ids)
+                            and (start_time is None or log_time >= start_time)
+                            and (end_time is None or log_time < end_time)):
+                        messages.append((log_time, index.chunk_start_offset, len(messages), channel_id, publish_time,
+                                         sequence, body[_MESSAGE_FIXED.size:]))
+                return messages
+            except Exception as error:  # noqa: BLE001 - zstd/lz4/CRC/struct errors: a damaged chunk
+                if damage is None:
+                    raise TugwarInputError(f"{path}: corrupted MCAP data ({type(error).__name__}: {error}); "
+                                           f"{_recover_hint(path)}") from None
+                damage.damaged_chunks += 1
+                count = _indexed_count(stream, index, channel_ids, start_time, end_time)
+                if count is None:
+                    damage.uncounted_chunks += 1
+                else:
+                    damage.unreadable_messages += count
+                return []
+
+        heap: list = []
+        following = 0
+        while following < len(indexes) or heap:
+            while following < len(indexes) and (not heap or indexes[following].message_start_time <= heap[0][0]):
+                for item in load(indexes[following]):
+                    heapq.heappush(heap, item)
+                following += 1
+            if heap:
+                log_time, _, _, channel_id, publish_time, sequence, data = heapq.heappop(heap)
+                channel = channels[channel_id]
+                yield RecordedMessage(channel.topic, type_names.get(channel.schema_id, ""), log_time, publish_time,
+                                      bytes(data), sequence, channel_id)
 
 
 def _read_records(path, kind: str, records):

@@ -130,13 +130,15 @@ def message_class(type_name: str):
         module = importlib.import_module(f"{package}.msg")
         return getattr(module, name)
     except (ImportError, AttributeError):
-        raise TugwarInputError(f"message type {type_name} is not installed (no Python module {package}.msg.{name})") from None
+        raise TugwarInputError(f"message type {type_name} is not installed "
+                               f"(no Python module {package}.msg.{name})") from None
 
 
 def check_schema(topic: str, name: str, encoding: str, data: bytes) -> None:
     """Refuse a schema that a ros2msg decoder (mcap_ros2, Foxglove) cannot build a decoder from."""
     if encoding != SCHEMA_ENCODING:
-        raise TugwarInputError(f"{topic}: schema {name!r} has encoding {encoding!r}; only {SCHEMA_ENCODING} is supported")
+        raise TugwarInputError(f"{topic}: schema {name!r} has encoding {encoding!r}; "
+                               f"only {SCHEMA_ENCODING} is supported")
     try:
         from mcap_ros2._dynamic import generate_dynamic
 

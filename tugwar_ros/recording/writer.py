@@ -47,6 +47,10 @@ from mcap.records import (
 from tugwar_ros.errors import TugwarInputError
 
 MAGIC = b"\x89MCAP0\r\n"
+
+
+class RecordingWriteError(TugwarInputError):
+    """A write to the recording failed (disk full, I/O error): one line naming the file and the cause."""
 PROFILE = "ros2"
 COMPRESSIONS = ("zstd", "lz4", "none")
 
@@ -104,9 +108,12 @@ class McapRecordingWriter:
         self._fsync = bool(fsync)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "wb")
+            # unbuffered: every record is one write, so a failed write (disk full) is seen at once and
+            # the file can be cut back to the end of the last complete record
+            self._file = open(self.path, "wb", buffering=0)
         except OSError as error:
             raise TugwarInputError(f"cannot write {self.path}: {error.strerror or error}") from None
+        self.failure = ""  # set once a write failed (disk full, I/O error): the file ends at its last good record
         self._schemas: dict[int, Schema] = {}
         self._schema_ids: dict[tuple, int] = {}
         self._channels: dict[int, Channel] = {}
@@ -128,13 +135,32 @@ class McapRecordingWriter:
 
     # -- low level -------------------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
-        self._file.write(data)
+        view = memoryview(data)
+        try:
+            while view:
+                written = self._file.write(view)
+                view = view[written:]
+        except OSError as error:
+            self._fail(error)
         self.bytes_written += len(data)
 
     def _sync(self) -> None:
-        self._file.flush()
         if self._fsync:
-            os.fsync(self._file.fileno())
+            try:
+                os.fsync(self._file.fileno())
+            except OSError as error:
+                self._fail(error)
+
+    def _fail(self, error: OSError):
+        """Cut the file back to the end of its last complete record and raise :class:`RecordingWriteError`."""
+        if not self.failure:
+            self.failure = (f"cannot write {self.path}: {error.strerror or error}; the file keeps "
+                            f"{self._message_count} messages in completed chunks")
+        try:
+            os.ftruncate(self._file.fileno(), self.bytes_written)
+        except OSError:
+            pass
+        raise RecordingWriteError(self.failure) from None
 
     def _write_record(self, record) -> int:
         """Write one record outside chunks; returns its offset."""
@@ -189,6 +215,8 @@ class McapRecordingWriter:
         if chunk.count == 0:
             if self._closed:
                 raise ValueError("writer is closed")
+            if self.failure:
+                raise RecordingWriteError(self.failure)
             if channel_id not in self._channels:
                 raise ValueError(f"unknown channel id {channel_id}")
             chunk.start_time = chunk.end_time = log_time
@@ -244,7 +272,8 @@ class McapRecordingWriter:
         position = index_start
         for channel_id in sorted(chunk.index):
             entries = chunk.index[channel_id]
-            head = _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + 8 * len(entries), channel_id, 8 * len(entries))
+            head = _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + 8 * len(entries), channel_id,
+                                            8 * len(entries))
             body = struct.pack(f"<{len(entries)}Q", *entries)
             offsets[channel_id] = position
             pieces.append(head)
@@ -300,14 +329,31 @@ class McapRecordingWriter:
     def _check_open(self) -> None:
         if self._closed:
             raise ValueError("writer is closed")
+        if self.failure:
+            raise RecordingWriteError(self.failure)
 
     # -- summary ---------------------------------------------------------------------------------
     def close(self) -> None:
-        """Close the last chunk and write the summary and footer. Safe to call twice."""
+        """Close the last chunk and write the summary and footer. Safe to call twice.
+
+        After a failed write (disk full) the summary is still tried, once, without the chunk that
+        failed; if that fails too the file is left ending at its last complete record (``tugwar
+        recover`` rewrites it) and :class:`RecordingWriteError` is raised.
+        """
         if self._closed:
             return
-        self.flush()
-        self._closed = True
+        if self.failure:
+            self._chunk = _OpenChunk()  # the chunk that could not be written is lost
+        try:
+            self.flush()
+            self._closed = True
+            self._write_summary()
+        except RecordingWriteError:
+            self._closed = True
+            self._file.close()
+            raise
+
+    def _write_summary(self) -> None:
         builder = RecordBuilder()
         DataEnd(data_section_crc=0).write(builder)
         self._write(builder.end())

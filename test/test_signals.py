@@ -1,0 +1,108 @@
+"""Stopping under ``ros2 launch`` and a terminal: SIGINT, SIGTERM and SIGHUP end every node main,
+``tugwar lab`` and ``tugwar record`` cleanly, the recording finished; a second signal during
+teardown (``ros2 launch`` forwards SIGINT on top of the group's) leaves no traceback."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tugwar_ros.recording import reader as mcap_reader
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_recorder import wait_for  # noqa: E402
+
+BIN = Path(sys.executable).parent
+
+
+def start(command, domain_id):
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return subprocess.Popen(command, env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def wait_for_publisher(context, topic, process, timeout=60):
+    from rclpy.node import Node
+
+    node = Node("signal_probe", context=context)
+    try:
+        up = wait_for(lambda: process.poll() is not None or node.count_publishers(topic) > 0, timeout, 0.05)
+        assert up and process.poll() is None, process.stderr.read() if process.poll() is not None else "no publisher"
+    finally:
+        node.destroy_node()
+
+
+def signal_burst(process, first, repeats=(signal.SIGINT,) * 6, interval=0.03):
+    """The first signal, then more while the process tears down (as ros2 launch does)."""
+    process.send_signal(first)
+    for extra in repeats:
+        time.sleep(interval)
+        if process.poll() is not None:
+            break
+        process.send_signal(extra)
+
+
+def finish(process, timeout=60):
+    try:
+        output, errors = process.communicate(timeout=timeout)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    return output, errors
+
+
+@pytest.mark.parametrize("name, topic", [("field_generator", "/field/frequency"),
+                                         ("swimmer_simulator", "/swimmers/poses"), ("selector", "/selector/status")])
+def test_node_mains_ignore_signals_during_teardown(ros_context, domain_id, name, topic):
+    process = start([str(BIN / name)], domain_id)
+    wait_for_publisher(ros_context, topic, process)
+    signal_burst(process, signal.SIGINT)
+    _, errors = finish(process)
+    assert process.returncode == 0, errors
+    assert "Traceback" not in errors and "KeyboardInterrupt" not in errors, errors
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGHUP", "SIGINT"])
+def test_lab_record_finishes_the_file_on_every_stop_signal(ros_context, domain_id, tmp_path, how):
+    path = tmp_path / "lab.mcap"
+    process = start([str(BIN / "tugwar"), "lab", "--record", str(path), "--timeout", "600",
+                     "--domain-id", str(domain_id)], domain_id)
+    wait_for_publisher(ros_context, "/swimmers/poses", process)
+    time.sleep(1.0)  # a second of the run recorded
+    sent = getattr(signal, how)
+    signal_burst(process, sent, repeats=(signal.SIGINT, signal.SIGTERM, signal.SIGHUP) * 2)
+    _, errors = finish(process)
+    assert process.returncode == 128 + sent, errors
+    assert "Traceback" not in errors, errors
+    said = "tugwar lab: interrupted" if how == "SIGINT" else f"tugwar lab: stopped by {how}"
+    assert said in errors.splitlines() and "tugwar lab: recorded" in errors
+    summary = mcap_reader.read_summary(path)  # complete: summary and footer written
+    assert summary.message_count > 0 and summary.topic("/swimmers/poses").message_count > 0
+
+
+def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, domain_id, tmp_path):
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64
+
+    path = tmp_path / "run.mcap"
+    process = start([str(BIN / "tugwar"), "record", "-o", str(path), "--topics", "/test/data"], domain_id)
+    node = Node("burst_publisher", context=ros_context)
+    publisher = node.create_publisher(Float64, "/test/data", QoSProfile(depth=100))
+    try:
+        assert wait_for(lambda: publisher.get_subscription_count() > 0, 60), "recorder never subscribed"
+        for index in range(50):
+            publisher.publish(Float64(data=float(index)))
+            time.sleep(0.002)
+        time.sleep(0.5)
+        signal_burst(process, signal.SIGTERM)
+        output, errors = finish(process)
+    finally:
+        node.destroy_node()
+    assert process.returncode == 0, errors
+    assert "Traceback" not in errors and output.strip() == str(path)
+    assert [message.log_time > 0 for message in mcap_reader.iter_messages(path)] == [True] * 50
