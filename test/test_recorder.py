@@ -473,3 +473,99 @@ def test_cli_record_for_a_duration(tmp_path, domain_id, monkeypatch, capsys):
     recorded = [message.data for message in mcap_reader.iter_messages(path)]
     assert len(recorded) > 20 and recorded == sent[: len(recorded)]
     assert "lab/lab.yaml" in mcap_reader.read_summary(path).attachment_names
+
+
+class _FullDisk:
+    """The writer's file, failing with ENOSPC once ``budget`` bytes are written (as a full disk does)."""
+
+    def __init__(self, real, budget):
+        self.real, self.budget = real, budget
+
+    def write(self, data):
+        import errno
+
+        if len(data) > self.budget:
+            written = self.real.write(bytes(data[: self.budget]))  # a short write, then the error
+            self.budget -= written
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self.budget -= len(data)
+        return self.real.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+
+def test_a_full_disk_cuts_the_file_back_to_its_last_record_and_says_so_in_one_line(tmp_path):
+    from tugwar_ros.recording.recover import recover
+    from tugwar_ros.recording.writer import McapRecordingWriter, RecordingWriteError
+
+    path = tmp_path / "full.mcap"
+    writer = McapRecordingWriter(path, chunk_size=4096, compression="none", fsync=False)
+    schema = writer.add_schema("std_msgs/msg/String", "ros2msg", mcap_schema.message_definition("std_msgs/msg/String").encode())
+    channel = writer.add_channel("/text", "cdr", schema, {})
+    writer._file = _FullDisk(writer._file, budget=20_000)
+    written = []
+    with pytest.raises(RecordingWriteError) as caught:
+        for index in range(1000):
+            data = b"\x00\x01\x00\x00" + bytes(200)
+            writer.add_message(channel, 1000 + index, 1000 + index, data, index)
+            written.append(data)
+    message = str(caught.value)
+    assert "\n" not in message and "No space left on device" in message and str(path) in message
+    assert writer.failure
+    with pytest.raises(RecordingWriteError):
+        writer.add_message(channel, 5000, 5000, b"x")  # refused at once, not buffered in memory
+    with pytest.raises(RecordingWriteError):
+        writer.close()  # the summary does not fit either: the file ends at its last complete record
+    kept = writer.message_count
+    assert kept > 0 and path.stat().st_size <= 20_000
+    report = recover(path, tmp_path / "fixed.mcap")
+    assert report.messages == kept and report.skipped_regions == 0  # cut at a record boundary: nothing unreadable
+    assert [m.data for m in mcap_reader.iter_messages(tmp_path / "fixed.mcap")] == written[:kept]
+
+
+def test_record_on_a_full_disk_stops_with_one_line_and_a_finished_file(ros_context, domain_id, tmp_path):
+    """`tugwar record` whose file may not grow past 64 KiB (RLIMIT_FSIZE: EFBIG, as a full disk)."""
+    import resource
+
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import String
+
+    from tugwar_ros.recording.recover import recover
+
+    def limit_file_size():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write fails with EFBIG instead of killing us
+        resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
+
+    path = tmp_path / "run.mcap"
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    process = subprocess.Popen([os.path.join(os.path.dirname(sys.executable), "tugwar"), "record", "-o", str(path),
+                                "--topics", "/text", "--compression", "none", "--chunk-seconds", "0.1"],
+                               env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=limit_file_size)
+    node = Node("text_publisher", context=ros_context)
+    publisher = node.create_publisher(String, "/text", QoSProfile(depth=100))
+    try:
+        assert wait_for(lambda: publisher.get_subscription_count() > 0, 60), "recorder never subscribed"
+        sent = 0
+        while process.poll() is None and sent < 5000:
+            publisher.publish(String(data=f"{sent:06d}" + "x" * 500))
+            sent += 1
+            time.sleep(0.001)
+        output, errors = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+        node.destroy_node()
+    assert process.returncode == 2, errors
+    lines = [line for line in errors.splitlines() if not line.startswith("[")]  # rclpy's own log lines aside
+    assert len(lines) == 1 and lines[0].startswith("tugwar record: error: cannot write") and "File too large" in lines[0]
+    assert "Traceback" not in errors and path.stat().st_size <= 64 * 1024
+    try:
+        recorded = [m.data for m in mcap_reader.iter_messages(path)]  # the summary fitted
+    except TugwarInputError:
+        recover(path, tmp_path / "fixed.mcap")
+        recorded = [m.data for m in mcap_reader.iter_messages(tmp_path / "fixed.mcap")]
+    assert len(recorded) > 10

@@ -43,10 +43,18 @@ def new_grid(rows: int, columns: int, *, width: float, height: float, title: str
 
 
 def save(figure, path: Path | str) -> Path:
+    """Write the figure (type from the suffix); a path that cannot be written is one line."""
+    from tugwar_ros.errors import TugwarInputError
+
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        figure.savefig(path, dpi=120)
+    except (OSError, ValueError) as error:  # unwritable, a directory, disk full, unknown image type
+        raise TugwarInputError(f"cannot write the plot {path}: {getattr(error, 'strerror', None) or error}"
+                               .splitlines()[0]) from None
+    finally:
+        plt.close(figure)
     return path
 
 

@@ -13,6 +13,10 @@ from tugwar_ros.io.paths import resolve_motor_path
 from tugwar_ros.model.motor import Motor
 
 MAX_FREQUENCIES = 1_000_000
+MAX_FREQUENCY_HAT = 1000.0  # |f| = |omega_h / Omega|: the paper's profiles end near 30; beyond 1e3 nothing is left
+# velocity cells (motors or realizations x frequencies) one command may compute: about 65 bytes and
+# 0.2 us each decoupled, 0.7 kB and 20 ms each coupled (measured): at most ~0.3 GB or ~30 min of CPU
+MAX_CELLS = {"decoupled": 5_000_000, "coupled": 100_000}
 
 
 def number_list(text: str) -> list[float]:
@@ -27,6 +31,8 @@ def number_list(text: str) -> list[float]:
         if not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"{item.strip()!r} is not finite; expected finite numbers")
         values.append(value)
+        if len(values) > MAX_FREQUENCIES:
+            raise argparse.ArgumentTypeError(f"more than {MAX_FREQUENCIES} numbers")
     return values
 
 
@@ -49,21 +55,45 @@ def add_frequency_grid(parser: argparse.ArgumentParser, required: bool = True) -
 
 
 def frequency_grid(args) -> np.ndarray:
+    """The command's nondimensional frequencies, |f| <= MAX_FREQUENCY_HAT."""
+    grid = _grid(args)
+    if grid.size and np.abs(grid).max() > MAX_FREQUENCY_HAT:
+        raise TugwarInputError(f"frequency {grid[np.argmax(np.abs(grid))]:g} is out of range; allowed: "
+                               f"|f| <= {MAX_FREQUENCY_HAT:g} (nondimensional, f = omega_h / Omega)")
+    return grid
+
+
+def check_cells(rows: int, frequencies: int, model: str, what: str = "motors") -> None:
+    """Refuse, before allocating, a table of ``rows`` x ``frequencies`` velocities beyond MAX_CELLS."""
+    cells = rows * frequencies
+    limit = MAX_CELLS.get(model, MAX_CELLS["coupled"])
+    if cells > limit:
+        raise TugwarInputError(f"{rows} {what} x {frequencies} frequencies = {cells:.3g} velocities with the "
+                               f"{model} model; allowed: at most {limit} (fewer frequencies or {what}"
+                               f"{', or --model decoupled' if model == 'coupled' else ''})")
+
+
+def _grid(args) -> np.ndarray:
     if args.frequencies is not None:
         return np.asarray(args.frequencies, dtype=float)
     start, stop, count = args.range
     try:
         start, stop = float(start), float(stop)
     except ValueError:
-        raise TugwarInputError(f"--range START STOP COUNT: {args.range[0]!r} {args.range[1]!r} must be numbers") from None
+        raise TugwarInputError(f"--range START STOP COUNT: {args.range[0]!r} {args.range[1]!r} "
+                               "must be numbers") from None
     if not (math.isfinite(start) and math.isfinite(stop)):
         raise TugwarInputError("--range START STOP COUNT: START and STOP must be finite")
     try:
-        count = int(count)
+        count = int(count) if len(count) <= 20 else None
+        if count is None:
+            raise ValueError
     except ValueError:
-        raise TugwarInputError(f"--range START STOP COUNT: COUNT = {count!r} must be an integer >= 1") from None
+        raise TugwarInputError(f"--range START STOP COUNT: COUNT = {args.range[2][:30]!r} must be an integer "
+                               ">= 1") from None
     if not 1 <= count <= MAX_FREQUENCIES:
-        raise TugwarInputError(f"--range START STOP COUNT: COUNT = {count} is out of range; allowed: 1..{MAX_FREQUENCIES}")
+        raise TugwarInputError(f"--range START STOP COUNT: COUNT = {count} is out of range; "
+                               f"allowed: 1..{MAX_FREQUENCIES}")
     return np.linspace(start, stop, count)
 
 

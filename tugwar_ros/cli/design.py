@@ -35,7 +35,16 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
+MAX_POINTS = 12  # transition points (= helices); the coupled check of 10 takes ~15 s, 30 never finished
+
+
 def run(args) -> int:
+    from tugwar_ros.cli.output import check_output
+    from tugwar_ros.errors import TugwarInputError
+
+    check_output(args.out, "--out")
+    if len(args.frequencies) > MAX_POINTS:
+        raise TugwarInputError(f"--frequencies: {len(args.frequencies)} transition points; allowed: 1..{MAX_POINTS}")
     prescription = Prescription(tuple(args.frequencies), tuple(args.velocities), args.pitch_angle,
                                 args.drag_ratio, args.turns_radius)
     motor = design_motor(prescription, name=args.name)

@@ -181,6 +181,26 @@ def largest_drift(times: np.ndarray, axial: np.ndarray, selected: list[str], nam
     return drift
 
 
+MAX_DOMAIN_ID = 232  # ROS 2 domain ids: 0..232 (0..101 leave Linux's ephemeral ports alone)
+
+
+def check_lab_arguments(args) -> None:
+    """One line for a bad --domain-id, --params-dir, --json or --plot, before anything starts."""
+    import os
+
+    from tugwar_ros.cli.output import check_outputs
+
+    if args.domain_id is not None and not 0 <= args.domain_id <= MAX_DOMAIN_ID:
+        raise TugwarInputError(f"--domain-id = {args.domain_id} is out of range; allowed: 0..{MAX_DOMAIN_ID}")
+    if args.params_dir is not None and not Path(args.params_dir).is_dir():
+        raise TugwarInputError(f"--params-dir {args.params_dir}: no such directory; allowed: a directory of "
+                               "<node>_params.yaml files")
+    environment = os.environ.get("ROS_DOMAIN_ID", "")
+    if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
+        raise TugwarInputError(f"ROS_DOMAIN_ID = {environment[:20]!r} is invalid; allowed: 0..{MAX_DOMAIN_ID}")
+    check_outputs(args)
+
+
 def run(args) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -191,6 +211,7 @@ def run(args) -> int:
         raise TugwarInputError(f"--time-scale = {args.time_scale!r} is out of range; allowed: 0.01 .. 1000")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise TugwarInputError(f"--timeout = {args.timeout!r} is out of range; allowed: > 0 s")
+    check_lab_arguments(args)
     lab = load_lab(args.lab)
     missing = [m.name for m in lab.fleet if m.goal is None]
     if missing:

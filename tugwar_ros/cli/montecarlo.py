@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import sys
 
-from tugwar_ros.cli.arguments import (add_frequency_grid, add_model_options, finite_float, frequency_grid,
-                                      load_motors, solver_options)
-from tugwar_ros.cli.output import csv_text, emit, json_text
+from tugwar_ros.cli.arguments import (add_frequency_grid, add_model_options, check_cells, finite_float,
+                                      frequency_grid, load_motors, solver_options)
+from tugwar_ros.cli.output import check_outputs, csv_text, emit, json_text
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import monte_carlo
+
+
+MAX_REALIZATIONS = 100_000
 
 
 def register(subparsers) -> None:
@@ -27,9 +31,15 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    check_outputs(args)
     solver = solver_options(args)
+    if not 1 <= args.count <= MAX_REALIZATIONS:
+        raise TugwarInputError(f"--count = {args.count} is out of range; allowed: 1..{MAX_REALIZATIONS}")
+    if not 0 <= args.seed < 2**32:
+        raise TugwarInputError(f"--seed = {args.seed} is out of range; allowed: 0 .. 2^32 - 1")
     (motor,) = load_motors([args.motor])
     frequencies = frequency_grid(args)
+    check_cells(args.count + 1, frequencies.size, args.model, "realizations")
     result = monte_carlo(motor, frequencies, count=args.count, error=args.error, seed=args.seed, **solver)
     if args.format == "csv":
         text = csv_text(["frequency", "design", "mean", "spread", "wrong_way_fraction"],

@@ -5,8 +5,12 @@ from __future__ import annotations
 import sys
 
 
-from tugwar_ros.cli.arguments import add_frequency_grid, add_model_options, frequency_grid, load_motors, solver_options
-from tugwar_ros.cli.output import csv_text, emit, json_text
+import numpy as np
+
+from tugwar_ros.cli.arguments import add_frequency_grid, add_model_options, check_cells, frequency_grid, load_motors
+from tugwar_ros.cli.arguments import solver_options
+from tugwar_ros.cli.output import check_outputs, csv_text, emit, json_text
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import motor_coefficients, transition_points, velocity_profile
 
 
@@ -23,11 +27,17 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
+    check_outputs(args)
     solver = solver_options(args)
     motors = load_motors(args.motors)
     frequencies = frequency_grid(args)
+    check_cells(len(motors), frequencies.size, args.model)
     coefficients = motor_coefficients(motors)
     profile = velocity_profile(coefficients, frequencies, **solver)
+    if not np.isfinite(profile.velocity).all():
+        bad = frequencies[~np.isfinite(profile.velocity).all(axis=0)]
+        raise TugwarInputError(f"no finite velocity at f = {', '.join(f'{f:g}' for f in bad[:5])}; allowed: "
+                               "frequencies where the model is finite")
     if not profile.converged.all():
         bad = frequencies[~profile.converged.all(axis=0)]
         print(f"tugwar profile: warning: {int((~profile.converged).sum())} averages did not converge "

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 
+DEFAULT_QUEUE_DEPTH = 1000
+MAX_QUEUE_DEPTH = 1_000_000
+MAX_CHUNK_SECONDS = 3600.0
+
+
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "record", help="record topics to an MCAP file (like ros2 bag record -s mcap)",
@@ -18,7 +23,11 @@ def register(subparsers) -> None:
     parser.add_argument("--attach", nargs="+", metavar="FILE", default=[], help="other files to save in the recording")
     parser.add_argument("--duration", type=float, default=None, metavar="SECONDS", help="stop after this long")
     parser.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd", help="chunk compression")
-    parser.add_argument("--chunk-seconds", type=float, default=0.5, help="seconds per chunk at most (default: 0.5)")
+    parser.add_argument("--chunk-seconds", type=float, default=0.5,
+                        help="seconds per chunk at most: what SIGKILL or a power cut can lose (default: 0.5)")
+    parser.add_argument("--queue-depth", type=int, default=DEFAULT_QUEUE_DEPTH, metavar="N",
+                        help="subscription queue depth per topic (keep-last): messages a topic may have waiting "
+                             f"while the recorder is busy before the oldest are dropped (default: {DEFAULT_QUEUE_DEPTH})")
     parser.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
     parser.set_defaults(func=run)
 
@@ -29,11 +38,17 @@ def run(args) -> int:
     from tugwar_ros.errors import TugwarInputError
     from tugwar_ros.nodes.recorder import run as record
 
-    if args.duration is not None and not args.duration > 0:
-        raise TugwarInputError(f"--duration = {args.duration}; allowed: > 0")
+    from tugwar_ros.io.schema import integer, number
+
+    if args.duration is not None:
+        number(args.duration, "tugwar record", "--duration", 0.0, low_open=True)
+    number(args.chunk_seconds, "tugwar record", "--chunk-seconds", 0.0, MAX_CHUNK_SECONDS, low_open=True)
+    integer(args.queue_depth, "tugwar record", "--queue-depth", 1, MAX_QUEUE_DEPTH)
+    check_topic_names(args.topics)
     overrides = [Parameter("output", value=args.output), Parameter("topic_regex", value=args.regex),
                  Parameter("lab_file", value=args.lab), Parameter("compression", value=args.compression),
                  Parameter("chunk_seconds", value=float(args.chunk_seconds)),
+                 Parameter("queue_depth", value=int(args.queue_depth)),
                  Parameter("use_sim_time", value=bool(args.use_sim_time))]
     if args.topics:
         overrides.append(Parameter("topics", value=list(args.topics)))
@@ -44,3 +59,18 @@ def run(args) -> int:
     path = record(parameter_overrides=overrides, duration=args.duration)
     print(path)
     return 0
+
+
+def check_topic_names(topics) -> None:
+    """One line for the first topic name ROS would refuse (``bad topic!!``)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    from tugwar_ros.errors import TugwarInputError
+
+    for topic in topics:
+        try:
+            validate_topic_name(topic)
+        except InvalidTopicNameException as error:
+            reason = str(error).splitlines()[0].rstrip(':')
+            raise TugwarInputError(f"--topics: {topic[:80]!r} is not a valid ROS topic name ({reason})") from None

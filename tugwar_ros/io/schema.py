@@ -168,20 +168,24 @@ def load_yaml_text(text: str | bytes, where: str):
             text = text.decode("utf-8")
         except UnicodeDecodeError:
             raise TugwarInputError(f"{where}: not UTF-8 text; allowed: a UTF-8 YAML file") from None
-    loader = _BoundedLoader(text)
+    loader = None
     try:
+        loader = _BoundedLoader(text)  # its reader already refuses control characters
         return loader.get_single_data()
     except yaml.YAMLError as error:
         mark = getattr(error, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(error, "problem", None) or "invalid syntax"
+        if isinstance(error, yaml.reader.ReaderError):
+            at, problem = f" at character {error.position}", "a control character (not allowed in YAML)"
         raise TugwarInputError(f"{where}: not valid YAML{at}: {problem}") from None
     except (ValueError, RecursionError, MemoryError) as error:  # e.g. an integer of 5000 digits
         problem = ("an integer with more digits than Python converts" if "integer string conversion" in str(error)
                    else str(error).splitlines()[0][:120] if str(error) else type(error).__name__)
         raise TugwarInputError(f"{where}: not valid YAML: {problem}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def read_yaml(path: Path | str, what: str = "file", max_bytes: int = MAX_YAML_BYTES):
