@@ -154,14 +154,15 @@ def test_round_trip_with_plain_mcap_reader(tmp_path, compression):
         assert {schema.encoding for schema in summary.schemas.values()} == {"ros2msg"}
         assert {channel.message_encoding for channel in summary.channels.values()} == {"cdr"}
         assert all({"offered_qos_profiles", "topic_type_hash"} <= set(channel.metadata) for channel in summary.channels.values())
-        assert not [index for index in summary.metadata_indexes if index.name == "rosbag2"]
+        assert [index.name for index in summary.metadata_indexes].count("rosbag2") == 2  # at open and at close
         read = [(channel.topic, message.log_time, message.data) for _, channel, message in reader.iter_messages()]
     assert read == written
     ours = [(message.topic, message.log_time, message.data) for message in mcap_reader.iter_messages(path)]
     assert ours == written
     summary = mcap_reader.read_summary(path)
     assert summary.message_count == len(written) and summary.duration_seconds == pytest.approx(0.599)
-    assert summary.metadata_names == ["tugwar_ros"] and summary.attachment_names == ["lab/lab.yaml"]
+    assert summary.metadata_names == ["rosbag2", "tugwar_ros", "rosbag2"]
+    assert summary.attachment_names == ["lab/lab.yaml"]
     assert mcap_reader.read_attachments(path) == {"lab/lab.yaml": b"fleet: []\n"}
 
 
@@ -225,7 +226,7 @@ def test_recover_truncated_file_keeps_every_completed_chunk(tmp_path):
     assert recovered == written[: len(recovered)] and len(recovered) == report.messages > len(written) // 2
     summary = mcap_reader.read_summary(fixed)
     assert summary.message_count == len(recovered) and len(summary.topics) == 2
-    assert mcap_reader.read_metadata(fixed) == {}  # metadata came after the last message: cut off
+    assert set(mcap_reader.read_metadata(fixed)) == {"rosbag2"}  # ours came after the last message: cut off
     with pytest.raises(TugwarInputError, match="different file"):
         recover(fixed, fixed)
     notes = tmp_path / "notes.txt"
@@ -308,3 +309,33 @@ def test_undecodable_schema_is_refused(tmp_path, ros_context):
         build_report(path, tmp_path / "out")
     mcap_schema.check_schema("/ok", "std_msgs/msg/Float64", "ros2msg",
                              mcap_schema.message_definition("std_msgs/msg/Float64").encode())
+
+
+def test_rosbag2_metadata_record_is_what_ros2_bag_info_reads(tmp_path):
+    """Metadata ``rosbag2`` / ``serialized_metadata``: rosbag2's BagMetadata YAML (version 9, Jazzy),
+    the file's own topics and counts in the last record, as rosbag2_storage_mcap reads it."""
+    import yaml
+    from mcap.reader import make_reader
+
+    path = tmp_path / "run.mcap"
+    written = write_file(path, count=50)
+    with open(path, "rb") as stream:
+        records = [record for record in make_reader(stream).iter_metadata() if record.name == "rosbag2"]
+    first, last = (yaml.safe_load(record.metadata["serialized_metadata"]) for record in records)
+    assert set(records[-1].metadata) == {"serialized_metadata"}
+    assert first["topics_with_message_count"] == [] and first["message_count"] == 0
+    assert last["version"] == 9 and last["ros_distro"] == "jazzy" and last["storage_identifier"] == "mcap"
+    assert last["message_count"] == len(written) == 100
+    counts = {topic["topic_metadata"]["name"]: topic["message_count"] for topic in last["topics_with_message_count"]}
+    assert counts == {"/field/frequency": 50, "/swimmers/poses": 50}
+    topic = last["topics_with_message_count"][0]["topic_metadata"]
+    assert topic["type"] == "std_msgs/msg/Float64" and topic["serialization_format"] == "cdr"
+    assert topic["type_description_hash"].startswith("RIHS01_")
+    (profile,) = topic["offered_qos_profiles"]  # version 9: a list of mappings, not a YAML string
+    assert profile["depth"] == 10 and "reliability" in profile and "deadline" in profile
+    times = [t for _, t, _ in written]
+    assert last["starting_time"] == {"nanoseconds_since_epoch": min(times)}
+    assert last["duration"] == {"nanoseconds": max(times) - min(times)}
+    assert last["relative_file_paths"] == ["run.mcap"] and last["files"][0]["message_count"] == 100
+    for key in ("compression_format", "compression_mode", "custom_data"):
+        assert key in last

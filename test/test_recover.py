@@ -86,7 +86,7 @@ def test_a_zeroed_chunk_keeps_every_chunk_after_it(tmp_path):
     report, messages, fixed = recovered(broken, tmp_path)
     assert messages == written[:5 * 25] + written[6 * 25:]
     assert report.chunks == 39 and report.had_footer
-    assert set(mcap_reader.read_metadata(fixed)) == {"tugwar_ros", "half_way"}
+    assert set(mcap_reader.read_metadata(fixed)) == {"tugwar_ros", "half_way", "rosbag2"}
 
 
 def test_a_metadata_length_of_2_40_loses_that_record_only(tmp_path):
@@ -96,7 +96,7 @@ def test_a_metadata_length_of_2_40_loses_that_record_only(tmp_path):
     broken = damaged(path, tmp_path, lambda d: d.__setitem__(slice(at + 1, at + 9), struct.pack("<Q", 2**40)))
     report, messages, fixed = recovered(broken, tmp_path)
     assert messages == written and report.chunks == 40
-    assert set(mcap_reader.read_metadata(fixed)) == {"half_way"}
+    assert set(mcap_reader.read_metadata(fixed)) == {"half_way", "rosbag2"}
     assert mcap_reader.read_attachments(fixed) == {"lab/lab.yaml": LAB_TEXT}
 
 

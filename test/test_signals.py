@@ -82,6 +82,16 @@ def test_lab_record_finishes_the_file_on_every_stop_signal(ros_context, domain_i
     assert said in errors.splitlines() and "tugwar lab: recorded" in errors
     summary = mcap_reader.read_summary(path)  # complete: summary and footer written
     assert summary.message_count > 0 and summary.topic("/swimmers/poses").message_count > 0
+    if how == "SIGTERM":  # the finished file's metadata: the lab nodes' parameters, not the observer's
+        import yaml
+
+        metadata = mcap_reader.read_metadata(path)
+        nodes = sorted(name.rsplit("/", 1)[-1] for name in metadata if name.startswith("parameters/"))
+        assert nodes == ["field_generator", "selector", "swimmer_simulator"]
+        bag = yaml.safe_load(metadata["rosbag2"]["serialized_metadata"])  # the last record: written at close
+        assert bag["ros_distro"] == "jazzy" and bag["message_count"] == summary.message_count
+        assert {t["topic_metadata"]["name"]: t["message_count"] for t in bag["topics_with_message_count"]} == \
+            {t.topic: t.message_count for t in summary.topics}
 
 
 def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, domain_id, tmp_path):

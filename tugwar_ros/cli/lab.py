@@ -74,7 +74,8 @@ def make_observer(context, recording: Recording, names: list[str]):
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
-    node = Node("lab_observer", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    # hidden (a leading '_'): not a lab node, so the recorder does not save its parameters as one
+    node = Node("_lab_observer", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
     state = {"selected": ""}
 
     def on_poses(message):

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.recording import rosbag2
 from tugwar_ros.recording.writer import MAGIC
 
 HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, ATTACHMENT = range(1, 10)
@@ -326,6 +327,8 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
                 writer.add_message(channel, record.log_time, record.publish_time, record.data, record.sequence)
                 report.messages += 1
             elif opcode == METADATA:
+                if record.name == rosbag2.METADATA_NAME:
+                    return  # the recovered file gets its own, with the counts it really holds
                 writer.add_metadata(record.name, dict(record.metadata))
                 report.metadata += 1
             elif opcode == ATTACHMENT:

@@ -94,7 +94,7 @@ class McapRecordingWriter:
 
     def __init__(self, path, *, chunk_size: int = 512 * 1024, chunk_seconds: float = 1.0,
                  compression: str = "zstd", compression_level: int | None = None, fsync: bool = True,
-                 library: str = ""):
+                 library: str = "", rosbag2_metadata: bool = True):
         if chunk_size < 1024:
             raise TugwarInputError(f"chunk_size = {chunk_size}; allowed: >= 1024 bytes")
         if not chunk_seconds > 0:
@@ -132,6 +132,23 @@ class McapRecordingWriter:
         Header(profile=PROFILE, library=library or "tugwar_ros").write(builder)
         self._write(builder.end())
         self._sync()
+        self._rosbag2_metadata = bool(rosbag2_metadata)
+        if self._rosbag2_metadata:  # as rosbag2 does when it opens a bag: no topics yet
+            self._add_rosbag2_metadata()
+
+    def _add_rosbag2_metadata(self) -> None:
+        """rosbag2's ``rosbag2`` Metadata record (its BagMetadata YAML) for this file as it stands."""
+        from tugwar_ros.recording import rosbag2
+
+        topics = []
+        for channel_id, channel in self._channels.items():
+            schema = self._schemas.get(channel.schema_id)
+            metadata = channel.metadata
+            topics.append((channel.topic, schema.name if schema else "", channel.message_encoding,
+                           metadata.get("offered_qos_profiles", ""), metadata.get("topic_type_hash", ""),
+                           self._channel_counts.get(channel_id, 0)))
+        self.add_metadata(rosbag2.METADATA_NAME, rosbag2.serialized_metadata(
+            self.path.name, topics, self._start_time, self._end_time, self._message_count))
 
     # -- low level -------------------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
@@ -346,6 +363,8 @@ class McapRecordingWriter:
             self._chunk = _OpenChunk()  # the chunk that could not be written is lost
         try:
             self.flush()
+            if self._rosbag2_metadata and not self.failure:  # rosbag2 writes it again on close, with the counts
+                self._add_rosbag2_metadata()
             self._closed = True
             self._write_summary()
         except RecordingWriteError:
