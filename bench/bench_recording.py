@@ -1,12 +1,12 @@
 """Benchmark of the recording side: throughput, size, replay timing; each against a baseline.
 
-1. Sustained recording throughput with zero loss.  A publisher *process* sends small messages
-   (std_msgs/Float64, 16 bytes serialized) at increasing rates for a few seconds each, over DDS
-   (LOCALHOST, reliable, deep queues); the recorder (RecorderNode in a SingleThreadedExecutor, one
-   core) must receive and write every one.  Baseline: a plain raw subscription that only counts,
-   same executor.  Printed per trial: the rate really offered by the publisher, what arrived, the
-   loss and the rate handled; then the highest sustained rate (min of offered and handled) with
-   zero loss, and MB/s (file bytes written for the recorder, payload for the baseline).
+1. ``tugwar record`` as shipped (its own process, its default queue depth, compression, chunking
+   and fsync), 20 s per trial at 5,000 and 20,000 msg/s: a publisher *process* sends numbered
+   std_msgs/Float64 messages (16 bytes serialized) over DDS (LOCALHOST, reliable); the file is
+   read back and every number checked.  Baseline: a plain raw subscription with the same queue
+   depth that only keeps the numbers (one executor, one core), same rates, same run.  Printed per
+   trial: what was offered, what arrived, the loss and its longest gap; then per rate the ratio of
+   the fractions delivered (recorder / baseline).
 2. Bytes per recorded lab-second for a synthetic lab-like message mix at the lab's rates (field/*
    200 Hz, swimmers/* 50 Hz, markers and status 10 Hz, /clock 100 Hz, 3 motors), written through
    the recorder's writer (zstd, lz4, none).  Baseline: the raw serialized bytes of the same messages.
@@ -16,7 +16,8 @@
    median and 99th percentile.  Baseline: the same messages published from memory by a plain
    sleep-until loop in the same process.
 
-Usage: ``python bench/bench_recording.py [--quick]``.  Uses its own ROS domain id.
+Usage: ``python bench/bench_recording.py [--quick] [--throughput-only]`` (about 3 minutes; the
+throughput trials alone 1.5).  Uses its own ROS domain id (``BENCH_DOMAIN_ID``, default 87).
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ os.environ.setdefault("AMENT_PREFIX_PATH", sys.prefix)
 
 import numpy as np  # noqa: E402
 
+from tugwar_ros.cli.record import DEFAULT_QUEUE_DEPTH as QUEUE_DEPTH  # noqa: E402 - what `tugwar record` uses
+
 DOMAIN = int(os.environ.get("BENCH_DOMAIN_ID", "87"))
 TOPIC = "/bench/data"
 
@@ -45,21 +48,21 @@ from rclpy.qos import QoSProfile
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64
 rate, seconds = float(sys.argv[1]), float(sys.argv[2])
+total = int(rate * seconds)
+payloads = [serialize_message(Float64(data=float(i))) for i in range(total)]  # every message its own number
 context = rclpy.Context(); rclpy.init(context=context, domain_id=int(sys.argv[3]))
 node = rclpy.create_node("bench_publisher", context=context)
 publisher = node.create_publisher(Float64, sys.argv[4], QoSProfile(depth=20000))
-deadline = time.monotonic() + 20
+deadline = time.monotonic() + 60
 while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
     time.sleep(0.01)
 time.sleep(0.5)
-payloads = [serialize_message(Float64(data=float(i))) for i in range(1000)]
-total = int(rate * seconds)
 start = time.monotonic()
 sent = 0
-while sent < total:
+while sent < total and time.monotonic() - start < seconds:  # a slow machine offers less, never longer
     due = int((time.monotonic() - start) * rate) + 1
     while sent < min(due, total):
-        publisher.publish(payloads[sent % 1000])
+        publisher.publish(payloads[sent])
         sent += 1
     time.sleep(0.0005)
 elapsed = time.monotonic() - start
@@ -76,96 +79,100 @@ def _spin_until(executor, condition, timeout):
     return condition()
 
 
-def throughput_trial(kind: str, rate: float, seconds: float, directory: Path) -> dict:
-    """One publisher process at ``rate`` for ``seconds``; ``kind`` = recorder or baseline."""
+def _losses(numbers, sent: int) -> tuple[int, int]:
+    """(messages missing, longest run of consecutive missing ones) among 0..sent-1."""
+    seen = np.zeros(sent, dtype=bool)
+    numbers = np.asarray(numbers, dtype=np.int64)
+    seen[numbers[(numbers >= 0) & (numbers < sent)]] = True
+    missing = ~seen
+    if not missing.any():
+        return 0, 0
+    edges = np.diff(np.concatenate([[0], missing.astype(np.int8), [0]]))
+    runs = np.flatnonzero(edges == -1) - np.flatnonzero(edges == 1)
+    return int(missing.sum()), int(runs.max())
+
+
+def _publisher(rate: float, seconds: float):
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN))
+    return subprocess.Popen([sys.executable, "-c", PUBLISHER_SCRIPT, str(rate), str(seconds), str(DOMAIN), TOPIC],
+                            stdout=subprocess.PIPE, text=True, env=environment)
+
+
+def cli_trial(rate: float, seconds: float, directory: Path, queue_depth: int | None = None) -> dict:
+    """``tugwar record`` as shipped (its defaults, or ``--queue-depth``), a publisher process at ``rate``."""
+    import signal
+    import struct
+
+    from tugwar_ros.recording.reader import iter_messages
+
+    path = directory / f"cli_{int(rate)}_{queue_depth or 'default'}.mcap"
+    command = [os.path.join(os.path.dirname(sys.executable), "tugwar"), "record", "-o", str(path), "--topics", TOPIC]
+    if queue_depth:
+        command += ["--queue-depth", str(queue_depth)]
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN))
+    recorder = subprocess.Popen(command, env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    publisher = _publisher(rate, seconds)
+    output, _ = publisher.communicate(timeout=seconds + 120)
+    time.sleep(1.0)  # the recorder takes what is still queued
+    recorder.send_signal(signal.SIGINT)
+    recorder.wait(timeout=60)
+    sent, publish_seconds = output.split()
+    numbers = [struct.unpack_from("<d", message.data, 4)[0] for message in iter_messages(path)]
+    missing, gap = _losses(numbers, int(sent))
+    return {"sent": int(sent), "publish_seconds": float(publish_seconds), "received": len(numbers),
+            "missing": missing, "gap": gap, "file_bytes": path.stat().st_size}
+
+
+def baseline_trial(rate: float, seconds: float) -> dict:
+    """A plain raw subscription that only keeps each message's number (one executor, one core)."""
+    import struct
+
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
-
-    from tugwar_ros.nodes.recorder import RecorderNode
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN)
     executor = SingleThreadedExecutor(context=context)
-    counter = {"n": 0, "bytes": 0, "first": None, "last": None}
-    path = directory / f"throughput_{int(rate)}.mcap"
-    if kind == "recorder":
-        node = RecorderNode(context=context, parameter_overrides=[
-            Parameter("output", value=str(path)), Parameter("topics", value=[TOPIC]),
-            Parameter("queue_depth", value=20000), Parameter("record_parameters", value=False),
-            Parameter("discovery_period", value=0.05)])
-    else:
-        node = rclpy.create_node("bench_baseline", context=context)
-
-        def count(data, info):
-            counter["n"] += 1
-            counter["bytes"] += len(data)
-
-        node.create_subscription(Float64, TOPIC, count, QoSProfile(depth=20000), raw=True)
+    node = rclpy.create_node("bench_baseline", context=context)
+    numbers = []
+    node.create_subscription(Float64, TOPIC, lambda data, info: numbers.append(struct.unpack_from("<d", data, 4)[0]),
+                             QoSProfile(depth=QUEUE_DEPTH), raw=True)  # the depth `tugwar record` uses by default
     executor.add_node(node)
-    publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER_SCRIPT, str(rate), str(seconds), str(DOMAIN), TOPIC],
-                                 stdout=subprocess.PIPE, text=True)
-    total = int(rate * seconds)
-
-    def received():
-        return node.message_count if kind == "recorder" else counter["n"]
-
-    started = None
-    last_count, last_change = 0, time.monotonic()
-    deadline = time.monotonic() + seconds + 30
-    while time.monotonic() < deadline:
+    publisher = _publisher(rate, seconds)
+    while publisher.poll() is None:
         executor.spin_once(timeout_sec=0.05)
-        count_now = received()
-        if count_now and started is None:
-            started = time.monotonic()
-        if count_now != last_count:
-            last_count, last_change = count_now, time.monotonic()
-        if count_now >= total or (count_now and time.monotonic() - last_change > 1.5):
-            break
-    finished = last_change
     output, _ = publisher.communicate(timeout=30)
-    sent, publish_seconds = output.split()
-    result = {"kind": kind, "rate": rate, "sent": int(sent), "received": received(),
-              "seconds": max(finished - (started or finished), 1e-9), "publish_seconds": float(publish_seconds)}
-    if kind == "recorder":
-        node.close()
-        result["file_bytes"] = path.stat().st_size
-        result["payload_bytes"] = 16 * result["received"]
-    else:
-        result["payload_bytes"] = counter["bytes"]
+    _spin_until(executor, lambda: False, 1.0)
     node.destroy_node()
     executor.shutdown()
     context.try_shutdown()
-    return result
+    sent, publish_seconds = output.split()
+    missing, gap = _losses(numbers, int(sent))
+    return {"sent": int(sent), "publish_seconds": float(publish_seconds), "received": len(numbers),
+            "missing": missing, "gap": gap, "file_bytes": 0}
 
 
 def bench_throughput(rates, seconds, directory) -> None:
-    print("1. sustained recording throughput (Float64, 16-byte messages, publisher in another process)")
-    print(f"   {'target/s':>8} {'kind':>9} {'sent':>7} {'offered/s':>9} {'received':>8} {'loss':>6} {'handled/s':>9} {'MB/s':>6}")
-    best = {"recorder": None, "baseline": None}
+    print(f"1. `tugwar record` as shipped (defaults: queue depth {QUEUE_DEPTH}, zstd, 0.5 s chunks, fsync), "
+          f"{seconds:.0f} s per "
+          "trial; Float64 messages (16 bytes) from a publisher process, reliable")
+    print(f"   {'target/s':>8} {'kind':>14} {'sent':>7} {'offered/s':>9} {'received':>8} {'lost':>6} {'lost %':>7} "
+          f"{'max gap':>7}")
+    results = {}
     for rate in rates:
-        for kind in ("baseline", "recorder"):
-            trial = throughput_trial(kind, rate, seconds, directory)
-            loss = trial["sent"] - trial["received"]
-            handled = trial["received"] / trial["seconds"]
+        for kind in ("baseline", "tugwar record"):
+            trial = baseline_trial(rate, seconds) if kind == "baseline" else cli_trial(rate, seconds, directory)
+            results[rate, kind] = trial
             offered = trial["sent"] / trial["publish_seconds"]
-            megabytes = (trial.get("file_bytes", trial["payload_bytes"])) / trial["seconds"] / 1e6
-            print(f"   {rate:8.0f} {kind:>9} {trial['sent']:7d} {offered:9.0f} {trial['received']:8d} {loss:6d} "
-                  f"{handled:9.0f} {megabytes:6.2f}", flush=True)
-            sustained = min(offered, handled)  # what was really offered and kept up with
-            if loss == 0 and trial["sent"] > 0 and (best[kind] is None or sustained > best[kind][0]):
-                best[kind] = sustained, handled, megabytes
-    for kind in ("baseline", "recorder"):
-        if best[kind]:
-            rate, handled, megabytes = best[kind]
-            print(f"   {kind}: sustained {rate:.0f} msg/s with zero loss ({megabytes:.2f} MB/s"
-                  f"{' written to the file' if kind == 'recorder' else ' of payload'})")
-        else:
-            print(f"   {kind}: lost messages at every rate tried")
-    if best["recorder"] and best["baseline"]:
-        print(f"   ratio recorder/baseline (sustained zero-loss msg/s): {best['recorder'][0] / best['baseline'][0]:.2f}")
+            print(f"   {rate:8.0f} {kind:>14} {trial['sent']:7d} {offered:9.0f} {trial['received']:8d} "
+                  f"{trial['missing']:6d} {100 * trial['missing'] / max(trial['sent'], 1):6.3f}% {trial['gap']:7d}",
+                  flush=True)
+    for rate in rates:
+        base, ours = results[rate, "baseline"], results[rate, "tugwar record"]
+        ratio = (ours["received"] / ours["sent"]) / max(base["received"] / base["sent"], 1e-9)
+        print(f"   {rate:.0f}/s: delivered fraction tugwar record / baseline = {ratio:.4f}")
 
 
 def lab_mix(seconds: float):
@@ -411,12 +418,15 @@ def bench_replay(seconds, directory) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer, shorter trials")
+    parser.add_argument("--quick", action="store_true", help="shorter trials (5 s instead of 20 s)")
+    parser.add_argument("--throughput-only", action="store_true", help="only section 1")
     args = parser.parse_args(argv)
-    rates = (5000, 10000, 20000) if args.quick else (5000, 10000, 20000, 30000, 45000)
+    rates = (5000, 20000)
     with tempfile.TemporaryDirectory(prefix="tugwar_bench_") as directory:
         directory = Path(directory)
-        bench_throughput(rates, 2.0 if args.quick else 3.0, directory)
+        bench_throughput(rates, 5.0 if args.quick else 20.0, directory)
+        if args.throughput_only:
+            return 0
         bench_size(10.0 if args.quick else 30.0, directory)
         bench_real_lab(3.0 if args.quick else 6.0, directory)
         bench_replay(3.0, directory)

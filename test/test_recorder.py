@@ -331,6 +331,13 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     listener.destroy_node()
 
 
+def test_the_cli_and_the_node_share_one_default_queue_depth():
+    from tugwar_ros.cli.record import DEFAULT_QUEUE_DEPTH
+    from tugwar_ros.nodes import recorder
+
+    assert DEFAULT_QUEUE_DEPTH == recorder.DEFAULT_QUEUE_DEPTH == 10_000
+
+
 def test_bad_parameters_are_refused(ros_context, tmp_path):
     with pytest.raises(TugwarInputError, match="regex"):
         recorder_node(ros_context, tmp_path / "a.mcap", topic_regex="(")
@@ -501,7 +508,8 @@ def test_a_full_disk_cuts_the_file_back_to_its_last_record_and_says_so_in_one_li
 
     path = tmp_path / "full.mcap"
     writer = McapRecordingWriter(path, chunk_size=4096, compression="none", fsync=False)
-    schema = writer.add_schema("std_msgs/msg/String", "ros2msg", mcap_schema.message_definition("std_msgs/msg/String").encode())
+    definition = mcap_schema.message_definition("std_msgs/msg/String").encode()
+    schema = writer.add_schema("std_msgs/msg/String", "ros2msg", definition)
     channel = writer.add_channel("/text", "cdr", schema, {})
     writer._file = _FullDisk(writer._file, budget=20_000)
     written = []
@@ -561,7 +569,8 @@ def test_record_on_a_full_disk_stops_with_one_line_and_a_finished_file(ros_conte
         node.destroy_node()
     assert process.returncode == 2, errors
     lines = [line for line in errors.splitlines() if not line.startswith("[")]  # rclpy's own log lines aside
-    assert len(lines) == 1 and lines[0].startswith("tugwar record: error: cannot write") and "File too large" in lines[0]
+    assert len(lines) == 1 and lines[0].startswith("tugwar record: error: cannot write")
+    assert "File too large" in lines[0]
     assert "Traceback" not in errors and path.stat().st_size <= 64 * 1024
     try:
         recorded = [m.data for m in mcap_reader.iter_messages(path)]  # the summary fitted

@@ -238,5 +238,6 @@ def test_report_says_how_many_messages_were_unreadable(tmp_path, capsys):
     goals = sum(topic["count"] for topic in result["topics"] if topic["topic"].endswith("/goal"))
     assert result["unreadable_messages"] > 0
     warning = capsys.readouterr().err.strip().splitlines()
-    assert len(warning) == 1 and f"{result['unreadable_messages']} messages in 1 damaged chunk(s) were unreadable" in warning[0]
+    said = f"{result['unreadable_messages']} messages in 1 damaged chunk(s) were unreadable"
+    assert len(warning) == 1 and said in warning[0]
     assert result["unreadable_messages"] <= poses + frequencies + goals - counted

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import sys
 
-
 import numpy as np
 
-from tugwar_ros.cli.arguments import add_frequency_grid, add_model_options, check_cells, frequency_grid, load_motors
-from tugwar_ros.cli.arguments import solver_options
+from tugwar_ros.cli.arguments import (add_frequency_grid, add_model_options, check_cells, frequency_grid, load_motors,
+                                      solver_options)
 from tugwar_ros.cli.output import check_outputs, csv_text, emit, json_text
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import motor_coefficients, transition_points, velocity_profile

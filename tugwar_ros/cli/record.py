@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-
-DEFAULT_QUEUE_DEPTH = 1000
+DEFAULT_QUEUE_DEPTH = 10_000  # the recorder node's default (nodes/recorder.py)
 MAX_QUEUE_DEPTH = 1_000_000
 MAX_CHUNK_SECONDS = 3600.0
 
@@ -17,9 +16,11 @@ def register(subparsers) -> None:
                         help="file to write (default: runs/<date-time>.mcap)")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC", default=[], help="record only these topics")
     parser.add_argument("--regex", default="", help="record topics whose full name matches this regex")
-    parser.add_argument("--exclude", default=None, help="never record topics matching this regex "
-                                                         "(default: /rosout, /parameter_events, hidden action/service topics)")
-    parser.add_argument("--lab", metavar="LAB.yaml", default="", help="save this lab file and its motor files in the recording")
+    parser.add_argument("--exclude", default=None,
+                        help="never record topics matching this regex "
+                             "(default: /rosout, /parameter_events, hidden action/service topics)")
+    parser.add_argument("--lab", metavar="LAB.yaml", default="",
+                        help="save this lab file and its motor files in the recording (they must parse)")
     parser.add_argument("--attach", nargs="+", metavar="FILE", default=[], help="other files to save in the recording")
     parser.add_argument("--duration", type=float, default=None, metavar="SECONDS", help="stop after this long")
     parser.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd", help="chunk compression")
@@ -27,7 +28,8 @@ def register(subparsers) -> None:
                         help="seconds per chunk at most: what SIGKILL or a power cut can lose (default: 0.5)")
     parser.add_argument("--queue-depth", type=int, default=DEFAULT_QUEUE_DEPTH, metavar="N",
                         help="subscription queue depth per topic (keep-last): messages a topic may have waiting "
-                             f"while the recorder is busy before the oldest are dropped (default: {DEFAULT_QUEUE_DEPTH})")
+                             "while the recorder is busy before the oldest are dropped "
+                             f"(default: {DEFAULT_QUEUE_DEPTH})")
     parser.add_argument("--use-sim-time", action="store_true", help="log times from /clock")
     parser.set_defaults(func=run)
 
@@ -35,10 +37,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from rclpy.parameter import Parameter
 
-    from tugwar_ros.errors import TugwarInputError
-    from tugwar_ros.nodes.recorder import run as record
-
     from tugwar_ros.io.schema import integer, number
+    from tugwar_ros.nodes.recorder import run as record
 
     if args.duration is not None:
         number(args.duration, "tugwar record", "--duration", 0.0, low_open=True)

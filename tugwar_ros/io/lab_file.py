@@ -212,7 +212,8 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
             if off_axis > AXIS_TOLERANCE:
                 raise TugwarInputError(
                     f"{here}: goal = {entry['goal']!r} is {off_axis:.3g} m off the motor's swimming line "
-                    f"(motors swim along rotation_axis {axis.round(6).tolist()}); allowed: position + s * rotation_axis")
+                    f"(motors swim along rotation_axis {axis.round(6).tolist()}); "
+                    "allowed: position + s * rotation_axis")
         error = _positive(entry, "fabrication_error", here, default=0.0, allow_zero=True)
         if error >= 1.0:
             raise TugwarInputError(f"{here}: fabrication_error = {error!r} is out of range; allowed: 0 <= error < 1")

@@ -29,12 +29,16 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.schema import integer, number
 from tugwar_ros.recording import metadata as mcap_metadata
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import schema as mcap_schema
 from tugwar_ros.recording.writer import McapRecordingWriter, RecordingWriteError
 
 DEFAULT_EXCLUDE = r"/rosout|/parameter_events|.*/_action/.*|.*/_service_event"
+# messages per topic that may wait while the recorder compresses and fsyncs a chunk: 2 s at 5,000 msg/s
+# (a 0.4 s stall on a loaded machine dropped 2,000 of them with a depth of 1,000)
+DEFAULT_QUEUE_DEPTH = 10_000
 
 
 def default_output_path(directory: str = "runs") -> Path:
@@ -108,7 +112,8 @@ class RecorderNode(Node):
         super().__init__(node_name, **kwargs)
 
         def declare(name, default, description):
-            return self.declare_parameter(name, default, ParameterDescriptor(description=description, read_only=True)).value
+            descriptor = ParameterDescriptor(description=description, read_only=True)
+            return self.declare_parameter(name, default, descriptor).value
 
         output = declare("output", "", "MCAP file to write; empty: runs/<date-time>.mcap")
         self._topics = [self._absolute(name) for name in declare(
@@ -120,19 +125,22 @@ class RecorderNode(Node):
         chunk_seconds = declare("chunk_seconds", 0.5, "seconds of data per chunk at most (what a crash can lose)")
         compression = declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
         fsync = declare("fsync", True, "fsync every completed chunk (durable against power loss)")
-        self._queue_depth = declare("queue_depth", 1000, "subscription queue depth (keep-last)")
+        self._queue_depth = declare("queue_depth", DEFAULT_QUEUE_DEPTH, "subscription queue depth per topic "
+                                    "(keep-last): messages waiting while the recorder is busy before the oldest "
+                                    "are dropped")
         lab_file = declare("lab_file", "", "lab file to save in the recording, with every motor file it names")
-        extra_files = [name for name in declare("metadata_files", [""], "other files to attach to the recording") if name]
+        extra_files = [name for name in declare("metadata_files", [""], "other files to attach to the recording")
+                       if name]
         self._record_parameters = declare("record_parameters", True, "save every discovered node's parameters")
         try:
             self._topic_regex = re.compile(regex) if regex else None
             self._exclude = re.compile(exclude) if exclude else None
         except re.error as error:
             raise TugwarInputError(f"recorder: bad topic regex: {error}") from None
-        if not self._discovery_period > 0:
-            raise TugwarInputError(f"recorder: discovery_period = {self._discovery_period}; allowed: > 0")
-        if self._queue_depth < 1:
-            raise TugwarInputError(f"recorder: queue_depth = {self._queue_depth}; allowed: >= 1")
+        number(self._discovery_period, "recorder", "discovery_period", 0.0, 3600.0, low_open=True)
+        number(chunk_seconds, "recorder", "chunk_seconds", 0.0, 3600.0, low_open=True)
+        integer(chunk_size, "recorder", "chunk_size", 1024, 1 << 30)
+        integer(self._queue_depth, "recorder", "queue_depth", 1, 1_000_000)
 
         from tugwar_ros import __version__
 
@@ -207,7 +215,8 @@ class RecorderNode(Node):
         with self._lock:
             self._known_nodes.add(full_name)
             self._saved_parameters.add(full_name)  # a service request still in flight is ignored
-            self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name, mcap_metadata.parameters_metadata(values))
+            self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name,
+                                      mcap_metadata.parameters_metadata(values))
 
     def close(self) -> None:
         """Finish the file (last chunk, summary, footer). Idempotent; the node stays usable."""

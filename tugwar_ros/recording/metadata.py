@@ -96,7 +96,8 @@ def parameter_value(value):
     kind = value.type
     return {1: lambda: value.bool_value, 2: lambda: value.integer_value, 3: lambda: value.double_value,
             4: lambda: value.string_value,
-            5: lambda: [int.from_bytes(b, "little") if isinstance(b, bytes) else int(b) for b in value.byte_array_value],
+            5: lambda: [int.from_bytes(b, "little") if isinstance(b, bytes) else int(b)
+                        for b in value.byte_array_value],
             6: lambda: list(value.bool_array_value), 7: lambda: list(value.integer_array_value),
             8: lambda: list(value.double_array_value),
             9: lambda: list(value.string_array_value)}.get(kind, lambda: None)()

@@ -9,8 +9,6 @@ write.  Reading also accepts the integer spelling of older files (version <= 8).
 
 from __future__ import annotations
 
-import yaml
-
 from tugwar_ros.errors import TugwarInputError
 
 INFINITE_NANOSECONDS = 9223372036854775807
@@ -67,8 +65,14 @@ def _duration(node, field: str):
 
     if not isinstance(node, dict) or "sec" not in node or "nsec" not in node:
         raise TugwarInputError(f"offered_qos_profiles: {field} must be a mapping with sec and nsec")
-    nanoseconds = int(node["sec"]) * 1_000_000_000 + int(node["nsec"])
-    return Duration(nanoseconds=min(nanoseconds, INFINITE_NANOSECONDS))
+    try:
+        nanoseconds = int(node["sec"]) * 1_000_000_000 + int(node["nsec"])
+    except (TypeError, ValueError, OverflowError):
+        raise TugwarInputError(f"offered_qos_profiles: {field} sec/nsec must be integers") from None
+    return Duration(nanoseconds=min(max(nanoseconds, 0), INFINITE_NANOSECONDS))
+
+
+MAX_DEPTH = 100_000  # a recorded history depth is capped: a publisher's queue is allocated from it
 
 
 def parse_profiles(text: str) -> list:
@@ -77,10 +81,9 @@ def parse_profiles(text: str) -> list:
 
     if not text or not text.strip():
         return []
-    try:
-        items = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        raise TugwarInputError(f"offered_qos_profiles is not YAML: {str(error).splitlines()[0]}") from None
+    from tugwar_ros.io.schema import load_yaml_text
+
+    items = load_yaml_text(text, "offered_qos_profiles")  # from a recording: capped like any YAML we read
     if not isinstance(items, list):
         raise TugwarInputError("offered_qos_profiles must be a YAML list of profiles")
     profiles = []
@@ -90,7 +93,11 @@ def parse_profiles(text: str) -> list:
         history = _code(_HISTORY, item.get("history", "keep_last"), "history")
         if history not in (1, 2):
             history = 1
-        depth = max(int(item.get("depth", 10) or 10), 1)
+        try:
+            depth = min(max(int(item.get("depth", 10) or 10), 1), MAX_DEPTH)
+        except (TypeError, ValueError, OverflowError):
+            raise TugwarInputError(f"offered_qos_profiles: depth = {str(item.get('depth'))[:30]!r} is not an "
+                                   "integer") from None
         reliability = _code(_RELIABILITY, item.get("reliability", "reliable"), "reliability")
         durability = _code(_DURABILITY, item.get("durability", "volatile"), "durability")
         liveliness = _code(_LIVELINESS, item.get("liveliness", "automatic"), "liveliness")

@@ -26,9 +26,12 @@ def ros_distro() -> str:
 
 def _profiles(text: str) -> list:
     """The channel's ``offered_qos_profiles`` YAML as the list version 9 embeds (not a string)."""
+    from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.io.schema import load_yaml_text
+
     try:
-        profiles = yaml.safe_load(text) if text else []
-    except yaml.YAMLError:
+        profiles = load_yaml_text(text, "offered_qos_profiles") if text else []
+    except TugwarInputError:  # a recovered file's channel may carry anything: leave the offers out
         return []
     return profiles if isinstance(profiles, list) else []
 
