@@ -134,6 +134,8 @@ def test_axis_overflow_far_positions_and_bombs_are_refused(tmp_path):
                      + [f"x{k}: &x{k} [{', '.join([f'*x{k - 1}'] * 9)}]" for k in range(1, 10)])
     with pytest.raises(TugwarInputError, match="aliases expand it"):
         load_lab(write(tmp_path, bomb + "\n", "bomb.yaml"))
-    many = good(fleet=[{"name": f"m{k}", "motor": "fig5", "position": [0, 0, 0]} for k in range(65)])
-    with pytest.raises(TugwarInputError, match="65 motors; allowed: 1..64"):
+    from tugwar_ros.io.lab_file import MAX_FLEET
+
+    many = good(fleet=[{"name": f"m{k}", "motor": "fig5", "position": [0, 0, 0]} for k in range(MAX_FLEET + 1)])
+    with pytest.raises(TugwarInputError, match=f"{MAX_FLEET + 1} motors; allowed: 1..{MAX_FLEET}"):
         load_lab(write(tmp_path, many))

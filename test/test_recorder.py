@@ -321,8 +321,9 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
         # the two subscriptions start and stop at slightly different moments, so either may have a
         # few more messages at either end; in between, every message is the same, in the same order
         assert aligned_with_edges(ours, theirs, edge=10), (topic, len(ours), len(theirs))
-    names = mcap_reader.read_summary(path).metadata_names
+    names = [name for name in mcap_reader.read_summary(path).metadata_names if name != "rosbag2"]
     assert len(names) == len(set(names))  # each node's parameters once, though the services answered too
+    assert mcap_reader.read_summary(path).metadata_names.count("rosbag2") == 2  # at open and at close, as rosbag2
     assert {"parameters/field_generator", "parameters/swimmer_simulator", "parameters/selector"} <= set(names)
     result = build_report(path, tmp_path / "report")
     assert set(result["motors"]) == set(lab.names) and all(m["samples"] > 10 for m in result["motors"].values())

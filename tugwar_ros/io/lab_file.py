@@ -41,7 +41,7 @@ FLEET_KEYS = ("name", "motor", "position", "goal", "fabrication_error")
 PHYSICAL_KEYS = ("magnetization", "wire_radius", "viscosity")
 NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")  # a valid ROS topic name token
 AXIS_TOLERANCE = 1e-9  # m: how far off its swimming line a goal may lie
-MAX_FLEET = 64  # motors in one lab (every control slot's table has a row per motor)
+MAX_FLEET = 10_000  # motors in one lab (the simulator runs 1000 at ~6x real time; the file cap bounds it too)
 MAX_DISTANCE = 1.0  # m: positions and goals lie within a metre of the origin (the lab is micrometres)
 
 
