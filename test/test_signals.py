@@ -116,3 +116,32 @@ def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, doma
     assert process.returncode == 0, errors
     assert "Traceback" not in errors and output.strip() == str(path)
     assert [message.log_time > 0 for message in mcap_reader.iter_messages(path)] == [True] * 50
+
+
+def test_lab_on_a_full_disk_stops_the_run_with_one_line(ros_context, domain_id, tmp_path):
+    """`tugwar lab --record` whose file may not grow past 48 KiB (RLIMIT_FSIZE: EFBIG, as a full disk):
+    one error line, no traceback, exit 2, and a file that reads back (or recovers) up to its last chunk."""
+    import resource
+
+    from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.recording.recover import recover
+
+    def limit_file_size():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (48 * 1024, 48 * 1024))
+
+    path = tmp_path / "lab.mcap"
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    process = subprocess.Popen([str(BIN / "tugwar"), "lab", "--record", str(path), "--timeout", "300",
+                                "--domain-id", str(domain_id)], env=environment, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, preexec_fn=limit_file_size)
+    _, errors = finish(process, timeout=300)
+    assert process.returncode == 2, errors
+    lines = [line for line in errors.splitlines() if not line.startswith("[")]  # the nodes' own log lines aside
+    assert len(lines) == 1 and lines[0].startswith("tugwar lab: error: cannot write"), errors
+    assert "File too large" in lines[0] and "Traceback" not in errors
+    try:
+        count = mcap_reader.read_summary(path).message_count
+    except TugwarInputError:
+        count = recover(path, tmp_path / "fixed.mcap").messages
+    assert count > 0 and path.stat().st_size <= 48 * 1024
