@@ -76,7 +76,8 @@ def make_observer(context, recording: Recording, names: list[str]):
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
-    node = Node("lab_observer", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    # hidden (a leading '_'): not a lab node, so the recorder does not save its parameters as one
+    node = Node("_lab_observer", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
     state = {"selected": ""}
 
     def on_poses(message):
@@ -183,6 +184,26 @@ def largest_drift(times: np.ndarray, axial: np.ndarray, selected: list[str], nam
     return drift
 
 
+MAX_DOMAIN_ID = 232  # ROS 2 domain ids: 0..232 (0..101 leave Linux's ephemeral ports alone)
+
+
+def check_lab_arguments(args) -> None:
+    """One line for a bad --domain-id, --params-dir, --json or --plot, before anything starts."""
+    import os
+
+    from tugwar_ros.cli.output import check_outputs
+
+    if args.domain_id is not None and not 0 <= args.domain_id <= MAX_DOMAIN_ID:
+        raise TugwarInputError(f"--domain-id = {args.domain_id} is out of range; allowed: 0..{MAX_DOMAIN_ID}")
+    if args.params_dir is not None and not Path(args.params_dir).is_dir():
+        raise TugwarInputError(f"--params-dir {args.params_dir}: no such directory; allowed: a directory of "
+                               "<node>_params.yaml files")
+    environment = os.environ.get("ROS_DOMAIN_ID", "")
+    if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
+        raise TugwarInputError(f"ROS_DOMAIN_ID = {environment[:20]!r} is invalid; allowed: 0..{MAX_DOMAIN_ID}")
+    check_outputs(args)
+
+
 def run(args) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -193,6 +214,7 @@ def run(args) -> int:
         raise TugwarInputError(f"--time-scale = {args.time_scale!r} is out of range; allowed: 0.01 .. 1000")
     if not (math.isfinite(args.timeout) and args.timeout > 0):
         raise TugwarInputError(f"--timeout = {args.timeout!r} is out of range; allowed: > 0 s")
+    check_lab_arguments(args)
     lab = load_lab(args.lab)
     missing = [m.name for m in lab.fleet if m.goal is None]
     if missing:
@@ -204,13 +226,17 @@ def run(args) -> int:
     domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
     from rclpy.signals import SignalHandlerOptions
 
+    from tugwar_ros.signals import StopSignals
+
     context = rclpy.Context()
-    # no rclpy signal handler: Ctrl-C raises KeyboardInterrupt in the spin loop below, which stops
-    # the lab and shuts its private context down cleanly
+    # no rclpy signal handler: SIGINT, SIGTERM and SIGHUP stop the spin loop below (StopSignals),
+    # the recording is finished, and further signals are ignored while the lab is torn down
     rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    nodes, executor = [], None
+    nodes, executor, recorder = [], None, None
     recording = Recording()
+    stop = StopSignals()
     try:
+        stop.__enter__()
         selector_overrides = {"model": args.model} if args.model else {}
         recorders = [] if args.no_record else [recorder_factory(lab, args.record)]
         if args.live is not None:
@@ -235,24 +261,35 @@ def run(args) -> int:
         from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
 
         simulator = next(node for node in nodes if isinstance(node, SwimmerSimulator))
-        while recording.mode != "done" and time.monotonic() - start < args.timeout:
+        while (recording.mode != "done" and time.monotonic() - start < args.timeout and not stop.received
+               and not (recorder is not None and recorder.failed)):
             executor.spin_once(timeout_sec=0.05)
         wall = time.monotonic() - start
         finished = recording.mode == "done"
         sim_time = simulator.now
+        stop.teardown()
         if recorder is not None:
+            recorder.raise_if_failed()  # disk full: the file finished as far as possible, one line
             recorder.close()
             print(f"tugwar lab: recorded {recorder.message_count} messages to {recorder.output_path} "
                   f"(tugwar report {recorder.output_path})", file=sys.stderr)
+        if stop.received:
+            print("tugwar lab: interrupted" if stop.name == "SIGINT" else f"tugwar lab: stopped by {stop.name}",
+                  file=sys.stderr)
+            return stop.exit_status
     except (KeyboardInterrupt, ExternalShutdownException):
         print("tugwar lab: interrupted", file=sys.stderr)
         return 130
     finally:
+        stop.teardown()
+        if recorder is not None:
+            recorder.close()
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         for node in nodes:
             node.destroy_node()
         context.try_shutdown()
+        stop.__exit__(None, None, None)
     return report(args, lab, recording, finished, wall, sim_time)
 
 

@@ -28,12 +28,29 @@ from pathlib import Path
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, DataEnd, Footer,
-                          Header, Metadata, MetadataIndex, Schema, Statistics, SummaryOffset)
+from mcap.records import (
+    Attachment,
+    AttachmentIndex,
+    Channel,
+    Chunk,
+    ChunkIndex,
+    DataEnd,
+    Footer,
+    Header,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+    SummaryOffset,
+)
 
 from tugwar_ros.errors import TugwarInputError
 
 MAGIC = b"\x89MCAP0\r\n"
+
+
+class RecordingWriteError(TugwarInputError):
+    """A write to the recording failed (disk full, I/O error): one line naming the file and the cause."""
 PROFILE = "ros2"
 COMPRESSIONS = ("zstd", "lz4", "none")
 
@@ -77,7 +94,7 @@ class McapRecordingWriter:
 
     def __init__(self, path, *, chunk_size: int = 512 * 1024, chunk_seconds: float = 1.0,
                  compression: str = "zstd", compression_level: int | None = None, fsync: bool = True,
-                 library: str = ""):
+                 library: str = "", rosbag2_metadata: bool = True):
         if chunk_size < 1024:
             raise TugwarInputError(f"chunk_size = {chunk_size}; allowed: >= 1024 bytes")
         if not chunk_seconds > 0:
@@ -91,9 +108,12 @@ class McapRecordingWriter:
         self._fsync = bool(fsync)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "wb")
+            # unbuffered: every record is one write, so a failed write (disk full) is seen at once and
+            # the file can be cut back to the end of the last complete record
+            self._file = open(self.path, "wb", buffering=0)
         except OSError as error:
             raise TugwarInputError(f"cannot write {self.path}: {error.strerror or error}") from None
+        self.failure = ""  # set once a write failed (disk full, I/O error): the file ends at its last good record
         self._schemas: dict[int, Schema] = {}
         self._schema_ids: dict[tuple, int] = {}
         self._channels: dict[int, Channel] = {}
@@ -112,16 +132,52 @@ class McapRecordingWriter:
         Header(profile=PROFILE, library=library or "tugwar_ros").write(builder)
         self._write(builder.end())
         self._sync()
+        self._rosbag2_metadata = bool(rosbag2_metadata)
+        if self._rosbag2_metadata:  # as rosbag2 does when it opens a bag: no topics yet
+            self._add_rosbag2_metadata()
+
+    def _add_rosbag2_metadata(self) -> None:
+        """rosbag2's ``rosbag2`` Metadata record (its BagMetadata YAML) for this file as it stands."""
+        from tugwar_ros.recording import rosbag2
+
+        topics = []
+        for channel_id, channel in self._channels.items():
+            schema = self._schemas.get(channel.schema_id)
+            metadata = channel.metadata
+            topics.append((channel.topic, schema.name if schema else "", channel.message_encoding,
+                           metadata.get("offered_qos_profiles", ""), metadata.get("topic_type_hash", ""),
+                           self._channel_counts.get(channel_id, 0)))
+        self.add_metadata(rosbag2.METADATA_NAME, rosbag2.serialized_metadata(
+            self.path.name, topics, self._start_time, self._end_time, self._message_count))
 
     # -- low level -------------------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
-        self._file.write(data)
+        view = memoryview(data)
+        try:
+            while view:
+                written = self._file.write(view)
+                view = view[written:]
+        except OSError as error:
+            self._fail(error)
         self.bytes_written += len(data)
 
     def _sync(self) -> None:
-        self._file.flush()
         if self._fsync:
-            os.fsync(self._file.fileno())
+            try:
+                os.fsync(self._file.fileno())
+            except OSError as error:
+                self._fail(error)
+
+    def _fail(self, error: OSError):
+        """Cut the file back to the end of its last complete record and raise :class:`RecordingWriteError`."""
+        if not self.failure:
+            self.failure = (f"cannot write {self.path}: {error.strerror or error}; the file keeps "
+                            f"{self._message_count} messages in completed chunks")
+        try:
+            os.ftruncate(self._file.fileno(), self.bytes_written)
+        except OSError:
+            pass
+        raise RecordingWriteError(self.failure) from None
 
     def _write_record(self, record) -> int:
         """Write one record outside chunks; returns its offset."""
@@ -176,6 +232,8 @@ class McapRecordingWriter:
         if chunk.count == 0:
             if self._closed:
                 raise ValueError("writer is closed")
+            if self.failure:
+                raise RecordingWriteError(self.failure)
             if channel_id not in self._channels:
                 raise ValueError(f"unknown channel id {channel_id}")
             chunk.start_time = chunk.end_time = log_time
@@ -231,7 +289,8 @@ class McapRecordingWriter:
         position = index_start
         for channel_id in sorted(chunk.index):
             entries = chunk.index[channel_id]
-            head = _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + 8 * len(entries), channel_id, 8 * len(entries))
+            head = _MESSAGE_INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + 8 * len(entries), channel_id,
+                                            8 * len(entries))
             body = struct.pack(f"<{len(entries)}Q", *entries)
             offsets[channel_id] = position
             pieces.append(head)
@@ -287,14 +346,33 @@ class McapRecordingWriter:
     def _check_open(self) -> None:
         if self._closed:
             raise ValueError("writer is closed")
+        if self.failure:
+            raise RecordingWriteError(self.failure)
 
     # -- summary ---------------------------------------------------------------------------------
     def close(self) -> None:
-        """Close the last chunk and write the summary and footer. Safe to call twice."""
+        """Close the last chunk and write the summary and footer. Safe to call twice.
+
+        After a failed write (disk full) the summary is still tried, once, without the chunk that
+        failed; if that fails too the file is left ending at its last complete record (``tugwar
+        recover`` rewrites it) and :class:`RecordingWriteError` is raised.
+        """
         if self._closed:
             return
-        self.flush()
-        self._closed = True
+        if self.failure:
+            self._chunk = _OpenChunk()  # the chunk that could not be written is lost
+        try:
+            self.flush()
+            if self._rosbag2_metadata and not self.failure:  # rosbag2 writes it again on close, with the counts
+                self._add_rosbag2_metadata()
+            self._closed = True
+            self._write_summary()
+        except RecordingWriteError:
+            self._closed = True
+            self._file.close()
+            raise
+
+    def _write_summary(self) -> None:
         builder = RecordBuilder()
         DataEnd(data_section_crc=0).write(builder)
         self._write(builder.end())
