@@ -26,7 +26,7 @@ from websockets.sync import client as websockets_client  # noqa: E402  (setup.py
 from tugwar_ros.cli.lab import build_lab_nodes  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
-from tugwar_ros.io.mcap_schema import message_definition  # noqa: E402
+from tugwar_ros.recording.schema import message_definition  # noqa: E402
 from tugwar_ros.live import LiveServer, check_port  # noqa: E402
 from tugwar_ros.nodes.live_view import LiveViewNode, live_view_factory  # noqa: E402
 

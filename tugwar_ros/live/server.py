@@ -1,7 +1,7 @@
 """The Foxglove WebSocket server of the live view, without ROS: topics in, CDR bytes through.
 
 Foxglove (protocol ``foxglove.websocket.v1``) gets one channel per topic, advertised with the
-topic's ``pkg/msg/Type`` schema in ``ros2msg`` encoding (the text :mod:`tugwar_ros.io.mcap_schema`
+topic's ``pkg/msg/Type`` schema in ``ros2msg`` encoding (the text :mod:`tugwar_ros.recording.schema`
 builds, the same the recorder writes into MCAP files) and message encoding ``cdr``; every message
 is the serialized bytes as received, so Foxglove decodes it exactly as it decodes a recording.
 """
@@ -9,7 +9,7 @@ is the serialized bytes as received, so Foxglove decodes it exactly as it decode
 from __future__ import annotations
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io import mcap_schema
+from tugwar_ros.recording import schema as mcap_schema
 
 DEFAULT_HOST = "127.0.0.1"  # loopback: nothing leaves this machine unless asked for
 DEFAULT_PORT = 8765  # Foxglove's default WebSocket port

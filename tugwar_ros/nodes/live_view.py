@@ -20,7 +20,7 @@ import re
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io import mcap_qos
+from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.live import DEFAULT_HOST, DEFAULT_PORT, MAX_TOPICS, LiveServer
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
@@ -83,7 +83,7 @@ class LiveViewNode(Node):
                 self._skip(topic, f"it has several types {types}")
                 continue
             try:
-                from tugwar_ros.io.mcap_schema import message_class
+                from tugwar_ros.recording.schema import message_class
 
                 message_type = message_class(types[0])
                 if not self.server.add_topic(topic, types[0]):
