@@ -7,9 +7,11 @@ publishes the frames on ``swimmers/poses`` and the truth on ``swimmers/true_pose
 control benchmark, which drives the planner without DDS.
 
 A frame is stamped with its exposure time (as a camera driver stamps the image), so a controller
-that reads the stamp knows how old its measurement is.  Exposures lie on the grid k / frame_rate;
-the simulator steps in its own step size, so an exposure is taken at the first step at or after
-its grid time and stamped with that step's time.
+that reads the stamp knows how old its measurement is.  Exposures lie on the grid
+start + k / frame_rate (k = 0, 1, ...; the index is counted, not summed, so the grid does not
+drift).  A caller that steps in its own step size gets each exposure at its first step at or after
+the grid time, stamped with that step's time; the swimmer simulator instead integrates exactly to
+every grid time (:attr:`Camera.next_exposure`), so its stamps lie on the grid.
 """
 
 from __future__ import annotations
@@ -20,15 +22,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+MAX_FRAME_RATE = 1000.0  # Hz: fast tracking cameras; also bounds the frames one simulator step may publish
+MAX_POSITION_NOISE = 1e-3  # m: beyond a microscope's field of view, no position is measured at all
+MAX_LATENCY = 10.0  # s: with MAX_FRAME_RATE at most 10,001 frames wait for delivery (bounded memory)
+TIME_TOLERANCE = 1e-9  # s: a call this close to a grid time is at it (stamps resolve 1 ns)
+
 
 @dataclass(frozen=True)
 class CameraSpec:
     """The camera of a lab file's ``camera:`` block, SI units.
 
     Attributes:
-        frame_rate: frames per second, Hz (> 0).
-        position_noise: standard deviation of the tracking error on each axis, m (>= 0).
-        latency: time from exposure to delivery, s (>= 0).
+        frame_rate: frames per second, Hz (0 < frame_rate <= MAX_FRAME_RATE).
+        position_noise: standard deviation of the tracking error on each axis, m (0 .. MAX_POSITION_NOISE).
+        latency: time from exposure to delivery, s (0 .. MAX_LATENCY).
     """
 
     frame_rate: float
@@ -36,12 +43,14 @@ class CameraSpec:
     latency: float = 0.0
 
     def __post_init__(self):
-        if not (math.isfinite(self.frame_rate) and self.frame_rate > 0):
-            raise ValueError(f"frame_rate = {self.frame_rate!r}; allowed: a finite number > 0 (Hz)")
-        if not (math.isfinite(self.position_noise) and self.position_noise >= 0):
-            raise ValueError(f"position_noise = {self.position_noise!r}; allowed: a finite number >= 0 (m)")
-        if not (math.isfinite(self.latency) and self.latency >= 0):
-            raise ValueError(f"latency = {self.latency!r}; allowed: a finite number >= 0 (s)")
+        for name, value, low_open, high, unit in (("frame_rate", self.frame_rate, True, MAX_FRAME_RATE, "Hz"),
+                                                   ("position_noise", self.position_noise, False,
+                                                    MAX_POSITION_NOISE, "m"),
+                                                   ("latency", self.latency, False, MAX_LATENCY, "s")):
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and math.isfinite(value) and (value > 0 if low_open else value >= 0) and value <= high):
+                low = "0 <" if low_open else "0 <="
+                raise ValueError(f"{name} = {value!r}; allowed: a number {low} {name} <= {high:g} ({unit})")
 
     @property
     def frame_period(self) -> float:
@@ -61,7 +70,9 @@ class Camera:
 
     Use: every simulation step call :meth:`observe` with the step's time and the true positions;
     it exposes a frame when one is due and returns the frames whose delivery time has come, oldest
-    first.  :meth:`reset` starts over (same seed: the same noise sequence).
+    first.  :meth:`deliver` returns due frames without exposing.  Time going back (a sim-time
+    restart) starts the camera over at that time; :meth:`reset` does so explicitly (same seed:
+    the same noise sequence).  The noise is drawn from ``numpy.random.default_rng(seed)``.
     """
 
     def __init__(self, spec: CameraSpec, seed: int = 0):
@@ -71,21 +82,39 @@ class Camera:
 
     def reset(self, start: float = 0.0) -> None:
         self.rng = np.random.default_rng(self.seed)
-        self.next_exposure = float(start)  # grid time of the next exposure, s
-        self.pending: deque[Frame] = deque()
+        self.start = float(start)  # s: exposure k is at start + k / frame_rate
+        self.frame_index = 0  # k of the next exposure
+        self.last_time = -math.inf  # s: the latest time observed
+        self.pending: deque[Frame] = deque()  # exposed, not yet delivered, oldest first
+        self.exposed = 0  # frames exposed since the reset
+        self.delivered = 0  # frames delivered since the reset
+
+    @property
+    def next_exposure(self) -> float:
+        """Grid time of the next exposure, s."""
+        return self.start + self.frame_index / self.spec.frame_rate
 
     def observe(self, time: float, true_positions: np.ndarray) -> list[Frame]:
         """Expose a frame if one is due at ``time`` (s); return the frames delivered by ``time``."""
-        true_positions = np.asarray(true_positions, dtype=float)
-        if time < self.next_exposure - self.spec.frame_period:  # time went back (sim-time reset)
+        time = float(time)
+        if not math.isfinite(time):
+            raise ValueError(f"time = {time!r}; allowed: a finite number (s)")
+        if time < self.last_time - TIME_TOLERANCE:  # time went back (sim-time restart): start over
             self.reset(time)
-        if time >= self.next_exposure - 1e-12:
+        self.last_time = max(self.last_time, time)
+        if time >= self.next_exposure - TIME_TOLERANCE:
+            true_positions = np.asarray(true_positions, dtype=float)
             noise = self.rng.standard_normal(true_positions.shape) * self.spec.position_noise
-            self.pending.append(Frame(stamp=float(time), positions=true_positions + noise))
-            # the next grid time after this one; a long step skips frames rather than bunching them
-            periods = math.floor((time - self.next_exposure) / self.spec.frame_period + 1e-9) + 1
-            self.next_exposure += periods * self.spec.frame_period
+            self.pending.append(Frame(stamp=time, positions=true_positions + noise))
+            self.exposed += 1
+            # the first grid time after this one: a step longer than a frame skips frames, never bunches them
+            self.frame_index = math.floor((time - self.start + TIME_TOLERANCE) * self.spec.frame_rate) + 1
+        return self.deliver(time)
+
+    def deliver(self, time: float) -> list[Frame]:
+        """The frames exposed at least ``latency`` before ``time`` (s) and not yet delivered, oldest first."""
         delivered = []
-        while self.pending and self.pending[0].stamp + self.spec.latency <= time + 1e-12:
+        while self.pending and self.pending[0].stamp + self.spec.latency <= time + TIME_TOLERANCE:
             delivered.append(self.pending.popleft())
+        self.delivered += len(delivered)
         return delivered
