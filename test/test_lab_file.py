@@ -112,3 +112,48 @@ def test_duplicate_names_bad_yaml_missing_file_and_bad_motor(tmp_path):
                       "motor.yaml")
     with pytest.raises(TugwarInputError, match="chirality = 2"):
         load_lab(write(tmp_path, good(fleet=[{"name": "a", "motor": str(bad_motor), "position": [0, 0, 0]}])))
+
+
+def test_camera_block_is_optional_and_parsed_in_si_units(tmp_path):
+    from tugwar_ros.model.camera import CameraSpec
+
+    assert load_lab(write(tmp_path, good())).camera is None  # absent: the poses are the truth
+    assert load_lab(write(tmp_path, good(camera=None))).camera is None
+    lab = load_lab(write(tmp_path, good(camera={"frame_rate": 30, "position_noise": 2.0e-7, "latency": 0.05})))
+    assert lab.camera == CameraSpec(frame_rate=30.0, position_noise=2.0e-7, latency=0.05)
+    assert load_lab(write(tmp_path, good(camera={"frame_rate": 12.5}))).camera == CameraSpec(12.5, 0.0, 0.0)
+
+
+def test_shipped_camera_lab_is_the_default_lab_seen_by_a_camera():
+    from tugwar_ros.model.camera import CameraSpec
+
+    default, seen = load_lab(REPO / "config" / "lab.yaml"), load_lab(REPO / "config" / "lab_camera.yaml")
+    assert seen.camera == CameraSpec(frame_rate=30.0, position_noise=2.0e-7, latency=0.05)
+    assert default.camera is None
+    assert seen.names == default.names and seen.seed == default.seed
+    assert np.array_equal(seen.positions(), default.positions()) and np.array_equal(seen.goals(), default.goals())
+    assert [m.fabrication_error for m in seen.fleet] == [m.fabrication_error for m in default.fleet]
+    assert [m.motor for m in seen.fleet] == [m.motor for m in default.fleet]
+
+
+@pytest.mark.parametrize("camera, words", [
+    ("fast", ["camera = 'fast'", "a mapping with keys frame_rate, position_noise, latency"]),
+    ({"position_noise": 1e-7}, ["camera", "missing key 'frame_rate'"]),
+    ({"frame_rate": 30, "exposure": 0.01}, ["camera", "unknown key 'exposure'", "allowed: frame_rate"]),
+    ({"frame_rate": 0}, ["camera: frame_rate = 0", "allowed: a number > 0"]),
+    ({"frame_rate": "30 fps"}, ["camera: frame_rate = '30 fps'", "allowed: a number > 0"]),
+    ({"frame_rate": 5000.0}, ["camera: frame_rate = 5000.0", "allowed: 0 < frame_rate <= 1000 (Hz)"]),
+    ({"frame_rate": 30, "position_noise": -1e-7}, ["position_noise = -1e-07", "a number >= 0"]),
+    ({"frame_rate": 30, "position_noise": 0.5}, ["position_noise = 0.5", "0 <= position_noise <= 0.001 (m)"]),
+    ({"frame_rate": 30, "latency": math.inf}, ["latency = inf", "a number >= 0"]),
+    ({"frame_rate": 30, "latency": 60}, ["latency = 60", "0 <= latency <= 10 (s)"]),
+    ({"frame_rate": 30, "latency": True}, ["latency = True", "a number >= 0"]),
+])
+def test_bad_camera_blocks_are_one_line(tmp_path, camera, words):
+    path = write(tmp_path, good(camera=camera))
+    with pytest.raises(TugwarInputError) as error:
+        load_lab(path)
+    message = str(error.value)
+    assert "\n" not in message and str(path) in message
+    for word in words:
+        assert word in message

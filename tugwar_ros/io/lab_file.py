@@ -6,7 +6,8 @@ characteristic_frequency: 6.2832  # Omega, rad/s, at reference_field (f = 2 pi F
 reference_field: 0.005            # T; Omega is linear in the field amplitude (Eq 15)
 rotation_axis: [0.0, 0.0, 1.0]    # optional, the field's rotation axis = the swimming axis, lab frame
 temperature: 0.0                  # optional, K; > 0 adds Brownian motion (needs `physical`)
-seed: 1                           # optional, seeds fabrication error and thermal noise
+seed: 1                           # optional, seeds fabrication error, thermal noise and the camera
+camera: {frame_rate: 30.0, position_noise: 2.0e-7, latency: 0.05}  # optional: Hz, m, s (see below)
 fleet:
   - {name: alpha, motor: motors/fig5.yaml, position: [0.0, 0.0, 0.0], goal: [0.0, 0.0, 2.0e-5],
      fabrication_error: 0.0}      # goal and fabrication_error (3 sigma, relative) are optional
@@ -15,7 +16,10 @@ fleet:
 Instead of ``characteristic_frequency`` a lab may give the physical parameters of Eq (15),
 ``physical: {magnetization: A/m, wire_radius: m, viscosity: Pa s}``; Omega then follows from
 :class:`~tugwar_ros.model.units.PhysicalScales` at ``reference_field``, and thermal noise becomes
-available.  Motor paths are relative to the lab file, or to the shipped ``config/`` directory.
+available.  The optional ``camera`` block makes the simulator publish ``swimmers/poses`` as a
+microscope camera sees them (:class:`~tugwar_ros.model.camera.CameraSpec`: ``frame_rate`` Hz
+required, ``position_noise`` m and ``latency`` s default 0); without it the poses are the truth.
+Motor paths are relative to the lab file, or to the shipped ``config/`` directory.
 Every error is one :class:`TugwarInputError` line naming the file, the key, the value and what is
 allowed.
 """
@@ -33,13 +37,15 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.mapping import check_keys
 from tugwar_ros.io.motor_file import load_motor, read_yaml
 from tugwar_ros.io.paths import config_directory
+from tugwar_ros.model.camera import MAX_FRAME_RATE, MAX_LATENCY, MAX_POSITION_NOISE, CameraSpec
 from tugwar_ros.model.motor import Motor
 from tugwar_ros.model.units import WATER_VISCOSITY, PhysicalScales
 
 LAB_KEYS = ("length_scale", "characteristic_frequency", "reference_field", "physical", "rotation_axis",
-            "temperature", "seed", "fleet", "description")
+            "temperature", "seed", "camera", "fleet", "description")
 FLEET_KEYS = ("name", "motor", "position", "goal", "fabrication_error")
 PHYSICAL_KEYS = ("magnetization", "wire_radius", "viscosity")
+CAMERA_KEYS = ("frame_rate", "position_noise", "latency")
 NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")  # a valid ROS topic name token
 AXIS_TOLERANCE = 1e-9  # m: how far off its swimming line a goal may lie
 
@@ -68,7 +74,8 @@ class Lab:
         fleet: the motors, in fleet order (the order of ``swimmers/poses``).
         physical: the Eq (15) scales when the file gave them (needed for thermal noise), else None.
         temperature: K, 0 = no thermal noise.
-        seed: random seed for fabrication error and noise.
+        seed: random seed for fabrication error, thermal noise and the camera's noise.
+        camera: the lab's camera (``swimmers/poses`` are its frames), None: poses are the truth.
     """
 
     path: Path
@@ -80,6 +87,7 @@ class Lab:
     physical: PhysicalScales | None = None
     temperature: float = 0.0
     seed: int = 0
+    camera: CameraSpec | None = None
     description: str = field(default="", compare=False)
 
     @property
@@ -113,6 +121,25 @@ def _positive(data: dict, key: str, where: str, *, default=None, allow_zero: boo
         allowed = "a number >= 0" if allow_zero else "a number > 0"
         raise TugwarInputError(f"{where}: {key} = {value!r} is out of range; allowed: {allowed}")
     return float(value)
+
+
+def _camera(block, where: str) -> CameraSpec:
+    """The ``camera`` block: frame_rate Hz (required), position_noise m and latency s (default 0), bounded."""
+    if not isinstance(block, dict):
+        raise TugwarInputError(f"{where}: camera = {block!r} is invalid; allowed: a mapping with keys "
+                               f"{', '.join(CAMERA_KEYS)}")
+    here = f"{where}: camera"
+    check_keys(block, here, CAMERA_KEYS, required=("frame_rate",))
+    values = {"frame_rate": _positive(block, "frame_rate", here),
+              "position_noise": _positive(block, "position_noise", here, default=0.0, allow_zero=True),
+              "latency": _positive(block, "latency", here, default=0.0, allow_zero=True)}
+    for key, high, unit in (("frame_rate", MAX_FRAME_RATE, "Hz"), ("position_noise", MAX_POSITION_NOISE, "m"),
+                            ("latency", MAX_LATENCY, "s")):
+        if values[key] > high:
+            low = "0 <" if key == "frame_rate" else "0 <="
+            raise TugwarInputError(f"{here}: {key} = {block[key]!r} is out of range; allowed: {low} {key} <= "
+                                   f"{high:g} ({unit})")
+    return CameraSpec(**values)
 
 
 def _vector(value, where: str, key: str) -> np.ndarray:
@@ -183,6 +210,7 @@ def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
     seed = data.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise TugwarInputError(f"{source}: seed = {seed!r} is invalid; allowed: an integer >= 0")
+    camera = _camera(data["camera"], source) if data.get("camera") is not None else None
     fleet_data = data.get("fleet")
     if not isinstance(fleet_data, list) or not fleet_data:
         raise TugwarInputError(f"{source}: fleet = {fleet_data!r} is invalid; allowed: a non-empty list of "
@@ -220,7 +248,7 @@ def lab_from_mapping(data, path: Path | str = "lab") -> Lab:
                                  fabrication_error=error))
     return Lab(path=path, length_scale=length_scale, characteristic_frequency=float(characteristic_frequency),
                reference_field=reference_field, rotation_axis=axis, fleet=tuple(fleet), physical=physical,
-               temperature=temperature, seed=seed, description=str(data.get("description", "")))
+               temperature=temperature, seed=seed, camera=camera, description=str(data.get("description", "")))
 
 
 def default_lab_path() -> Path:
