@@ -1,5 +1,5 @@
 """swimmer_simulator: the model's mean velocity over real DDS, topics, /clock, stale field, reset,
-NaN input, thermal noise (Eq 46) and fabrication error."""
+NaN input, thermal noise (Eq 46), fabrication error, and the camera (frames vs. the recorded truth)."""
 
 import math
 
@@ -128,6 +128,7 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     assert all(abs(m.pose.orientation.x ** 2 + m.pose.orientation.y ** 2 + m.pose.orientation.z ** 2
                    + m.pose.orientation.w ** 2 - 1.0) < 1e-9 for m in markers)
     assert [m.ns for m in markers] == ["m0", "m0", "m1", "m1", "m1"]
+    assert simulator.camera is None and "/swimmers/true_poses" not in dict(watcher.node.get_topic_names_and_types())
     assert np.abs(simulator.fleet.displacement()).max() > 1e-6
     # reset service: every motor back at its start
     client = watcher.node.create_client(Empty, "reset")
@@ -240,3 +241,88 @@ def test_a_stopped_tug_of_war_motor_settles_on_the_lattice_of_its_slipping_helix
     assert np.ptp(settled) > spacing  # it did move on between the stops ...
     residue = (settled - settled[0]) / spacing
     assert np.allclose(residue, np.round(residue), atol=0.02)  # ... but always stopped on the lattice
+
+
+def recorded(path, topic, message_type):
+    """(log time s, publish time ns, message) of every recorded message on ``topic``, in log-time order."""
+    from rclpy.serialization import deserialize_message
+
+    from tugwar_ros.io.mcap_reader import iter_messages
+
+    return [(m.log_time * 1e-9, m.publish_time, deserialize_message(m.data, message_type))
+            for m in iter_messages(path, topics=[topic])]
+
+
+def test_camera_frames_are_on_the_grid_delayed_noisy_seeded_and_the_truth_is_recorded(tmp_path, running):
+    """Two locked motors swim at constant speed (+-4 um/s at 2 Hz: fig3_p0 and fig3_p4 lock up to
+    9 and 4.5 Hz), so the truth is a straight line in time and every frame's error is its noise."""
+    from tugwar_ros.model.camera import Camera, CameraSpec, camera_seed
+    from tugwar_ros.nodes.recorder import RecorderNode
+
+    rate, sigma, latency = 25.0, 2.0e-7, 0.1
+    lab = make_lab(tmp_path, ["fig3_p0", "fig3_p4"], seed=5,
+                   camera={"frame_rate": rate, "position_noise": sigma, "latency": latency})
+    executor, generator, simulator, watcher = running(lab, 2.0)
+    recorder = RecorderNode(context=executor.context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("output", value=str(tmp_path / "run.mcap")),
+        Parameter("fsync", value=False), Parameter("discovery_period", value=0.05)])
+    executor.add_node(recorder)
+    assert spin_until(executor, lambda: "/swimmers/true_poses" in recorder.recorded_topics
+                      and "/swimmers/poses" in recorder.recorded_topics, 10.0)  # the default topic set
+    assert spin_until(executor, lambda: watcher.poses and stamp(watcher.poses[-1]) > 14.0, 60.0)
+    executor.remove_node(recorder)
+    recorder.close()
+    frames = recorded(tmp_path / "run.mcap", "/swimmers/poses", PoseArray)
+    truth = recorded(tmp_path / "run.mcap", "/swimmers/true_poses", PoseArray)
+    assert len(frames) > 200 and len(truth) > 40
+
+    # stamps on the exposure grid k / frame_rate, none missing
+    frame_stamps = np.array([stamp(m) for _, _, m in frames])
+    index = np.round(frame_stamps * rate).astype(int)
+    assert np.allclose(frame_stamps, index / rate, atol=2e-9)
+    assert np.array_equal(index, np.arange(index[0], index[0] + len(index)))
+    # delivered `latency` after the exposure: published in the first step whose state (the truth's
+    # stamp) reached exposure + latency; DDS source times order the two topics of one process
+    truth_stamps = np.array([stamp(m) for _, _, m in truth])
+    truth_published = np.array([published for _, published, _ in truth])
+    checked = 0
+    for (_, published, _), exposure in zip(frames, frame_stamps):
+        before = np.searchsorted(truth_published, published) - 1
+        if before < 0 or before + 1 >= len(truth):
+            continue
+        assert truth_stamps[before] < exposure + latency - 1e-9 <= truth_stamps[before + 1], exposure
+        checked += 1
+    assert checked > 200
+    # the frames carry the log time of their delivery, the truth its own step's
+    assert all(logged >= stamp(m) + latency - 0.25 for logged, _, m in frames)
+
+    # the truth is a straight line per motor (locked motors); each frame's error is its noise
+    def xyz(message):
+        return np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses])
+
+    late = truth_stamps > 3.0  # after the locking transient
+    true_positions = np.array([xyz(m) for _, _, m in truth])[late]
+    fits = [np.polyfit(truth_stamps[late], true_positions[:, row, 2], 1) for row in range(2)]
+    assert fits[0][0] > 3e-6 and fits[1][0] < -3e-6  # m/s: the two motors swim apart
+    for row in range(2):
+        assert np.abs(np.polyval(fits[row], truth_stamps[late]) - true_positions[:, row, 2]).max() < 1e-11
+    use = frame_stamps > 3.0
+    measured = np.array([xyz(m) for _, _, m in frames])[use]
+    expected = np.repeat(lab.positions()[None], use.sum(), axis=0)
+    for row in range(2):
+        expected[:, row, 2] = np.polyval(fits[row], frame_stamps[use])
+    errors = measured - expected  # (K, 2, 3)
+    count = errors.shape[0]
+    assert np.std(errors) == pytest.approx(sigma, rel=0.1)
+    # unbiased: a frame stamped at its delivery instead of its exposure would be off by v * latency = 0.4 um
+    assert np.all(np.abs(errors.mean(axis=0)) < 4 * sigma / math.sqrt(count))
+    # seeded from the lab's seed: exactly the camera model's draws for these exposures
+    camera = Camera(CameraSpec(rate, sigma), seed=camera_seed(lab.seed))  # latency 0: each frame at once
+    draws = np.array([camera.observe(k / rate, np.zeros((2, 3)))[0].positions for k in range(index[-1] + 1)])
+    assert np.allclose(errors, draws[index[use]], rtol=0, atol=1e-12)
+
+    # per-motor poses are the truth: each equals the true_poses message of its stamp
+    by_stamp = {round(t, 6): xyz(m) for t, m in zip(truth_stamps, (m for _, _, m in truth))}
+    pose = watcher.pose["m1"][len(watcher.pose["m1"]) // 2]
+    position = pose.pose.position
+    assert np.array_equal(by_stamp[round(stamp(pose), 6)][1], [position.x, position.y, position.z])

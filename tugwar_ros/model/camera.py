@@ -118,3 +118,9 @@ class Camera:
             delivered.append(self.pending.popleft())
         self.delivered += len(delivered)
         return delivered
+
+
+def camera_seed(lab_seed: int) -> int:
+    """The camera's seed from the lab's ``seed``: seed + 2 (the fleet draws its fabrication error from
+    ``seed`` and its thermal noise from ``seed + 1``), so the three streams differ and each repeats."""
+    return int(lab_seed) + 2

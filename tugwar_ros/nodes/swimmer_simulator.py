@@ -8,6 +8,12 @@ the newest field sample.  A field older than ``field_timeout`` counts as no fiel
 warning.  Motors swim along the rotation axis.  Options from the lab file: a fabrication error per
 motor (seeded) and thermal noise (Eq 46, seeded; needs the lab's physical units).
 
+Camera: with a lab-file ``camera`` block, ``swimmers/poses`` are the camera's frames
+(:mod:`tugwar_ros.model.camera`: exposed on the grid k / frame_rate of this node's time, the
+integration lands exactly on every exposure; Gaussian noise per axis, seeded from the lab's seed;
+published ``latency`` after the exposure, stamped with the exposure time), and the truth goes to
+``swimmers/true_poses`` at ``publish_rate``.  Per-motor topics and markers always show the truth.
+
 Sim time: with ``use_sim_time`` true this node is the clock: it advances time by ``time_scale`` x
 the wall time every 1 / ``clock_rate`` wall seconds and publishes ``/clock``; the other nodes follow.
 """
@@ -31,6 +37,7 @@ from std_srvs.srv import Empty
 from visualization_msgs.msg import Marker, MarkerArray
 
 from tugwar_ros.io.lab_file import Lab, load_lab
+from tugwar_ros.model.camera import TIME_TOLERANCE, Camera, Frame, camera_seed
 from tugwar_ros.model.fleet import FieldHistory, Fleet
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
@@ -100,6 +107,12 @@ class SwimmerSimulator(Node):
         self.last_field_time = None  # for the stale warning
         frame = self.config["frame_id"]
         self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses", 10)
+        self.camera = None  # with a camera: swimmers/poses are its frames, swimmers/true_poses the truth
+        self.true_poses_publisher = None
+        self.frames: list[Frame] = []  # delivered, to publish at the end of this tick
+        if self.lab.camera is not None:
+            self.camera = Camera(self.lab.camera, seed=camera_seed(self.lab.seed))
+            self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", 10)
         self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", 10)
         self.pose_publishers, self.helix_publishers = [], []
         if self.config["per_motor_topics"]:
@@ -112,6 +125,9 @@ class SwimmerSimulator(Node):
         self.pose_array = PoseArray()
         self.pose_array.header.frame_id = frame
         self.pose_array.poses = [Pose(orientation=orientation) for _ in self.names]
+        self.frame_array = PoseArray()  # reused for every camera frame
+        self.frame_array.header.frame_id = frame
+        self.frame_array.poses = [Pose(orientation=orientation) for _ in self.names]
         self.helix_names = [[f"{name}/helix_{k + 1}" for k in np.flatnonzero(self.fleet.mask[row])]
                             for row, name in enumerate(self.names)]
         self.motor_messages = []  # reused each publish: only stamps and numbers change
@@ -125,6 +141,10 @@ class SwimmerSimulator(Node):
         self.axis_rotation = np.array([q.x, q.y, q.z, q.w])
         self.timer = self.create_timer(1.0 / self.config["clock_rate"], self.tick, clock=self.steady)
         noise = f", thermal noise at {self.lab.temperature:g} K" if self.fleet.noise_factor is not None else ""
+        if self.camera is not None:
+            spec = self.camera.spec
+            noise += (f"; camera {spec.frame_rate:g} fps, {spec.position_noise * 1e6:g} um noise, "
+                      f"{spec.latency * 1e3:g} ms latency on swimmers/poses (truth on swimmers/true_poses)")
         errors = [m.fabrication_error for m in self.lab.fleet]
         self.get_logger().info(
             f"{len(self.names)} motors from {self.lab.path} ({', '.join(self.names[:6])}"
@@ -179,6 +199,11 @@ class SwimmerSimulator(Node):
         else:
             self.now = (self.get_clock().now().nanoseconds - self.origin_ns) * 1e-9
         self.advance_to(self.now)
+        if self.camera is not None:
+            self.frames += self.camera.deliver(self.state_time)
+            for frame in self.frames:
+                self.publish_frame(frame)
+            self.frames.clear()
         if self.now - self.last_publish >= 1.0 / self.config["publish_rate"] - 1e-9:
             self.last_publish = self.now
             self.publish()
@@ -201,17 +226,34 @@ class SwimmerSimulator(Node):
         self.field.forget_before(self.state_time)
 
     def _integrate(self, target: float, with_field: bool) -> None:
+        """Advance the fleet to ``target`` (at most one step short), exposing every camera frame on the way."""
+        if self.camera is not None:
+            while self.camera.next_exposure <= target + TIME_TOLERANCE:
+                self._steps(self.camera.next_exposure, with_field, land=True)
+                self.frames += self.camera.observe(self.state_time, self.fleet.positions())
+        self._steps(target, with_field)
+
+    def _steps(self, target: float, with_field: bool, land: bool = False) -> None:
+        """RK4 steps of ``max_step`` up to ``target``; with ``land``, equal steps of at most
+        ``max_step`` that end exactly at ``target`` (a camera exposure)."""
         step = self.config["max_step"]
-        steps = int(math.floor((target - self.state_time) / step + 1e-9))
-        if steps <= 0:
-            return
+        span = target - self.state_time
+        if land:
+            steps = int(math.ceil(span / step - 1e-9))
+            if steps <= 0:
+                return
+            step = span / steps
+        else:
+            steps = int(math.floor(span / step + 1e-9))
+            if steps <= 0:
+                return
         times = self.state_time + 0.5 * step * np.arange(2 * steps + 1)
         if with_field:
             phase, amplitude = self.field.evaluate(times)
         else:
             phase, amplitude = np.zeros_like(times), np.zeros_like(times)
         self.fleet.advance(phase, amplitude, step)
-        self.state_time = self.state_time + steps * step
+        self.state_time = target if land else self.state_time + steps * step
 
     # outputs ------------------------------------------------------------------------------
     def publish(self) -> None:
@@ -221,7 +263,7 @@ class SwimmerSimulator(Node):
         for pose, (x, y, z) in zip(self.pose_array.poses, positions):
             point = pose.position
             point.x, point.y, point.z = x, y, z
-        self.poses_publisher.publish(self.pose_array)
+        (self.true_poses_publisher or self.poses_publisher).publish(self.pose_array)
         if self.pose_publishers:
             angles = self.fleet.angle.tolist()
             rates = self.fleet.rate.tolist()
@@ -237,6 +279,14 @@ class SwimmerSimulator(Node):
         if self.config["publish_markers"] and self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"]:
             self.last_markers = self.state_time
             self.markers_publisher.publish(self.markers(stamp))
+
+    def publish_frame(self, frame: Frame) -> None:
+        """One camera frame on swimmers/poses, stamped with its exposure time."""
+        self.frame_array.header.stamp = stamp_of(frame.stamp, self.origin_ns)
+        for pose, (x, y, z) in zip(self.frame_array.poses, frame.positions.tolist()):
+            point = pose.position
+            point.x, point.y, point.z = x, y, z
+        self.poses_publisher.publish(self.frame_array)
 
     def _make_markers(self) -> MarkerArray:
         """One LINE_STRIP per real helix, its points fixed in the helix's own frame (z = swimming
