@@ -262,7 +262,8 @@ def test_camera_frames_are_on_the_grid_delayed_noisy_seeded_and_the_truth_is_rec
     rate, sigma, latency = 25.0, 2.0e-7, 0.1
     lab = make_lab(tmp_path, ["fig3_p0", "fig3_p4"], seed=5,
                    camera={"frame_rate": rate, "position_noise": sigma, "latency": latency})
-    executor, generator, simulator, watcher = running(lab, 2.0)
+    # a generous field_timeout: a busy machine's stall delays the field, never switches it off (the truth stays a line)
+    executor, generator, simulator, watcher = running(lab, 2.0, field_timeout=30.0)
     recorder = RecorderNode(context=executor.context, parameter_overrides=[
         Parameter("use_sim_time", value=True), Parameter("output", value=str(tmp_path / "run.mcap")),
         Parameter("fsync", value=False), Parameter("discovery_period", value=0.05)])
@@ -326,3 +327,131 @@ def test_camera_frames_are_on_the_grid_delayed_noisy_seeded_and_the_truth_is_rec
     pose = watcher.pose["m1"][len(watcher.pose["m1"]) // 2]
     position = pose.pose.position
     assert np.array_equal(by_stamp[round(stamp(pose), 6)][1], [position.x, position.y, position.z])
+
+
+def test_physically_impossible_field_states_are_ignored_counted_and_the_motion_goes_on(tmp_path, running):
+    """One finite message with velocity and effort 1e308 used to make every later pose NaN for good."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE, MAX_FIELD_FREQUENCY
+
+    lab = make_lab(tmp_path, ["lab_mid"])
+    executor, generator, simulator, watcher = running(lab, 3.8, field_timeout=30.0)  # a stall never means no field
+    statuses = []
+    watcher.node.create_subscription(DiagnosticArray, "swimmers/status", statuses.append, 10)
+    assert spin_until(executor, lambda: simulator.state_time > 4.0 and not simulator.field_stale, 20.0)
+    hostile = watcher.node.create_publisher(JointState, "field/state", 10)
+    assert spin_until(executor, lambda: hostile.get_subscription_count() > 0, 5.0)
+    before = simulator.fleet.displacement()[0]
+    start = simulator.state_time
+    now = watcher.node.get_clock().now()
+    in_the_past = now.to_msg()
+    in_the_past.sec -= 2
+    ahead = now.to_msg()
+    ahead.sec += 100
+    messages = [  # (reason, stamp, phase, angular frequency, amplitude)
+        ("amplitude", now.to_msg(), 0.3, 1e308, 1e308),
+        ("amplitude", now.to_msg(), 0.3, 2 * math.pi * 3.8, MAX_FIELD_AMPLITUDE * 1.01),
+        ("amplitude", now.to_msg(), 0.3, 2 * math.pi * 3.8, -0.005),
+        ("frequency", now.to_msg(), 0.3, 2 * math.pi * MAX_FIELD_FREQUENCY * 1.01, 0.005),
+        ("non_finite", now.to_msg(), math.inf, 2 * math.pi * 3.8, 0.005),
+        ("backwards", in_the_past, 0.3, 2 * math.pi * 3.8, 0.005),
+        ("future", ahead, 0.3, 2 * math.pi * 3.8, 0.005),
+    ]
+    for _, when, phase, omega, amplitude in messages:
+        message = JointState(name=["field"], position=[phase], velocity=[omega], effort=[amplitude])
+        message.header.stamp = when
+        hostile.publish(message)
+    assert spin_until(executor, lambda: simulator.rejected_field_messages >= len(messages), 10.0)
+    assert simulator.rejected_field_messages == len(messages), simulator.rejected_by_reason
+    for reason in ("amplitude", "frequency", "non_finite", "backwards", "future"):
+        assert simulator.rejected_by_reason[reason] == sum(r == reason for r, *_ in messages), reason
+    # the generator's next states drive the motor on: it keeps swimming at the model's speed
+    coefficients = motor_coefficients(lab.motors)
+    speed = LENGTH * OMEGA * velocity_profile(coefficients, [2 * math.pi * 3.8 / OMEGA]).velocity[0, 0]
+    assert spin_until(executor, lambda: simulator.state_time > start + 10.0, 30.0)
+    poses = [p for p in watcher.poses if stamp(p) > start]
+    assert all(math.isfinite(p.poses[0].position.z) for p in poses)
+    moved = simulator.fleet.displacement()[0] - before
+    duration = simulator.state_time - start
+    assert abs(speed) > 1e-6 and moved == pytest.approx(speed * duration, rel=0.1, abs=1.5e-6), (
+        simulator.rejected_by_reason, simulator.field_stale, simulator.field.last_time, simulator.now)
+    assert simulator.fleet.rejected_field_nodes == 0 and simulator.fleet.held_motor_steps == 0  # stopped upstream
+    # swimmers/status reports the counts
+    assert spin_until(executor, lambda: statuses and dict(
+        (v.key, v.value) for v in statuses[-1].status[0].values)["rejected_field_states"] == str(len(messages)), 5.0)
+    values = {v.key: v.value for v in statuses[-1].status[0].values}
+    assert values["rejected_amplitude"] == "3" and values["rejected_backwards"] == "1"
+    assert statuses[-1].status[0].level == statuses[-1].status[0].WARN
+
+
+def test_field_state_limits_are_the_field_generators_own():
+    from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE, MAX_FIELD_FREQUENCY
+    from tugwar_ros.nodes.field_generator import SPECS
+
+    specs = {spec.name: spec for spec in SPECS}
+    assert specs["amplitude"].high == MAX_FIELD_AMPLITUDE and specs["amplitude"].low == 0.0
+    assert specs["max_frequency"].high == MAX_FIELD_FREQUENCY
+
+
+@pytest.mark.parametrize("sample, reason", [
+    ((5.0, 0.1, 2 * math.pi * 4.0, 0.005, 4.99, 5.0), None),
+    ((5.0, 0.1, -2 * math.pi * 1000.0, 1.0, None, 5.0), None),  # the limits themselves are possible
+    ((5.0, math.nan, 1.0, 0.005, 4.99, 5.0), "non_finite"),
+    ((5.0, 0.1, -math.inf, 0.005, 4.99, 5.0), "non_finite"),
+    ((5.0, 0.1, 1.0, 1e308, 4.99, 5.0), "amplitude"),
+    ((5.0, 0.1, 1.0, -1e-9, 4.99, 5.0), "amplitude"),
+    ((5.0, 0.1, 1e308, 0.005, 4.99, 5.0), "frequency"),
+    ((4.0, 0.1, 1.0, 0.005, 4.99, 5.0), "backwards"),
+    ((9.0, 0.1, 1.0, 0.005, 4.99, 5.0), "future"),
+])
+def test_field_state_problem_names_the_impossible(sample, reason):
+    from tugwar_ros.model.fleet import field_state_problem
+
+    problem = field_state_problem(*sample)
+    assert (problem and problem[0]) == reason or (problem is None and reason is None)
+    if problem:
+        assert "\n" not in problem[1] and problem[1]
+
+
+def test_fleet_integrates_an_impossible_field_as_no_field_and_goes_on():
+    """Fleet alone (no ROS): finite but impossible amplitudes (1e308 T, < 0) and a non-finite phase
+    act as no field; the same run with B = 0 there ends at exactly the same place."""
+    from tugwar_ros.io.lab_file import lab_from_mapping
+
+    lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": OMEGA, "reference_field": FIELD,
+                            "fleet": [{"name": name, "motor": str(MOTORS / f"{name}.yaml"), "position": [0, 0, 0]}
+                                      for name in ("lab_low", "lab_mid", "lab_high")]}, "guard")
+    step, nodes = 0.004, 501  # 1 s per chunk
+    times = 0.5 * step * np.arange(nodes)
+    good = (2 * math.pi * 3.8 * times, np.full(nodes, FIELD))
+    bad_amplitude = np.full(nodes, FIELD)
+    bad_amplitude[::7], bad_amplitude[3::11] = 1e308, -0.005
+    bad_phase = good[0] + 2 * math.pi * 3.8 * 1.0
+    bad_phase[5::13] = math.nan
+    impossible = np.isnan(bad_phase) | (bad_amplitude != FIELD)
+    guarded, reference = Fleet(lab), Fleet(lab)
+    for fleet, chunk in ((guarded, (bad_phase, bad_amplitude)),
+                         (reference, (np.where(impossible, 0.0, bad_phase), np.where(impossible, 0.0, FIELD)))):
+        fleet.advance(*good, step)
+        fleet.advance(*chunk, step)
+        middle = fleet.displacement().copy()
+        fleet.advance(good[0] + 2 * math.pi * 3.8 * 2.0, good[1], step)
+        assert np.all(np.isfinite(fleet.positions())) and np.all(np.isfinite(fleet.rate))
+        assert abs(fleet.displacement()[1] - middle[1]) > 1e-6  # lab_mid swims on with the good field
+    assert np.array_equal(guarded.angle, reference.angle)
+    assert guarded.rejected_field_nodes == np.count_nonzero(impossible) > 100 and reference.rejected_field_nodes == 0
+
+
+def test_fleet_state_stays_finite_when_an_absurd_lab_overflows():
+    """A lab whose Omega / B_ref overflows (1e306 rad/s at 5 mT) must not produce NaN either: a motor whose
+    step would be non-finite keeps its state, and the fleet counts those steps."""
+    from tugwar_ros.io.lab_file import lab_from_mapping
+
+    lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": 1e306, "reference_field": FIELD,
+                            "fleet": [{"name": "a", "motor": str(MOTORS / "lab_mid.yaml"), "position": [0, 0, 0]}]},
+                           "absurd")
+    fleet = Fleet(lab)
+    fleet.advance(np.linspace(0.0, 1.0, 21), np.full(21, FIELD), 0.004)
+    assert np.all(np.isfinite(fleet.positions())) and np.all(np.isfinite(fleet.angle))
+    assert fleet.held_motor_steps == 10

@@ -9,6 +9,12 @@ all motors in one (M, N) array, and turns them into positions along the rotation
 z = R sum_j A_j Theta_j (Eq 23 integrated), with optional fabrication error (the Monte Carlo's
 protocol) and thermal noise (the fluctuation-dissipation covariance of Eq 46).  The swimmer
 simulator node feeds them from ``field/state`` and publishes what they compute.
+
+Physically impossible field states are refused before they reach the state (one finite message
+with B = 1e308 T used to turn every later pose into NaN): :func:`field_state_problem` names what is
+wrong with a ``field/state`` sample, and :meth:`Fleet.advance` itself integrates an impossible node
+as no field and never lets a motor's state become non-finite.  The limits are the field
+generator's own: amplitude 0 <= B <= MAX_FIELD_AMPLITUDE, |F| <= MAX_FIELD_FREQUENCY.
 """
 
 from __future__ import annotations
@@ -27,10 +33,64 @@ if TYPE_CHECKING:  # the lab file's parsed form; only its attributes are used he
     from tugwar_ros.io.lab_file import Lab
 
 TWO_PI = 2.0 * math.pi
+# The largest field a lab's generator can make (the field_generator's parameter ranges): 1 T is far
+# beyond rotating-field coil systems (mT to tens of mT); 1 kHz is far beyond every motor's step-out
+# (Hz to tens of Hz) and keeps the phase per 5 ms field sample, 2 pi F dt <= 31 rad, finite and
+# exactly representable.  Within them nothing in Eq (18) can overflow: |dTheta/dt| <= Omega_B |G|.
+MAX_FIELD_AMPLITUDE = 1.0  # T
+MAX_FIELD_FREQUENCY = 1000.0  # Hz
+FIELD_STAMP_TOLERANCE = 0.5  # s: how far ahead of the receiver's clock a field state may be stamped
+FIELD_STATE_REASONS = ("non_finite", "amplitude", "frequency", "backwards", "future")
 
 
 def wrap_to_pi(angle):
     return (np.asarray(angle) + math.pi) % TWO_PI - math.pi
+
+
+def field_state_problem(time: float, phase: float, angular_frequency: float, amplitude: float,
+                        last_time: float | None, clock: float) -> tuple[str, str] | None:
+    """(reason, what) makes a ``field/state`` sample physically impossible, or None if it is possible.
+
+    ``time``: its stamp, s; ``phase`` rad, ``angular_frequency`` rad/s, ``amplitude`` T;
+    ``last_time``: the stamp of the newest accepted sample (None: none yet); ``clock``: the
+    receiver's time now, s.  Refused: a non-finite number, B outside 0 .. MAX_FIELD_AMPLITUDE,
+    |F| beyond MAX_FIELD_FREQUENCY, a stamp before the newest accepted one (time and phase going
+    backwards) or more than FIELD_STAMP_TOLERANCE ahead of the clock; ``reason`` is one of
+    FIELD_STATE_REASONS, ``what`` a sentence for a warning.
+    """
+    if not all(math.isfinite(v) for v in (time, phase, angular_frequency, amplitude)):
+        return "non_finite", "not finite"
+    if not 0.0 <= amplitude <= MAX_FIELD_AMPLITUDE:
+        return "amplitude", f"amplitude {amplitude!r} T out of range; allowed: 0 .. {MAX_FIELD_AMPLITUDE:g} T"
+    limit = TWO_PI * MAX_FIELD_FREQUENCY
+    if abs(angular_frequency) > limit:
+        return "frequency", (f"angular frequency {angular_frequency!r} rad/s out of range; allowed: "
+                             f"|2 pi F| <= {limit:.6g} rad/s (|F| <= {MAX_FIELD_FREQUENCY:g} Hz)")
+    if last_time is not None and time < last_time:
+        return "backwards", f"stamp {time:.9g} s before the last field state's {last_time:.9g} s: time going backwards"
+    if time > clock + FIELD_STAMP_TOLERANCE:
+        return "future", f"stamp {time:.9g} s ahead of the clock {clock:.9g} s by more than {FIELD_STAMP_TOLERANCE:g} s"
+    return None
+
+
+def usable_field(phase: np.ndarray, amplitude: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """(phase, amplitude, count): the field nodes :meth:`Fleet.advance` integrates.  A node with a
+    non-finite phase or an amplitude outside 0 .. MAX_FIELD_AMPLITUDE counts as no field (B = 0,
+    as an unknown field does); ``count`` says how many nodes did."""
+    phase, amplitude = np.asarray(phase, dtype=float), np.asarray(amplitude, dtype=float)
+    bad = ~(np.isfinite(phase) & (amplitude >= 0.0) & (amplitude <= MAX_FIELD_AMPLITUDE))  # NaN fails every test
+    count = int(np.count_nonzero(bad))
+    if count:
+        phase, amplitude = np.where(bad, 0.0, phase), np.where(bad, 0.0, amplitude)
+    return phase, amplitude, count
+
+
+def keep_finite(angle: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, int]:
+    """(angles, count): a motor whose new helix angles are not all finite keeps ``previous`` (M, N)."""
+    finite = np.isfinite(angle).all(axis=1)
+    if finite.all():
+        return angle, 0
+    return np.where(finite[:, None], angle, previous), int(np.count_nonzero(~finite))
 
 
 class FieldHistory:
@@ -139,6 +199,8 @@ class Fleet:
         return self.mask.shape[0]
 
     def reset(self) -> None:
+        self.rejected_field_nodes = 0  # field nodes integrated as no field: impossible phase or amplitude
+        self.held_motor_steps = 0  # motor-steps whose state would have become non-finite, kept instead
         self.rng = np.random.default_rng(self.seed + 1)
         self.angle = np.zeros(self.mask.shape)  # Theta_i, rad
         self.rate = np.zeros(self.mask.shape)  # dTheta_i/dt of the last step, rad/s
@@ -153,11 +215,14 @@ class Fleet:
     def positions(self) -> np.ndarray:
         return self.start + self.displacement()[:, None] * self.axis
 
+    @np.errstate(over="ignore", invalid="ignore")  # an overflow (an absurd lab's Omega) is caught by keep_finite
     def advance(self, phase: np.ndarray, amplitude: np.ndarray, step: float) -> None:
         """RK4 steps of ``step`` s; ``phase``/``amplitude`` at the 2n+1 half-step nodes t0 + k step / 2."""
         steps = (phase.size - 1) // 2
         if steps <= 0:
             return
+        phase, amplitude, rejected = usable_field(phase, amplitude)
+        self.rejected_field_nodes += rejected
         omega = self.omega_per_tesla * amplitude  # Omega_B(t), rad/s
         response, angle, half = self.response, self.angle, 0.5 * step
         noise = None
@@ -174,6 +239,8 @@ class Fleet:
                 k3 = o1 * helix_rates(response, p1, angle + half * k2)
                 k4 = o2 * helix_rates(response, p2, angle + step * k3)
                 angle = angle + (step / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                angle, held = keep_finite(angle, start)
+                self.held_motor_steps += held
             if noise is not None:
                 angle = angle + noise[k, :, 1:]
                 self.noise_angle += noise[k, :, 1:]

@@ -5,7 +5,12 @@ physical time, all motors in one (M, N) state array, classic RK4 with a fixed st
 driven by the field phase psi(t) and amplitude B(t) reconstructed from the ``field/state`` samples
 (so the field generator drives the physics, not this node's clock); the state is integrated up to
 the newest field sample.  A field older than ``field_timeout`` counts as no field (B = 0), with a
-warning.  Motors swim along the rotation axis.  Options from the lab file: a fabrication error per
+warning.  A physically impossible ``field/state`` (non-finite, amplitude beyond 0 .. 1 T, |F| beyond
+1 kHz, stamped before the newest accepted one or ahead of this node's clock:
+:func:`~tugwar_ros.model.fleet.field_state_problem`) is ignored with a throttled warning and
+counted; integration goes on with the good samples.  ``swimmers/status``
+(diagnostic_msgs/DiagnosticArray, 1 Hz of ROS time) reports the counts, the field's state and the
+camera's frames.  Motors swim along the rotation axis.  Options from the lab file: a fabrication error per
 motor (seeded) and thermal noise (Eq 46, seeded; needs the lab's physical units).
 
 Camera: with a lab-file ``camera`` block, ``swimmers/poses`` are the camera's frames
@@ -26,6 +31,7 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -38,11 +44,12 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from tugwar_ros.io.lab_file import Lab, load_lab
 from tugwar_ros.model.camera import TIME_TOLERANCE, Camera, Frame, camera_seed
-from tugwar_ros.model.fleet import FieldHistory, Fleet
+from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, Fleet, field_state_problem
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
 TWO_PI = 2.0 * math.pi
+STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
 
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet (empty: the shipped config/lab.yaml)", read_only=True),
@@ -92,7 +99,9 @@ class SwimmerSimulator(Node):
         self.sim_time_mode = bool(self.get_parameter("use_sim_time").value)
         self.field = FieldHistory()
         self.field_stale = False
-        self.rejected_field_messages = 0
+        self.rejected_field_messages = 0  # field/state messages ignored: malformed or physically impossible
+        self.rejected_by_reason: dict[str, int] = {}
+        self.last_status = -math.inf
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.sim_time_mode:
             self.origin_ns = 0
@@ -114,6 +123,7 @@ class SwimmerSimulator(Node):
             self.camera = Camera(self.lab.camera, seed=camera_seed(self.lab.seed))
             self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", 10)
         self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", 10)
+        self.status_publisher = self.create_publisher(DiagnosticArray, "swimmers/status", 10)
         self.pose_publishers, self.helix_publishers = [], []
         if self.config["per_motor_topics"]:
             for name in self.names:
@@ -167,20 +177,22 @@ class SwimmerSimulator(Node):
             phase, omega = message.position[index], message.velocity[index]
             amplitude = message.effort[index]
         except (ValueError, IndexError):
-            self.rejected_field_messages += 1
-            self.get_logger().warning("ignored field/state without a 'field' position, velocity and effort",
-                                      throttle_duration_sec=2.0)
-            return
-        if not all(math.isfinite(v) for v in (phase, omega, amplitude)) or amplitude < 0:
-            self.rejected_field_messages += 1
-            self.get_logger().warning(
-                f"ignored field/state with phase {phase!r}, angular frequency {omega!r}, amplitude {amplitude!r}: "
-                f"not finite ({self.rejected_field_messages} rejected so far)", throttle_duration_sec=2.0)
+            self._reject("malformed", "no 'field' position, velocity and effort")
             return
         t = (message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec - self.origin_ns) * 1e-9
-        if self.field.last_time is not None and t < self.field.last_time and t < self.state_time:
-            self.get_logger().info("field time went back: restarting the field history")
+        clock = self.now if self.sim_time_mode else (self.get_clock().now().nanoseconds - self.origin_ns) * 1e-9
+        problem = field_state_problem(t, phase, omega, amplitude, self.field.last_time, clock)
+        if problem is not None:
+            self._reject(problem[0], f"phase {phase!r} rad, angular frequency {omega!r} rad/s, amplitude "
+                                     f"{amplitude!r} T, stamp {t:.9g} s: {problem[1]}")
+            return
         self.field.append(t, phase, omega, amplitude)
+
+    def _reject(self, kind: str, why: str) -> None:
+        self.rejected_field_messages += 1
+        self.rejected_by_reason[kind] = self.rejected_by_reason.get(kind, 0) + 1
+        self.get_logger().warning(f"ignored field/state with {why} ({self.rejected_field_messages} ignored so far)",
+                                  throttle_duration_sec=2.0)
 
     def on_reset(self, request, response):
         self.fleet.reset()
@@ -207,6 +219,9 @@ class SwimmerSimulator(Node):
         if self.now - self.last_publish >= 1.0 / self.config["publish_rate"] - 1e-9:
             self.last_publish = self.now
             self.publish()
+        if self.now - self.last_status >= STATUS_PERIOD - 1e-9:
+            self.last_status = self.now
+            self.publish_status()
 
     def advance_to(self, now: float) -> None:
         """Integrate up to the newest field sample; beyond it, and once it is stale, with no field."""
@@ -279,6 +294,28 @@ class SwimmerSimulator(Node):
         if self.config["publish_markers"] and self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"]:
             self.last_markers = self.state_time
             self.markers_publisher.publish(self.markers(stamp))
+
+    def publish_status(self) -> None:
+        """swimmers/status: the field's state, ignored field/state messages by reason, camera frames."""
+        status = DiagnosticStatus(name="swimmer_simulator", hardware_id="tugwar_lab")
+        trouble = self.field_stale or self.rejected_field_messages
+        status.level = DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK
+        status.message = "no field" if self.field_stale else "field live"
+        if self.rejected_field_messages:
+            status.message += f"; {self.rejected_field_messages} field/state messages ignored"
+        values = {"state_time_s": f"{self.state_time:.9g}", "field_stale": str(self.field_stale).lower(),
+                  "rejected_field_states": str(self.rejected_field_messages)}
+        for reason in (*FIELD_STATE_REASONS, "malformed"):
+            values[f"rejected_{reason}"] = str(self.rejected_by_reason.get(reason, 0))
+        values["rejected_field_nodes"] = str(self.fleet.rejected_field_nodes)
+        values["held_motor_steps"] = str(self.fleet.held_motor_steps)
+        if self.camera is not None:
+            values["camera_frames_exposed"] = str(self.camera.exposed)
+            values["camera_frames_delivered"] = str(self.camera.delivered)
+        status.values = [KeyValue(key=key, value=value) for key, value in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = stamp_of(self.state_time, self.origin_ns)
+        self.status_publisher.publish(array)
 
     def publish_frame(self, frame: Frame) -> None:
         """One camera frame on swimmers/poses, stamped with its exposure time."""
