@@ -87,6 +87,8 @@ def usable_field(phase: np.ndarray, amplitude: np.ndarray) -> tuple[np.ndarray, 
 
 def keep_finite(angle: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, int]:
     """(angles, count): a motor whose new helix angles are not all finite keeps ``previous`` (M, N)."""
+    if math.isfinite(float(angle.sum())):  # the common case in one reduction (an overflowing sum is checked below)
+        return angle, 0
     finite = np.isfinite(angle).all(axis=1)
     if finite.all():
         return angle, 0
