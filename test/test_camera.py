@@ -38,6 +38,7 @@ def test_exposures_at_next_exposure_lie_on_the_grid_without_drift():
         stamps += [frame.stamp for frame in camera.observe(camera.next_exposure, TRUTH)]
     k = np.arange(100_000)
     assert np.array_equal(np.array(stamps), 2.5 + k / 30.0)
+    assert Camera(CameraSpec(frame_rate=30.0), start=0.5).next_exposure == 0.5  # the first exposure's time
 
 
 def test_a_step_longer_than_a_frame_skips_frames():

@@ -282,6 +282,7 @@ def test_camera_frames_are_on_the_grid_delayed_noisy_seeded_and_the_truth_is_rec
     index = np.round(frame_stamps * rate).astype(int)
     assert np.allclose(frame_stamps, index / rate, atol=2e-9)
     assert np.array_equal(index, np.arange(index[0], index[0] + len(index)))
+    assert index[0] >= 1  # never a frame stamped 0 (ROS's "unstamped")
     # delivered `latency` after the exposure: published in the first step whose state (the truth's
     # stamp) reached exposure + latency; DDS source times order the two topics of one process
     truth_stamps = np.array([stamp(m) for _, _, m in truth])
@@ -319,8 +320,8 @@ def test_camera_frames_are_on_the_grid_delayed_noisy_seeded_and_the_truth_is_rec
     assert np.all(np.abs(errors.mean(axis=0)) < 4 * sigma / math.sqrt(count))
     # seeded from the lab's seed: exactly the camera model's draws for these exposures
     camera = Camera(CameraSpec(rate, sigma), seed=camera_seed(lab.seed))  # latency 0: each frame at once
-    draws = np.array([camera.observe(k / rate, np.zeros((2, 3)))[0].positions for k in range(index[-1] + 1)])
-    assert np.allclose(errors, draws[index[use]], rtol=0, atol=1e-12)
+    draws = np.array([camera.observe(k / rate, np.zeros((2, 3)))[0].positions for k in range(1, index[-1] + 1)])
+    assert np.allclose(errors, draws[index[use] - 1], rtol=0, atol=1e-12)  # the first exposure is k = 1
 
     # per-motor poses are the truth: each equals the true_poses message of its stamp
     by_stamp = {round(t, 6): xyz(m) for t, m in zip(truth_stamps, (m for _, _, m in truth))}

@@ -73,12 +73,13 @@ class Camera:
     first.  :meth:`deliver` returns due frames without exposing.  Time going back (a sim-time
     restart) starts the camera over at that time; :meth:`reset` does so explicitly (same seed:
     the same noise sequence).  The noise is drawn from ``numpy.random.default_rng(seed)``.
+    ``start``: the first exposure's time, s.
     """
 
-    def __init__(self, spec: CameraSpec, seed: int = 0):
+    def __init__(self, spec: CameraSpec, seed: int = 0, start: float = 0.0):
         self.spec = spec
         self.seed = int(seed)
-        self.reset()
+        self.reset(start)
 
     def reset(self, start: float = 0.0) -> None:
         self.rng = np.random.default_rng(self.seed)

@@ -14,7 +14,7 @@ camera's frames.  Motors swim along the rotation axis.  Options from the lab fil
 motor (seeded) and thermal noise (Eq 46, seeded; needs the lab's physical units).
 
 Camera: with a lab-file ``camera`` block, ``swimmers/poses`` are the camera's frames
-(:mod:`tugwar_ros.model.camera`: exposed on the grid k / frame_rate of this node's time, the
+(:mod:`tugwar_ros.model.camera`: exposed on the grid k / frame_rate, k >= 1, of this node's time, the
 integration lands exactly on every exposure; Gaussian noise per axis, seeded from the lab's seed;
 published ``latency`` after the exposure, stamped with the exposure time), and the truth goes to
 ``swimmers/true_poses`` at ``publish_rate``.  Per-motor topics and markers always show the truth.
@@ -120,7 +120,9 @@ class SwimmerSimulator(Node):
         self.true_poses_publisher = None
         self.frames: list[Frame] = []  # delivered, to publish at the end of this tick
         if self.lab.camera is not None:
-            self.camera = Camera(self.lab.camera, seed=camera_seed(self.lab.seed))
+            # the first exposure at 1 / frame_rate: a frame stamped 0 would read as unstamped (ROS's zero time)
+            spec = self.lab.camera
+            self.camera = Camera(spec, seed=camera_seed(self.lab.seed), start=spec.frame_period)
             self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", 10)
         self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "swimmers/status", 10)
