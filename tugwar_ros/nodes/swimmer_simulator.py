@@ -280,7 +280,8 @@ class SwimmerSimulator(Node):
         for pose, (x, y, z) in zip(self.pose_array.poses, positions):
             point = pose.position
             point.x, point.y, point.z = x, y, z
-        (self.true_poses_publisher or self.poses_publisher).publish(self.pose_array)
+        truth = self.poses_publisher if self.true_poses_publisher is None else self.true_poses_publisher
+        truth.publish(self.pose_array)
         if self.pose_publishers:
             angles = self.fleet.angle.tolist()
             rates = self.fleet.rate.tolist()
