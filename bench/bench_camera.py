@@ -7,7 +7,8 @@ in one run so that a busy machine's load cancels in the ratios:
     /clock: ``--seconds`` of sim time of a constant 4 Hz field sampled at 200 Hz, ticks of 0.2 s
     (``tugwar lab`` at x20), no camera (the baseline) and cameras at 30, 250 and 1000 fps;
   - Fleet.advance alone over the same field, with the guard and with it switched off.
-Each case is timed ``--repeat`` times, interleaved; the best time counts.
+Each simulator case is timed ``--repeat`` times, each Fleet case 3 x ``--repeat`` times, interleaved;
+the best time counts.
 
 Usage: python bench/bench_camera.py [--motors 8] [--seconds 60] [--repeat 3]
 """
@@ -114,8 +115,9 @@ def main() -> None:
             for name, lab in labs.items():
                 elapsed, frames[name] = run_node(context, lab, args.seconds)
                 best[name] = min(best[name], elapsed)
-            for guarded in (False, True):
-                fleet_best[guarded] = min(fleet_best[guarded], run_fleet(labs["no camera"], args.seconds, guarded))
+            for _ in range(3):  # the guard's few percent need more samples than the camera's factors
+                for guarded in (False, True):
+                    fleet_best[guarded] = min(fleet_best[guarded], run_fleet(labs["no camera"], args.seconds, guarded))
     finally:
         context.try_shutdown()
     print(f"swimmer simulator, {args.motors} motors, {args.seconds:g} s of sim time in ticks of {TICK:g} s "
@@ -124,7 +126,8 @@ def main() -> None:
     for name in cameras:
         print(f"  {name:16s} {best[name]:7.3f} s wall  x{best[name] / base:5.2f}  "
               f"{frames.get(name, 0):6d} frames  {args.seconds / best[name]:7.1f} x real time")
-    print(f"Fleet.advance alone: guard off {fleet_best[False]:.3f} s, guard on {fleet_best[True]:.3f} s, "
+    print(f"Fleet.advance alone (best of {3 * args.repeat}): guard off {fleet_best[False]:.3f} s, "
+          f"guard on {fleet_best[True]:.3f} s, "
           f"x{fleet_best[True] / fleet_best[False]:.3f}")
 
 
