@@ -115,7 +115,9 @@ class SwimmerSimulator(Node):
         self.last_markers = -math.inf
         self.last_field_time = None  # for the stale warning
         frame = self.config["frame_id"]
-        self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses", 10)
+        # a camera's frames come in bursts, all those a tick delivered: a deeper queue keeps them for a slow reader
+        self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses",
+                                                     10 if self.lab.camera is None else 100)
         self.camera = None  # with a camera: swimmers/poses are its frames, swimmers/true_poses the truth
         self.true_poses_publisher = None
         self.frames: list[Frame] = []  # delivered, to publish at the end of this tick
