@@ -364,7 +364,7 @@ def test_physically_impossible_field_states_are_ignored_counted_and_the_motion_g
         message.header.stamp = when
         hostile.publish(message)
     assert spin_until(executor, lambda: simulator.rejected_field_messages >= len(messages), 10.0)
-    assert simulator.rejected_field_messages == len(messages), simulator.rejected_by_reason
+    assert simulator.rejected_field_messages == len(messages), (simulator.rejected_by_reason, watcher.node.get_node_names_and_namespaces())
     for reason in ("amplitude", "frequency", "non_finite", "backwards", "future"):
         assert simulator.rejected_by_reason[reason] == sum(r == reason for r, *_ in messages), reason
     # the generator's next states drive the motor on: it keeps swimming at the model's speed
@@ -379,11 +379,15 @@ def test_physically_impossible_field_states_are_ignored_counted_and_the_motion_g
         simulator.rejected_by_reason, simulator.field_stale, simulator.field.last_time, simulator.now)
     assert simulator.fleet.rejected_field_nodes == 0 and simulator.fleet.held_motor_steps == 0  # stopped upstream
     # swimmers/status reports the counts
-    assert spin_until(executor, lambda: statuses and dict(
-        (v.key, v.value) for v in statuses[-1].status[0].values)["rejected_field_states"] == str(len(messages)), 5.0)
-    values = {v.key: v.value for v in statuses[-1].status[0].values}
-    assert values["rejected_amplitude"] == "3" and values["rejected_backwards"] == "1"
-    assert statuses[-1].status[0].level == statuses[-1].status[0].WARN
+    def values(array):
+        return {v.key: v.value for v in array.status[0].values}
+
+    assert spin_until(executor, lambda: statuses and values(statuses[-1])["rejected_field_states"] == "7", 5.0)
+    assert values(statuses[-1])["rejected_amplitude"] == "3" and values(statuses[-1])["rejected_backwards"] == "1"
+    warned = [s.status[0].message for s in statuses if s.status[0].level == s.status[0].WARN]
+    # each status warns of the messages ignored since the one before (the seven may straddle two)
+    assert sum(int(message.split("; ")[1].split()[0]) for message in warned) == 7, warned
+    assert statuses[-1].status[0].level == statuses[-1].status[0].OK  # afterwards the field is fine again
 
 
 def test_field_state_limits_are_the_field_generators_own():

@@ -102,6 +102,7 @@ class SwimmerSimulator(Node):
         self.rejected_field_messages = 0  # field/state messages ignored: malformed or physically impossible
         self.rejected_by_reason: dict[str, int] = {}
         self.last_status = -math.inf
+        self.rejected_at_last_status = 0
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.sim_time_mode:
             self.origin_ns = 0
@@ -303,11 +304,12 @@ class SwimmerSimulator(Node):
     def publish_status(self) -> None:
         """swimmers/status: the field's state, ignored field/state messages by reason, camera frames."""
         status = DiagnosticStatus(name="swimmer_simulator", hardware_id="tugwar_lab")
-        trouble = self.field_stale or self.rejected_field_messages
-        status.level = DiagnosticStatus.WARN if trouble else DiagnosticStatus.OK
+        fresh = self.rejected_field_messages - self.rejected_at_last_status  # ignored since the last status
+        self.rejected_at_last_status = self.rejected_field_messages
+        status.level = DiagnosticStatus.WARN if self.field_stale or fresh else DiagnosticStatus.OK
         status.message = "no field" if self.field_stale else "field live"
-        if self.rejected_field_messages:
-            status.message += f"; {self.rejected_field_messages} field/state messages ignored"
+        if fresh:
+            status.message += f"; {fresh} field/state messages ignored in the last {STATUS_PERIOD:g} s"
         values = {"state_time_s": f"{self.state_time:.9g}", "field_stale": str(self.field_stale).lower(),
                   "rejected_field_states": str(self.rejected_field_messages)}
         for reason in (*FIELD_STATE_REASONS, "malformed"):
