@@ -364,7 +364,8 @@ def test_physically_impossible_field_states_are_ignored_counted_and_the_motion_g
         message.header.stamp = when
         hostile.publish(message)
     assert spin_until(executor, lambda: simulator.rejected_field_messages >= len(messages), 10.0)
-    assert simulator.rejected_field_messages == len(messages), (simulator.rejected_by_reason, watcher.node.get_node_names_and_namespaces())
+    assert simulator.rejected_field_messages == len(messages), (  # foreign nodes on this domain would show here
+        simulator.rejected_by_reason, watcher.node.get_node_names_and_namespaces())
     for reason in ("amplitude", "frequency", "non_finite", "backwards", "future"):
         assert simulator.rejected_by_reason[reason] == sum(r == reason for r, *_ in messages), reason
     # the generator's next states drive the motor on: it keeps swimming at the model's speed
