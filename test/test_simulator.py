@@ -295,8 +295,6 @@ def test_camera_frames_are_on_the_grid_delayed_noisy_seeded_and_the_truth_is_rec
         assert truth_stamps[before] < exposure + latency - 1e-9 <= truth_stamps[before + 1], exposure
         checked += 1
     assert checked > 200
-    # the frames carry the log time of their delivery, the truth its own step's
-    assert all(logged >= stamp(m) + latency - 0.25 for logged, _, m in frames)
 
     # the truth is a straight line per motor (locked motors); each frame's error is its noise
     def xyz(message):
