@@ -89,7 +89,8 @@ def stamp(message):
 def test_displacement_over_constant_frequency_matches_the_model_mean_velocity(tmp_path, running):
     lab = make_lab(tmp_path, ["lab_low", "lab_mid", "lab_high"])
     frequency = 4.5  # Hz: mid in its reversing band, low in its tail, high below its first step-out
-    executor, generator, simulator, watcher = running(lab, frequency)
+    # at x20 the default 1 s timeout is 50 ms of wall time: on a busy machine a stall would switch the field off
+    executor, generator, simulator, watcher = running(lab, frequency, field_timeout=30.0)
     assert spin_until(executor, lambda: watcher.poses and stamp(watcher.poses[-1]) > 32.0, 30.0)
     poses = [p for p in watcher.poses if stamp(p) >= 2.0]  # skip the start-up transient
     first, last = poses[0], poses[-1]
