@@ -1,5 +1,5 @@
 """swimmer_simulator: the model's mean velocity over real DDS, topics, /clock, stale field, reset,
-NaN input, thermal noise (Eq 46) and fabrication error."""
+NaN input, thermal noise (Eq 46), fabrication error, and the camera (frames vs. the recorded truth)."""
 
 import math
 
@@ -89,7 +89,8 @@ def stamp(message):
 def test_displacement_over_constant_frequency_matches_the_model_mean_velocity(tmp_path, running):
     lab = make_lab(tmp_path, ["lab_low", "lab_mid", "lab_high"])
     frequency = 4.5  # Hz: mid in its reversing band, low in its tail, high below its first step-out
-    executor, generator, simulator, watcher = running(lab, frequency)
+    # at x20 the default 1 s timeout is 50 ms of wall time: on a busy machine a stall would switch the field off
+    executor, generator, simulator, watcher = running(lab, frequency, field_timeout=30.0)
     assert spin_until(executor, lambda: watcher.poses and stamp(watcher.poses[-1]) > 32.0, 30.0)
     poses = [p for p in watcher.poses if stamp(p) >= 2.0]  # skip the start-up transient
     first, last = poses[0], poses[-1]
@@ -128,6 +129,7 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     assert all(abs(m.pose.orientation.x ** 2 + m.pose.orientation.y ** 2 + m.pose.orientation.z ** 2
                    + m.pose.orientation.w ** 2 - 1.0) < 1e-9 for m in markers)
     assert [m.ns for m in markers] == ["m0", "m0", "m1", "m1", "m1"]
+    assert simulator.camera is None and "/swimmers/true_poses" not in dict(watcher.node.get_topic_names_and_types())
     assert np.abs(simulator.fleet.displacement()).max() > 1e-6
     # reset service: every motor back at its start
     client = watcher.node.create_client(Empty, "reset")
@@ -240,3 +242,221 @@ def test_a_stopped_tug_of_war_motor_settles_on_the_lattice_of_its_slipping_helix
     assert np.ptp(settled) > spacing  # it did move on between the stops ...
     residue = (settled - settled[0]) / spacing
     assert np.allclose(residue, np.round(residue), atol=0.02)  # ... but always stopped on the lattice
+
+
+def recorded(path, topic, message_type):
+    """(log time s, publish time ns, message) of every recorded message on ``topic``, in log-time order."""
+    from rclpy.serialization import deserialize_message
+
+    from tugwar_ros.io.mcap_reader import iter_messages
+
+    return [(m.log_time * 1e-9, m.publish_time, deserialize_message(m.data, message_type))
+            for m in iter_messages(path, topics=[topic])]
+
+
+def test_camera_frames_are_on_the_grid_delayed_noisy_seeded_and_the_truth_is_recorded(tmp_path, running):
+    """Two locked motors swim at constant speed (+-4 um/s at 2 Hz: fig3_p0 and fig3_p4 lock up to
+    9 and 4.5 Hz), so the truth is a straight line in time and every frame's error is its noise."""
+    from tugwar_ros.model.camera import Camera, CameraSpec, camera_seed
+    from tugwar_ros.nodes.recorder import RecorderNode
+
+    rate, sigma, latency = 25.0, 2.0e-7, 0.1
+    lab = make_lab(tmp_path, ["fig3_p0", "fig3_p4"], seed=5,
+                   camera={"frame_rate": rate, "position_noise": sigma, "latency": latency})
+    # a generous field_timeout: a busy machine's stall delays the field, never switches it off (the truth stays a line)
+    executor, generator, simulator, watcher = running(lab, 2.0, field_timeout=30.0)
+    recorder = RecorderNode(context=executor.context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("output", value=str(tmp_path / "run.mcap")),
+        Parameter("fsync", value=False), Parameter("discovery_period", value=0.05)])
+    executor.add_node(recorder)
+    assert spin_until(executor, lambda: "/swimmers/true_poses" in recorder.recorded_topics
+                      and "/swimmers/poses" in recorder.recorded_topics, 10.0)  # the default topic set
+    assert spin_until(executor, lambda: watcher.poses and stamp(watcher.poses[-1]) > 14.0, 60.0)
+    executor.remove_node(recorder)
+    recorder.close()
+    frames = recorded(tmp_path / "run.mcap", "/swimmers/poses", PoseArray)
+    truth = recorded(tmp_path / "run.mcap", "/swimmers/true_poses", PoseArray)
+    assert len(frames) > 200 and len(truth) > 40
+
+    # stamps on the exposure grid k / frame_rate, none missing
+    frame_stamps = np.array([stamp(m) for _, _, m in frames])
+    index = np.round(frame_stamps * rate).astype(int)
+    assert np.allclose(frame_stamps, index / rate, atol=2e-9)
+    assert np.array_equal(index, np.arange(index[0], index[0] + len(index)))
+    assert index[0] >= 1  # never a frame stamped 0 (ROS's "unstamped")
+    # delivered `latency` after the exposure: published in the first step whose state (the truth's
+    # stamp) reached exposure + latency; DDS source times order the two topics of one process
+    truth_stamps = np.array([stamp(m) for _, _, m in truth])
+    truth_published = np.array([published for _, published, _ in truth])
+    checked = 0
+    for (_, published, _), exposure in zip(frames, frame_stamps):
+        before = np.searchsorted(truth_published, published) - 1
+        if before < 0 or before + 1 >= len(truth):
+            continue
+        assert truth_stamps[before] < exposure + latency - 1e-9 <= truth_stamps[before + 1], exposure
+        checked += 1
+    assert checked > 200
+
+    # the truth is a straight line per motor (locked motors); each frame's error is its noise
+    def xyz(message):
+        return np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses])
+
+    late = truth_stamps > 3.0  # after the locking transient
+    true_positions = np.array([xyz(m) for _, _, m in truth])[late]
+    fits = [np.polyfit(truth_stamps[late], true_positions[:, row, 2], 1) for row in range(2)]
+    assert fits[0][0] > 3e-6 and fits[1][0] < -3e-6  # m/s: the two motors swim apart
+    for row in range(2):
+        assert np.abs(np.polyval(fits[row], truth_stamps[late]) - true_positions[:, row, 2]).max() < 1e-11
+    use = frame_stamps > 3.0
+    measured = np.array([xyz(m) for _, _, m in frames])[use]
+    expected = np.repeat(lab.positions()[None], use.sum(), axis=0)
+    for row in range(2):
+        expected[:, row, 2] = np.polyval(fits[row], frame_stamps[use])
+    errors = measured - expected  # (K, 2, 3)
+    count = errors.shape[0]
+    assert np.std(errors) == pytest.approx(sigma, rel=0.1)
+    # unbiased: a frame stamped at its delivery instead of its exposure would be off by v * latency = 0.4 um
+    assert np.all(np.abs(errors.mean(axis=0)) < 4 * sigma / math.sqrt(count))
+    # seeded from the lab's seed: exactly the camera model's draws for these exposures
+    camera = Camera(CameraSpec(rate, sigma), seed=camera_seed(lab.seed))  # latency 0: each frame at once
+    draws = np.array([camera.observe(k / rate, np.zeros((2, 3)))[0].positions for k in range(1, index[-1] + 1)])
+    assert np.allclose(errors, draws[index[use] - 1], rtol=0, atol=1e-12)  # the first exposure is k = 1
+
+    # per-motor poses are the truth: each equals the true_poses message of its stamp
+    by_stamp = {round(t, 6): xyz(m) for t, m in zip(truth_stamps, (m for _, _, m in truth))}
+    pose = watcher.pose["m1"][len(watcher.pose["m1"]) // 2]
+    position = pose.pose.position
+    assert np.array_equal(by_stamp[round(stamp(pose), 6)][1], [position.x, position.y, position.z])
+
+
+def test_physically_impossible_field_states_are_ignored_counted_and_the_motion_goes_on(tmp_path, running):
+    """One finite message with velocity and effort 1e308 used to make every later pose NaN for good."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE, MAX_FIELD_FREQUENCY
+
+    lab = make_lab(tmp_path, ["lab_mid"])
+    executor, generator, simulator, watcher = running(lab, 3.8, field_timeout=30.0)  # a stall never means no field
+    statuses = []
+    watcher.node.create_subscription(DiagnosticArray, "swimmers/status", statuses.append, 10)
+    assert spin_until(executor, lambda: simulator.state_time > 4.0 and not simulator.field_stale, 20.0)
+    hostile = watcher.node.create_publisher(JointState, "field/state", 10)
+    assert spin_until(executor, lambda: hostile.get_subscription_count() > 0, 5.0)
+    before = simulator.fleet.displacement()[0]
+    start = simulator.state_time
+    now = watcher.node.get_clock().now()
+    in_the_past = now.to_msg()
+    in_the_past.sec -= 2
+    ahead = now.to_msg()
+    ahead.sec += 100
+    messages = [  # (reason, stamp, phase, angular frequency, amplitude)
+        ("amplitude", now.to_msg(), 0.3, 1e308, 1e308),
+        ("amplitude", now.to_msg(), 0.3, 2 * math.pi * 3.8, MAX_FIELD_AMPLITUDE * 1.01),
+        ("amplitude", now.to_msg(), 0.3, 2 * math.pi * 3.8, -0.005),
+        ("frequency", now.to_msg(), 0.3, 2 * math.pi * MAX_FIELD_FREQUENCY * 1.01, 0.005),
+        ("non_finite", now.to_msg(), math.inf, 2 * math.pi * 3.8, 0.005),
+        ("backwards", in_the_past, 0.3, 2 * math.pi * 3.8, 0.005),
+        ("future", ahead, 0.3, 2 * math.pi * 3.8, 0.005),
+    ]
+    for _, when, phase, omega, amplitude in messages:
+        message = JointState(name=["field"], position=[phase], velocity=[omega], effort=[amplitude])
+        message.header.stamp = when
+        hostile.publish(message)
+    assert spin_until(executor, lambda: simulator.rejected_field_messages >= len(messages), 10.0)
+    assert simulator.rejected_field_messages == len(messages), (  # foreign nodes on this domain would show here
+        simulator.rejected_by_reason, watcher.node.get_node_names_and_namespaces())
+    for reason in ("amplitude", "frequency", "non_finite", "backwards", "future"):
+        assert simulator.rejected_by_reason[reason] == sum(r == reason for r, *_ in messages), reason
+    # the generator's next states drive the motor on: it keeps swimming at the model's speed
+    coefficients = motor_coefficients(lab.motors)
+    speed = LENGTH * OMEGA * velocity_profile(coefficients, [2 * math.pi * 3.8 / OMEGA]).velocity[0, 0]
+    assert spin_until(executor, lambda: simulator.state_time > start + 10.0, 30.0)
+    poses = [p for p in watcher.poses if stamp(p) > start]
+    assert all(math.isfinite(p.poses[0].position.z) for p in poses)
+    moved = simulator.fleet.displacement()[0] - before
+    duration = simulator.state_time - start
+    assert abs(speed) > 1e-6 and moved == pytest.approx(speed * duration, rel=0.1, abs=1.5e-6), (
+        simulator.rejected_by_reason, simulator.field_stale, simulator.field.last_time, simulator.now)
+    assert simulator.fleet.rejected_field_nodes == 0 and simulator.fleet.held_motor_steps == 0  # stopped upstream
+    # swimmers/status reports the counts
+    def values(array):
+        return {v.key: v.value for v in array.status[0].values}
+
+    assert spin_until(executor, lambda: statuses and values(statuses[-1])["rejected_field_states"] == "7", 5.0)
+    assert values(statuses[-1])["rejected_amplitude"] == "3" and values(statuses[-1])["rejected_backwards"] == "1"
+    warned = [s.status[0].message for s in statuses if s.status[0].level == s.status[0].WARN]
+    # each status warns of the messages ignored since the one before (the seven may straddle two)
+    assert sum(int(message.split("; ")[1].split()[0]) for message in warned) == 7, warned
+    assert statuses[-1].status[0].level == statuses[-1].status[0].OK  # afterwards the field is fine again
+
+
+def test_field_state_limits_are_the_field_generators_own():
+    from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE, MAX_FIELD_FREQUENCY
+    from tugwar_ros.nodes.field_generator import SPECS
+
+    specs = {spec.name: spec for spec in SPECS}
+    assert specs["amplitude"].high == MAX_FIELD_AMPLITUDE and specs["amplitude"].low == 0.0
+    assert specs["max_frequency"].high == MAX_FIELD_FREQUENCY
+
+
+@pytest.mark.parametrize("sample, reason", [
+    ((5.0, 0.1, 2 * math.pi * 4.0, 0.005, 4.99, 5.0), None),
+    ((5.0, 0.1, -2 * math.pi * 1000.0, 1.0, None, 5.0), None),  # the limits themselves are possible
+    ((5.0, math.nan, 1.0, 0.005, 4.99, 5.0), "non_finite"),
+    ((5.0, 0.1, -math.inf, 0.005, 4.99, 5.0), "non_finite"),
+    ((5.0, 0.1, 1.0, 1e308, 4.99, 5.0), "amplitude"),
+    ((5.0, 0.1, 1.0, -1e-9, 4.99, 5.0), "amplitude"),
+    ((5.0, 0.1, 1e308, 0.005, 4.99, 5.0), "frequency"),
+    ((4.0, 0.1, 1.0, 0.005, 4.99, 5.0), "backwards"),
+    ((9.0, 0.1, 1.0, 0.005, 4.99, 5.0), "future"),
+])
+def test_field_state_problem_names_the_impossible(sample, reason):
+    from tugwar_ros.model.fleet import field_state_problem
+
+    problem = field_state_problem(*sample)
+    assert (problem and problem[0]) == reason or (problem is None and reason is None)
+    if problem:
+        assert "\n" not in problem[1] and problem[1]
+
+
+def test_fleet_integrates_an_impossible_field_as_no_field_and_goes_on():
+    """Fleet alone (no ROS): finite but impossible amplitudes (1e308 T, < 0) and a non-finite phase
+    act as no field; the same run with B = 0 there ends at exactly the same place."""
+    from tugwar_ros.io.lab_file import lab_from_mapping
+
+    lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": OMEGA, "reference_field": FIELD,
+                            "fleet": [{"name": name, "motor": str(MOTORS / f"{name}.yaml"), "position": [0, 0, 0]}
+                                      for name in ("lab_low", "lab_mid", "lab_high")]}, "guard")
+    step, nodes = 0.004, 501  # 1 s per chunk
+    times = 0.5 * step * np.arange(nodes)
+    good = (2 * math.pi * 3.8 * times, np.full(nodes, FIELD))
+    bad_amplitude = np.full(nodes, FIELD)
+    bad_amplitude[::7], bad_amplitude[3::11] = 1e308, -0.005
+    bad_phase = good[0] + 2 * math.pi * 3.8 * 1.0
+    bad_phase[5::13] = math.nan
+    impossible = np.isnan(bad_phase) | (bad_amplitude != FIELD)
+    guarded, reference = Fleet(lab), Fleet(lab)
+    for fleet, chunk in ((guarded, (bad_phase, bad_amplitude)),
+                         (reference, (np.where(impossible, 0.0, bad_phase), np.where(impossible, 0.0, FIELD)))):
+        fleet.advance(*good, step)
+        fleet.advance(*chunk, step)
+        middle = fleet.displacement().copy()
+        fleet.advance(good[0] + 2 * math.pi * 3.8 * 2.0, good[1], step)
+        assert np.all(np.isfinite(fleet.positions())) and np.all(np.isfinite(fleet.rate))
+        assert abs(fleet.displacement()[1] - middle[1]) > 1e-6  # lab_mid swims on with the good field
+    assert np.array_equal(guarded.angle, reference.angle)
+    assert guarded.rejected_field_nodes == np.count_nonzero(impossible) > 100 and reference.rejected_field_nodes == 0
+
+
+def test_fleet_state_stays_finite_when_an_absurd_lab_overflows():
+    """A lab whose Omega / B_ref overflows (1e306 rad/s at 5 mT) must not produce NaN either: a motor whose
+    step would be non-finite keeps its state, and the fleet counts those steps."""
+    from tugwar_ros.io.lab_file import lab_from_mapping
+
+    lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": 1e306, "reference_field": FIELD,
+                            "fleet": [{"name": "a", "motor": str(MOTORS / "lab_mid.yaml"), "position": [0, 0, 0]}]},
+                           "absurd")
+    fleet = Fleet(lab)
+    fleet.advance(np.linspace(0.0, 1.0, 21), np.full(21, FIELD), 0.004)
+    assert np.all(np.isfinite(fleet.positions())) and np.all(np.isfinite(fleet.angle))
+    assert fleet.held_motor_steps == 10

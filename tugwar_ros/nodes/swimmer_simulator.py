@@ -5,8 +5,19 @@ physical time, all motors in one (M, N) state array, classic RK4 with a fixed st
 driven by the field phase psi(t) and amplitude B(t) reconstructed from the ``field/state`` samples
 (so the field generator drives the physics, not this node's clock); the state is integrated up to
 the newest field sample.  A field older than ``field_timeout`` counts as no field (B = 0), with a
-warning.  Motors swim along the rotation axis.  Options from the lab file: a fabrication error per
+warning.  A physically impossible ``field/state`` (non-finite, amplitude beyond 0 .. 1 T, |F| beyond
+1 kHz, stamped before the newest accepted one or ahead of this node's clock:
+:func:`~tugwar_ros.model.fleet.field_state_problem`) is ignored with a throttled warning and
+counted; integration goes on with the good samples.  ``swimmers/status``
+(diagnostic_msgs/DiagnosticArray, 1 Hz of ROS time) reports the counts, the field's state and the
+camera's frames.  Motors swim along the rotation axis.  Options from the lab file: a fabrication error per
 motor (seeded) and thermal noise (Eq 46, seeded; needs the lab's physical units).
+
+Camera: with a lab-file ``camera`` block, ``swimmers/poses`` are the camera's frames
+(:mod:`tugwar_ros.model.camera`: exposed on the grid k / frame_rate, k >= 1, of this node's time, the
+integration lands exactly on every exposure; Gaussian noise per axis, seeded from the lab's seed;
+published ``latency`` after the exposure, stamped with the exposure time), and the truth goes to
+``swimmers/true_poses`` at ``publish_rate``.  Per-motor topics and markers always show the truth.
 
 Sim time: with ``use_sim_time`` true this node is the clock: it advances time by ``time_scale`` x
 the wall time every 1 / ``clock_rate`` wall seconds and publishes ``/clock``; the other nodes follow.
@@ -20,6 +31,7 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time as TimeMsg
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -31,11 +43,13 @@ from std_srvs.srv import Empty
 from visualization_msgs.msg import Marker, MarkerArray
 
 from tugwar_ros.io.lab_file import Lab, load_lab
-from tugwar_ros.model.fleet import FieldHistory, Fleet
+from tugwar_ros.model.camera import TIME_TOLERANCE, Camera, Frame, camera_seed
+from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, Fleet, field_state_problem
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
 TWO_PI = 2.0 * math.pi
+STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
 
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet (empty: the shipped config/lab.yaml)", read_only=True,
@@ -86,7 +100,10 @@ class SwimmerSimulator(Node):
         self.sim_time_mode = bool(self.get_parameter("use_sim_time").value)
         self.field = FieldHistory()
         self.field_stale = False
-        self.rejected_field_messages = 0
+        self.rejected_field_messages = 0  # field/state messages ignored: malformed or physically impossible
+        self.rejected_by_reason: dict[str, int] = {}
+        self.last_status = -math.inf
+        self.rejected_at_last_status = 0
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         if self.sim_time_mode:
             self.origin_ns = 0
@@ -100,8 +117,19 @@ class SwimmerSimulator(Node):
         self.last_markers = -math.inf
         self.last_field_time = None  # for the stale warning
         frame = self.config["frame_id"]
-        self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses", 10)
+        # a camera's frames come in bursts, all those a tick delivered: a deeper queue keeps them for a slow reader
+        self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses",
+                                                     10 if self.lab.camera is None else 100)
+        self.camera = None  # with a camera: swimmers/poses are its frames, swimmers/true_poses the truth
+        self.true_poses_publisher = None
+        self.frames: list[Frame] = []  # delivered, to publish at the end of this tick
+        if self.lab.camera is not None:
+            # the first exposure at 1 / frame_rate: a frame stamped 0 would read as unstamped (ROS's zero time)
+            spec = self.lab.camera
+            self.camera = Camera(spec, seed=camera_seed(self.lab.seed), start=spec.frame_period)
+            self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", 10)
         self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", 10)
+        self.status_publisher = self.create_publisher(DiagnosticArray, "swimmers/status", 10)
         self.pose_publishers, self.helix_publishers = [], []
         if self.config["per_motor_topics"]:
             for name in self.names:
@@ -113,6 +141,9 @@ class SwimmerSimulator(Node):
         self.pose_array = PoseArray()
         self.pose_array.header.frame_id = frame
         self.pose_array.poses = [Pose(orientation=orientation) for _ in self.names]
+        self.frame_array = PoseArray()  # reused for every camera frame
+        self.frame_array.header.frame_id = frame
+        self.frame_array.poses = [Pose(orientation=orientation) for _ in self.names]
         self.helix_names = [[f"{name}/helix_{k + 1}" for k in np.flatnonzero(self.fleet.mask[row])]
                             for row, name in enumerate(self.names)]
         self.motor_messages = []  # reused each publish: only stamps and numbers change
@@ -126,6 +157,10 @@ class SwimmerSimulator(Node):
         self.axis_rotation = np.array([q.x, q.y, q.z, q.w])
         self.timer = self.create_timer(1.0 / self.config["clock_rate"], self.tick, clock=self.steady)
         noise = f", thermal noise at {self.lab.temperature:g} K" if self.fleet.noise_factor is not None else ""
+        if self.camera is not None:
+            spec = self.camera.spec
+            noise += (f"; camera {spec.frame_rate:g} fps, {spec.position_noise * 1e6:g} um noise, "
+                      f"{spec.latency * 1e3:g} ms latency on swimmers/poses (truth on swimmers/true_poses)")
         errors = [m.fabrication_error for m in self.lab.fleet]
         self.get_logger().info(
             f"{len(self.names)} motors from {self.lab.path} ({', '.join(self.names[:6])}"
@@ -148,20 +183,22 @@ class SwimmerSimulator(Node):
             phase, omega = message.position[index], message.velocity[index]
             amplitude = message.effort[index]
         except (ValueError, IndexError):
-            self.rejected_field_messages += 1
-            self.get_logger().warning("ignored field/state without a 'field' position, velocity and effort",
-                                      throttle_duration_sec=2.0)
-            return
-        if not all(math.isfinite(v) for v in (phase, omega, amplitude)) or amplitude < 0:
-            self.rejected_field_messages += 1
-            self.get_logger().warning(
-                f"ignored field/state with phase {phase!r}, angular frequency {omega!r}, amplitude {amplitude!r}: "
-                f"not finite ({self.rejected_field_messages} rejected so far)", throttle_duration_sec=2.0)
+            self._reject("malformed", "no 'field' position, velocity and effort")
             return
         t = (message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec - self.origin_ns) * 1e-9
-        if self.field.last_time is not None and t < self.field.last_time and t < self.state_time:
-            self.get_logger().info("field time went back: restarting the field history")
+        clock = self.now if self.sim_time_mode else (self.get_clock().now().nanoseconds - self.origin_ns) * 1e-9
+        problem = field_state_problem(t, phase, omega, amplitude, self.field.last_time, clock)
+        if problem is not None:
+            self._reject(problem[0], f"phase {phase!r} rad, angular frequency {omega!r} rad/s, amplitude "
+                                     f"{amplitude!r} T, stamp {t:.9g} s: {problem[1]}")
+            return
         self.field.append(t, phase, omega, amplitude)
+
+    def _reject(self, kind: str, why: str) -> None:
+        self.rejected_field_messages += 1
+        self.rejected_by_reason[kind] = self.rejected_by_reason.get(kind, 0) + 1
+        self.get_logger().warning(f"ignored field/state with {why} ({self.rejected_field_messages} ignored so far)",
+                                  throttle_duration_sec=2.0)
 
     def on_reset(self, request, response):
         self.fleet.reset()
@@ -180,9 +217,17 @@ class SwimmerSimulator(Node):
         else:
             self.now = (self.get_clock().now().nanoseconds - self.origin_ns) * 1e-9
         self.advance_to(self.now)
+        if self.camera is not None:
+            self.frames += self.camera.deliver(self.state_time)
+            for frame in self.frames:
+                self.publish_frame(frame)
+            self.frames.clear()
         if self.now - self.last_publish >= 1.0 / self.config["publish_rate"] - 1e-9:
             self.last_publish = self.now
             self.publish()
+        if self.now - self.last_status >= STATUS_PERIOD - 1e-9:
+            self.last_status = self.now
+            self.publish_status()
 
     def advance_to(self, now: float) -> None:
         """Integrate up to the newest field sample; beyond it, and once it is stale, with no field."""
@@ -202,17 +247,34 @@ class SwimmerSimulator(Node):
         self.field.forget_before(self.state_time)
 
     def _integrate(self, target: float, with_field: bool) -> None:
+        """Advance the fleet to ``target`` (at most one step short), exposing every camera frame on the way."""
+        if self.camera is not None:
+            while self.camera.next_exposure <= target + TIME_TOLERANCE:
+                self._steps(self.camera.next_exposure, with_field, land=True)
+                self.frames += self.camera.observe(self.state_time, self.fleet.positions())
+        self._steps(target, with_field)
+
+    def _steps(self, target: float, with_field: bool, land: bool = False) -> None:
+        """RK4 steps of ``max_step`` up to ``target``; with ``land``, equal steps of at most
+        ``max_step`` that end exactly at ``target`` (a camera exposure)."""
         step = self.config["max_step"]
-        steps = int(math.floor((target - self.state_time) / step + 1e-9))
-        if steps <= 0:
-            return
+        span = target - self.state_time
+        if land:
+            steps = int(math.ceil(span / step - 1e-9))
+            if steps <= 0:
+                return
+            step = span / steps
+        else:
+            steps = int(math.floor(span / step + 1e-9))
+            if steps <= 0:
+                return
         times = self.state_time + 0.5 * step * np.arange(2 * steps + 1)
         if with_field:
             phase, amplitude = self.field.evaluate(times)
         else:
             phase, amplitude = np.zeros_like(times), np.zeros_like(times)
         self.fleet.advance(phase, amplitude, step)
-        self.state_time = self.state_time + steps * step
+        self.state_time = target if land else self.state_time + steps * step
 
     # outputs ------------------------------------------------------------------------------
     def publish(self) -> None:
@@ -222,7 +284,8 @@ class SwimmerSimulator(Node):
         for pose, (x, y, z) in zip(self.pose_array.poses, positions):
             point = pose.position
             point.x, point.y, point.z = x, y, z
-        self.poses_publisher.publish(self.pose_array)
+        truth = self.poses_publisher if self.true_poses_publisher is None else self.true_poses_publisher
+        truth.publish(self.pose_array)
         if self.pose_publishers:
             angles = self.fleet.angle.tolist()
             rates = self.fleet.rate.tolist()
@@ -238,6 +301,37 @@ class SwimmerSimulator(Node):
         if self.config["publish_markers"] and self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"]:
             self.last_markers = self.state_time
             self.markers_publisher.publish(self.markers(stamp))
+
+    def publish_status(self) -> None:
+        """swimmers/status: the field's state, ignored field/state messages by reason, camera frames."""
+        status = DiagnosticStatus(name="swimmer_simulator", hardware_id="tugwar_lab")
+        fresh = self.rejected_field_messages - self.rejected_at_last_status  # ignored since the last status
+        self.rejected_at_last_status = self.rejected_field_messages
+        status.level = DiagnosticStatus.WARN if self.field_stale or fresh else DiagnosticStatus.OK
+        status.message = "no field" if self.field_stale else "field live"
+        if fresh:
+            status.message += f"; {fresh} field/state messages ignored in the last {STATUS_PERIOD:g} s"
+        values = {"state_time_s": f"{self.state_time:.9g}", "field_stale": str(self.field_stale).lower(),
+                  "rejected_field_states": str(self.rejected_field_messages)}
+        for reason in (*FIELD_STATE_REASONS, "malformed"):
+            values[f"rejected_{reason}"] = str(self.rejected_by_reason.get(reason, 0))
+        values["rejected_field_nodes"] = str(self.fleet.rejected_field_nodes)
+        values["held_motor_steps"] = str(self.fleet.held_motor_steps)
+        if self.camera is not None:
+            values["camera_frames_exposed"] = str(self.camera.exposed)
+            values["camera_frames_delivered"] = str(self.camera.delivered)
+        status.values = [KeyValue(key=key, value=value) for key, value in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = stamp_of(self.state_time, self.origin_ns)
+        self.status_publisher.publish(array)
+
+    def publish_frame(self, frame: Frame) -> None:
+        """One camera frame on swimmers/poses, stamped with its exposure time."""
+        self.frame_array.header.stamp = stamp_of(frame.stamp, self.origin_ns)
+        for pose, (x, y, z) in zip(self.frame_array.poses, frame.positions.tolist()):
+            point = pose.position
+            point.x, point.y, point.z = x, y, z
+        self.poses_publisher.publish(self.frame_array)
 
     def _make_markers(self) -> MarkerArray:
         """One LINE_STRIP per real helix, its points fixed in the helix's own frame (z = swimming
