@@ -89,8 +89,8 @@ def main() -> None:
     import rclpy
     from rclpy.parameter import Parameter
 
+    from tugwar_ros.control.tables import velocity_table
     from tugwar_ros.nodes.selector import Selector
-    from tugwar_ros.selection import velocity_table
     from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -132,6 +132,7 @@ def main() -> None:
         selector.timer.cancel()
         selector.amplitude = lab.reference_field
         selector.positions = lab.positions()
+        selector.decision_time = 1.0  # the stamp decided on
         selector.tick()  # builds the tables
         latencies = []
         for _ in range(args.decisions):
@@ -142,11 +143,12 @@ def main() -> None:
         rebuild = []
         for _ in range(max(10, args.decisions // 10)):
             started = time.perf_counter()
-            velocity_table(lab, lab.reference_field, c["max_frequency"], c["frequency_resolution"], "decoupled")
+            velocity_table(lab.motors, lab.characteristic_frequency, lab.length_scale, lab.reference_field,
+                           c["max_frequency"], c["frequency_resolution"], "decoupled")
             rebuild.append(time.perf_counter() - started)
         latency, baseline = float(np.median(latencies)), float(np.median(rebuild))
         print(f"selector: decision latency median {latency * 1e3:.3f} ms, p95 {np.percentile(latencies, 95) * 1e3:.3f} ms "
-              f"({len(lab.names)} motors, {selector.table.frequencies.size} table frequencies, mode {selector.mode}); "
+              f"({len(lab.names)} motors, {selector.planner.table.frequencies.size} table frequencies, mode {selector.mode}); "
               f"baseline (rebuild the decoupled table per decision) {baseline * 1e3:.3f} ms: "
               f"{baseline / latency:.1f}x faster")
         selector.destroy_node()

@@ -2,6 +2,7 @@
 selector:
   ros__parameters:
     lab_file: ""               # empty: the shipped config/lab.yaml (fleet and goals)
+    strategy: simultaneous     # every motor at once (dwell-time LP, receding horizon) or sequential (band by band)
     model: decoupled           # the selector's velocity model: decoupled (Eq 31) or coupled (Eq 18)
     max_frequency: 15.0        # Hz
     frequency_resolution: 0.02 # Hz
@@ -20,3 +21,8 @@ selector:
     robustness: 0.05           # trust the model to +-5 % in frequency
     progress_window: 1.5       # s
     progress_fraction: 0.25
+    learn: true                # learn each motor's realized profile from its observed motion
+    identify: false            # start with an identification sweep (each motor's fastest frequency, both senses)
+    identify_dwell: 1.0        # s per frequency and sense of the sweep
+    position_noise: 5.0e-7     # m, expected error of one measured displacement (weighs learning against the design)
+    time_limit: 1200.0         # s of control before giving up (mode failed)

@@ -30,15 +30,16 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     lines = result.stdout.splitlines()
     assert lines[0].split()[:7] == ["motor", "start", "um", "goal", "um", "final", "um"]
     assert [line.split()[0] for line in lines[1:4]] == ["low", "mid", "high"]
-    assert "every motor at its goal" in lines[4]
+    assert "every motor within 2 um of its goal" in lines[4]
     data = json.loads(results.read_text())
-    assert data["finished"] is True
+    assert data["finished"] is True and data["mode"] == "done" and data["failed_motors"] == []
     assert data["sim_time_s"] < 200 and data["wall_time_s"] < 60
     for motor in data["motors"]:
         assert motor["error_m"] <= 2.0e-6  # goal_tolerance in selector_params.yaml
         assert abs(motor["final_m"] - motor["goal_m"]) <= 2.0e-6
         assert motor["largest_drift_m"] < 0.25 * abs(motor["goal_m"] - motor["start_m"])
         assert 0 < motor["time_s"] <= data["sim_time_s"]
+        assert motor["reached"] is True
     assert len(data["time_s"]) == len(data["positions_m"]) > 100
     assert min(data["frequency_hz"]) < 0 < max(data["frequency_hz"])  # both senses of rotation were used
     assert plot.stat().st_size > 10_000 and plot.read_bytes()[:4] == b"\x89PNG"
@@ -86,6 +87,64 @@ def test_bad_options_are_one_line_errors(domain_id, arguments, words):
     assert len(lines) == 1 and lines[0].startswith("tugwar lab: error:")
     for word in words:
         assert word in lines[0]
+
+
+def test_an_uncontrollable_fleet_fails_naming_its_motors(tmp_path, domain_id):
+    """Two identical motors sent to different goals: no field places them independently.  The
+    selector says so at start and gives up; tugwar lab exits 1, marks them, and claims nothing."""
+    data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
+    for entry in data["fleet"]:
+        entry["motor"] = str(MOTORS / "lab_mid.yaml")
+        entry["fabrication_error"] = 0.0
+    data["fleet"] = data["fleet"][:2]
+    data["fleet"][0]["goal"] = [-2.0e-5, 0.0, 1.0e-5]
+    data["fleet"][1]["goal"] = [0.0, 0.0, -1.0e-5]
+    path = tmp_path / "twins.yaml"
+    path.write_text(yaml.safe_dump(data))
+    results = tmp_path / "twins.json"
+    result = run_lab(domain_id, "--lab", str(path), "--time-scale", "20", "--json", str(results))
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
+    assert "cannot place independently: 'low' moves in proportion to 'mid'" in result.stderr
+    assert "FAILED" in result.stdout and "out of tolerance: low, mid" in result.stdout
+    assert [line.split()[5:7] for line in result.stdout.splitlines()[1:3]] == [["NO", "*"], ["NO", "*"]]
+    data = json.loads(results.read_text())
+    assert data["finished"] is False and data["mode"] == "failed"
+    assert data["failed_motors"] == ["low", "mid"] and "cannot be placed independently" in data["failure"]
+    assert [motor["reached"] for motor in data["motors"]] == [False, False]
+
+
+def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path):
+    """Another process publishing swimmers/poses with the wrong number of poses: the lab runs on."""
+    import time
+
+    from geometry_msgs.msg import Pose, PoseArray
+    from rclpy.node import Node
+
+    node = Node("foreign_poses", context=ros_context)
+    publisher = node.create_publisher(PoseArray, "swimmers/poses", 10)
+    environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
+    results = tmp_path / "lab.json"
+    process = subprocess.Popen([TUGWAR, "lab", "--domain-id", str(domain_id), "--no-record", "--time-scale", "5",
+                                "--json", str(results)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, env=environment)
+    try:
+        sent = 0
+        while process.poll() is None and sent < 4000:
+            if publisher.get_subscription_count() > 0:  # the lab is up
+                publisher.publish(PoseArray(poses=[Pose(), Pose()]))
+                sent += 1
+            time.sleep(0.01)
+        out, err = process.communicate(timeout=90)
+    finally:
+        if process.poll() is None:
+            process.kill()
+        node.destroy_node()
+    assert process.returncode == 0, out + err
+    assert "Traceback" not in err
+    assert sent > 0
+    count = json.loads(results.read_text())["foreign_poses"]
+    assert count > 0 and f"ignored {count} pose messages whose shape does not match the fleet of 3" in err
 
 
 def test_lab_without_goals_is_refused(tmp_path, domain_id):

@@ -148,14 +148,15 @@ def test_bands_are_the_selectors_own_whatever_frequencies_the_run_visited(tmp_pa
     selector's table from its recorded max_frequency, frequency_resolution and min_selectivity."""
     from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.report import build_report
-    from tugwar_ros.selection import (DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY,
+    from tugwar_ros.control.tables import (DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY,
                                       operating_band, velocity_table)
 
     lab = load_lab(LAB)
     slow = tmp_path / "slow.mcap"
     write_lab_run(slow, seconds=1.0, staircase=(1.5, 0.5))
     bands = build_report(slow, tmp_path / "slow")["bands_hz"]
-    table = velocity_table(lab, lab.reference_field, DEFAULT_MAX_FREQUENCY, DEFAULT_FREQUENCY_RESOLUTION)
+    table = velocity_table(lab.motors, lab.characteristic_frequency, lab.length_scale, lab.reference_field,
+                           DEFAULT_MAX_FREQUENCY, DEFAULT_FREQUENCY_RESOLUTION)
     for row, name in enumerate(lab.names):
         low, high, _ = operating_band(table, row, DEFAULT_MIN_SELECTIVITY)
         assert bands[name] == [(-high, -low), (low, high)]

@@ -1,11 +1,12 @@
-"""The selector's pure numpy pieces: windowed extremes and runs, against the plain loops."""
+"""The planner's pure numpy table pieces: windowed extremes, runs, selectivity, the size guard."""
 
 import math
 
 import numpy as np
 import pytest
 
-from tugwar_ros.selection import run_around, window_extreme
+from tugwar_ros.control.tables import check_table_size, run_around, selectivity_of, window_extreme
+from tugwar_ros.errors import TugwarInputError
 
 
 @pytest.mark.parametrize("extreme, reduce", [(np.minimum, np.min), (np.maximum, np.max)])
@@ -27,3 +28,18 @@ def test_run_around_is_the_contiguous_run_containing_the_index():
     assert not run_around(mask, 0).any()
     assert run_around(np.ones(5, dtype=bool), 4).all()
     assert math.isclose(run_around(mask, 5).sum(), 2)
+
+
+def test_selectivity_matches_the_loop_over_the_others():
+    velocity = np.random.default_rng(1).standard_normal((6, 40))
+    magnitude = np.abs(velocity)
+    others = np.stack([np.delete(magnitude, row, axis=0).max(axis=0) for row in range(6)])
+    np.testing.assert_allclose(selectivity_of(velocity), magnitude / others)
+
+
+def test_a_table_that_does_not_fit_is_refused_before_allocating():
+    check_table_size(15.0, 0.02, 8)  # the default: 750 points
+    with pytest.raises(TugwarInputError, match=r"max_frequency 1000 Hz / frequency_resolution 0.0001 Hz.*allowed"):
+        check_table_size(1000.0, 1e-4, 3)
+    with pytest.raises(TugwarInputError, match="allowed"):
+        check_table_size(15.0, 0.002, 1000)  # fine per sense, too many entries for 1000 motors

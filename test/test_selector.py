@@ -1,5 +1,6 @@
-"""selector: its tables and choices, and the closed loop over DDS in sim time (decoupled model in
-the selector, coupled model with fabrication error in the simulator)."""
+"""selector: its tables and choices, the node's parameters and slots, and the closed loop over DDS in
+sim time (decoupled model in the selector, coupled model with fabrication error in the simulator).
+The policy itself is tested without ROS in test_planner.py."""
 
 import math
 
@@ -15,11 +16,12 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 
-from tugwar_ros.cli.lab import build_lab_nodes, largest_drift  # noqa: E402
+from tugwar_ros.analysis import largest_drift  # noqa: E402
+from tugwar_ros.control.tables import choose_frequency, operating_band, rest_frequency, velocity_table  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
+from tugwar_ros.nodes.composition import build_lab_nodes  # noqa: E402
 from tugwar_ros.nodes.selector import Selector  # noqa: E402
-from tugwar_ros.selection import choose_frequency, operating_band, rest_frequency, velocity_table  # noqa: E402
 
 from conftest import MOTORS, REPO, spin_until  # noqa: E402
 
@@ -29,9 +31,14 @@ def lab():
     return load_lab(REPO / "config" / "lab.yaml")
 
 
+def lab_table(lab, amplitude, max_frequency, resolution):
+    return velocity_table(lab.motors, lab.characteristic_frequency_at(amplitude), lab.length_scale, amplitude,
+                          max_frequency, resolution)
+
+
 @pytest.fixture(scope="module")
 def table(lab):
-    return velocity_table(lab, lab.reference_field, 15.0, 0.02)
+    return lab_table(lab, lab.reference_field, 15.0, 0.02)
 
 
 def test_table_is_odd_in_frequency_and_bands_are_separated(lab, table):
@@ -48,7 +55,7 @@ def test_table_is_odd_in_frequency_and_bands_are_separated(lab, table):
 
 
 def test_amplitude_scales_the_frequencies(lab, table):
-    doubled = velocity_table(lab, 2 * lab.reference_field, 15.0, 0.02)
+    doubled = lab_table(lab, 2 * lab.reference_field, 15.0, 0.02)
     assert np.allclose(doubled.critical_frequencies, 2 * table.critical_frequencies)
 
 
@@ -64,15 +71,28 @@ def test_choice_moves_the_selected_motor_the_right_way_most_selectively(table, r
 
 
 def test_choice_is_none_when_the_motor_cannot_move_that_way(lab):
-    table = velocity_table(lab, lab.reference_field, 0.5, 0.02)  # every band is above 0.5 Hz
+    table = lab_table(lab, lab.reference_field, 0.5, 0.02)  # every band is above 0.5 Hz
     assert choose_frequency(table, 1, 1e-5, math.inf, selectivity_target=50.0, min_speed=2e-7) is None
+
+
+def test_choice_never_runs_below_min_selectivity(table):
+    """The last fallback once ran one motor at selectivity 0.37; now no candidate below the floor."""
+    for row in range(3):
+        for error in (1e-5, -1e-5):
+            for cap in (math.inf, 1e-7, 1e-6):
+                decision = choose_frequency(table, row, error, cap, selectivity_target=50.0, min_speed=2e-7,
+                                            min_selectivity=5.0)
+                assert decision is None or decision.selectivity >= 5.0
+    assert choose_frequency(table, 1, 1e-5, math.inf, selectivity_target=50.0, min_speed=2e-7,
+                            min_selectivity=1e8) is None
 
 
 def test_parameters_are_validated_and_goals_come_from_a_topic(ros_context, lab):
     selector = Selector(lab=lab, context=ros_context)
     try:
         for name, value in (("model", "magic"), ("goal_tolerance", 0.0), ("goals", [1.0, 2.0]),
-                            ("control_rate", math.nan), ("max_passes", 0)):
+                            ("control_rate", math.nan), ("max_passes", 0), ("strategy", "magic"),
+                            ("max_frequency", 1000.0)):  # 1000 Hz at 0.02 Hz: 50000 points, too many
             result = selector.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful and result.reason, name
         goals = [0.0, 0.0, 1e-5, 0.0, 0.0, 2e-5, 2e-5, 0.0, 3e-5]
@@ -99,6 +119,9 @@ def test_parameters_are_validated_and_goals_come_from_a_topic(ros_context, lab):
         selector.destroy_node()
     with pytest.raises(TugwarInputError, match="goals has 2 numbers"):
         Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("goals", value=[1.0, 2.0])])
+    with pytest.raises(TugwarInputError, match="frequency_resolution 0.0001 Hz.*allowed"):
+        Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("max_frequency", value=1000.0),
+                                                                    Parameter("frequency_resolution", value=1e-4)])
 
 
 def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
@@ -110,7 +133,7 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
     path = tmp_path / "lab.yaml"
     path.write_text(yaml.safe_dump(data))
     lab = load_lab(path)
-    nodes = build_lab_nodes(ros_context, lab, time_scale=20.0)
+    nodes = build_lab_nodes(ros_context, lab, time_scale=20.0, selector_overrides={"strategy": "sequential"})
     watcher = Node("status_watcher", context=ros_context)
     status = {}
     watcher.create_subscription(DiagnosticArray, "selector/status",
@@ -125,18 +148,19 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
     def done():
         if selector.positions is not None:
             tracks.append(simulator.fleet.displacement().copy())
-            selected.append(selector.selected if selector.mode == "moving" else -1)
-        return selector.mode == "done"
+            moving = selector.mode == "moving" and selector.step is not None
+            selected.append([lab.names[k] for k in selector.step.selected] if moving else [])
+        return selector.mode in ("done", "failed")
 
     try:
         assert spin_until(executor, done, 60.0), f"not done: mode {selector.mode}, sim time {simulator.now:.1f} s"
+        assert selector.mode == "done"
         final = simulator.fleet.positions()
         error = np.linalg.norm(final - lab.goals(), axis=1)
         assert np.all(error <= 2.0e-6), error  # the selector's goal_tolerance
         # the selector really moved them: each went far, and while another moved, drift stayed small
         tracks = np.array(tracks)
-        names = [lab.names[k] if k >= 0 else "" for k in selected]
-        drift = largest_drift(np.arange(len(tracks)), tracks, names, lab.names)
+        drift = largest_drift(np.arange(len(tracks)), tracks, selected, lab.names)
         travel = np.abs(lab.goals()[:, 2] - lab.positions()[:, 2])
         assert np.all(travel > 1.5e-5)
         assert np.all(drift < 0.25 * travel), (drift, travel)  # bounded: far less than its own trip
@@ -172,11 +196,11 @@ def test_follows_the_field_amplitude_and_rejects_nan_poses(ros_context, lab):
         assert selector.positions is None
         message.poses[0].position.z = 0.0
         poses.publish(message)
-        assert spin_until(executor, lambda: selector.positions is not None and selector.table is not None, 5.0)
-        before = selector.table.critical_frequencies.copy()
+        assert spin_until(executor, lambda: selector.positions is not None and selector.step is not None, 5.0)
+        before = selector.planner.table.critical_frequencies.copy()
         assert generator.set_parameters([Parameter("amplitude", value=0.0075)])[0].successful
-        assert spin_until(executor, lambda: selector.table.amplitude == pytest.approx(0.0075), 5.0)
-        assert np.allclose(selector.table.critical_frequencies, 1.5 * before)
+        assert spin_until(executor, lambda: selector.planner.table.amplitude == pytest.approx(0.0075), 5.0)
+        assert np.allclose(selector.planner.table.critical_frequencies, 1.5 * before)
     finally:
         executor.shutdown(timeout_sec=1.0)
         for node in (generator, selector, sender):
@@ -195,7 +219,7 @@ def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
         commands = []
         tick, publish = selector.tick, selector.publish
         selector.tick = lambda: (decisions.append(selector.decision_time), tick())
-        selector.publish = lambda: (commands.append(selector.command), publish())
+        selector.publish = lambda command: (commands.append(command), publish(command))
         selector.on_field(JointState(effort=[lab.reference_field]))
         for stamp in nanoseconds:
             message = PoseArray(poses=[Pose() for _ in lab.names])
@@ -210,11 +234,11 @@ def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
     try:
         decisions, commands = run(first, stamps)
         assert decisions == pytest.approx([100.0, 100.05, 100.10, 100.15, 100.20], abs=1e-9)  # 20 Hz
-        assert first.mode == "moving" and first.mode_since == pytest.approx(100.0)
+        assert first.mode == "moving" and first.planner.mode_since == pytest.approx(100.0)
         assert (decisions, commands) == run(second, stamps)  # same poses, same decisions
-        assert abs(commands[-1]) > 1.0  # moving the first motor, above the rest frequency
+        assert abs(commands[-1]) > 1.0  # moving, above the rest frequency
         decisions, _ = run(first, [50 * 10**9])  # a replay looping back
-        assert decisions == [50.0] and first.mode_since == pytest.approx(50.0) and first.passes == 1
+        assert decisions == [50.0] and first.planner.mode_since == pytest.approx(50.0) and first.planner.passes == 1
     finally:
         first.destroy_node()
         second.destroy_node()

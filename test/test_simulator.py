@@ -21,7 +21,8 @@ from visualization_msgs.msg import MarkerArray  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
 from tugwar_ros.model import brownian_covariance, motor_coefficients, velocity_profile  # noqa: E402
 from tugwar_ros.nodes.field_generator import FieldGenerator  # noqa: E402
-from tugwar_ros.model.fleet import FieldHistory, Fleet  # noqa: E402
+from tugwar_ros.io.lab_file import lab_fleet  # noqa: E402
+from tugwar_ros.model.fleet import FieldHistory  # noqa: E402
 from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator  # noqa: E402
 
 from conftest import MOTORS, spin_until  # noqa: E402
@@ -185,7 +186,7 @@ def test_thermal_noise_follows_the_fluctuation_dissipation_covariance(tmp_path):
     path = tmp_path / "noisy.yaml"
     path.write_text(yaml.safe_dump(data))
     lab = load_lab(path)
-    fleet = Fleet(lab)
+    fleet = lab_fleet(lab)
     steps, step = 500, 0.004
     nodes = 2 * steps + 1
     fleet.advance(np.zeros(nodes), np.zeros(nodes), step)  # no field: pure Brownian motion
@@ -195,7 +196,7 @@ def test_thermal_noise_follows_the_fluctuation_dissipation_covariance(tmp_path):
     assert variance_z == pytest.approx(covariance[0, 0] * duration, rel=0.2)
     variance_angle = np.var(fleet.angle[:, 0])
     assert variance_angle == pytest.approx(covariance[1, 1] * duration, rel=0.2)
-    again = Fleet(lab)
+    again = lab_fleet(lab)
     again.advance(np.zeros(nodes), np.zeros(nodes), step)
     assert np.array_equal(again.displacement(), fleet.displacement())  # seeded
 
@@ -207,11 +208,11 @@ def test_fabrication_error_gives_each_motor_its_own_helices(tmp_path):
         entry["fabrication_error"] = 0.05
     (tmp_path / "fab.yaml").write_text(yaml.safe_dump(data))
     fab = load_lab(tmp_path / "fab.yaml")
-    fleet, nominal = Fleet(fab), Fleet(lab)
+    fleet, nominal = lab_fleet(fab), lab_fleet(lab)
     assert not np.allclose(fleet.propulsion, nominal.propulsion)
     assert not np.allclose(fleet.propulsion[0], fleet.propulsion[1])
     assert np.allclose(nominal.propulsion[0], nominal.propulsion[1])
-    assert np.allclose(Fleet(fab).propulsion, fleet.propulsion)  # seeded: the same realization again
+    assert np.allclose(lab_fleet(fab).propulsion, fleet.propulsion)  # seeded: the same realization again
     assert np.allclose(fleet.propulsion, nominal.propulsion, rtol=0.5, atol=0.05)
 
 
@@ -227,7 +228,7 @@ def test_a_stopped_tug_of_war_motor_settles_on_the_lattice_of_its_slipping_helix
                                        "position": [0.0, 0.0, 0.0]}]}, "lattice")
     step, settled = 0.004, []
     for stop in np.linspace(3.0, 5.0, 6):  # run at 1.3 Hz for `stop` s, then rest at 0.5 Hz for 3 s
-        fleet, frequency, phase, t, phases = Fleet(lab), 0.0, 0.0, 0.0, [0.0]
+        fleet, frequency, phase, t, phases = lab_fleet(lab), 0.0, 0.0, 0.0, [0.0]
         for _ in range(2 * int((stop + 3.0) / step)):
             frequency, advance = slew_step(frequency, 1.3 if t < stop else 0.5, 50.0, 0.5 * step)
             phase += advance

@@ -125,7 +125,7 @@ def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
 def selector_band_settings(metadata: dict) -> dict:
     """The selector parameters that fix its operating bands, as recorded (its defaults where the
     recording holds no selector, or a value does not parse as a number)."""
-    from tugwar_ros.selection import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY
+    from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY
 
     settings = {"max_frequency": DEFAULT_MAX_FREQUENCY, "frequency_resolution": DEFAULT_FREQUENCY_RESOLUTION,
                 "min_selectivity": DEFAULT_MIN_SELECTIVITY}
@@ -144,12 +144,12 @@ def selector_band_settings(metadata: dict) -> dict:
 def operating_bands(attachments: dict, names, max_frequency: float, frequency_resolution: float,
                     min_selectivity: float) -> dict:
     """Per fleet member: its operating band (Hz, both senses of rotation) as the selector sees it
-    (:func:`tugwar_ros.selection.operating_band`, the widest run with selectivity >= min_selectivity
-    in a table up to max_frequency), from the lab and motor files saved in the recording."""
+    (:func:`tugwar_ros.control.tables.operating_band`, the widest run with selectivity >=
+    min_selectivity in a table up to max_frequency), from the lab and motor files saved in the recording."""
     import tempfile
 
+    from tugwar_ros.control.tables import operating_band, velocity_table
     from tugwar_ros.io.lab_file import load_lab
-    from tugwar_ros.selection import operating_band, velocity_table
 
     lab_names = [name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX)]
     if not lab_names:
@@ -164,7 +164,8 @@ def operating_bands(attachments: dict, names, max_frequency: float, frequency_re
         lab = load_lab(root / Path(lab_names[0]).name)
     if len(lab.fleet) < 2:
         return {}
-    table = velocity_table(lab, lab.reference_field, max_frequency, frequency_resolution)
+    table = velocity_table(lab.motors, lab.characteristic_frequency, lab.length_scale, lab.reference_field,
+                           max_frequency, frequency_resolution)
     bands = {}
     for row, name in enumerate(lab.names):
         low, high, _ = operating_band(table, row, min_selectivity)

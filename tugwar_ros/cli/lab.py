@@ -1,12 +1,15 @@
 """``tugwar lab``: the whole experiment in one process, in sim time.
 
-The field generator, the swimmer simulator and the selector (built by :func:`build_lab_nodes`, the
-one place that lists the lab's nodes) and, unless ``--no-record``, the recorder spin in one
-executor, over DDS on this machine.  The recorder writes every topic of the run to one MCAP file
-(``runs/<date-time>.mcap`` or ``--record FILE``) with the lab file, the motor files and every
-node's parameters.  A small observer node records poses, frequency and the selector's
-status; at the end a table per motor is printed (start, goal, final, error, time, largest drift
-while another motor was selected), optionally with a plot and a JSON of the results.
+The field generator, the swimmer simulator and the selector (built by
+:func:`tugwar_ros.nodes.composition.build_lab_nodes`, the one place that lists the lab's nodes)
+and, unless ``--no-record``, the recorder spin in one executor, over DDS on this machine.  The
+recorder writes every topic of the run to one MCAP file (``runs/<date-time>.mcap`` or ``--record
+FILE``) with the lab file, the motor files and every node's parameters.  The lab's observer
+records poses (the truth too, when the simulator publishes ``swimmers/true_poses``), frequency and
+the selector's status, until the selector is ``done`` or ``failed``; at the end a table per motor
+is printed (start, goal, final, error, reached, time, largest drift while others were selected;
+from the truth where recorded, and it says so), optionally with a plot and a JSON.  Exit 0 only
+when the selector is done and every motor is within its ``goal_tolerance``; 1 otherwise.
 Each node takes its parameters from ``config/<node>_params.yaml`` (the same files
 ``--ros-args --params-file`` uses), then sim time and the options given here.
 """
@@ -16,21 +19,29 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
+from tugwar_ros.analysis import MEASURED_POSES, TRUE_POSES, analyse_run
 from tugwar_ros.errors import TugwarInputError
 
-NODE_NAMES = ("field_generator", "swimmer_simulator", "selector")
+# the lab's composition lives in nodes/composition.py; these names stay importable from here
+from tugwar_ros.nodes.composition import (  # noqa: F401
+    NODE_NAMES,
+    Recording,
+    build_lab_nodes,
+    lab_clock_rate,
+    make_observer,
+    node_parameters,
+    recorder_factory,
+)
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
         "lab", help="run the ROS lab (field generator, simulator, selector) to the goals",
         description="Run the three lab nodes in one process, in sim time, until the selector has brought "
-                    "every motor to its goal; print a table per motor.")
+                    "every motor to its goal (exit 0) or given up (exit 1); print a table per motor.")
     parser.add_argument("--lab", metavar="LAB.yaml", default=None,
                         help="lab file: fleet, goals, scales (default: the shipped config/lab.yaml)")
     parser.add_argument("--time-scale", type=float, default=10.0, metavar="X",
@@ -51,134 +62,6 @@ def register(subparsers) -> None:
                         help="ROS domain id (default: ROS_DOMAIN_ID or 0); discovery is LOCALHOST unless "
                              "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise")
     parser.set_defaults(func=run)
-
-
-@dataclass
-class Recording:
-    """What the observer saw, in sim time."""
-
-    time: list = field(default_factory=list)
-    positions: list = field(default_factory=list)  # (M, 3) m per sample
-    frequency_time: list = field(default_factory=list)
-    frequency: list = field(default_factory=list)
-    selected: list = field(default_factory=list)  # selected motor name ('' if none) per pose sample
-    mode: str = "waiting"
-    reached_time: dict = field(default_factory=dict)
-
-
-def make_observer(context, recording: Recording, names: list[str]):
-    """A node that records swimmers/poses, field/frequency and selector/status."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from geometry_msgs.msg import PoseArray
-    from rclpy.node import Node
-    from rclpy.parameter import Parameter
-    from std_msgs.msg import Float64
-
-    node = Node("lab_observer", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
-    state = {"selected": ""}
-
-    def on_poses(message):
-        recording.time.append(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec)
-        recording.positions.append([(p.position.x, p.position.y, p.position.z) for p in message.poses])
-        recording.selected.append(state["selected"] if recording.mode == "moving" else "")
-
-    def on_frequency(message):
-        recording.frequency_time.append(node.get_clock().now().nanoseconds * 1e-9)
-        recording.frequency.append(message.data)
-
-    def on_status(message):
-        for status in message.status:
-            values = {kv.key: kv.value for kv in status.values}
-            if status.name == "selector":
-                recording.mode = values.get("mode", "")
-                state["selected"] = values.get("selected", "")
-            elif status.name.startswith("selector/"):
-                try:
-                    recording.reached_time[status.name.split("/", 1)[1]] = float(values.get("reached_time_s", "nan"))
-                except ValueError:
-                    pass
-
-    node.create_subscription(PoseArray, "swimmers/poses", on_poses, 50)
-    node.create_subscription(Float64, "field/frequency", on_frequency, 50)
-    node.create_subscription(DiagnosticArray, "selector/status", on_status, 50)
-    return node
-
-
-def node_parameters(node_name: str, params_dir: Path, extra: dict) -> list:
-    from tugwar_ros.nodes.parameters import overrides, parameters_from_file
-
-    path = params_dir / f"{node_name}_params.yaml"
-    loaded = parameters_from_file(path, node_name) if path.is_file() else []
-    extra_names = set(extra)
-    return [p for p in loaded if p.name not in extra_names] + overrides(extra)
-
-
-def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path | None = None,
-                    selector_overrides: dict | None = None, extra_nodes=()) -> list:
-    """The lab's nodes, in sim time, sharing ``context`` and the parsed ``lab``.
-
-    This is the one list of the lab's nodes; ``tugwar lab`` adds them all to one executor.
-    ``extra_nodes`` are callables ``factory(context, sim_parameters) -> Node`` appended after the
-    three (the hook for a recorder: ``sim_parameters`` is ``{"use_sim_time": True}``).
-    """
-    from tugwar_ros.io.paths import config_directory
-    from tugwar_ros.nodes.field_generator import FieldGenerator
-    from tugwar_ros.nodes.selector import Selector
-    from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
-
-    params_dir = Path(params_dir) if params_dir else config_directory()
-    sim = {"use_sim_time": True}
-    axis = [float(v) for v in lab.rotation_axis]
-    lab_file = str(lab.path)
-    return [
-        FieldGenerator(context=context, parameter_overrides=node_parameters(
-            "field_generator", params_dir, {**sim, "rotation_axis": axis, "amplitude": lab.reference_field})),
-        SwimmerSimulator(lab=lab, context=context, parameter_overrides=node_parameters(
-            "swimmer_simulator", params_dir, {**sim, "time_scale": float(time_scale), "lab_file": lab_file,
-                                              "clock_rate": lab_clock_rate(time_scale)})),
-        Selector(lab=lab, context=context, parameter_overrides=node_parameters(
-            "selector", params_dir, {**sim, "lab_file": lab_file, **(selector_overrides or {})})),
-    ] + [factory(context, dict(sim)) for factory in extra_nodes]
-
-
-def lab_clock_rate(time_scale: float) -> float:
-    """/clock ticks per wall second for ``time_scale``: 50 per sim second (at most 1000 per wall second).
-
-    In sim time a timer fires at most once per /clock tick, so 50 Hz topics need 50 ticks per sim
-    second, or the 200 Hz field samples and 50 Hz poses are recorded at 10 Hz (x10, 100 Hz ticks).
-    """
-    return float(min(1000.0, max(100.0, 50.0 * time_scale)))
-
-
-def recorder_factory(lab, output: str):
-    """The hook for :func:`build_lab_nodes`: a recorder of every topic, in sim time, with the lab saved."""
-
-    def make(context, sim_parameters):
-        from rclpy.parameter import Parameter
-
-        from tugwar_ros.nodes.recorder import RecorderNode
-
-        overrides = [Parameter(name, value=value) for name, value in sim_parameters.items()]
-        overrides += [Parameter("lab_file", value=str(lab.path)), Parameter("output", value=output)]
-        return RecorderNode(context=context, parameter_overrides=overrides)
-
-    return make
-
-
-def largest_drift(times: np.ndarray, axial: np.ndarray, selected: list[str], names: list[str]) -> np.ndarray:
-    """Per motor: the largest |displacement| within one interval while another motor was selected, m."""
-    drift = np.zeros(len(names))
-    for row, name in enumerate(names):
-        anchor = None
-        current = None
-        for k, who in enumerate(selected):
-            if who and who != name:
-                if who != current or anchor is None:
-                    anchor, current = axial[k, row], who
-                drift[row] = max(drift[row], abs(axial[k, row] - anchor))
-            else:
-                anchor, current = None, None
-    return drift
 
 
 def run(args) -> int:
@@ -228,11 +111,12 @@ def run(args) -> int:
         from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
 
         simulator = next(node for node in nodes if isinstance(node, SwimmerSimulator))
-        while recording.mode != "done" and time.monotonic() - start < args.timeout:
+        while recording.mode not in ("done", "failed") and time.monotonic() - start < args.timeout:
             executor.spin_once(timeout_sec=0.05)
         wall = time.monotonic() - start
-        finished = recording.mode == "done"
         sim_time = simulator.now
+        selector = next(node for node in nodes if node.get_name() == "selector")
+        tolerance = float(selector.config["goal_tolerance"])
         if recorder is not None:
             recorder.close()
             print(f"tugwar lab: recorded {recorder.message_count} messages to {recorder.output_path} "
@@ -246,43 +130,58 @@ def run(args) -> int:
         for node in nodes:
             node.destroy_node()
         context.try_shutdown()
-    return report(args, lab, recording, finished, wall, sim_time)
+    return report(args, lab, recording, tolerance, wall, sim_time)
 
 
-def report(args, lab, recording: Recording, finished: bool, wall: float, sim_time: float) -> int:
+def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_time: float) -> int:
+    """The table, the verdict, the JSON and the plot; 0 only if done and every motor within tolerance."""
     names = lab.names
     if not recording.positions:
         raise TugwarInputError("tugwar lab: no poses were received; is DDS working on this machine?")
-    times = np.asarray(recording.time)
-    positions = np.asarray(recording.positions)
-    axis = lab.rotation_axis
-    axial = positions @ axis
-    start, goal = lab.positions() @ axis, lab.goals() @ axis
-    final = axial[-1]
-    error = np.linalg.norm(positions[-1] - lab.goals(), axis=1)
-    drift = largest_drift(times, axial, recording.selected, names)
-    rows = []
-    print(f"{'motor':<10} {'start um':>9} {'goal um':>9} {'final um':>9} {'error um':>9} {'time s':>8} "
+    truth = recording.has_truth
+    times = np.asarray(recording.true_time if truth else recording.time)
+    positions = np.asarray(recording.true_positions if truth else recording.positions)
+    selected = recording.true_selected if truth else recording.selected
+    analysis = analyse_run(names, times, positions, start=lab.positions(), goals=lab.goals(), axis=lab.rotation_axis,
+                           tolerance=tolerance, selected=selected, reached_time=recording.reached_time,
+                           source=TRUE_POSES if truth else MEASURED_POSES)
+    finished = recording.mode == "done" and analysis.all_reached
+    print(f"{'motor':<10} {'start um':>9} {'goal um':>9} {'final um':>9} {'error um':>9} {'reached':>7} {'time s':>8} "
           f"{'drift um':>9}")
-    for row, name in enumerate(names):
-        reached = recording.reached_time.get(name, math.nan)
-        rows.append({"name": name, "start_m": float(start[row]), "goal_m": float(goal[row]),
-                     "final_m": float(final[row]), "error_m": float(error[row]),
-                     "time_s": float(reached) if math.isfinite(reached) else None,
-                     "largest_drift_m": float(drift[row])})
-        print(f"{name:<10} {start[row] * 1e6:9.2f} {goal[row] * 1e6:9.2f} {final[row] * 1e6:9.2f} "
-              f"{error[row] * 1e6:9.3f} {reached:8.2f} {drift[row] * 1e6:9.3f}")
-    verdict = "every motor at its goal" if finished else f"NOT finished within --timeout {args.timeout:g} s"
-    print(f"{verdict}: {sim_time:.1f} s of sim time in {wall:.1f} s wall (x{sim_time / max(wall, 1e-9):.1f})")
+    for motor in analysis.motors:
+        mark = "yes" if motor.reached else "NO *"
+        when = motor.time_s if motor.time_s is not None else math.nan
+        print(f"{motor.name:<10} {motor.start_m * 1e6:9.2f} {motor.goal_m * 1e6:9.2f} {motor.final_m * 1e6:9.2f} "
+              f"{motor.error_m * 1e6:9.3f} {mark:>7} {when:8.2f} {motor.largest_drift_m * 1e6:9.3f}")
+    if finished:
+        verdict = f"every motor within {tolerance * 1e6:g} um of its goal"
+    elif recording.mode == "failed":
+        verdict = f"FAILED: {recording.failure or 'the selector gave up'}"
+    elif recording.mode == "done":
+        verdict = f"NOT finished: the selector says done, but {', '.join(analysis.missed)} are off their goals"
+    else:
+        verdict = f"NOT finished within --timeout {args.timeout:g} s"
+    if not finished and analysis.missed:
+        verdict += f" (* out of tolerance: {', '.join(analysis.missed)})"
+    print(f"{verdict}; by the {analysis.source}: {sim_time:.1f} s of sim time in {wall:.1f} s wall "
+          f"(x{sim_time / max(wall, 1e-9):.1f})")
+    if recording.foreign_poses:
+        print(f"tugwar lab: ignored {recording.foreign_poses} pose messages whose shape does not match the fleet of "
+              f"{len(names)} (another process on this ROS domain?)", file=sys.stderr)
     if args.json:
         from tugwar_ros.cli.output import emit, json_text
 
-        emit(json_text({"lab": str(lab.path), "finished": finished, "sim_time_s": sim_time, "wall_time_s": wall,
-                        "motors": rows, "time_s": times, "positions_m": positions,
+        emit(json_text({"lab": str(lab.path), "finished": finished, "mode": recording.mode,
+                        "failure": recording.failure, "failed_motors": recording.failed_motors,
+                        "positions_source": analysis.source, "goal_tolerance_m": tolerance,
+                        "sim_time_s": sim_time, "wall_time_s": wall, "foreign_poses": recording.foreign_poses,
+                        "motors": [motor.as_dict() for motor in analysis.motors], "time_s": times,
+                        "positions_m": positions, "measured_time_s": recording.time,
+                        "measured_positions_m": recording.positions,
                         "frequency_time_s": recording.frequency_time, "frequency_hz": recording.frequency}),
              args.json)
     if args.plot:
-        plot_lab(args.plot, times, axial, goal, names, recording)
+        plot_lab(args.plot, times, positions @ lab.rotation_axis, lab.goals() @ lab.rotation_axis, names, recording)
     return 0 if finished else 1
 
 

@@ -14,17 +14,15 @@ simulator node feeds them from ``field/state`` and publishes what they compute.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
 
 import numpy as np
 
 from tugwar_ros.model.coefficients import HelixArrays, compute_coefficients
 from tugwar_ros.model.coupled import helix_rates
 from tugwar_ros.model.montecarlo import fabricate
-from tugwar_ros.model.units import brownian_covariance
-
-if TYPE_CHECKING:  # the lab file's parsed form; only its attributes are used here
-    from tugwar_ros.io.lab_file import Lab
+from tugwar_ros.model.motor import Motor
+from tugwar_ros.model.units import PhysicalScales, brownian_covariance
 
 TWO_PI = 2.0 * math.pi
 
@@ -102,33 +100,38 @@ class FieldHistory:
 class Fleet:
     """Every motor's helix angles in one (M, N) array, advanced by RK4 on Eq (18); no ROS here.
 
-    The motors are the lab's designs, each fabricated once with its ``fabrication_error`` (seeded).
+    The motors are designs, each fabricated once with its ``fabrication_errors`` entry (3 sigma,
+    relative; seeded), starting at ``positions`` (M, 3) m and swimming along ``axis``; Omega_B =
+    ``omega_per_tesla`` x B (Eq 15); thermal noise at ``temperature`` K needs ``physical``.
     """
 
-    def __init__(self, lab: Lab, seed: int | None = None):
-        self.lab = lab
-        self.seed = lab.seed if seed is None else seed
+    def __init__(self, motors: Sequence[Motor], positions, *, axis, length_scale: float, omega_per_tesla: float,
+                 fabrication_errors=None, seed: int = 0, temperature: float = 0.0,
+                 physical: PhysicalScales | None = None, names: Sequence[str] | None = None):
+        self.seed = int(seed)
         rng = np.random.default_rng(self.seed)
+        errors = np.zeros(len(motors)) if fabrication_errors is None else np.asarray(fabrication_errors, float)
+        names = list(names) if names is not None else [motor.name for motor in motors]
         realized = []
-        for member in lab.fleet:
-            if member.fabrication_error > 0:
-                arrays = fabricate(member.motor, 1, member.fabrication_error, rng)
-                realized.append(arrays.motor(0, member.name))
+        for motor, error, name in zip(motors, errors, names):
+            if error > 0:
+                arrays = fabricate(motor, 1, float(error), rng)
+                realized.append(arrays.motor(0, name))
             else:
-                realized.append(member.motor)
+                realized.append(motor)
         self.realized_motors = realized
         self.helix_arrays = HelixArrays.from_motors(realized)
         self.coefficients = compute_coefficients(self.helix_arrays)
         self.response = self.coefficients.response
         self.propulsion = self.coefficients.propulsion
         self.mask = self.coefficients.mask
-        self.start = lab.positions()  # (M, 3) m
-        self.axis = lab.rotation_axis
-        self.length_scale = lab.length_scale
-        self.omega_per_tesla = lab.characteristic_frequency / lab.reference_field  # Omega_B / B, rad/(s T)
+        self.start = np.asarray(positions, dtype=float).reshape(len(realized), 3)  # (M, 3) m
+        self.axis = np.asarray(axis, dtype=float)
+        self.length_scale = float(length_scale)
+        self.omega_per_tesla = float(omega_per_tesla)  # Omega_B / B, rad/(s T)
         self.noise_factor = None
-        if lab.temperature > 0:
-            covariance = brownian_covariance(self.helix_arrays, lab.physical, lab.temperature)  # (M, N+1, N+1)
+        if temperature > 0:
+            covariance = brownian_covariance(self.helix_arrays, physical, temperature)  # (M, N+1, N+1)
             keep = np.concatenate([np.ones((len(realized), 1), bool), self.mask], axis=1)
             padded = covariance + np.eye(keep.shape[1]) * (~keep)[:, None, :]  # keep Cholesky defined
             self.noise_factor = np.linalg.cholesky(padded) * keep[:, :, None]

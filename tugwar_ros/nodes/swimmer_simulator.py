@@ -30,8 +30,8 @@ from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Empty
 from visualization_msgs.msg import Marker, MarkerArray
 
-from tugwar_ros.io.lab_file import Lab, load_lab
-from tugwar_ros.model.fleet import FieldHistory, Fleet
+from tugwar_ros.io.lab_file import Lab, lab_fleet, load_lab
+from tugwar_ros.model.fleet import FieldHistory
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
@@ -80,7 +80,7 @@ class SwimmerSimulator(Node):
         self.add_post_set_parameters_callback(self._apply)
         self.config = params.values(self, SPECS)
         self.lab = lab if lab is not None else load_lab(self.config["lab_file"] or None)
-        self.fleet = Fleet(self.lab)
+        self.fleet = lab_fleet(self.lab)
         self.names = self.lab.names
         self.sim_time_mode = bool(self.get_parameter("use_sim_time").value)
         self.field = FieldHistory()

@@ -1,4 +1,4 @@
-"""Band-based selective control: the selector's velocity tables and decisions (numpy only, no ROS).
+"""The planner's velocity tables and band-based choices (numpy only, no ROS).
 
 From each motor's design, the velocity U_n(F) of every motor over a symmetric grid of field
 frequencies F (Hz, both senses of rotation; the decoupled Eq 31 or coupled Eq 18 model, in SI
@@ -7,28 +7,41 @@ units through Eq 15 at the field amplitude), the selectivity
     S_n(F) = |U_n(F)| / max_{m != n} |U_m(F)|,
 
 each motor's operating band (where S_n >= a threshold), a rest frequency below every band, and the
-choice of the frequency that moves one motor toward its goal most selectively.  The selector node
-(:mod:`tugwar_ros.nodes.selector`) runs these in closed loop on the measured poses.
+choice of the frequency that moves one motor toward its goal most selectively.  The planner
+(:mod:`tugwar_ros.control.planner`) uses them; the selector node runs the planner in closed loop.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-from tugwar_ros.model import motor_coefficients, transition_points, velocity_profile
-
-if TYPE_CHECKING:
-    from tugwar_ros.io.lab_file import Lab
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model import Motor, motor_coefficients, transition_points, velocity_profile
 
 TWO_PI = 2.0 * math.pi
 COUPLED_POINTS = 150  # positive frequencies at which the coupled model is averaged for a table
 DEFAULT_MIN_SELECTIVITY = 5.0  # a motor's operating band: where its selectivity is at least this
 DEFAULT_MAX_FREQUENCY = 15.0  # Hz, the selector's table range
 DEFAULT_FREQUENCY_RESOLUTION = 0.02  # Hz, the selector's table spacing
+MAX_TABLE_POINTS = 10_000  # frequencies per sense of rotation in one table
+MAX_TABLE_ENTRIES = 2_000_000  # motors x frequencies (each table array is 8 bytes per entry)
+
+
+def check_table_size(max_frequency: float, resolution: float, motors: int) -> None:
+    """Refuse, before allocating, a table that does not fit: one line saying what is allowed."""
+    points = max_frequency / resolution
+    entries = motors * (2 * points + 1)
+    if not (math.isfinite(points) and points <= MAX_TABLE_POINTS and entries <= MAX_TABLE_ENTRIES):
+        finest = max_frequency / min(MAX_TABLE_POINTS, (MAX_TABLE_ENTRIES / max(motors, 1) - 1) / 2)
+        raise TugwarInputError(
+            f"max_frequency {max_frequency:g} Hz / frequency_resolution {resolution:g} Hz = {points:.3g} table "
+            f"points per sense for {motors} motors ({entries * 8 * 12 / 1e9:.2g} GB of tables); allowed: at most "
+            f"{MAX_TABLE_POINTS} points and {MAX_TABLE_ENTRIES} entries, i.e. frequency_resolution >= "
+            f"{finest:.3g} Hz at this max_frequency")
 
 
 def selectivity_text(value: float) -> str:
@@ -56,14 +69,17 @@ class Decision:
     index: int = -1  # in the table's frequency grid
 
 
-def velocity_table(lab: "Lab", amplitude: float, max_frequency: float, resolution: float,
-                   model: str = "decoupled") -> VelocityTable:
-    """The selector's model: velocity of every motor design at every frequency (Eqs 15, 24, 31 or 18)."""
+def velocity_table(motors: Sequence[Motor], omega: float, length_scale: float, amplitude: float,
+                   max_frequency: float, resolution: float, model: str = "decoupled") -> VelocityTable:
+    """The planner's model: velocity of every motor at every frequency (Eqs 15, 24, 31 or 18).
+
+    ``omega`` is Omega_B at ``amplitude`` (rad/s, Eq 15), ``length_scale`` R (m).
+    """
+    check_table_size(max_frequency, resolution, len(motors))
     count = max(2, int(round(max_frequency / resolution)))
     positive = np.linspace(0.0, max_frequency, count + 1)
     frequencies = np.concatenate([-positive[:0:-1], positive])
-    omega = lab.characteristic_frequency_at(amplitude)
-    coefficients = motor_coefficients(lab.motors)
+    coefficients = motor_coefficients(motors)
     if model == "coupled" and count > COUPLED_POINTS:
         # the coupled averages cost seconds per hundred frequencies: compute them on a coarser
         # grid of |F| and interpolate (U is odd in F: U(-F) = -U(F))
@@ -74,20 +90,32 @@ def velocity_table(lab: "Lab", amplitude: float, max_frequency: float, resolutio
     else:
         nondimensional = TWO_PI * frequencies / omega  # f = 2 pi F / Omega_B
         velocity_hat = velocity_profile(coefficients, nondimensional, model=model).velocity
-    velocity = lab.length_scale * omega * velocity_hat  # U = R Omega_B U_hat
-    magnitude = np.abs(velocity)
-    if velocity.shape[0] > 1:
-        others = np.stack([np.delete(magnitude, row, axis=0).max(axis=0) for row in range(velocity.shape[0])])
-    else:
-        others = np.zeros_like(magnitude)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        selectivity = np.where(magnitude > 0, magnitude / others, 0.0)
+    velocity = length_scale * omega * velocity_hat  # U = R Omega_B U_hat
+    selectivity = selectivity_of(velocity)
     width = coefficients.mask.shape[1]
     critical = np.full((velocity.shape[0], width), np.nan)
     for row in range(velocity.shape[0]):
         points = transition_points(coefficients, row).frequencies * omega / TWO_PI
         critical[row, : points.size] = points
     return VelocityTable(frequencies, velocity, selectivity, amplitude, critical)
+
+
+def selectivity_of(velocity: np.ndarray) -> np.ndarray:
+    """S_n(F) = |U_n| / max_{m != n} |U_m| for a (M, F) velocity array (0 where U_n = 0)."""
+    magnitude = np.abs(velocity)
+    if velocity.shape[0] < 2:
+        return np.where(magnitude > 0, np.inf, 0.0)
+    order = np.sort(magnitude, axis=0)
+    largest, second = order[-1], order[-2]
+    others = np.where(magnitude >= largest, second, largest)  # the largest of the others, vectorized
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(magnitude > 0, magnitude / others, 0.0)
+
+
+def with_velocity(table: VelocityTable, velocity: np.ndarray) -> VelocityTable:
+    """The same grid with another velocity array (a learned one), selectivity recomputed."""
+    return VelocityTable(table.frequencies, velocity, selectivity_of(velocity), table.amplitude,
+                         table.critical_frequencies)
 
 
 def robust_table(table: VelocityTable, margin: float) -> VelocityTable:
@@ -198,10 +226,12 @@ def choose_frequency(table: VelocityTable, row: int, error: float, speed_cap: fl
     selectivity, those at or below ``speed_cap`` are preferred, the fastest of them (of nearly
     fast ones (>= 80 %), the nearest to ``previous`` Hz, so the command does not chatter); if none
     is that slow, the most selective slow-enough candidate with selectivity >= ``min_selectivity``;
-    failing that, the slowest near-best one.  None if the motor cannot move that way.
+    failing that, the slowest near-best one with selectivity >= ``min_selectivity``.  None if the
+    motor cannot move that way with at least that selectivity (never a frequency that moves the
+    others faster than allowed).
     """
     velocity = table.velocity[row]
-    candidates = candidate_mask(table, row, error, min_speed)
+    candidates = candidate_mask(table, row, error, min_speed) & (table.selectivity[row] >= min_selectivity)
     if region is not None:
         candidates &= region
     if not candidates.any():

@@ -1,0 +1,8 @@
+"""The fleet's control policy, ROS-free (numpy/scipy): tables, planner, learning, dwell-time LP.
+
+The selector node (:mod:`tugwar_ros.nodes.selector`) is a thin adapter around :class:`Planner`.
+"""
+
+from tugwar_ros.control.planner import DEFAULT_STRATEGY, STRATEGIES, FleetModel, Mode, Planner, Settings, Step, Strategy
+
+__all__ = ["DEFAULT_STRATEGY", "STRATEGIES", "FleetModel", "Mode", "Planner", "Settings", "Step", "Strategy"]

@@ -1,0 +1,97 @@
+"""The realized fleet, learned online from the measured poses (numpy only, no ROS).
+
+Every motor's displacement is observed at every frequency the field visits.  A fabricated motor
+differs from its design; here each motor m gets a step-out frequency scale s_m (every helix's f_j
+x s_m) and its own propulsion coefficients A'_mj, fitted by ridge least squares over the observed
+segments (constant frequency F for d seconds, displacement dz) with the decoupled form, Eq (31),
+
+    dz_m = d R Omega_B sum_j A'_mj <dTheta_j/dtau>(f, s_m f_mj),    f = 2 pi F / Omega_B,
+
+linear in A' for each s (a grid search over s); the prior pulls A' to the design with the weight
+of ``prior_spread`` against ``position_noise``.  Sum_j A'_mj is the motor's balance (Eq 34): a
+"still" tug-of-war motor creeps at F Sigma A R 2 pi below its first step-out.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tugwar_ros.model.analytic import mean_rotation_rate
+from tugwar_ros.model.coefficients import MotorCoefficients
+
+TWO_PI = 2.0 * math.pi
+SCALES = np.linspace(0.85, 1.15, 31)  # step-out frequency scales searched
+MAX_SEGMENTS = 1500  # observations kept (the oldest are dropped): bounds the fit to ~10 MB
+
+
+class FleetLearner:
+    """Observed (frequency, duration, displacement) segments and the fitted per-motor deviations."""
+
+    def __init__(self, coefficients: MotorCoefficients, length_scale: float, *, position_noise: float = 0.5e-6,
+                 prior_spread: float = 0.03, scale_spread: float = 0.05):
+        self.critical = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0)  # (M, N) f_j
+        self.design = np.where(coefficients.mask, coefficients.propulsion, 0.0)  # (M, N) A_j
+        self.mask = coefficients.mask
+        self.length_scale = length_scale
+        self.position_noise = position_noise
+        self.prior_spread = prior_spread
+        self.scale_spread = scale_spread
+        self.clear()
+
+    def clear(self) -> None:
+        self.nondimensional = np.zeros(0)  # f of each segment
+        self.speed_unit = np.zeros(0)  # R Omega_B x duration, m per unit of U_hat
+        self.displacement = np.zeros((0, self.design.shape[0]))
+        self.scale = np.ones(self.design.shape[0])
+        self.propulsion = self.design.copy()
+
+    @property
+    def count(self) -> int:
+        return self.nondimensional.size
+
+    def observe(self, frequency: float, omega: float, duration: float, displacement: np.ndarray) -> None:
+        """One segment: ``frequency`` Hz held ``duration`` s at Omega_B = ``omega`` rad/s moved every
+        motor by ``displacement`` (M,) m."""
+        if not (duration > 0 and omega > 0 and np.all(np.isfinite(displacement))):
+            return
+        self.nondimensional = np.append(self.nondimensional, TWO_PI * frequency / omega)[-MAX_SEGMENTS:]
+        self.speed_unit = np.append(self.speed_unit, self.length_scale * omega * duration)[-MAX_SEGMENTS:]
+        self.displacement = np.vstack([self.displacement, displacement])[-MAX_SEGMENTS:]
+
+    def fit(self) -> None:
+        """Best (s_m, A'_m) per motor, all motors and scales at once."""
+        if self.count == 0:
+            return
+        f = self.nondimensional  # (K,)
+        critical = SCALES[:, None, None] * self.critical[None]  # (S, M, N)
+        rates = mean_rotation_rate(f[None, :, None, None], critical[:, None])  # (S, K, M, N)
+        basis = rates * self.speed_unit[None, :, None, None] * self.mask[None, None]
+        y = self.displacement  # (K, M)
+        weight = (self.position_noise / self.prior_spread) ** 2  # ridge toward the design
+        normal = np.einsum("skmi,skmj->smij", basis, basis) + weight * np.eye(self.design.shape[1])
+        normal += np.eye(self.design.shape[1]) * (~self.mask)[None, :, :, None]  # padded helices: identity
+        right = np.einsum("skmi,km->smi", basis, y) + weight * self.design[None]
+        solution = np.linalg.solve(normal, right[..., None])[..., 0]  # (S, M, N)
+        predicted = np.einsum("skmn,smn->skm", basis, solution)
+        cost = ((predicted - y[None]) ** 2).sum(axis=1) + weight * ((solution - self.design[None]) ** 2).sum(axis=2)
+        cost += (self.position_noise * (SCALES[:, None] - 1.0) / self.scale_spread) ** 2
+        best = np.argmin(cost, axis=0)  # (M,)
+        rows = np.arange(self.design.shape[0])
+        self.scale = SCALES[best]
+        self.propulsion = solution[best, rows]
+
+    def velocity_change(self, nondimensional: np.ndarray, omega: float) -> np.ndarray:
+        """Learned minus design velocity (Eq 31 form), (M, F) m/s, at ``nondimensional`` f."""
+        f = np.asarray(nondimensional, dtype=float)[None, :, None]
+        learned = np.einsum("mn,mfn->mf", self.propulsion,
+                            mean_rotation_rate(f, (self.scale[:, None] * self.critical)[:, None, :]))
+        design = np.einsum("mn,mfn->mf", self.design, mean_rotation_rate(f, self.critical[:, None, :]))
+        return self.length_scale * omega * (learned - design)
+
+    def describe(self, names) -> list[str]:
+        """One line per motor: what was learned."""
+        balance = self.propulsion.sum(axis=1)
+        return [f"'{name}': step-out frequencies x{self.scale[row]:.3f}, Sigma A = {balance[row]:+.4f} "
+                f"(design {self.design[row].sum():+.4f})" for row, name in enumerate(names)]

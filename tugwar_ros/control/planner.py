@@ -1,0 +1,612 @@
+"""The selector's control policy, ROS-free: measured positions in, a frequency command out.
+
+:class:`Planner` is fed, once per control slot, the measured positions of every motor along the
+rotation axis (m), their stamp (s) and the field amplitude (T); :meth:`Planner.step` returns the
+frequency command (Hz, signed), the mode, the selected motors and the log lines.  Two strategies
+on the same tables, the same learning and the same completion rule:
+
+- ``sequential``: one motor at a time in its band (the frequency that moves it toward its goal
+  most selectively, speed capped at |error| / ``approach_time``), rest, settle, correct, next
+  motor; passes over the fleet for motors the others displaced.
+- ``simultaneous``: every motor at once, the minimum-time dwell times of :mod:`.lp` re-planned
+  from the measured positions every slot (receding horizon), then rest and check; corrections
+  re-plan the same way.
+
+``done`` means every motor within ``goal_tolerance`` by the measured positions (averaged over the
+last half of the settling rest); otherwise the planner ends in ``failed`` with the motors and the
+reason.  The velocity table is the design's (decoupled Eq 31 or coupled Eq 18, SI through Eq 15)
+corrected by what :class:`~.learning.FleetLearner` learned from every motor's observed motion.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from tugwar_ros.control.learning import FleetLearner
+from tugwar_ros.control.lp import dwell_times, independence_problems, offered_columns
+from tugwar_ros.control.tables import (
+    DEFAULT_FREQUENCY_RESOLUTION,
+    DEFAULT_MAX_FREQUENCY,
+    DEFAULT_MIN_SELECTIVITY,
+    Decision,
+    candidate_mask,
+    check_table_size,
+    choose_frequency,
+    operating_band,
+    rest_frequency,
+    robust_table,
+    run_around,
+    selectivity_text,
+    velocity_table,
+    with_velocity,
+)
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model import Motor, motor_coefficients
+
+SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many settle_time
+LEARN_TRANSIENT = 0.3  # s after a frequency change before a segment is measured (re-locking, latency)
+SEGMENT_LENGTH = 2.0  # s: a long dwell is cut into segments of this length
+FIT_INTERVAL = 1.0  # s of stamps between two fits of the learned fleet
+
+
+class Mode(Enum):
+    WAITING = "waiting"
+    IDENTIFYING = "identifying"
+    MOVING = "moving"
+    SETTLING = "settling"
+    DONE = "done"
+    FAILED = "failed"
+
+
+class Strategy(Enum):
+    SEQUENTIAL = "sequential"
+    SIMULTANEOUS = "simultaneous"
+
+
+STRATEGIES = tuple(strategy.value for strategy in Strategy)
+DEFAULT_STRATEGY = "simultaneous"  # the benchmark's better one (docs/control.md)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The planner's parameters (the selector node's, same names; SI units)."""
+
+    strategy: str = DEFAULT_STRATEGY
+    model: str = "decoupled"
+    max_frequency: float = DEFAULT_MAX_FREQUENCY  # Hz
+    frequency_resolution: float = DEFAULT_FREQUENCY_RESOLUTION  # Hz
+    goal_tolerance: float = 2.0e-6  # m
+    stop_fraction: float = 0.25
+    max_corrections: int = 3
+    control_rate: float = 20.0  # Hz
+    approach_time: float = 2.0  # s
+    min_speed: float = 2.0e-7  # m/s
+    selectivity_target: float = 50.0
+    min_selectivity: float = DEFAULT_MIN_SELECTIVITY
+    rest_frequency: float = -1.0  # Hz, < 0: automatic
+    settle_time: float = 0.5  # s
+    robustness: float = 0.05
+    progress_window: float = 1.5  # s
+    progress_fraction: float = 0.25
+    max_passes: int = 3
+    autostart: bool = True
+    learn: bool = True
+    identify: bool = False
+    identify_dwell: float = 1.0  # s per frequency and sense of the identification sweep
+    position_noise: float = 0.5e-6  # m, expected error of one measured displacement
+    time_limit: float = 1200.0  # s of control after which the planner gives up
+
+    def __post_init__(self):
+        if self.strategy not in STRATEGIES:
+            raise TugwarInputError(f"strategy = {self.strategy!r}; allowed: {', '.join(STRATEGIES)}")
+
+    @classmethod
+    def from_mapping(cls, values: Mapping) -> Settings:
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{key: value for key, value in values.items() if key in names})
+
+
+@dataclass(frozen=True)
+class FleetModel:
+    """What the planner knows of the fleet: names, designs and the lab's scales (no lab file)."""
+
+    names: tuple[str, ...]
+    motors: tuple[Motor, ...]
+    length_scale: float  # R, m
+    omega_per_tesla: float  # Omega_B / B, rad/(s T) (Eq 15)
+
+
+@dataclass
+class Step:
+    """What one control slot decided."""
+
+    frequency: float  # Hz
+    mode: Mode
+    selected: tuple[int, ...]
+    log: list = field(default_factory=list)  # (level, text): level "info", "warning" or "error"
+    decision: Decision | None = None
+
+
+class Planner:
+    """The fleet's control policy; :meth:`step` once per control slot on the measured positions."""
+
+    def __init__(self, fleet: FleetModel, goals: np.ndarray, settings: Settings = Settings()):
+        self.fleet = fleet
+        self.names = list(fleet.names)
+        self.coefficients = motor_coefficients(list(fleet.motors))
+        self.goals = np.asarray(goals, dtype=float).copy()  # (M,) along the axis, m
+        self.learner = FleetLearner(self.coefficients, fleet.length_scale, position_noise=settings.position_noise)
+        self.model_table = None
+        self.set_settings(settings)
+        self.restart()
+
+    # configuration -------------------------------------------------------------------------
+    def set_settings(self, settings: Settings) -> None:
+        check_table_size(settings.max_frequency, settings.frequency_resolution, len(self.names))
+        previous = getattr(self, "settings", None)
+        self.settings = settings
+        self.strategy = Strategy(settings.strategy)
+        self.learner.position_noise = settings.position_noise
+        if previous is None or any(getattr(previous, key) != getattr(settings, key) for key in
+                                   ("model", "max_frequency", "frequency_resolution", "robustness")):
+            self.model_table = None
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        self.goals = np.asarray(goals, dtype=float).copy()
+        self.restart()
+
+    def restart(self) -> None:
+        self.mode = Mode.WAITING
+        self.now = None
+        self.selected = 0
+        self.passes = 1
+        self.reached = np.zeros(len(self.names), dtype=bool)
+        self.reached_time = np.full(len(self.names), math.nan)
+        self.unplaceable: dict[int, str] = {}
+        self.corrections = 0
+        self.mode_since = None
+        self.started = None
+        self.decision = None
+        self.command = 0.0
+        self.column = None  # simultaneous: the table column being executed
+        self.region = None
+        self.region_sign = 0.0
+        self.region_motor = None
+        self.progress_start = None
+        self.failure = None  # (reason, motor rows)
+        self.settle_samples = []
+        self.sweep = []
+        self.segment = None
+        self.last_fit = None
+        self.plan_warned = False
+        if self.model_table is not None:
+            self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
+
+    # tables ------------------------------------------------------------------------------------
+    def ensure_table(self, amplitude: float, log: list) -> None:
+        table = self.model_table
+        if table is not None and abs(amplitude - table.amplitude) <= 0.01 * table.amplitude:
+            return
+        c = self.settings
+        self.omega = self.fleet.omega_per_tesla * amplitude
+        self.model_table = velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
+                                          c.max_frequency, c.frequency_resolution, c.model)
+        self.nondimensional = 2 * math.pi * self.model_table.frequencies / self.omega
+        self.rebuild_learned()
+        self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
+        self.region = None
+        self.rest = (rest_frequency(self.table) if c.rest_frequency < 0 else min(c.rest_frequency, c.max_frequency))
+        self.rest_index = int(np.argmin(np.abs(self.table.frequencies - self.rest)))
+        self.columns = offered_columns(self.table.frequencies, self.table.velocity)
+        bands = []
+        for row, name in enumerate(self.names):
+            low, high, best = operating_band(self.table, row, c.min_selectivity)
+            bands.append(f"{name} {low:.2f}-{high:.2f} Hz (best selectivity {selectivity_text(best)})")
+        log.append(("info", f"{c.model} velocity tables at {amplitude * 1e3:g} mT, robust to +-{c.robustness:g} x F; "
+                            f"bands: " + "; ".join(bands) + f"; rest at {self.rest:g} Hz; strategy {c.strategy}"))
+        log.extend(("warning", line) for line in self.diagnose())
+
+    def rebuild_learned(self) -> None:
+        velocity = self.model_table.velocity
+        if self.settings.learn and self.learner.count:
+            velocity = velocity + self.learner.velocity_change(self.nondimensional, self.omega)
+        self.learned_table = with_velocity(self.model_table, velocity)
+        self.table = robust_table(self.learned_table, self.settings.robustness)
+
+    def diagnose(self) -> list[str]:
+        """At start: motors that cannot be placed independently, bands the robustness window erases."""
+        c = self.settings
+        lines = [f"cannot place independently: {problem}"
+                 for problem in independence_problems(self.table.velocity, self.names, c.min_speed)]
+        for row, name in enumerate(self.names):
+            low, high, _ = operating_band(self.learned_table, row, c.min_selectivity)
+            if not math.isfinite(low):
+                if self.strategy is Strategy.SEQUENTIAL:
+                    lines.append(f"'{name}' has no operating band (selectivity >= {c.min_selectivity:g}) below "
+                                 f"{c.max_frequency:g} Hz: the sequential strategy cannot move it alone")
+                continue
+            robust_low, _, _ = operating_band(self.table, row, c.min_selectivity)
+            if high - low < c.robustness * (low + high) or not math.isfinite(robust_low):
+                lines.append(f"'{name}' band {low:.2f}-{high:.2f} Hz is narrower than the robustness window "
+                             f"(+-{c.robustness:g} x F): " + ("the robust table has no band for it"
+                                                             if not math.isfinite(robust_low) else "barely usable"))
+        return lines
+
+    # the control step --------------------------------------------------------------------------
+    def step(self, positions: np.ndarray, stamp: float, amplitude: float | None) -> Step:
+        """One control slot on ``positions`` (M,) m along the axis, measured at ``stamp`` s."""
+        log = []
+        self.now = float(stamp)
+        self.positions = np.asarray(positions, dtype=float)
+        if amplitude is None:
+            if self.model_table is None:
+                return Step(0.0, self.mode, (), log)
+            amplitude = self.model_table.amplitude
+        self.ensure_table(amplitude, log)
+        self.observe(log)
+        c = self.settings
+        error = self.goals - self.positions
+        if self.mode is Mode.WAITING:
+            if not c.autostart:
+                return self.output(self.rest, log)
+            self.started = self.now
+            if c.identify:
+                self.sweep = self.identification_sweep()
+                log.append(("info", f"identification sweep: {len(self.sweep)} dwells of {c.identify_dwell:g} s at "
+                                    + ", ".join(f"{self.table.frequencies[k]:+.2f}" for k, _ in self.sweep[::2])
+                                    + " Hz and back"))
+                self.set_mode(Mode.IDENTIFYING)
+            else:
+                self.begin(error, log)
+        if self.mode is Mode.IDENTIFYING:
+            while self.sweep and self.now >= self.sweep[0][1]:
+                self.sweep.pop(0)
+            if self.sweep:
+                return self.output(float(self.table.frequencies[self.sweep[0][0]]), log)
+            self.fit(log, force=True)
+            self.begin(error, log)
+        if self.mode in (Mode.DONE, Mode.FAILED):
+            return self.output(self.rest, log)
+        if self.now - self.started > c.time_limit:
+            out = tuple(int(r) for r in np.flatnonzero(np.abs(error) > c.goal_tolerance))
+            self.fail(f"time_limit {c.time_limit:g} s reached", out or tuple(range(len(self.names))), log)
+            return self.output(self.rest, log)
+        if self.strategy is Strategy.SEQUENTIAL:
+            return self.step_sequential(error, log)
+        return self.step_simultaneous(error, log)
+
+    def begin(self, error: np.ndarray, log: list) -> None:
+        if np.all(np.abs(error) <= self.settings.goal_tolerance):
+            log.append(("info", "every motor is at its goal already"))
+            self.start_settling()
+            return
+        if self.strategy is Strategy.SEQUENTIAL:
+            self.selected = self.next_motor(error, start=0)
+        self.set_mode(Mode.MOVING)
+
+    def output(self, frequency: float, log: list, decision: Decision | None = None) -> Step:
+        self.command = float(frequency)
+        if self.mode is Mode.MOVING and self.strategy is Strategy.SIMULTANEOUS:
+            selected = tuple(range(len(self.names)))
+        elif self.mode in (Mode.MOVING, Mode.SETTLING) and self.strategy is Strategy.SEQUENTIAL:
+            selected = (self.selected,)
+        elif self.mode is Mode.FAILED:
+            selected = self.failure[1]
+        else:
+            selected = ()
+        self.track_segment()
+        return Step(self.command, self.mode, selected, log, decision)
+
+    def set_mode(self, mode: Mode) -> None:
+        self.mode = mode
+        self.mode_since = self.now
+        if mode is Mode.MOVING:
+            self.decision = None
+            self.progress_start = None
+            self.column = None
+
+    def start_settling(self) -> None:
+        self.set_mode(Mode.SETTLING)
+        self.settle_started, self.settle_position = self.now, None
+        self.settle_samples = []
+
+    def fail(self, reason: str, rows: Sequence[int], log: list) -> None:
+        rows = tuple(int(r) for r in rows)
+        self.failure = (reason, rows)
+        self.set_mode(Mode.FAILED)
+        log.append(("error", "failed: " + reason + "; out of tolerance: "
+                    + ", ".join(f"'{self.names[r]}' {abs(self.goals[r] - self.positions[r]) * 1e6:.2f} um"
+                                for r in rows)))
+
+    def at_rest(self) -> bool:
+        """Settling is over: ``settle_time`` passed and the motors have stopped (the mean position over
+        the last half of the rest differs from the first half's by less than the noise allows), or
+        ``SETTLE_EXTENSIONS`` settle times passed (thermal noise never stops)."""
+        c = self.settings
+        elapsed = self.now - self.settle_started
+        if elapsed < c.settle_time:
+            return False
+        if elapsed >= SETTLE_EXTENSIONS * c.settle_time:
+            return True
+        times = np.array([t for t, _ in self.settle_samples])
+        points = np.array([p for _, p in self.settle_samples])
+        recent = times >= self.now - 0.5 * c.settle_time
+        earlier = (times < self.now - 0.5 * c.settle_time) & (times >= self.now - c.settle_time)
+        if not recent.any() or not earlier.any():
+            return True
+        shift = np.abs(points[recent].mean(axis=0) - points[earlier].mean(axis=0))
+        return bool(np.all(shift <= max(0.05 * c.goal_tolerance, c.position_noise)))
+
+    def settled_error(self) -> np.ndarray:
+        """Error by the mean of the measured positions over the last half of the rest (camera noise)."""
+        half = self.now - 0.5 * self.settings.settle_time
+        recent = [p for t, p in self.settle_samples if t >= half] or [self.positions]
+        return self.goals - np.mean(recent, axis=0)
+
+    def update_reached(self, error: np.ndarray) -> np.ndarray:
+        """Which motors are within tolerance now (and since when)."""
+        inside = np.abs(error) <= self.settings.goal_tolerance
+        self.reached_time[inside & ~self.reached] = self.now
+        self.reached_time[~inside] = math.nan
+        self.reached = inside
+        return inside
+
+    def finish_if_placed(self, error: np.ndarray, log: list) -> bool:
+        """After a rest: done if every motor is within tolerance by the measured positions."""
+        tolerance = self.settings.goal_tolerance
+        if self.update_reached(error).all():
+            log.append(("info", f"every motor within {tolerance * 1e6:g} um of its goal: done"))
+            self.set_mode(Mode.DONE)
+            return True
+        return False
+
+    # simultaneous --------------------------------------------------------------------------------
+    def step_simultaneous(self, error: np.ndarray, log: list) -> Step:
+        c = self.settings
+        slot = 1.0 / c.control_rate
+        if self.mode is Mode.SETTLING:
+            self.settle_samples.append((self.now, self.positions))
+            if not self.at_rest():
+                return self.output(self.rest, log)
+            settled = self.settled_error()
+            if self.finish_if_placed(settled, log):
+                return self.output(self.rest, log)
+            out = np.flatnonzero(np.abs(settled) > c.goal_tolerance)
+            if self.corrections >= c.max_corrections:
+                self.fail(f"still out of tolerance after {c.max_corrections} corrections", out, log)
+                return self.output(self.rest, log)
+            self.corrections += 1
+            log.append(("info", f"correction {self.corrections} of {c.max_corrections}: "
+                        + ", ".join(f"'{self.names[r]}' {settled[r] * 1e6:+.2f} um" for r in out)))
+            self.set_mode(Mode.MOVING)
+        largest = float(np.abs(error).max())
+        plan = dwell_times(self.table.velocity, error, self.columns)
+        if not plan.exact:
+            stuck = np.flatnonzero(np.abs(plan.residual) > c.goal_tolerance)
+            if not self.plan_warned:
+                self.plan_warned = True
+                log.append(("warning", "no exact schedule (velocity matrix rank short, or a sense missing): "
+                            "best least-squares placement; it leaves "
+                            + ", ".join(f"'{self.names[r]}' {plan.residual[r] * 1e6:+.2f} um" for r in stuck)))
+            if plan.total_time < 2 * slot and stuck.size:
+                self.fail("cannot be placed independently (least-squares placement reached)", stuck, log)
+                return self.output(self.rest, log)
+        nothing_left = largest <= c.goal_tolerance and plan.total_time < 2 * slot
+        if largest <= c.stop_fraction * c.goal_tolerance or nothing_left or plan.times.size == 0:
+            self.start_settling()
+            return self.output(self.rest, log)
+        if self.column is None or self.column not in plan.columns[plan.times >= slot]:
+            self.column = int(plan.columns[np.argmax(plan.times)])
+            log.append(("info", f"plan {plan.total_time:.1f} s on {plan.times.size} frequencies; "
+                                f"{self.table.frequencies[self.column]:+.2f} Hz next, largest error "
+                                f"{largest * 1e6:.2f} um"))
+        velocity = self.table.velocity[:, self.column]
+        decision = Decision(float(self.table.frequencies[self.column]), float(np.abs(velocity).max()),
+                            math.nan, float(np.abs(velocity).min()), self.column)
+        self.decision = decision
+        return self.output(decision.frequency, log, decision)
+
+    # sequential ----------------------------------------------------------------------------------
+    def step_sequential(self, error: np.ndarray, log: list) -> Step:
+        c = self.settings
+        tolerance = c.goal_tolerance
+        if self.mode is Mode.MOVING:
+            e = error[self.selected]
+            if abs(e) <= c.stop_fraction * tolerance:
+                log.append(("info", f"'{self.names[self.selected]}' reached its goal ({abs(e) * 1e6:.2f} um off); "
+                                    f"resting the field at {self.rest:g} Hz"))
+                self.start_settling()
+                return self.output(self.rest, log)
+            decision = self.decide(e, log)
+            if decision is None:
+                self.unplaceable[self.selected] = (f"cannot move {'forward' if e > 0 else 'backward'} with selectivity "
+                                                   f">= {c.min_selectivity:g} below {c.max_frequency:g} Hz")
+                log.append(("error", f"'{self.names[self.selected]}' {self.unplaceable[self.selected]}; skipping it"))
+                self.start_settling()
+                self.corrections = c.max_corrections  # no correction of a move that cannot be made
+                return self.output(self.rest, log)
+            self.log_decision(decision, e, log)
+            self.decision = decision
+            return self.output(decision.frequency, log, decision)
+        # settling
+        self.settle_samples.append((self.now, self.positions))
+        moving = self.still_settling(error[self.selected], tolerance)
+        if moving or self.now - self.mode_since < c.settle_time:
+            return self.output(self.rest, log)
+        settled = self.settled_error()
+        self.update_reached(settled)
+        off = abs(settled[self.selected])
+        if off > tolerance and self.corrections < c.max_corrections and self.selected not in self.unplaceable:
+            self.corrections += 1
+            log.append(("info", f"'{self.names[self.selected]}' settled {off * 1e6:.2f} um from its goal; "
+                                f"correction {self.corrections} of {c.max_corrections}"))
+            self.set_mode(Mode.MOVING)
+            return self.output(self.rest, log)
+        if off > tolerance and self.selected not in self.unplaceable:
+            log.append(("warning", f"'{self.names[self.selected]}' still {off * 1e6:.2f} um from its goal after "
+                                   f"{c.max_corrections} corrections; moving on (a later pass returns to it)"))
+        self.corrections = 0
+        following = self.next_motor(settled, start=self.selected + 1)
+        if following is None:
+            if not self.finish_if_placed(settled, log):  # only unplaceable motors are left
+                out = np.flatnonzero(np.abs(settled) > tolerance)
+                self.fail("; ".join(f"'{self.names[r]}' {self.unplaceable.get(r, 'out of tolerance')}" for r in out),
+                          out, log)
+        elif following == "passes":
+            self.finish_if_placed(settled, log)
+            out = np.flatnonzero(np.abs(settled) > tolerance)
+            self.fail(f"gave up after {c.max_passes} passes", out, log)
+        else:
+            self.selected = following
+            self.set_mode(Mode.MOVING)
+        return self.output(self.rest, log)
+
+    def still_settling(self, error: float, tolerance: float) -> bool:
+        """True while the selected motor is still moving after its move stopped (its re-locking kick,
+        up to R |A_j| pi); the rest restarts while it moved more than 1 % of the tolerance plus the
+        measurement noise, for at most ``SETTLE_EXTENSIONS`` settling times."""
+        limit = 0.01 * tolerance + 2 * self.settings.position_noise
+        moved = self.settle_position is not None and abs(error - self.settle_position) > limit
+        self.settle_position = error
+        if moved and self.now - self.settle_started < SETTLE_EXTENSIONS * self.settings.settle_time:
+            self.mode_since = self.now
+            return True
+        return False
+
+    def next_motor(self, error: np.ndarray, start: int):
+        """The next placeable motor (cyclic from ``start``) out of tolerance; a wrap-around starts a
+        new pass; "passes" when they are used up."""
+        count = len(self.names)
+        out = np.abs(error) > self.settings.goal_tolerance
+        for offset in range(count):
+            row = (start + offset) % count
+            if out[row] and row not in self.unplaceable:
+                if start + offset >= count and self.mode is not Mode.WAITING:
+                    self.passes += 1
+                    if self.passes > self.settings.max_passes:
+                        return "passes"
+                return row
+        return None
+
+    def decide(self, error: float, log: list) -> Decision | None:
+        """The selected motor's frequency: one band and sense per move (the run of good frequencies
+        around the most selective one), chosen afresh at a new move or an overshoot; within it the
+        speed follows |error| / approach_time."""
+        c = self.settings
+        sign = math.copysign(1.0, error)
+        self.check_progress(error, log)
+        allowed = ~self.blocked[self.selected]
+        if self.region is None or self.region_sign != sign or self.region_motor != self.selected:
+            best = choose_frequency(self.table, self.selected, error, math.inf, selectivity_target=c.selectivity_target,
+                                    min_speed=c.min_speed, min_selectivity=c.min_selectivity, region=allowed)
+            if best is None:
+                return None
+            mask = candidate_mask(self.table, self.selected, error, c.min_speed) & allowed
+            self.region, self.region_sign, self.region_motor = run_around(mask, best.index), sign, self.selected
+            self.decision = None
+            self.progress_start = None
+        cap = max(abs(error) / c.approach_time, c.min_speed)
+        previous = self.decision.frequency if self.decision is not None else None
+        return choose_frequency(self.table, self.selected, error, cap, selectivity_target=c.selectivity_target,
+                                min_speed=c.min_speed, min_selectivity=c.min_selectivity, region=self.region,
+                                previous=previous)
+
+    def check_progress(self, error: float, log: list) -> None:
+        """A frequency that does not move the motor as predicted (below ``progress_fraction`` of the
+        predicted progress over ``progress_window``) is blocked for it (both senses, +- robustness)."""
+        c, now, decision = self.settings, self.now, self.decision
+        if decision is None:
+            self.progress_start = None
+            return
+        drifted = self.progress_start is not None and abs(decision.frequency - self.progress_start[2]) > (
+            c.robustness * abs(self.progress_start[2]) + c.frequency_resolution)
+        if self.progress_start is None or drifted:
+            self.progress_start = (now, abs(error), decision.frequency)
+            return
+        started, distance, _ = self.progress_start
+        elapsed = now - started
+        if elapsed < c.progress_window:
+            return
+        predicted = abs(decision.velocity) * elapsed
+        progress = distance - abs(error)
+        self.progress_start = (now, abs(error), decision.frequency)
+        if progress >= c.progress_fraction * min(predicted, distance):
+            return
+        frequency = abs(decision.frequency)
+        width = max(c.robustness * frequency, 2 * c.frequency_resolution)
+        self.blocked[self.selected] |= np.abs(np.abs(self.table.frequencies) - frequency) <= width
+        self.region = None
+        log.append(("warning", f"'{self.names[self.selected]}' moved {progress * 1e6:+.2f} um toward its goal in "
+                               f"{elapsed:.2g} s at {decision.frequency:+.2f} Hz; the model predicted "
+                               f"{predicted * 1e6:.2f} um: avoiding |F| = {frequency - width:.2f}.."
+                               f"{frequency + width:.2f} Hz for it"))
+
+    def log_decision(self, decision: Decision, error: float, log: list) -> None:
+        previous = self.decision
+        if (previous is not None and abs(previous.frequency - decision.frequency) < 0.25
+                and getattr(self, "_logged_motor", None) == self.selected):
+            return
+        self._logged_motor = self.selected
+        log.append(("info", f"'{self.names[self.selected]}' {error * 1e6:+.2f} um from goal -> "
+                            f"{decision.frequency:+.2f} Hz: predicted {decision.velocity * 1e6:+.3f} um/s, others <= "
+                            f"{decision.others * 1e6:.3f} um/s (selectivity {selectivity_text(decision.selectivity)})"))
+
+    # learning ------------------------------------------------------------------------------------
+    def identification_sweep(self) -> list[tuple[int, float]]:
+        """(column, end stamp) pairs: each motor's fastest frequency, +F then -F (no net travel)."""
+        table, c = self.model_table, self.settings
+        positive = np.flatnonzero(table.frequencies > 0)
+        peaks = np.unique(positive[np.argmax(np.abs(table.velocity[:, positive]), axis=1)])
+        size = table.frequencies.size
+        sweep, end = [], self.now
+        for column in peaks:
+            for index in (int(column), int(size - 1 - column)):
+                end += c.identify_dwell
+                sweep.append((index, end))
+        return sweep
+
+    def track_segment(self) -> None:
+        """Cut the command history into constant-frequency segments for the learner."""
+        if not self.settings.learn or self.now is None:
+            return
+        segment = self.segment
+        if segment is not None and segment["frequency"] == self.command:
+            if segment["start"] is None and self.now >= segment["since"] + LEARN_TRANSIENT:
+                segment["start"], segment["from"] = self.now, self.positions
+            elif segment["start"] is not None and self.now - segment["start"] >= SEGMENT_LENGTH:
+                self.close_segment()
+                self.segment = {"frequency": self.command, "since": self.now, "start": self.now,
+                                "from": self.positions}
+            return
+        if segment is not None:
+            self.close_segment()
+        self.segment = {"frequency": self.command, "since": self.now, "start": None, "from": None}
+
+    def close_segment(self) -> None:
+        segment = self.segment
+        if segment is not None and segment["start"] is not None and self.now > segment["start"]:
+            self.learner.observe(segment["frequency"], self.omega, self.now - segment["start"],
+                                 self.positions - segment["from"])
+
+    def observe(self, log: list) -> None:
+        if self.settings.learn and (self.last_fit is None or self.now - self.last_fit >= FIT_INTERVAL):
+            self.fit(log)
+
+    def fit(self, log: list, force: bool = False) -> None:
+        if not self.settings.learn or self.learner.count == 0:
+            return
+        before = self.learner.scale.copy()
+        self.learner.fit()
+        self.last_fit = self.now
+        self.rebuild_learned()
+        changed = np.abs(self.learner.scale - before) >= 0.02
+        if force or changed.any():
+            rows = range(len(self.names)) if force else np.flatnonzero(changed)
+            lines = self.learner.describe(self.names)
+            log.append(("info", f"learned from {self.learner.count} segments: " + "; ".join(lines[r] for r in rows)))

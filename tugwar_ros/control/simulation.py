@@ -1,0 +1,87 @@
+"""The closed loop without DDS, in sim time: planner, camera and fleet physics (no ROS).
+
+What the lab's nodes do over DDS, step by step: the field ramps to the commanded frequency at the
+field generator's slew limit, :class:`~tugwar_ros.model.fleet.Fleet` integrates Eq (18) with a
+fixed RK4 step, :class:`~tugwar_ros.model.camera.Camera` exposes frames (noise, latency), and the
+planner decides on the first delivered frame of each control slot, timed by its exposure stamp,
+as the selector node does.  The planner sees only the camera's positions; the result keeps the
+truth beside them.  Used by the policy tests and ``bench/bench_control.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from tugwar_ros.control.planner import Mode, Planner
+from tugwar_ros.model.camera import Camera
+from tugwar_ros.model.fleet import Fleet
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass
+class ClosedLoopResult:
+    """Every decision's stamp, the measured and true positions along the axis then, the command."""
+
+    stamps: list = field(default_factory=list)  # s
+    measured: list = field(default_factory=list)  # (M,) m
+    truth: list = field(default_factory=list)  # (M,) m at the decision time
+    frequency: list = field(default_factory=list)  # Hz commanded
+    modes: list = field(default_factory=list)
+    log: list = field(default_factory=list)  # (stamp, level, text)
+    end_time: float = math.nan  # s: when the planner reached done or failed (NaN: not within the duration)
+    final_truth: np.ndarray | None = None  # (M,) m at the end
+    mode: Mode = Mode.WAITING
+
+
+def slew(frequency: float, setpoint: float, rate: float, dt: float) -> tuple[float, float]:
+    """(new frequency, phase advance) of the field generator's slew-limited ramp over ``dt``."""
+    gap = setpoint - frequency
+    reach = abs(gap) / rate
+    if reach <= dt:
+        return setpoint, TWO_PI * (0.5 * (frequency + setpoint) * reach + setpoint * (dt - reach))
+    new = frequency + math.copysign(rate * dt, gap)
+    return new, TWO_PI * 0.5 * (frequency + new) * dt
+
+
+def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude: float, duration: float,
+                    step: float = 0.004, slew_rate: float = 50.0, linger: float = 0.0) -> ClosedLoopResult:
+    """Run until the planner is done or failed (plus ``linger`` s), at most ``duration`` s of sim time."""
+    result = ClosedLoopResult()
+    axis = fleet.axis
+    start_axial = fleet.start @ axis
+    frequency, setpoint, phase, t = 0.0, 0.0, 0.0, 0.0
+    slot_length = 1.0 / planner.settings.control_rate
+    slot = None
+    steps = int(math.ceil(duration / step))
+    amplitudes = np.full(3, amplitude)
+    for _ in range(steps):
+        f_half, advance_half = slew(frequency, setpoint, slew_rate, 0.5 * step)
+        frequency, advance_rest = slew(f_half, setpoint, slew_rate, 0.5 * step)
+        phases = np.array([phase, phase + advance_half, phase + advance_half + advance_rest])
+        fleet.advance(phases, amplitudes, step)
+        phase, t = float(phases[-1]), t + step
+        for frame in camera.observe(t, fleet.positions()):
+            current = math.floor(frame.stamp * planner.settings.control_rate + 1e-6)
+            if current == slot:
+                continue
+            slot = current
+            measured = frame.positions @ axis
+            decided = planner.step(measured, frame.stamp, amplitude)
+            setpoint = decided.frequency
+            result.stamps.append(frame.stamp)
+            result.measured.append(measured)
+            result.truth.append(start_axial + fleet.displacement())
+            result.frequency.append(setpoint)
+            result.modes.append(decided.mode)
+            result.log.extend((frame.stamp, level, text) for level, text in decided.log)
+            if decided.mode in (Mode.DONE, Mode.FAILED) and math.isnan(result.end_time):
+                result.end_time = frame.stamp
+        if not math.isnan(result.end_time) and t >= result.end_time + linger + slot_length:
+            break
+    result.final_truth = start_axial + fleet.displacement()
+    result.mode = planner.mode
+    return result
