@@ -10,6 +10,15 @@ segments (constant frequency F for d seconds, displacement dz) with the decouple
 linear in A' for each s (a grid search over s); the prior pulls A' to the design with the weight
 of ``prior_spread`` against ``position_noise``.  Sum_j A'_mj is the motor's balance (Eq 34): a
 "still" tug-of-war motor creeps at F Sigma A R 2 pi below its first step-out.
+
+The fitted form cannot follow everything (the coupled dynamics, each helix's own error), so at
+the table's frequencies the field actually visited the velocity is also corrected directly: the
+posterior mean of U_m(F_k) given the prior (the fitted table, relative spread
+``column_spread``) and the total displacement D over the total time T observed there,
+
+    U = (U_prior / s_U^2 + D T / (n s_d^2)) / (1 / s_U^2 + T^2 / (n s_d^2)),
+
+n segments each with measurement error s_d = ``position_noise``.
 """
 
 from __future__ import annotations
@@ -40,12 +49,42 @@ class FleetLearner:
         self.scale_spread = scale_spread
         self.clear()
 
+    def observe_column(self, column: int, duration: float, displacement: np.ndarray) -> None:
+        """The same segment, filed under the table column it ran at (for the direct correction)."""
+        if not (duration > 0 and np.all(np.isfinite(displacement))):
+            return
+        self.column_time[column] = self.column_time.get(column, 0.0) + duration
+        self.column_count[column] = self.column_count.get(column, 0) + 1
+        self.column_displacement[column] = self.column_displacement.get(column, 0.0) + np.asarray(displacement)
+
+    def corrected(self, velocity: np.ndarray, column_spread: float = 0.3, floor: float = 2e-7) -> np.ndarray:
+        """``velocity`` (M, F) with the visited columns replaced by their posterior means."""
+        if not self.column_time:
+            return velocity
+        columns = np.fromiter(self.column_time, dtype=int)
+        time = np.array([self.column_time[k] for k in columns])
+        count = np.array([self.column_count[k] for k in columns])
+        moved = np.stack([self.column_displacement[k] for k in columns], axis=1)  # (M, C)
+        prior = velocity[:, columns]
+        prior_precision = 1.0 / (column_spread * np.abs(prior) + floor) ** 2
+        data_precision = time**2 / (count * self.position_noise**2)
+        result = velocity.copy()
+        result[:, columns] = (prior * prior_precision + moved * time / (count * self.position_noise**2)) / (
+            prior_precision + data_precision)
+        return result
+
     def clear(self) -> None:
+        self.clear_columns()
         self.nondimensional = np.zeros(0)  # f of each segment
         self.speed_unit = np.zeros(0)  # R Omega_B x duration, m per unit of U_hat
         self.displacement = np.zeros((0, self.design.shape[0]))
         self.scale = np.ones(self.design.shape[0])
         self.propulsion = self.design.copy()
+
+    def clear_columns(self) -> None:
+        self.column_time: dict[int, float] = {}
+        self.column_count: dict[int, int] = {}
+        self.column_displacement: dict[int, np.ndarray] = {}
 
     @property
     def count(self) -> int:

@@ -29,7 +29,7 @@ from enum import Enum
 import numpy as np
 
 from tugwar_ros.control.learning import FleetLearner
-from tugwar_ros.control.lp import dwell_times, independence_problems, offered_columns
+from tugwar_ros.control.lp import Plan, dwell_times, independence_problems, offered_columns
 from tugwar_ros.control.tables import (
     DEFAULT_FREQUENCY_RESOLUTION,
     DEFAULT_MAX_FREQUENCY,
@@ -198,6 +198,7 @@ class Planner:
         self.model_table = velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
                                           c.max_frequency, c.frequency_resolution, c.model)
         self.nondimensional = 2 * math.pi * self.model_table.frequencies / self.omega
+        self.learner.clear_columns()  # filed under the old grid
         self.rebuild_learned()
         self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
         self.region = None
@@ -216,8 +217,10 @@ class Planner:
         velocity = self.model_table.velocity
         if self.settings.learn and self.learner.count:
             velocity = velocity + self.learner.velocity_change(self.nondimensional, self.omega)
+            velocity = self.learner.corrected(velocity)
         self.learned_table = with_velocity(self.model_table, velocity)
         self.table = robust_table(self.learned_table, self.settings.robustness)
+        self.basis = None  # the LP's optimal basis is optimal only for this table
 
     def diagnose(self) -> list[str]:
         """At start: motors that cannot be placed independently, bands the robustness window erases."""
@@ -386,7 +389,7 @@ class Planner:
                         + ", ".join(f"'{self.names[r]}' {settled[r] * 1e6:+.2f} um" for r in out)))
             self.set_mode(Mode.MOVING)
         largest = float(np.abs(error).max())
-        plan = dwell_times(self.table.velocity, error, self.columns)
+        plan = self.plan(error)
         if not plan.exact:
             stuck = np.flatnonzero(np.abs(plan.residual) > c.goal_tolerance)
             if not self.plan_warned:
@@ -397,7 +400,7 @@ class Planner:
             if plan.total_time < 2 * slot and stuck.size:
                 self.fail("cannot be placed independently (least-squares placement reached)", stuck, log)
                 return self.output(self.rest, log)
-        nothing_left = largest <= c.goal_tolerance and plan.total_time < 2 * slot
+        nothing_left = plan.total_time < 2 * slot  # what is left is below what the slots can resolve
         if largest <= c.stop_fraction * c.goal_tolerance or nothing_left or plan.times.size == 0:
             self.start_settling()
             return self.output(self.rest, log)
@@ -406,11 +409,32 @@ class Planner:
             log.append(("info", f"plan {plan.total_time:.1f} s on {plan.times.size} frequencies; "
                                 f"{self.table.frequencies[self.column]:+.2f} Hz next, largest error "
                                 f"{largest * 1e6:.2f} um"))
-        velocity = self.table.velocity[:, self.column]
+        velocity = self.learned_table.velocity[:, self.column]
         decision = Decision(float(self.table.frequencies[self.column]), float(np.abs(velocity).max()),
                             math.nan, float(np.abs(velocity).min()), self.column)
         self.decision = decision
         return self.output(decision.frequency, log, decision)
+
+    def plan(self, error: np.ndarray) -> Plan:
+        """Minimum-time dwell times for ``error`` on the learned table (not the robust one: the
+        columns the plan runs at are corrected by what they were seen to do).
+
+        An LP basis's optimality does not depend on the right-hand side, so while the table is
+        unchanged and the last optimal basis B keeps B^-1 error >= 0, that is the new optimum
+        (re-planned every slot at the cost of one small solve); otherwise HiGHS solves afresh."""
+        if self.basis is not None:
+            columns, inverse = self.basis
+            times = inverse @ error
+            if np.all(times >= 0):
+                keep = times > 0
+                return Plan(columns[keep], times[keep], np.zeros_like(error), True)
+        plan = dwell_times(self.learned_table.velocity, error, self.columns)
+        self.basis = None
+        if plan.exact and plan.columns.size == error.size:
+            matrix = self.learned_table.velocity[:, plan.columns]
+            if np.linalg.cond(matrix) < 1e12:
+                self.basis = (plan.columns, np.linalg.inv(matrix))
+        return plan
 
     # sequential ----------------------------------------------------------------------------------
     def step_sequential(self, error: np.ndarray, log: list) -> Step:
@@ -591,8 +615,11 @@ class Planner:
     def close_segment(self) -> None:
         segment = self.segment
         if segment is not None and segment["start"] is not None and self.now > segment["start"]:
-            self.learner.observe(segment["frequency"], self.omega, self.now - segment["start"],
-                                 self.positions - segment["from"])
+            duration, moved = self.now - segment["start"], self.positions - segment["from"]
+            self.learner.observe(segment["frequency"], self.omega, duration, moved)
+            column = int(np.argmin(np.abs(self.model_table.frequencies - segment["frequency"])))
+            if abs(self.model_table.frequencies[column] - segment["frequency"]) <= self.settings.frequency_resolution:
+                self.learner.observe_column(column, duration, moved)
 
     def observe(self, log: list) -> None:
         if self.settings.learn and (self.last_fit is None or self.now - self.last_fit >= FIT_INTERVAL):

@@ -1,0 +1,157 @@
+"""Benchmark: the fleet planner in closed loop, physics in sim time without DDS, both strategies.
+
+Seeded random fleets of 3, 5 and 8 three-helix tug-of-war motors, each designed with the inverse
+design (Eqs 39-43) through (f1, 0), (f2, U2), (f3, U3) with 0.5 <= f1 < f2 < f3 <= 15 Hz at 5 mT
+(Omega = 2 pi rad/s: f = F in Hz) and U3 chosen so that sum_j A_j f_j^2 = 0 (no 1/f tail above
+f3), random goals within +-30 um, 5 % fabrication error (3 sigma, every design feature), thermal
+noise at 293 K (Eq 46), a camera at 30 fps with 0.2 um noise and 50 ms latency.  The planner sees
+only the camera; success is judged by the truth.  Per fleet size and strategy it prints: success
+rate (every motor within goal_tolerance by the true positions at the end), median and 95th
+percentile sim time to done (successful runs), median final error (all motors of all runs), and
+the time as a ratio to the LP optimum on the realized (true, coupled Eq 18) velocity table, the
+lower bound for piecewise-constant inputs; beside it the analytic one-frequency-per-swimmer square
+solve of Amoudruz & Koumoutsakos on the same realized table (ratio to the same bound).
+
+Usage: OMP_NUM_THREADS=1 python bench/bench_control.py [--trials 20] [--sizes 3,5,8] [--seed 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from tugwar_ros.control import FleetModel, Planner, Settings  # noqa: E402
+from tugwar_ros.control.lp import dwell_times, square_solve  # noqa: E402
+from tugwar_ros.control.simulation import run_closed_loop  # noqa: E402
+from tugwar_ros.errors import TugwarInputError  # noqa: E402
+from tugwar_ros.model import Prescription, design_motor, motor_coefficients, velocity_profile  # noqa: E402
+from tugwar_ros.model.camera import Camera, CameraSpec  # noqa: E402
+from tugwar_ros.model.design import propulsion_for  # noqa: E402
+from tugwar_ros.model.fleet import Fleet  # noqa: E402
+from tugwar_ros.model.units import PhysicalScales  # noqa: E402
+
+FIELD = 0.005  # T
+PHYSICAL = PhysicalScales(field=FIELD, length_scale=1e-6, magnetization=94.243, wire_radius=1e-7, viscosity=1e-3)
+TEMPERATURE, FABRICATION_ERROR, GOAL_RANGE = 293.0, 0.05, 30e-6
+CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
+BOUND_FREQUENCIES = np.linspace(0.2, 15.0, 75)  # Hz, positive; the realized table, coupled model
+SIM_LIMIT = 600.0  # s of sim time per run
+
+
+def tail_free_velocity(frequencies, u2) -> float:
+    """U3 that makes sum_j A_j f_j^2 = 0 (Eqs 39, 40 are linear in U3)."""
+    def moment(u3):
+        return float(propulsion_for(frequencies, (0.0, u2, u3)) @ np.asarray(frequencies) ** 2)
+    at0, at1 = moment(0.0), moment(1.0)
+    return -at0 / (at1 - at0)
+
+
+def random_fleet(rng, size: int):
+    """``size`` designs with their first step-outs spread over 0.5-15 Hz, each band a factor ~1.3-1.6 wide."""
+    motors = []
+    while len(motors) < size:
+        f1 = float(rng.uniform(0.5, 6.0))
+        f2 = f1 * float(rng.uniform(1.25, 1.6))
+        f3 = f2 * float(rng.uniform(1.25, 1.6))
+        if f3 > 15.0:
+            continue
+        u2 = float(rng.uniform(0.3, 0.9))
+        try:
+            frequencies = (f1, f2, f3)
+            motor = design_motor(Prescription(frequencies, (0.0, u2, tail_free_velocity(frequencies, u2)),
+                                              math.pi / 4), name=f"m{len(motors)}")
+        except TugwarInputError:
+            continue
+        motors.append(motor)
+    return motors
+
+
+def realized_table(fleet: Fleet, omega: float) -> tuple[np.ndarray, np.ndarray]:
+    """The true velocity table: the coupled model (Eq 18) of the fabricated motors, both senses."""
+    profile = velocity_profile(fleet.coefficients, 2 * math.pi * BOUND_FREQUENCIES / omega, model="coupled")
+    velocity = fleet.length_scale * omega * profile.velocity
+    frequencies = np.concatenate([-BOUND_FREQUENCIES[::-1], [0.0], BOUND_FREQUENCIES])
+    return frequencies, np.concatenate([-velocity[:, ::-1], np.zeros((velocity.shape[0], 1)), velocity], axis=1)
+
+
+def trial(size: int, seed: int, strategies) -> dict:
+    rng = np.random.default_rng(seed)
+    motors = random_fleet(rng, size)
+    start = np.zeros((size, 3))
+    start[:, 0] = 20e-6 * np.arange(size)
+    goals = rng.uniform(-GOAL_RANGE, GOAL_RANGE, size)
+    omega = PHYSICAL.characteristic_frequency
+    model = FleetModel(names=tuple(m.name for m in motors), motors=tuple(motors), length_scale=PHYSICAL.length_scale,
+                       omega_per_tesla=omega / FIELD)
+    outcome = {}
+    truth_fleet = None
+    for strategy in strategies:
+        fleet = Fleet(motors, start, axis=np.array([0.0, 0.0, 1.0]), length_scale=PHYSICAL.length_scale,
+                      omega_per_tesla=omega / FIELD, fabrication_errors=[FABRICATION_ERROR] * size, seed=seed,
+                      temperature=TEMPERATURE, physical=PHYSICAL)
+        truth_fleet = fleet
+        planner = Planner(model, goals, Settings(strategy=strategy, time_limit=SIM_LIMIT))
+        started = time.perf_counter()
+        result = run_closed_loop(planner, fleet, Camera(CAMERA, seed), amplitude=FIELD, duration=SIM_LIMIT)
+        error = np.abs(result.final_truth - goals)
+        outcome[strategy] = {"success": bool(np.all(error <= planner.settings.goal_tolerance)),
+                             "mode": result.mode.value, "time": result.end_time, "errors": error,
+                             "wall": time.perf_counter() - started}
+    frequencies, velocity = realized_table(truth_fleet, omega)
+    bound = dwell_times(velocity, goals)
+    square = square_solve(velocity, goals)
+    outcome["bound"] = bound.total_time if bound.exact else math.nan
+    outcome["square"] = square.total_time if square is not None else math.nan
+    return outcome
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trials", type=int, default=20)
+    parser.add_argument("--sizes", default="3,5,8")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--strategies", default="simultaneous,sequential")
+    args = parser.parse_args()
+    strategies = args.strategies.split(",")
+    print(f"fleet planner, closed loop in sim time: {args.trials} seeded trials per fleet size; designs in "
+          f"0.5-15 Hz at {FIELD * 1e3:g} mT, goals within +-{GOAL_RANGE * 1e6:g} um, {FABRICATION_ERROR:.0%} "
+          f"fabrication error, {TEMPERATURE:g} K, camera {CAMERA.frame_rate:g} fps / {CAMERA.position_noise * 1e6:g} "
+          f"um / {CAMERA.latency * 1e3:g} ms; success by the truth")
+    print(f"{'motors':>6} {'strategy':>13} {'success':>8} {'median s':>9} {'p95 s':>8} {'median err um':>14} "
+          f"{'time / LP bound':>16} {'square solve / bound':>21} {'wall s':>7}")
+    started = time.perf_counter()
+    for size in [int(s) for s in args.sizes.split(",")]:
+        outcomes = [trial(size, args.seed * 1000 + 17 * size + k, strategies) for k in range(args.trials)]
+        bounds = np.array([o["bound"] for o in outcomes])
+        squares = np.array([o["square"] for o in outcomes])
+        for strategy in strategies:
+            runs = [o[strategy] for o in outcomes]
+            success = np.array([r["success"] for r in runs])
+            times = np.array([r["time"] for r in runs])
+            ok = success & np.isfinite(times)
+            errors = np.concatenate([r["errors"] for r in runs])
+            ratio = times[ok] / bounds[ok]
+            ratio = ratio[np.isfinite(ratio)]
+            square_ratio = squares / bounds
+            square_ratio = square_ratio[np.isfinite(square_ratio)]
+            median = float(np.median(times[ok])) if ok.any() else math.nan
+            p95 = float(np.percentile(times[ok], 95)) if ok.any() else math.nan
+            print(f"{size:6d} {strategy:>13} {success.mean():8.0%} {median:9.1f} {p95:8.1f} "
+                  f"{np.median(errors) * 1e6:14.2f} {np.median(ratio) if ratio.size else math.nan:15.2f}x "
+                  f"{np.median(square_ratio) if square_ratio.size else math.nan:20.2f}x "
+                  f"{sum(r['wall'] for r in runs):7.1f}")
+            failed = [f"{r['mode']}" for r in runs if not r["success"]]
+            if failed:
+                print(f"{'':6} {'':13} not successful: {len(failed)} ({', '.join(sorted(set(failed)))})")
+    print(f"total wall time {time.perf_counter() - started:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

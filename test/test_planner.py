@@ -1,0 +1,189 @@
+"""The control policy without ROS: the planner fed pose sequences (the closed loop of
+tugwar_ros.control.simulation: fleet physics, camera, planner), its completion rule, its LP and
+what it learns.  Seeded; assertions on stamps, modes and counts."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tugwar_ros.control import FleetModel, Mode, Planner, Settings
+from tugwar_ros.control.learning import FleetLearner
+from tugwar_ros.control.lp import dwell_times, independence_problems, square_solve
+from tugwar_ros.control.simulation import run_closed_loop
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model, lab_from_mapping, load_lab
+from tugwar_ros.model import motor_coefficients
+from tugwar_ros.model.camera import Camera, CameraSpec
+from tugwar_ros.model.fleet import Fleet
+
+from conftest import MOTORS, REPO
+
+CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
+
+
+def closed_loop(lab, settings, *, duration=300.0, seed=3):
+    planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, settings)
+    result = run_closed_loop(planner, lab_fleet(lab), Camera(CAMERA, seed), amplitude=lab.reference_field,
+                             duration=duration)
+    return planner, result
+
+
+@pytest.mark.parametrize("strategy", ["simultaneous", "sequential"])
+def test_three_motors_reach_their_goals_by_the_truth_through_a_camera(strategy):
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner, result = closed_loop(lab, Settings(strategy=strategy))
+    assert result.mode is Mode.DONE and math.isfinite(result.end_time) and result.end_time < 120
+    goals = lab.goals() @ lab.rotation_axis
+    assert np.all(np.abs(result.final_truth - goals) <= planner.settings.goal_tolerance)
+    assert planner.reached.all() and np.all(planner.reached_time <= result.end_time)
+    # the planner saw only the camera: its inputs differ from the truth by the camera's noise and delay
+    measured, truth = np.array(result.measured), np.array(result.truth)
+    assert 0 < np.median(np.abs(measured - truth)) < 2e-6
+    assert len(result.stamps) == len(set(np.floor(np.array(result.stamps) * 20 + 1e-6)))  # one decision a slot
+
+
+def twins_lab(tmp_path=None):
+    fleet = [{"name": name, "motor": str(MOTORS / "lab_mid.yaml"), "position": [x, 0.0, 0.0],
+              "goal": [x, 0.0, goal]} for name, x, goal in (("a", 0.0, 1e-5), ("b", 2e-5, -1e-5))]
+    return lab_from_mapping({"length_scale": 1e-6, "characteristic_frequency": 2 * math.pi, "reference_field": 0.005,
+                             "fleet": fleet}, "twins")
+
+
+@pytest.mark.parametrize("strategy", ["simultaneous", "sequential"])
+def test_identical_motors_to_different_goals_fail_naming_both(strategy):
+    lab = twins_lab()
+    planner, result = closed_loop(lab, Settings(strategy=strategy), duration=120.0)
+    texts = [text for _, _, text in result.log]
+    assert any("cannot place independently: 'a' moves in proportion to 'b'" in text for text in texts)
+    assert result.mode is Mode.FAILED and planner.failure is not None
+    reason, rows = planner.failure
+    assert rows == (0, 1) and reason
+    assert not planner.reached.any()
+    assert result.modes.count(Mode.DONE) == 0  # never claimed
+
+
+def test_done_only_when_every_motor_is_within_tolerance():
+    """A tolerance below the camera's reach cannot be met: the planner gives up, it does not say done."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner, result = closed_loop(lab, Settings(goal_tolerance=1e-8, max_corrections=2), duration=200.0)
+    assert result.mode is Mode.FAILED
+    assert "corrections" in planner.failure[0] and len(planner.failure[1]) >= 1
+    assert Mode.DONE not in result.modes
+
+
+def test_narrow_bands_and_missing_bands_are_reported_at_start():
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis,
+                      Settings(strategy="sequential", robustness=0.3))
+    log = []
+    planner.ensure_table(lab.reference_field, log)
+    warnings = [text for level, text in log if level == "warning"]
+    assert any("'mid' band" in text and "narrower than the robustness window" in text for text in warnings)
+
+
+def test_an_oversize_table_is_refused_in_one_line():
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    with pytest.raises(TugwarInputError, match=r"frequency_resolution 0.0001 Hz.*allowed"):
+        Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis,
+                Settings(max_frequency=1000.0, frequency_resolution=1e-4))
+    with pytest.raises(TugwarInputError, match="strategy = 'magic'; allowed: sequential, simultaneous"):
+        Settings(strategy="magic")
+
+
+def test_dwell_times_are_the_minimum_time_schedule():
+    velocity = np.array([[1.0, 2.0, -1.0, 0.5], [1.0, -1.0, 1.0, 2.0]]) * 1e-6  # m/s
+    target = np.array([3.0, 2.0]) * 1e-6
+    plan = dwell_times(velocity, target)
+    assert plan.exact and np.all(plan.times >= 0)
+    np.testing.assert_allclose(velocity[:, plan.columns] @ plan.times, target, atol=1e-12)
+    # brute force over every pair of columns (an LP optimum lies on a vertex: M columns)
+    best = math.inf
+    for i in range(4):
+        for j in range(i + 1, 4):
+            try:
+                times = np.linalg.solve(velocity[:, [i, j]], target)
+            except np.linalg.LinAlgError:
+                continue
+            if np.all(times >= -1e-12):
+                best = min(best, times.sum())
+    assert plan.total_time == pytest.approx(best, rel=1e-6)
+    # one column only: no exact schedule, the best least-squares placement and its residual
+    plan = dwell_times(velocity[:, :1], target)
+    assert not plan.exact and np.abs(plan.residual).max() > 0
+
+
+def test_square_solve_uses_one_frequency_per_motor_and_both_senses():
+    frequencies = np.linspace(-3, 3, 7)
+    velocity = np.array([np.tanh(frequencies), np.sin(frequencies)]) * 1e-6
+    target = np.array([-1.0, 0.5]) * 1e-6
+    plan = square_solve(velocity, target)
+    assert plan.columns.size == 2
+    np.testing.assert_allclose(velocity[:, plan.columns] @ plan.times, target, atol=1e-12)
+
+
+def test_independence_problems_name_weak_and_proportional_motors():
+    velocity = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [1.0, -1.0, 0.0], [0.0, 0.0, 1e-9]]) * 1e-6
+    problems = independence_problems(velocity, ["a", "b", "c", "d"], min_speed=2e-7)
+    assert any("'d' is too weak" in p for p in problems)
+    assert any("'a' moves in proportion to 'b'" in p for p in problems)
+    assert not any("'c'" in p for p in problems)
+
+
+def test_learner_recovers_a_fabricated_motors_deviation_from_its_segments():
+    """Segments generated by the decoupled form of a known deviation (scale 0.94, A + 0.02) with
+    0.2 um noise: the fit finds the scale and the balance; the visited columns are corrected."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    coefficients = motor_coefficients(lab.motors)
+    learner = FleetLearner(coefficients, lab.length_scale, position_noise=0.3e-6)
+    true_scale = np.array([0.94, 1.0, 1.05])
+    true_propulsion = np.where(coefficients.mask, coefficients.propulsion + np.array([[0.02], [0.0], [-0.01]]), 0.0)
+    critical = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0)
+    from tugwar_ros.model.analytic import mean_rotation_rate
+
+    rng = np.random.default_rng(5)
+    omega = lab.characteristic_frequency
+    for frequency in rng.uniform(-12, 12, 300):
+        f = 2 * math.pi * frequency / omega
+        rates = mean_rotation_rate(f, true_scale[:, None] * critical)
+        velocity = lab.length_scale * omega * np.einsum("mn,mn->m", true_propulsion, rates)
+        learner.observe(frequency, omega, 2.0, velocity * 2.0 + rng.normal(0, 0.2e-6, 3))
+    learner.fit()
+    np.testing.assert_allclose(learner.scale, true_scale, atol=0.011)
+    np.testing.assert_allclose(learner.propulsion.sum(axis=1), true_propulsion.sum(axis=1), atol=0.006)
+    assert "'low': step-out frequencies x0.94" in learner.describe(lab.names)[0]
+    prior = np.zeros((3, 5))
+    learner.observe_column(2, 10.0, np.array([1e-5, 0.0, -1e-5]))
+    corrected = learner.corrected(prior)
+    np.testing.assert_allclose(corrected[:, 2], [1e-6, 0.0, -1e-6], rtol=0.05)  # data over a zero prior
+    assert not corrected[:, [0, 1, 3, 4]].any()
+
+
+def test_identification_sweep_visits_each_motors_fastest_frequency_both_ways():
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner, result = closed_loop(lab, Settings(identify=True, identify_dwell=1.0))
+    texts = [text for _, _, text in result.log]
+    sweep = next(text for text in texts if text.startswith("identification sweep"))
+    assert "6 dwells of 1 s" in sweep
+    identifying = [stamp for stamp, mode in zip(result.stamps, result.modes) if mode is Mode.IDENTIFYING]
+    assert identifying and max(identifying) - min(identifying) == pytest.approx(6.0, abs=0.1)
+    assert any(text.startswith("learned from") and "'low'" in text and "'high'" in text for text in texts)
+    assert result.mode is Mode.DONE
+
+
+def test_fleet_takes_motors_and_arrays_not_the_lab_file():
+    import ast
+
+    for module in ("tugwar_ros/model/fleet.py", "tugwar_ros/control/planner.py", "tugwar_ros/control/tables.py",
+                   "tugwar_ros/control/learning.py", "tugwar_ros/control/lp.py", "tugwar_ros/control/simulation.py"):
+        tree = ast.parse((REPO / module).read_text())
+        imported = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+        imported |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+        assert not any(name.startswith(("tugwar_ros.io", "rclpy")) for name in imported), module
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    fleet = Fleet(lab.motors, lab.positions(), axis=lab.rotation_axis, length_scale=lab.length_scale,
+                  omega_per_tesla=lab.characteristic_frequency / lab.reference_field)
+    np.testing.assert_allclose(fleet.positions(), lab.positions())
+    model = FleetModel(tuple(lab.names), tuple(lab.motors), lab.length_scale,
+                       lab.characteristic_frequency / lab.reference_field)
+    assert model == lab_fleet_model(lab)
