@@ -154,9 +154,10 @@ def test_learner_recovers_a_fabricated_motors_deviation_from_its_segments():
     assert "'low': step-out frequencies x0.94" in learner.describe(lab.names)[0]
     prior = np.zeros((3, 5))
     learner.observe_column(2, 10.0, np.array([1e-5, 0.0, -1e-5]))
-    corrected = learner.corrected(prior)
+    corrected = learner.corrected(prior, np.array([-2.0, -1.0, 10.0, 10.4, 11.0]), 0.05)
     np.testing.assert_allclose(corrected[:, 2], [1e-6, 0.0, -1e-6], rtol=0.05)  # data over a zero prior
-    assert not corrected[:, [0, 1, 3, 4]].any()
+    np.testing.assert_allclose(corrected[:, 3], 0.2 * corrected[:, 2])  # 0.4 Hz of a 0.5 Hz reach: 1/5 of it
+    assert not corrected[:, [0, 1, 4]].any()  # the other sense, and beyond the window
 
 
 def test_identification_sweep_visits_each_motors_fastest_frequency_both_ways():

@@ -57,8 +57,12 @@ class FleetLearner:
         self.column_count[column] = self.column_count.get(column, 0) + 1
         self.column_displacement[column] = self.column_displacement.get(column, 0.0) + np.asarray(displacement)
 
-    def corrected(self, velocity: np.ndarray, column_spread: float = 0.3, floor: float = 2e-7) -> np.ndarray:
-        """``velocity`` (M, F) with the visited columns replaced by their posterior means."""
+    def corrected(self, velocity: np.ndarray, frequencies: np.ndarray, window: float, column_spread: float = 0.3,
+                  floor: float = 2e-7) -> np.ndarray:
+        """``velocity`` (M, F) with the visited columns replaced by their posterior means, and the
+        correction carried to unvisited neighbours within +-``window`` x |F| (same sense), fading
+        linearly with distance: a frequency next to one seen slower than predicted is no longer
+        the optimistic model's favourite."""
         if not self.column_time:
             return velocity
         columns = np.fromiter(self.column_time, dtype=int)
@@ -68,9 +72,17 @@ class FleetLearner:
         prior = velocity[:, columns]
         prior_precision = 1.0 / (column_spread * np.abs(prior) + floor) ** 2
         data_precision = time**2 / (count * self.position_noise**2)
-        result = velocity.copy()
-        result[:, columns] = (prior * prior_precision + moved * time / (count * self.position_noise**2)) / (
+        posterior = (prior * prior_precision + moved * time / (count * self.position_noise**2)) / (
             prior_precision + data_precision)
+        # each column's nearest visited column in the same sense, and how far it is (fraction of |F|)
+        visited = frequencies[columns]
+        distance = np.abs(frequencies[:, None] - visited[None, :])  # (F, C)
+        distance[np.sign(frequencies)[:, None] != np.sign(visited)[None, :]] = np.inf
+        nearest = np.argmin(distance, axis=1)
+        reach = window * np.maximum(np.abs(frequencies), 1e-12)
+        weight = np.clip(1.0 - distance[np.arange(frequencies.size), nearest] / reach, 0.0, 1.0)
+        result = velocity + (posterior - prior)[:, nearest] * weight[None, :]
+        result[:, columns] = posterior
         return result
 
     def clear(self) -> None:

@@ -217,7 +217,7 @@ class Planner:
         velocity = self.model_table.velocity
         if self.settings.learn and self.learner.count:
             velocity = velocity + self.learner.velocity_change(self.nondimensional, self.omega)
-            velocity = self.learner.corrected(velocity)
+            velocity = self.learner.corrected(velocity, self.model_table.frequencies, max(self.settings.robustness, 0.01))
         self.learned_table = with_velocity(self.model_table, velocity)
         self.table = robust_table(self.learned_table, self.settings.robustness)
         self.basis = None  # the LP's optimal basis is optimal only for this table
@@ -344,7 +344,7 @@ class Planner:
         if not recent.any() or not earlier.any():
             return True
         shift = np.abs(points[recent].mean(axis=0) - points[earlier].mean(axis=0))
-        return bool(np.all(shift <= max(0.05 * c.goal_tolerance, c.position_noise)))
+        return bool(np.all(shift <= max(0.05 * c.goal_tolerance, 0.5 * c.position_noise)))
 
     def settled_error(self) -> np.ndarray:
         """Error by the mean of the measured positions over the last half of the rest (camera noise)."""
@@ -461,8 +461,8 @@ class Planner:
         # settling
         self.settle_samples.append((self.now, self.positions))
         moving = self.still_settling(error[self.selected], tolerance)
-        if moving or self.now - self.mode_since < c.settle_time:
-            return self.output(self.rest, log)
+        if moving or self.now - self.mode_since < c.settle_time or not self.at_rest():
+            return self.output(self.rest, log)  # every motor, not only the selected one, must have stopped
         settled = self.settled_error()
         self.update_reached(settled)
         off = abs(settled[self.selected])
