@@ -12,7 +12,7 @@ the time as a ratio to the LP optimum on the realized (true, coupled Eq 18) velo
 lower bound for piecewise-constant inputs; beside it the analytic one-frequency-per-swimmer square
 solve of Amoudruz & Koumoutsakos on the same realized table (ratio to the same bound).
 
-Usage: OMP_NUM_THREADS=1 python bench/bench_control.py [--trials 20] [--sizes 3,5,8] [--seed 1]
+Usage: OMP_NUM_THREADS=1 python bench/bench_control.py [--trials 20] [--sizes 3,5,8] [--seed 1] [--jobs 2]
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import argparse
 import math
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -31,7 +32,7 @@ from tugwar_ros.control import FleetModel, Planner, Settings  # noqa: E402
 from tugwar_ros.control.lp import dwell_times, square_solve  # noqa: E402
 from tugwar_ros.control.simulation import run_closed_loop  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
-from tugwar_ros.model import Prescription, design_motor, motor_coefficients, velocity_profile  # noqa: E402
+from tugwar_ros.model import Prescription, design_motor, velocity_profile  # noqa: E402
 from tugwar_ros.model.camera import Camera, CameraSpec  # noqa: E402
 from tugwar_ros.model.design import propulsion_for  # noqa: E402
 from tugwar_ros.model.fleet import Fleet  # noqa: E402
@@ -42,7 +43,7 @@ PHYSICAL = PhysicalScales(field=FIELD, length_scale=1e-6, magnetization=94.243, 
 TEMPERATURE, FABRICATION_ERROR, GOAL_RANGE = 293.0, 0.05, 30e-6
 CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
 BOUND_FREQUENCIES = np.linspace(0.2, 15.0, 75)  # Hz, positive; the realized table, coupled model
-SIM_LIMIT = 600.0  # s of sim time per run
+SIM_LIMIT = 400.0  # s of sim time per run (the planner's time_limit)
 
 
 def tail_free_velocity(frequencies, u2) -> float:
@@ -118,6 +119,7 @@ def main() -> None:
     parser.add_argument("--sizes", default="3,5,8")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--strategies", default="simultaneous,sequential")
+    parser.add_argument("--jobs", type=int, default=2, help="trials run in parallel processes (default 2)")
     args = parser.parse_args()
     strategies = args.strategies.split(",")
     print(f"fleet planner, closed loop in sim time: {args.trials} seeded trials per fleet size; designs in "
@@ -127,8 +129,13 @@ def main() -> None:
     print(f"{'motors':>6} {'strategy':>13} {'success':>8} {'median s':>9} {'p95 s':>8} {'median err um':>14} "
           f"{'time / LP bound':>16} {'square solve / bound':>21} {'wall s':>7}")
     started = time.perf_counter()
-    for size in [int(s) for s in args.sizes.split(",")]:
-        outcomes = [trial(size, args.seed * 1000 + 17 * size + k, strategies) for k in range(args.trials)]
+    sizes = [int(s) for s in args.sizes.split(",")]
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        futures = {size: [pool.submit(trial, size, args.seed * 1000 + 17 * size + k, strategies)
+                          for k in range(args.trials)] for size in sizes}
+        results = {size: [future.result() for future in futures[size]] for size in sizes}
+    for size in sizes:
+        outcomes = results[size]
         bounds = np.array([o["bound"] for o in outcomes])
         squares = np.array([o["square"] for o in outcomes])
         for strategy in strategies:
@@ -150,7 +157,8 @@ def main() -> None:
             failed = [f"{r['mode']}" for r in runs if not r["success"]]
             if failed:
                 print(f"{'':6} {'':13} not successful: {len(failed)} ({', '.join(sorted(set(failed)))})")
-    print(f"total wall time {time.perf_counter() - started:.0f} s")
+    print(f"total wall time {time.perf_counter() - started:.0f} s ({args.jobs} processes; 'wall s' is per strategy, "
+          "summed over its trials)")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@ selector:
     max_frequency: 15.0        # Hz
     frequency_resolution: 0.02 # Hz
     goal_tolerance: 2.0e-6     # m (the stopping kick of a tug-of-war motor is up to R |A_j| pi, 1.3 um for lab_low)
-    stop_fraction: 0.25
+    stop_fraction: 0.25        # sequential: stop a move within this fraction of goal_tolerance
+    fleet_stop_fraction: 0.6   # simultaneous: stop and check once every motor is within this fraction
     control_rate: 20.0         # Hz
     approach_time: 2.0         # s
     min_speed: 2.0e-7          # m/s
@@ -15,7 +16,7 @@ selector:
     min_selectivity: 5.0
     rest_frequency: -1.0       # Hz; < 0 automatic
     settle_time: 0.5           # s
-    max_corrections: 3
+    max_corrections: 8
     max_passes: 3
     autostart: true
     robustness: 0.05           # trust the model to +-5 % in frequency

@@ -83,7 +83,8 @@ class Settings:
     frequency_resolution: float = DEFAULT_FREQUENCY_RESOLUTION  # Hz
     goal_tolerance: float = 2.0e-6  # m
     stop_fraction: float = 0.25
-    max_corrections: int = 3
+    fleet_stop_fraction: float = 0.6
+    max_corrections: int = 8
     control_rate: float = 20.0  # Hz
     approach_time: float = 2.0  # s
     min_speed: float = 2.0e-7  # m/s
@@ -217,7 +218,8 @@ class Planner:
         velocity = self.model_table.velocity
         if self.settings.learn and self.learner.count:
             velocity = velocity + self.learner.velocity_change(self.nondimensional, self.omega)
-            velocity = self.learner.corrected(velocity, self.model_table.frequencies, max(self.settings.robustness, 0.01))
+            window = max(self.settings.robustness, 0.01)
+            velocity = self.learner.corrected(velocity, self.model_table.frequencies, window)
         self.learned_table = with_velocity(self.model_table, velocity)
         self.table = robust_table(self.learned_table, self.settings.robustness)
         self.basis = None  # the LP's optimal basis is optimal only for this table
@@ -401,7 +403,7 @@ class Planner:
                 self.fail("cannot be placed independently (least-squares placement reached)", stuck, log)
                 return self.output(self.rest, log)
         nothing_left = plan.total_time < 2 * slot  # what is left is below what the slots can resolve
-        if largest <= c.stop_fraction * c.goal_tolerance or nothing_left or plan.times.size == 0:
+        if largest <= c.fleet_stop_fraction * c.goal_tolerance or nothing_left or plan.times.size == 0:
             self.start_settling()
             return self.output(self.rest, log)
         if self.column is None or self.column not in plan.columns[plan.times >= slot]:

@@ -47,7 +47,10 @@ SPECS = (
          0.1, 1000.0),
     Spec("frequency_resolution", DEFAULT_FREQUENCY_RESOLUTION, "spacing of the velocity table, Hz", 1e-4, 10.0),
     Spec("goal_tolerance", 2.0e-6, "a motor within this distance of its goal is there, m", 1e-9, 1.0),
-    Spec("stop_fraction", 0.25, "stop a move once the error is below this fraction of goal_tolerance", 0.05, 1.0),
+    Spec("stop_fraction", 0.25, "sequential: stop a move once the error is below this fraction of goal_tolerance",
+         0.05, 1.0),
+    Spec("fleet_stop_fraction", DEFAULTS.fleet_stop_fraction, "simultaneous: stop and check once every motor is "
+         "within this fraction of goal_tolerance (each frequency switch kicks the motors)", 0.05, 1.0),
     Spec("max_corrections", DEFAULTS.max_corrections, "corrections after a rest found motors off their goals, "
          "before giving up (simultaneous) or moving on (sequential)", 0, 100),
     Spec("control_rate", 20.0, "decisions per second (of the poses' stamps), Hz", 0.1, 1000.0),
