@@ -147,6 +147,33 @@ def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path)
     assert count > 0 and f"ignored {count} pose messages whose shape does not match the fleet of 3" in err
 
 
+def test_report_of_a_run_without_per_motor_topics_has_trajectories_from_swimmers_poses(tmp_path, domain_id):
+    """per_motor_topics:=false leaves only swimmers/poses: the report's trajectories and errors come
+    from it (fleet order from the saved lab file), and it says so; tugwar lab's table agrees."""
+    import shutil
+
+    from tugwar_ros.report import build_report
+
+    params = tmp_path / "params"
+    params.mkdir()
+    for name in ("field_generator", "swimmer_simulator", "selector"):
+        shutil.copy(REPO / "config" / f"{name}_params.yaml", params)
+    simulator = params / "swimmer_simulator_params.yaml"
+    simulator.write_text(simulator.read_text().replace("per_motor_topics: true", "per_motor_topics: false"))
+    mcap, results = tmp_path / "run.mcap", tmp_path / "lab.json"
+    result = run_lab(domain_id, "--time-scale", "20", "--params-dir", str(params), "--record", str(mcap),
+                     "--json", str(results))
+    assert result.returncode == 0, result.stdout + result.stderr
+    report = build_report(mcap, tmp_path / "report")
+    assert not any("/pose" in topic["topic"] and "poses" not in topic["topic"] for topic in report["topics"])
+    assert report["positions_source"] == "measured poses (swimmers/poses)"
+    lab = {motor["name"]: motor for motor in json.loads(results.read_text())["motors"]}
+    assert sorted(report["motors"]) == sorted(lab) == ["high", "low", "mid"]
+    for name, motor in report["motors"].items():
+        assert motor["samples"] > 100 and motor["reached"] is True
+        assert motor["final_error_m"] == pytest.approx(lab[name]["error_m"], abs=0.2e-6)
+
+
 def test_lab_without_goals_is_refused(tmp_path, domain_id):
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
     for entry in data["fleet"]:

@@ -1,8 +1,11 @@
 """``tugwar report FILE.mcap``: what a recording holds and what the experiment did.
 
-One streaming pass over the lab topics (``field/frequency``, ``swimmers/<name>/pose`` and
-``swimmers/<name>/goal``; decoded with rclpy, one chunk in memory at a time) gives per motor its
-trajectory, goal and final error and the frequency timeline; each motor's operating band (the
+One streaming pass over the lab topics (``field/frequency``, ``swimmers/true_poses``,
+``swimmers/poses``, ``swimmers/<name>/pose`` and ``swimmers/<name>/goal``; decoded with rclpy, one
+chunk in memory at a time) gives per motor its trajectory, goal and final error and the frequency
+timeline.  Trajectories come from the truth (``swimmers/true_poses``, when the simulator's camera
+recorded it), else from the measured ``swimmers/poses`` (fleet order from the saved lab file), else
+from the per-motor pose topics; the summary says which (:mod:`tugwar_ros.analysis`). each motor's operating band (the
 frequencies where it is the fastest motor, decoupled model Eq 31) is computed from the lab and
 motor files saved in the recording and shaded on the timeline; a motor whose goal was not
 published takes the goal of its fleet entry in the saved lab file.  Output: ``summary.json``,
@@ -30,6 +33,9 @@ from tugwar_ros.io import mcap_metadata, mcap_reader
 _POSE = re.compile(r"^(?:.*/)?swimmers/([^/]+)/pose$")
 _GOAL = re.compile(r"^(?:.*/)?swimmers/([^/]+)/goal$")
 _FREQUENCY = re.compile(r"^(?:.*/)?field/frequency$")
+_POSE_ARRAY = re.compile(r"^(?:.*/)?swimmers/(poses|true_poses)$")
+SOURCES = {"true_poses": "true poses (swimmers/true_poses)", "poses": "measured poses (swimmers/poses)",
+           "pose": "per-motor poses (swimmers/<name>/pose)"}
 MAX_PLOT_POINTS = 20000
 
 
@@ -56,6 +62,8 @@ class Experiment:
     frequency_times: array = field(default_factory=lambda: array("d"))
     frequencies: array = field(default_factory=lambda: array("d"))
     bands: dict = field(default_factory=dict)  # motor -> list of (low Hz, high Hz)
+    source: str = ""  # where the trajectories come from (SOURCES)
+    foreign_poses: int = 0  # pose arrays whose length does not match the fleet
 
 
 def _track(experiment: Experiment, name: str) -> MotorTrack:
@@ -64,8 +72,9 @@ def _track(experiment: Experiment, name: str) -> MotorTrack:
     return experiment.motors[name]
 
 
-def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
-    """Stream the lab topics of the recording into an Experiment."""
+def read_experiment(path, summary: mcap_reader.RecordingSummary, names=()) -> Experiment:
+    """Stream the lab topics of the recording into an Experiment; ``names`` (the fleet, in order)
+    map the poses of ``swimmers/poses`` and ``swimmers/true_poses`` to motors."""
     from rclpy.serialization import deserialize_message
 
     from tugwar_ros.io.mcap_schema import check_schema, message_class
@@ -75,13 +84,17 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
     for topic in summary.topics:
         for kind, pattern, type_name in (("pose", _POSE, "geometry_msgs/msg/PoseStamped"),
                                          ("goal", _GOAL, "geometry_msgs/msg/PointStamped"),
-                                         ("frequency", _FREQUENCY, "std_msgs/msg/Float64")):
+                                         ("frequency", _FREQUENCY, "std_msgs/msg/Float64"),
+                                         ("array", _POSE_ARRAY, "geometry_msgs/msg/PoseArray")):
             match = pattern.match(topic.topic)
             if match and topic.type_name == type_name:
                 check_schema(topic.topic, topic.type_name, topic.schema_encoding, topic.schema_data)
                 kinds[topic.topic] = (kind, match.group(1) if match.groups() else None, message_class(type_name))
+    if not names:
+        kinds = {topic: kind for topic, kind in kinds.items() if kind[0] != "array"}
     if not kinds:
         return experiment
+    sources = {key: {} for key in SOURCES}  # source -> name -> MotorTrack
     start = summary.start_time
     for message in mcap_reader.iter_messages(path, topics=list(kinds)):
         kind, name, message_type = kinds[message.topic]
@@ -95,13 +108,40 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary) -> Experiment:
             experiment.frequency_times.append(seconds)
             experiment.frequencies.append(decoded.data)
         elif kind == "pose":
-            track = _track(experiment, name)
+            track = sources["pose"].setdefault(name, MotorTrack(name))
             position = decoded.pose.position
             track.times.append(seconds)
             track.positions.extend((position.x, position.y, position.z))
+        elif kind == "array":
+            if len(decoded.poses) != len(names):
+                experiment.foreign_poses += 1
+                continue
+            for motor, pose in zip(names, decoded.poses):
+                track = sources[name].setdefault(motor, MotorTrack(motor))
+                track.times.append(seconds)
+                track.positions.extend((pose.position.x, pose.position.y, pose.position.z))
         else:
             _track(experiment, name).goal = (decoded.point.x, decoded.point.y, decoded.point.z)
+    for key in SOURCES:  # the truth where recorded, else what was measured
+        if sources[key]:
+            goals = {name: track.goal for name, track in experiment.motors.items()}
+            experiment.motors = sources[key]
+            for name, goal in goals.items():
+                _track(experiment, name).goal = goal
+            experiment.source = SOURCES[key]
+            break
     return experiment
+
+
+def lab_names(lab_text: bytes) -> list[str]:
+    """The fleet's names, in order, from the saved lab file (empty if it does not parse)."""
+    try:
+        lab = yaml.safe_load(lab_text) or {}
+    except yaml.YAMLError:
+        return []
+    fleet = lab.get("fleet", []) if isinstance(lab, dict) else []
+    names = [member.get("name") for member in fleet if isinstance(member, dict)]
+    return [name for name in names if isinstance(name, str)] if len(names) == len(fleet) else []
 
 
 def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
@@ -139,6 +179,21 @@ def selector_band_settings(metadata: dict) -> dict:
                 if np.isfinite(value) and value > 0:
                     settings[key] = value
     return settings
+
+
+def goal_tolerance(metadata: dict) -> float:
+    """The selector's goal_tolerance as recorded (its default where the recording holds none), m."""
+    from tugwar_ros.control import Settings
+
+    for name, values in metadata.items():
+        if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/") and name.rsplit("/", 1)[-1] == "selector":
+            try:
+                value = float(yaml.safe_load(values.get("goal_tolerance", "")))
+            except (TypeError, ValueError, yaml.YAMLError):
+                continue
+            if np.isfinite(value) and value > 0:
+                return value
+    return Settings().goal_tolerance
 
 
 def operating_bands(attachments: dict, names, max_frequency: float, frequency_resolution: float,
@@ -205,7 +260,7 @@ def plot_report(experiment: Experiment, out: Path) -> list[Path]:
                 axes.axhline(track.goal[axis] * 1e6, color=colors[name], linestyle="--", linewidth=0.8)
         axes.set_xlabel("time (s)")
         axes.set_ylabel(f"position {'xyz'[axis]} (µm); dashed: goal")
-        axes.set_title("motor trajectories")
+        axes.set_title(f"motor trajectories ({experiment.source})" if experiment.source else "motor trajectories")
         axes.legend(loc="best")
         axes.grid(True, alpha=0.3)
         figure.tight_layout()
@@ -257,8 +312,8 @@ def build_report(path, out=None) -> dict:
         raise TugwarInputError(f"--out {out}: {error.strerror or error}") from None
     metadata = mcap_reader.read_metadata(path)
     attachments = mcap_reader.read_attachments(path)
-    experiment = read_experiment(path, summary)
     lab = [name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX)]
+    experiment = read_experiment(path, summary, lab_names(attachments[lab[0]]) if lab else ())
     if lab:
         apply_lab_goals(experiment, attachments[lab[0]])
     if lab and experiment.motors:
@@ -282,6 +337,9 @@ def build_report(path, out=None) -> dict:
         "motors": {},
         "bands_hz": {name: ranges for name, ranges in experiment.bands.items()},
         "images": [image.name for image in images],
+        "positions_source": experiment.source,
+        "foreign_poses": experiment.foreign_poses,
+        "goal_tolerance_m": goal_tolerance(metadata),
     }
     for name, track in sorted(experiment.motors.items()):
         positions = track.position_matrix()
@@ -291,6 +349,7 @@ def build_report(path, out=None) -> dict:
             "final_m": positions[-1].tolist() if len(positions) else None,
             "goal_m": list(track.goal) if track.goal is not None else None,
             "final_error_m": track.final_error(),
+            "reached": (track.final_error() <= result["goal_tolerance_m"]) if track.goal is not None else None,
         }
     (out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
     (out / "index.html").write_text(_html(summary, result))
