@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -133,32 +134,36 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         futures = {size: [pool.submit(trial, size, args.seed * 1000 + 17 * size + k, strategies)
                           for k in range(args.trials)] for size in sizes}
-        results = {size: [future.result() for future in futures[size]] for size in sizes}
-    for size in sizes:
-        outcomes = results[size]
-        bounds = np.array([o["bound"] for o in outcomes])
-        squares = np.array([o["square"] for o in outcomes])
-        for strategy in strategies:
-            runs = [o[strategy] for o in outcomes]
-            success = np.array([r["success"] for r in runs])
-            times = np.array([r["time"] for r in runs])
-            ok = success & np.isfinite(times)
-            errors = np.concatenate([r["errors"] for r in runs])
-            ratio = times[ok] / bounds[ok]
-            ratio = ratio[np.isfinite(ratio)]
-            square_ratio = squares / bounds
-            square_ratio = square_ratio[np.isfinite(square_ratio)]
-            median = float(np.median(times[ok])) if ok.any() else math.nan
-            p95 = float(np.percentile(times[ok], 95)) if ok.any() else math.nan
-            print(f"{size:6d} {strategy:>13} {success.mean():8.0%} {median:9.1f} {p95:8.1f} "
-                  f"{np.median(errors) * 1e6:14.2f} {np.median(ratio) if ratio.size else math.nan:15.2f}x "
-                  f"{np.median(square_ratio) if square_ratio.size else math.nan:20.2f}x "
-                  f"{sum(r['wall'] for r in runs):7.1f}")
-            failed = [f"{r['mode']}" for r in runs if not r["success"]]
-            if failed:
-                print(f"{'':6} {'':13} not successful: {len(failed)} ({', '.join(sorted(set(failed)))})")
+        for size in sizes:  # printed as soon as this size is done
+            report(size, [future.result() for future in futures[size]], strategies)
     print(f"total wall time {time.perf_counter() - started:.0f} s ({args.jobs} processes; 'wall s' is per strategy, "
           "summed over its trials)")
+
+
+def report(size: int, outcomes: list, strategies) -> None:
+    """One block of rows: per strategy, its statistics over the trials of this fleet size."""
+    bounds = np.array([o["bound"] for o in outcomes])
+    squares = np.array([o["square"] for o in outcomes])
+    for strategy in strategies:
+        runs = [o[strategy] for o in outcomes]
+        success = np.array([r["success"] for r in runs])
+        times = np.array([r["time"] for r in runs])
+        ok = success & np.isfinite(times)
+        errors = np.concatenate([r["errors"] for r in runs])
+        ratio = times[ok] / bounds[ok]
+        ratio = ratio[np.isfinite(ratio)]
+        square_ratio = squares / bounds
+        square_ratio = square_ratio[np.isfinite(square_ratio)]
+        median = float(np.median(times[ok])) if ok.any() else math.nan
+        p95 = float(np.percentile(times[ok], 95)) if ok.any() else math.nan
+        print(f"{size:6d} {strategy:>13} {success.mean():8.0%} {median:9.1f} {p95:8.1f} "
+              f"{np.median(errors) * 1e6:14.2f} {np.median(ratio) if ratio.size else math.nan:15.2f}x "
+              f"{np.median(square_ratio) if square_ratio.size else math.nan:20.2f}x "
+              f"{sum(r['wall'] for r in runs):7.1f}")
+        failed = [f"{r['mode']}" for r in runs if not r["success"]]
+        if failed:
+            print(f"{'':6} {'':13} not successful: {len(failed)} ({', '.join(sorted(set(failed)))})")
+    sys.stdout.flush()
 
 
 if __name__ == "__main__":

@@ -155,7 +155,8 @@ def test_learner_recovers_a_fabricated_motors_deviation_from_its_segments():
     learner.observe_column(2, 10.0, np.array([1e-5, 0.0, -1e-5]))
     corrected = learner.corrected(prior, np.array([-2.0, -1.0, 10.0, 10.4, 11.0]), 0.05)
     np.testing.assert_allclose(corrected[:, 2], [1e-6, 0.0, -1e-6], rtol=0.05)  # data over a zero prior
-    np.testing.assert_allclose(corrected[:, 3], 0.2 * corrected[:, 2])  # 0.4 Hz of a 0.5 Hz reach: 1/5 of it
+    reach = 0.05 * 10.4  # the window of the unvisited column
+    np.testing.assert_allclose(corrected[:, 3], (1 - 0.4 / reach) * corrected[:, 2])  # fading with distance
     assert not corrected[:, [0, 1, 4]].any()  # the other sense, and beyond the window
 
 
