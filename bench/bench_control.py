@@ -2,15 +2,17 @@
 
 Seeded random fleets of 3, 5 and 8 three-helix tug-of-war motors, each designed with the inverse
 design (Eqs 39-43) through (f1, 0), (f2, U2), (f3, U3) with 0.5 <= f1 < f2 < f3 <= 15 Hz at 5 mT
-(Omega = 2 pi rad/s: f = F in Hz) and U3 chosen so that sum_j A_j f_j^2 = 0 (no 1/f tail above
-f3), random goals within +-30 um, 5 % fabrication error (3 sigma, every design feature), thermal
-noise at 293 K (Eq 46), a camera at 30 fps with 0.2 um noise and 50 ms latency.  The planner sees
-only the camera; success is judged by the truth.  Per fleet size and strategy it prints: success
-rate (every motor within goal_tolerance by the true positions at the end), median and 95th
-percentile sim time to done (successful runs), median final error (all motors of all runs), and
-the time as a ratio to the LP optimum on the realized (true, coupled Eq 18) velocity table, the
-lower bound for piecewise-constant inputs; beside it the analytic one-frequency-per-swimmer square
-solve of Amoudruz & Koumoutsakos on the same realized table (ratio to the same bound).
+(Omega = 2 pi rad/s: f = F in Hz), U2 = (0.15..0.3) x f1 (so that the re-locking kick when a move
+stops, up to R |A_j| pi, stays below the 2 um goal tolerance) and U3 chosen so that sum_j A_j f_j^2
+= 0 (no 1/f tail above f3), random goals within +-30 um, 5 % fabrication error (3 sigma, every
+design feature), thermal noise at 293 K (Eq 46), a camera at 30 fps with 0.2 um noise and 50 ms
+latency. The planner sees only the camera; success is judged by the truth. Per fleet size and
+strategy it prints: success rate (every motor within goal_tolerance by the true positions at the
+end), median and 95th percentile sim time to done (successful runs), median final error (all motors
+of all runs), and the time as a ratio to the LP optimum on the realized (true, coupled Eq 18)
+velocity table, the lower bound for piecewise-constant inputs; beside it the analytic one-frequency-
+per-swimmer square solve of Amoudruz & Koumoutsakos on the same realized table (ratio to the same
+bound).
 
 Usage: OMP_NUM_THREADS=1 python bench/bench_control.py [--trials 20] [--sizes 3,5,8] [--seed 1] [--jobs 2]
 """
@@ -56,7 +58,7 @@ def tail_free_velocity(frequencies, u2) -> float:
 
 
 def random_fleet(rng, size: int):
-    """``size`` designs with their first step-outs spread over 0.5-15 Hz, each band a factor ~1.3-1.6 wide."""
+    """``size`` designs with first step-outs in 0.5-6 Hz and f3 <= 15 Hz, each step a factor 1.25-1.6."""
     motors = []
     while len(motors) < size:
         f1 = float(rng.uniform(0.5, 6.0))
@@ -64,7 +66,7 @@ def random_fleet(rng, size: int):
         f3 = f2 * float(rng.uniform(1.25, 1.6))
         if f3 > 15.0:
             continue
-        u2 = float(rng.uniform(0.3, 0.9))
+        u2 = float(rng.uniform(0.15, 0.3)) * f1  # |A_j| ~ U2 / f1 <= 0.3: re-locking kicks R |A_j| pi <= ~1.1 um
         try:
             frequencies = (f1, f2, f3)
             motor = design_motor(Prescription(frequencies, (0.0, u2, tail_free_velocity(frequencies, u2)),

@@ -1,7 +1,9 @@
 # Eight tug-of-war motors in 0.6-11 Hz at 5 mT, first step-outs a factor ~1.4 apart: their bands overlap,
 # so only the simultaneous strategy places them (see docs/control.md).  Designed with
-#   tugwar design --frequencies f1,1.35f1,1.35^2f1 --velocities 0,0.5,U3 --pitch-angle 0.785398
-# (U3 so that sum_j A_j f_j^2 = 0: no 1/f tail above f3), 5 % fabrication error, 293 K thermal noise.
+#   tugwar design --frequencies f1,1.35f1,1.35^2f1 --velocities 0,U2,U3 --pitch-angle 0.785398
+# U2 = min(0.25 f1, 0.5) keeps the re-locking kick when a move stops (R |A_j| pi) at most 1.34 um, below
+# the 2 um goal_tolerance; U3 so that
+# sum_j A_j f_j^2 = 0 (no 1/f tail above f3).  5 % fabrication error, 293 K thermal noise.
 description: eight tug-of-war motors, first step-outs 0.6-6.1 Hz at 5 mT, overlapping bands
 length_scale: 1.0e-6
 reference_field: 0.005

@@ -1,26 +1,26 @@
 name: fleet8_2
-description: inverse design (Eqs 39-43) through (f, U) = (0.85, 0), (1.147, 0.5),
-  (1.549, -0.205043)
+description: inverse design (Eqs 39-43) through (f, U) = (0.85, 0), (1.147, 0.2125),
+  (1.549, -0.087143)
 drag_ratio: 0.5
 helices:
 - chirality: -1
   pitch_angle: 0.785398
-  turns: 0.8557064291332781
-  radius: 5.843125433876154
+  turns: 2.0134268920783014
+  radius: 2.4833283093973657
   wire_radius: 1.0
-  magnetization: 20.959467224144074
+  magnetization: 3.7858037673610245
   drag: 1.0
 - chirality: 1
   pitch_angle: 0.785398
-  turns: 0.5530484208577099
-  radius: 9.04079970474487
+  turns: 1.3012912071757525
+  radius: 3.8423374971169686
   wire_radius: 1.0
-  magnetization: 67.70925072245126
+  magnetization: 12.22996827744978
   drag: 1.0
 - chirality: -1
   pitch_angle: 0.785398
-  turns: 1.5636364358780186
-  radius: 3.1976742708687156
+  turns: 3.6791509911643234
+  radius: 1.359009187719603
   wire_radius: 1.0
-  magnetization: 11.439071045701493
+  magnetization: 2.066174978645789
   drag: 1.0

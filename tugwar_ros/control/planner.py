@@ -229,6 +229,12 @@ class Planner:
         c = self.settings
         lines = [f"cannot place independently: {problem}"
                  for problem in independence_problems(self.table.velocity, self.names, c.min_speed)]
+        # a slipping helix re-locks when a move stops: the motor settles up to R |A_j| pi away (Eq 23)
+        kick = self.fleet.length_scale * math.pi * np.abs(self.coefficients.propulsion).max(axis=1)
+        room = c.goal_tolerance
+        for row in np.flatnonzero(kick > room):
+            lines.append(f"'{self.names[row]}' can be kicked up to {kick[row] * 1e6:.2f} um (R |A_j| pi) when a move "
+                         f"stops, more than goal_tolerance {room * 1e6:g} um: expect corrections, maybe no placement")
         for row, name in enumerate(self.names):
             low, high, _ = operating_band(self.learned_table, row, c.min_selectivity)
             if not math.isfinite(low):
