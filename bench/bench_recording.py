@@ -307,7 +307,7 @@ def bench_real_lab(wall_seconds, directory) -> None:
     from tugwar_ros.recording import reader as mcap_reader
 
     try:
-        from tugwar_ros.cli.lab import build_lab_nodes
+        from tugwar_ros.nodes.composition import build_lab_nodes
         from tugwar_ros.io.lab_file import load_lab
     except ImportError as error:
         print(f"2b. real lab run: skipped ({error})")

@@ -2,11 +2,13 @@
 selector:
   ros__parameters:
     lab_file: ""               # empty: the shipped config/lab.yaml (fleet and goals)
+    strategy: simultaneous     # every motor at once (dwell-time LP, receding horizon) or sequential (band by band)
     model: decoupled           # the selector's velocity model: decoupled (Eq 31) or coupled (Eq 18)
     max_frequency: 15.0        # Hz
     frequency_resolution: 0.02 # Hz
     goal_tolerance: 2.0e-6     # m (the stopping kick of a tug-of-war motor is up to R |A_j| pi, 1.3 um for lab_low)
-    stop_fraction: 0.25
+    stop_fraction: 0.25        # sequential: stop a move within this fraction of goal_tolerance
+    fleet_stop_fraction: 0.6   # simultaneous: stop and check once every motor is within this fraction
     control_rate: 20.0         # Hz
     approach_time: 2.0         # s
     min_speed: 2.0e-7          # m/s
@@ -14,9 +16,14 @@ selector:
     min_selectivity: 5.0
     rest_frequency: -1.0       # Hz; < 0 automatic
     settle_time: 0.5           # s
-    max_corrections: 3
+    max_corrections: 8
     max_passes: 3
     autostart: true
     robustness: 0.05           # trust the model to +-5 % in frequency
     progress_window: 1.5       # s
     progress_fraction: 0.25
+    learn: true                # learn each motor's realized profile from its observed motion
+    identify: false            # start with an identification sweep (each motor's fastest frequency, both senses)
+    identify_dwell: 1.0        # s per frequency and sense of the sweep
+    position_noise: 5.0e-7     # m, expected error of one measured displacement (weighs learning against the design)
+    time_limit: 1200.0         # s of control before giving up (mode failed)

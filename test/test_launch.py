@@ -143,7 +143,7 @@ def test_launch_parameters_are_declared_and_their_defaults_allowed():
             assert type(parsed) is type(spec.default), f"{executable}.{name} = {value!r}"
             assert spec.problem(parsed) is None, spec.problem(parsed)
     assert Path(launch["arguments"]["lab_file"]).is_file()
-    from tugwar_ros.cli.lab import lab_clock_rate
+    from tugwar_ros.nodes.composition import lab_clock_rate
 
     # the default clock_rate is what `tugwar lab` uses at the default time_scale
     assert float(launch["arguments"]["clock_rate"]) == lab_clock_rate(float(launch["arguments"]["time_scale"]))

@@ -23,7 +23,7 @@ from std_msgs.msg import Float64  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 from websockets.sync import client as websockets_client  # noqa: E402  (setup.py's test extra)
 
-from tugwar_ros.cli.lab import build_lab_nodes  # noqa: E402
+from tugwar_ros.nodes.composition import build_lab_nodes  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
 from tugwar_ros.recording.schema import message_definition  # noqa: E402

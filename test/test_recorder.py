@@ -276,7 +276,7 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
 
-    from tugwar_ros.cli.lab import build_lab_nodes
+    from tugwar_ros.nodes.composition import build_lab_nodes
     from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.report import build_report
 

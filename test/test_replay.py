@@ -198,7 +198,7 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
-    from tugwar_ros.cli.lab import node_parameters
+    from tugwar_ros.nodes.composition import node_parameters
     from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.recording.reader import iter_messages
     from tugwar_ros.io.paths import config_directory
