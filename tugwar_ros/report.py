@@ -139,8 +139,8 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary, names=()) -> Ex
 def lab_names(lab_text: bytes) -> list[str]:
     """The fleet's names, in order, from the saved lab file (empty if it does not parse)."""
     try:
-        lab = yaml.safe_load(lab_text) or {}
-    except yaml.YAMLError:
+        lab = load_yaml_text(lab_text, "recorded lab") or {}
+    except TugwarInputError:
         return []
     fleet = lab.get("fleet", []) if isinstance(lab, dict) else []
     names = [member.get("name") for member in fleet if isinstance(member, dict)]
@@ -165,6 +165,21 @@ def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
                 continue
 
 
+def recorded_selector_numbers(metadata: dict) -> dict:
+    """The selector's recorded parameters that parse as finite numbers > 0 (empty if none was recorded)."""
+    numbers = {}
+    for name, values in metadata.items():
+        if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/") and name.rsplit("/", 1)[-1] == "selector":
+            for key, text in values.items():
+                try:
+                    value = float(load_yaml_text(text, "recorded parameter"))
+                except (TypeError, ValueError, OverflowError, TugwarInputError):
+                    continue
+                if np.isfinite(value) and value > 0:
+                    numbers[key] = value
+    return numbers
+
+
 def selector_band_settings(metadata: dict) -> dict:
     """The selector parameters that fix its operating bands, as recorded (its defaults where the
     recording holds no selector, or a value does not parse as a number)."""
@@ -172,16 +187,8 @@ def selector_band_settings(metadata: dict) -> dict:
 
     settings = {"max_frequency": DEFAULT_MAX_FREQUENCY, "frequency_resolution": DEFAULT_FREQUENCY_RESOLUTION,
                 "min_selectivity": DEFAULT_MIN_SELECTIVITY}
-    for name, values in metadata.items():
-        if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/") and name.rsplit("/", 1)[-1] == "selector":
-            for key in settings:
-                try:
-                    value = float(load_yaml_text(values.get(key, ""), "recorded parameter"))
-                except (TypeError, ValueError, OverflowError, TugwarInputError):
-                    continue
-                if np.isfinite(value) and value > 0:
-                    settings[key] = value
-    return settings
+    recorded = recorded_selector_numbers(metadata)
+    return {key: recorded.get(key, default) for key, default in settings.items()}
 
 
 def lab_from_attachments(attachments: dict):
@@ -217,15 +224,7 @@ def goal_tolerance(metadata: dict) -> float:
     """The selector's goal_tolerance as recorded (its default where the recording holds none), m."""
     from tugwar_ros.control import Settings
 
-    for name, values in metadata.items():
-        if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/") and name.rsplit("/", 1)[-1] == "selector":
-            try:
-                value = float(yaml.safe_load(values.get("goal_tolerance", "")))
-            except (TypeError, ValueError, yaml.YAMLError):
-                continue
-            if np.isfinite(value) and value > 0:
-                return value
-    return Settings().goal_tolerance
+    return recorded_selector_numbers(metadata).get("goal_tolerance", Settings().goal_tolerance)
 
 
 def operating_bands(attachments: dict, names, max_frequency: float, frequency_resolution: float,
