@@ -46,6 +46,9 @@ TWO_PI = 2.0 * np.pi
 # first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
 # before the first window as a fraction of it
 SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 2.0, 0.5
+# beats k . nu with |k|_1 up to this order are resolved; a combination is a beat once it exceeds
+# this many times its own uncertainty
+COMBINATION_ORDER, BEAT_CLEARANCE = 5, 3.0
 
 
 @dataclass(frozen=True)
@@ -75,7 +78,7 @@ def phase_rates(gain, correction, propulsion, frequency, phase_lag):
     G x = g*x - c (A . (g*x)) with x = sin(phi).
     """
     torque = gain * np.sin(phase_lag)
-    return frequency - torque + correction * np.einsum("bn,bn->b", propulsion, torque)[:, None]
+    return frequency - torque + correction * _row_dot(propulsion, torque)[:, None]
 
 
 def helix_rates(response: np.ndarray, field_phase, helix_angle: np.ndarray) -> np.ndarray:
@@ -110,8 +113,34 @@ def bump(s: np.ndarray) -> np.ndarray:
     return np.exp(-1.0 / np.maximum(s * (1.0 - s), 1e-3))
 
 
+def _row_dot(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """sum_n left[b, n] right[b, n], added column by column: each row's sum is the same whatever
+    else shares the batch (einsum and matmul may pick a summation order by array shape)."""
+    product = left * right
+    total = product[:, 0].copy()
+    for column in range(1, product.shape[1]):
+        total += product[:, column]
+    return total
+
+
+def combination_vectors(width: int, order: int = COMBINATION_ORDER) -> np.ndarray:
+    """Integer vectors k over ``width`` helices with at least two non-zero entries, |k|_1 <= order
+    and first non-zero entry positive, shape (K, width): the beats k . nu between slip rates
+    nu (p:q between two helices, p:q:r between three, ...) that an average must resolve."""
+    axes = [np.arange(-order, order + 1)] * width
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, width)
+    norm = np.abs(grid).sum(axis=1)
+    nonzero = (grid != 0).sum(axis=1)
+    first = grid[np.arange(grid.shape[0]), np.argmax(grid != 0, axis=1)]
+    return grid[(norm <= order) & (nonzero >= 2) & (first > 0)].astype(float)
+
+
 class _Batch:
-    """RK4 state and window sums of the cases still running; compacted as cases finish."""
+    """RK4 state and window sums of the cases still running; compacted as cases finish.
+
+    Every quantity is per case (row): a case's arithmetic never mixes with another's, so its
+    result does not depend on which cases share the batch.
+    """
 
     def __init__(self, gain, correction, propulsion, mask, frequency, dt, window, lock_threshold, index):
         count, width = propulsion.shape
@@ -126,19 +155,28 @@ class _Batch:
         self.window_level = np.zeros((count, width))
         self.steps = np.zeros(count, dtype=np.int64)
         self.window_start = WARM * window  # let the transient go first
-        self.full_sum, self.half_sum = np.zeros((count, width)), np.zeros((count, width))
-        self.full_weight, self.half_weight = np.zeros(count), np.zeros(count)
+        self.sums = np.zeros((count, 3, width))  # weighted increments: whole window, first, second half
+        self.weights = np.zeros((count, 3))
+        # the shadow: the same case at twice the step, for Richardson's estimate of the step's bias
+        self.shadow_phase, self.shadow_rate = self.phase.copy(), self.rate.copy()
+        self.shadow_sum, self.shadow_weight = np.zeros((count, width)), np.zeros(count)
 
     def rhs(self, phase):
         return phase_rates(self.gain, self.correction, self.propulsion, self.drive, phase)
 
-    def restart(self, which, factor):
-        """Start a new window ``factor`` (scalar or per case) times longer for the cases in ``which``."""
+    def restart(self, which, factor, refine):
+        """Start a new window ``factor`` (per case) times longer, with step ``refine``, for the cases
+        in ``which``; the shadow starts again from the main trajectory."""
         self.window = np.where(which, factor * self.window, self.window)
         self.window_start = np.where(which, self.time, self.window_start)
         self.window_level = np.where(which[:, None], self.level(), self.window_level)
-        for total in (self.full_sum, self.half_sum, self.full_weight, self.half_weight):
-            total[which] = 0
+        self.sums[which] = 0
+        self.weights[which] = 0
+        self.dt = np.where(which, refine, self.dt)
+        self.shadow_phase = np.where(which[:, None], self.phase, self.shadow_phase)
+        self.shadow_rate = np.where(which[:, None], self.rate, self.shadow_rate)
+        self.shadow_sum[which] = 0
+        self.shadow_weight[which] = 0
 
     def level(self):
         """Lag phases in whole turns: their change over a window counts the slips in it."""
@@ -149,33 +187,49 @@ class _Batch:
             if isinstance(value, np.ndarray) and value.shape[:1] == which.shape:
                 setattr(self, name, value[which])
 
+    @staticmethod
+    def _rk4(rhs, phase, rate, dt):
+        """One classic RK4 step: the increment (rate = rhs(phase) is known already)."""
+        k2 = rhs(phase + 0.5 * dt * rate)
+        k3 = rhs(phase + 0.5 * dt * k2)
+        k4 = rhs(phase + dt * k3)
+        return dt / 6.0 * (rate + 2.0 * k2 + 2.0 * k3 + k4)
+
     def advance(self, steps: int):
-        """``steps`` classic RK4 steps for every case, accumulating the window sums."""
+        """``steps`` (even) classic RK4 steps for every case and half as many for its shadow at twice
+        the step, accumulating the window sums."""
         dt = self.dt[:, None]
-        for _ in range(steps):
-            phase, rate = self.phase, self.rate
-            k2 = self.rhs(phase + 0.5 * dt * rate)
-            k3 = self.rhs(phase + 0.5 * dt * k2)
-            k4 = self.rhs(phase + dt * k3)
-            increment = dt / 6.0 * (rate + 2.0 * k2 + 2.0 * k3 + k4)
-            self.phase = phase + increment
+        # the bump weights of the coming steps, at each step's midpoint, for the whole window
+        # and its two halves: (B, 3, steps)
+        offset = (self.time[:, None] + (np.arange(steps) + 0.5) * dt - self.window_start[:, None]) \
+            / self.window[:, None]
+        weight = np.stack([bump(offset), bump(2.0 * offset), bump(2.0 * offset - 1.0)], axis=1)
+        shadow_weight = bump(0.5 * (offset[:, 0::2] + offset[:, 1::2]))
+        for k in range(steps):
+            increment = self._rk4(self.rhs, self.phase, self.rate, dt)
+            self.phase = self.phase + increment
             self.rate = self.rhs(self.phase)
             # weight each step's own increment (not the right-hand side at a point): a locked
             # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
-            offset = (self.time + 0.5 * self.dt - self.window_start) / self.window
-            self.time = self.time + self.dt
-            full, half = bump(offset), bump(2.0 * offset - 1.0)
-            self.full_sum += full[:, None] * increment
-            self.half_sum += half[:, None] * increment
-            self.full_weight += full
-            self.half_weight += half
+            self.sums += weight[:, :, k, None] * increment[:, None, :]
+            if k % 2:
+                increment = self._rk4(self.rhs, self.shadow_phase, self.shadow_rate, 2.0 * dt)
+                self.shadow_phase = self.shadow_phase + increment
+                self.shadow_rate = self.rhs(self.shadow_phase)
+                self.shadow_sum += shadow_weight[:, k // 2, None] * increment
+        self.weights += weight.sum(axis=2)
+        self.shadow_weight += shadow_weight.sum(axis=1)
+        self.time = self.time + steps * self.dt
         self.steps += steps
 
-    def verdict(self, min_cycles: int):
-        """Lag-rate estimates (full window, second half) and whether the window may be trusted."""
+    def verdict(self, min_cycles: int, combinations: np.ndarray):
+        """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the
+        window the slowest resolved beat asks for."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            full = self.full_sum / (self.full_weight * self.dt)[:, None]
-            half = self.half_sum / (self.half_weight * self.dt)[:, None]
+            full, first, second = (self.sums / (self.weights * self.dt[:, None])[:, :, None]).transpose(1, 0, 2)
+        # The two halves are averaged independently; their difference bounds the error of each,
+        # and the whole-window average converges faster than either (Birkhoff weighting).
+        uncertainty = np.abs(first - second)
         crossings = np.abs(self.level() - self.window_level)
         slipped = crossings >= min_cycles
         # A helix that did not slip is either locked or crawling through a slip bottleneck.  In
@@ -195,17 +249,27 @@ class _Batch:
             np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * np.abs(full)) <= self.lock_threshold)
         locked = locked | harmless
         trusted = np.all(~self.mask | slipped | locked, axis=1)
-        # Two helices slipping at different mean rates beat at their difference frequency; the
-        # average has converged only over several beat periods.  Rates equal to rounding are
-        # mutually locked and do not beat.
+        # Slipping helices beat at every combination k . nu of their mean lag rates with small
+        # integers (near p:q the slow beat is p nu_i - q nu_k, not nu_i - nu_k); the average has
+        # converged only over several periods of the slowest.  A combination counts as a beat
+        # once it stands clear of its own uncertainty; one that stays within rounding of zero is
+        # a mutual lock (a weak helix dragged along by a strong one, a p:q lock) and does not beat.
         moving = self.mask & ~locked
+        involved = (np.abs(combinations)[None, :, :] > 0) & ~moving[:, None, :]  # (B, K, N)
+        valid = ~involved.any(axis=2)
         with np.errstate(invalid="ignore"):
-            beat = np.abs(full[:, :, None] - full[:, None, :])
-        scale = np.abs(full).max(axis=1)[:, None, None]
-        beating = moving[:, :, None] & moving[:, None, :] & (beat > 1e-7 * scale)
-        slowest_beat = np.where(beating, beat, np.inf).min(axis=(1, 2))
+            beat = np.abs(np.where(moving, full, 0.0) @ combinations.T)
+            spread = np.where(moving, uncertainty, 0.0) @ np.abs(combinations).T
+        scale = np.abs(np.where(moving, full, 0.0)).max(axis=1)[:, None]
+        resolved = valid & (beat > BEAT_CLEARANCE * spread) & (beat > 1e-8 * scale)
+        slowest_beat = np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf)
         needed = BEAT_CYCLES * TWO_PI / slowest_beat
-        return full, half, trusted, needed
+        # RK4's bias of a mean rate goes as dt^4 (measured: halving the step divides it by 16), so
+        # the shadow at 2 dt has 16 times the bias of the main run: Richardson's estimate
+        with np.errstate(invalid="ignore", divide="ignore"):
+            shadow = self.shadow_sum / (self.shadow_weight * 2.0 * self.dt)[:, None]
+        bias = (full - shadow) / 15.0
+        return full, uncertainty, bias, trusted, needed
 
 
 def coupled_velocity(
@@ -227,7 +291,8 @@ def coupled_velocity(
         step: RK4 step as the largest phase advance per step, rad.
         min_cycles: slip cycles a slipping helix must complete in an accepted window.
         max_steps: per case; a case still open then is returned with ``converged`` False.
-        chunk: steps between convergence checks.
+        chunk: steps between convergence checks, rounded up to an even number (the shadow takes
+            one step of twice the length for every two).
 
     Returns:
         :class:`CoupledResult`.  U(-f) = -U(f) holds exactly: each |f| is integrated once.
@@ -274,27 +339,40 @@ def coupled_velocity(
     batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, mask,
                    magnitude, step / rate_bound, window, lock_threshold, index)
 
+    combinations = combination_vectors(width)
+    chunk = max(2, chunk + chunk % 2)
     while batch.index.size:
         batch.advance(chunk)
         window_over = batch.time >= batch.window_start + batch.window
         if not window_over.any():
             continue
-        full, half, trusted, needed = batch.verdict(min_cycles)
-        velocity = np.einsum("bn,bn->b", batch.propulsion, batch.frequency[:, None] - full)
-        error = np.abs(np.einsum("bn,bn->b", batch.propulsion, full - half))
+        full, uncertainty, bias, trusted, needed = batch.verdict(min_cycles, combinations)
+        # the reported rates are Richardson-extrapolated (the dt^4 bias removed); the error
+        # estimate still counts the bias of the un-extrapolated run in full
+        rates = full - bias
+        velocity = _row_dot(batch.propulsion, batch.frequency[:, None] - rates)
+        # each helix's rate uncertainty counts in full: rates that err together (a mutual lock)
+        # must not cancel in the estimate
+        averaging_error = _row_dot(np.abs(batch.propulsion), uncertainty)
+        step_error = _row_dot(np.abs(batch.propulsion), np.abs(bias))
+        error = averaging_error + step_error
         long_enough = batch.window >= needed
+        resolvable = batch.steps + needed / batch.dt <= max_steps  # the beat fits the budget
         passed = window_over & trusted & long_enough & (error <= tolerance)
-        exhausted = window_over & ~passed & (batch.steps >= max_steps)
+        exhausted = window_over & ~passed & ((batch.steps >= max_steps) | (trusted & ~resolvable))
         done = passed | exhausted
         if done.any():
             target = batch.index[done]
             flat["velocity"][target] = velocity[done]
-            flat["error"][target] = np.where(trusted[done], error[done], np.inf)
+            honest = trusted[done] & long_enough[done]
+            flat["error"][target] = np.where(honest, error[done], np.inf)
             flat["steps"][target] = batch.steps[done]
             flat_converged[target] = passed[done]
-            flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - full[done], 0.0)
+            flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - rates[done], 0.0)
         again = window_over & ~done
-        batch.restart(again, np.clip(needed / batch.window, 2.0, 64.0))
+        # a step whose bias alone takes half the tolerance is halved
+        refine = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, batch.dt)
+        batch.restart(again, np.clip(np.where(trusted, needed, 0.0) / batch.window, 2.0, 64.0), refine)
         if done.any():
             batch.keep(~done)
 
