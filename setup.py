@@ -27,7 +27,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/motors", glob("config/motors/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "tqdm", "mcap", "mcap-ros2-support"],
+    install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "matplotlib", "tqdm", "mcap", "mcap-ros2-support"],
     extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="tugwar_ros developers",

@@ -1,14 +1,22 @@
-"""Benchmark: the Fig. 8 protocol with the batched coupled model, against scipy one case at a time.
+"""Benchmark: the batched coupled model on a random motor family, the issue-10 cases and Fig. 8.
 
-Prints, all measured in this run:
-  - the batch: K realizations x F frequencies over 0 < f <= 30, coupled model (Eq 18);
-  - the naive way: scipy solve_ivp (RK45, rtol 1e-6) one case at a time, on a sample, and the
-    speed-up of the batch per case;
-  - the decoupled closed form (Eq 31) on the same batch, the floor;
-  - the batch's max and median error against a tight reference on a sample (DOP853, rtol 1e-9,
-    a long bump-weighted window).
+Prints, all measured in this run (times are wall clock on this machine, shared; the speed-ups are
+ratios measured in the same run, so contention mostly cancels):
 
-Usage: python bench/bench_model.py [--count 100] [--frequencies 200] [--sample 12] [--seed 8]
+  family   a seeded random family (2-4 helices, pitch 0.3-1.2 rad, turns 1-16, radius 0.3-2,
+           magnetization 0.3-15 log-uniform, so weak helices are common) x frequencies up to 1.5x
+           each motor's top step-out frequency (Eq 28): the batch's time per case, naive
+           solve_ivp's (RK45, rtol 1e-6, one case at a time) on a sample, the worst true error
+           against a DOP853 reference on a sample (half drawn at random, half the cases the model
+           worked hardest on) and the worst ratio true error / estimate.
+  weak     the issue's three-helix design with one weak helix: Monte Carlo 30 x 75 over
+           0.2 <= f <= 15 (3 sigma = 5 %), and one point at f = 10 against one naive call.
+  fig6     the Fig. 6 motor at f = 6.264673913043477 (slip rates near 1:2) against a DOP853
+           reference over a 15,900-unit window.
+  fig8     the Fig. 8 protocol, K realizations x F frequencies, against naive and a reference.
+
+Usage: python bench/bench_model.py [--parts family,weak,fig6,fig8] [--motors 12] [--frequencies 40]
+       [--sample 12] [--seed 10]
 """
 
 from __future__ import annotations
@@ -20,61 +28,179 @@ import numpy as np
 
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import motor_directory
-from tugwar_ros.model import compute_coefficients, coupled_velocity, decoupled_velocity, fabricate
-from tugwar_ros.model.reference import naive_velocity, reference_velocity
+from tugwar_ros.model import (
+    Prescription,
+    compute_coefficients,
+    coupled_velocity,
+    decoupled_velocity,
+    design_motor,
+    fabricate,
+    monte_carlo,
+    motor_coefficients,
+)
+from tugwar_ros.model.reference import naive_velocity, random_family, reference_velocity
+
+DEFAULT_TOLERANCE = 2e-4  # coupled_velocity's default
+PARTS = ("family", "weak", "fig6", "fig8")
+
+
+def timed(function, *args, **kwargs):
+    start = time.perf_counter()
+    value = function(*args, **kwargs)
+    return value, time.perf_counter() - start
+
+
+def warm_up() -> None:
+    """The first call in a process loads the compiled kernel (numba's cache); time it apart."""
+    coefficients = motor_coefficients([load_motor(motor_directory() / "fig6.yaml")])
+    _, first = timed(coupled_velocity, coefficients, [7.0])
+    print(f"first call in this process (loads the compiled kernel): {first:.3f} s; not counted below")
+
+
+def reference_pair(coefficients, row, frequency, window):
+    """DOP853 references over ``window`` and ``window / 2``: the value and its own uncertainty."""
+    long = reference_velocity(coefficients, row, frequency, settle=200.0, window=window, rtol=1e-10)
+    short = reference_velocity(coefficients, row, frequency, settle=200.0, window=0.5 * window, rtol=1e-10)
+    return long, abs(long - short)
+
+
+def family(args) -> None:
+    rng = np.random.default_rng(args.seed)
+    motors = random_family(args.motors, rng)
+    coefficients = [motor_coefficients([motor]) for motor in motors]
+    grids = []
+    for each in coefficients:
+        top = 1.5 * each.critical_frequencies[each.mask].max()
+        grids.append(np.linspace(top / args.frequencies, top, args.frequencies))
+    cases = args.motors * args.frequencies
+    helices = [motor.helix_count for motor in motors]
+    print(f"family: {args.motors} random motors (seed {args.seed}; {min(helices)}-{max(helices)} helices) x "
+          f"{args.frequencies} frequencies up to 1.5x each one's top step-out frequency = {cases} cases")
+    results, batch_time = [], 0.0
+    for each, grid in zip(coefficients, grids):
+        result, seconds = timed(coupled_velocity, each, grid)
+        results.append(result)
+        batch_time += seconds
+    steps = np.concatenate([r.steps[0] for r in results])
+    error = np.concatenate([r.error[0] for r in results])
+    converged = np.concatenate([r.converged[0] for r in results])
+    velocity = np.concatenate([r.velocity[0] for r in results])
+    per_case = batch_time / cases
+    print(f"  coupled model (tolerance {DEFAULT_TOLERANCE:g}, one call per motor): {batch_time:.2f} s, "
+          f"{per_case * 1e3:.3f} ms per case; RK4 steps per case median {np.median(steps):.0f}, max {steps.max()}; "
+          f"{int((~converged).sum())} unconverged; largest finite estimate {error[np.isfinite(error)].max():.1e}")
+
+    sample_rng = np.random.default_rng(args.seed + 1)
+    hardest = np.argsort(steps)[::-1][: args.sample // 2]
+    others = np.setdiff1d(np.arange(cases), hardest)
+    sample = np.concatenate([hardest, sample_rng.choice(others, size=args.sample - hardest.size, replace=False)])
+    naive_times, rows = [], []
+    for case in sample:
+        row, column = divmod(int(case), args.frequencies)
+        frequency = grids[row][column]
+        _, seconds = timed(naive_velocity, coefficients[row], 0, frequency)
+        naive_times.append(seconds)
+        reference, own = reference_pair(coefficients[row], 0, frequency, args.reference_window)
+        rows.append((row, frequency, velocity[case], error[case], converged[case], reference, own))
+    naive_per_case = float(np.mean(naive_times))
+    print(f"  naive solve_ivp RK45 rtol 1e-6, one case at a time ({len(sample)} sampled): "
+          f"{naive_per_case * 1e3:.1f} ms per case")
+    speed_up = naive_per_case / per_case
+    print(f"  speed-up of the batch per case over naive: {speed_up:,.0f}x (goal >= 100x)")
+    print(f"  against DOP853 rtol 1e-10, window {args.reference_window:g} (and half of it, for the reference's "
+          "own uncertainty):")
+    print("    motor  helices        f     coupled   estimate   reference   ref. unc.   true error  true/est")
+    worst_error, worst_ratio = 0.0, 0.0
+    for row, frequency, value, estimate, ok, reference, own in rows:
+        true = abs(value - reference)
+        ratio = true / estimate if estimate > 0 else (0.0 if true == 0 else np.inf)
+        flag = "" if ok else "  (unconverged)"
+        print(f"    {row:5d}  {helices[row]:7d}  {frequency:7.3f}  {value:10.6f}  {estimate:9.1e}  {reference:10.6f}  "
+              f"{own:9.1e}  {true:11.1e}  {ratio:8.2f}{flag}")
+        if ok:
+            worst_error, worst_ratio = max(worst_error, true), max(worst_ratio, ratio)
+    print(f"  worst true error (converged cases): {worst_error:.1e} (goal <= 4e-4); worst true/estimate: "
+          f"{worst_ratio:.2f} (goal <= 3)")
+    verdict = "meets" if speed_up >= 100 and worst_error <= 4e-4 and worst_ratio <= 3 else "MISSES"
+    print(f"  family goals: {verdict}")
+
+
+def weak(args) -> None:
+    motor = design_motor(Prescription((4.7612, 5.7544, 7.3565), (0.0, -0.1185, 0.7108), 0.69585), name="weak")
+    frequencies = np.linspace(0.2, 15.0, 75)
+    cpu = time.process_time()
+    result, seconds = timed(monte_carlo, motor, frequencies, count=30, error=0.05, seed=8, tolerance=5e-4)
+    cpu = time.process_time() - cpu
+    print("weak helix design (tugwar design --frequencies 4.7612,5.7544,7.3565 --velocities 0,-0.1185,0.7108 "
+          "--pitch-angle 0.69585): Monte Carlo 30 x 75, tolerance 5e-4 (tugwar montecarlo's default)")
+    unconverged = int(np.isinf(result.errors).sum() + (result.errors > 5e-4).sum())
+    print(f"  {seconds:.2f} s wall, {cpu:.2f} s CPU ({seconds / result.velocities.size * 1e3:.2f} ms per case; "
+          f"{unconverged} of {result.velocities.size} realizations' averages unconverged) (goal <= 5 s)")
+    coefficients = motor_coefficients([motor])
+    point, seconds = timed(coupled_velocity, coefficients, [10.0])
+    _, naive_seconds = timed(naive_velocity, coefficients, 0, 10.0)
+    print(f"  one point at f = 10: {seconds * 1e3:.1f} ms ({int(point.steps[0, 0])} RK4 steps, estimate "
+          f"{point.error[0, 0]:.1e}); one naive solve_ivp call: {naive_seconds * 1e3:.1f} ms "
+          f"({naive_seconds / seconds:.0f}x)")
+
+
+def fig6(args) -> None:
+    coefficients = motor_coefficients([load_motor(motor_directory() / "fig6.yaml")])
+    frequency = 6.264673913043477
+    result, seconds = timed(coupled_velocity, coefficients, [frequency])
+    reference, reference_seconds = timed(reference_velocity, coefficients, 0, frequency, settle=200.0,
+                                         window=15_900.0, rtol=1e-10)
+    value, estimate = result.velocity[0, 0], result.error[0, 0]
+    true = abs(value - reference)
+    verdict = "meets" if true <= min(estimate, 4e-4) else "MISSES"
+    print(f"fig6 at f = {frequency}: coupled {value:.6f} (estimate {estimate:.1e}, {seconds * 1e3:.0f} ms); "
+          f"DOP853 rtol 1e-10 over 15,900 units {reference:.6f} ({reference_seconds:.0f} s); true error {true:.1e}: "
+          f"{verdict} (goal: within its estimate and 4e-4)")
+
+
+def fig8(args) -> None:
+    motor = load_motor(motor_directory() / "fig8.yaml")
+    count, columns = 100, 200
+    coefficients = compute_coefficients(fabricate(motor, count, 0.05, np.random.default_rng(8)))
+    frequencies = np.linspace(30.0 / columns, 30.0, columns)
+    cases = count * columns
+    batch, batch_time = timed(coupled_velocity, coefficients, frequencies, tolerance=1e-3)
+    per_case = batch_time / cases
+    _, floor = timed(decoupled_velocity, coefficients, frequencies)
+    print(f"fig8 protocol: {count} realizations x {columns} frequencies (0 < f <= 30), tolerance 1e-3: "
+          f"{batch_time:.2f} s ({per_case * 1e3:.3f} ms per case, {int((~batch.converged).sum())} unconverged); "
+          f"decoupled closed form {floor:.4f} s")
+    rng = np.random.default_rng(9)
+    naive_times, errors = [], []
+    for case in rng.choice(cases, size=args.sample, replace=False):
+        row, column = divmod(int(case), columns)
+        _, seconds = timed(naive_velocity, coefficients, row, frequencies[column])
+        naive_times.append(seconds)
+        reference = reference_velocity(coefficients, row, frequencies[column], settle=100.0, window=400.0, rtol=1e-9)
+        errors.append(abs(batch.velocity[row, column] - reference))
+    naive_per_case = float(np.mean(naive_times))
+    print(f"  naive {naive_per_case * 1e3:.1f} ms per case: speed-up {naive_per_case / per_case:,.0f}x; "
+          f"error against DOP853 (window 400) on {args.sample} sampled: max {max(errors):.1e}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--count", type=int, default=100, help="realizations (default 100)")
-    parser.add_argument("--frequencies", type=int, default=200, help="frequencies over 0 < f <= 30 (default 200)")
+    parser.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated, of {', '.join(PARTS)}")
+    parser.add_argument("--motors", type=int, default=12, help="family: random motors (default 12)")
+    parser.add_argument("--frequencies", type=int, default=40, help="family: frequencies per motor (default 40)")
     parser.add_argument("--sample", type=int, default=12, help="cases checked against scipy (default 12)")
-    parser.add_argument("--tolerance", type=float, default=1e-3, help="coupled model tolerance (default 1e-3)")
-    parser.add_argument("--seed", type=int, default=8)
+    parser.add_argument("--reference-window", type=float, default=4000.0,
+                        help="family: the DOP853 reference's averaging window (default 4000)")
+    parser.add_argument("--seed", type=int, default=10)
     args = parser.parse_args()
-
-    motor = load_motor(motor_directory() / "fig8.yaml")
-    coefficients = compute_coefficients(fabricate(motor, args.count, 0.05, np.random.default_rng(args.seed)))
-    frequencies = np.linspace(30.0 / args.frequencies, 30.0, args.frequencies)
-    cases = args.count * args.frequencies
-    print(f"Fig. 8 protocol: {args.count} realizations x {args.frequencies} frequencies (0 < f <= 30) "
-          f"= {cases} cases, 3 helices, 3 sigma = 5 %")
-
-    start = time.perf_counter()
-    batch = coupled_velocity(coefficients, frequencies, tolerance=args.tolerance)
-    batch_time = time.perf_counter() - start
-    per_case = batch_time / cases
-    print(f"  batched coupled model (tolerance {args.tolerance:g}): {batch_time:8.2f} s  "
-          f"({per_case * 1e3:.3f} ms per case, {int(batch.steps.sum()):,} RK4 steps, "
-          f"{int((~batch.converged).sum())} unconverged, largest error estimate {batch.error.max():.2e})")
-
-    start = time.perf_counter()
-    decoupled_velocity(coefficients, frequencies)
-    floor = time.perf_counter() - start
-    print(f"  decoupled closed form, Eq (31) (the floor):     {floor:8.4f} s  ({batch_time / floor:,.0f}x faster "
-          "than the batch)")
-
-    rng = np.random.default_rng(args.seed + 1)
-    sample = rng.choice(cases, size=min(args.sample, cases), replace=False)
-    naive_times, naive_errors, reference_errors = [], [], []
-    for case in sample:
-        row, column = divmod(int(case), args.frequencies)
-        frequency = frequencies[column]
-        start = time.perf_counter()
-        naive = naive_velocity(coefficients, row, frequency)
-        naive_times.append(time.perf_counter() - start)
-        reference = reference_velocity(coefficients, row, frequency, settle=100.0, window=400.0, rtol=1e-9)
-        reference_errors.append(abs(batch.velocity[row, column] - reference))
-        naive_errors.append(abs(naive - reference))
-    naive_per_case = float(np.mean(naive_times))
-    print(f"  naive: solve_ivp RK45 rtol 1e-6, one case at a time ({len(sample)} sampled): "
-          f"{naive_per_case * 1e3:.1f} ms per case -> {naive_per_case * cases:.0f} s for the batch")
-    print(f"  speed-up of the batch per case over the naive way: {naive_per_case / per_case:,.0f}x")
-    errors = np.array(reference_errors)
-    print(f"  error against DOP853 rtol 1e-9 (window 400) on the sample: max {errors.max():.2e}, "
-          f"median {np.median(errors):.2e} (naive way: max {max(naive_errors):.2e})")
-    verdict = "meets" if batch_time < 20.0 and errors.max() <= 2e-3 else "MISSES"
-    print(f"  goal (batch < 20 s, every sampled average within 2e-3): {verdict}")
+    parts = args.parts.split(",")
+    unknown = sorted(set(parts) - set(PARTS))
+    if unknown:
+        parser.error(f"--parts: {', '.join(unknown)} unknown; allowed: {', '.join(PARTS)}")
+    warm_up()
+    for part in PARTS:
+        if part in parts:
+            globals()[part](args)
 
 
 if __name__ == "__main__":

@@ -9,35 +9,53 @@ and the mean velocity is <U_hat> = sum_j A_j (f - <dphi_j/dtau>)  (Eq 23).
 How the averages are made to converge
 -------------------------------------
 On the attractor the motion is a fixed point (all helices synchronous), a periodic orbit (one
-helix slips) or quasi-periodic (several slip at incommensurate rates).  A plain time average of
-such a signal converges only like 1/T.  We use the *weighted Birkhoff average*: the time average
-weighted by the smooth bump w(s) = exp(-1 / (s (1 - s))) over the window s = (t - t0) / T in
-(0, 1).  For periodic and quasi-periodic (Diophantine) motion it converges faster than any power
-of T (Das, Saiki, Sander & Yorke, "Quantitative quasiperiodicity", Nonlinearity 30, 2017), and
-the bump also suppresses what is left of the transient at the window's start.
+helix slips, or several slip locked to each other) or quasi-periodic (several slip at
+incommensurate rates).  A plain time average converges only like 1/T.  We use the *weighted
+Birkhoff average*: the time average weighted by the smooth bump w(s) = exp(-1 / (s (1 - s))) over
+the window s = (t - t0) / T in (0, 1).  For periodic and quasi-periodic (Diophantine) motion it
+converges faster than any power of T (Das, Saiki, Sander & Yorke, "Quantitative
+quasiperiodicity", Nonlinearity 30, 2017), and the bump also suppresses what is left of the
+transient at the window's start.
 
 Each case gets a first window sized from the decoupled model: enough slip cycles of its slowest
 slipping helix, enough relaxation time of its slowest locked one, and enough of the slowest beat
-between two slipping helices (they beat at the difference of their lag rates).  The error
-estimate is the difference between the bump averages over the whole window and over its second
-half.  The decoupled guess can be off, most of all near a critical frequency, where the slip
-period diverges, so a window is accepted only if
+between two slipping helices.  Over the window three bump averages are kept: over the whole
+window and over each of its halves, independently.  The error estimate has two parts:
+
+- averaging: the difference of the two half-window averages, helix by helix, weighted by |A_j|
+  (the whole-window average converges faster than either half);
+- the step: RK4's bias of a mean rate goes as dt^4, so a *shadow* run of the same case at twice
+  the step has 16 times the bias; (main - shadow) / 15 is Richardson's estimate of it.  The
+  reported rates are the extrapolated ones, main - (main - shadow) / 15; the estimate still counts
+  the main run's bias in full.
+
+The decoupled guess can be off, most of all near a critical frequency, where the slip period
+diverges, so a window is accepted only if
 
 - every helix has slipped ``min_cycles`` times in it, or is locked: no slip, and a mean lag rate
   far below what a helix crawling through a slip bottleneck must have (Adler: a bottleneck
   approached with stiffness kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c));
-- it spans ``BEAT_CYCLES`` periods of the slowest beat between the *measured* lag rates;
-- the whole-window and second-half averages agree to the tolerance.
+- it spans ``BEAT_CYCLES`` periods of the slowest beat k . nu between the *measured* lag rates nu,
+  over every small-integer combination k with |k|_1 <= ``COMBINATION_ORDER`` (near p:q the slow
+  beat is p nu_i - q nu_k, not nu_i - nu_k; the two halves of a window shorter than that beat can
+  agree and still be wrong together);
+- the estimate is within the tolerance.
 
-Otherwise the next window is twice as long (or as long as the beat asks).  Every case has its
-own RK4 step, scaled to the fastest rate its phases can reach, and finished cases leave the
-batch, so the cost goes where the dynamics are slow.
+Otherwise the next window is twice as long (or as long as the beat asks), and a step whose bias
+alone takes half the tolerance is halved.  A window that would not fit in ``max_steps`` is not
+started: the case is returned unconverged.
+
+Every case is integrated on its own, by a compiled loop (numba) over the cases of the batch that
+runs each to the end of its window: a case's result is the same whatever else shares its batch,
+and a batch of one case costs no more per step than a batch of thousands.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from tugwar_ros.model.coefficients import MotorCoefficients
@@ -46,9 +64,14 @@ TWO_PI = 2.0 * np.pi
 # first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
 # before the first window as a fraction of it
 SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 2.0, 0.5
-# beats k . nu with |k|_1 up to this order are resolved; a combination is a beat once it exceeds
+# beats k . nu with |k|_1 up to this order are considered; a combination is a beat once it exceeds
 # this many times its own uncertainty
-COMBINATION_ORDER, BEAT_CLEARANCE = 5, 3.0
+COMBINATION_ORDER, BEAT_CLEARANCE = 4, 3.0
+# a beat is resolved only if it could move U_hat by more than this fraction of the tolerance
+BEAT_SIGNIFICANCE = 0.1
+# the longest RK4 step: times the stiffness (the shadow takes twice it), and as the phase advance
+# at the fastest rate a case's phases can reach, rad
+MAX_STIFF_STEP, MAX_ADVANCE = 1.25, 2.0
 
 
 @dataclass(frozen=True)
@@ -69,16 +92,6 @@ class CoupledResult:
     converged: np.ndarray
     rotation_rates: np.ndarray
     steps: np.ndarray
-
-
-def phase_rates(gain, correction, propulsion, frequency, phase_lag):
-    """dphi/dtau = f - G sin(phi), Eq (18) in phase-lag form, all arrays (B, N) but f (B, 1).
-
-    G = alpha^-1 diag(M V) is applied in its rank-one form (see ``MotorCoefficients``):
-    G x = g*x - c (A . (g*x)) with x = sin(phi).
-    """
-    torque = gain * np.sin(phase_lag)
-    return frequency - torque + correction * _row_dot(propulsion, torque)[:, None]
 
 
 def helix_rates(response: np.ndarray, field_phase, helix_angle: np.ndarray) -> np.ndarray:
@@ -123,6 +136,14 @@ def _row_dot(left: np.ndarray, right: np.ndarray) -> np.ndarray:
     return total
 
 
+def _combine(values: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """values @ vectors.T, (B, N) x (K, N) -> (B, K), added column by column (see ``_row_dot``)."""
+    total = values[:, :1] * vectors[:, 0]
+    for column in range(1, values.shape[1]):
+        total += values[:, column:column + 1] * vectors[:, column]
+    return total
+
+
 def combination_vectors(width: int, order: int = COMBINATION_ORDER) -> np.ndarray:
     """Integer vectors k over ``width`` helices with at least two non-zero entries, |k|_1 <= order
     and first non-zero entry positive, shape (K, width): the beats k . nu between slip rates
@@ -135,6 +156,88 @@ def combination_vectors(width: int, order: int = COMBINATION_ORDER) -> np.ndarra
     return grid[(norm <= order) & (nonzero >= 2) & (first > 0)].astype(float)
 
 
+@numba.njit(cache=True)
+def _bump_at(s: float) -> float:
+    """:func:`bump` of one number (below exp(-1000) it is zero without calling exp)."""
+    product = s * (1.0 - s)
+    if product <= 1e-3:
+        return 0.0
+    return math.exp(-1.0 / product)
+
+
+@numba.njit(cache=True)
+def _lag_rates(gain, correction, propulsion, drive, phase, out, torque):
+    """dphi/dtau = f - G sin(phi) of one case, Eq (18) in phase-lag form.
+
+    G = alpha^-1 diag(M V) is applied in its rank-one form (see ``MotorCoefficients``):
+    G x = g*x - c (A . (g*x)) with x = sin(phi).  Padded slots have g = c = A = f = 0.
+    """
+    dot = 0.0
+    for j in range(phase.size):
+        torque[j] = gain[j] * math.sin(phase[j])
+        dot += propulsion[j] * torque[j]
+    for j in range(phase.size):
+        out[j] = drive[j] - torque[j] + correction[j] * dot
+
+
+@numba.njit(cache=True)
+def _rk4(gain, correction, propulsion, drive, phase, rate, dt, increment, stage, slopes, torque):
+    """The increment of one classic RK4 step of one case; ``rate`` = rhs(phase) is known already."""
+    size = phase.size
+    for j in range(size):
+        stage[j] = phase[j] + 0.5 * dt * rate[j]
+    _lag_rates(gain, correction, propulsion, drive, stage, slopes[0], torque)
+    for j in range(size):
+        stage[j] = phase[j] + 0.5 * dt * slopes[0, j]
+    _lag_rates(gain, correction, propulsion, drive, stage, slopes[1], torque)
+    for j in range(size):
+        stage[j] = phase[j] + dt * slopes[1, j]
+    _lag_rates(gain, correction, propulsion, drive, stage, slopes[2], torque)
+    for j in range(size):
+        increment[j] = dt / 6.0 * (rate[j] + 2.0 * slopes[0, j] + 2.0 * slopes[1, j] + slopes[2, j])
+
+
+@numba.njit(cache=True)
+def _advance(gain, correction, propulsion, drive, dt, window_start, window, time, phase, rate,
+             shadow_phase, shadow_rate, sums, weights, shadow_sum, shadow_weight, steps, max_steps):
+    """Run every case to the end of its window (or ``max_steps``): pairs of RK4 steps of dt and one
+    shadow step of 2 dt, accumulating the bump-weighted increments of the whole window and of its
+    two halves (main run) and of the whole window (shadow)."""
+    count, size = phase.shape
+    increment, stage, torque = np.empty(size), np.empty(size), np.empty(size)
+    slopes = np.empty((3, size))
+    for b in range(count):
+        h, start, length = dt[b], window_start[b], window[b]
+        while time[b] < start + length and steps[b] < max_steps:
+            pair_start = time[b]
+            for _ in range(2):
+                s = (time[b] + 0.5 * h - start) / length
+                whole, first, second = _bump_at(s), _bump_at(2.0 * s), _bump_at(2.0 * s - 1.0)
+                _rk4(gain[b], correction[b], propulsion[b], drive[b], phase[b], rate[b], h,
+                     increment, stage, slopes, torque)
+                # weight each step's own increment (not the right-hand side at a point): a locked
+                # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
+                for j in range(size):
+                    phase[b, j] += increment[j]
+                    sums[b, 0, j] += whole * increment[j]
+                    sums[b, 1, j] += first * increment[j]
+                    sums[b, 2, j] += second * increment[j]
+                weights[b, 0] += whole
+                weights[b, 1] += first
+                weights[b, 2] += second
+                _lag_rates(gain[b], correction[b], propulsion[b], drive[b], phase[b], rate[b], torque)
+                time[b] += h
+            whole = _bump_at((pair_start + h - start) / length)
+            _rk4(gain[b], correction[b], propulsion[b], drive[b], shadow_phase[b], shadow_rate[b], 2.0 * h,
+                 increment, stage, slopes, torque)
+            for j in range(size):
+                shadow_phase[b, j] += increment[j]
+                shadow_sum[b, j] += whole * increment[j]
+            shadow_weight[b] += whole
+            _lag_rates(gain[b], correction[b], propulsion[b], drive[b], shadow_phase[b], shadow_rate[b], torque)
+            steps[b] += 2
+
+
 class _Batch:
     """RK4 state and window sums of the cases still running; compacted as cases finish.
 
@@ -142,8 +245,11 @@ class _Batch:
     result does not depend on which cases share the batch.
     """
 
-    def __init__(self, gain, correction, propulsion, mask, frequency, dt, window, lock_threshold, index):
+    def __init__(self, gain, correction, propulsion, response, mask, frequency, stiffness, rate_bound, dt, window,
+                 lock_threshold, index):
         count, width = propulsion.shape
+        self.response = response
+        self.stiffness, self.rate_bound = stiffness, rate_bound
         self.gain, self.correction = gain, correction
         self.propulsion, self.mask, self.frequency = propulsion, mask, frequency
         self.dt, self.window, self.lock_threshold, self.index = dt, window, lock_threshold, index
@@ -151,7 +257,7 @@ class _Batch:
         self.own_gain = np.where(mask, gain - correction * propulsion * gain, 1.0)  # G_jj
         self.time = np.zeros(count)
         self.phase = np.zeros((count, width))  # every helix starts aligned with the field
-        self.rate = self.rhs(self.phase)
+        self.rate = self.drive.copy()  # dphi/dtau at phi = 0
         self.window_level = np.zeros((count, width))
         self.steps = np.zeros(count, dtype=np.int64)
         self.window_start = WARM * window  # let the transient go first
@@ -161,18 +267,15 @@ class _Batch:
         self.shadow_phase, self.shadow_rate = self.phase.copy(), self.rate.copy()
         self.shadow_sum, self.shadow_weight = np.zeros((count, width)), np.zeros(count)
 
-    def rhs(self, phase):
-        return phase_rates(self.gain, self.correction, self.propulsion, self.drive, phase)
-
-    def restart(self, which, factor, refine):
-        """Start a new window ``factor`` (per case) times longer, with step ``refine``, for the cases
-        in ``which``; the shadow starts again from the main trajectory."""
-        self.window = np.where(which, factor * self.window, self.window)
+    def restart(self, which, window, dt):
+        """Start a new window of length ``window`` with step ``dt`` for the cases in ``which``; the
+        shadow starts again from the main trajectory."""
+        self.window = np.where(which, window, self.window)
         self.window_start = np.where(which, self.time, self.window_start)
         self.window_level = np.where(which[:, None], self.level(), self.window_level)
+        self.dt = np.where(which, dt, self.dt)
         self.sums[which] = 0
         self.weights[which] = 0
-        self.dt = np.where(which, refine, self.dt)
         self.shadow_phase = np.where(which[:, None], self.phase, self.shadow_phase)
         self.shadow_rate = np.where(which[:, None], self.rate, self.shadow_rate)
         self.shadow_sum[which] = 0
@@ -185,44 +288,15 @@ class _Batch:
     def keep(self, which):
         for name, value in list(vars(self).items()):
             if isinstance(value, np.ndarray) and value.shape[:1] == which.shape:
-                setattr(self, name, value[which])
+                setattr(self, name, np.ascontiguousarray(value[which]))
 
-    @staticmethod
-    def _rk4(rhs, phase, rate, dt):
-        """One classic RK4 step: the increment (rate = rhs(phase) is known already)."""
-        k2 = rhs(phase + 0.5 * dt * rate)
-        k3 = rhs(phase + 0.5 * dt * k2)
-        k4 = rhs(phase + dt * k3)
-        return dt / 6.0 * (rate + 2.0 * k2 + 2.0 * k3 + k4)
+    def advance(self, max_steps: int):
+        """Every case to the end of its window (see ``_advance``)."""
+        _advance(self.gain, self.correction, self.propulsion, self.drive, self.dt, self.window_start,
+                 self.window, self.time, self.phase, self.rate, self.shadow_phase, self.shadow_rate,
+                 self.sums, self.weights, self.shadow_sum, self.shadow_weight, self.steps, max_steps)
 
-    def advance(self, steps: int):
-        """``steps`` (even) classic RK4 steps for every case and half as many for its shadow at twice
-        the step, accumulating the window sums."""
-        dt = self.dt[:, None]
-        # the bump weights of the coming steps, at each step's midpoint, for the whole window
-        # and its two halves: (B, 3, steps)
-        offset = (self.time[:, None] + (np.arange(steps) + 0.5) * dt - self.window_start[:, None]) \
-            / self.window[:, None]
-        weight = np.stack([bump(offset), bump(2.0 * offset), bump(2.0 * offset - 1.0)], axis=1)
-        shadow_weight = bump(0.5 * (offset[:, 0::2] + offset[:, 1::2]))
-        for k in range(steps):
-            increment = self._rk4(self.rhs, self.phase, self.rate, dt)
-            self.phase = self.phase + increment
-            self.rate = self.rhs(self.phase)
-            # weight each step's own increment (not the right-hand side at a point): a locked
-            # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
-            self.sums += weight[:, :, k, None] * increment[:, None, :]
-            if k % 2:
-                increment = self._rk4(self.rhs, self.shadow_phase, self.shadow_rate, 2.0 * dt)
-                self.shadow_phase = self.shadow_phase + increment
-                self.shadow_rate = self.rhs(self.shadow_phase)
-                self.shadow_sum += shadow_weight[:, k // 2, None] * increment
-        self.weights += weight.sum(axis=2)
-        self.shadow_weight += shadow_weight.sum(axis=1)
-        self.time = self.time + steps * self.dt
-        self.steps += steps
-
-    def verdict(self, min_cycles: int, combinations: np.ndarray):
+    def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):
         """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the
         window the slowest resolved beat asks for."""
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -258,10 +332,24 @@ class _Batch:
         involved = (np.abs(combinations)[None, :, :] > 0) & ~moving[:, None, :]  # (B, K, N)
         valid = ~involved.any(axis=2)
         with np.errstate(invalid="ignore"):
-            beat = np.abs(np.where(moving, full, 0.0) @ combinations.T)
-            spread = np.where(moving, uncertainty, 0.0) @ np.abs(combinations).T
+            beat = np.abs(_combine(np.where(moving, full, 0.0), combinations))
+            spread = _combine(np.where(moving, uncertainty, 0.0), np.abs(combinations))
         scale = np.abs(np.where(moving, full, 0.0)).max(axis=1)[:, None]
-        resolved = valid & (beat > BEAT_CLEARANCE * spread) & (beat > 1e-8 * scale)
+        # How much a beat can move the rates: a helix slipping at nu under the gain g (Adler,
+        # dphi/dtau = f - g sin(phi)) turns with harmonics falling off as r^n, r = g / (f + nu);
+        # helices act on each other only through the off-diagonal G_ik, and the beat k . nu comes
+        # from the harmonics |k_i| of each, so it can move the rates by about
+        # max |G_ik| prod_i r_i^|k_i| (i, k slipping).  Only beats that could move U_hat by more
+        # than a fraction of the tolerance must be resolved (at high f, r is small and high
+        # orders vanish; weak helices barely act on each other).
+        ratio = np.where(moving, self.own_gain / (self.frequency[:, None] + np.abs(full)), 1.0)
+        log_reach = _combine(np.log(np.clip(ratio, 1e-300, 1.0)), np.abs(combinations))
+        pairs = moving[:, :, None] & moving[:, None, :] & ~np.eye(moving.shape[1], dtype=bool)
+        coupling = np.where(pairs, np.abs(self.response), 0.0).max(axis=(1, 2), initial=0.0)
+        reach = _row_dot(np.abs(self.propulsion), np.ones_like(full)) * coupling
+        with np.errstate(divide="ignore"):
+            significant = np.log(np.maximum(reach, 1e-300))[:, None] + log_reach > np.log(BEAT_SIGNIFICANCE * tolerance)
+        resolved = valid & significant & (beat > BEAT_CLEARANCE * spread) & (beat > 1e-8 * scale)
         slowest_beat = np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf)
         needed = BEAT_CYCLES * TWO_PI / slowest_beat
         # RK4's bias of a mean rate goes as dt^4 (measured: halving the step divides it by 16), so
@@ -280,7 +368,6 @@ def coupled_velocity(
     step: float = 0.8,
     min_cycles: int = 4,
     max_steps: int = 200_000,
-    chunk: int = 16,
 ) -> CoupledResult:
     """<U_hat> of the coupled model (Eqs 18, 23) for every motor at every frequency.
 
@@ -288,11 +375,11 @@ def coupled_velocity(
         coefficients: the batch of motors (:func:`~tugwar_ros.model.coefficients.motor_coefficients`).
         frequencies: nondimensional frequencies f = omega_h / Omega, any sign, shape (F,).
         tolerance: target absolute error in U_hat per case.
-        step: RK4 step as the largest phase advance per step, rad.
+        step: first RK4 step as the largest phase advance per step, rad (at most ``MAX_ADVANCE``);
+            later windows aim their step at a bias of a quarter of the tolerance.
         min_cycles: slip cycles a slipping helix must complete in an accepted window.
-        max_steps: per case; a case still open then is returned with ``converged`` False.
-        chunk: steps between convergence checks, rounded up to an even number (the shadow takes
-            one step of twice the length for every two).
+        max_steps: RK4 steps per case (the shadow's come on top, half as many); a window that
+            would not fit is not started, and the case is returned with ``converged`` False.
 
     Returns:
         :class:`CoupledResult`.  U(-f) = -U(f) holds exactly: each |f| is integrated once.
@@ -334,19 +421,18 @@ def coupled_velocity(
     beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
     beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
     window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
-    rate_bound = magnitude + np.abs(response).sum(axis=2).max(axis=1)
+    stiffness = np.abs(response).sum(axis=2).max(axis=1)
+    rate_bound = magnitude + stiffness
+    dt = np.minimum(step, MAX_ADVANCE) / rate_bound
+    window = np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM))  # the first window fits the budget
     lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
-    batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, mask,
-                   magnitude, step / rate_bound, window, lock_threshold, index)
+    batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, response, mask,
+                   magnitude, stiffness, rate_bound, dt, window, lock_threshold, index)
 
     combinations = combination_vectors(width)
-    chunk = max(2, chunk + chunk % 2)
     while batch.index.size:
-        batch.advance(chunk)
-        window_over = batch.time >= batch.window_start + batch.window
-        if not window_over.any():
-            continue
-        full, uncertainty, bias, trusted, needed = batch.verdict(min_cycles, combinations)
+        batch.advance(max_steps)  # every case is at the end of its window now (or out of steps)
+        full, uncertainty, bias, trusted, needed = batch.verdict(min_cycles, combinations, tolerance)
         # the reported rates are Richardson-extrapolated (the dt^4 bias removed); the error
         # estimate still counts the bias of the un-extrapolated run in full
         rates = full - bias
@@ -357,9 +443,23 @@ def coupled_velocity(
         step_error = _row_dot(np.abs(batch.propulsion), np.abs(bias))
         error = averaging_error + step_error
         long_enough = batch.window >= needed
-        resolvable = batch.steps + needed / batch.dt <= max_steps  # the beat fits the budget
-        passed = window_over & trusted & long_enough & (error <= tolerance)
-        exhausted = window_over & ~passed & ((batch.steps >= max_steps) | (trusted & ~resolvable))
+        passed = trusted & long_enough & (error <= tolerance)
+        # the next window: twice as long, or as long as the slowest beat asks; a step whose bias
+        # alone takes half the tolerance is halved
+        next_window = np.clip(np.where(trusted, needed, 0.0), 2.0 * batch.window, 64.0 * batch.window)
+        # The step of the next window: the bias goes as dt^4, so aim it at a quarter of the
+        # tolerance, within two limits: the shadow's 2 dt times the stiffness (Gershgorin's bound
+        # on the Jacobian of Eq 18) stays inside RK4's stability interval (2.78), and no step
+        # advances a phase by more than MAX_ADVANCE rad.  Halve a step whose bias alone took half
+        # the tolerance.
+        with np.errstate(divide="ignore"):
+            aim = np.clip((0.25 * tolerance / step_error) ** 0.25, 0.5, 4.0)
+        limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / batch.rate_bound)
+        next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
+        next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
+        fits = batch.steps + next_window / next_dt + 2.0 <= max_steps
+        beat_fits = batch.steps + needed / next_dt <= max_steps
+        exhausted = ~passed & (~fits | (trusted & ~beat_fits) | (batch.steps >= max_steps))
         done = passed | exhausted
         if done.any():
             target = batch.index[done]
@@ -369,10 +469,7 @@ def coupled_velocity(
             flat["steps"][target] = batch.steps[done]
             flat_converged[target] = passed[done]
             flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - rates[done], 0.0)
-        again = window_over & ~done
-        # a step whose bias alone takes half the tolerance is halved
-        refine = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, batch.dt)
-        batch.restart(again, np.clip(np.where(trusted, needed, 0.0) / batch.window, 2.0, 64.0), refine)
+        batch.restart(~done, next_window, next_dt)
         if done.any():
             batch.keep(~done)
 

@@ -14,6 +14,33 @@ from scipy.integrate import solve_ivp
 
 from tugwar_ros.model.coefficients import MotorCoefficients
 from tugwar_ros.model.coupled import bump
+from tugwar_ros.model.motor import Helix, Motor
+
+# the ranges of the test family: helices per motor, pitch angle (rad), turns, radius, magnetization
+FAMILY_HELICES, FAMILY_PITCH, FAMILY_TURNS, FAMILY_RADIUS, FAMILY_MAGNETIZATION = (2, 4), (0.3, 1.2), (1, 16), \
+    (0.3, 2.0), (0.3, 15.0)
+
+
+def random_family(count: int, rng: np.random.Generator) -> list[Motor]:
+    """``count`` random motors for testing the coupled model on more than the paper's designs.
+
+    Each has 2-4 helices of random chirality; pitch angle, turns and radius uniform in their
+    ranges, magnetization log-uniform in 0.3-15, so that weak helices (dragged along by strong
+    ones, or locked while the others slip) are common.
+    """
+    motors = []
+    for number in range(count):
+        helices = []
+        for _ in range(int(rng.integers(FAMILY_HELICES[0], FAMILY_HELICES[1] + 1))):
+            helices.append(Helix(
+                chirality=int(rng.choice([-1, 1])),
+                pitch_angle=float(rng.uniform(*FAMILY_PITCH)),
+                turns=float(rng.uniform(*FAMILY_TURNS)),
+                magnetization=float(np.exp(rng.uniform(*np.log(FAMILY_MAGNETIZATION)))),
+                radius=float(rng.uniform(*FAMILY_RADIUS)),
+            ))
+        motors.append(Motor(f"family_{number}", tuple(helices)))
+    return motors
 
 
 def _case(coefficients: MotorCoefficients, row: int):
