@@ -353,10 +353,11 @@ class _Batch:
         slowest_beat = np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf)
         needed = BEAT_CYCLES * TWO_PI / slowest_beat
         # RK4's bias of a mean rate goes as dt^4 (measured: halving the step divides it by 16), so
-        # the shadow at 2 dt has 16 times the bias of the main run: Richardson's estimate
+        # the shadow at 2 dt has 16 times the bias b of the main run: shadow - full = 15 b
+        # (Richardson's estimate of b)
         with np.errstate(invalid="ignore", divide="ignore"):
             shadow = self.shadow_sum / (self.shadow_weight * 2.0 * self.dt)[:, None]
-        bias = (full - shadow) / 15.0
+        bias = (shadow - full) / 15.0
         return full, uncertainty, bias, trusted, needed
 
 
