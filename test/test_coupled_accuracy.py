@@ -1,0 +1,114 @@
+"""The coupled model's error estimate is honest, and a case does not depend on its batch.
+
+Cases with slow beats (near 1:2), a weak helix dragged along by a strong one, a random motor
+family, a coarse step (the step's bias must be in the estimate), and a budget too small for the
+beat (then: unconverged, error inf).  References are scipy's DOP853 at rtol 1e-9 over windows
+long enough to resolve the beats, kept short enough for the suite.
+"""
+
+import numpy as np
+import pytest
+from conftest import MOTORS
+
+from tugwar_ros.io.motor_file import load_motor
+from tugwar_ros.model import Prescription, coupled_velocity, design_motor, motor_coefficients
+from tugwar_ros.model.reference import random_family, reference_velocity
+
+FIG6_NEAR_ONE_TO_TWO = 6.264673913043477  # issue 10: slip rates 2.555 and 5.016
+
+
+def weak_helix_design():
+    """issue 10's motor: `tugwar design --frequencies 4.7612,5.7544,7.3565 --velocities
+    0,-0.1185,0.7108 --pitch-angle 0.69585`; helix 1 is weak (M = 0.36 against 13 and 11)."""
+    return design_motor(Prescription((4.7612, 5.7544, 7.3565), (0.0, -0.1185, 0.7108), 0.69585), name="weak")
+
+
+def assert_honest(result, reference, tolerance):
+    value, estimate = result.velocity[0, 0], result.error[0, 0]
+    assert result.converged[0, 0]
+    assert estimate <= tolerance
+    assert abs(value - reference) <= 3.0 * estimate, (value, reference, estimate)
+
+
+def test_fig6_near_one_to_two_is_within_its_estimate():
+    """2 nu_2 - nu_3 = 0.094: a beat of period 67 that the pairwise test missed (issue 10: the
+    estimate was 6.5e-5 for a true error of 1e-3)."""
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig6.yaml")])
+    result = coupled_velocity(coefficients, [FIG6_NEAR_ONE_TO_TWO])
+    reference = reference_velocity(coefficients, 0, FIG6_NEAR_ONE_TO_TWO, settle=200.0, window=1500.0, rtol=1e-9)
+    assert abs(result.velocity[0, 0] - reference) <= min(result.error[0, 0], 4e-4)
+    rates = FIG6_NEAR_ONE_TO_TWO - result.rotation_rates[0, 0]
+    assert abs(2 * rates[1] - rates[2]) < 0.1  # the case is what it claims to be
+
+
+def test_weak_helix_point_is_cheap_and_honest():
+    """f = 10: the weak helix is dragged along by its strong neighbour (a mutual lock, not a beat
+    to resolve: the old window test asked for 1200 time units and spent 27,568 steps)."""
+    coefficients = motor_coefficients([weak_helix_design()])
+    result = coupled_velocity(coefficients, [10.0])
+    rates = result.rotation_rates[0, 0]
+    assert rates[0] == pytest.approx(rates[1], abs=1e-5) and abs(rates[2] - rates[1]) > 1.0
+    assert result.steps[0, 0] < 6000
+    reference = reference_velocity(coefficients, 0, 10.0, settle=100.0, window=800.0, rtol=1e-9)
+    assert_honest(result, reference, 2e-4)
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_random_family_cases_are_within_three_estimates(case):
+    """Seeded draws from the benchmark's family (2-4 helices, weak helices common)."""
+    rng = np.random.default_rng(100 + case)
+    (motor,) = random_family(1, rng)
+    coefficients = motor_coefficients([motor])
+    top = coefficients.critical_frequencies[coefficients.mask].max()
+    frequency = float(rng.uniform(0.3, 1.2)) * top
+    result = coupled_velocity(coefficients, [frequency], tolerance=5e-4)
+    reference = reference_velocity(coefficients, 0, frequency, settle=100.0, window=400.0, rtol=1e-9)
+    assert_honest(result, reference, 5e-4)
+
+
+def test_step_bias_is_in_the_estimate():
+    """A coarse first step: the estimate counts RK4's bias (Richardson, from the shadow run at
+    twice the step), so the result stays within it."""
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig8.yaml")])
+    coarse = coupled_velocity(coefficients, [13.8], step=2.0, tolerance=1e-3)
+    fine = coupled_velocity(coefficients, [13.8], step=0.4, tolerance=1e-5)
+    reference = reference_velocity(coefficients, 0, 13.8, settle=60.0, window=400.0, rtol=1e-9)
+    assert_honest(coarse, reference, 1e-3)
+    assert_honest(fine, reference, 1e-5)
+    assert fine.error[0, 0] < coarse.error[0, 0]
+
+
+@pytest.mark.parametrize("budget", [1000, 3000])
+def test_a_budget_too_small_gives_unconverged_not_a_small_error(budget):
+    """With a step budget too small for the 1:2 beat the case says so: unconverged, and an error
+    that is not within the tolerance (inf where the window was not even trusted)."""
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig6.yaml")])
+    result = coupled_velocity(coefficients, [FIG6_NEAR_ONE_TO_TWO], max_steps=budget)
+    reference = reference_velocity(coefficients, 0, FIG6_NEAR_ONE_TO_TWO, settle=200.0, window=600.0, rtol=1e-8)
+    assert not result.converged[0, 0]
+    assert result.error[0, 0] > 2e-4
+    assert abs(result.velocity[0, 0] - reference) <= 3.0 * result.error[0, 0]
+    assert result.steps[0, 0] <= budget
+
+
+def test_a_case_does_not_depend_on_its_batch():
+    """Chunking a sweep (another engineer splits them across Dask workers) must give the same
+    bytes: every (motor, frequency) alone, in chunks, and all in one batch, with helix counts
+    1 to 4 padded to the batch's widest motor."""
+    motors = [load_motor(MOTORS / f"{name}.yaml") for name in ("fig3_p0", "fig5", "fig6")]
+    motors += [weak_helix_design()] + random_family(2, np.random.default_rng(7))
+    frequencies = np.array([-9.0, 2.5, 6.3, 11.0])
+    together = coupled_velocity(motor_coefficients(motors), frequencies, tolerance=5e-4)
+    fields = ("velocity", "error", "converged", "steps")
+    for row, motor in enumerate(motors):
+        alone = motor_coefficients([motor])
+        halves = [coupled_velocity(alone, part, tolerance=5e-4) for part in (frequencies[:2], frequencies[2:])]
+        for name in fields:
+            chunked = np.concatenate([getattr(half, name)[0] for half in halves])
+            assert chunked.tobytes() == getattr(together, name)[row].tobytes(), (motor.name, name)
+        for column, frequency in enumerate(frequencies):
+            single = coupled_velocity(alone, [frequency], tolerance=5e-4)
+            for name in fields:
+                assert getattr(single, name)[0, 0].tobytes() == getattr(together, name)[row, column].tobytes()
+            width = motor.helix_count
+            assert single.rotation_rates[0, 0].tobytes() == together.rotation_rates[row, column, :width].tobytes()
