@@ -189,8 +189,8 @@ def main() -> None:
     parser.add_argument("--motors", type=int, default=12, help="family: random motors (default 12)")
     parser.add_argument("--frequencies", type=int, default=40, help="family: frequencies per motor (default 40)")
     parser.add_argument("--sample", type=int, default=12, help="cases checked against scipy (default 12)")
-    parser.add_argument("--reference-window", type=float, default=4000.0,
-                        help="family: the DOP853 reference's averaging window (default 4000)")
+    parser.add_argument("--reference-window", type=float, default=2000.0,
+                        help="family: the DOP853 reference's averaging window (default 2000)")
     parser.add_argument("--seed", type=int, default=10)
     args = parser.parse_args()
     parts = args.parts.split(",")

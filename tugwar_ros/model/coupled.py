@@ -166,76 +166,76 @@ def _bump_at(s: float) -> float:
 
 
 @numba.njit(cache=True)
-def _lag_rates(gain, correction, propulsion, drive, phase, out, torque):
-    """dphi/dtau = f - G sin(phi) of one case, Eq (18) in phase-lag form.
-
-    G = alpha^-1 diag(M V) is applied in its rank-one form (see ``MotorCoefficients``):
-    G x = g*x - c (A . (g*x)) with x = sin(phi).  Padded slots have g = c = A = f = 0.
-    """
+def _lag_rates(gain, correction, propulsion, drive, phase, out, torque, size):
+    """dphi/dtau = f - G sin(phi) of one case's first ``size`` (real) helices, Eq (18) in phase-lag
+    form.  G = alpha^-1 diag(M V) is applied in its rank-one form (see ``MotorCoefficients``):
+    G x = g*x - c (A . (g*x)) with x = sin(phi)."""
     dot = 0.0
-    for j in range(phase.size):
+    for j in range(size):
         torque[j] = gain[j] * math.sin(phase[j])
         dot += propulsion[j] * torque[j]
-    for j in range(phase.size):
+    for j in range(size):
         out[j] = drive[j] - torque[j] + correction[j] * dot
 
 
 @numba.njit(cache=True)
-def _rk4(gain, correction, propulsion, drive, phase, rate, dt, increment, stage, slopes, torque):
+def _rk4(gain, correction, propulsion, drive, phase, rate, dt, increment, stage, slopes, torque, size):
     """The increment of one classic RK4 step of one case; ``rate`` = rhs(phase) is known already."""
-    size = phase.size
     for j in range(size):
         stage[j] = phase[j] + 0.5 * dt * rate[j]
-    _lag_rates(gain, correction, propulsion, drive, stage, slopes[0], torque)
+    _lag_rates(gain, correction, propulsion, drive, stage, slopes[0], torque, size)
     for j in range(size):
         stage[j] = phase[j] + 0.5 * dt * slopes[0, j]
-    _lag_rates(gain, correction, propulsion, drive, stage, slopes[1], torque)
+    _lag_rates(gain, correction, propulsion, drive, stage, slopes[1], torque, size)
     for j in range(size):
         stage[j] = phase[j] + dt * slopes[1, j]
-    _lag_rates(gain, correction, propulsion, drive, stage, slopes[2], torque)
+    _lag_rates(gain, correction, propulsion, drive, stage, slopes[2], torque, size)
     for j in range(size):
         increment[j] = dt / 6.0 * (rate[j] + 2.0 * slopes[0, j] + 2.0 * slopes[1, j] + slopes[2, j])
 
 
 @numba.njit(cache=True)
-def _advance(gain, correction, propulsion, drive, dt, window_start, window, time, phase, rate,
+def _advance(gain, correction, propulsion, drive, helices, dt, window_start, window, time, phase, rate,
              shadow_phase, shadow_rate, sums, weights, shadow_sum, shadow_weight, steps, max_steps):
     """Run every case to the end of its window (or ``max_steps``): pairs of RK4 steps of dt and one
     shadow step of 2 dt, accumulating the bump-weighted increments of the whole window and of its
-    two halves (main run) and of the whole window (shadow)."""
-    count, size = phase.shape
-    increment, stage, torque = np.empty(size), np.empty(size), np.empty(size)
-    slopes = np.empty((3, size))
-    for b in range(count):
-        h, start, length = dt[b], window_start[b], window[b]
-        while time[b] < start + length and steps[b] < max_steps:
-            pair_start = time[b]
+    two halves (main run) and of the whole window (shadow).  A case touches only its own row and
+    its own ``helices`` real slots (padded slots stay zero)."""
+    width = phase.shape[1]
+    increment, stage, torque = np.empty(width), np.empty(width), np.empty(width)
+    slopes = np.empty((3, width))
+    for b in range(phase.shape[0]):
+        size, h, start, length = helices[b], dt[b], window_start[b], window[b]
+        g, c, a, f = gain[b], correction[b], propulsion[b], drive[b]
+        x, v, y, w, total = phase[b], rate[b], shadow_phase[b], shadow_rate[b], sums[b]
+        t, count = time[b], steps[b]
+        while t < start + length and count < max_steps:
+            pair_start = t
             for _ in range(2):
-                s = (time[b] + 0.5 * h - start) / length
+                s = (t + 0.5 * h - start) / length
                 whole, first, second = _bump_at(s), _bump_at(2.0 * s), _bump_at(2.0 * s - 1.0)
-                _rk4(gain[b], correction[b], propulsion[b], drive[b], phase[b], rate[b], h,
-                     increment, stage, slopes, torque)
+                _rk4(g, c, a, f, x, v, h, increment, stage, slopes, torque, size)
                 # weight each step's own increment (not the right-hand side at a point): a locked
                 # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
                 for j in range(size):
-                    phase[b, j] += increment[j]
-                    sums[b, 0, j] += whole * increment[j]
-                    sums[b, 1, j] += first * increment[j]
-                    sums[b, 2, j] += second * increment[j]
+                    x[j] += increment[j]
+                    total[0, j] += whole * increment[j]
+                    total[1, j] += first * increment[j]
+                    total[2, j] += second * increment[j]
                 weights[b, 0] += whole
                 weights[b, 1] += first
                 weights[b, 2] += second
-                _lag_rates(gain[b], correction[b], propulsion[b], drive[b], phase[b], rate[b], torque)
-                time[b] += h
+                _lag_rates(g, c, a, f, x, v, torque, size)
+                t += h
             whole = _bump_at((pair_start + h - start) / length)
-            _rk4(gain[b], correction[b], propulsion[b], drive[b], shadow_phase[b], shadow_rate[b], 2.0 * h,
-                 increment, stage, slopes, torque)
+            _rk4(g, c, a, f, y, w, 2.0 * h, increment, stage, slopes, torque, size)
             for j in range(size):
-                shadow_phase[b, j] += increment[j]
+                y[j] += increment[j]
                 shadow_sum[b, j] += whole * increment[j]
             shadow_weight[b] += whole
-            _lag_rates(gain[b], correction[b], propulsion[b], drive[b], shadow_phase[b], shadow_rate[b], torque)
-            steps[b] += 2
+            _lag_rates(g, c, a, f, y, w, torque, size)
+            count += 2
+        time[b], steps[b] = t, count
 
 
 class _Batch:
@@ -254,6 +254,7 @@ class _Batch:
         self.propulsion, self.mask, self.frequency = propulsion, mask, frequency
         self.dt, self.window, self.lock_threshold, self.index = dt, window, lock_threshold, index
         self.drive = np.where(mask, frequency[:, None], 0.0)  # padded slots stay still
+        self.helices = mask.sum(axis=1)  # real helices come first, padded slots after
         self.own_gain = np.where(mask, gain - correction * propulsion * gain, 1.0)  # G_jj
         self.time = np.zeros(count)
         self.phase = np.zeros((count, width))  # every helix starts aligned with the field
@@ -292,7 +293,7 @@ class _Batch:
 
     def advance(self, max_steps: int):
         """Every case to the end of its window (see ``_advance``)."""
-        _advance(self.gain, self.correction, self.propulsion, self.drive, self.dt, self.window_start,
+        _advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
                  self.window, self.time, self.phase, self.rate, self.shadow_phase, self.shadow_rate,
                  self.sums, self.weights, self.shadow_sum, self.shadow_weight, self.steps, max_steps)
 
@@ -389,6 +390,8 @@ def coupled_velocity(
     if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
         raise ValueError("frequencies must be a one-dimensional array of finite numbers")
     motors, width = coefficients.propulsion.shape
+    if not np.array_equal(coefficients.mask, np.arange(width) < coefficients.mask.sum(axis=1, keepdims=True)):
+        raise ValueError("coefficients.mask must list each motor's helices first and its padded slots after")
     shape = (motors, frequencies.size)
     motor_of, frequency_of = (a.ravel() for a in np.meshgrid(np.arange(motors), np.arange(frequencies.size),
                                                               indexing="ij"))
