@@ -112,3 +112,12 @@ def test_a_case_does_not_depend_on_its_batch():
                 assert getattr(single, name)[0, 0].tobytes() == getattr(together, name)[row, column].tobytes()
             width = motor.helix_count
             assert single.rotation_rates[0, 0].tobytes() == together.rotation_rates[row, column, :width].tobytes()
+
+
+def test_too_many_helices_is_one_clear_error():
+    from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.model import Helix, Motor
+
+    motor = Motor("long", tuple(Helix(1, 0.6, 2.0, 1.0) for _ in range(9)))
+    with pytest.raises(TugwarInputError, match="9 helices; allowed: at most 8"):
+        coupled_velocity(motor_coefficients([motor]), [5.0])

@@ -52,12 +52,14 @@ and a batch of one case costs no more per step than a batch of thousands.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import MotorCoefficients
 
 TWO_PI = 2.0 * np.pi
@@ -69,6 +71,9 @@ SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 2.0, 0.5
 COMBINATION_ORDER, BEAT_CLEARANCE = 4, 3.0
 # a beat is resolved only if it could move U_hat by more than this fraction of the tolerance
 BEAT_SIGNIFICANCE = 0.1
+# cases judged at a time (bounds the (cases, combinations) arrays); the widest motor the coupled
+# model takes (the combinations grow like helices^4)
+VERDICT_BLOCK, MAX_HELICES = 1024, 8
 # the longest RK4 step: times the stiffness (the shadow takes twice it), and as the phase advance
 # at the fastest rate a case's phases can reach, rad
 MAX_STIFF_STEP, MAX_ADVANCE = 1.25, 2.0
@@ -147,13 +152,19 @@ def _combine(values: np.ndarray, vectors: np.ndarray) -> np.ndarray:
 def combination_vectors(width: int, order: int = COMBINATION_ORDER) -> np.ndarray:
     """Integer vectors k over ``width`` helices with at least two non-zero entries, |k|_1 <= order
     and first non-zero entry positive, shape (K, width): the beats k . nu between slip rates
-    nu (p:q between two helices, p:q:r between three, ...) that an average must resolve."""
-    axes = [np.arange(-order, order + 1)] * width
-    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, width)
-    norm = np.abs(grid).sum(axis=1)
-    nonzero = (grid != 0).sum(axis=1)
-    first = grid[np.arange(grid.shape[0]), np.argmax(grid != 0, axis=1)]
-    return grid[(norm <= order) & (nonzero >= 2) & (first > 0)].astype(float)
+    nu (p:q between two helices, p:q:r between three, ...) that an average must resolve.
+
+    Built support by support (K grows like width^order / order!, not (2 order + 1)^width)."""
+    vectors = []
+    for size in range(2, min(order, width) + 1):
+        values = [v for v in itertools.product(range(-order, order + 1), repeat=size)
+                  if v[0] > 0 and all(v) and sum(map(abs, v)) <= order]
+        for support in itertools.combinations(range(width), size):
+            for value in values:
+                vector = np.zeros(width)
+                vector[list(support)] = value
+                vectors.append(vector)
+    return np.array(vectors).reshape(-1, width)
 
 
 @numba.njit(cache=True)
@@ -236,6 +247,39 @@ def _advance(gain, correction, propulsion, drive, helices, dt, window_start, win
             _lag_rates(g, c, a, f, y, w, torque, size)
             count += 2
         time[b], steps[b] = t, count
+
+
+def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, coupling, combinations, tolerance):
+    """The slowest beat k . nu each case must resolve, (B,); inf where none.
+
+    Slipping helices beat at every combination k . nu of their mean lag rates with small integers
+    (near p:q the slow beat is p nu_i - q nu_k, not nu_i - nu_k); the average has converged only
+    over several periods of the slowest.  A combination counts as a beat once it stands clear of
+    its own uncertainty; one that stays within rounding of zero is a mutual lock (a weak helix
+    dragged along by a strong one, a p:q lock) and does not beat.
+
+    How much a beat can move the rates: a helix slipping at nu under the gain g (Adler,
+    dphi/dtau = f - g sin(phi)) turns with harmonics falling off as r^n, r = g / (f + nu); helices
+    act on each other only through the off-diagonal G_ik, and the beat k . nu comes from the
+    harmonics |k_i| of each, so it can move the rates by about max |G_ik| prod_i r_i^|k_i|
+    (i, k slipping).  Only beats that could move U_hat by more than BEAT_SIGNIFICANCE times the
+    tolerance must be resolved (at high f, r is small and high orders vanish; weak helices barely
+    act on each other).
+    """
+    support = np.abs(combinations)
+    # a combination over a helix that does not slip duplicates a smaller one: skip it (0/1 sums, exact)
+    valid = _combine((~moving).astype(float), (support > 0).astype(float)) == 0
+    with np.errstate(invalid="ignore"):
+        beat = np.abs(_combine(np.where(moving, full, 0.0), combinations))
+        spread = _combine(np.where(moving, uncertainty, 0.0), support)
+    scale = np.abs(np.where(moving, full, 0.0)).max(axis=1)[:, None]
+    ratio = np.where(moving, own_gain / (frequency[:, None] + np.abs(full)), 1.0)
+    log_reach = _combine(np.log(np.clip(ratio, 1e-300, 1.0)), support)
+    reach = _row_dot(np.abs(propulsion), np.ones_like(full)) * coupling
+    with np.errstate(divide="ignore"):
+        significant = np.log(np.maximum(reach, 1e-300))[:, None] + log_reach > np.log(BEAT_SIGNIFICANCE * tolerance)
+    resolved = valid & significant & (beat > BEAT_CLEARANCE * spread) & (beat > 1e-8 * scale)
+    return np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf)
 
 
 class _Batch:
@@ -324,34 +368,16 @@ class _Batch:
             np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * np.abs(full)) <= self.lock_threshold)
         locked = locked | harmless
         trusted = np.all(~self.mask | slipped | locked, axis=1)
-        # Slipping helices beat at every combination k . nu of their mean lag rates with small
-        # integers (near p:q the slow beat is p nu_i - q nu_k, not nu_i - nu_k); the average has
-        # converged only over several periods of the slowest.  A combination counts as a beat
-        # once it stands clear of its own uncertainty; one that stays within rounding of zero is
-        # a mutual lock (a weak helix dragged along by a strong one, a p:q lock) and does not beat.
+        # the beats between the helices that slip (see _slowest_beat)
         moving = self.mask & ~locked
-        involved = (np.abs(combinations)[None, :, :] > 0) & ~moving[:, None, :]  # (B, K, N)
-        valid = ~involved.any(axis=2)
-        with np.errstate(invalid="ignore"):
-            beat = np.abs(_combine(np.where(moving, full, 0.0), combinations))
-            spread = _combine(np.where(moving, uncertainty, 0.0), np.abs(combinations))
-        scale = np.abs(np.where(moving, full, 0.0)).max(axis=1)[:, None]
-        # How much a beat can move the rates: a helix slipping at nu under the gain g (Adler,
-        # dphi/dtau = f - g sin(phi)) turns with harmonics falling off as r^n, r = g / (f + nu);
-        # helices act on each other only through the off-diagonal G_ik, and the beat k . nu comes
-        # from the harmonics |k_i| of each, so it can move the rates by about
-        # max |G_ik| prod_i r_i^|k_i| (i, k slipping).  Only beats that could move U_hat by more
-        # than a fraction of the tolerance must be resolved (at high f, r is small and high
-        # orders vanish; weak helices barely act on each other).
-        ratio = np.where(moving, self.own_gain / (self.frequency[:, None] + np.abs(full)), 1.0)
-        log_reach = _combine(np.log(np.clip(ratio, 1e-300, 1.0)), np.abs(combinations))
         pairs = moving[:, :, None] & moving[:, None, :] & ~np.eye(moving.shape[1], dtype=bool)
         coupling = np.where(pairs, np.abs(self.response), 0.0).max(axis=(1, 2), initial=0.0)
-        reach = _row_dot(np.abs(self.propulsion), np.ones_like(full)) * coupling
-        with np.errstate(divide="ignore"):
-            significant = np.log(np.maximum(reach, 1e-300))[:, None] + log_reach > np.log(BEAT_SIGNIFICANCE * tolerance)
-        resolved = valid & significant & (beat > BEAT_CLEARANCE * spread) & (beat > 1e-8 * scale)
-        slowest_beat = np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf)
+        slowest_beat = np.full(full.shape[0], np.inf)
+        for block in range(0, full.shape[0], VERDICT_BLOCK):  # bounded memory: (block, K) at a time
+            rows = slice(block, block + VERDICT_BLOCK)
+            slowest_beat[rows] = _slowest_beat(full[rows], uncertainty[rows], moving[rows], self.own_gain[rows],
+                                               self.frequency[rows], self.propulsion[rows], coupling[rows],
+                                               combinations, tolerance)
         needed = BEAT_CYCLES * TWO_PI / slowest_beat
         # RK4's bias of a mean rate goes as dt^4 (measured: halving the step divides it by 16), so
         # the shadow at 2 dt has 16 times the bias b of the main run: shadow - full = 15 b
@@ -390,6 +416,9 @@ def coupled_velocity(
     if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
         raise ValueError("frequencies must be a one-dimensional array of finite numbers")
     motors, width = coefficients.propulsion.shape
+    if width > MAX_HELICES:
+        raise TugwarInputError(f"coupled model: a motor has {width} helices; allowed: at most {MAX_HELICES} "
+                               "(or --model decoupled)")
     if not np.array_equal(coefficients.mask, np.arange(width) < coefficients.mask.sum(axis=1, keepdims=True)):
         raise ValueError("coefficients.mask must list each motor's helices first and its padded slots after")
     shape = (motors, frequencies.size)
