@@ -11,7 +11,7 @@ import pytest
 from conftest import MOTORS
 
 from tugwar_ros.io.motor_file import load_motor
-from tugwar_ros.model import Prescription, coupled_velocity, design_motor, motor_coefficients
+from tugwar_ros.model import Helix, Motor, Prescription, coupled_velocity, design_motor, motor_coefficients
 from tugwar_ros.model.reference import random_family, reference_velocity
 
 FIG6_NEAR_ONE_TO_TWO = 6.264673913043477  # issue 10: slip rates 2.555 and 5.016
@@ -94,9 +94,12 @@ def test_a_budget_too_small_gives_unconverged_not_a_small_error(budget):
 def test_a_case_does_not_depend_on_its_batch():
     """Chunking a sweep (another engineer splits them across Dask workers) must give the same
     bytes: every (motor, frequency) alone, in chunks, and all in one batch, with helix counts
-    1 to 4 padded to the batch's widest motor."""
+    1 to 6 padded to the batch's widest motor."""
     motors = [load_motor(MOTORS / f"{name}.yaml") for name in ("fig3_p0", "fig5", "fig6")]
     motors += [weak_helix_design()] + random_family(2, np.random.default_rng(7))
+    six = load_motor(MOTORS / "fig6.yaml").helices + load_motor(MOTORS / "fig5.yaml").helices[:2] + \
+        (Helix(-1, 0.7, 3.0, 0.5),)
+    motors.append(Motor("six", six))
     frequencies = np.array([-9.0, 2.5, 6.3, 11.0])
     together = coupled_velocity(motor_coefficients(motors), frequencies, tolerance=5e-4)
     fields = ("velocity", "error", "converged", "steps")
@@ -116,8 +119,7 @@ def test_a_case_does_not_depend_on_its_batch():
 
 def test_too_many_helices_is_one_clear_error():
     from tugwar_ros.errors import TugwarInputError
-    from tugwar_ros.model import Helix, Motor
 
-    motor = Motor("long", tuple(Helix(1, 0.6, 2.0, 1.0) for _ in range(9)))
-    with pytest.raises(TugwarInputError, match="9 helices; allowed: at most 8"):
+    motor = Motor("long", tuple(Helix(1, 0.6, 2.0, 1.0) for _ in range(7)))
+    with pytest.raises(TugwarInputError, match="7 helices; allowed: at most 6"):
         coupled_velocity(motor_coefficients([motor]), [5.0])

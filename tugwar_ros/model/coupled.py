@@ -73,7 +73,7 @@ COMBINATION_ORDER, BEAT_CLEARANCE = 4, 3.0
 BEAT_SIGNIFICANCE = 0.1
 # cases judged at a time (bounds the (cases, combinations) arrays); the widest motor the coupled
 # model takes (the combinations grow like helices^4)
-VERDICT_BLOCK, MAX_HELICES = 1024, 8
+VERDICT_BLOCK, MAX_HELICES = 1024, 6
 # the longest RK4 step: times the stiffness (the shadow takes twice it), and as the phase advance
 # at the fastest rate a case's phases can reach, rad
 MAX_STIFF_STEP, MAX_ADVANCE = 1.25, 2.0
@@ -85,9 +85,10 @@ class CoupledResult:
 
     Attributes:
         velocity: <U_hat>.
-        error: estimated absolute error of ``velocity``: the difference between the weighted
-            averages over the whole final window and over its second half.
-        converged: False where ``max_steps`` ran out before a window passed.
+        error: estimated absolute error of ``velocity``: sum_j |A_j| (difference of the weighted
+            averages of helix j's lag rate over the two halves of the final window + the RK4 bias
+            of the main run, Richardson); inf where the final window was not trusted.
+        converged: False where the next window or the slowest beat did not fit in ``max_steps``.
         rotation_rates: <dTheta_i/dtau>, shape (motors, frequencies, helices); padded slots 0.
         steps: RK4 steps spent per case.
     """
@@ -117,7 +118,7 @@ def locking_frequency(coefficients: MotorCoefficients) -> np.ndarray:
     f sum_k alpha_ik, which exists while |f sum_k alpha_ik| <= M_i V_i for every helix.  The
     decoupled model's f_1 (Eq 28) drops the off-diagonal alpha_ik.
     """
-    row_sums = np.abs(np.where(coefficients.mask, coefficients.coupling.sum(axis=2), 0.0))
+    row_sums = np.abs(np.where(coefficients.mask, _last_axis_sum(coefficients.coupling), 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):  # padded slots: 0 / 0, masked out
         limits = np.where(coefficients.mask, coefficients.torque / row_sums, np.inf)
     return limits.min(axis=1)
@@ -131,14 +132,19 @@ def bump(s: np.ndarray) -> np.ndarray:
     return np.exp(-1.0 / np.maximum(s * (1.0 - s), 1e-3))
 
 
+def _last_axis_sum(values: np.ndarray) -> np.ndarray:
+    """Sum over the last axis, added slot by slot in order, so that padded zero slots change
+    nothing (numpy's pairwise sum regroups the terms from 8 on)."""
+    total = values[..., 0].copy()
+    for column in range(1, values.shape[-1]):
+        total += values[..., column]
+    return total
+
+
 def _row_dot(left: np.ndarray, right: np.ndarray) -> np.ndarray:
     """sum_n left[b, n] right[b, n], added column by column: each row's sum is the same whatever
     else shares the batch (einsum and matmul may pick a summation order by array shape)."""
-    product = left * right
-    total = product[:, 0].copy()
-    for column in range(1, product.shape[1]):
-        total += product[:, column]
-    return total
+    return _last_axis_sum(left * right)
 
 
 def _combine(values: np.ndarray, vectors: np.ndarray) -> np.ndarray:
@@ -454,7 +460,7 @@ def coupled_velocity(
     beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
     beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
     window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
-    stiffness = np.abs(response).sum(axis=2).max(axis=1)
+    stiffness = _last_axis_sum(np.abs(response)).max(axis=1)
     rate_bound = magnitude + stiffness
     dt = np.minimum(step, MAX_ADVANCE) / rate_bound
     window = np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM))  # the first window fits the budget
