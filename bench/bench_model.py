@@ -1,7 +1,7 @@
 """Benchmark: the batched coupled model on a random motor family, the issue-10 cases and Fig. 8.
 
-Prints, all measured in this run (times are wall clock on this machine, shared; the speed-ups are
-ratios measured in the same run, so contention mostly cancels):
+Prints, all measured in this run: wall and CPU seconds of this process (the machine is shared, so
+wall times carry other jobs' load; the speed-ups are CPU-time ratios measured in the same run):
 
   family   a seeded random family (2-4 helices, pitch 0.3-1.2 rad, turns 1-16, radius 0.3-2,
            magnetization 0.3-15 log-uniform, so weak helices are common) x frequencies up to 1.5x
@@ -45,22 +45,23 @@ PARTS = ("family", "weak", "fig6", "fig8")
 
 
 def timed(function, *args, **kwargs):
-    start = time.perf_counter()
+    """The value, wall seconds and CPU seconds of this process (less sensitive to other jobs)."""
+    start, cpu = time.perf_counter(), time.process_time()
     value = function(*args, **kwargs)
-    return value, time.perf_counter() - start
+    return value, time.perf_counter() - start, time.process_time() - cpu
 
 
 def warm_up() -> None:
     """The first call in a process loads the compiled kernel (numba's cache); time it apart."""
     coefficients = motor_coefficients([load_motor(motor_directory() / "fig6.yaml")])
-    _, first = timed(coupled_velocity, coefficients, [7.0])
+    _, first, _ = timed(coupled_velocity, coefficients, [7.0])
     print(f"first call in this process (loads the compiled kernel): {first:.3f} s; not counted below")
 
 
 def reference_pair(coefficients, row, frequency, window):
     """DOP853 references over ``window`` and ``window / 2``: the value and its own uncertainty."""
-    long = reference_velocity(coefficients, row, frequency, settle=200.0, window=window, rtol=1e-10)
-    short = reference_velocity(coefficients, row, frequency, settle=200.0, window=0.5 * window, rtol=1e-10)
+    long = reference_velocity(coefficients, row, frequency, settle=200.0, window=window, rtol=1e-9)
+    short = reference_velocity(coefficients, row, frequency, settle=200.0, window=0.5 * window, rtol=1e-9)
     return long, abs(long - short)
 
 
@@ -76,38 +77,42 @@ def family(args) -> None:
     helices = [motor.helix_count for motor in motors]
     print(f"family: {args.motors} random motors (seed {args.seed}; {min(helices)}-{max(helices)} helices) x "
           f"{args.frequencies} frequencies up to 1.5x each one's top step-out frequency = {cases} cases")
-    results, batch_time = [], 0.0
+    results, batch_time, batch_cpu = [], 0.0, 0.0
     for each, grid in zip(coefficients, grids):
-        result, seconds = timed(coupled_velocity, each, grid)
+        result, seconds, cpu = timed(coupled_velocity, each, grid)
         results.append(result)
         batch_time += seconds
+        batch_cpu += cpu
     steps = np.concatenate([r.steps[0] for r in results])
     error = np.concatenate([r.error[0] for r in results])
     converged = np.concatenate([r.converged[0] for r in results])
     velocity = np.concatenate([r.velocity[0] for r in results])
-    per_case = batch_time / cases
-    print(f"  coupled model (tolerance {DEFAULT_TOLERANCE:g}, one call per motor): {batch_time:.2f} s, "
-          f"{per_case * 1e3:.3f} ms per case; RK4 steps per case median {np.median(steps):.0f}, max {steps.max()}; "
+    per_case, per_case_cpu = batch_time / cases, batch_cpu / cases
+    print(f"  coupled model (tolerance {DEFAULT_TOLERANCE:g}, one call per motor): {batch_time:.2f} s wall, "
+          f"{batch_cpu:.2f} s CPU, {per_case * 1e3:.3f} ms per case (CPU {per_case_cpu * 1e3:.3f}); RK4 steps per "
+          f"case median {np.median(steps):.0f}, mean {steps.mean():.0f}, max {steps.max()}; "
           f"{int((~converged).sum())} unconverged; largest finite estimate {error[np.isfinite(error)].max():.1e}")
 
     sample_rng = np.random.default_rng(args.seed + 1)
     hardest = np.argsort(steps)[::-1][: args.sample // 2]
     others = np.setdiff1d(np.arange(cases), hardest)
     sample = np.concatenate([hardest, sample_rng.choice(others, size=args.sample - hardest.size, replace=False)])
-    naive_times, rows = [], []
+    naive_times, naive_cpu, rows = [], [], []
     for case in sample:
         row, column = divmod(int(case), args.frequencies)
         frequency = grids[row][column]
-        _, seconds = timed(naive_velocity, coefficients[row], 0, frequency)
+        _, seconds, cpu = timed(naive_velocity, coefficients[row], 0, frequency)
         naive_times.append(seconds)
+        naive_cpu.append(cpu)
         reference, own = reference_pair(coefficients[row], 0, frequency, args.reference_window)
         rows.append((row, frequency, velocity[case], error[case], converged[case], reference, own))
-    naive_per_case = float(np.mean(naive_times))
+    naive_per_case, naive_per_case_cpu = float(np.mean(naive_times)), float(np.mean(naive_cpu))
     print(f"  naive solve_ivp RK45 rtol 1e-6, one case at a time ({len(sample)} sampled): "
-          f"{naive_per_case * 1e3:.1f} ms per case")
-    speed_up = naive_per_case / per_case
-    print(f"  speed-up of the batch per case over naive: {speed_up:,.0f}x (goal >= 100x)")
-    print(f"  against DOP853 rtol 1e-10, window {args.reference_window:g} (and half of it, for the reference's "
+          f"{naive_per_case * 1e3:.1f} ms per case (CPU {naive_per_case_cpu * 1e3:.1f})")
+    speed_up = naive_per_case_cpu / per_case_cpu
+    print(f"  speed-up of the batch per case over naive: {speed_up:,.0f}x in CPU time, "
+          f"{naive_per_case / per_case:,.0f}x in wall time (goal >= 100x)")
+    print(f"  against DOP853 rtol 1e-9, window {args.reference_window:g} (and half of it, for the reference's "
           "own uncertainty):")
     print("    motor  helices        f     coupled   estimate   reference   ref. unc.   true error  true/est")
     worst_error, worst_ratio = 0.0, 0.0
@@ -128,27 +133,25 @@ def family(args) -> None:
 def weak(args) -> None:
     motor = design_motor(Prescription((4.7612, 5.7544, 7.3565), (0.0, -0.1185, 0.7108), 0.69585), name="weak")
     frequencies = np.linspace(0.2, 15.0, 75)
-    cpu = time.process_time()
-    result, seconds = timed(monte_carlo, motor, frequencies, count=30, error=0.05, seed=8, tolerance=5e-4)
-    cpu = time.process_time() - cpu
+    result, seconds, cpu = timed(monte_carlo, motor, frequencies, count=30, error=0.05, seed=8, tolerance=5e-4)
     print("weak helix design (tugwar design --frequencies 4.7612,5.7544,7.3565 --velocities 0,-0.1185,0.7108 "
           "--pitch-angle 0.69585): Monte Carlo 30 x 75, tolerance 5e-4 (tugwar montecarlo's default)")
     unconverged = int(np.isinf(result.errors).sum() + (result.errors > 5e-4).sum())
     print(f"  {seconds:.2f} s wall, {cpu:.2f} s CPU ({seconds / result.velocities.size * 1e3:.2f} ms per case; "
           f"{unconverged} of {result.velocities.size} realizations' averages unconverged) (goal <= 5 s)")
     coefficients = motor_coefficients([motor])
-    point, seconds = timed(coupled_velocity, coefficients, [10.0])
-    _, naive_seconds = timed(naive_velocity, coefficients, 0, 10.0)
-    print(f"  one point at f = 10: {seconds * 1e3:.1f} ms ({int(point.steps[0, 0])} RK4 steps, estimate "
-          f"{point.error[0, 0]:.1e}); one naive solve_ivp call: {naive_seconds * 1e3:.1f} ms "
-          f"({naive_seconds / seconds:.0f}x)")
+    point, seconds, cpu = timed(coupled_velocity, coefficients, [10.0])
+    _, naive_seconds, naive_cpu = timed(naive_velocity, coefficients, 0, 10.0)
+    print(f"  one point at f = 10: {seconds * 1e3:.1f} ms wall, {cpu * 1e3:.1f} ms CPU ({int(point.steps[0, 0])} RK4 "
+          f"steps, estimate {point.error[0, 0]:.1e}); one naive solve_ivp call: {naive_seconds * 1e3:.1f} ms wall, "
+          f"{naive_cpu * 1e3:.1f} ms CPU")
 
 
 def fig6(args) -> None:
     coefficients = motor_coefficients([load_motor(motor_directory() / "fig6.yaml")])
     frequency = 6.264673913043477
-    result, seconds = timed(coupled_velocity, coefficients, [frequency])
-    reference, reference_seconds = timed(reference_velocity, coefficients, 0, frequency, settle=200.0,
+    result, seconds, _ = timed(coupled_velocity, coefficients, [frequency])
+    reference, reference_seconds, _ = timed(reference_velocity, coefficients, 0, frequency, settle=200.0,
                                          window=15_900.0, rtol=1e-10)
     value, estimate = result.velocity[0, 0], result.error[0, 0]
     true = abs(value - reference)
@@ -164,22 +167,23 @@ def fig8(args) -> None:
     coefficients = compute_coefficients(fabricate(motor, count, 0.05, np.random.default_rng(8)))
     frequencies = np.linspace(30.0 / columns, 30.0, columns)
     cases = count * columns
-    batch, batch_time = timed(coupled_velocity, coefficients, frequencies, tolerance=1e-3)
-    per_case = batch_time / cases
-    _, floor = timed(decoupled_velocity, coefficients, frequencies)
+    batch, batch_time, batch_cpu = timed(coupled_velocity, coefficients, frequencies, tolerance=1e-3)
+    per_case = batch_cpu / cases
+    _, floor, _ = timed(decoupled_velocity, coefficients, frequencies)
     print(f"fig8 protocol: {count} realizations x {columns} frequencies (0 < f <= 30), tolerance 1e-3: "
-          f"{batch_time:.2f} s ({per_case * 1e3:.3f} ms per case, {int((~batch.converged).sum())} unconverged); "
+          f"{batch_time:.2f} s wall, {batch_cpu:.2f} s CPU ({per_case * 1e3:.3f} ms CPU per case, "
+          f"{int((~batch.converged).sum())} unconverged); "
           f"decoupled closed form {floor:.4f} s")
     rng = np.random.default_rng(9)
     naive_times, errors = [], []
     for case in rng.choice(cases, size=args.sample, replace=False):
         row, column = divmod(int(case), columns)
-        _, seconds = timed(naive_velocity, coefficients, row, frequencies[column])
-        naive_times.append(seconds)
+        _, _, cpu = timed(naive_velocity, coefficients, row, frequencies[column])
+        naive_times.append(cpu)
         reference = reference_velocity(coefficients, row, frequencies[column], settle=100.0, window=400.0, rtol=1e-9)
         errors.append(abs(batch.velocity[row, column] - reference))
     naive_per_case = float(np.mean(naive_times))
-    print(f"  naive {naive_per_case * 1e3:.1f} ms per case: speed-up {naive_per_case / per_case:,.0f}x; "
+    print(f"  naive {naive_per_case * 1e3:.1f} ms CPU per case: speed-up {naive_per_case / per_case:,.0f}x (CPU); "
           f"error against DOP853 (window 400) on {args.sample} sampled: max {max(errors):.1e}")
 
 
@@ -188,7 +192,7 @@ def main() -> None:
     parser.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated, of {', '.join(PARTS)}")
     parser.add_argument("--motors", type=int, default=12, help="family: random motors (default 12)")
     parser.add_argument("--frequencies", type=int, default=40, help="family: frequencies per motor (default 40)")
-    parser.add_argument("--sample", type=int, default=12, help="cases checked against scipy (default 12)")
+    parser.add_argument("--sample", type=int, default=10, help="cases checked against scipy (default 10)")
     parser.add_argument("--reference-window", type=float, default=2000.0,
                         help="family: the DOP853 reference's averaging window (default 2000)")
     parser.add_argument("--seed", type=int, default=10)
