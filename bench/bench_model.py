@@ -136,7 +136,7 @@ def weak(args) -> None:
     result, seconds, cpu = timed(monte_carlo, motor, frequencies, count=30, error=0.05, seed=8, tolerance=5e-4)
     print("weak helix design (tugwar design --frequencies 4.7612,5.7544,7.3565 --velocities 0,-0.1185,0.7108 "
           "--pitch-angle 0.69585): Monte Carlo 30 x 75, tolerance 5e-4 (tugwar montecarlo's default)")
-    unconverged = int(np.isinf(result.errors).sum() + (result.errors > 5e-4).sum())
+    unconverged = int((result.errors > 5e-4).sum())  # inf included
     print(f"  {seconds:.2f} s wall, {cpu:.2f} s CPU ({seconds / result.velocities.size * 1e3:.2f} ms per case; "
           f"{unconverged} of {result.velocities.size} realizations' averages unconverged) (goal <= 5 s)")
     coefficients = motor_coefficients([motor])
