@@ -53,10 +53,8 @@ and a batch of one case costs no more per step than a batch of thousands.
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
@@ -173,88 +171,6 @@ def combination_vectors(width: int, order: int = COMBINATION_ORDER) -> np.ndarra
     return np.array(vectors).reshape(-1, width)
 
 
-@numba.njit(cache=True)
-def _bump_at(s: float) -> float:
-    """:func:`bump` of one number (below exp(-1000) it is zero without calling exp)."""
-    product = s * (1.0 - s)
-    if product <= 1e-3:
-        return 0.0
-    return math.exp(-1.0 / product)
-
-
-@numba.njit(cache=True)
-def _lag_rates(gain, correction, propulsion, drive, phase, out, torque, size):
-    """dphi/dtau = f - G sin(phi) of one case's first ``size`` (real) helices, Eq (18) in phase-lag
-    form.  G = alpha^-1 diag(M V) is applied in its rank-one form (see ``MotorCoefficients``):
-    G x = g*x - c (A . (g*x)) with x = sin(phi)."""
-    dot = 0.0
-    for j in range(size):
-        torque[j] = gain[j] * math.sin(phase[j])
-        dot += propulsion[j] * torque[j]
-    for j in range(size):
-        out[j] = drive[j] - torque[j] + correction[j] * dot
-
-
-@numba.njit(cache=True)
-def _rk4(gain, correction, propulsion, drive, phase, rate, dt, increment, stage, slopes, torque, size):
-    """The increment of one classic RK4 step of one case; ``rate`` = rhs(phase) is known already."""
-    for j in range(size):
-        stage[j] = phase[j] + 0.5 * dt * rate[j]
-    _lag_rates(gain, correction, propulsion, drive, stage, slopes[0], torque, size)
-    for j in range(size):
-        stage[j] = phase[j] + 0.5 * dt * slopes[0, j]
-    _lag_rates(gain, correction, propulsion, drive, stage, slopes[1], torque, size)
-    for j in range(size):
-        stage[j] = phase[j] + dt * slopes[1, j]
-    _lag_rates(gain, correction, propulsion, drive, stage, slopes[2], torque, size)
-    for j in range(size):
-        increment[j] = dt / 6.0 * (rate[j] + 2.0 * slopes[0, j] + 2.0 * slopes[1, j] + slopes[2, j])
-
-
-@numba.njit(cache=True)
-def _advance(gain, correction, propulsion, drive, helices, dt, window_start, window, time, phase, rate,
-             shadow_phase, shadow_rate, sums, weights, shadow_sum, shadow_weight, steps, max_steps):
-    """Run every case to the end of its window (or ``max_steps``): pairs of RK4 steps of dt and one
-    shadow step of 2 dt, accumulating the bump-weighted increments of the whole window and of its
-    two halves (main run) and of the whole window (shadow).  A case touches only its own row and
-    its own ``helices`` real slots (padded slots stay zero)."""
-    width = phase.shape[1]
-    increment, stage, torque = np.empty(width), np.empty(width), np.empty(width)
-    slopes = np.empty((3, width))
-    for b in range(phase.shape[0]):
-        size, h, start, length = helices[b], dt[b], window_start[b], window[b]
-        g, c, a, f = gain[b], correction[b], propulsion[b], drive[b]
-        x, v, y, w, total = phase[b], rate[b], shadow_phase[b], shadow_rate[b], sums[b]
-        t, count = time[b], steps[b]
-        while t < start + length and count < max_steps:
-            pair_start = t
-            for _ in range(2):
-                s = (t + 0.5 * h - start) / length
-                whole, first, second = _bump_at(s), _bump_at(2.0 * s), _bump_at(2.0 * s - 1.0)
-                _rk4(g, c, a, f, x, v, h, increment, stage, slopes, torque, size)
-                # weight each step's own increment (not the right-hand side at a point): a locked
-                # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
-                for j in range(size):
-                    x[j] += increment[j]
-                    total[0, j] += whole * increment[j]
-                    total[1, j] += first * increment[j]
-                    total[2, j] += second * increment[j]
-                weights[b, 0] += whole
-                weights[b, 1] += first
-                weights[b, 2] += second
-                _lag_rates(g, c, a, f, x, v, torque, size)
-                t += h
-            whole = _bump_at((pair_start + h - start) / length)
-            _rk4(g, c, a, f, y, w, 2.0 * h, increment, stage, slopes, torque, size)
-            for j in range(size):
-                y[j] += increment[j]
-                shadow_sum[b, j] += whole * increment[j]
-            shadow_weight[b] += whole
-            _lag_rates(g, c, a, f, y, w, torque, size)
-            count += 2
-        time[b], steps[b] = t, count
-
-
 def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, coupling, combinations, tolerance):
     """The slowest beat k . nu each case must resolve, (B,); inf where none.
 
@@ -342,8 +258,11 @@ class _Batch:
                 setattr(self, name, np.ascontiguousarray(value[which]))
 
     def advance(self, max_steps: int):
-        """Every case to the end of its window (see ``_advance``)."""
-        _advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
+        """Every case to the end of its window (see :func:`coupled_kernel.advance`)."""
+        # imported here: numba costs its import only to processes that average the coupled model
+        from tugwar_ros.model.coupled_kernel import advance
+
+        advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
                  self.window, self.time, self.phase, self.rate, self.shadow_phase, self.shadow_rate,
                  self.sums, self.weights, self.shadow_sum, self.shadow_weight, self.steps, max_steps)
 
