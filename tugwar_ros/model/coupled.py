@@ -402,9 +402,12 @@ def coupled_velocity(
         error = averaging_error + step_error
         long_enough = batch.window >= needed
         passed = trusted & long_enough & (error <= tolerance)
-        # the next window: twice as long, or as long as the slowest beat asks; a step whose bias
-        # alone takes half the tolerance is halved
-        next_window = np.clip(np.where(trusted, needed, 0.0), 2.0 * batch.window, 64.0 * batch.window)
+        # the next window: twice as long, or as long as the slowest beat asks if that fits the
+        # budget (a beat read off rates that are still converging, a weak helix still settling into
+        # a lock with a strong one, may vanish in a longer window: only doubling finds out)
+        beat_fits = batch.steps + needed / batch.dt <= max_steps
+        next_window = np.where(trusted & beat_fits, np.clip(needed, 2.0 * batch.window, 64.0 * batch.window),
+                               2.0 * batch.window)
         # The step of the next window: the bias goes as dt^4, so aim it at a quarter of the
         # tolerance, within two limits: the shadow's 2 dt times the stiffness (Gershgorin's bound
         # on the Jacobian of Eq 18) stays inside RK4's stability interval (2.78), and no step
@@ -416,8 +419,7 @@ def coupled_velocity(
         next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
         next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
         fits = batch.steps + next_window / next_dt + 2.0 <= max_steps
-        beat_fits = batch.steps + needed / next_dt <= max_steps
-        exhausted = ~passed & (~fits | (trusted & ~beat_fits) | (batch.steps >= max_steps))
+        exhausted = ~passed & (~fits | (batch.steps >= max_steps))
         done = passed | exhausted
         if done.any():
             target = batch.index[done]
