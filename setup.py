@@ -30,9 +30,9 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py") + glob("launch/*.launch.xml")),
     ],
     # package.xml declares each of these as an exec_depend (test_install.py compares the two)
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "tqdm", "zstandard", "lz4", "mcap",
-                      "mcap-ros2-support", "foxglove-sdk"],
-    extras_require={"test": ["pytest", "websockets"]},
+    install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "matplotlib", "tqdm", "zstandard", "lz4",
+                      "mcap", "mcap-ros2-support", "foxglove-sdk"],
+    extras_require={"test": ["pytest", "websockets", "ruff"]},
     zip_safe=True,
     maintainer="tugwar_ros developers",
     maintainer_email="tugwar-ros@example.com",

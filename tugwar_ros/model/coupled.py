@@ -9,43 +9,72 @@ and the mean velocity is <U_hat> = sum_j A_j (f - <dphi_j/dtau>)  (Eq 23).
 How the averages are made to converge
 -------------------------------------
 On the attractor the motion is a fixed point (all helices synchronous), a periodic orbit (one
-helix slips) or quasi-periodic (several slip at incommensurate rates).  A plain time average of
-such a signal converges only like 1/T.  We use the *weighted Birkhoff average*: the time average
-weighted by the smooth bump w(s) = exp(-1 / (s (1 - s))) over the window s = (t - t0) / T in
-(0, 1).  For periodic and quasi-periodic (Diophantine) motion it converges faster than any power
-of T (Das, Saiki, Sander & Yorke, "Quantitative quasiperiodicity", Nonlinearity 30, 2017), and
-the bump also suppresses what is left of the transient at the window's start.
+helix slips, or several slip locked to each other) or quasi-periodic (several slip at
+incommensurate rates).  A plain time average converges only like 1/T.  We use the *weighted
+Birkhoff average*: the time average weighted by the smooth bump w(s) = exp(-1 / (s (1 - s))) over
+the window s = (t - t0) / T in (0, 1).  For periodic and quasi-periodic (Diophantine) motion it
+converges faster than any power of T (Das, Saiki, Sander & Yorke, "Quantitative
+quasiperiodicity", Nonlinearity 30, 2017), and the bump also suppresses what is left of the
+transient at the window's start.
 
 Each case gets a first window sized from the decoupled model: enough slip cycles of its slowest
 slipping helix, enough relaxation time of its slowest locked one, and enough of the slowest beat
-between two slipping helices (they beat at the difference of their lag rates).  The error
-estimate is the difference between the bump averages over the whole window and over its second
-half.  The decoupled guess can be off, most of all near a critical frequency, where the slip
-period diverges, so a window is accepted only if
+between two slipping helices.  Over the window three bump averages are kept: over the whole
+window and over each of its halves, independently.  The error estimate has two parts:
+
+- averaging: the difference of the two half-window averages, helix by helix, weighted by |A_j|
+  (the whole-window average converges faster than either half);
+- the step: RK4's bias of a mean rate goes as dt^4, so a *shadow* run of the same case at twice
+  the step has 16 times the bias; (main - shadow) / 15 is Richardson's estimate of it.  The
+  reported rates are the extrapolated ones, main - (main - shadow) / 15; the estimate still counts
+  the main run's bias in full.
+
+The decoupled guess can be off, most of all near a critical frequency, where the slip period
+diverges, so a window is accepted only if
 
 - every helix has slipped ``min_cycles`` times in it, or is locked: no slip, and a mean lag rate
   far below what a helix crawling through a slip bottleneck must have (Adler: a bottleneck
   approached with stiffness kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c));
-- it spans ``BEAT_CYCLES`` periods of the slowest beat between the *measured* lag rates;
-- the whole-window and second-half averages agree to the tolerance.
+- it spans ``BEAT_CYCLES`` periods of the slowest beat k . nu between the *measured* lag rates nu,
+  over every small-integer combination k with |k|_1 <= ``COMBINATION_ORDER`` (near p:q the slow
+  beat is p nu_i - q nu_k, not nu_i - nu_k; the two halves of a window shorter than that beat can
+  agree and still be wrong together);
+- the estimate is within the tolerance.
 
-Otherwise the next window is twice as long (or as long as the beat asks).  Every case has its
-own RK4 step, scaled to the fastest rate its phases can reach, and finished cases leave the
-batch, so the cost goes where the dynamics are slow.
+Otherwise the next window is twice as long (or as long as the beat asks), and a step whose bias
+alone takes half the tolerance is halved.  A window that would not fit in ``max_steps`` is not
+started: the case is returned unconverged.
+
+Every case is integrated on its own, by a compiled loop (numba) over the cases of the batch that
+runs each to the end of its window: a case's result is the same whatever else shares its batch,
+and a batch of one case costs no more per step than a batch of thousands.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
 
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import MotorCoefficients
 
 TWO_PI = 2.0 * np.pi
 # first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
 # before the first window as a fraction of it
 SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 2.0, 0.5
+# beats k . nu with |k|_1 up to this order are considered; a combination is a beat once it exceeds
+# this many times its own uncertainty
+COMBINATION_ORDER, BEAT_CLEARANCE = 4, 3.0
+# a beat is resolved only if it could move U_hat by more than this fraction of the tolerance
+BEAT_SIGNIFICANCE = 0.1
+# cases judged at a time (bounds the (cases, combinations) arrays); the widest motor the coupled
+# model takes (the combinations grow like helices^4)
+VERDICT_BLOCK, MAX_HELICES = 1024, 6
+# the longest RK4 step: times the stiffness (the shadow takes twice it), and as the phase advance
+# at the fastest rate a case's phases can reach, rad
+MAX_STIFF_STEP, MAX_ADVANCE = 1.25, 2.0
 
 
 @dataclass(frozen=True)
@@ -54,9 +83,10 @@ class CoupledResult:
 
     Attributes:
         velocity: <U_hat>.
-        error: estimated absolute error of ``velocity``: the difference between the weighted
-            averages over the whole final window and over its second half.
-        converged: False where ``max_steps`` ran out before a window passed.
+        error: estimated absolute error of ``velocity``: sum_j |A_j| (difference of the weighted
+            averages of helix j's lag rate over the two halves of the final window + the RK4 bias
+            of the main run, Richardson); inf where the final window was not trusted.
+        converged: False where the next window or the slowest beat did not fit in ``max_steps``.
         rotation_rates: <dTheta_i/dtau>, shape (motors, frequencies, helices); padded slots 0.
         steps: RK4 steps spent per case.
     """
@@ -66,16 +96,6 @@ class CoupledResult:
     converged: np.ndarray
     rotation_rates: np.ndarray
     steps: np.ndarray
-
-
-def phase_rates(gain, correction, propulsion, frequency, phase_lag):
-    """dphi/dtau = f - G sin(phi), Eq (18) in phase-lag form, all arrays (B, N) but f (B, 1).
-
-    G = alpha^-1 diag(M V) is applied in its rank-one form (see ``MotorCoefficients``):
-    G x = g*x - c (A . (g*x)) with x = sin(phi).
-    """
-    torque = gain * np.sin(phase_lag)
-    return frequency - torque + correction * np.einsum("bn,bn->b", propulsion, torque)[:, None]
 
 
 def helix_rates(response: np.ndarray, field_phase, helix_angle: np.ndarray) -> np.ndarray:
@@ -96,7 +116,7 @@ def locking_frequency(coefficients: MotorCoefficients) -> np.ndarray:
     f sum_k alpha_ik, which exists while |f sum_k alpha_ik| <= M_i V_i for every helix.  The
     decoupled model's f_1 (Eq 28) drops the off-diagonal alpha_ik.
     """
-    row_sums = np.abs(np.where(coefficients.mask, coefficients.coupling.sum(axis=2), 0.0))
+    row_sums = np.abs(np.where(coefficients.mask, _last_axis_sum(coefficients.coupling), 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):  # padded slots: 0 / 0, masked out
         limits = np.where(coefficients.mask, coefficients.torque / row_sums, np.inf)
     return limits.min(axis=1)
@@ -110,35 +130,123 @@ def bump(s: np.ndarray) -> np.ndarray:
     return np.exp(-1.0 / np.maximum(s * (1.0 - s), 1e-3))
 
 
-class _Batch:
-    """RK4 state and window sums of the cases still running; compacted as cases finish."""
+def _last_axis_sum(values: np.ndarray) -> np.ndarray:
+    """Sum over the last axis, added slot by slot in order, so that padded zero slots change
+    nothing (numpy's pairwise sum regroups the terms from 8 on)."""
+    total = values[..., 0].copy()
+    for column in range(1, values.shape[-1]):
+        total += values[..., column]
+    return total
 
-    def __init__(self, gain, correction, propulsion, mask, frequency, dt, window, lock_threshold, index):
+
+def _row_dot(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """sum_n left[b, n] right[b, n], added column by column: each row's sum is the same whatever
+    else shares the batch (einsum and matmul may pick a summation order by array shape)."""
+    return _last_axis_sum(left * right)
+
+
+def _combine(values: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """values @ vectors.T, (B, N) x (K, N) -> (B, K), added column by column (see ``_row_dot``)."""
+    total = values[:, :1] * vectors[:, 0]
+    for column in range(1, values.shape[1]):
+        total += values[:, column:column + 1] * vectors[:, column]
+    return total
+
+
+def combination_vectors(width: int, order: int = COMBINATION_ORDER) -> np.ndarray:
+    """Integer vectors k over ``width`` helices with at least two non-zero entries, |k|_1 <= order
+    and first non-zero entry positive, shape (K, width): the beats k . nu between slip rates
+    nu (p:q between two helices, p:q:r between three, ...) that an average must resolve.
+
+    Built support by support (K grows like width^order / order!, not (2 order + 1)^width)."""
+    vectors = []
+    for size in range(2, min(order, width) + 1):
+        values = [v for v in itertools.product(range(-order, order + 1), repeat=size)
+                  if v[0] > 0 and all(v) and sum(map(abs, v)) <= order]
+        for support in itertools.combinations(range(width), size):
+            for value in values:
+                vector = np.zeros(width)
+                vector[list(support)] = value
+                vectors.append(vector)
+    return np.array(vectors).reshape(-1, width)
+
+
+def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, coupling, combinations, tolerance):
+    """The slowest beat k . nu each case must resolve, (B,); inf where none.
+
+    Slipping helices beat at every combination k . nu of their mean lag rates with small integers
+    (near p:q the slow beat is p nu_i - q nu_k, not nu_i - nu_k); the average has converged only
+    over several periods of the slowest.  A combination counts as a beat once it stands clear of
+    its own uncertainty; one that stays within rounding of zero is a mutual lock (a weak helix
+    dragged along by a strong one, a p:q lock) and does not beat.
+
+    How much a beat can move the rates: a helix slipping at nu under the gain g (Adler,
+    dphi/dtau = f - g sin(phi)) turns with harmonics falling off as r^n, r = g / (f + nu); helices
+    act on each other only through the off-diagonal G_ik, and the beat k . nu comes from the
+    harmonics |k_i| of each, so it can move the rates by about max |G_ik| prod_i r_i^|k_i|
+    (i, k slipping).  Only beats that could move U_hat by more than BEAT_SIGNIFICANCE times the
+    tolerance must be resolved (at high f, r is small and high orders vanish; weak helices barely
+    act on each other).
+    """
+    support = np.abs(combinations)
+    # a combination over a helix that does not slip duplicates a smaller one: skip it (0/1 sums, exact)
+    valid = _combine((~moving).astype(float), (support > 0).astype(float)) == 0
+    with np.errstate(invalid="ignore"):
+        beat = np.abs(_combine(np.where(moving, full, 0.0), combinations))
+        spread = _combine(np.where(moving, uncertainty, 0.0), support)
+    scale = np.abs(np.where(moving, full, 0.0)).max(axis=1)[:, None]
+    ratio = np.where(moving, own_gain / (frequency[:, None] + np.abs(full)), 1.0)
+    log_reach = _combine(np.log(np.clip(ratio, 1e-300, 1.0)), support)
+    reach = _row_dot(np.abs(propulsion), np.ones_like(full)) * coupling
+    with np.errstate(divide="ignore"):
+        significant = np.log(np.maximum(reach, 1e-300))[:, None] + log_reach > np.log(BEAT_SIGNIFICANCE * tolerance)
+    resolved = valid & significant & (beat > BEAT_CLEARANCE * spread) & (beat > 1e-8 * scale)
+    return np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf)
+
+
+class _Batch:
+    """RK4 state and window sums of the cases still running; compacted as cases finish.
+
+    Every quantity is per case (row): a case's arithmetic never mixes with another's, so its
+    result does not depend on which cases share the batch.
+    """
+
+    def __init__(self, gain, correction, propulsion, response, mask, frequency, stiffness, rate_bound, dt, window,
+                 lock_threshold, index):
         count, width = propulsion.shape
+        self.response = response
+        self.stiffness, self.rate_bound = stiffness, rate_bound
         self.gain, self.correction = gain, correction
         self.propulsion, self.mask, self.frequency = propulsion, mask, frequency
         self.dt, self.window, self.lock_threshold, self.index = dt, window, lock_threshold, index
         self.drive = np.where(mask, frequency[:, None], 0.0)  # padded slots stay still
+        self.helices = mask.sum(axis=1)  # real helices come first, padded slots after
         self.own_gain = np.where(mask, gain - correction * propulsion * gain, 1.0)  # G_jj
         self.time = np.zeros(count)
         self.phase = np.zeros((count, width))  # every helix starts aligned with the field
-        self.rate = self.rhs(self.phase)
+        self.rate = self.drive.copy()  # dphi/dtau at phi = 0
         self.window_level = np.zeros((count, width))
         self.steps = np.zeros(count, dtype=np.int64)
         self.window_start = WARM * window  # let the transient go first
-        self.full_sum, self.half_sum = np.zeros((count, width)), np.zeros((count, width))
-        self.full_weight, self.half_weight = np.zeros(count), np.zeros(count)
+        self.sums = np.zeros((count, 3, width))  # weighted increments: whole window, first, second half
+        self.weights = np.zeros((count, 3))
+        # the shadow: the same case at twice the step, for Richardson's estimate of the step's bias
+        self.shadow_phase, self.shadow_rate = self.phase.copy(), self.rate.copy()
+        self.shadow_sum, self.shadow_weight = np.zeros((count, width)), np.zeros(count)
 
-    def rhs(self, phase):
-        return phase_rates(self.gain, self.correction, self.propulsion, self.drive, phase)
-
-    def restart(self, which, factor):
-        """Start a new window ``factor`` (scalar or per case) times longer for the cases in ``which``."""
-        self.window = np.where(which, factor * self.window, self.window)
+    def restart(self, which, window, dt):
+        """Start a new window of length ``window`` with step ``dt`` for the cases in ``which``; the
+        shadow starts again from the main trajectory."""
+        self.window = np.where(which, window, self.window)
         self.window_start = np.where(which, self.time, self.window_start)
         self.window_level = np.where(which[:, None], self.level(), self.window_level)
-        for total in (self.full_sum, self.half_sum, self.full_weight, self.half_weight):
-            total[which] = 0
+        self.dt = np.where(which, dt, self.dt)
+        self.sums[which] = 0
+        self.weights[which] = 0
+        self.shadow_phase = np.where(which[:, None], self.phase, self.shadow_phase)
+        self.shadow_rate = np.where(which[:, None], self.rate, self.shadow_rate)
+        self.shadow_sum[which] = 0
+        self.shadow_weight[which] = 0
 
     def level(self):
         """Lag phases in whole turns: their change over a window counts the slips in it."""
@@ -147,35 +255,25 @@ class _Batch:
     def keep(self, which):
         for name, value in list(vars(self).items()):
             if isinstance(value, np.ndarray) and value.shape[:1] == which.shape:
-                setattr(self, name, value[which])
+                setattr(self, name, np.ascontiguousarray(value[which]))
 
-    def advance(self, steps: int):
-        """``steps`` classic RK4 steps for every case, accumulating the window sums."""
-        dt = self.dt[:, None]
-        for _ in range(steps):
-            phase, rate = self.phase, self.rate
-            k2 = self.rhs(phase + 0.5 * dt * rate)
-            k3 = self.rhs(phase + 0.5 * dt * k2)
-            k4 = self.rhs(phase + dt * k3)
-            increment = dt / 6.0 * (rate + 2.0 * k2 + 2.0 * k3 + k4)
-            self.phase = phase + increment
-            self.rate = self.rhs(self.phase)
-            # weight each step's own increment (not the right-hand side at a point): a locked
-            # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
-            offset = (self.time + 0.5 * self.dt - self.window_start) / self.window
-            self.time = self.time + self.dt
-            full, half = bump(offset), bump(2.0 * offset - 1.0)
-            self.full_sum += full[:, None] * increment
-            self.half_sum += half[:, None] * increment
-            self.full_weight += full
-            self.half_weight += half
-        self.steps += steps
+    def advance(self, max_steps: int):
+        """Every case to the end of its window (see :func:`coupled_kernel.advance`)."""
+        # imported here: numba costs its import only to processes that average the coupled model
+        from tugwar_ros.model.coupled_kernel import advance
 
-    def verdict(self, min_cycles: int):
-        """Lag-rate estimates (full window, second half) and whether the window may be trusted."""
+        advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
+                 self.window, self.time, self.phase, self.rate, self.shadow_phase, self.shadow_rate,
+                 self.sums, self.weights, self.shadow_sum, self.shadow_weight, self.steps, max_steps)
+
+    def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):
+        """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the
+        window the slowest resolved beat asks for."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            full = self.full_sum / (self.full_weight * self.dt)[:, None]
-            half = self.half_sum / (self.half_weight * self.dt)[:, None]
+            full, first, second = (self.sums / (self.weights * self.dt[:, None])[:, :, None]).transpose(1, 0, 2)
+        # The two halves are averaged independently; their difference bounds the error of each,
+        # and the whole-window average converges faster than either (Birkhoff weighting).
+        uncertainty = np.abs(first - second)
         crossings = np.abs(self.level() - self.window_level)
         slipped = crossings >= min_cycles
         # A helix that did not slip is either locked or crawling through a slip bottleneck.  In
@@ -195,17 +293,24 @@ class _Batch:
             np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * np.abs(full)) <= self.lock_threshold)
         locked = locked | harmless
         trusted = np.all(~self.mask | slipped | locked, axis=1)
-        # Two helices slipping at different mean rates beat at their difference frequency; the
-        # average has converged only over several beat periods.  Rates equal to rounding are
-        # mutually locked and do not beat.
+        # the beats between the helices that slip (see _slowest_beat)
         moving = self.mask & ~locked
-        with np.errstate(invalid="ignore"):
-            beat = np.abs(full[:, :, None] - full[:, None, :])
-        scale = np.abs(full).max(axis=1)[:, None, None]
-        beating = moving[:, :, None] & moving[:, None, :] & (beat > 1e-7 * scale)
-        slowest_beat = np.where(beating, beat, np.inf).min(axis=(1, 2))
+        pairs = moving[:, :, None] & moving[:, None, :] & ~np.eye(moving.shape[1], dtype=bool)
+        coupling = np.where(pairs, np.abs(self.response), 0.0).max(axis=(1, 2), initial=0.0)
+        slowest_beat = np.full(full.shape[0], np.inf)
+        for block in range(0, full.shape[0], VERDICT_BLOCK):  # bounded memory: (block, K) at a time
+            rows = slice(block, block + VERDICT_BLOCK)
+            slowest_beat[rows] = _slowest_beat(full[rows], uncertainty[rows], moving[rows], self.own_gain[rows],
+                                               self.frequency[rows], self.propulsion[rows], coupling[rows],
+                                               combinations, tolerance)
         needed = BEAT_CYCLES * TWO_PI / slowest_beat
-        return full, half, trusted, needed
+        # RK4's bias of a mean rate goes as dt^4 (measured: halving the step divides it by 16), so
+        # the shadow at 2 dt has 16 times the bias b of the main run: shadow - full = 15 b
+        # (Richardson's estimate of b)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            shadow = self.shadow_sum / (self.shadow_weight * 2.0 * self.dt)[:, None]
+        bias = (shadow - full) / 15.0
+        return full, uncertainty, bias, trusted, needed
 
 
 def coupled_velocity(
@@ -216,7 +321,6 @@ def coupled_velocity(
     step: float = 0.8,
     min_cycles: int = 4,
     max_steps: int = 200_000,
-    chunk: int = 16,
 ) -> CoupledResult:
     """<U_hat> of the coupled model (Eqs 18, 23) for every motor at every frequency.
 
@@ -224,10 +328,11 @@ def coupled_velocity(
         coefficients: the batch of motors (:func:`~tugwar_ros.model.coefficients.motor_coefficients`).
         frequencies: nondimensional frequencies f = omega_h / Omega, any sign, shape (F,).
         tolerance: target absolute error in U_hat per case.
-        step: RK4 step as the largest phase advance per step, rad.
+        step: first RK4 step as the largest phase advance per step, rad (at most ``MAX_ADVANCE``);
+            later windows aim their step at a bias of a quarter of the tolerance.
         min_cycles: slip cycles a slipping helix must complete in an accepted window.
-        max_steps: per case; a case still open then is returned with ``converged`` False.
-        chunk: steps between convergence checks.
+        max_steps: RK4 steps per case (the shadow's come on top, half as many); a window that
+            would not fit is not started, and the case is returned with ``converged`` False.
 
     Returns:
         :class:`CoupledResult`.  U(-f) = -U(f) holds exactly: each |f| is integrated once.
@@ -236,6 +341,11 @@ def coupled_velocity(
     if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
         raise ValueError("frequencies must be a one-dimensional array of finite numbers")
     motors, width = coefficients.propulsion.shape
+    if width > MAX_HELICES:
+        raise TugwarInputError(f"coupled model: a motor has {width} helices; allowed: at most {MAX_HELICES} "
+                               "(or --model decoupled)")
+    if not np.array_equal(coefficients.mask, np.arange(width) < coefficients.mask.sum(axis=1, keepdims=True)):
+        raise ValueError("coefficients.mask must list each motor's helices first and its padded slots after")
     shape = (motors, frequencies.size)
     motor_of, frequency_of = (a.ravel() for a in np.meshgrid(np.arange(motors), np.arange(frequencies.size),
                                                               indexing="ij"))
@@ -269,32 +379,57 @@ def coupled_velocity(
     beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
     beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
     window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
-    rate_bound = magnitude + np.abs(response).sum(axis=2).max(axis=1)
+    stiffness = _last_axis_sum(np.abs(response)).max(axis=1)
+    rate_bound = magnitude + stiffness
+    dt = np.minimum(step, MAX_ADVANCE) / rate_bound
+    window = np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM))  # the first window fits the budget
     lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
-    batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, mask,
-                   magnitude, step / rate_bound, window, lock_threshold, index)
+    batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, response, mask,
+                   magnitude, stiffness, rate_bound, dt, window, lock_threshold, index)
 
+    combinations = combination_vectors(width)
     while batch.index.size:
-        batch.advance(chunk)
-        window_over = batch.time >= batch.window_start + batch.window
-        if not window_over.any():
-            continue
-        full, half, trusted, needed = batch.verdict(min_cycles)
-        velocity = np.einsum("bn,bn->b", batch.propulsion, batch.frequency[:, None] - full)
-        error = np.abs(np.einsum("bn,bn->b", batch.propulsion, full - half))
+        batch.advance(max_steps)  # every case is at the end of its window now (or out of steps)
+        full, uncertainty, bias, trusted, needed = batch.verdict(min_cycles, combinations, tolerance)
+        # the reported rates are Richardson-extrapolated (the dt^4 bias removed); the error
+        # estimate still counts the bias of the un-extrapolated run in full
+        rates = full - bias
+        velocity = _row_dot(batch.propulsion, batch.frequency[:, None] - rates)
+        # each helix's rate uncertainty counts in full: rates that err together (a mutual lock)
+        # must not cancel in the estimate
+        averaging_error = _row_dot(np.abs(batch.propulsion), uncertainty)
+        step_error = _row_dot(np.abs(batch.propulsion), np.abs(bias))
+        error = averaging_error + step_error
         long_enough = batch.window >= needed
-        passed = window_over & trusted & long_enough & (error <= tolerance)
-        exhausted = window_over & ~passed & (batch.steps >= max_steps)
+        passed = trusted & long_enough & (error <= tolerance)
+        # the next window: twice as long, or as long as the slowest beat asks if that fits the
+        # budget (a beat read off rates that are still converging, a weak helix still settling into
+        # a lock with a strong one, may vanish in a longer window: only doubling finds out)
+        beat_fits = batch.steps + needed / batch.dt <= max_steps
+        next_window = np.where(trusted & beat_fits, np.clip(needed, 2.0 * batch.window, 64.0 * batch.window),
+                               2.0 * batch.window)
+        # The step of the next window: the bias goes as dt^4, so aim it at a quarter of the
+        # tolerance, within two limits: the shadow's 2 dt times the stiffness (Gershgorin's bound
+        # on the Jacobian of Eq 18) stays inside RK4's stability interval (2.78), and no step
+        # advances a phase by more than MAX_ADVANCE rad.  Halve a step whose bias alone took half
+        # the tolerance.
+        with np.errstate(divide="ignore"):
+            aim = np.clip((0.25 * tolerance / step_error) ** 0.25, 0.5, 4.0)
+        limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / batch.rate_bound)
+        next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
+        next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
+        fits = batch.steps + next_window / next_dt + 2.0 <= max_steps
+        exhausted = ~passed & (~fits | (batch.steps >= max_steps))
         done = passed | exhausted
         if done.any():
             target = batch.index[done]
             flat["velocity"][target] = velocity[done]
-            flat["error"][target] = np.where(trusted[done], error[done], np.inf)
+            honest = trusted[done] & long_enough[done]
+            flat["error"][target] = np.where(honest, error[done], np.inf)
             flat["steps"][target] = batch.steps[done]
             flat_converged[target] = passed[done]
-            flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - full[done], 0.0)
-        again = window_over & ~done
-        batch.restart(again, np.clip(needed / batch.window, 2.0, 64.0))
+            flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - rates[done], 0.0)
+        batch.restart(~done, next_window, next_dt)
         if done.any():
             batch.keep(~done)
 
