@@ -44,6 +44,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-websockets</test_depend>
+  <test_depend>python3-ruff-pip</test_depend>  <!-- the linter of test/test_lint.py, as ament_flake8 is for other packages -->
 
   <export>
     <build_type>ament_python</build_type>

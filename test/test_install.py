@@ -43,7 +43,7 @@ def package_xml_depends(kind: str) -> set[str]:
 # rosdep keys of PyPI distributions: python3-<name>, except these; and pip keys (python3-<name>-pip,
 # rosdep's convention) for what no Debian/Ubuntu release packages
 ROSDEP_KEY_NAMES = {"pyyaml": "yaml"}
-PIP_ONLY = {"mcap", "mcap-ros2-support", "foxglove-sdk"}
+PIP_ONLY = {"mcap", "mcap-ros2-support", "foxglove-sdk", "ruff"}
 
 
 def rosdep_key(requirement: str) -> str:
