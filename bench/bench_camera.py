@@ -22,10 +22,10 @@ import time
 
 import numpy as np
 
-from tugwar_ros.io.lab_file import lab_from_mapping
+from tugwar_ros.io.lab_file import lab_fleet, lab_from_mapping
 from tugwar_ros.io.paths import motor_directory
 from tugwar_ros.model import fleet as fleet_module
-from tugwar_ros.model.fleet import FieldHistory, Fleet
+from tugwar_ros.model.fleet import FieldHistory
 
 FREQUENCY, FIELD, SAMPLE, TICK = 4.0, 0.005, 0.005, 0.2  # Hz, T, s, s
 
@@ -80,7 +80,7 @@ def run_fleet(lab, seconds: float, guarded: bool) -> float:
         fleet_module.usable_field = lambda phase, amplitude: (phase, amplitude, 0)
         fleet_module.keep_finite = lambda angle, previous: (angle, 0)
     try:
-        fleet, step = Fleet(lab), 0.004
+        fleet, step = lab_fleet(lab), 0.004
         steps = int(round(TICK / step))
         start = time.perf_counter()
         for tick in range(int(round(seconds / TICK))):

@@ -249,7 +249,7 @@ def recorded(path, topic, message_type):
     """(log time s, publish time ns, message) of every recorded message on ``topic``, in log-time order."""
     from rclpy.serialization import deserialize_message
 
-    from tugwar_ros.io.mcap_reader import iter_messages
+    from tugwar_ros.recording.reader import iter_messages
 
     return [(m.log_time * 1e-9, m.publish_time, deserialize_message(m.data, message_type))
             for m in iter_messages(path, topics=[topic])]
@@ -436,7 +436,7 @@ def test_fleet_integrates_an_impossible_field_as_no_field_and_goes_on():
     bad_phase = good[0] + 2 * math.pi * 3.8 * 1.0
     bad_phase[5::13] = math.nan
     impossible = np.isnan(bad_phase) | (bad_amplitude != FIELD)
-    guarded, reference = Fleet(lab), Fleet(lab)
+    guarded, reference = lab_fleet(lab), lab_fleet(lab)
     for fleet, chunk in ((guarded, (bad_phase, bad_amplitude)),
                          (reference, (np.where(impossible, 0.0, bad_phase), np.where(impossible, 0.0, FIELD)))):
         fleet.advance(*good, step)
@@ -457,7 +457,7 @@ def test_fleet_state_stays_finite_when_an_absurd_lab_overflows():
     lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": 1e306, "reference_field": FIELD,
                             "fleet": [{"name": "a", "motor": str(MOTORS / "lab_mid.yaml"), "position": [0, 0, 0]}]},
                            "absurd")
-    fleet = Fleet(lab)
+    fleet = lab_fleet(lab)
     fleet.advance(np.linspace(0.0, 1.0, 21), np.full(21, FIELD), 0.004)
     assert np.all(np.isfinite(fleet.positions())) and np.all(np.isfinite(fleet.angle))
     assert fleet.held_motor_steps == 10
