@@ -27,7 +27,9 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/motors", glob("config/motors/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "tqdm", "mcap", "mcap-ros2-support"],
+    # distributed (dask.distributed): --workers / --scheduler sweeps, imported only when asked for
+    install_requires=["setuptools", "numpy", "scipy", "pyyaml", "matplotlib", "tqdm", "mcap", "mcap-ros2-support",
+                      "distributed"],
     extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="tugwar_ros developers",

@@ -165,8 +165,12 @@ class FigureData:
         return ["motor", "kind", "index", "frequency", "velocity"], rows
 
 
-def compute_figure(number: int, directory: Path | str | None = None) -> FigureData:
-    """Run the models for figure ``number``, reading its motors from ``directory`` (the shipped ones)."""
+def compute_figure(number: int, directory: Path | str | None = None, profile=velocity_profile) -> FigureData:
+    """Run the models for figure ``number``, reading its motors from ``directory`` (the shipped ones).
+
+    ``profile`` solves the coupled model: :func:`velocity_profile` or a look-alike such as
+    :class:`tugwar_ros.sweeps.ChunkedProfile`, which runs the figure's cases in chunks on a cluster.
+    """
     spec = FIGURES[number]
     directory = Path(directory) if directory is not None else motor_directory()
     motors = tuple(load_motor(directory / f"{name}.yaml") for name in spec.motors)
@@ -180,11 +184,11 @@ def compute_figure(number: int, directory: Path | str | None = None) -> FigureDa
         (motor,) = motors
         setup = spec.monte_carlo
         ensemble = monte_carlo(motor, frequencies, count=setup.count, error=setup.error, seed=setup.seed,
-                               model="coupled", tolerance=spec.tolerance)
+                               model="coupled", tolerance=spec.tolerance, profile=profile)
         coupled, error = ensemble.nominal[None, :], ensemble.errors
     else:
-        profile = velocity_profile(coefficients, frequencies, model="coupled", tolerance=spec.tolerance)
-        coupled, error = profile.velocity, profile.error
+        solved = profile(coefficients, frequencies, model="coupled", tolerance=spec.tolerance)
+        coupled, error = solved.velocity, solved.error
     return FigureData(spec, motors, frequencies, coupled, decoupled, error, points, crossovers, ensemble)
 
 

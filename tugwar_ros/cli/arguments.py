@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 
 import numpy as np
@@ -97,3 +98,54 @@ def load_motors(names: list[str]) -> list[Motor]:
                                    "allowed: distinct motor names")
         seen[motor.name] = name
     return motors
+
+
+def integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+
+
+def add_cluster_options(parser: argparse.ArgumentParser) -> None:
+    """--workers / --scheduler (one or neither), --dashboard, --chunk-cases, --connect-timeout."""
+    group = parser.add_argument_group(
+        "cluster (dask.distributed; results are byte-identical to a run without these options)")
+    where = group.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=integer, metavar="N",
+                       help="run the cases in chunks on an embedded local cluster of N worker processes "
+                            "(listening on 127.0.0.1 only)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run the cases in chunks on the existing dask cluster at ADDRESS, e.g. "
+                            "tcp://10.0.0.5:8786 (its workers need this tugwar_ros installed)")
+    group.add_argument("--dashboard", action="store_true",
+                       help="with --workers: serve the dask dashboard on 127.0.0.1:8787 (needs bokeh)")
+    group.add_argument("--chunk-cases", type=integer, default=None, metavar="C",
+                       help="cases (motors x frequencies) per chunk (default: 256)")
+    group.add_argument("--connect-timeout", type=finite_float, default=None, metavar="SECONDS",
+                       help="with --scheduler: how long to wait for the scheduler and a worker (default: 10)")
+
+
+@contextlib.contextmanager
+def cluster_profile(args, label: str = "chunks"):
+    """The velocity_profile to use: the plain one without --workers/--scheduler (Dask never
+    imported), else a chunked one on the cluster, closed when the block ends."""
+    clustered = args.workers is not None or args.scheduler is not None
+    if not clustered:
+        for option, value in (("--dashboard", args.dashboard or None), ("--chunk-cases", args.chunk_cases),
+                              ("--connect-timeout", args.connect_timeout)):
+            if value is not None:
+                raise TugwarInputError(f"{option} applies to a cluster run only; allowed with --workers N "
+                                       "or --scheduler ADDRESS")
+        from tugwar_ros.model import velocity_profile
+
+        yield velocity_profile
+        return
+    from tugwar_ros import sweeps
+
+    with sweeps.open_sweep(
+            workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard,
+            connect_timeout=args.connect_timeout if args.connect_timeout is not None else sweeps.CONNECT_TIMEOUT,
+            chunk_cases=args.chunk_cases if args.chunk_cases is not None else sweeps.DEFAULT_CHUNK_CASES,
+            label=label) as solve:
+        yield solve

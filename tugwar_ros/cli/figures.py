@@ -6,6 +6,7 @@ import sys
 import time
 from pathlib import Path
 
+from tugwar_ros.cli.arguments import add_cluster_options, cluster_profile
 from tugwar_ros.errors import TugwarInputError
 
 
@@ -23,6 +24,7 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="directory to write into (created if missing)")
     parser.add_argument("--only", metavar="N,N,...",
                         help=f"regenerate only these figures, comma-separated (from {numbers}; default: all)")
+    add_cluster_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -42,11 +44,13 @@ def run(args) -> int:
 
     written = []
     start = time.perf_counter()
-    # each figure is one batched model call, so the bar advances a figure at a time
-    with tqdm(total=len(numbers), unit="figure", file=sys.stderr, disable=not sys.stderr.isatty()) as bar:
+    # each figure is one batched model call (on a cluster: in chunks, with a bar of their own
+    # under this one), so the bar advances a figure at a time
+    with tqdm(total=len(numbers), unit="figure", file=sys.stderr, disable=not sys.stderr.isatty()) as bar, \
+            cluster_profile(args) as solve:
         for number in numbers:
             bar.set_description(f"Fig. {number}")
-            data = compute_figure(number)
+            data = compute_figure(number, profile=solve)
             if data.unconverged:
                 tqdm.write(f"tugwar figures: warning: Fig. {number}: {data.unconverged} of {data.error.size} "
                            f"coupled averages missed the tolerance {data.spec.tolerance:g}", file=sys.stderr)

@@ -4,8 +4,16 @@ from __future__ import annotations
 
 import sys
 
-from tugwar_ros.cli.arguments import (add_frequency_grid, add_model_options, finite_float, frequency_grid,
-                                      load_motors, solver_options)
+from tugwar_ros.cli.arguments import (
+    add_cluster_options,
+    add_frequency_grid,
+    add_model_options,
+    cluster_profile,
+    finite_float,
+    frequency_grid,
+    load_motors,
+    solver_options,
+)
 from tugwar_ros.cli.output import csv_text, emit, json_text
 from tugwar_ros.model import monte_carlo
 
@@ -23,6 +31,7 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=int, required=True, metavar="S", help="random seed (reproducible)")
     add_frequency_grid(parser)
     add_model_options(parser, tolerance=5e-4, plot_help="also plot every realization to this PNG")
+    add_cluster_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -30,7 +39,10 @@ def run(args) -> int:
     solver = solver_options(args)
     (motor,) = load_motors([args.motor])
     frequencies = frequency_grid(args)
-    result = monte_carlo(motor, frequencies, count=args.count, error=args.error, seed=args.seed, **solver)
+    # the realizations are drawn here, once; only their solving goes to the cluster
+    with cluster_profile(args) as solve:
+        result = monte_carlo(motor, frequencies, count=args.count, error=args.error, seed=args.seed,
+                             profile=solve, **solver)
     if args.format == "csv":
         text = csv_text(["frequency", "design", "mean", "spread", "wrong_way_fraction"],
                         [frequencies, result.nominal, result.mean, result.spread, result.wrong_way])

@@ -4,10 +4,17 @@ from __future__ import annotations
 
 import sys
 
-
-from tugwar_ros.cli.arguments import add_frequency_grid, add_model_options, frequency_grid, load_motors, solver_options
+from tugwar_ros.cli.arguments import (
+    add_cluster_options,
+    add_frequency_grid,
+    add_model_options,
+    cluster_profile,
+    frequency_grid,
+    load_motors,
+    solver_options,
+)
 from tugwar_ros.cli.output import csv_text, emit, json_text
-from tugwar_ros.model import motor_coefficients, transition_points, velocity_profile
+from tugwar_ros.model import motor_coefficients, transition_points
 
 
 def register(subparsers) -> None:
@@ -19,6 +26,7 @@ def register(subparsers) -> None:
                         help="motor files, or names of shipped motors (fig5, fig6, ...)")
     add_frequency_grid(parser)
     add_model_options(parser, tolerance=2e-4, plot_help="also plot the profiles to this PNG")
+    add_cluster_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -27,7 +35,8 @@ def run(args) -> int:
     motors = load_motors(args.motors)
     frequencies = frequency_grid(args)
     coefficients = motor_coefficients(motors)
-    profile = velocity_profile(coefficients, frequencies, **solver)
+    with cluster_profile(args) as solve:  # velocity_profile itself unless --workers / --scheduler
+        profile = solve(coefficients, frequencies, **solver)
     if not profile.converged.all():
         bad = frequencies[~profile.converged.all(axis=0)]
         print(f"tugwar profile: warning: {int((~profile.converged).sum())} averages did not converge "

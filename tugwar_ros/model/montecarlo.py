@@ -60,8 +60,12 @@ class MonteCarloResult:
 
 
 def monte_carlo(motor: Motor, frequencies, *, count: int, error: float, seed: int,
-                model: str = "coupled", **solver) -> MonteCarloResult:
-    """Fig. 8's experiment: ``count`` seeded realizations of ``motor`` across ``frequencies``."""
+                model: str = "coupled", profile=velocity_profile, **solver) -> MonteCarloResult:
+    """Fig. 8's experiment: ``count`` seeded realizations of ``motor`` across ``frequencies``.
+
+    The realizations are drawn here, once, before ``profile`` (a :func:`velocity_profile`
+    look-alike, e.g. :class:`tugwar_ros.sweeps.ChunkedProfile` on a cluster) solves them.
+    """
     rng = np.random.default_rng(seed)
     realizations = fabricate(motor, count, error, rng)
     everyone = dataclasses.replace(
@@ -70,14 +74,14 @@ def monte_carlo(motor: Motor, frequencies, *, count: int, error: float, seed: in
            for name in ("chirality",) + DESIGN_FEATURES + ("drag", "mask")},
         drag_ratio=np.concatenate([[motor.drag_ratio], realizations.drag_ratio]),
     )
-    profile = velocity_profile(compute_coefficients(everyone), frequencies, model=model, **solver)
-    nominal, velocities = profile.velocity[0], profile.velocity[1:]
+    solved = profile(compute_coefficients(everyone), frequencies, model=model, **solver)
+    nominal, velocities = solved.velocity[0], solved.velocity[1:]
     return MonteCarloResult(
-        frequencies=profile.frequencies,
+        frequencies=solved.frequencies,
         velocities=velocities,
         nominal=nominal,
         mean=velocities.mean(axis=0),
         spread=velocities.std(axis=0),
         wrong_way=(velocities * nominal < 0).mean(axis=0),
-        errors=profile.error[1:],
+        errors=solved.error[1:],
     )

@@ -1,0 +1,99 @@
+"""Benchmark: a sweep in chunks on a local dask cluster, 2 workers against 1, same run.
+
+The sweep: a seeded random motor family (2-4 helices; pitch 0.3-1.2 rad, turns 1-16, radius
+0.3-2, magnetization 0.3-15 drawn log-uniformly, so weak helices are common; random chirality),
+each motor at FREQUENCIES evenly spaced nondimensional frequencies up to 1.5 x its own top
+step-out frequency (Eq 28), coupled model.  Every motor's grid is cut by
+``tugwar_ros.sweeps.plan_chunks``; all chunks of all motors go to the cluster at once.
+
+Prints, all measured in this run:
+  - serial: every chunk in this process, one after another (the baseline), and the same cases
+    unchunked (one velocity_profile call per motor), which must give the same bytes;
+  - the same chunks on a local cluster of 1 worker and of 2 workers (cluster start-up reported
+    apart), whether each gives the serial bytes, and the speed-up of 2 workers over 1.
+
+Usage: python bench/bench_sweeps.py [--motors 12] [--frequencies 12] [--chunk-cases 3] [--seed 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from tugwar_ros.model import Helix, Motor, motor_coefficients, velocity_profile
+from tugwar_ros.sweeps import DaskRunner, open_cluster, plan_chunks, select_rows, serial_runner
+
+
+def random_family(count: int, rng: np.random.Generator) -> list[Motor]:
+    motors = []
+    for k in range(count):
+        helices = [Helix(chirality=int(rng.choice([-1, 1])), pitch_angle=float(rng.uniform(0.3, 1.2)),
+                         turns=float(rng.uniform(1.0, 16.0)), radius=float(rng.uniform(0.3, 2.0)),
+                         magnetization=float(np.exp(rng.uniform(np.log(0.3), np.log(15.0)))))
+                   for _ in range(int(rng.integers(2, 5)))]
+        motors.append(Motor(name=f"family_{k}", helices=tuple(helices)))
+    return motors
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--motors", type=int, default=12, help="motors in the family (default 12)")
+    parser.add_argument("--frequencies", type=int, default=12, help="frequencies per motor (default 12)")
+    parser.add_argument("--chunk-cases", type=int, default=3, help="cases per chunk (default 3)")
+    parser.add_argument("--tolerance", type=float, default=1e-3, help="coupled model tolerance (default 1e-3)")
+    parser.add_argument("--seed", type=int, default=3)
+    args = parser.parse_args()
+
+    motors = random_family(args.motors, np.random.default_rng(args.seed))
+    coefficients = motor_coefficients(motors)
+    top = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0).max(axis=1)
+    fractions = np.linspace(1.5 / args.frequencies, 1.5, args.frequencies)
+    solver = {"tolerance": args.tolerance}
+    problems, tasks = [], []
+    for row in range(len(motors)):
+        one = select_rows(coefficients, np.array([row]))
+        frequencies = fractions * top[row]
+        problems.append((one, frequencies))
+        tasks += [(one, frequencies[chunk.columns], "coupled", solver)
+                  for chunk in plan_chunks(1, frequencies.size, args.chunk_cases)]
+    cases = len(motors) * args.frequencies
+    print(f"random family (seed {args.seed}): {len(motors)} motors, "
+          f"{sum(m.helix_count for m in motors)} helices, top step-out frequencies "
+          f"{top.min():.2f}..{top.max():.2f}; {args.frequencies} frequencies each up to 1.5 x its top "
+          f"= {cases} cases in {len(tasks)} chunks of <= {args.chunk_cases}, coupled model, "
+          f"tolerance {args.tolerance:g}")
+
+    start = time.perf_counter()
+    serial = serial_runner(tasks)
+    serial_time = time.perf_counter() - start
+    reference = b"".join(np.asarray(part).tobytes() for answer in serial for part in answer)
+    print(f"  serial, chunk after chunk in this process: {serial_time:8.2f} s")
+    start = time.perf_counter()
+    whole = [velocity_profile(one, frequencies, **solver) for one, frequencies in problems]
+    whole_time = time.perf_counter() - start
+    chunked = np.concatenate([answer[0] for answer in serial], axis=1).ravel()
+    unchunked = np.concatenate([profile.velocity for profile in whole], axis=1).ravel()
+    same = "same bytes" if chunked.tobytes() == unchunked.tobytes() else "DIFFERENT bytes"
+    print(f"  serial, unchunked (one call per motor):     {whole_time:8.2f} s  ({same} as chunked)")
+
+    times = {}
+    for workers in (1, 2):
+        start = time.perf_counter()
+        with open_cluster(workers=workers) as client:
+            ready = time.perf_counter()
+            answers = DaskRunner(client, progress=False)(tasks)
+            times[workers] = time.perf_counter() - ready
+        closed = time.perf_counter()
+        got = b"".join(np.asarray(part).tobytes() for answer in answers for part in answer)
+        same = "same bytes as serial" if got == reference else "DIFFERENT bytes from serial"
+        print(f"  local cluster, {workers} worker{'s' if workers > 1 else ' '}:             {times[workers]:8.2f} s  "
+              f"({same}; start-up {ready - start:.1f} s, shut-down {closed - ready - times[workers]:.1f} s)")
+    speed_up = times[1] / times[2]
+    print(f"  speed-up of 2 workers over 1: {speed_up:.2f}x (serial / 2 workers: {serial_time / times[2]:.2f}x)")
+    print(f"  goal (>= 1.6x): {'meets' if speed_up >= 1.6 else 'MISSES'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,304 @@
+"""Sweeps in chunks of cases, run one after another or on a ``dask.distributed`` cluster (no ROS).
+
+A sweep is a grid of cases, (motors or realizations) x frequencies.  :class:`ChunkedProfile` is
+a drop-in for :func:`~tugwar_ros.model.profile.velocity_profile`: it cuts the grid into chunks,
+hands them to a runner (serial, or a Dask client) and puts the answers back in place.  Everything
+that decides a result happens on the caller's side and depends only on the grid:
+
+- the cases (for a Monte Carlo, the realizations, drawn once from the seed) are fixed before any
+  chunk is cut, and every chunk carries its own rows of the coefficients;
+- the chunks come from :func:`plan_chunks`, a function of the grid's shape and the chunk size
+  alone (not of the number of workers): motor rows in contiguous blocks, frequency columns dealt
+  out round-robin, so that every chunk gets a mix of cheap and slow frequencies;
+- the answers are gathered in chunk order and written into their (row, column) slots.
+
+So a chunked sweep prints the same bytes as an unchunked one as long as a case's result does not
+depend on the other cases of its batch, which the coupled model guarantees (every case has its own
+step, window and convergence test).
+
+Dask is imported only by :func:`open_cluster`: without a cluster nothing here touches it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import importlib.metadata
+import importlib.util
+import math
+import os
+import re
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.coefficients import MotorCoefficients
+from tugwar_ros.model.profile import Profile, velocity_profile
+
+DEFAULT_CHUNK_CASES = 256
+MAX_CHUNK_CASES = 1_000_000
+CONNECT_TIMEOUT = 10.0  # s, default for reaching an existing scheduler
+MAX_CONNECT_TIMEOUT = 300.0
+LOOPBACK = "127.0.0.1"
+DASHBOARD_ADDRESS = f"{LOOPBACK}:8787"
+SCHEMES = ("tcp", "tls", "ws", "wss")  # what a remote dask scheduler listens on
+
+
+def machine_cores() -> int:
+    """Cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def max_workers() -> int:
+    """A local cluster's largest size: 4 worker processes per core (more only thrash)."""
+    return 4 * machine_cores()
+
+
+# ---------------------------------------------------------------------------------------------
+# chunks
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One chunk of a sweep: the cases ``rows`` x ``columns`` of the grid (index arrays)."""
+
+    rows: np.ndarray
+    columns: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return self.rows.size * self.columns.size
+
+
+def validate_chunk_cases(chunk_cases) -> int:
+    if isinstance(chunk_cases, bool) or not isinstance(chunk_cases, int | np.integer) \
+            or not 1 <= chunk_cases <= MAX_CHUNK_CASES:
+        raise TugwarInputError(f"--chunk-cases = {chunk_cases!r} is out of range; allowed: an integer "
+                               f"1..{MAX_CHUNK_CASES}")
+    return int(chunk_cases)
+
+
+def plan_chunks(motors: int, frequencies: int, chunk_cases: int = DEFAULT_CHUNK_CASES) -> tuple[Chunk, ...]:
+    """Cut a ``motors`` x ``frequencies`` grid into chunks of at most ``chunk_cases`` cases.
+
+    The frequencies are dealt round-robin into ceil(F / chunk_cases) groups (group g: columns
+    g, g + G, g + 2G, ...), since a case's cost depends mostly on its frequency (slow near the
+    critical frequencies); each group then takes as many consecutive motor rows as fit.  The plan
+    depends on nothing else, so it is the same on every run and with any number of workers.
+    """
+    chunk_cases = validate_chunk_cases(chunk_cases)
+    if motors < 1 or frequencies < 1:
+        return ()
+    groups = math.ceil(frequencies / chunk_cases)
+    per_group = math.ceil(frequencies / groups)
+    rows_per_chunk = max(1, chunk_cases // per_group)
+    chunks = []
+    for start in range(0, motors, rows_per_chunk):
+        rows = np.arange(start, min(start + rows_per_chunk, motors))
+        chunks += [Chunk(rows, np.arange(group, frequencies, groups)) for group in range(groups)]
+    return tuple(chunks)
+
+
+def select_rows(coefficients: MotorCoefficients, rows: np.ndarray) -> MotorCoefficients:
+    """The motors ``rows`` of a batch, padded width kept (every field is indexed by motor first)."""
+    return dataclasses.replace(coefficients, **{field.name: getattr(coefficients, field.name)[rows]
+                                                for field in dataclasses.fields(coefficients)})
+
+
+def solve_chunk(coefficients: MotorCoefficients, frequencies: np.ndarray, model: str, solver: dict):
+    """One chunk, on whichever process runs it: (velocity, error, converged) of its cases."""
+    profile = velocity_profile(coefficients, frequencies, model=model, **solver)
+    return profile.velocity, profile.error, profile.converged
+
+
+# A runner takes the chunks' argument tuples for solve_chunk and returns their answers in order.
+Runner = Callable[[Sequence[tuple]], Sequence[tuple]]
+
+
+def serial_runner(tasks: Sequence[tuple]) -> list[tuple]:
+    """Every chunk in this process, in order: what a cluster must reproduce byte for byte."""
+    return [solve_chunk(*task) for task in tasks]
+
+
+class ChunkedProfile:
+    """:func:`velocity_profile` computed in chunks of at most ``chunk_cases`` cases by ``runner``."""
+
+    def __init__(self, runner: Runner = serial_runner, chunk_cases: int = DEFAULT_CHUNK_CASES):
+        self.runner = runner
+        self.chunk_cases = validate_chunk_cases(chunk_cases)
+
+    def __call__(self, coefficients: MotorCoefficients, frequencies, *, model: str = "coupled",
+                 **solver) -> Profile:
+        frequencies = np.asarray(frequencies, dtype=float)
+        motors = coefficients.propulsion.shape[0]
+        if frequencies.ndim != 1:
+            raise ValueError("frequencies must be a one-dimensional array")
+        chunks = plan_chunks(motors, frequencies.size, self.chunk_cases)
+        tasks = [(select_rows(coefficients, chunk.rows), frequencies[chunk.columns], model, solver)
+                 for chunk in chunks]
+        answers = self.runner(tasks) if tasks else []
+        shape = (motors, frequencies.size)
+        velocity, error = np.zeros(shape), np.zeros(shape)
+        converged = np.ones(shape, dtype=bool)
+        for chunk, (chunk_velocity, chunk_error, chunk_converged) in zip(chunks, answers, strict=True):
+            cells = np.ix_(chunk.rows, chunk.columns)
+            velocity[cells], error[cells], converged[cells] = chunk_velocity, chunk_error, chunk_converged
+        return Profile(frequencies, velocity, error, converged, model)
+
+
+# ---------------------------------------------------------------------------------------------
+# Dask
+
+
+class DaskRunner:
+    """Runs the chunks on a ``distributed.Client``, a progress bar over chunks on stderr."""
+
+    def __init__(self, client, progress: bool = True, label: str = "chunks"):
+        self.client, self.progress, self.label = client, progress, label
+
+    def __call__(self, tasks: Sequence[tuple]) -> list[tuple]:
+        from distributed import as_completed
+        from tqdm import tqdm
+
+        # pure=False: every call is its own set of tasks, even for equal arguments
+        futures = self.client.map(solve_chunk, *zip(*tasks), pure=False)
+        try:
+            with tqdm(total=len(futures), unit="chunk", desc=self.label, file=sys.stderr, leave=False,
+                      disable=not (self.progress and sys.stderr.isatty())) as bar:
+                for _ in as_completed(futures):
+                    bar.update()
+            return self.client.gather(futures)  # in chunk order, whatever order they finished in
+        finally:
+            self.client.cancel(futures)
+
+
+def validate_workers(workers) -> int:
+    limit = max_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or not 1 <= workers <= limit:
+        raise TugwarInputError(f"--workers = {workers!r} is out of range; allowed: an integer 1..{limit} "
+                               f"(4 per core, this machine has {machine_cores()})")
+    return int(workers)
+
+
+def validate_connect_timeout(seconds) -> float:
+    if not (isinstance(seconds, int | float) and 0 < seconds <= MAX_CONNECT_TIMEOUT):
+        raise TugwarInputError(f"--connect-timeout = {seconds!r} is out of range; allowed: "
+                               f"0 < seconds <= {MAX_CONNECT_TIMEOUT:g}")
+    return float(seconds)
+
+
+_ADDRESS = re.compile(r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):(?P<port>[0-9]{1,5})$")
+
+
+def validate_scheduler(address) -> str:
+    """'tcp://host:8786', 'host:8786' (tcp), tls://, ws://, wss:// -> the full address, or one line."""
+    allowed = f"SCHEME://HOST:PORT with SCHEME one of {', '.join(SCHEMES)} (default tcp), PORT 1..65535"
+    match = _ADDRESS.match(address.strip()) if isinstance(address, str) else None
+    if match is None:
+        raise TugwarInputError(f"--scheduler {address!r} is not a scheduler address; allowed: {allowed}")
+    scheme = match["scheme"] or "tcp"
+    if scheme not in SCHEMES or not 1 <= int(match["port"]) <= 65535:
+        raise TugwarInputError(f"--scheduler {address!r} is not a scheduler address; allowed: {allowed}")
+    return f"{scheme}://{match['host']}:{int(match['port'])}"
+
+
+def _check_workers(client, address: str, timeout: float) -> None:
+    """The cluster has a worker within ``timeout`` and every worker can import this package."""
+    from tugwar_ros import __version__
+
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except TimeoutError:
+        raise TugwarInputError(f"--scheduler {address}: no worker joined within {timeout:g} s; allowed: a "
+                               "scheduler with workers (or --connect-timeout longer)") from None
+    try:  # a callable of the standard library, so a worker without tugwar_ros can still answer
+        versions = client.run(importlib.metadata.version, "tugwar_ros")
+    except importlib.metadata.PackageNotFoundError:
+        raise TugwarInputError(f"--scheduler {address}: a worker has no tugwar_ros; allowed: workers with "
+                               f"tugwar_ros {__version__} installed") from None
+    other = {worker: version for worker, version in versions.items() if version != __version__}
+    if other:
+        worker, version = next(iter(other.items()))
+        raise TugwarInputError(f"--scheduler {address}: worker {worker} has tugwar_ros {version}; allowed: "
+                               f"tugwar_ros {__version__}, the version here (results must match a serial run)")
+
+
+def cluster_options(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
+                    connect_timeout: float = CONNECT_TIMEOUT) -> dict:
+    """The options of :func:`open_cluster`, checked (one line naming what is wrong) and normalized."""
+    if (workers is None) == (scheduler is None):
+        raise TugwarInputError("a cluster needs exactly one of --workers N and --scheduler ADDRESS")
+    if dashboard and workers is None:
+        raise TugwarInputError("--dashboard applies to the local cluster of --workers only; an existing "
+                               "cluster has its own dashboard")
+    if dashboard and importlib.util.find_spec("bokeh") is None:
+        raise TugwarInputError("--dashboard needs the bokeh package (pip install 'bokeh>=3.1'); allowed "
+                               "without it: --workers with no --dashboard")
+    return dict(workers=validate_workers(workers) if workers is not None else None,
+                scheduler=validate_scheduler(scheduler) if scheduler is not None else None,
+                dashboard=bool(dashboard), connect_timeout=validate_connect_timeout(connect_timeout))
+
+
+@contextlib.contextmanager
+def open_cluster(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
+                 connect_timeout: float = CONNECT_TIMEOUT) -> Iterator:
+    """A ``distributed.Client``: on an embedded local cluster of ``workers`` processes, or on the
+    existing cluster at ``scheduler``.  Closed (and the local cluster shut down) on exit.
+
+    The local cluster listens on 127.0.0.1 only, one thread per worker, and has no dashboard
+    unless ``dashboard`` (then on 127.0.0.1:8787, or a free port if that one is taken).
+    """
+    options = cluster_options(workers=workers, scheduler=scheduler, dashboard=dashboard,
+                              connect_timeout=connect_timeout)
+    workers, scheduler, timeout = options["workers"], options["scheduler"], options["connect_timeout"]
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    with contextlib.ExitStack() as stack:
+        if workers is not None:
+            cluster = stack.enter_context(LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, host=LOOPBACK,
+                dashboard_address=DASHBOARD_ADDRESS if dashboard else None, silence_logs=logging.ERROR))
+            client = stack.enter_context(Client(cluster))
+            if dashboard:
+                print(f"tugwar: dask dashboard at {cluster.dashboard_link}", file=sys.stderr)
+        else:
+            try:
+                client = Client(scheduler, timeout=timeout)
+            except OSError:
+                raise TugwarInputError(f"--scheduler {scheduler}: no dask scheduler answered within {timeout:g} s; "
+                                       "allowed: the address of a running dask scheduler") from None
+            stack.enter_context(client)
+            _check_workers(client, scheduler, timeout)
+        yield client
+
+
+@contextlib.contextmanager
+def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
+               connect_timeout: float = CONNECT_TIMEOUT, chunk_cases: int = DEFAULT_CHUNK_CASES,
+               progress: bool = True, label: str = "chunks") -> Iterator[Callable[..., Profile]]:
+    """A :func:`velocity_profile` look-alike on a cluster (see :func:`open_cluster`).
+
+    The options are checked at once; the cluster itself starts at the first call, so that input
+    the model rejects (checked before it solves anything) never waits for a cluster to start.
+    """
+    options = cluster_options(workers=workers, scheduler=scheduler, dashboard=dashboard,
+                              connect_timeout=connect_timeout)
+    chunk_cases = validate_chunk_cases(chunk_cases)
+    with contextlib.ExitStack() as stack:
+        opened: list[ChunkedProfile] = []
+
+        def solve(coefficients: MotorCoefficients, frequencies, **solver) -> Profile:
+            if not opened:
+                client = stack.enter_context(open_cluster(**options))
+                opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label), chunk_cases))
+            return opened[0](coefficients, frequencies, **solver)
+
+        yield solve
