@@ -1,0 +1,197 @@
+"""Sweeps in chunks: the plan, chunked == unchunked bytes, and the CLI on a real 2-worker dask cluster."""
+
+import socket
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tugwar_ros.cli.main import main
+from tugwar_ros.io.motor_file import load_motor
+from tugwar_ros.model import monte_carlo, motor_coefficients, velocity_profile
+from tugwar_ros.sweeps import ChunkedProfile, plan_chunks, serial_runner, validate_scheduler
+
+from conftest import MOTORS
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def children():
+    """Live child processes of this test process (a local cluster's workers would be some), but
+    multiprocessing's resource tracker: the first spawned process starts it, for the parent's life."""
+    import psutil
+
+    live = []
+    for child in psutil.Process().children(recursive=True):
+        try:
+            if child.status() != psutil.STATUS_ZOMBIE and "resource_tracker" not in " ".join(child.cmdline()):
+                live.append(child)
+        except psutil.NoSuchProcess:
+            pass
+    return live
+
+
+@pytest.mark.parametrize("motors, frequencies, chunk_cases", [(1, 1, 1), (1, 75, 16), (31, 75, 256), (7, 3, 5),
+                                                              (101, 200, 256), (4, 10, 1)])
+def test_plan_covers_every_case_once_within_the_chunk_size(motors, frequencies, chunk_cases):
+    chunks = plan_chunks(motors, frequencies, chunk_cases)
+    hits = np.zeros((motors, frequencies), dtype=int)
+    for chunk in chunks:
+        assert 1 <= chunk.size <= chunk_cases
+        hits[np.ix_(chunk.rows, chunk.columns)] += 1
+    assert (hits == 1).all()
+    again = plan_chunks(motors, frequencies, chunk_cases)
+    assert [(c.rows.tolist(), c.columns.tolist()) for c in again] == \
+        [(c.rows.tolist(), c.columns.tolist()) for c in chunks]
+
+
+def test_plan_deals_frequencies_round_robin():
+    chunks = plan_chunks(1, 10, 4)  # 3 groups: every chunk spans the band, cheap and slow frequencies mixed
+    assert [c.columns.tolist() for c in chunks] == [[0, 3, 6, 9], [1, 4, 7], [2, 5, 8]]
+
+
+def test_chunked_profile_gives_the_bytes_of_one_batch():
+    # fig5 has 2 helices, fig6 3: the padded width must stay that of the whole batch
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml"), load_motor(MOTORS / "fig6.yaml")])
+    frequencies = np.linspace(-9.0, 12.0, 23)
+    whole = velocity_profile(coefficients, frequencies, tolerance=1e-3)
+    for chunk_cases in (1, 5, 64):
+        chunked = ChunkedProfile(serial_runner, chunk_cases)(coefficients, frequencies, tolerance=1e-3)
+        for name in ("velocity", "error", "converged"):
+            assert getattr(chunked, name).tobytes() == getattr(whole, name).tobytes(), (name, chunk_cases)
+            assert getattr(chunked, name).dtype == getattr(whole, name).dtype
+
+
+def test_chunked_monte_carlo_draws_once_and_gives_the_same_bytes():
+    motor = load_motor(MOTORS / "fig8.yaml")
+    frequencies = np.linspace(0.5, 30.0, 9)
+    whole = monte_carlo(motor, frequencies, count=7, error=0.05, seed=4, tolerance=1e-3)
+    chunked = monte_carlo(motor, frequencies, count=7, error=0.05, seed=4, tolerance=1e-3,
+                          profile=ChunkedProfile(serial_runner, 4))
+    for name in ("velocities", "nominal", "mean", "spread", "wrong_way", "errors"):
+        assert getattr(chunked, name).tobytes() == getattr(whole, name).tobytes(), name
+
+
+def test_without_cluster_options_dask_is_never_imported(tmp_path):
+    code = f"""
+import sys
+from tugwar_ros.cli.main import main
+assert main(['profile', 'fig5', '--frequencies', '3,7']) == 0
+assert main(['montecarlo', 'fig8', '--count', '2', '--error', '0.05', '--seed', '1', '--frequencies', '4,20',
+             '--tolerance', '2e-3']) == 0
+assert main(['figures', '--out', {str(tmp_path)!r}, '--only', '5']) == 0
+loaded = sorted(name for name in sys.modules if name.split('.')[0] in ('dask', 'distributed'))
+print('LOADED', loaded)
+"""
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.splitlines()[-1] == "LOADED []"
+
+
+def closed_port() -> int:
+    """A loopback port nothing listens on (bound, then released)."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@pytest.mark.parametrize("options, expected", [
+    (["--workers", "0"], "--workers = 0 is out of range; allowed: an integer 1.."),
+    (["--workers", "10000"], "--workers = 10000 is out of range; allowed: an integer 1.."),
+    (["--scheduler", "not an address"], "--scheduler 'not an address' is not a scheduler address; allowed:"),
+    (["--scheduler", "tcp://127.0.0.1:99999"], "is not a scheduler address; allowed:"),
+    (["--scheduler", "udp://127.0.0.1:8786"], "is not a scheduler address; allowed:"),
+    (["--scheduler", "tcp://127.0.0.1:PORT", "--connect-timeout", "1"], "no dask scheduler answered within 1 s"),
+    (["--scheduler", "tcp://127.0.0.1:PORT", "--connect-timeout", "0"], "--connect-timeout = 0.0 is out of range"),
+    (["--scheduler", "tcp://127.0.0.1:PORT", "--dashboard"], "--dashboard applies to the local cluster"),
+    (["--workers", "2", "--chunk-cases", "0"], "--chunk-cases = 0 is out of range; allowed: an integer 1.."),
+    (["--chunk-cases", "8"], "--chunk-cases applies to a cluster run only"),
+    (["--connect-timeout", "3"], "--connect-timeout applies to a cluster run only"),
+])
+def test_bad_cluster_options_are_one_line_and_exit_2(capsys, options, expected):
+    options = [option.replace("PORT", str(closed_port())) for option in options]
+    code, out, err = run(capsys, "profile", "fig5", "--frequencies", "3,7", *options)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("tugwar profile: error: ") and expected in err, err
+    assert not children()
+
+
+def test_scheduler_addresses_are_normalized():
+    assert validate_scheduler("10.0.0.5:8786") == "tcp://10.0.0.5:8786"
+    assert validate_scheduler("tls://node-3.cluster:8786") == "tls://node-3.cluster:8786"
+    assert validate_scheduler("tcp://[::1]:8786") == "tcp://[::1]:8786"
+
+
+CASES = {
+    "profile": ["profile", "fig5", "fig6", "--range", "0.5", "12", "9", "--format", "json", "--tolerance", "1e-3"],
+    "montecarlo": ["montecarlo", "fig8", "--count", "5", "--error", "0.05", "--seed", "3", "--range", "1", "30", "6",
+                   "--tolerance", "2e-3", "--format", "json"],
+}
+
+
+@pytest.mark.parametrize("command", sorted(CASES))
+def test_workers_2_prints_the_serial_bytes(capsys, command):
+    code, serial, _ = run(capsys, *CASES[command])
+    assert code == 0
+    code, clustered, _ = run(capsys, *CASES[command], "--workers", "2", "--chunk-cases", "4")
+    assert code == 0
+    assert clustered == serial
+    assert not children(), "the local cluster's processes outlived the command"
+
+
+def test_figures_with_workers_2_write_the_serial_files(capsys, tmp_path):
+    code, serial_list, _ = run(capsys, "figures", "--out", str(tmp_path / "serial"), "--only", "5,8")
+    assert code == 0
+    code, cluster_list, _ = run(capsys, "figures", "--out", str(tmp_path / "cluster"), "--only", "5,8",
+                                "--workers", "2", "--chunk-cases", "700")
+    assert code == 0
+    names = sorted(path.name for path in (tmp_path / "serial").iterdir())
+    assert names == ["fig5.csv", "fig5.png", "fig5_points.csv", "fig8.csv", "fig8.png"]
+    assert sorted(path.name for path in (tmp_path / "cluster").iterdir()) == names
+    for name in names:
+        assert (tmp_path / "cluster" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
+    assert cluster_list.replace("cluster", "serial") == serial_list
+    assert not children()
+
+
+class FinishedTasks:
+    """A scheduler plugin that records the keys of the tasks that finished (reached memory)."""
+
+    name = "finished-tasks"
+
+    def __init__(self):
+        self.keys = []
+
+    def transition(self, key, start, finish, *args, **kwargs):
+        if finish == "memory":
+            self.keys.append(str(key))
+
+
+@pytest.fixture(scope="module")
+def existing_cluster():
+    """A 2-worker cluster started apart from the command, as a lab's cluster would be."""
+    from distributed import LocalCluster
+    from distributed.diagnostics.plugin import SchedulerPlugin
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        finished = type("Recorder", (FinishedTasks, SchedulerPlugin), {})()
+        cluster.scheduler.add_plugin(finished)
+        yield cluster, finished
+
+
+def test_scheduler_runs_the_chunks_on_an_existing_cluster(capsys, existing_cluster):
+    cluster, finished = existing_cluster
+    argv = CASES["profile"]
+    code, serial, _ = run(capsys, *argv)
+    assert code == 0
+    code, clustered, err = run(capsys, *argv, "--scheduler", cluster.scheduler_address, "--chunk-cases", "3")
+    assert code == 0 and clustered == serial, err
+    # 2 motors x 9 frequencies in chunks of <= 3 cases: 6 chunks ran on the cluster's workers
+    assert sum(key.startswith("solve_chunk-") for key in finished.keys) == 6, finished.keys
+    assert len(cluster.scheduler.workers) == 2  # the command closed its client, not the cluster
