@@ -12,7 +12,7 @@ Prints, all measured in this run:
   - the same chunks on a local cluster of 1 worker and of 2 workers (cluster start-up reported
     apart), whether each gives the serial bytes, and the speed-up of 2 workers over 1.
 
-Usage: python bench/bench_sweeps.py [--motors 12] [--frequencies 12] [--chunk-cases 3] [--seed 3]
+Usage: python bench/bench_sweeps.py [--motors 8] [--frequencies 4] [--chunk-cases 1] [--seed 4]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from tugwar_ros.model import Helix, Motor, motor_coefficients, velocity_profile
-from tugwar_ros.sweeps import DaskRunner, open_cluster, plan_chunks, select_rows, serial_runner
+from tugwar_ros.sweeps import DaskRunner, open_cluster, plan_chunks, select_rows
 
 
 def random_family(count: int, rng: np.random.Generator) -> list[Motor]:
@@ -39,11 +39,11 @@ def random_family(count: int, rng: np.random.Generator) -> list[Motor]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--motors", type=int, default=12, help="motors in the family (default 12)")
-    parser.add_argument("--frequencies", type=int, default=12, help="frequencies per motor (default 12)")
-    parser.add_argument("--chunk-cases", type=int, default=3, help="cases per chunk (default 3)")
+    parser.add_argument("--motors", type=int, default=8, help="motors in the family (default 8)")
+    parser.add_argument("--frequencies", type=int, default=4, help="frequencies per motor (default 4)")
+    parser.add_argument("--chunk-cases", type=int, default=1, help="cases per chunk (default 1)")
     parser.add_argument("--tolerance", type=float, default=1e-3, help="coupled model tolerance (default 1e-3)")
-    parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=4)
     args = parser.parse_args()
 
     motors = random_family(args.motors, np.random.default_rng(args.seed))
@@ -51,13 +51,24 @@ def main() -> None:
     top = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0).max(axis=1)
     fractions = np.linspace(1.5 / args.frequencies, 1.5, args.frequencies)
     solver = {"tolerance": args.tolerance}
-    problems, tasks = [], []
+    problems, tasks, placed = [], [], []  # placed: (motor, chunk) of each task
     for row in range(len(motors)):
         one = select_rows(coefficients, np.array([row]))
         frequencies = fractions * top[row]
         problems.append((one, frequencies))
-        tasks += [(one, frequencies[chunk.columns], "coupled", solver)
-                  for chunk in plan_chunks(1, frequencies.size, args.chunk_cases)]
+        for chunk in plan_chunks(1, frequencies.size, args.chunk_cases):
+            tasks.append((one, frequencies[chunk.columns], "coupled", solver))
+            placed.append((row, chunk))
+
+    def table(answers) -> bytes:
+        """The chunks' answers put back in place: velocity, error, converged of every motor."""
+        parts = [np.zeros((len(motors), args.frequencies)), np.zeros((len(motors), args.frequencies)),
+                 np.zeros((len(motors), args.frequencies), dtype=bool)]
+        for (row, chunk), answer in zip(placed, answers, strict=True):
+            for part, value in zip(parts, answer):
+                part[row, chunk.columns] = value[0]
+        return b"".join(part.tobytes() for part in parts)
+
     cases = len(motors) * args.frequencies
     print(f"random family (seed {args.seed}): {len(motors)} motors, "
           f"{sum(m.helix_count for m in motors)} helices, top step-out frequencies "
@@ -66,17 +77,11 @@ def main() -> None:
           f"tolerance {args.tolerance:g}")
 
     start = time.perf_counter()
-    serial = serial_runner(tasks)
-    serial_time = time.perf_counter() - start
-    reference = b"".join(np.asarray(part).tobytes() for answer in serial for part in answer)
-    print(f"  serial, chunk after chunk in this process: {serial_time:8.2f} s")
-    start = time.perf_counter()
     whole = [velocity_profile(one, frequencies, **solver) for one, frequencies in problems]
-    whole_time = time.perf_counter() - start
-    chunked = np.concatenate([answer[0] for answer in serial], axis=1).ravel()
-    unchunked = np.concatenate([profile.velocity for profile in whole], axis=1).ravel()
-    same = "same bytes" if chunked.tobytes() == unchunked.tobytes() else "DIFFERENT bytes"
-    print(f"  serial, unchunked (one call per motor):     {whole_time:8.2f} s  ({same} as chunked)")
+    serial_time = time.perf_counter() - start
+    reference = b"".join(np.vstack([getattr(profile, name) for profile in whole]).tobytes()
+                         for name in ("velocity", "error", "converged"))
+    print(f"  serial, no cluster (one velocity_profile call per motor): {serial_time:8.2f} s")
 
     times = {}
     for workers in (1, 2):
@@ -86,9 +91,9 @@ def main() -> None:
             answers = DaskRunner(client, progress=False)(tasks)
             times[workers] = time.perf_counter() - ready
         closed = time.perf_counter()
-        got = b"".join(np.asarray(part).tobytes() for answer in answers for part in answer)
-        same = "same bytes as serial" if got == reference else "DIFFERENT bytes from serial"
-        print(f"  local cluster, {workers} worker{'s' if workers > 1 else ' '}:             {times[workers]:8.2f} s  "
+        same = "same bytes as serial" if table(answers) == reference else "DIFFERENT bytes from serial"
+        print(f"  local cluster, {workers} worker{'s' if workers > 1 else ' '}:                          "
+              f"{times[workers]:8.2f} s  "
               f"({same}; start-up {ready - start:.1f} s, shut-down {closed - ready - times[workers]:.1f} s)")
     speed_up = times[1] / times[2]
     print(f"  speed-up of 2 workers over 1: {speed_up:.2f}x (serial / 2 workers: {serial_time / times[2]:.2f}x)")

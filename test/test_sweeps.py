@@ -1,18 +1,18 @@
 """Sweeps in chunks: the plan, chunked == unchunked bytes, and the CLI on a real 2-worker dask cluster."""
 
+import io
 import socket
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from conftest import MOTORS
 
 from tugwar_ros.cli.main import main
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.model import monte_carlo, motor_coefficients, velocity_profile
-from tugwar_ros.sweeps import ChunkedProfile, plan_chunks, serial_runner, validate_scheduler
-
-from conftest import MOTORS
+from tugwar_ros.sweeps import ChunkedProfile, DaskRunner, plan_chunks, serial_runner, validate_scheduler
 
 
 def run(capsys, *argv):
@@ -145,13 +145,14 @@ def test_workers_2_prints_the_serial_bytes(capsys, command):
 
 
 def test_figures_with_workers_2_write_the_serial_files(capsys, tmp_path):
-    code, serial_list, _ = run(capsys, "figures", "--out", str(tmp_path / "serial"), "--only", "5,8")
+    # two figures through one cluster; Fig. 8's Monte Carlo goes through the montecarlo command's test
+    code, serial_list, _ = run(capsys, "figures", "--out", str(tmp_path / "serial"), "--only", "3,5")
     assert code == 0
-    code, cluster_list, _ = run(capsys, "figures", "--out", str(tmp_path / "cluster"), "--only", "5,8",
-                                "--workers", "2", "--chunk-cases", "700")
+    code, cluster_list, _ = run(capsys, "figures", "--out", str(tmp_path / "cluster"), "--only", "3,5",
+                                "--workers", "2", "--chunk-cases", "128")
     assert code == 0
     names = sorted(path.name for path in (tmp_path / "serial").iterdir())
-    assert names == ["fig5.csv", "fig5.png", "fig5_points.csv", "fig8.csv", "fig8.png"]
+    assert names == ["fig3.csv", "fig3.png", "fig5.csv", "fig5.png", "fig5_points.csv"]
     assert sorted(path.name for path in (tmp_path / "cluster").iterdir()) == names
     for name in names:
         assert (tmp_path / "cluster" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
@@ -195,3 +196,25 @@ def test_scheduler_runs_the_chunks_on_an_existing_cluster(capsys, existing_clust
     # 2 motors x 9 frequencies in chunks of <= 3 cases: 6 chunks ran on the cluster's workers
     assert sum(key.startswith("solve_chunk-") for key in finished.keys) == 6, finished.keys
     assert len(cluster.scheduler.workers) == 2  # the command closed its client, not the cluster
+
+
+class Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_counts_chunks_on_a_terminal_only(monkeypatch, existing_cluster):
+    from distributed import Client
+
+    cluster, _ = existing_cluster
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
+    frequencies = np.linspace(1.0, 12.0, 5)
+    with Client(cluster) as client:
+        for terminal, shown in ((Terminal(), True), (io.StringIO(), False)):
+            monkeypatch.setattr(sys, "stderr", terminal)
+            profile = ChunkedProfile(DaskRunner(client, label="sweep"), chunk_cases=1)
+            profile(coefficients, frequencies, tolerance=1e-3)
+            monkeypatch.undo()
+            # a bar over the 5 chunks (cleared when done), and nothing at all when stderr is no terminal
+            assert ("sweep:   0%" in terminal.getvalue() and "0/5 [" in terminal.getvalue()) == shown, \
+                terminal.getvalue()
