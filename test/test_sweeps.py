@@ -12,7 +12,7 @@ from conftest import MOTORS
 from tugwar_ros.cli.main import main
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.model import monte_carlo, motor_coefficients, velocity_profile
-from tugwar_ros.sweeps import ChunkedProfile, DaskRunner, plan_chunks, serial_runner, validate_scheduler
+from tugwar_ros.sweeps import ChunkedProfile, DaskRunner, open_cluster, plan_chunks, serial_runner, validate_scheduler
 
 
 def run(capsys, *argv):
@@ -102,6 +102,10 @@ def closed_port() -> int:
 
 @pytest.mark.parametrize("options, expected", [
     (["--workers", "0"], "--workers = 0 is out of range; allowed: an integer 1.."),
+    (["--workers", "two"], "--workers = 'two' is not an integer; allowed: an integer >= 1"),
+    (["--workers", "2", "--chunk-cases", "1.5"], "--chunk-cases = '1.5' is not an integer"),
+    (["--scheduler", "tcp://127.0.0.1:PORT", "--connect-timeout", "soon"], "--connect-timeout = 'soon' is not a"),
+    (["--scheduler", "tcp://127.0.0.1:PORT", "--connect-timeout", "nan"], "--connect-timeout = 'nan' is not a"),
     (["--workers", "10000"], "--workers = 10000 is out of range; allowed: an integer 1.."),
     (["--scheduler", "not an address"], "--scheduler 'not an address' is not a scheduler address; allowed:"),
     (["--scheduler", "tcp://127.0.0.1:99999"], "is not a scheduler address; allowed:"),
@@ -118,6 +122,41 @@ def test_bad_cluster_options_are_one_line_and_exit_2(capsys, options, expected):
     code, out, err = run(capsys, "profile", "fig5", "--frequencies", "3,7", *options)
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("tugwar profile: error: ") and expected in err, err
+    assert not children()
+
+
+def test_dashboard_without_bokeh_is_one_line(capsys, monkeypatch):
+    import importlib.util
+
+    find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "bokeh" else find_spec(name, *a))
+    code, out, err = run(capsys, "profile", "fig5", "--frequencies", "3", "--workers", "1", "--dashboard")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "--dashboard needs the bokeh package" in err
+
+
+def test_local_cluster_listens_on_loopback_only_and_has_no_dashboard():
+    import urllib.error
+    import urllib.request
+
+    import psutil
+
+    before = {(c.laddr.ip, c.laddr.port) for c in psutil.Process().net_connections("inet")
+              if c.status == psutil.CONN_LISTEN}
+    with open_cluster(workers=2) as client:
+        info = client.scheduler_info()
+        assert info["address"].startswith("tcp://127.0.0.1:")
+        assert len(info["workers"]) == 2
+        listening = [(c.laddr.ip, c.laddr.port) for process in [psutil.Process(), *children()]
+                     for c in process.net_connections("inet") if c.status == psutil.CONN_LISTEN]
+        opened = [address for address in listening if address not in before]
+        assert len(opened) >= 5  # scheduler, its HTTP server, 2 nannies, 2 workers
+        assert all(ip == "127.0.0.1" for ip, _ in opened), opened
+        http = info["services"]["dashboard"]  # Dask's name for the scheduler's HTTP server
+        for route in ("status", "info/main/workers.html", "health", "metrics", "json/identity.json"):
+            with pytest.raises(urllib.error.HTTPError) as answer:
+                urllib.request.urlopen(f"http://127.0.0.1:{http}/{route}", timeout=10)
+            assert answer.value.code == 404, route
     assert not children()
 
 

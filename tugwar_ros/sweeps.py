@@ -252,20 +252,29 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
     existing cluster at ``scheduler``.  Closed (and the local cluster shut down) on exit.
 
     The local cluster listens on 127.0.0.1 only, one thread per worker, and has no dashboard
-    unless ``dashboard`` (then on 127.0.0.1:8787, or a free port if that one is taken).
+    unless ``dashboard`` (then on 127.0.0.1:8787, or a free port if that one is taken); without
+    it the scheduler's HTTP server (which Dask always starts) serves nothing.
     """
     options = cluster_options(workers=workers, scheduler=scheduler, dashboard=dashboard,
                               connect_timeout=connect_timeout)
     workers, scheduler, timeout = options["workers"], options["scheduler"], options["connect_timeout"]
     import logging
 
+    import dask
     from distributed import Client, LocalCluster
 
     with contextlib.ExitStack() as stack:
         if workers is not None:
+            if dashboard:
+                http = dict(dashboard_address=DASHBOARD_ADDRESS)
+            else:
+                # the scheduler always runs an HTTP server: give it no routes and any free loopback port
+                stack.enter_context(dask.config.set({"distributed.scheduler.http.routes": []}))
+                http = dict(dashboard_address=None,
+                            scheduler_kwargs=dict(dashboard=False, dashboard_address=f"{LOOPBACK}:0"))
             cluster = stack.enter_context(LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, host=LOOPBACK,
-                dashboard_address=DASHBOARD_ADDRESS if dashboard else None, silence_logs=logging.ERROR))
+                silence_logs=logging.ERROR, **http))
             client = stack.enter_context(Client(cluster))
             if dashboard:
                 print(f"tugwar: dask dashboard at {cluster.dashboard_link}", file=sys.stderr)

@@ -100,11 +100,20 @@ def load_motors(names: list[str]) -> list[Motor]:
     return motors
 
 
-def integer(text: str) -> int:
+def cluster_number(option: str, text: str | None, kind=int):
+    """--workers, --chunk-cases (int), --connect-timeout (float): the number, or one line naming
+    the option (argparse's type errors would print the whole usage first)."""
+    if text is None:
+        return None
     try:
-        return int(text)
+        value = kind(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        value = None
+    if value is None or not math.isfinite(value):
+        allowed = "an integer >= 1" if kind is int else "a number of seconds > 0"
+        raise TugwarInputError(f"{option} = {text!r} is not {'an integer' if kind is int else 'a number'}; "
+                               f"allowed: {allowed}")
+    return value
 
 
 def add_cluster_options(parser: argparse.ArgumentParser) -> None:
@@ -112,7 +121,7 @@ def add_cluster_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group(
         "cluster (dask.distributed; results are byte-identical to a run without these options)")
     where = group.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=integer, metavar="N",
+    where.add_argument("--workers", metavar="N",
                        help="run the cases in chunks on an embedded local cluster of N worker processes "
                             "(listening on 127.0.0.1 only)")
     where.add_argument("--scheduler", metavar="ADDRESS",
@@ -120,9 +129,9 @@ def add_cluster_options(parser: argparse.ArgumentParser) -> None:
                             "tcp://10.0.0.5:8786 (its workers need this tugwar_ros installed)")
     group.add_argument("--dashboard", action="store_true",
                        help="with --workers: serve the dask dashboard on 127.0.0.1:8787 (needs bokeh)")
-    group.add_argument("--chunk-cases", type=integer, default=None, metavar="C",
+    group.add_argument("--chunk-cases", metavar="C",
                        help="cases (motors x frequencies) per chunk (default: 256)")
-    group.add_argument("--connect-timeout", type=finite_float, default=None, metavar="SECONDS",
+    group.add_argument("--connect-timeout", metavar="SECONDS",
                        help="with --scheduler: how long to wait for the scheduler and a worker (default: 10)")
 
 
@@ -130,10 +139,12 @@ def add_cluster_options(parser: argparse.ArgumentParser) -> None:
 def cluster_profile(args, label: str = "chunks"):
     """The velocity_profile to use: the plain one without --workers/--scheduler (Dask never
     imported), else a chunked one on the cluster, closed when the block ends."""
-    clustered = args.workers is not None or args.scheduler is not None
+    workers, chunk_cases = cluster_number("--workers", args.workers), cluster_number("--chunk-cases", args.chunk_cases)
+    connect_timeout = cluster_number("--connect-timeout", args.connect_timeout, float)
+    clustered = workers is not None or args.scheduler is not None
     if not clustered:
-        for option, value in (("--dashboard", args.dashboard or None), ("--chunk-cases", args.chunk_cases),
-                              ("--connect-timeout", args.connect_timeout)):
+        for option, value in (("--dashboard", args.dashboard or None), ("--chunk-cases", chunk_cases),
+                              ("--connect-timeout", connect_timeout)):
             if value is not None:
                 raise TugwarInputError(f"{option} applies to a cluster run only; allowed with --workers N "
                                        "or --scheduler ADDRESS")
@@ -144,8 +155,8 @@ def cluster_profile(args, label: str = "chunks"):
     from tugwar_ros import sweeps
 
     with sweeps.open_sweep(
-            workers=args.workers, scheduler=args.scheduler, dashboard=args.dashboard,
-            connect_timeout=args.connect_timeout if args.connect_timeout is not None else sweeps.CONNECT_TIMEOUT,
-            chunk_cases=args.chunk_cases if args.chunk_cases is not None else sweeps.DEFAULT_CHUNK_CASES,
+            workers=workers, scheduler=args.scheduler, dashboard=args.dashboard,
+            connect_timeout=connect_timeout if connect_timeout is not None else sweeps.CONNECT_TIMEOUT,
+            chunk_cases=chunk_cases if chunk_cases is not None else sweeps.DEFAULT_CHUNK_CASES,
             label=label) as solve:
         yield solve
