@@ -25,8 +25,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- dask.distributed for tugwar profile/montecarlo/figures --workers/--scheduler (imported only then);
-       pip install distributed where rosdep has no python3-distributed -->
+  <!-- dask.distributed, for sweeps of tugwar profile, montecarlo and figures on a cluster (imported
+       only then); pip install distributed where rosdep has no python3-distributed -->
   <exec_depend>python3-distributed</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
