@@ -10,7 +10,8 @@ Prints, all measured in this run:
   - serial: every chunk in this process, one after another (the baseline), and the same cases
     unchunked (one velocity_profile call per motor), which must give the same bytes;
   - the same chunks on a local cluster of 1 worker and of 2 workers (cluster start-up reported
-    apart), whether each gives the serial bytes, and the speed-up of 2 workers over 1.
+    apart), whether each gives the serial bytes, how many cores the workers kept busy on average
+    (their CPU seconds over the wall time), and the speed-up of 2 workers over 1.
 
 Usage: python bench/bench_sweeps.py [--motors 8] [--frequencies 4] [--chunk-cases 1] [--seed 4]
 """
@@ -18,9 +19,11 @@ Usage: python bench/bench_sweeps.py [--motors 8] [--frequencies 4] [--chunk-case
 from __future__ import annotations
 
 import argparse
+import os
 import time
 
 import numpy as np
+import psutil
 
 from tugwar_ros.model import Helix, Motor, motor_coefficients, velocity_profile
 from tugwar_ros.sweeps import DaskRunner, open_cluster, plan_chunks, select_rows
@@ -87,18 +90,30 @@ def main() -> None:
     for workers in (1, 2):
         start = time.perf_counter()
         with open_cluster(workers=workers) as client:
+            processes = [psutil.Process(pid) for pid in client.run(os.getpid).values()]
+            cpu_before = sum(busy(process) for process in processes)
             ready = time.perf_counter()
             answers = DaskRunner(client, progress=False)(tasks)
             times[workers] = time.perf_counter() - ready
+            cores = (sum(busy(process) for process in processes) - cpu_before) / times[workers]
         closed = time.perf_counter()
         same = "same bytes as serial" if table(answers) == reference else "DIFFERENT bytes from serial"
         print(f"  local cluster, {workers} worker{'s' if workers > 1 else ' '}:                          "
-              f"{times[workers]:8.2f} s  "
-              f"({same}; start-up {ready - start:.1f} s, shut-down {closed - ready - times[workers]:.1f} s)")
+              f"{times[workers]:8.2f} s  ({same}; {cores:.2f} cores busy on average; "
+              f"start-up {ready - start:.1f} s, shut-down {closed - ready - times[workers]:.1f} s)")
+        if workers == 2 and cores < 1.6:
+            print("  note: the 2 workers kept fewer than 1.6 cores busy: other programs held the CPU (Linux "
+                  "shares it per session, sched_autogroup, so more processes in this one get no more of it), "
+                  "or a long chunk ran alone at the end")
     speed_up = times[1] / times[2]
     print(f"  speed-up of 2 workers over 1: {speed_up:.2f}x (serial / 2 workers: {serial_time / times[2]:.2f}x)")
     print(f"  goal (>= 1.6x): {'meets' if speed_up >= 1.6 else 'MISSES'}")
 
+
+def busy(process) -> float:
+    """CPU seconds a process has used so far."""
+    times = process.cpu_times()
+    return times.user + times.system
 
 if __name__ == "__main__":
     main()
