@@ -86,7 +86,7 @@ def main() -> None:
                          for name in ("velocity", "error", "converged"))
     print(f"  serial, no cluster (one velocity_profile call per motor): {serial_time:8.2f} s")
 
-    times = {}
+    times, cpu = {}, {}
     for workers in (1, 2):
         start = time.perf_counter()
         with open_cluster(workers=workers) as client:
@@ -95,11 +95,12 @@ def main() -> None:
             ready = time.perf_counter()
             answers = DaskRunner(client, progress=False)(tasks)
             times[workers] = time.perf_counter() - ready
-            cores = (sum(busy(process) for process in processes) - cpu_before) / times[workers]
+            cpu[workers] = sum(busy(process) for process in processes) - cpu_before
+            cores = cpu[workers] / times[workers]
         closed = time.perf_counter()
         same = "same bytes as serial" if table(answers) == reference else "DIFFERENT bytes from serial"
         print(f"  local cluster, {workers} worker{'s' if workers > 1 else ' '}:                          "
-              f"{times[workers]:8.2f} s  ({same}; {cores:.2f} cores busy on average; "
+              f"{times[workers]:8.2f} s  ({same}; workers' CPU {cpu[workers]:.1f} s, {cores:.2f} cores busy; "
               f"start-up {ready - start:.1f} s, shut-down {closed - ready - times[workers]:.1f} s)")
         if workers == 2 and cores < 1.6:
             print("  note: the 2 workers kept fewer than 1.6 cores busy: other programs held the CPU (Linux "
@@ -107,6 +108,7 @@ def main() -> None:
                   "or a long chunk ran alone at the end")
     speed_up = times[1] / times[2]
     print(f"  speed-up of 2 workers over 1: {speed_up:.2f}x (serial / 2 workers: {serial_time / times[2]:.2f}x)")
+    print(f"  CPU seconds of 2 workers over 1: {cpu[2] / cpu[1]:.2f} (1.00: splitting the sweep costs no extra work)")
     print(f"  goal (>= 1.6x): {'meets' if speed_up >= 1.6 else 'MISSES'}")
 
 
