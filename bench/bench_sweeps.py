@@ -7,13 +7,14 @@ step-out frequency (Eq 28), coupled model.  Every motor's grid is cut by
 ``tugwar_ros.sweeps.plan_chunks``; all chunks of all motors go to the cluster at once.
 
 Prints, all measured in this run:
-  - serial: every chunk in this process, one after another (the baseline), and the same cases
-    unchunked (one velocity_profile call per motor), which must give the same bytes;
+  - serial: the cases without a cluster, one velocity_profile call per motor (the bytes every
+    cluster run must reproduce);
   - the same chunks on a local cluster of 1 worker and of 2 workers (cluster start-up reported
     apart), whether each gives the serial bytes, how many cores the workers kept busy on average
-    (their CPU seconds over the wall time), and the speed-up of 2 workers over 1.
+    (their CPU seconds over the wall time), the speed-up of 2 workers over 1, and the ratio of
+    their CPU seconds (what splitting the sweep itself costs).
 
-Usage: python bench/bench_sweeps.py [--motors 8] [--frequencies 4] [--chunk-cases 1] [--seed 4]
+Usage: python bench/bench_sweeps.py [--motors 12] [--frequencies 6] [--chunk-cases 3] [--seed 4]
 """
 
 from __future__ import annotations
@@ -42,9 +43,9 @@ def random_family(count: int, rng: np.random.Generator) -> list[Motor]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--motors", type=int, default=8, help="motors in the family (default 8)")
-    parser.add_argument("--frequencies", type=int, default=4, help="frequencies per motor (default 4)")
-    parser.add_argument("--chunk-cases", type=int, default=1, help="cases per chunk (default 1)")
+    parser.add_argument("--motors", type=int, default=12, help="motors in the family (default 12)")
+    parser.add_argument("--frequencies", type=int, default=6, help="frequencies per motor (default 6)")
+    parser.add_argument("--chunk-cases", type=int, default=3, help="cases per chunk (default 3)")
     parser.add_argument("--tolerance", type=float, default=1e-3, help="coupled model tolerance (default 1e-3)")
     parser.add_argument("--seed", type=int, default=4)
     args = parser.parse_args()
