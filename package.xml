@@ -37,6 +37,9 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
+  <!-- dask.distributed, for sweeps of tugwar profile, montecarlo and figures on a cluster (imported
+       only then); pip install distributed where rosdep has no python3-distributed -->
+  <exec_depend>python3-distributed</exec_depend>
   <!-- no system package: pip keys (rosdep's "-pip" convention; `pip install mcap mcap-ros2-support foxglove-sdk`) -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>

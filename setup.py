@@ -29,9 +29,10 @@ setup(
         (f"share/{PACKAGE}/config/motors", glob("config/motors/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py") + glob("launch/*.launch.xml")),
     ],
-    # package.xml declares each of these as an exec_depend (test_install.py compares the two)
+    # package.xml declares each of these as an exec_depend (test_install.py compares the two);
+    # distributed (dask.distributed) serves --workers / --scheduler sweeps and is imported only when asked for
     install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "matplotlib", "tqdm", "zstandard", "lz4",
-                      "mcap", "mcap-ros2-support", "foxglove-sdk"],
+                      "mcap", "mcap-ros2-support", "foxglove-sdk", "distributed"],
     extras_require={"test": ["pytest", "websockets", "ruff"]},
     zip_safe=True,
     maintainer="tugwar_ros developers",

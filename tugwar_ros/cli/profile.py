@@ -6,11 +6,19 @@ import sys
 
 import numpy as np
 
-from tugwar_ros.cli.arguments import (add_frequency_grid, add_model_options, check_cells, frequency_grid, load_motors,
-                                      solver_options)
+from tugwar_ros.cli.arguments import (
+    add_cluster_options,
+    add_frequency_grid,
+    add_model_options,
+    check_cells,
+    cluster_profile,
+    frequency_grid,
+    load_motors,
+    solver_options,
+)
 from tugwar_ros.cli.output import check_outputs, csv_text, emit, json_text
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.model import motor_coefficients, transition_points, velocity_profile
+from tugwar_ros.model import motor_coefficients, transition_points
 
 
 def register(subparsers) -> None:
@@ -22,6 +30,7 @@ def register(subparsers) -> None:
                         help="motor files, or names of shipped motors (fig5, fig6, ...)")
     add_frequency_grid(parser)
     add_model_options(parser, tolerance=2e-4, plot_help="also plot the profiles to this PNG")
+    add_cluster_options(parser)
     parser.set_defaults(func=run)
 
 
@@ -32,7 +41,8 @@ def run(args) -> int:
     frequencies = frequency_grid(args)
     check_cells(len(motors), frequencies.size, args.model)
     coefficients = motor_coefficients(motors)
-    profile = velocity_profile(coefficients, frequencies, **solver)
+    with cluster_profile(args) as solve:  # velocity_profile itself unless --workers / --scheduler
+        profile = solve(coefficients, frequencies, **solver)
     if not np.isfinite(profile.velocity).all():
         bad = frequencies[~np.isfinite(profile.velocity).all(axis=0)]
         raise TugwarInputError(f"no finite velocity at f = {', '.join(f'{f:g}' for f in bad[:5])}; allowed: "
