@@ -39,6 +39,7 @@
   <exec_depend>python3-lz4</exec_depend>
   <!-- dask.distributed, for sweeps of tugwar profile, montecarlo and figures on a cluster (imported
        only then); pip install distributed where rosdep has no python3-distributed -->
+  <exec_depend>python3-dask</exec_depend>
   <exec_depend>python3-distributed</exec_depend>
   <!-- no system package: pip keys (rosdep's "-pip" convention; `pip install mcap mcap-ros2-support foxglove-sdk`) -->
   <exec_depend>python3-mcap-pip</exec_depend>

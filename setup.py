@@ -32,7 +32,7 @@ setup(
     # package.xml declares each of these as an exec_depend (test_install.py compares the two);
     # distributed (dask.distributed) serves --workers / --scheduler sweeps and is imported only when asked for
     install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "matplotlib", "tqdm", "zstandard", "lz4",
-                      "mcap", "mcap-ros2-support", "foxglove-sdk", "distributed"],
+                      "mcap", "mcap-ros2-support", "foxglove-sdk", "dask", "distributed"],
     extras_require={"test": ["pytest", "websockets", "ruff"]},
     zip_safe=True,
     maintainer="tugwar_ros developers",

@@ -147,10 +147,12 @@ def main() -> None:
                            c["max_frequency"], c["frequency_resolution"], "decoupled")
             rebuild.append(time.perf_counter() - started)
         latency, baseline = float(np.median(latencies)), float(np.median(rebuild))
-        print(f"selector: decision latency median {latency * 1e3:.3f} ms, p95 {np.percentile(latencies, 95) * 1e3:.3f} ms "
-              f"({len(lab.names)} motors, {selector.planner.table.frequencies.size} table frequencies, mode {selector.mode}); "
-              f"baseline (rebuild the decoupled table per decision) {baseline * 1e3:.3f} ms: "
-              f"{baseline / latency:.1f}x faster")
+        print(
+            f"selector: decision latency median {latency * 1e3:.3f} ms, p95 {np.percentile(latencies, 95) * 1e3:.3f} ms "
+            f"({len(lab.names)} motors, {selector.planner.table.frequencies.size} table frequencies, mode {selector.mode}); "
+            f"baseline (rebuild the decoupled table per decision) {baseline * 1e3:.3f} ms: "
+            f"{baseline / latency:.1f}x faster"
+        )
         selector.destroy_node()
     finally:
         context.try_shutdown()

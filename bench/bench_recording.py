@@ -307,8 +307,8 @@ def bench_real_lab(wall_seconds, directory) -> None:
     from tugwar_ros.recording import reader as mcap_reader
 
     try:
-        from tugwar_ros.nodes.composition import build_lab_nodes
         from tugwar_ros.io.lab_file import load_lab
+        from tugwar_ros.nodes.composition import build_lab_nodes
     except ImportError as error:
         print(f"2b. real lab run: skipped ({error})")
         return
@@ -360,8 +360,13 @@ def bench_replay(seconds, directory) -> None:
     topics = sorted({topic for topic, *_ in mix})
     types = {topic: type_name for topic, type_name, *_ in mix}
     for topic in topics:
-        listener.create_subscription(mcap_schema.message_class(types[topic]), topic,
-                                     lambda data, info: arrivals.append(time.monotonic()), QoSProfile(depth=5000), raw=True)
+        listener.create_subscription(
+            mcap_schema.message_class(types[topic]),
+            topic,
+            lambda data, info: arrivals.append(time.monotonic()),
+            QoSProfile(depth=5000),
+            raw=True,
+        )
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(listener)
     stop = threading.Event()

@@ -8,11 +8,12 @@ long enough to resolve the beats, kept short enough for the suite.
 
 import numpy as np
 import pytest
-from conftest import MOTORS
 
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.model import Helix, Motor, Prescription, coupled_velocity, design_motor, motor_coefficients
 from tugwar_ros.model.reference import random_family, reference_velocity
+
+from conftest import MOTORS
 
 FIG6_NEAR_ONE_TO_TWO = 6.264673913043477  # issue 10: slip rates 2.555 and 5.016
 

@@ -4,13 +4,13 @@ import math
 
 import numpy as np
 import pytest
+import yaml
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import dump_motor, load_motor, motor_from_mapping
 from tugwar_ros.model import Prescription, design_motor, motor_coefficients, transition_points
 from tugwar_ros.model.design import propulsion_for
 from tugwar_ros.model.verification import verify_design
-import yaml
 
 PRESCRIPTIONS = [
     ((4.0, 7.0), (0.0, 0.8)),  # the transchiral tug-of-war motor of Fig. 5

@@ -4,6 +4,7 @@
 import re
 
 import pytest
+
 from conftest import REPO
 
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)\)")

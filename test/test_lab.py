@@ -221,7 +221,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         outputs = {}
-        for name, process in processes.items():
+        for process in processes.values():
             process.send_signal(signal.SIGINT)
         for name, process in processes.items():
             outputs[name] = process.communicate(timeout=20)

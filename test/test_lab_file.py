@@ -81,15 +81,24 @@ def test_bad_top_level_values_are_one_line(tmp_path, change, words):
         assert word in message
 
 
-@pytest.mark.parametrize("entry, words", [
-    ({"name": "alpha", "motor": "fig5"}, ["fleet[1]", "missing key 'position'"]),
-    ({"name": "9lives", "motor": "fig5", "position": [0, 0, 0]}, ["name = '9lives'", "topic name"]),
-    ({"name": "a", "motor": "nope.yaml", "position": [0, 0, 0]}, ["motor = 'nope.yaml'", "no such file"]),
-    ({"name": "a", "motor": "fig5", "position": [0, 0, "x"]}, ["position", "3 finite numbers"]),
-    ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "goal": [1e-5, 0, 0]}, ["goal", "off the motor's swimming line"]),
-    ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "fabrication_error": 1.5}, ["fabrication_error", "0 <= error < 1"]),
-    ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "speed": 1}, ["unknown key 'speed'"]),
-])
+@pytest.mark.parametrize(
+    "entry, words",
+    [
+        ({"name": "alpha", "motor": "fig5"}, ["fleet[1]", "missing key 'position'"]),
+        ({"name": "9lives", "motor": "fig5", "position": [0, 0, 0]}, ["name = '9lives'", "topic name"]),
+        ({"name": "a", "motor": "nope.yaml", "position": [0, 0, 0]}, ["motor = 'nope.yaml'", "no such file"]),
+        ({"name": "a", "motor": "fig5", "position": [0, 0, "x"]}, ["position", "3 finite numbers"]),
+        (
+            {"name": "a", "motor": "fig5", "position": [0, 0, 0], "goal": [1e-5, 0, 0]},
+            ["goal", "off the motor's swimming line"],
+        ),
+        (
+            {"name": "a", "motor": "fig5", "position": [0, 0, 0], "fabrication_error": 1.5},
+            ["fabrication_error", "0 <= error < 1"],
+        ),
+        ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "speed": 1}, ["unknown key 'speed'"]),
+    ],
+)
 def test_bad_fleet_entries_are_one_line(tmp_path, entry, words):
     path = write(tmp_path, good(fleet=[entry]))
     with pytest.raises(TugwarInputError) as error:

@@ -23,12 +23,12 @@ from std_msgs.msg import Float64  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 from websockets.sync import client as websockets_client  # noqa: E402  (setup.py's test extra)
 
-from tugwar_ros.nodes.composition import build_lab_nodes  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
-from tugwar_ros.recording.schema import message_definition  # noqa: E402
 from tugwar_ros.live import LiveServer, check_port  # noqa: E402
+from tugwar_ros.nodes.composition import build_lab_nodes  # noqa: E402
 from tugwar_ros.nodes.live_view import LiveViewNode, live_view_factory  # noqa: E402
+from tugwar_ros.recording.schema import message_definition  # noqa: E402
 
 PROTOCOL = "foxglove.sdk.v1"  # = foxglove.websocket.v1 renamed; the SDK refuses the old name (HTTP 400)
 MESSAGE_DATA = 0x01  # binary opcode: uint32 subscription id, uint64 log time (ns), payload

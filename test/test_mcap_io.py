@@ -5,7 +5,9 @@ import struct
 import pytest
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.recording import qos as mcap_qos, reader as mcap_reader, schema as mcap_schema
+from tugwar_ros.recording import qos as mcap_qos
+from tugwar_ros.recording import reader as mcap_reader
+from tugwar_ros.recording import schema as mcap_schema
 from tugwar_ros.recording.recover import recover
 from tugwar_ros.recording.writer import McapRecordingWriter
 

@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 
 from tugwar_ros.io.motor_file import load_motor
-from tugwar_ros.model import (Helix, Motor, coupled_velocity, decoupled_velocity, mean_rotation_rate,
-                              motor_coefficients, transition_points)
+from tugwar_ros.model import (
+    Helix,
+    Motor,
+    coupled_velocity,
+    decoupled_velocity,
+    mean_rotation_rate,
+    motor_coefficients,
+    transition_points,
+)
 from tugwar_ros.model.reference import reference_velocity
 
 from conftest import MOTORS

@@ -4,8 +4,14 @@ import numpy as np
 import pytest
 
 from tugwar_ros.io.motor_file import load_motor
-from tugwar_ros.model import (coupled_velocity, crossover_frequency, decoupled_velocity, mean_rotation_rate,
-                              motor_coefficients, transition_points)
+from tugwar_ros.model import (
+    coupled_velocity,
+    crossover_frequency,
+    decoupled_velocity,
+    mean_rotation_rate,
+    motor_coefficients,
+    transition_points,
+)
 
 from conftest import MOTORS
 

@@ -8,7 +8,6 @@ import yaml
 
 rclpy = pytest.importorskip("rclpy")
 
-from conftest import REPO, spin_until  # noqa: E402
 from rcl_interfaces.msg import Parameter as ParameterMessage  # noqa: E402
 from rcl_interfaces.msg import ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import DescribeParameters, SetParameters  # noqa: E402
@@ -19,6 +18,8 @@ from rclpy.parameter import Parameter  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.nodes.field_generator import FieldGenerator  # noqa: E402
 from tugwar_ros.nodes.parameters import Spec  # noqa: E402
+
+from conftest import REPO, spin_until  # noqa: E402
 
 
 def load_script():

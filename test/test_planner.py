@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from conftest import MOTORS, REPO
 
 from tugwar_ros.control import FleetModel, Mode, Planner, Settings
 from tugwar_ros.control.learning import FleetLearner
@@ -17,6 +16,8 @@ from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model, lab_from_mapping,
 from tugwar_ros.model import motor_coefficients
 from tugwar_ros.model.camera import Camera, CameraSpec
 from tugwar_ros.model.fleet import Fleet
+
+from conftest import MOTORS, REPO
 
 CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
 

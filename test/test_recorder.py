@@ -14,7 +14,9 @@ from pathlib import Path
 import pytest
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.recording import qos as mcap_qos, reader as mcap_reader, schema as mcap_schema
+from tugwar_ros.recording import qos as mcap_qos
+from tugwar_ros.recording import reader as mcap_reader
+from tugwar_ros.recording import schema as mcap_schema
 from tugwar_ros.recording.recover import recover
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -143,7 +145,7 @@ def test_live_recording_is_exact_and_readable_everywhere(ros_context, tmp_path):
     with open(path, "rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         decoded = {}
-        for _, channel, message, ros_message in reader.iter_decoded_messages():
+        for _, channel, _message, ros_message in reader.iter_decoded_messages():
             decoded.setdefault(channel.topic, []).append(ros_message)
     assert {topic: len(values) for topic, values in decoded.items()} == {t: len(v) for t, v in expected.items()}
     assert decoded["/field/state"][5].position == [0.5] and decoded["/field/state"][5].header.frame_id == "lab"
@@ -226,9 +228,9 @@ def test_sim_time_log_times_follow_clock(ros_context, tmp_path):
         assert recorder.get_clock().now().nanoseconds == 0
         for second in (1000, 1001, 1002):
             clock.publish(Clock(clock=Time(sec=second)))
-            assert wait_for(lambda: recorder.get_clock().now().nanoseconds == second * 10**9, 5)
+            assert wait_for(lambda second=second: recorder.get_clock().now().nanoseconds == second * 10**9, 5)
             publisher.publish(serialize_message(Float64(data=float(second))))
-            assert wait_for(lambda: recorder.message_count == second - 999, 5)
+            assert wait_for(lambda second=second: recorder.message_count == second - 999, 5)
     recorder.close()
     assert [m.log_time for m in mcap_reader.iter_messages(tmp_path / "sim.mcap")] == [1000 * 10**9, 1001 * 10**9, 1002 * 10**9]
     recorder.destroy_node()
@@ -276,8 +278,8 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
 
-    from tugwar_ros.nodes.composition import build_lab_nodes
     from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.nodes.composition import build_lab_nodes
     from tugwar_ros.report import build_report
 
     lab = load_lab(REPO / "config" / "lab.yaml")

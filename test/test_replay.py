@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.recording import qos as mcap_qos, schema as mcap_schema
+from tugwar_ros.recording import qos as mcap_qos
+from tugwar_ros.recording import schema as mcap_schema
 from tugwar_ros.recording.writer import McapRecordingWriter
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -30,8 +31,15 @@ def write_recording(path, count=60):
     channels, written = {}, {topic: [] for topic in plan}
     for topic, (type_name, profile, _) in plan.items():
         schema = writer.add_schema(type_name, "ros2msg", mcap_schema.message_definition(type_name).encode())
-        channels[topic] = writer.add_channel(topic, "cdr", schema, {
-            "offered_qos_profiles": mcap_qos.profiles_yaml([profile]), "topic_type_hash": mcap_schema.type_hash(type_name)})
+        channels[topic] = writer.add_channel(
+            topic,
+            "cdr",
+            schema,
+            {
+                "offered_qos_profiles": mcap_qos.profiles_yaml([profile]),
+                "topic_type_hash": mcap_schema.type_hash(type_name),
+            },
+        )
     start = 5_000_000_000
     for index in range(count):
         for topic, (type_name, _, every) in plan.items():
@@ -198,12 +206,12 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
-    from tugwar_ros.nodes.composition import node_parameters
     from tugwar_ros.io.lab_file import load_lab
-    from tugwar_ros.recording.reader import iter_messages
     from tugwar_ros.io.paths import config_directory
+    from tugwar_ros.nodes.composition import node_parameters
     from tugwar_ros.nodes.replay import ReplayNode
     from tugwar_ros.nodes.selector import Selector
+    from tugwar_ros.recording.reader import iter_messages
 
     recording = tmp_path / "live.mcap"
     live_domain = (domain_id + 50) % 101 + 1  # the live run talks on a domain of its own

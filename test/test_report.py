@@ -5,7 +5,9 @@ from pathlib import Path
 
 import pytest
 
-from tugwar_ros.recording import metadata as mcap_metadata, qos as mcap_qos, schema as mcap_schema
+from tugwar_ros.recording import metadata as mcap_metadata
+from tugwar_ros.recording import qos as mcap_qos
+from tugwar_ros.recording import schema as mcap_schema
 from tugwar_ros.recording.writer import McapRecordingWriter
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,8 +54,8 @@ def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda file
 
 
 def test_report_summarizes_the_experiment(tmp_path):
-    from tugwar_ros.report import build_report, summary_text
     from tugwar_ros.recording.reader import read_summary
+    from tugwar_ros.report import build_report, summary_text
 
     path = tmp_path / "run.mcap"
     write_lab_run(path)
@@ -116,8 +118,14 @@ def test_report_of_a_recording_without_lab_topics(tmp_path):
 
     path = tmp_path / "other.mcap"
     writer = McapRecordingWriter(path, fsync=False)
-    channel = writer.add_channel("/chatter", "cdr", writer.add_schema("std_msgs/msg/String", "ros2msg",
-                                                                      mcap_schema.message_definition("std_msgs/msg/String").encode()), {})
+    channel = writer.add_channel(
+        "/chatter",
+        "cdr",
+        writer.add_schema(
+            "std_msgs/msg/String", "ros2msg", mcap_schema.message_definition("std_msgs/msg/String").encode()
+        ),
+        {},
+    )
     writer.add_message(channel, 1, 1, b"\x00\x01\x00\x00\x03\x00\x00\x00hi\x00")
     writer.close()
     result = build_report(path, tmp_path / "out")
@@ -146,10 +154,15 @@ def test_report_without_the_motor_files_says_why_it_has_no_bands(tmp_path, capsy
 def test_bands_are_the_selectors_own_whatever_frequencies_the_run_visited(tmp_path):
     """A run that never left 0.5-1.5 Hz still shows every motor's band: the report rebuilds the
     selector's table from its recorded max_frequency, frequency_resolution and min_selectivity."""
+    from tugwar_ros.control.tables import (
+        DEFAULT_FREQUENCY_RESOLUTION,
+        DEFAULT_MAX_FREQUENCY,
+        DEFAULT_MIN_SELECTIVITY,
+        operating_band,
+        velocity_table,
+    )
     from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.report import build_report
-    from tugwar_ros.control.tables import (DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY,
-                                      operating_band, velocity_table)
 
     lab = load_lab(LAB)
     slow = tmp_path / "slow.mcap"
@@ -163,8 +176,12 @@ def test_bands_are_the_selectors_own_whatever_frequencies_the_run_visited(tmp_pa
     assert max(high for _, high in bands["high"]) > 5.0  # far above anything the run commanded
 
     narrow = tmp_path / "narrow.mcap"  # a selector told to stay below 4 Hz: 'high' has no band there
-    write_lab_run(narrow, seconds=1.0, staircase=(1.5, 0.5),
-                  selector_parameters={"max_frequency": "4.0", "frequency_resolution": "0.01", "min_selectivity": "5.0"})
+    write_lab_run(
+        narrow,
+        seconds=1.0,
+        staircase=(1.5, 0.5),
+        selector_parameters={"max_frequency": "4.0", "frequency_resolution": "0.01", "min_selectivity": "5.0"},
+    )
     narrow_bands = build_report(narrow, tmp_path / "narrow")["bands_hz"]
     assert "high" not in narrow_bands and max(h for _, h in narrow_bands["mid"]) <= 4.0
     assert narrow_bands["low"][1][0] == pytest.approx(bands["low"][1][0], abs=0.02)

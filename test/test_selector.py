@@ -44,7 +44,7 @@ def table(lab):
 def test_table_is_odd_in_frequency_and_bands_are_separated(lab, table):
     assert np.allclose(table.velocity, -table.velocity[:, ::-1], atol=1e-15)  # U(-F) = -U(F)
     bands = [operating_band(table, row, 5.0) for row in range(3)]
-    for (low, high, best), (next_low, _, _) in zip(bands, bands[1:]):
+    for (low, high, _), (next_low, _, _) in zip(bands, bands[1:]):
         assert low < high < next_low  # each band below the next motor's
     assert all(best > 40 for _, _, best in bands)
     # the field rests below every band, where these balanced motors do not move

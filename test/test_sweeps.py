@@ -7,12 +7,13 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import MOTORS
 
 from tugwar_ros.cli.main import main
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.model import monte_carlo, motor_coefficients, velocity_profile
 from tugwar_ros.sweeps import ChunkedProfile, DaskRunner, open_cluster, plan_chunks, serial_runner, validate_scheduler
+
+from conftest import MOTORS
 
 
 def run(capsys, *argv):

@@ -404,16 +404,19 @@ def _html(summary: mcap_reader.RecordingSummary, result: dict) -> str:
     images = "".join(f'<p><img src="{html.escape(name)}" alt="{html.escape(name)}"></p>' for name in result["images"])
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>tugwar report: {html.escape(summary.path.name)}</title>
-<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:3px 8px}}</style>
+<style>body{{font-family:sans-serif;margin:2em}}table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px}}</style>
 </head><body>
 <h1>{html.escape(summary.path.name)}</h1>
-<p>{summary.duration_seconds:.3f} s, {summary.message_count} messages, {summary.chunk_count} chunks ({html.escape(summary.compression)}),
+<p>{summary.duration_seconds:.3f} s, {summary.message_count} messages, {summary.chunk_count} chunks
+({html.escape(summary.compression)}),
 {summary.size_bytes / 1024:.1f} KiB</p>
 <h2>Topics</h2><table><tr><th>topic</th><th>type</th><th>count</th><th>rate (Hz)</th></tr>{topic_rows}</table>
-<h2>Motors</h2><table><tr><th>motor</th><th>start (m)</th><th>goal (m)</th><th>final (m)</th><th>final error (m)</th><th>band (Hz)</th></tr>{motor_rows}</table>
+<h2>Motors</h2><table><tr><th>motor</th><th>start (m)</th><th>goal (m)</th><th>final (m)</th>
+<th>final error (m)</th><th>band (Hz)</th></tr>{motor_rows}</table>
 {images}
 <h2>Run</h2><table>{run_rows}</table>
 <h2>Node parameters</h2><table><tr><th>node</th><th>parameter</th><th>value</th></tr>{parameter_rows}</table>
-<p>Attachments: {cell(result['attachments'])}</p>
+<p>Attachments: {cell(result["attachments"])}</p>
 </body></html>
 """

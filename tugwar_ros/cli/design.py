@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 
-
 from tugwar_ros.cli.arguments import finite_float, number_list
 from tugwar_ros.cli.output import emit
 from tugwar_ros.io.motor_file import dump_motor
@@ -28,8 +27,13 @@ def register(subparsers) -> None:
                         help="pitch angle shared by all helices, rad, 0 < THETA < pi/2")
     parser.add_argument("--drag-ratio", type=finite_float, default=DEFAULT_DRAG_RATIO, metavar="RHO",
                         help=f"c_par / c_perp (default: {DEFAULT_DRAG_RATIO})")
-    parser.add_argument("--turns-radius", type=finite_float, default=DEFAULT_TURNS_RADIUS, metavar="A",
-                        help=f"n_j R_j, the same for all helices; no effect on the profile (default: {DEFAULT_TURNS_RADIUS})")
+    parser.add_argument(
+        "--turns-radius",
+        type=finite_float,
+        default=DEFAULT_TURNS_RADIUS,
+        metavar="A",
+        help=f"n_j R_j, the same for all helices; no effect on the profile (default: {DEFAULT_TURNS_RADIUS})",
+    )
     parser.add_argument("--name", default="design", help="motor name (default: design)")
     parser.add_argument("--out", metavar="FILE", help="write the motor file here instead of stdout")
     parser.set_defaults(func=run)

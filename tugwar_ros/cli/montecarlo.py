@@ -19,7 +19,6 @@ from tugwar_ros.cli.output import check_outputs, csv_text, emit, json_text
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import monte_carlo
 
-
 MAX_REALIZATIONS = 100_000
 
 

@@ -24,8 +24,10 @@ def run(args) -> int:
     print(summary_text(read_summary(args.file)))
     for name, motor in result["motors"].items():
         error = motor["final_error_m"]
-        print(f"motor {name}: {motor['samples']} poses, final error "
-              f"{'n/a' if error is None else f'{error * 1e6:.2f} um'}, band {format_bands(result['bands_hz'].get(name))}")
+        print(
+            f"motor {name}: {motor['samples']} poses, final error "
+            f"{'n/a' if error is None else f'{error * 1e6:.2f} um'}, band {format_bands(result['bands_hz'].get(name))}"
+        )
     out = Path(args.out) if args.out else Path(args.file).with_name(Path(args.file).stem + "_report")
     print(f"report: {out / 'index.html'}")
     return 0

@@ -7,8 +7,8 @@ coupling matrix, so they neither move nor contribute to the velocity.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -30,7 +30,7 @@ class HelixArrays:
     mask: np.ndarray  # True where a real helix sits
 
     @classmethod
-    def from_motors(cls, motors: Sequence[Motor]) -> "HelixArrays":
+    def from_motors(cls, motors: Sequence[Motor]) -> HelixArrays:
         count = len(motors)
         width = max(motor.helix_count for motor in motors)
         mask = np.zeros((count, width), dtype=bool)

@@ -52,7 +52,9 @@ class Prescription:
                 f"(after f_{bad - 1} = {f[bad - 2]:g}); allowed: 0 < f_1 < f_2 < ... < f_N")
         if not 0.0 < self.pitch_angle < math.pi / 2:
             raise TugwarInputError(
-                f"design: pitch_angle = {self.pitch_angle!r} is out of range; allowed: 0 < pitch_angle < pi/2 (1.5708) rad")
+                f"design: pitch_angle = {self.pitch_angle!r} is out of range; "
+                "allowed: 0 < pitch_angle < pi/2 (1.5708) rad"
+            )
         if not 0.0 < self.drag_ratio < 1.0:
             raise TugwarInputError(
                 f"design: drag_ratio = {self.drag_ratio!r} is out of range; allowed: 0 < drag_ratio < 1 "
@@ -67,9 +69,9 @@ def propulsion_for(frequencies, velocities) -> np.ndarray:
     f, u = np.asarray(frequencies, float), np.asarray(velocities, float)
     total = u[0] / f[0]  # Eq (33): U_1 = f_1 sum_j A_j
     propulsion = np.zeros(f.size)
-    for l in range(1, f.size):  # Eq (39), generalized to U_1 != 0; each step needs the previous ones
-        earlier = np.sqrt(f[l] ** 2 - f[: l - 1] ** 2) @ propulsion[: l - 1]
-        propulsion[l - 1] = (total * f[l] - u[l] - earlier) / math.sqrt(f[l] ** 2 - f[l - 1] ** 2)
+    for k in range(1, f.size):  # Eq (39) (the paper's l), generalized to U_1 != 0; each step needs the previous ones
+        earlier = np.sqrt(f[k] ** 2 - f[: k - 1] ** 2) @ propulsion[: k - 1]
+        propulsion[k - 1] = (total * f[k] - u[k] - earlier) / math.sqrt(f[k] ** 2 - f[k - 1] ** 2)
     propulsion[-1] = total - propulsion[:-1].sum()  # Eq (40)
     return propulsion
 

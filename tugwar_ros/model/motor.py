@@ -75,7 +75,7 @@ class Motor:
     def helix_count(self) -> int:
         return len(self.helices)
 
-    def with_helices(self, helices, name: str | None = None) -> "Motor":
+    def with_helices(self, helices, name: str | None = None) -> Motor:
         return replace(self, helices=tuple(helices), name=self.name if name is None else name)
 
 

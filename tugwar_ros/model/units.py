@@ -92,7 +92,7 @@ class PhysicalScales:
         """R Omega, m/s: U = U_hat R Omega."""
         return self.length_scale * self.characteristic_frequency
 
-    def at_field(self, field: float) -> "PhysicalScales":
+    def at_field(self, field: float) -> PhysicalScales:
         return replace(self, field=field)
 
     def hertz(self, frequency):

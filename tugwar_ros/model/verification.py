@@ -6,8 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.model.coefficients import motor_coefficients
 from tugwar_ros.model.analytic import decoupled_velocity, transition_points
+from tugwar_ros.model.coefficients import motor_coefficients
 from tugwar_ros.model.coupled import coupled_velocity, locking_frequency
 from tugwar_ros.model.design import Prescription
 from tugwar_ros.model.motor import Motor

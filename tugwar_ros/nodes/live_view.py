@@ -20,10 +20,10 @@ import re
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.live import DEFAULT_HOST, DEFAULT_PORT, MAX_TOPICS, LiveServer
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
+from tugwar_ros.recording import qos as mcap_qos
 
 DEFAULT_EXCLUDE = r"/rosout|/parameter_events|.*/_action/.*|.*/_service_event"
 QUEUE_DEPTH = 10  # per subscription: a live view shows the newest, it need not keep every burst

@@ -198,7 +198,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--start-offset", type=float, default=0.0, metavar="SECONDS",
                         help="start this many seconds into the recording (default: 0)")
     parser.add_argument("--loop", action="store_true", help="play again from the start when done")
-    parser.add_argument("--topics", nargs="+", metavar="TOPIC", help="replay only these topics (names as recorded; a missing leading / is added)")
+    parser.add_argument("--topics", nargs="+", metavar="TOPIC",
+                        help="replay only these topics (names as recorded; a missing leading / is added)")
     parser.add_argument("--clock", type=float, default=0.0, metavar="HZ", nargs="?", const=100.0,
                         help="publish /clock at this rate (default without value: 100 Hz)")
     parser.add_argument("--delay", type=float, default=DEFAULT_DELAY, metavar="SECONDS",

@@ -210,7 +210,8 @@ class SwimmerSimulator(Node):
         if self.sim_time_mode:
             wall = time.monotonic()
             if self.last_wall is not None:
-                elapsed = min(wall - self.last_wall, 2.0 / self.config["clock_rate"])  # a stall slows sim time, never jumps it
+                # a stall slows sim time, never jumps it
+                elapsed = min(wall - self.last_wall, 2.0 / self.config["clock_rate"])
                 self.now += self.config["time_scale"] * elapsed
             self.last_wall = wall
             self.clock_publisher.publish(ClockMsg(clock=stamp_of(self.now, self.origin_ns)))
