@@ -91,10 +91,11 @@ def test_phase_is_continuous_across_frequency_steps_and_slew_is_limited(lab):
         assert dt > 0
         predicted = 0.5 * (a.velocity[0] + b.velocity[0]) * dt
         jump = (b.position[0] - a.position[0] - predicted + math.pi) % TWO_PI - math.pi
-        worst_phase = max(worst_phase, abs(jump))
+        # trapezoid vs the exact piecewise-linear integral: at most slew * dt^2 / 8 turns per sample,
+        # for the sample's own dt (a busy machine stretches the timer's period); 1e-9 rad of rounding
+        worst_phase = max(worst_phase, abs(jump) / (TWO_PI * 20.0 * dt**2 / 8 + 1e-9))
         worst_slew = max(worst_slew, abs(b.velocity[0] - a.velocity[0]) / TWO_PI / dt)
-    # trapezoid vs the exact piecewise-linear integral: at most slew * dt^2 / 8 turns per sample
-    assert worst_phase < 1e-3
+    assert worst_phase <= 1.0
     assert worst_slew <= 20.0 * (1 + 1e-4)  # 1e-4: float seconds of a 1.8e9 s epoch
     # it did reverse: both senses of rotation were run, and the last setpoint was reached
     speeds = [s.velocity[0] / TWO_PI for s in states]

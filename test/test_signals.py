@@ -69,7 +69,8 @@ def test_node_mains_ignore_signals_during_teardown(ros_context, domain_id, name,
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGHUP", "SIGINT"])
 def test_lab_record_finishes_the_file_on_every_stop_signal(ros_context, domain_id, tmp_path, how):
     path = tmp_path / "lab.mcap"
-    process = start([str(BIN / "tugwar"), "lab", "--record", str(path), "--timeout", "600",
+    # in real time (x1), so the run cannot reach its goals before the signal comes
+    process = start([str(BIN / "tugwar"), "lab", "--record", str(path), "--timeout", "600", "--time-scale", "1",
                      "--domain-id", str(domain_id)], domain_id)
     wait_for_publisher(ros_context, "/swimmers/poses", process)
     time.sleep(1.0)  # a second of the run recorded
