@@ -37,7 +37,7 @@ def generate_launch_description():
                               description="also record every topic (runs/DATE-TIME.mcap)"),
         DeclareLaunchArgument("model", default_value="decoupled",
                               description="the selector's velocity model: decoupled or coupled"),
-        DeclareLaunchArgument("strategy", default_value="sequential",
+        DeclareLaunchArgument("strategy", default_value="simultaneous",
                               description="the selector's strategy: sequential or simultaneous"),
     ]
     sim_time = {"use_sim_time": LaunchConfiguration("use_sim_time")}

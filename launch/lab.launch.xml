@@ -17,7 +17,7 @@
        description="/clock ticks per wall second: 50 per sim second (50 x time_scale, at most 1000)"/>
   <arg name="record" default="false" description="also record every topic (runs/DATE-TIME.mcap)"/>
   <arg name="model" default="decoupled" description="the selector's velocity model: decoupled or coupled"/>
-  <arg name="strategy" default="sequential"
+  <arg name="strategy" default="simultaneous"
        description="the selector's strategy: sequential or simultaneous"/>
 
   <node pkg="tugwar_ros" exec="swimmer_simulator" name="swimmer_simulator" output="screen">

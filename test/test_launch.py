@@ -129,20 +129,21 @@ def test_launch_parameters_are_declared_and_their_defaults_allowed():
     for executable, node_specs in specs.items():
         by_name = {spec.name: spec for spec in node_specs}
         parameters = launch["nodes"][executable]["parameters"]
-        # strategy: the selector parameter the control engineer's branch declares; with it merged
-        # the loop below checks it like every other one
         unknown = set(parameters) - set(by_name) - {"use_sim_time"}
-        assert unknown <= ({"strategy"} - set(by_name)), f"{executable}: undeclared {sorted(unknown)}"
+        assert not unknown, f"{executable}: undeclared {sorted(unknown)}"
         for name, value in parameters.items():
             if name not in by_name:
                 continue
-            if value.startswith("$(var "):
+            argument = value.startswith("$(var ")
+            if argument:
                 value = launch["arguments"][value[len("$(var "):-1]]
             # launch_ros reads a parameter's text as YAML, like `-p name:=value`
             parsed = yaml.safe_load(value)
             spec = by_name[name]
             assert type(parsed) is type(spec.default), f"{executable}.{name} = {value!r}"
             assert spec.problem(parsed) is None, spec.problem(parsed)
+            if argument and name in ("strategy", "model"):  # a launch runs the lab `tugwar lab` runs
+                assert parsed == spec.default, f"{executable}.{name}: launch default {parsed!r}, node {spec.default!r}"
     assert Path(launch["arguments"]["lab_file"]).is_file()
     from tugwar_ros.nodes.composition import lab_clock_rate
 
