@@ -38,6 +38,7 @@ from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
 DEFAULTS = Settings()
+INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True,
          constraint="a lab YAML path, or empty"),
@@ -106,8 +107,10 @@ class Selector(Node):
         self.last_publish = -math.inf
         self.command_publisher = self.create_publisher(Float64, "field/frequency_command", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
-        self.create_subscription(PoseArray, "swimmers/poses", self.on_poses, 10)
-        self.create_subscription(JointState, "field/state", self.on_field, 10)
+        # deep queues: a stalled executor catches up on every pose instead of losing some, so the
+        # decisions stay a function of the pose stream (a replay of the run makes the same ones)
+        self.create_subscription(PoseArray, "swimmers/poses", self.on_poses, INPUT_QUEUE_DEPTH)
+        self.create_subscription(JointState, "field/state", self.on_field, INPUT_QUEUE_DEPTH)
         for row, name in enumerate(self.names):
             self.create_subscription(PointStamped, f"swimmers/{name}/goal",
                                      lambda message, row=row: self.on_goal(row, message), 10)
