@@ -14,7 +14,7 @@ Prints, all measured in this run:
     (their CPU seconds over the wall time), the speed-up of 2 workers over 1, and the ratio of
     their CPU seconds (what splitting the sweep itself costs).
 
-Usage: python bench/bench_sweeps.py [--motors 12] [--frequencies 6] [--chunk-cases 3] [--seed 4]
+Usage: python bench/bench_sweeps.py [--motors 60] [--frequencies 120] [--chunk-cases 128] [--seed 4]
 """
 
 from __future__ import annotations
@@ -43,9 +43,9 @@ def random_family(count: int, rng: np.random.Generator) -> list[Motor]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--motors", type=int, default=12, help="motors in the family (default 12)")
-    parser.add_argument("--frequencies", type=int, default=6, help="frequencies per motor (default 6)")
-    parser.add_argument("--chunk-cases", type=int, default=3, help="cases per chunk (default 3)")
+    parser.add_argument("--motors", type=int, default=60, help="motors in the family (default 60)")
+    parser.add_argument("--frequencies", type=int, default=120, help="frequencies per motor (default 120)")
+    parser.add_argument("--chunk-cases", type=int, default=128, help="cases per chunk (default 128)")
     parser.add_argument("--tolerance", type=float, default=1e-3, help="coupled model tolerance (default 1e-3)")
     parser.add_argument("--seed", type=int, default=4)
     args = parser.parse_args()
