@@ -3,7 +3,9 @@
 import itertools
 import os
 import sys
+import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -53,3 +55,37 @@ def spin_until(executor, predicate, timeout: float) -> bool:
         if predicate():
             return True
     return False
+
+
+def wait_for(condition, timeout, interval=0.02):
+    """Poll ``condition()`` every ``interval`` s for up to ``timeout`` wall seconds; its last value."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(interval)
+    return condition()
+
+
+@contextmanager
+def spinning(context, *nodes):
+    """Spin the nodes in a background executor; stop and join it on exit."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    executor = SingleThreadedExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        yield executor
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        assert not thread.is_alive()

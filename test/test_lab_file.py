@@ -60,6 +60,16 @@ def test_physical_units_give_omega_from_eq_15(tmp_path):
     assert lab.temperature == 293.0 and lab.physical is not None
 
 
+def refused_in_one_line(path, words):
+    """Loading ``path`` fails with one line that names the file and holds every one of ``words``."""
+    with pytest.raises(TugwarInputError) as error:
+        load_lab(path)
+    message = str(error.value)
+    assert "\n" not in message and str(path) in message
+    for word in words:
+        assert word in message
+
+
 @pytest.mark.parametrize("change, words", [
     ({"fleet": []}, ["fleet", "non-empty list"]),
     ({"length_scale": -1.0}, ["length_scale", "-1.0", "allowed: a number > 0"]),
@@ -73,12 +83,7 @@ def test_physical_units_give_omega_from_eq_15(tmp_path):
 ])
 def test_bad_top_level_values_are_one_line(tmp_path, change, words):
     path = write(tmp_path, good(**change))
-    with pytest.raises(TugwarInputError) as error:
-        load_lab(path)
-    message = str(error.value)
-    assert "\n" not in message and str(path) in message
-    for word in words:
-        assert word in message
+    refused_in_one_line(path, words)
 
 
 @pytest.mark.parametrize(
@@ -101,12 +106,7 @@ def test_bad_top_level_values_are_one_line(tmp_path, change, words):
 )
 def test_bad_fleet_entries_are_one_line(tmp_path, entry, words):
     path = write(tmp_path, good(fleet=[entry]))
-    with pytest.raises(TugwarInputError) as error:
-        load_lab(path)
-    message = str(error.value)
-    assert "\n" not in message and str(path) in message
-    for word in words:
-        assert word in message
+    refused_in_one_line(path, words)
 
 
 def test_duplicate_names_bad_yaml_missing_file_and_bad_motor(tmp_path):
@@ -187,9 +187,4 @@ def test_shipped_camera_lab_is_the_default_lab_seen_by_a_camera():
 ])
 def test_bad_camera_blocks_are_one_line(tmp_path, camera, words):
     path = write(tmp_path, good(camera=camera))
-    with pytest.raises(TugwarInputError) as error:
-        load_lab(path)
-    message = str(error.value)
-    assert "\n" not in message and str(path) in message
-    for word in words:
-        assert word in message
+    refused_in_one_line(path, words)

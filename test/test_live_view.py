@@ -9,7 +9,6 @@ import math
 import struct
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
@@ -17,7 +16,6 @@ import pytest
 rclpy = pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import PoseArray  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.serialization import deserialize_message  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
@@ -30,6 +28,8 @@ from tugwar_ros.nodes.composition import build_lab_nodes  # noqa: E402
 from tugwar_ros.nodes.live_view import LiveViewNode, live_view_factory  # noqa: E402
 from tugwar_ros.recording.schema import message_definition  # noqa: E402
 
+from conftest import spinning  # noqa: E402
+
 PROTOCOL = "foxglove.sdk.v1"  # = foxglove.websocket.v1 renamed; the SDK refuses the old name (HTTP 400)
 MESSAGE_DATA = 0x01  # binary opcode: uint32 subscription id, uint64 log time (ns), payload
 WATCHED = {"/swimmers/poses": PoseArray, "/swimmers/markers": MarkerArray, "/field/frequency": Float64}
@@ -41,20 +41,8 @@ def running_lab(ros_context):
     lab = load_lab(None)
     nodes = build_lab_nodes(ros_context, lab, time_scale=5.0, extra_nodes=[live_view_factory(0)])
     live = next(node for node in nodes if isinstance(node, LiveViewNode))
-    executor = SingleThreadedExecutor(context=ros_context)
-    for node in nodes:
-        executor.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    yield lab, live
-    stop.set()
-    thread.join(timeout=10.0)
+    with spinning(ros_context, *nodes) as executor:
+        yield lab, live
     executor.shutdown(timeout_sec=1.0)
     for node in nodes:
         node.destroy_node()

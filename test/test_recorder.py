@@ -8,7 +8,6 @@ import subprocess
 import sys
 import threading
 import time
-from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -22,6 +21,8 @@ from tugwar_ros.recording.recover import recover
 sys.path.insert(0, str(Path(__file__).parent))
 from test_mcap_io import LAB_TYPES, sample_message  # noqa: E402
 
+from conftest import spinning, wait_for  # noqa: E402
+
 REPO = Path(__file__).resolve().parents[1]
 TOPICS = {
     "field/state": "sensor_msgs/msg/JointState", "field/frequency": "std_msgs/msg/Float64",
@@ -31,39 +32,6 @@ TOPICS = {
     "/clock": "rosgraph_msgs/msg/Clock",
 }
 assert sorted(TOPICS.values()) == sorted(LAB_TYPES)
-
-
-def wait_for(condition, timeout, interval=0.02):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(interval)
-    return condition()
-
-
-@contextmanager
-def spinning(context, *nodes):
-    """Spin the nodes in a background executor; stop and join it on exit."""
-    from rclpy.executors import SingleThreadedExecutor
-
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes:
-        executor.add_node(node)
-    stop = threading.Event()
-
-    def spin():
-        while not stop.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
-    thread.start()
-    try:
-        yield executor
-    finally:
-        stop.set()
-        thread.join(timeout=5)
-        assert not thread.is_alive()
 
 
 def make_publishers(node, qos_depth=1000):

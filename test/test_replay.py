@@ -14,7 +14,8 @@ from tugwar_ros.recording.writer import McapRecordingWriter
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_mcap_io import sample_message  # noqa: E402
-from test_recorder import spinning, wait_for  # noqa: E402
+
+from conftest import spinning, wait_for  # noqa: E402
 
 PERIOD_NS = 10_000_000  # 100 Hz
 

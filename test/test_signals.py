@@ -14,7 +14,7 @@ import pytest
 from tugwar_ros.recording import reader as mcap_reader
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_recorder import wait_for  # noqa: E402
+from conftest import wait_for  # noqa: E402
 
 BIN = Path(sys.executable).parent
 
