@@ -36,7 +36,7 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import config_directory
 from tugwar_ros.io.schema import check_keys, integer, number, read_yaml, vector3
-from tugwar_ros.model.camera import MAX_FRAME_RATE, MAX_LATENCY, MAX_POSITION_NOISE, CameraSpec
+from tugwar_ros.model.camera import CAMERA_LIMITS, CameraSpec
 from tugwar_ros.model.motor import Motor
 from tugwar_ros.model.units import WATER_VISCOSITY, PhysicalScales
 
@@ -129,10 +129,9 @@ def _camera(block, where: str) -> CameraSpec:
     values = {"frame_rate": _positive(block, "frame_rate", here),
               "position_noise": _positive(block, "position_noise", here, default=0.0, allow_zero=True),
               "latency": _positive(block, "latency", here, default=0.0, allow_zero=True)}
-    for key, high, unit in (("frame_rate", MAX_FRAME_RATE, "Hz"), ("position_noise", MAX_POSITION_NOISE, "m"),
-                            ("latency", MAX_LATENCY, "s")):
+    for key, low_open, high, unit in CAMERA_LIMITS:
         if values[key] > high:
-            low = "0 <" if key == "frame_rate" else "0 <="
+            low = "0 <" if low_open else "0 <="
             raise TugwarInputError(f"{here}: {key} = {block[key]!r} is out of range; allowed: {low} {key} <= "
                                    f"{high:g} ({unit})")
     return CameraSpec(**values)

@@ -26,6 +26,9 @@ MAX_FRAME_RATE = 1000.0  # Hz: fast tracking cameras; also bounds the frames one
 MAX_POSITION_NOISE = 1e-3  # m: beyond a microscope's field of view, no position is measured at all
 MAX_LATENCY = 10.0  # s: with MAX_FRAME_RATE at most 10,001 frames wait for delivery (bounded memory)
 TIME_TOLERANCE = 1e-9  # s: a call this close to a grid time is at it (stamps resolve 1 ns)
+# (field, lower bound open?, upper bound, unit): what a CameraSpec, and so a lab file's camera block, allows
+CAMERA_LIMITS = (("frame_rate", True, MAX_FRAME_RATE, "Hz"), ("position_noise", False, MAX_POSITION_NOISE, "m"),
+                 ("latency", False, MAX_LATENCY, "s"))
 
 
 @dataclass(frozen=True)
@@ -43,10 +46,8 @@ class CameraSpec:
     latency: float = 0.0
 
     def __post_init__(self):
-        for name, value, low_open, high, unit in (("frame_rate", self.frame_rate, True, MAX_FRAME_RATE, "Hz"),
-                                                   ("position_noise", self.position_noise, False,
-                                                    MAX_POSITION_NOISE, "m"),
-                                                   ("latency", self.latency, False, MAX_LATENCY, "s")):
+        for name, low_open, high, unit in CAMERA_LIMITS:
+            value = getattr(self, name)
             number = isinstance(value, (int, float)) and not isinstance(value, bool)
             if not (number and math.isfinite(value) and (value > 0 if low_open else value >= 0) and value <= high):
                 low = "0 <" if low_open else "0 <="
