@@ -1,7 +1,8 @@
 """Benchmark: a sweep in chunks on a local dask cluster, 2 workers against 1, same run.
 
-The sweep: a seeded random motor family (2-4 helices; pitch 0.3-1.2 rad, turns 1-16, radius
-0.3-2, magnetization 0.3-15 drawn log-uniformly, so weak helices are common; random chirality),
+The sweep: a seeded random motor family (``tugwar_ros.model.reference.random_family``: 2-4 helices;
+pitch 0.3-1.2 rad, turns 1-16, radius 0.3-2, magnetization 0.3-15 drawn log-uniformly, so weak
+helices are common; random chirality),
 each motor at FREQUENCIES evenly spaced nondimensional frequencies up to 1.5 x its own top
 step-out frequency (Eq 28), coupled model.  Every motor's grid is cut by
 ``tugwar_ros.sweeps.plan_chunks``; all chunks of all motors go to the cluster at once.
@@ -26,19 +27,9 @@ import time
 import numpy as np
 import psutil
 
-from tugwar_ros.model import Helix, Motor, motor_coefficients, velocity_profile
+from tugwar_ros.model import motor_coefficients, velocity_profile
+from tugwar_ros.model.reference import random_family  # the family bench_model.py and the tests use
 from tugwar_ros.sweeps import DaskRunner, open_cluster, plan_chunks, select_rows
-
-
-def random_family(count: int, rng: np.random.Generator) -> list[Motor]:
-    motors = []
-    for k in range(count):
-        helices = [Helix(chirality=int(rng.choice([-1, 1])), pitch_angle=float(rng.uniform(0.3, 1.2)),
-                         turns=float(rng.uniform(1.0, 16.0)), radius=float(rng.uniform(0.3, 2.0)),
-                         magnetization=float(np.exp(rng.uniform(np.log(0.3), np.log(15.0)))))
-                   for _ in range(int(rng.integers(2, 5)))]
-        motors.append(Motor(name=f"family_{k}", helices=tuple(helices)))
-    return motors
 
 
 def main() -> None:
