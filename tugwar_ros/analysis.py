@@ -1,8 +1,9 @@
 """What a run did, per motor: final position and error, reached or not, largest drift (no ROS).
 
-One analysis for ``tugwar lab`` (from its observer) and ``tugwar report`` (from a recording):
-positions are the ground truth (``swimmers/true_poses``) where it was recorded, else the measured
-``swimmers/poses``; :attr:`RunAnalysis.source` says which.
+:func:`analyse_run` is ``tugwar lab``'s table (from its observer's pose arrays); ``tugwar report``,
+whose motors each come with their own sample times, shares :func:`goal_error` and the names of
+the position sources.  Positions are the ground truth (``swimmers/true_poses``) where it was
+recorded, else the measured ``swimmers/poses``; :attr:`RunAnalysis.source` says which.
 """
 
 from __future__ import annotations
@@ -47,6 +48,11 @@ class RunAnalysis:
         return [motor.name for motor in self.motors if not motor.reached]
 
 
+def goal_error(final_positions, goals) -> np.ndarray:
+    """|final - goal| in 3-D, m: (M, 3) positions and goals (or one (3,) pair) -> (M,) (or a scalar)."""
+    return np.linalg.norm(np.asarray(final_positions, dtype=float) - np.asarray(goals, dtype=float), axis=-1)
+
+
 def largest_drift(times: np.ndarray, axial: np.ndarray, selected: Sequence, names: Sequence[str]) -> np.ndarray:
     """Per motor: the largest |displacement| within one interval while other motors, not it, were
     selected (``selected[k]``: the names selected at sample k; a string is one name), m."""
@@ -72,7 +78,7 @@ def analyse_run(names: Sequence[str], times, positions, *, start, goals, axis, t
     positions = np.asarray(positions, dtype=float)
     axis = np.asarray(axis, dtype=float)
     axial = positions @ axis
-    error = np.linalg.norm(positions[-1] - np.asarray(goals), axis=1)
+    error = goal_error(positions[-1], goals)
     drift = (largest_drift(np.asarray(times), axial, selected, names) if selected is not None
              else np.zeros(len(names)))
     motors = []

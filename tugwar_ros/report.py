@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tugwar_ros.analysis import MEASURED_POSES, TRUE_POSES, goal_error
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.schema import load_yaml_text
 from tugwar_ros.recording import metadata as mcap_metadata
@@ -35,8 +36,7 @@ _POSE = re.compile(r"^(?:.*/)?swimmers/([^/]+)/pose$")
 _GOAL = re.compile(r"^(?:.*/)?swimmers/([^/]+)/goal$")
 _FREQUENCY = re.compile(r"^(?:.*/)?field/frequency$")
 _POSE_ARRAY = re.compile(r"^(?:.*/)?swimmers/(poses|true_poses)$")
-SOURCES = {"true_poses": "true poses (swimmers/true_poses)", "poses": "measured poses (swimmers/poses)",
-           "pose": "per-motor poses (swimmers/<name>/pose)"}
+SOURCES = {"true_poses": TRUE_POSES, "poses": MEASURED_POSES, "pose": "per-motor poses (swimmers/<name>/pose)"}
 MAX_PLOT_POINTS = 20000
 MAX_BAND_FREQUENCIES = 1_000_000  # a recording's selector settings cannot make the band table take gigabytes
 
@@ -55,7 +55,7 @@ class MotorTrack:
     def final_error(self) -> float | None:
         if self.goal is None or not len(self.positions):
             return None
-        return float(np.linalg.norm(self.position_matrix()[-1] - np.asarray(self.goal)))
+        return float(goal_error(self.position_matrix()[-1], self.goal))
 
 
 @dataclass
