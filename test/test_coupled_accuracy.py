@@ -67,6 +67,42 @@ def test_random_family_cases_are_within_three_estimates(case):
     assert_honest(result, reference, 5e-4)
 
 
+# (motor of random_family(12, default_rng(10)), frequency): one helix slips, the others are
+# locked, a periodic orbit; the first window held 8 slip periods, so its halves were 4 periods
+# apart with the same error, and their difference (the old estimate) missed it: true error 3.4 and
+# 17 times the estimate
+PERIODIC_CASES = [(2, 1.3281845992314314), (10, 0.3263467383235912)]
+
+
+@pytest.mark.parametrize("motor_index, frequency", PERIODIC_CASES)
+def test_a_periodic_orbit_does_not_hide_its_averaging_error(motor_index, frequency):
+    """The estimate compares the whole window with each half, not the halves with each other."""
+    motor = random_family(12, np.random.default_rng(10))[motor_index]
+    coefficients = motor_coefficients([motor])
+    result = coupled_velocity(coefficients, [frequency])
+    assert np.count_nonzero(np.abs(frequency - result.rotation_rates[0, 0]) > 1e-3) == 1  # one helix slips
+    reference = reference_velocity(coefficients, 0, frequency, settle=100.0, window=500.0, rtol=1e-9)
+    assert_honest(result, reference, 2e-4)
+
+
+def test_a_first_order_beat_between_fast_helices_is_resolved():
+    """Motor 0 of random_family(12, default_rng(10)) at f = 40.6: three weak helices slip nearly
+    freely at almost the same rate and pull on each other's rates at first order (|G_ik| r_i),
+    with a beat of period ~470.  The old significance rule (|G_ik| r_i r_k) dismissed it and
+    accepted a 4-unit window 2.5 estimates off the DOP853 value; the window must span the beat."""
+    motor = random_family(12, np.random.default_rng(10))[0]
+    coefficients = motor_coefficients([motor])
+    frequency = 40.616032558597
+    result = coupled_velocity(coefficients, [frequency])
+    lag_rates = frequency - result.rotation_rates[0, 0]
+    beat = abs(lag_rates[0] - lag_rates[1])
+    assert 1e-3 < beat < 0.05  # the case is what it claims to be
+    rate_bound = frequency + np.abs(coefficients.response[0]).sum(axis=1).max()
+    longest_step = 1.0 / rate_bound  # MAX_ADVANCE rad at the fastest rate a phase can reach
+    assert result.steps[0, 0] * longest_step >= 2 * np.pi / beat
+    assert result.converged[0, 0] and result.error[0, 0] <= 2e-4
+
+
 def test_step_bias_is_in_the_estimate():
     """A coarse first step: the estimate counts RK4's bias (Richardson, from the shadow run at
     twice the step), so the result stays within it."""

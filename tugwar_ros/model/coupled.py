@@ -22,12 +22,16 @@ slipping helix, enough relaxation time of its slowest locked one, and enough of 
 between two slipping helices.  Over the window three bump averages are kept: over the whole
 window and over each of its halves, independently.  The error estimate has two parts:
 
-- averaging: the difference of the two half-window averages, helix by helix, weighted by |A_j|
-  (the whole-window average converges faster than either half);
+- averaging: how far the whole-window average is from either half's, helix by helix, weighted
+  by |A_j| (the whole-window average converges faster than either half, so its distance from a
+  half is about that half's error; not the halves' difference, which on a periodic orbit of 2n
+  periods per window compares two averages n periods apart, with the same error);
 - the step: RK4's bias of a mean rate goes as dt^4, so a *shadow* run of the same case at twice
   the step has 16 times the bias; (main - shadow) / 15 is Richardson's estimate of it.  The
   reported rates are the extrapolated ones, main - (main - shadow) / 15; the estimate still counts
-  the main run's bias in full.
+  the main run's bias in full.  Richardson needs both runs in RK4's asymptotic regime: the
+  shadow's step advances no phase by more than 2 rad (``MAX_ADVANCE`` per main step); beyond
+  that the shadow's bias no longer scales as dt^4 and its estimate can even change sign.
 
 The decoupled guess can be off, most of all near a critical frequency, where the slip period
 diverges, so a window is accepted only if
@@ -37,8 +41,9 @@ diverges, so a window is accepted only if
   approached with stiffness kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c));
 - it spans ``BEAT_CYCLES`` periods of the slowest beat k . nu between the *measured* lag rates nu,
   over every small-integer combination k with |k|_1 <= ``COMBINATION_ORDER`` (near p:q the slow
-  beat is p nu_i - q nu_k, not nu_i - nu_k; the two halves of a window shorter than that beat can
-  agree and still be wrong together);
+  beat is p nu_i - q nu_k, not nu_i - nu_k; a window shorter than that beat has halves that can
+  agree with the whole and still be wrong together; over one beat period each half sees another
+  half of it);
 - the estimate is within the tolerance.
 
 Otherwise the next window is twice as long (or as long as the beat asks), and a step whose bias
@@ -63,7 +68,7 @@ from tugwar_ros.model.coefficients import MotorCoefficients
 TWO_PI = 2.0 * np.pi
 # first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
 # before the first window as a fraction of it
-SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 2.0, 0.5
+SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 1.0, 0.25
 # beats k . nu with |k|_1 up to this order are considered; a combination is a beat once it exceeds
 # this many times its own uncertainty
 COMBINATION_ORDER, BEAT_CLEARANCE = 4, 3.0
@@ -72,9 +77,10 @@ BEAT_SIGNIFICANCE = 0.1
 # cases judged at a time (bounds the (cases, combinations) arrays); the widest motor the coupled
 # model takes (the combinations grow like helices^4)
 VERDICT_BLOCK, MAX_HELICES = 1024, 6
-# the longest RK4 step: times the stiffness (the shadow takes twice it), and as the phase advance
-# at the fastest rate a case's phases can reach, rad
-MAX_STIFF_STEP, MAX_ADVANCE = 1.25, 2.0
+# the longest RK4 step: times the stiffness (the shadow takes twice it: inside RK4's stability
+# interval), and as the phase advance at the fastest rate a case's phases can reach, rad (the
+# shadow's 2 rad keeps Richardson's dt^4 scaling; at 4 rad it failed on the random family)
+MAX_STIFF_STEP, MAX_ADVANCE = 1.25, 1.0
 
 
 @dataclass(frozen=True)
@@ -83,9 +89,9 @@ class CoupledResult:
 
     Attributes:
         velocity: <U_hat>.
-        error: estimated absolute error of ``velocity``: sum_j |A_j| (difference of the weighted
-            averages of helix j's lag rate over the two halves of the final window + the RK4 bias
-            of the main run, Richardson); inf where the final window was not trusted.
+        error: estimated absolute error of ``velocity``: sum_j |A_j| (the larger distance of the
+            weighted average of helix j's lag rate over the final window from its averages over
+            either half + the RK4 bias of the main run, Richardson); inf where the final window was not trusted.
         converged: False where the next window or the slowest beat did not fit in ``max_steps``.
         rotation_rates: <dTheta_i/dtau>, shape (motors, frequencies, helices); padded slots 0.
         steps: RK4 steps spent per case.
@@ -183,10 +189,12 @@ def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, co
     How much a beat can move the rates: a helix slipping at nu under the gain g (Adler,
     dphi/dtau = f - g sin(phi)) turns with harmonics falling off as r^n, r = g / (f + nu); helices
     act on each other only through the off-diagonal G_ik, and the beat k . nu comes from the
-    harmonics |k_i| of each, so it can move the rates by about max |G_ik| prod_i r_i^|k_i|
-    (i, k slipping).  Only beats that could move U_hat by more than BEAT_SIGNIFICANCE times the
-    tolerance must be resolved (at high f, r is small and high orders vanish; weak helices barely
-    act on each other).
+    harmonics |k_i| of each.  One of them takes part through sin(phi_k) in G_ik sin(phi_k), whose
+    harmonic n is of order r_k^(n - 1): near 1:1 two fast-slipping helices pull on each other's
+    rates at first order, by about |G_ik| r_i (second-order averaging of Eq 18).  So the beat can
+    move the rates by about max |G_ik| prod_i r_i^|k_i| / min_i r_i (i, k slipping).  Only beats
+    that could move U_hat by more than BEAT_SIGNIFICANCE times the tolerance must be resolved (at
+    high f, r is small and high orders vanish; weak helices barely act on each other).
     """
     support = np.abs(combinations)
     # a combination over a helix that does not slip duplicates a smaller one: skip it (0/1 sums, exact)
@@ -196,7 +204,11 @@ def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, co
         spread = _combine(np.where(moving, uncertainty, 0.0), support)
     scale = np.abs(np.where(moving, full, 0.0)).max(axis=1)[:, None]
     ratio = np.where(moving, own_gain / (frequency[:, None] + np.abs(full)), 1.0)
-    log_reach = _combine(np.log(np.clip(ratio, 1e-300, 1.0)), support)
+    log_ratio = np.log(np.clip(ratio, 1e-300, 1.0))
+    # one helix of the combination takes part through sin(phi) itself, whose harmonic n falls off
+    # as r^(n-1), not r^n: spare the support's smallest r one power (a conservative choice)
+    smallest = np.where(support > 0, log_ratio[:, None, :], 0.0).min(axis=2)
+    log_reach = _combine(log_ratio, support) - smallest
     reach = _row_dot(np.abs(propulsion), np.ones_like(full)) * coupling
     with np.errstate(divide="ignore"):
         significant = np.log(np.maximum(reach, 1e-300))[:, None] + log_reach > np.log(BEAT_SIGNIFICANCE * tolerance)
@@ -271,9 +283,11 @@ class _Batch:
         window the slowest resolved beat asks for."""
         with np.errstate(invalid="ignore", divide="ignore"):
             full, first, second = (self.sums / (self.weights * self.dt[:, None])[:, :, None]).transpose(1, 0, 2)
-        # The two halves are averaged independently; their difference bounds the error of each,
-        # and the whole-window average converges faster than either (Birkhoff weighting).
-        uncertainty = np.abs(first - second)
+        # The whole-window average converges faster than either half (Birkhoff weighting), so its
+        # distance from a half is about that half's error: a bound on the whole window's.  Not the
+        # halves' difference: on a periodic orbit a window of 2n slip periods has halves exactly n
+        # periods apart, with the same error, and their difference says nothing.
+        uncertainty = np.maximum(np.abs(full - first), np.abs(full - second))
         crossings = np.abs(self.level() - self.window_level)
         slipped = crossings >= min_cycles
         # A helix that did not slip is either locked or crawling through a slip bottleneck.  In
