@@ -237,6 +237,7 @@ class _Batch:
         self.time = np.zeros(count)
         self.phase = np.zeros((count, width))  # every helix starts aligned with the field
         self.rate = self.drive.copy()  # dphi/dtau at phi = 0
+        self.turns = np.zeros((count, width))  # whole turns of the lag phases: the slips
         self.window_level = np.zeros((count, width))
         self.steps = np.zeros(count, dtype=np.int64)
         self.window_start = WARM * window  # let the transient go first
@@ -262,7 +263,7 @@ class _Batch:
 
     def level(self):
         """Lag phases in whole turns: their change over a window counts the slips in it."""
-        return np.floor(self.phase / TWO_PI)
+        return self.turns.copy()
 
     def keep(self, which):
         for name, value in list(vars(self).items()):
@@ -275,7 +276,7 @@ class _Batch:
         from tugwar_ros.model.coupled_kernel import advance
 
         advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
-                 self.window, self.time, self.phase, self.rate, self.shadow_phase, self.shadow_rate,
+                 self.window, self.time, self.phase, self.turns, self.rate, self.shadow_phase, self.shadow_rate,
                  self.sums, self.weights, self.shadow_sum, self.shadow_weight, self.steps, max_steps)
 
     def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):

@@ -14,6 +14,8 @@ import math
 import numba
 import numpy as np
 
+TWO_PI = 2.0 * math.pi
+
 
 @numba.njit(cache=True, nogil=True)
 def bump_at(s: float) -> float:
@@ -54,12 +56,25 @@ def rk4(gain, correction, propulsion, drive, phase, rate, dt, increment, stage, 
 
 
 @numba.njit(cache=True, nogil=True)
-def advance(gain, correction, propulsion, drive, helices, dt, window_start, window, time, phase, rate,
+def wrapped(angle: float) -> float:
+    """``angle`` brought back into [-pi, pi) by one turn at most (a step advances less than one)."""
+    if angle >= math.pi:
+        return angle - TWO_PI
+    if angle < -math.pi:
+        return angle + TWO_PI
+    return angle
+
+
+@numba.njit(cache=True, nogil=True)
+def advance(gain, correction, propulsion, drive, helices, dt, window_start, window, time, phase, turns, rate,
              shadow_phase, shadow_rate, sums, weights, shadow_sum, shadow_weight, steps, max_steps):
     """Run every case to the end of its window (or ``max_steps``): pairs of RK4 steps of dt and one
     shadow step of 2 dt, accumulating the bump-weighted increments of the whole window and of its
     two halves (main run) and of the whole window (shadow).  A case touches only its own row and
-    its own ``helices`` real slots (padded slots stay zero)."""
+    its own ``helices`` real slots (padded slots stay zero).
+
+    Phases are kept in [-pi, pi) (sin of a small angle is cheaper than of a large one, and as
+    accurate), the main run's whole turns counted in ``turns``: the slips."""
     width = phase.shape[1]
     increment, stage, torque = np.empty(width), np.empty(width), np.empty(width)
     slopes = np.empty((3, width))
@@ -77,7 +92,9 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
                 # weight each step's own increment (not the right-hand side at a point): a locked
                 # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
                 for j in range(size):
-                    x[j] += increment[j]
+                    advanced = x[j] + increment[j]
+                    x[j] = wrapped(advanced)
+                    turns[b, j] += round((advanced - x[j]) / TWO_PI)
                     total[0, j] += whole * increment[j]
                     total[1, j] += first * increment[j]
                     total[2, j] += second * increment[j]
@@ -89,7 +106,7 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
             whole = bump_at((pair_start + h - start) / length)
             rk4(g, c, a, f, y, w, 2.0 * h, increment, stage, slopes, torque, size)
             for j in range(size):
-                y[j] += increment[j]
+                y[j] = wrapped(y[j] + increment[j])
                 shadow_sum[b, j] += whole * increment[j]
             shadow_weight[b] += whole
             lag_rates(g, c, a, f, y, w, torque, size)
