@@ -6,8 +6,8 @@ wall times carry other jobs' load; the speed-ups are CPU-time ratios measured in
   family   a seeded random family (2-4 helices, pitch 0.3-1.2 rad, turns 1-16, radius 0.3-2,
            magnetization 0.3-15 log-uniform, so weak helices are common) x frequencies up to 1.5x
            each motor's top step-out frequency (Eq 28): the batch's time per case, naive
-           solve_ivp's (RK45, rtol 1e-6, one case at a time) on a sample, the worst true error
-           against a DOP853 reference on a sample (half drawn at random, half the cases the model
+           solve_ivp's (RK45, rtol 1e-6, one case at a time) on cases drawn uniformly, the worst
+           true error against a DOP853 reference on a sample (half drawn at random, half the cases the model
            worked hardest on) and the worst ratio true error / estimate.
   weak     the issue's three-helix design with one weak helix: Monte Carlo 30 x 75 over
            0.2 <= f <= 15 (3 sigma = 5 %), and one point at f = 10 against one naive call.
@@ -16,7 +16,7 @@ wall times carry other jobs' load; the speed-ups are CPU-time ratios measured in
   fig8     the Fig. 8 protocol, K realizations x F frequencies, against naive and a reference.
 
 Usage: python bench/bench_model.py [--parts family,weak,fig6,fig8] [--motors 12] [--frequencies 40]
-       [--sample 12] [--seed 10]
+       [--sample 16] [--naive-sample 24] [--seed 10]
 """
 
 from __future__ import annotations
@@ -94,24 +94,30 @@ def family(args) -> None:
           f"{int((~converged).sum())} unconverged; largest finite estimate {error[np.isfinite(error)].max():.1e}")
 
     sample_rng = np.random.default_rng(args.seed + 1)
-    hardest = np.argsort(steps)[::-1][: args.sample // 2]
-    others = np.setdiff1d(np.arange(cases), hardest)
-    sample = np.concatenate([hardest, sample_rng.choice(others, size=args.sample - hardest.size, replace=False)])
-    naive_times, naive_cpu, rows = [], [], []
-    for case in sample:
+    # naive solve_ivp is timed on cases drawn uniformly (the family's mean cost, as the batch's is);
+    # the references check the cases the model worked hardest on, and as many drawn at random
+    timed_cases = sample_rng.choice(cases, size=min(args.naive_sample, cases), replace=False)
+    naive_times, naive_cpu = [], []
+    for case in timed_cases:
         row, column = divmod(int(case), args.frequencies)
-        frequency = grids[row][column]
-        _, seconds, cpu = timed(naive_velocity, coefficients[row], 0, frequency)
+        _, seconds, cpu = timed(naive_velocity, coefficients[row], 0, grids[row][column])
         naive_times.append(seconds)
         naive_cpu.append(cpu)
-        reference, own = reference_pair(coefficients[row], 0, frequency, args.reference_window)
-        rows.append((row, frequency, velocity[case], error[case], converged[case], reference, own))
     naive_per_case, naive_per_case_cpu = float(np.mean(naive_times)), float(np.mean(naive_cpu))
-    print(f"  naive solve_ivp RK45 rtol 1e-6, one case at a time ({len(sample)} sampled): "
+    print(f"  naive solve_ivp RK45 rtol 1e-6, one case at a time ({len(timed_cases)} drawn uniformly): "
           f"{naive_per_case * 1e3:.1f} ms per case (CPU {naive_per_case_cpu * 1e3:.1f})")
     speed_up = naive_per_case_cpu / per_case_cpu
     print(f"  speed-up of the batch per case over naive: {speed_up:,.0f}x in CPU time, "
           f"{naive_per_case / per_case:,.0f}x in wall time (goal >= 100x)")
+    hardest = np.argsort(steps)[::-1][: args.sample // 2]
+    others = np.setdiff1d(np.arange(cases), hardest)
+    sample = np.concatenate([hardest, sample_rng.choice(others, size=args.sample - hardest.size, replace=False)])
+    rows = []
+    for case in sample:
+        row, column = divmod(int(case), args.frequencies)
+        frequency = grids[row][column]
+        reference, own = reference_pair(coefficients[row], 0, frequency, args.reference_window)
+        rows.append((row, frequency, velocity[case], error[case], converged[case], reference, own))
     print(f"  against DOP853 rtol 1e-9, window {args.reference_window:g} (and half of it, for the reference's "
           "own uncertainty):")
     print("    motor  helices        f     coupled   estimate   reference   ref. unc.   true error  true/est")
@@ -192,7 +198,11 @@ def main() -> None:
     parser.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated, of {', '.join(PARTS)}")
     parser.add_argument("--motors", type=int, default=12, help="family: random motors (default 12)")
     parser.add_argument("--frequencies", type=int, default=40, help="family: frequencies per motor (default 40)")
-    parser.add_argument("--sample", type=int, default=10, help="cases checked against scipy (default 10)")
+    parser.add_argument("--sample", type=int, default=16,
+                        help="family: cases checked against DOP853, half of them the hardest (default 16); "
+                             "fig8: cases checked against naive and DOP853")
+    parser.add_argument("--naive-sample", type=int, default=24,
+                        help="family: cases drawn uniformly to time naive solve_ivp on (default 24)")
     parser.add_argument("--reference-window", type=float, default=2000.0,
                         help="family: the DOP853 reference's averaging window (default 2000)")
     parser.add_argument("--seed", type=int, default=10)

@@ -246,6 +246,7 @@ class _Batch:
         # the shadow: the same case at twice the step, for Richardson's estimate of the step's bias
         self.shadow_phase, self.shadow_rate = self.phase.copy(), self.rate.copy()
         self.shadow_sum, self.shadow_weight = np.zeros((count, width)), np.zeros(count)
+        self.peak_rate = np.zeros(count)  # the fastest lag rate seen in the window (kernel)
 
     def restart(self, which, window, dt):
         """Start a new window of length ``window`` with step ``dt`` for the cases in ``which``; the
@@ -260,6 +261,7 @@ class _Batch:
         self.shadow_rate = np.where(which[:, None], self.rate, self.shadow_rate)
         self.shadow_sum[which] = 0
         self.shadow_weight[which] = 0
+        self.peak_rate[which] = 0
 
     def level(self):
         """Lag phases in whole turns: their change over a window counts the slips in it."""
@@ -277,7 +279,7 @@ class _Batch:
 
         advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
                  self.window, self.time, self.phase, self.turns, self.rate, self.shadow_phase, self.shadow_rate,
-                 self.sums, self.weights, self.shadow_sum, self.shadow_weight, self.steps, max_steps)
+                 self.sums, self.weights, self.shadow_sum, self.shadow_weight, self.peak_rate, self.steps, max_steps)
 
     def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):
         """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the
@@ -430,7 +432,7 @@ def coupled_velocity(
         # the tolerance.
         with np.errstate(divide="ignore"):
             aim = np.clip((0.25 * tolerance / step_error) ** 0.25, 0.5, 4.0)
-        limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / batch.rate_bound)
+        limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / np.maximum(batch.peak_rate, batch.frequency))
         next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
         next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
         fits = batch.steps + next_window / next_dt + 2.0 <= max_steps

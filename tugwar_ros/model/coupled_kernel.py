@@ -67,11 +67,13 @@ def wrapped(angle: float) -> float:
 
 @numba.njit(cache=True, nogil=True)
 def advance(gain, correction, propulsion, drive, helices, dt, window_start, window, time, phase, turns, rate,
-             shadow_phase, shadow_rate, sums, weights, shadow_sum, shadow_weight, steps, max_steps):
+             shadow_phase, shadow_rate, sums, weights, shadow_sum, shadow_weight, peak_rate, steps, max_steps):
     """Run every case to the end of its window (or ``max_steps``): pairs of RK4 steps of dt and one
     shadow step of 2 dt, accumulating the bump-weighted increments of the whole window and of its
     two halves (main run) and of the whole window (shadow).  A case touches only its own row and
     its own ``helices`` real slots (padded slots stay zero).
+
+    ``peak_rate`` keeps the fastest lag rate any helix reached (main run, at the steps).
 
     Phases are kept in [-pi, pi) (sin of a small angle is cheaper than of a large one, and as
     accurate), the main run's whole turns counted in ``turns``: the slips."""
@@ -102,6 +104,8 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
                 weights[b, 1] += first
                 weights[b, 2] += second
                 lag_rates(g, c, a, f, x, v, torque, size)
+                for j in range(size):
+                    peak_rate[b] = max(peak_rate[b], abs(v[j]))
                 t += h
             whole = bump_at((pair_start + h - start) / length)
             rk4(g, c, a, f, y, w, 2.0 * h, increment, stage, slopes, torque, size)
