@@ -240,7 +240,7 @@ class _Batch:
         self.turns = np.zeros((count, width))  # whole turns of the lag phases: the slips
         self.window_level = np.zeros((count, width))
         self.steps = np.zeros(count, dtype=np.int64)
-        self.window_start = WARM * window  # let the transient go first
+        self.window_start = np.zeros(count)
         self.sums = np.zeros((count, 3, width))  # weighted increments: whole window, first, second half
         self.weights = np.zeros((count, 3))
         # the shadow: the same case at twice the step, for Richardson's estimate of the step's bias
@@ -402,7 +402,16 @@ def coupled_velocity(
     window = np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM))  # the first window fits the budget
     lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
     batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, response, mask,
-                   magnitude, stiffness, rate_bound, dt, window, lock_threshold, index)
+                   magnitude, stiffness, rate_bound, dt, WARM * window, lock_threshold, index)
+    # The warm-up lets the transient go, at the step of the a-priori rate bound; its sums are
+    # dropped.  The first window's step then counts each helix the decoupled picture has slipping
+    # at its a-priori bound (f + its row sum of |G|), the others at the fastest rate the warm-up
+    # saw: a strong helix that is locked no longer holds the step down as if it could slip.
+    batch.advance(max_steps)
+    slipping_bound = magnitude + np.where(above, _last_axis_sum(np.abs(response)), 0.0).max(axis=1)
+    rate_estimate = np.maximum.reduce([batch.peak_rate, slipping_bound, magnitude])
+    first_dt = np.minimum(np.minimum(step, MAX_ADVANCE) / rate_estimate, MAX_STIFF_STEP / stiffness)
+    batch.restart(np.ones(index.size, dtype=bool), window, first_dt)
 
     combinations = combination_vectors(width)
     while batch.index.size:
