@@ -84,7 +84,7 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
         size, h, start, length = helices[b], dt[b], window_start[b], window[b]
         g, c, a, f = gain[b], correction[b], propulsion[b], drive[b]
         x, v, y, w, total = phase[b], rate[b], shadow_phase[b], shadow_rate[b], sums[b]
-        t, count = time[b], steps[b]
+        t, count, peak = time[b], steps[b], peak_rate[b]
         while t < start + length and count < max_steps:
             pair_start = t
             for _ in range(2):
@@ -95,8 +95,13 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
                 # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
                 for j in range(size):
                     advanced = x[j] + increment[j]
-                    x[j] = wrapped(advanced)
-                    turns[b, j] += round((advanced - x[j]) / TWO_PI)
+                    if advanced >= math.pi:
+                        advanced -= TWO_PI
+                        turns[b, j] += 1.0
+                    elif advanced < -math.pi:
+                        advanced += TWO_PI
+                        turns[b, j] -= 1.0
+                    x[j] = advanced
                     total[0, j] += whole * increment[j]
                     total[1, j] += first * increment[j]
                     total[2, j] += second * increment[j]
@@ -105,7 +110,7 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
                 weights[b, 2] += second
                 lag_rates(g, c, a, f, x, v, torque, size)
                 for j in range(size):
-                    peak_rate[b] = max(peak_rate[b], abs(v[j]))
+                    peak = max(peak, abs(v[j]))
                 t += h
             whole = bump_at((pair_start + h - start) / length)
             rk4(g, c, a, f, y, w, 2.0 * h, increment, stage, slopes, torque, size)
@@ -115,4 +120,4 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
             shadow_weight[b] += whole
             lag_rates(g, c, a, f, y, w, torque, size)
             count += 2
-        time[b], steps[b] = t, count
+        time[b], steps[b], peak_rate[b] = t, count, peak
