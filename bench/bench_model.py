@@ -16,7 +16,7 @@ wall times carry other jobs' load; the speed-ups are CPU-time ratios measured in
   fig8     the Fig. 8 protocol, K realizations x F frequencies, against naive and a reference.
 
 Usage: python bench/bench_model.py [--parts family,weak,fig6,fig8] [--motors 12] [--frequencies 40]
-       [--sample 16] [--naive-sample 24] [--seed 10]
+       [--sample 16] [--naive-sample 48] [--seed 10]
 """
 
 from __future__ import annotations
@@ -89,7 +89,7 @@ def family(args) -> None:
     velocity = np.concatenate([r.velocity[0] for r in results])
     per_case, per_case_cpu = batch_time / cases, batch_cpu / cases
     print(f"  coupled model (tolerance {DEFAULT_TOLERANCE:g}, one call per motor): {batch_time:.2f} s wall, "
-          f"{batch_cpu:.2f} s CPU, {per_case * 1e3:.3f} ms per case (CPU {per_case_cpu * 1e3:.3f}); RK4 steps per "
+          f"{batch_cpu:.2f} s CPU, {per_case * 1e3:.3f} ms per case (CPU {per_case_cpu * 1e3:.3f}); steps per "
           f"case median {np.median(steps):.0f}, mean {steps.mean():.0f}, max {steps.max()}; "
           f"{int((~converged).sum())} unconverged; largest finite estimate {error[np.isfinite(error)].max():.1e}")
 
@@ -148,7 +148,7 @@ def weak(args) -> None:
     coefficients = motor_coefficients([motor])
     point, seconds, cpu = timed(coupled_velocity, coefficients, [10.0])
     _, naive_seconds, naive_cpu = timed(naive_velocity, coefficients, 0, 10.0)
-    print(f"  one point at f = 10: {seconds * 1e3:.1f} ms wall, {cpu * 1e3:.1f} ms CPU ({int(point.steps[0, 0])} RK4 "
+    print(f"  one point at f = 10: {seconds * 1e3:.1f} ms wall, {cpu * 1e3:.1f} ms CPU ({int(point.steps[0, 0])} "
           f"steps, estimate {point.error[0, 0]:.1e}); one naive solve_ivp call: {naive_seconds * 1e3:.1f} ms wall, "
           f"{naive_cpu * 1e3:.1f} ms CPU")
 
@@ -201,8 +201,8 @@ def main() -> None:
     parser.add_argument("--sample", type=int, default=16,
                         help="family: cases checked against DOP853, half of them the hardest (default 16); "
                              "fig8: cases checked against naive and DOP853")
-    parser.add_argument("--naive-sample", type=int, default=24,
-                        help="family: cases drawn uniformly to time naive solve_ivp on (default 24)")
+    parser.add_argument("--naive-sample", type=int, default=48,
+                        help="family: cases drawn uniformly to time naive solve_ivp on (default 48)")
     parser.add_argument("--reference-window", type=float, default=2000.0,
                         help="family: the DOP853 reference's averaging window (default 2000)")
     parser.add_argument("--seed", type=int, default=10)

@@ -11,6 +11,7 @@ import pytest
 
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.model import Helix, Motor, Prescription, coupled_velocity, design_motor, motor_coefficients
+from tugwar_ros.model.coupled import MAX_ADVANCE
 from tugwar_ros.model.reference import random_family, reference_velocity
 
 from conftest import MOTORS
@@ -97,15 +98,15 @@ def test_a_first_order_beat_between_fast_helices_is_resolved():
     lag_rates = frequency - result.rotation_rates[0, 0]
     beat = abs(lag_rates[0] - lag_rates[1])
     assert 1e-3 < beat < 0.05  # the case is what it claims to be
-    rate_bound = frequency + np.abs(coefficients.response[0]).sum(axis=1).max()
-    longest_step = 1.0 / rate_bound  # MAX_ADVANCE rad at the fastest rate a phase can reach
+    longest_step = MAX_ADVANCE / frequency  # no step advances a phase rate >= f by more than that
     assert result.steps[0, 0] * longest_step >= 2 * np.pi / beat
     assert result.converged[0, 0] and result.error[0, 0] <= 2e-4
 
 
 def test_step_bias_is_in_the_estimate():
-    """A coarse first step: the estimate counts RK4's bias (Richardson, from the shadow run at
-    twice the step), so the result stays within it."""
+    """A coarse first step (step=2.0 is held at MAX_ADVANCE): the estimate counts the step's bias
+    (the embedded fourth-order solution's drift), so the result stays within it, and a fine step
+    at a tight tolerance has a smaller estimate."""
     coefficients = motor_coefficients([load_motor(MOTORS / "fig8.yaml")])
     coarse = coupled_velocity(coefficients, [13.8], step=2.0, tolerance=1e-3)
     fine = coupled_velocity(coefficients, [13.8], step=0.4, tolerance=1e-5)

@@ -26,12 +26,15 @@ window and over each of its halves, independently.  The error estimate has two p
   by |A_j| (the whole-window average converges faster than either half, so its distance from a
   half is about that half's error; not the halves' difference, which on a periodic orbit of 2n
   periods per window compares two averages n periods apart, with the same error);
-- the step: RK4's bias of a mean rate goes as dt^4, so a *shadow* run of the same case at twice
-  the step has 16 times the bias; (main - shadow) / 15 is Richardson's estimate of it.  The
-  reported rates are the extrapolated ones, main - (main - shadow) / 15; the estimate still counts
-  the main run's bias in full.  Richardson needs both runs in RK4's asymptotic regime: the
-  shadow's step advances no phase by more than 2 rad (``MAX_ADVANCE`` per main step); beyond
-  that the shadow's bias no longer scales as dt^4 and its estimate can even change sign.
+- the step: the integrator is Dormand-Prince 5(4) at a fixed step per window.  Local errors
+  accumulate along the phases (across them they relax onto the attractor), so the bump-weighted
+  mean of the embedded fourth-order solution's local errors per unit time is that solution's
+  drift from the fifth-order one: its bias of each mean rate, and an estimate from above of the
+  fifth-order run's (which is reported).  It holds in the asymptotic regime: no step advances a
+  phase by more than ``MAX_ADVANCE`` rad (at 2.5 rad it fell short 5x on the random family).
+  (The previous integrator, RK4 with a shadow run at twice the step for Richardson's estimate,
+  spent a third of its work on the shadow and had the shadow's stability and asymptotic regime
+  to respect at twice the step.)
 
 The decoupled guess can be off, most of all near a critical frequency, where the slip period
 diverges, so a window is accepted only if
@@ -77,10 +80,10 @@ BEAT_SIGNIFICANCE = 0.1
 # cases judged at a time (bounds the (cases, combinations) arrays); the widest motor the coupled
 # model takes (the combinations grow like helices^4)
 VERDICT_BLOCK, MAX_HELICES = 1024, 6
-# the longest RK4 step: times the stiffness (the shadow takes twice it: inside RK4's stability
-# interval), and as the phase advance at the fastest rate a case's phases can reach, rad (the
-# shadow's 2 rad keeps Richardson's dt^4 scaling; at 4 rad it failed on the random family)
-MAX_STIFF_STEP, MAX_ADVANCE = 1.25, 1.0
+# the longest step: times the stiffness (inside Dormand-Prince 5's stability interval on the
+# negative real axis, about 3.3), and as the phase advance at the fastest rate a case's phases
+# reach, rad (the embedded estimate's asymptotic regime: at 2.5 it fell short on the family)
+MAX_STIFF_STEP, MAX_ADVANCE = 3.0, 1.5
 
 
 @dataclass(frozen=True)
@@ -91,10 +94,11 @@ class CoupledResult:
         velocity: <U_hat>.
         error: estimated absolute error of ``velocity``: sum_j |A_j| (the larger distance of the
             weighted average of helix j's lag rate over the final window from its averages over
-            either half + the RK4 bias of the main run, Richardson); inf where the final window was not trusted.
+            either half + the step's bias, from the embedded fourth-order solution); inf where the final window was not
+            trusted.
         converged: False where the next window or the slowest beat did not fit in ``max_steps``.
         rotation_rates: <dTheta_i/dtau>, shape (motors, frequencies, helices); padded slots 0.
-        steps: RK4 steps spent per case.
+        steps: integration steps spent per case (six evaluations of Eq 18 each).
     """
 
     velocity: np.ndarray
@@ -217,7 +221,7 @@ def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, co
 
 
 class _Batch:
-    """RK4 state and window sums of the cases still running; compacted as cases finish.
+    """Integration state and window sums of the cases still running; compacted as cases finish.
 
     Every quantity is per case (row): a case's arithmetic never mixes with another's, so its
     result does not depend on which cases share the batch.
@@ -243,24 +247,19 @@ class _Batch:
         self.window_start = np.zeros(count)
         self.sums = np.zeros((count, 3, width))  # weighted increments: whole window, first, second half
         self.weights = np.zeros((count, 3))
-        # the shadow: the same case at twice the step, for Richardson's estimate of the step's bias
-        self.shadow_phase, self.shadow_rate = self.phase.copy(), self.rate.copy()
-        self.shadow_sum, self.shadow_weight = np.zeros((count, width)), np.zeros(count)
+        # the bump-weighted local errors of the embedded fourth-order solution: the step's bias
+        self.error_sum = np.zeros((count, width))
         self.peak_rate = np.zeros(count)  # the fastest lag rate seen in the window (kernel)
 
     def restart(self, which, window, dt):
-        """Start a new window of length ``window`` with step ``dt`` for the cases in ``which``; the
-        shadow starts again from the main trajectory."""
+        """Start a new window of length ``window`` with step ``dt`` for the cases in ``which``."""
         self.window = np.where(which, window, self.window)
         self.window_start = np.where(which, self.time, self.window_start)
         self.window_level = np.where(which[:, None], self.level(), self.window_level)
         self.dt = np.where(which, dt, self.dt)
         self.sums[which] = 0
         self.weights[which] = 0
-        self.shadow_phase = np.where(which[:, None], self.phase, self.shadow_phase)
-        self.shadow_rate = np.where(which[:, None], self.rate, self.shadow_rate)
-        self.shadow_sum[which] = 0
-        self.shadow_weight[which] = 0
+        self.error_sum[which] = 0
         self.peak_rate[which] = 0
 
     def level(self):
@@ -278,8 +277,8 @@ class _Batch:
         from tugwar_ros.model.coupled_kernel import advance
 
         advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
-                 self.window, self.time, self.phase, self.turns, self.rate, self.shadow_phase, self.shadow_rate,
-                 self.sums, self.weights, self.shadow_sum, self.shadow_weight, self.peak_rate, self.steps, max_steps)
+                 self.window, self.time, self.phase, self.turns, self.rate, self.sums, self.weights,
+                 self.error_sum, self.peak_rate, self.steps, max_steps)
 
     def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):
         """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the
@@ -321,12 +320,12 @@ class _Batch:
                                                self.frequency[rows], self.propulsion[rows], coupling[rows],
                                                combinations, tolerance)
         needed = BEAT_CYCLES * TWO_PI / slowest_beat
-        # RK4's bias of a mean rate goes as dt^4 (measured: halving the step divides it by 16), so
-        # the shadow at 2 dt has 16 times the bias b of the main run: shadow - full = 15 b
-        # (Richardson's estimate of b)
+        # The step's bias of a mean rate: local errors accumulate along the phases (across them
+        # they relax), so the weighted mean of the embedded fourth-order solution's local errors
+        # per unit time is its drift from the fifth-order one, an estimate (from above, in the
+        # asymptotic regime) of the fifth-order run's bias
         with np.errstate(invalid="ignore", divide="ignore"):
-            shadow = self.shadow_sum / (self.shadow_weight * 2.0 * self.dt)[:, None]
-        bias = (shadow - full) / 15.0
+            bias = self.error_sum / (self.weights[:, 0] * self.dt)[:, None]
         return full, uncertainty, bias, trusted, needed
 
 
@@ -335,7 +334,7 @@ def coupled_velocity(
     frequencies,
     *,
     tolerance: float = 2e-4,
-    step: float = 0.8,
+    step: float = 1.5,
     min_cycles: int = 4,
     max_steps: int = 200_000,
 ) -> CoupledResult:
@@ -345,11 +344,12 @@ def coupled_velocity(
         coefficients: the batch of motors (:func:`~tugwar_ros.model.coefficients.motor_coefficients`).
         frequencies: nondimensional frequencies f = omega_h / Omega, any sign, shape (F,).
         tolerance: target absolute error in U_hat per case.
-        step: first RK4 step as the largest phase advance per step, rad (at most ``MAX_ADVANCE``);
+        step: first step as the largest phase advance per step, rad (at most ``MAX_ADVANCE``);
             later windows aim their step at a bias of a quarter of the tolerance.
         min_cycles: slip cycles a slipping helix must complete in an accepted window.
-        max_steps: RK4 steps per case (the shadow's come on top, half as many); a window that
-            would not fit is not started, and the case is returned with ``converged`` False.
+        max_steps: integration steps per case (Dormand-Prince, six evaluations of Eq 18 each); a
+            window that would not fit is not started, and the case is returned with ``converged``
+            False.
 
     Returns:
         :class:`CoupledResult`.  U(-f) = -U(f) holds exactly: each |f| is integrated once.
@@ -417,9 +417,7 @@ def coupled_velocity(
     while batch.index.size:
         batch.advance(max_steps)  # every case is at the end of its window now (or out of steps)
         full, uncertainty, bias, trusted, needed = batch.verdict(min_cycles, combinations, tolerance)
-        # the reported rates are Richardson-extrapolated (the dt^4 bias removed); the error
-        # estimate still counts the bias of the un-extrapolated run in full
-        rates = full - bias
+        rates = full
         velocity = _row_dot(batch.propulsion, batch.frequency[:, None] - rates)
         # each helix's rate uncertainty counts in full: rates that err together (a mutual lock)
         # must not cancel in the estimate
@@ -434,11 +432,11 @@ def coupled_velocity(
         beat_fits = batch.steps + needed / batch.dt <= max_steps
         next_window = np.where(trusted & beat_fits, np.clip(needed, 2.0 * batch.window, 64.0 * batch.window),
                                2.0 * batch.window)
-        # The step of the next window: the bias goes as dt^4, so aim it at a quarter of the
-        # tolerance, within two limits: the shadow's 2 dt times the stiffness (Gershgorin's bound
-        # on the Jacobian of Eq 18) stays inside RK4's stability interval (2.78), and no step
-        # advances a phase by more than MAX_ADVANCE rad.  Halve a step whose bias alone took half
-        # the tolerance.
+        # The step of the next window: the estimated bias goes as dt^4 (the embedded fourth-order
+        # solution's), so aim it at a quarter of the tolerance, within two limits: dt times the
+        # stiffness (Gershgorin's bound on the Jacobian of Eq 18) stays inside Dormand-Prince's
+        # stability interval, and no step advances a phase by more than MAX_ADVANCE rad at the
+        # fastest rate the window saw.  Halve a step whose bias alone took half the tolerance.
         with np.errstate(divide="ignore"):
             aim = np.clip((0.25 * tolerance / step_error) ** 0.25, 0.5, 4.0)
         limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / np.maximum(batch.peak_rate, batch.frequency))

@@ -1,5 +1,6 @@
-"""The compiled inner loop of :mod:`tugwar_ros.model.coupled`: RK4 on Eq (18) per case, with its
-shadow run at twice the step, accumulating the bump-weighted window sums.
+"""The compiled inner loop of :mod:`tugwar_ros.model.coupled`: Dormand-Prince 5(4) on Eq (18) per
+case at a fixed step per window, accumulating the bump-weighted window sums and the embedded
+error estimate.
 
 numba, cached on disk (``cache=True``: the first run after installing compiles, later processes
 load), without the GIL (``nogil=True``: ROS executor threads keep running beside a long average).
@@ -15,6 +16,17 @@ import numba
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
+
+# Dormand & Prince (1980), RK5(4)7M: nodes are implied by the rows; B5 the fifth-order weights
+# (= the last row, first same as last), E = B5 - B4 the embedded fourth-order difference
+A21 = 1.0 / 5.0
+A31, A32 = 3.0 / 40.0, 9.0 / 40.0
+A41, A42, A43 = 44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0
+A51, A52, A53, A54 = 19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0
+A61, A62, A63, A64, A65 = 9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0
+B1, B3, B4, B5, B6 = 35.0 / 384.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0
+E1, E3, E4, E5, E6, E7 = (71.0 / 57600.0, -71.0 / 16695.0, 71.0 / 1920.0, -17253.0 / 339200.0, 22.0 / 525.0,
+                          -1.0 / 40.0)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -40,84 +52,76 @@ def lag_rates(gain, correction, propulsion, drive, phase, out, torque, size):
 
 
 @numba.njit(cache=True, nogil=True)
-def rk4(gain, correction, propulsion, drive, phase, rate, dt, increment, stage, slopes, torque, size):
-    """The increment of one classic RK4 step of one case; ``rate`` = rhs(phase) is known already."""
+def dormand_prince(gain, correction, propulsion, drive, phase, rate, dt, increment, error, stage, k, torque, size):
+    """One step of one case: the fifth-order ``increment``, then ``rate`` = rhs(phase + increment)
+    (first same as last) and ``error``, the fourth-order embedded solution's local error.
+    ``rate`` = rhs(phase) on entry."""
     for j in range(size):
-        stage[j] = phase[j] + 0.5 * dt * rate[j]
-    lag_rates(gain, correction, propulsion, drive, stage, slopes[0], torque, size)
+        stage[j] = phase[j] + dt * A21 * rate[j]
+    lag_rates(gain, correction, propulsion, drive, stage, k[0], torque, size)
     for j in range(size):
-        stage[j] = phase[j] + 0.5 * dt * slopes[0, j]
-    lag_rates(gain, correction, propulsion, drive, stage, slopes[1], torque, size)
+        stage[j] = phase[j] + dt * (A31 * rate[j] + A32 * k[0, j])
+    lag_rates(gain, correction, propulsion, drive, stage, k[1], torque, size)
     for j in range(size):
-        stage[j] = phase[j] + dt * slopes[1, j]
-    lag_rates(gain, correction, propulsion, drive, stage, slopes[2], torque, size)
+        stage[j] = phase[j] + dt * (A41 * rate[j] + A42 * k[0, j] + A43 * k[1, j])
+    lag_rates(gain, correction, propulsion, drive, stage, k[2], torque, size)
     for j in range(size):
-        increment[j] = dt / 6.0 * (rate[j] + 2.0 * slopes[0, j] + 2.0 * slopes[1, j] + slopes[2, j])
-
-
-@numba.njit(cache=True, nogil=True)
-def wrapped(angle: float) -> float:
-    """``angle`` brought back into [-pi, pi) by one turn at most (a step advances less than one)."""
-    if angle >= math.pi:
-        return angle - TWO_PI
-    if angle < -math.pi:
-        return angle + TWO_PI
-    return angle
+        stage[j] = phase[j] + dt * (A51 * rate[j] + A52 * k[0, j] + A53 * k[1, j] + A54 * k[2, j])
+    lag_rates(gain, correction, propulsion, drive, stage, k[3], torque, size)
+    for j in range(size):
+        stage[j] = phase[j] + dt * (A61 * rate[j] + A62 * k[0, j] + A63 * k[1, j] + A64 * k[2, j] + A65 * k[3, j])
+    lag_rates(gain, correction, propulsion, drive, stage, k[4], torque, size)
+    for j in range(size):
+        increment[j] = dt * (B1 * rate[j] + B3 * k[1, j] + B4 * k[2, j] + B5 * k[3, j] + B6 * k[4, j])
+        stage[j] = phase[j] + increment[j]
+        error[j] = dt * (E1 * rate[j] + E3 * k[1, j] + E4 * k[2, j] + E5 * k[3, j] + E6 * k[4, j])
+    lag_rates(gain, correction, propulsion, drive, stage, rate, torque, size)
+    for j in range(size):
+        error[j] += dt * E7 * rate[j]
 
 
 @numba.njit(cache=True, nogil=True)
 def advance(gain, correction, propulsion, drive, helices, dt, window_start, window, time, phase, turns, rate,
-             shadow_phase, shadow_rate, sums, weights, shadow_sum, shadow_weight, peak_rate, steps, max_steps):
-    """Run every case to the end of its window (or ``max_steps``): pairs of RK4 steps of dt and one
-    shadow step of 2 dt, accumulating the bump-weighted increments of the whole window and of its
-    two halves (main run) and of the whole window (shadow).  A case touches only its own row and
-    its own ``helices`` real slots (padded slots stay zero).
-
-    ``peak_rate`` keeps the fastest lag rate any helix reached (main run, at the steps).
+             sums, weights, error_sum, peak_rate, steps, max_steps):
+    """Run every case to the end of its window (or ``max_steps``): steps of dt, accumulating the
+    bump-weighted increments over the whole window and over each half, and the bump-weighted
+    local errors of the embedded fourth-order solution over the whole window.  ``peak_rate``
+    keeps the fastest lag rate any helix reached (at the steps).  A case touches only its own row
+    and its own ``helices`` real slots (padded slots stay zero).
 
     Phases are kept in [-pi, pi) (sin of a small angle is cheaper than of a large one, and as
-    accurate), the main run's whole turns counted in ``turns``: the slips."""
+    accurate), their whole turns counted in ``turns``: the slips."""
     width = phase.shape[1]
-    increment, stage, torque = np.empty(width), np.empty(width), np.empty(width)
-    slopes = np.empty((3, width))
+    increment, error, stage, torque = np.empty(width), np.empty(width), np.empty(width), np.empty(width)
+    k = np.empty((5, width))
     for b in range(phase.shape[0]):
         size, h, start, length = helices[b], dt[b], window_start[b], window[b]
         g, c, a, f = gain[b], correction[b], propulsion[b], drive[b]
-        x, v, y, w, total = phase[b], rate[b], shadow_phase[b], shadow_rate[b], sums[b]
+        x, v, total, local = phase[b], rate[b], sums[b], error_sum[b]
         t, count, peak = time[b], steps[b], peak_rate[b]
         while t < start + length and count < max_steps:
-            pair_start = t
-            for _ in range(2):
-                s = (t + 0.5 * h - start) / length
-                whole, first, second = bump_at(s), bump_at(2.0 * s), bump_at(2.0 * s - 1.0)
-                rk4(g, c, a, f, x, v, h, increment, stage, slopes, torque, size)
-                # weight each step's own increment (not the right-hand side at a point): a locked
-                # phase of the discrete trajectory then averages to zero, free of the O(h^4) drift
-                for j in range(size):
-                    advanced = x[j] + increment[j]
-                    if advanced >= math.pi:
-                        advanced -= TWO_PI
-                        turns[b, j] += 1.0
-                    elif advanced < -math.pi:
-                        advanced += TWO_PI
-                        turns[b, j] -= 1.0
-                    x[j] = advanced
-                    total[0, j] += whole * increment[j]
-                    total[1, j] += first * increment[j]
-                    total[2, j] += second * increment[j]
-                weights[b, 0] += whole
-                weights[b, 1] += first
-                weights[b, 2] += second
-                lag_rates(g, c, a, f, x, v, torque, size)
-                for j in range(size):
-                    peak = max(peak, abs(v[j]))
-                t += h
-            whole = bump_at((pair_start + h - start) / length)
-            rk4(g, c, a, f, y, w, 2.0 * h, increment, stage, slopes, torque, size)
+            s = (t + 0.5 * h - start) / length
+            whole, first, second = bump_at(s), bump_at(2.0 * s), bump_at(2.0 * s - 1.0)
+            dormand_prince(g, c, a, f, x, v, h, increment, error, stage, k, torque, size)
+            # weight each step's own increment (not the right-hand side at a point): a locked
+            # phase of the discrete trajectory then averages to zero, free of the step's drift
             for j in range(size):
-                y[j] = wrapped(y[j] + increment[j])
-                shadow_sum[b, j] += whole * increment[j]
-            shadow_weight[b] += whole
-            lag_rates(g, c, a, f, y, w, torque, size)
-            count += 2
+                advanced = x[j] + increment[j]
+                if advanced >= math.pi:
+                    advanced -= TWO_PI
+                    turns[b, j] += 1.0
+                elif advanced < -math.pi:
+                    advanced += TWO_PI
+                    turns[b, j] -= 1.0
+                x[j] = advanced
+                total[0, j] += whole * increment[j]
+                total[1, j] += first * increment[j]
+                total[2, j] += second * increment[j]
+                local[j] += whole * error[j]
+                peak = max(peak, abs(v[j]))
+            weights[b, 0] += whole
+            weights[b, 1] += first
+            weights[b, 2] += second
+            t += h
+            count += 1
         time[b], steps[b], peak_rate[b] = t, count, peak
