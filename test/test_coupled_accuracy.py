@@ -103,6 +103,21 @@ def test_a_first_order_beat_between_fast_helices_is_resolved():
     assert result.converged[0, 0] and result.error[0, 0] <= 2e-4
 
 
+def test_a_high_order_lock_near_a_critical_frequency_is_waited_for():
+    """Motor 7 of random_family(12, default_rng(13)) at f = 10.53: helix 0 just above its
+    critical frequency (10.40) slips with harmonics that hardly fall off and settles into a 1:6
+    lock with helix 2 only slowly.  With combinations up to |k|_1 = 4 the approach to the lock
+    went unseen: a 122-unit window, true error 5x the estimate.  Now 1:6 is among the beats."""
+    motor = random_family(12, np.random.default_rng(13))[7]
+    coefficients = motor_coefficients([motor])
+    frequency = 10.531447905235982
+    result = coupled_velocity(coefficients, [frequency])
+    lag_rates = frequency - result.rotation_rates[0, 0]
+    assert abs(6 * lag_rates[0] - lag_rates[2]) < 1e-3  # the case is what it claims to be
+    reference = reference_velocity(coefficients, 0, frequency, settle=300.0, window=600.0, rtol=1e-9)
+    assert_honest(result, reference, 2e-4)
+
+
 def test_step_bias_is_in_the_estimate():
     """A coarse first step (step=2.0 is held at MAX_ADVANCE): the estimate counts the step's bias
     (the embedded fourth-order solution's drift), so the result stays within it, and a fine step

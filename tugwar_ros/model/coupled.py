@@ -43,7 +43,8 @@ diverges, so a window is accepted only if
   far below what a helix crawling through a slip bottleneck must have (Adler: a bottleneck
   approached with stiffness kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c));
 - it spans ``BEAT_CYCLES`` periods of the slowest beat k . nu between the *measured* lag rates nu,
-  over every small-integer combination k with |k|_1 <= ``COMBINATION_ORDER`` (near p:q the slow
+  over every small-integer combination k with |k|_1 <= ``COMBINATION_ORDER``, and two-helix ones
+  up to ``PAIR_ORDER`` (near p:q the slow
   beat is p nu_i - q nu_k, not nu_i - nu_k; a window shorter than that beat has halves that can
   agree with the whole and still be wrong together; over one beat period each half sees another
   half of it);
@@ -72,9 +73,9 @@ TWO_PI = 2.0 * np.pi
 # first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
 # before the first window as a fraction of it
 SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 1.0, 0.25
-# beats k . nu with |k|_1 up to this order are considered; a combination is a beat once it exceeds
-# this many times its own uncertainty
-COMBINATION_ORDER, BEAT_CLEARANCE = 4, 3.0
+# beats k . nu with |k|_1 up to this order are considered (two-helix ones up to PAIR_ORDER); a
+# combination is a beat once it exceeds this many times its own uncertainty
+COMBINATION_ORDER, PAIR_ORDER, BEAT_CLEARANCE = 4, 12, 3.0
 # a beat is resolved only if it could move U_hat by more than this fraction of the tolerance
 BEAT_SIGNIFICANCE = 0.1
 # cases judged at a time (bounds the (cases, combinations) arrays); the widest motor the coupled
@@ -163,16 +164,22 @@ def _combine(values: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return total
 
 
-def combination_vectors(width: int, order: int = COMBINATION_ORDER) -> np.ndarray:
-    """Integer vectors k over ``width`` helices with at least two non-zero entries, |k|_1 <= order
-    and first non-zero entry positive, shape (K, width): the beats k . nu between slip rates
-    nu (p:q between two helices, p:q:r between three, ...) that an average must resolve.
+def combination_vectors(width: int, order: int = COMBINATION_ORDER, pair_order: int = PAIR_ORDER) -> np.ndarray:
+    """Integer vectors k over ``width`` helices with at least two non-zero entries and first
+    non-zero entry positive, shape (K, width): the beats k . nu between slip rates nu that an
+    average must resolve.  Every k with |k|_1 <= ``order`` (p:q between two helices, p:q:r
+    between three, ...), and the two-helix ones up to |k|_1 <= ``pair_order``: a helix just above
+    its critical frequency slips with harmonics that hardly fall off (r near 1), so a p:q as far
+    out as 1:6 can beat slowly and move the rates (seen on the random family: 5x the estimate).
 
     Built support by support (K grows like width^order / order!, not (2 order + 1)^width)."""
     vectors = []
-    for size in range(2, min(order, width) + 1):
-        values = [v for v in itertools.product(range(-order, order + 1), repeat=size)
-                  if v[0] > 0 and all(v) and sum(map(abs, v)) <= order]
+    for size in range(2, min(max(order, pair_order), width) + 1):
+        most = pair_order if size == 2 else order
+        if size > most:
+            continue
+        values = [v for v in itertools.product(range(-most, most + 1), repeat=size)
+                  if v[0] > 0 and all(v) and sum(map(abs, v)) <= most]
         for support in itertools.combinations(range(width), size):
             for value in values:
                 vector = np.zeros(width)
