@@ -41,6 +41,7 @@ from tugwar_ros.model import (
 from tugwar_ros.model.reference import naive_velocity, random_family, reference_velocity
 
 DEFAULT_TOLERANCE = 2e-4  # coupled_velocity's default
+REFERENCE_RTOLS = (1e-9, 1e-11)
 PARTS = ("family", "weak", "fig6", "fig8")
 
 
@@ -58,11 +59,17 @@ def warm_up() -> None:
     print(f"first call in this process (loads the compiled kernel): {first:.3f} s; not counted below")
 
 
-def reference_pair(coefficients, row, frequency, window):
-    """DOP853 references over ``window`` and ``window / 2``: the value and its own uncertainty."""
-    long = reference_velocity(coefficients, row, frequency, settle=200.0, window=window, rtol=1e-9)
-    short = reference_velocity(coefficients, row, frequency, settle=200.0, window=0.5 * window, rtol=1e-9)
-    return long, abs(long - short)
+def reference_pair(coefficients, row, frequency, window, estimate):
+    """DOP853 references over ``window`` and ``window / 2``: the value, its own uncertainty and the
+    rtol used.  At rtol 1e-9 a reference whose own uncertainty is above a third of the estimate it
+    is to judge is done again at 1e-11: over 2000 time units of phases turning at 57 rad per unit
+    DOP853 at 1e-9 drifts by 1e-4 (two helices, seen on the family), too coarse to judge by."""
+    for rtol in REFERENCE_RTOLS:
+        long = reference_velocity(coefficients, row, frequency, settle=200.0, window=window, rtol=rtol)
+        short = reference_velocity(coefficients, row, frequency, settle=200.0, window=0.5 * window, rtol=rtol)
+        if abs(long - short) <= estimate / 3.0:
+            break
+    return long, abs(long - short), rtol
 
 
 def family(args) -> None:
@@ -116,18 +123,18 @@ def family(args) -> None:
     for case in sample:
         row, column = divmod(int(case), args.frequencies)
         frequency = grids[row][column]
-        reference, own = reference_pair(coefficients[row], 0, frequency, args.reference_window)
-        rows.append((row, frequency, velocity[case], error[case], converged[case], reference, own))
-    print(f"  against DOP853 rtol 1e-9, window {args.reference_window:g} (and half of it, for the reference's "
-          "own uncertainty):")
-    print("    motor  helices        f     coupled   estimate   reference   ref. unc.   true error  true/est")
+        reference, own, rtol = reference_pair(coefficients[row], 0, frequency, args.reference_window, error[case])
+        rows.append((row, frequency, velocity[case], error[case], converged[case], reference, own, rtol))
+    print(f"  against DOP853 at rtol 1e-9 (1e-11 where that is too coarse to judge by), window "
+          f"{args.reference_window:g} (and half of it, for the reference's own uncertainty):")
+    print("    motor  helices        f     coupled   estimate   reference   ref. unc.  rtol   true error  true/est")
     worst_error, worst_ratio = 0.0, 0.0
-    for row, frequency, value, estimate, ok, reference, own in rows:
+    for row, frequency, value, estimate, ok, reference, own, rtol in rows:
         true = abs(value - reference)
         ratio = true / estimate if estimate > 0 else (0.0 if true == 0 else np.inf)
         flag = "" if ok else "  (unconverged)"
         print(f"    {row:5d}  {helices[row]:7d}  {frequency:7.3f}  {value:10.6f}  {estimate:9.1e}  {reference:10.6f}  "
-              f"{own:9.1e}  {true:11.1e}  {ratio:8.2f}{flag}")
+              f"{own:9.1e}  {rtol:5.0e}  {true:11.1e}  {ratio:8.2f}{flag}")
         if ok:
             worst_error, worst_ratio = max(worst_error, true), max(worst_ratio, ratio)
     print(f"  worst true error (converged cases): {worst_error:.1e} (goal <= 4e-4); worst true/estimate: "

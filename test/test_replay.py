@@ -239,7 +239,9 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
     listener.create_subscription(Float64, "field/frequency_command",
                                  lambda message: replayed.append((listener.get_clock().now().nanoseconds / 1e9,
                                                                   message.data)), 1000)
-    replay = ReplayNode(recording, rate=10.0, topics=["/clock", "/field/state", "/swimmers/poses"],
+    # at 4x the recording (the live run went at 10x): the replayed selector must keep up with its
+    # inputs on a loaded 2-core machine, or it decides on a later pose than the live one did
+    replay = ReplayNode(recording, rate=4.0, topics=["/clock", "/field/state", "/swimmers/poses"],
                         context=ros_context)
     with spinning(ros_context, selector, listener, replay):
         assert replay.wait_for_subscribers(10)
