@@ -189,3 +189,22 @@ def test_fleet_takes_motors_and_arrays_not_the_lab_file():
     model = FleetModel(tuple(lab.names), tuple(lab.motors), lab.length_scale,
                        lab.characteristic_frequency / lab.reference_field)
     assert model == lab_fleet_model(lab)
+
+
+def test_the_coupled_table_is_not_corrected_for_its_own_coupling():
+    """model: coupled. Motors that move exactly as the coupled design table says (here at 7.2 Hz,
+    where it differs from the decoupled form by > 1 um/s) leave nothing to learn: the decoupled
+    fit sees the observations minus the table's coupling, so the learned table stays the model's
+    (before, the fit took the coupling up once more: 2.2 um/s off)."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    settings = Settings(autostart=False, model="coupled", rest_frequency=7.2, position_noise=0.2e-6)
+    planner = Planner(lab_fleet_model(lab), np.full(3, 50e-6), settings)
+    planner.step(np.zeros(3), 0.0, 0.005)
+    column = int(np.argmin(np.abs(planner.model_table.frequencies - 7.2)))
+    assert np.abs(planner.coupling[:, column]).max() > 1e-6
+    velocity = planner.model_table.velocity[:, column]
+    for k in range(1, 200):
+        planner.step(velocity * k / 20, k / 20, 0.005)
+    assert planner.learner.count >= 5
+    np.testing.assert_allclose(planner.learner.scale, 1.0)
+    np.testing.assert_allclose(planner.learned_table.velocity, planner.model_table.velocity, atol=0.05e-6)

@@ -199,6 +199,14 @@ class Planner:
         self.model_table = velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
                                           c.max_frequency, c.frequency_resolution, c.model)
         self.nondimensional = 2 * math.pi * self.model_table.frequencies / self.omega
+        # the learner fits deviations of the design in the decoupled form (Eq 31); with another model
+        # the table's own difference from that form is taken out of what it observes (else the
+        # coupling would be counted twice: once in the table, once in the fit)
+        self.coupling = None
+        if c.model != "decoupled":
+            decoupled = velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
+                                       c.max_frequency, c.frequency_resolution, "decoupled")
+            self.coupling = self.model_table.velocity - decoupled.velocity
         self.learner.clear_columns()  # filed under the old grid
         self.rebuild_learned()
         self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
@@ -624,9 +632,11 @@ class Planner:
         segment = self.segment
         if segment is not None and segment["start"] is not None and self.now > segment["start"]:
             duration, moved = self.now - segment["start"], self.positions - segment["from"]
-            self.learner.observe(segment["frequency"], self.omega, duration, moved)
             column = int(np.argmin(np.abs(self.model_table.frequencies - segment["frequency"])))
-            if abs(self.model_table.frequencies[column] - segment["frequency"]) <= self.settings.frequency_resolution:
+            gap = abs(self.model_table.frequencies[column] - segment["frequency"])
+            coupling = 0.0 if self.coupling is None else self.coupling[:, column] * duration
+            self.learner.observe(segment["frequency"], self.omega, duration, moved - coupling)
+            if gap <= self.settings.frequency_resolution:
                 self.learner.observe_column(column, duration, moved)
 
     def observe(self, log: list) -> None:
