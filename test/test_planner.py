@@ -191,6 +191,30 @@ def test_fleet_takes_motors_and_arrays_not_the_lab_file():
     assert model == lab_fleet_model(lab)
 
 
+def feed_steady_motion(planner, velocity, until, rate=20.0):
+    """The planner at its rest frequency (autostart off) fed positions moving at ``velocity`` (M,) m/s."""
+    for k in range(int(round(until * rate)) + 1):
+        stamp = k / rate
+        planner.step(velocity * stamp, stamp, 0.005)
+
+
+def test_a_long_dwell_is_learned_from_in_one_second_segments():
+    """A constant command is cut into 1 s segments after the 0.3 s transient: two are observed by
+    2.35 s (with the former 2 s segments only one, closed at 2.3 s)."""
+    from tugwar_ros.control.planner import LEARN_TRANSIENT, SEGMENT_LENGTH
+
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), np.full(3, 50e-6), Settings(autostart=False))
+    velocity = np.array([1e-6, -2e-6, 0.5e-6])
+    feed_steady_motion(planner, velocity, 2.35)
+    assert (LEARN_TRANSIENT, SEGMENT_LENGTH) == (0.3, 1.0)
+    assert planner.learner.count == 2
+    durations = planner.learner.speed_unit / (lab.length_scale * planner.omega)
+    assert np.all((durations >= 1.0 - 1e-9) & (durations <= 1.0 + 0.05 + 1e-9))  # at most one slot more
+    np.testing.assert_allclose(planner.learner.displacement, durations[:, None] * velocity[None], atol=1e-12)
+    assert planner.mode is Mode.WAITING
+
+
 def test_the_coupled_table_is_not_corrected_for_its_own_coupling():
     """model: coupled. Motors that move exactly as the coupled design table says (here at 7.2 Hz,
     where it differs from the decoupled form by > 1 um/s) leave nothing to learn: the decoupled

@@ -51,8 +51,11 @@ from tugwar_ros.model import Motor, motor_coefficients
 
 SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many settle_time
 LEARN_TRANSIENT = 0.3  # s after a frequency change before a segment is measured (re-locking, latency)
-SEGMENT_LENGTH = 2.0  # s: a long dwell is cut into segments of this length
-FIT_INTERVAL = 1.0  # s of stamps between two fits of the learned fleet
+# a long dwell is cut into segments of this length (s), and the fleet is re-fitted at this interval
+# (s): 1 s / 0.5 s (was 2 s / 1 s) corrects a column that moves the motors otherwise than predicted
+# within ~1.8 s of entering it instead of ~3.3 s (bench_control at 8 motors: 90 -> 95-100 % success)
+SEGMENT_LENGTH = 1.0
+FIT_INTERVAL = 0.5
 
 
 class Mode(Enum):
