@@ -51,8 +51,11 @@ from tugwar_ros.model import Motor, motor_coefficients
 
 SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many settle_time
 LEARN_TRANSIENT = 0.3  # s after a frequency change before a segment is measured (re-locking, latency)
-SEGMENT_LENGTH = 2.0  # s: a long dwell is cut into segments of this length
-FIT_INTERVAL = 1.0  # s of stamps between two fits of the learned fleet
+# a long dwell is cut into segments of this length (s), and the fleet is re-fitted at this interval
+# (s): 1 s / 0.5 s (was 2 s / 1 s) corrects a column that moves the motors otherwise than predicted
+# within ~1.8 s of entering it instead of ~3.3 s (bench_control at 8 motors: 90 -> 95-100 % success)
+SEGMENT_LENGTH = 1.0
+FIT_INTERVAL = 0.5
 
 
 class Mode(Enum):
@@ -199,6 +202,14 @@ class Planner:
         self.model_table = velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
                                           c.max_frequency, c.frequency_resolution, c.model)
         self.nondimensional = 2 * math.pi * self.model_table.frequencies / self.omega
+        # the learner fits deviations of the design in the decoupled form (Eq 31); with another model
+        # the table's own difference from that form is taken out of what it observes (else the
+        # coupling would be counted twice: once in the table, once in the fit)
+        self.coupling = None
+        if c.model != "decoupled":
+            decoupled = velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
+                                       c.max_frequency, c.frequency_resolution, "decoupled")
+            self.coupling = self.model_table.velocity - decoupled.velocity
         self.learner.clear_columns()  # filed under the old grid
         self.rebuild_learned()
         self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
@@ -624,9 +635,11 @@ class Planner:
         segment = self.segment
         if segment is not None and segment["start"] is not None and self.now > segment["start"]:
             duration, moved = self.now - segment["start"], self.positions - segment["from"]
-            self.learner.observe(segment["frequency"], self.omega, duration, moved)
             column = int(np.argmin(np.abs(self.model_table.frequencies - segment["frequency"])))
-            if abs(self.model_table.frequencies[column] - segment["frequency"]) <= self.settings.frequency_resolution:
+            gap = abs(self.model_table.frequencies[column] - segment["frequency"])
+            coupling = 0.0 if self.coupling is None else self.coupling[:, column] * duration
+            self.learner.observe(segment["frequency"], self.omega, duration, moved - coupling)
+            if gap <= self.settings.frequency_resolution:
                 self.learner.observe_column(column, duration, moved)
 
     def observe(self, log: list) -> None:
