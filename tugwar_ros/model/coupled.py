@@ -218,7 +218,9 @@ def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, co
     log_ratio = np.log(np.clip(ratio, 1e-300, 1.0))
     # one helix of the combination takes part through sin(phi) itself, whose harmonic n falls off
     # as r^(n-1), not r^n: spare the support's smallest r one power (a conservative choice)
-    smallest = np.where(support > 0, log_ratio[:, None, :], 0.0).min(axis=2)
+    smallest = np.zeros((full.shape[0], support.shape[0]))  # (B, K), helix by helix: no (B, K, N) array
+    for helix in range(support.shape[1]):
+        smallest = np.minimum(smallest, np.where(support[:, helix] > 0, log_ratio[:, helix:helix + 1], 0.0))
     log_reach = _combine(log_ratio, support) - smallest
     reach = _row_dot(np.abs(propulsion), np.ones_like(full)) * coupling
     with np.errstate(divide="ignore"):
