@@ -80,7 +80,7 @@ COMBINATION_ORDER, PAIR_ORDER, BEAT_CLEARANCE = 4, 12, 3.0
 BEAT_SIGNIFICANCE = 0.1
 # cases judged at a time (bounds the (cases, combinations) arrays); the widest motor the coupled
 # model takes (the combinations grow like helices^4)
-VERDICT_BLOCK, MAX_HELICES = 1024, 6
+VERDICT_BLOCK, MAX_HELICES = 256, 6
 # the longest step: times the stiffness (inside Dormand-Prince 5's stability interval on the
 # negative real axis, about 3.3), and as the phase advance at the fastest rate a case's phases
 # reach, rad (the embedded estimate's asymptotic regime: at 2.5 it fell short on the family)
