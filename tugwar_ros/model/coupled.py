@@ -44,10 +44,9 @@ diverges, so a window is accepted only if
   approached with stiffness kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c));
 - it spans ``BEAT_CYCLES`` periods of the slowest beat k . nu between the *measured* lag rates nu,
   over every small-integer combination k with |k|_1 <= ``COMBINATION_ORDER``, and two-helix ones
-  up to ``PAIR_ORDER`` (near p:q the slow
-  beat is p nu_i - q nu_k, not nu_i - nu_k; a window shorter than that beat has halves that can
-  agree with the whole and still be wrong together; over one beat period each half sees another
-  half of it);
+  up to ``PAIR_ORDER`` (near p:q the slow beat is p nu_i - q nu_k, not nu_i - nu_k; a window
+  shorter than that beat has halves that can agree with the whole and still be wrong together;
+  over one beat period each half sees another half of it);
 - the estimate is within the tolerance.
 
 Otherwise the next window is twice as long (or as long as the beat asks), and a step whose bias
@@ -95,8 +94,8 @@ class CoupledResult:
         velocity: <U_hat>.
         error: estimated absolute error of ``velocity``: sum_j |A_j| (the larger distance of the
             weighted average of helix j's lag rate over the final window from its averages over
-            either half + the step's bias, from the embedded fourth-order solution); inf where the final window was not
-            trusted.
+            either half + the step's bias, from the embedded fourth-order solution); inf where the
+            final window was not trusted.
         converged: False where the next window or the slowest beat did not fit in ``max_steps``.
         rotation_rates: <dTheta_i/dtau>, shape (motors, frequencies, helices); padded slots 0.
         steps: integration steps spent per case (six evaluations of Eq 18 each).
@@ -236,11 +235,11 @@ class _Batch:
     result does not depend on which cases share the batch.
     """
 
-    def __init__(self, gain, correction, propulsion, response, mask, frequency, stiffness, rate_bound, dt, window,
-                 lock_threshold, index):
+    def __init__(self, gain, correction, propulsion, response, mask, frequency, stiffness, dt, window, lock_threshold,
+                 index):
         count, width = propulsion.shape
         self.response = response
-        self.stiffness, self.rate_bound = stiffness, rate_bound
+        self.stiffness = stiffness
         self.gain, self.correction = gain, correction
         self.propulsion, self.mask, self.frequency = propulsion, mask, frequency
         self.dt, self.window, self.lock_threshold, self.index = dt, window, lock_threshold, index
@@ -273,7 +272,7 @@ class _Batch:
 
     def level(self):
         """Lag phases in whole turns: their change over a window counts the slips in it."""
-        return self.turns.copy()
+        return self.turns
 
     def keep(self, which):
         for name, value in list(vars(self).items()):
@@ -405,19 +404,19 @@ def coupled_velocity(
     beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
     beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
     window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
-    stiffness = _last_axis_sum(np.abs(response)).max(axis=1)
-    rate_bound = magnitude + stiffness
-    dt = np.minimum(step, MAX_ADVANCE) / rate_bound
+    row_sums = _last_axis_sum(np.abs(response))  # |G| by rows: what can drive each helix's phase
+    stiffness = row_sums.max(axis=1)
+    dt = np.minimum(step, MAX_ADVANCE) / (magnitude + stiffness)  # the a-priori bound on a phase's rate
     window = np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM))  # the first window fits the budget
     lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
     batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, response, mask,
-                   magnitude, stiffness, rate_bound, dt, WARM * window, lock_threshold, index)
+                   magnitude, stiffness, dt, WARM * window, lock_threshold, index)
     # The warm-up lets the transient go, at the step of the a-priori rate bound; its sums are
     # dropped.  The first window's step then counts each helix the decoupled picture has slipping
     # at its a-priori bound (f + its row sum of |G|), the others at the fastest rate the warm-up
     # saw: a strong helix that is locked no longer holds the step down as if it could slip.
     batch.advance(max_steps)
-    slipping_bound = magnitude + np.where(above, _last_axis_sum(np.abs(response)), 0.0).max(axis=1)
+    slipping_bound = magnitude + np.where(above, row_sums, 0.0).max(axis=1)
     rate_estimate = np.maximum.reduce([batch.peak_rate, slipping_bound, magnitude])
     first_dt = np.minimum(np.minimum(step, MAX_ADVANCE) / rate_estimate, MAX_STIFF_STEP / stiffness)
     batch.restart(np.ones(index.size, dtype=bool), window, first_dt)
@@ -426,8 +425,7 @@ def coupled_velocity(
     while batch.index.size:
         batch.advance(max_steps)  # every case is at the end of its window now (or out of steps)
         full, uncertainty, bias, trusted, needed = batch.verdict(min_cycles, combinations, tolerance)
-        rates = full
-        velocity = _row_dot(batch.propulsion, batch.frequency[:, None] - rates)
+        velocity = _row_dot(batch.propulsion, batch.frequency[:, None] - full)
         # each helix's rate uncertainty counts in full: rates that err together (a mutual lock)
         # must not cancel in the estimate
         averaging_error = _row_dot(np.abs(batch.propulsion), uncertainty)
@@ -461,7 +459,7 @@ def coupled_velocity(
             flat["error"][target] = np.where(honest, error[done], np.inf)
             flat["steps"][target] = batch.steps[done]
             flat_converged[target] = passed[done]
-            flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - rates[done], 0.0)
+            flat_rates[target] = np.where(batch.mask[done], batch.frequency[done, None] - full[done], 0.0)
         batch.restart(~done, next_window, next_dt)
         if done.any():
             batch.keep(~done)
