@@ -7,8 +7,8 @@ wall times carry other jobs' load; the speed-ups are CPU-time ratios measured in
            magnetization 0.3-15 log-uniform, so weak helices are common) x frequencies up to 1.5x
            each motor's top step-out frequency (Eq 28): the batch's time per case, naive
            solve_ivp's (RK45, rtol 1e-6, one case at a time) on cases drawn uniformly, the worst
-           true error against a DOP853 reference on a sample (half drawn at random, half the cases the model
-           worked hardest on) and the worst ratio true error / estimate.
+           true error against a DOP853 reference on a sample (half drawn at random, half the cases
+           the model worked hardest on) and the worst ratio true error / estimate.
   weak     the issue's three-helix design with one weak helix: Monte Carlo 30 x 75 over
            0.2 <= f <= 15 (3 sigma = 5 %), and one point at f = 10 against one naive call.
   fig6     the Fig. 6 motor at f = 6.264673913043477 (slip rates near 1:2) against a DOP853
