@@ -6,6 +6,8 @@ beat (then: unconverged, error inf).  References are scipy's DOP853 at rtol 1e-9
 long enough to resolve the beats, kept short enough for the suite.
 """
 
+import math
+
 import numpy as np
 import pytest
 
@@ -168,6 +170,18 @@ def test_a_case_does_not_depend_on_its_batch():
                 assert getattr(single, name)[0, 0].tobytes() == getattr(together, name)[row, column].tobytes()
             width = motor.helix_count
             assert single.rotation_rates[0, 0].tobytes() == together.rotation_rates[row, column, :width].tobytes()
+
+
+def test_fast_sin_is_sin():
+    """The kernel's branch-free sin (what lets the lanes vectorize) is math.sin to 1e-13 over
+    the phases it can see and far beyond, at the fold points too."""
+    from tugwar_ros.model.coupled_kernel import fast_sin
+
+    points = np.concatenate([np.linspace(-100.0, 100.0, 20_001), np.pi * np.arange(-8, 9) / 2.0,
+                             np.nextafter(np.pi, [0.0, 4.0]), -np.nextafter(np.pi, [0.0, 4.0])])
+    difference = max(abs(fast_sin(float(x)) - math.sin(x)) for x in points)
+    assert difference <= 1e-13
+    assert fast_sin(0.0) == 0.0 and fast_sin(1e-300) == 1e-300
 
 
 def test_too_many_helices_is_one_clear_error():

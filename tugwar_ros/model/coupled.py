@@ -53,9 +53,10 @@ Otherwise the next window is twice as long (or as long as the beat asks), and a 
 alone takes half the tolerance is halved.  A window that would not fit in ``max_steps`` is not
 started: the case is returned unconverged.
 
-Every case is integrated on its own, by a compiled loop (numba) over the cases of the batch that
-runs each to the end of its window: a case's result is the same whatever else shares its batch,
-and a batch of one case costs no more per step than a batch of thousands.
+Every case is integrated with its own step and window by a compiled loop (numba) that runs up to
+eight cases side by side, each to the end of its window (see :mod:`coupled_kernel`): the work of
+a step is vectorized across the cases, yet a case's result is the same bytes whatever else shares
+its batch.  A batch costs less per step than a lone case, which costs no more than it would alone.
 """
 
 from __future__ import annotations
