@@ -61,6 +61,7 @@ its batch.  A batch costs less per step than a lone case, which costs no more th
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass
 
@@ -164,6 +165,7 @@ def _combine(values: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     return total
 
 
+@functools.lru_cache(maxsize=32)  # one per width (at most MAX_HELICES) in use; ms each to build
 def combination_vectors(width: int, order: int = COMBINATION_ORDER, pair_order: int = PAIR_ORDER) -> np.ndarray:
     """Integer vectors k over ``width`` helices with at least two non-zero entries and first
     non-zero entry positive, shape (K, width): the beats k . nu between slip rates nu that an
@@ -172,7 +174,8 @@ def combination_vectors(width: int, order: int = COMBINATION_ORDER, pair_order: 
     its critical frequency slips with harmonics that hardly fall off (r near 1), so a p:q as far
     out as 1:6 can beat slowly and move the rates (seen on the random family: 5x the estimate).
 
-    Built support by support (K grows like width^order / order!, not (2 order + 1)^width)."""
+    Built support by support (K grows like width^order / order!, not (2 order + 1)^width), once
+    per width in a process, and returned read-only."""
     vectors = []
     for size in range(2, min(max(order, pair_order), width) + 1):
         most = pair_order if size == 2 else order
@@ -185,7 +188,9 @@ def combination_vectors(width: int, order: int = COMBINATION_ORDER, pair_order: 
                 vector = np.zeros(width)
                 vector[list(support)] = value
                 vectors.append(vector)
-    return np.array(vectors).reshape(-1, width)
+    vectors = np.array(vectors).reshape(-1, width)
+    vectors.setflags(write=False)
+    return vectors
 
 
 def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, coupling, combinations, tolerance):
