@@ -25,8 +25,8 @@ import numba
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
-# cases stepped side by side (8 doubles fill one AVX-512 register per row of slots; on the random
-# family 4 lanes were 1.4x slower and 16 no faster)
+# cases stepped side by side (their slot rows are vectorized 4 doubles at a time, AVX2 on the
+# development machine; on the random family 4 lanes were 1.4x slower than 8, and 16 no faster)
 LANES = 8
 
 # Dormand & Prince (1980), RK5(4)7M: nodes are implied by the rows; B5 the fifth-order weights
