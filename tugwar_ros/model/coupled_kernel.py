@@ -3,7 +3,7 @@ case at a fixed step per window, accumulating the bump-weighted window sums and 
 error estimate.
 
 Lanes.  One case's step is a chain of six dependent evaluations of Eq (18) over two to six
-helices: on its own it leaves most of the processor idle, waiting on each sin.  So up to ``LANES``
+helices: on its own it leaves most of the processor idle, waiting on each evaluation in turn.  So up to ``LANES``
 cases are stepped side by side, their helices' slots laid end to end in flat arrays that the
 compiler vectorizes (the sin is a branch-free polynomial for that reason, ``fast_sin``).  A lane
 that ends its window hands its case back and takes the next from a queue (longest first, for
@@ -229,6 +229,12 @@ def move_lane(source, target, slots, lane, lane_steps, width):
     lane_steps[target] = lane_steps[source]
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def running(lane, lane_steps, index, max_steps):
+    """Whether lane ``index``'s case has steps left in its window and in the budget."""
+    return lane[TIME, index] < lane[WINDOW_START, index] + lane[WINDOW, index] and lane_steps[index] < max_steps
+
+
 @numba.njit(cache=True, nogil=True)
 def advance(gain, correction, propulsion, drive, helices, dt, window_start, window, time, phase, turns, rate,
             sums, weights, error_sum, peak_rate, steps, max_steps):
@@ -252,9 +258,7 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
         # hand back the cases whose windows ended, fill their lanes from the queue, close up
         index = 0
         while index < active:
-            ended = not (lane[TIME, index] < lane[WINDOW_START, index] + lane[WINDOW, index]
-                         and lane_steps[index] < max_steps)
-            if not ended:
+            if running(lane, lane_steps, index, max_steps):
                 index += 1
                 continue
             store_lane(index, case_of[index], slots, lane, lane_steps, helices, time, phase, turns, rate, sums,
@@ -279,8 +283,6 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
             step_lanes(slots, scratch, lane, lane_steps, active, width)
             ended = False
             for index in range(active):
-                if not (lane[TIME, index] < lane[WINDOW_START, index] + lane[WINDOW, index]
-                        and lane_steps[index] < max_steps):
-                    ended = True
+                ended |= not running(lane, lane_steps, index, max_steps)
             if ended:
                 break
