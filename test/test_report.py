@@ -232,7 +232,9 @@ def test_recorded_selector_settings_cannot_make_the_band_table_huge(tmp_path, ca
     path = tmp_path / "run.mcap"
     write_lab_run(path, seconds=1.0, selector_parameters={"max_frequency": "1000", "frequency_resolution": "1e-4"})
     assert build_report(path, tmp_path / "report")["bands_hz"] == {}
-    assert "1e+07 frequencies; allowed: at most 1000000" in capsys.readouterr().err
+    error = capsys.readouterr().err
+    assert "the recorded selector settings: max_frequency 1000 Hz / frequency_resolution 0.0001 Hz = 1e+07" in error
+    assert "allowed: at most 10000 points" in error
 
 
 def test_report_says_how_many_messages_were_unreadable(tmp_path, capsys):

@@ -38,7 +38,6 @@ _FREQUENCY = re.compile(r"^(?:.*/)?field/frequency$")
 _POSE_ARRAY = re.compile(r"^(?:.*/)?swimmers/(poses|true_poses)$")
 SOURCES = {"true_poses": TRUE_POSES, "poses": MEASURED_POSES, "pose": "per-motor poses (swimmers/<name>/pose)"}
 MAX_PLOT_POINTS = 20000
-MAX_BAND_FREQUENCIES = 1_000_000  # a recording's selector settings cannot make the band table take gigabytes
 
 
 @dataclass
@@ -232,15 +231,15 @@ def operating_bands(attachments: dict, names, max_frequency: float, frequency_re
     """Per fleet member: its operating band (Hz, both senses of rotation) as the selector sees it
     (:func:`tugwar_ros.control.tables.operating_band`, the widest run with selectivity >=
     min_selectivity in a table up to max_frequency), from the lab and motor files saved in the recording."""
-    from tugwar_ros.control.tables import operating_band, velocity_table
+    from tugwar_ros.control.tables import check_table_size, operating_band, velocity_table
 
-    count = max_frequency / frequency_resolution
-    if not count <= MAX_BAND_FREQUENCIES:
-        raise TugwarInputError(f"the recorded selector's max_frequency / frequency_resolution = {count:.3g} "
-                               f"frequencies; allowed: at most {MAX_BAND_FREQUENCIES}")
     lab = lab_from_attachments(attachments)
     if lab is None or len(lab.fleet) < 2:
         return {}
+    try:  # the selector's own bound: a recording's settings cannot make the table take gigabytes
+        check_table_size(max_frequency, frequency_resolution, len(lab.fleet))
+    except TugwarInputError as error:
+        raise TugwarInputError(f"the recorded selector settings: {error}") from None
     table = velocity_table(lab.motors, lab.characteristic_frequency, lab.length_scale, lab.reference_field,
                            max_frequency, frequency_resolution)
     bands = {}
