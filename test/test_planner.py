@@ -2,6 +2,7 @@
 tugwar_ros.control.simulation: fleet physics, camera, planner), its completion rule, its LP and
 what it learns.  Seeded; assertions on stamps, modes and counts."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -111,6 +112,47 @@ def test_dwell_times_are_the_minimum_time_schedule():
     # one column only: no exact schedule, the best least-squares placement and its residual
     plan = dwell_times(velocity[:, :1], target)
     assert not plan.exact and np.abs(plan.residual).max() > 0
+
+
+def test_a_band_frees_the_motors_already_within_it():
+    """dwell_times(band=): a motor within the band only has to stay within it; the others land."""
+    velocity = np.array([[1.0, 0.0, 0.0], [0.2, 1.0, -1.0]]) * 1e-6  # m/s
+    target = np.array([3.0, 0.1]) * 1e-6  # m: motor 1 is within 0.5 um of its goal
+    exact = dwell_times(velocity, target)
+    assert exact.exact and exact.total_time == pytest.approx(3.5) and exact.columns.size == 2
+    plan = dwell_times(velocity, target, band=0.5e-6)
+    assert plan.exact and plan.total_time == pytest.approx(3.0) and plan.columns.tolist() == [0]
+    moved = velocity[:, plan.columns] @ plan.times
+    assert moved[0] == pytest.approx(target[0], abs=1e-12)  # outside the band: exact
+    assert abs(target[1] - moved[1]) <= 0.5e-6 + 1e-12  # inside: stays inside (here at its edge)
+    np.testing.assert_allclose(plan.residual, target - moved, atol=1e-15)
+    # nobody within the band: the equality LP as before
+    far = dwell_times(velocity, np.array([3.0, 2.0]) * 1e-6, band=0.5e-6)
+    assert far.total_time == pytest.approx(dwell_times(velocity, np.array([3.0, 2.0]) * 1e-6).total_time)
+
+
+def test_the_final_approach_plans_with_the_band():
+    """Within final_approach of every goal, motors within final_band of theirs only stay within
+    it: a shorter plan on fewer frequencies that still lands every other motor on its goal."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), np.full(3, 50e-6), Settings(autostart=False))
+    planner.step(np.zeros(3), 0.0, 0.005)
+    c = planner.settings
+    assert (c.final_approach, c.final_band) == (6e-6, 0.5e-6)
+    error = np.array([3.0e-6, -0.3e-6, -2.0e-6])
+    exact = planner.plan(error)
+    final = planner.plan(error, final=True)
+    assert exact.exact and final.exact
+    # on lab.yaml: 1.40 s on 2 frequencies against the exact 1.49 s on 3
+    assert final.total_time < exact.total_time - 0.05 and final.columns.size < exact.columns.size
+    velocity = planner.learned_table.velocity
+    moved = velocity[:, final.columns] @ final.times
+    np.testing.assert_allclose(moved[[0, 2]], error[[0, 2]], atol=1e-11)
+    assert abs(error[1] - moved[1]) <= c.final_band + 1e-11
+    np.testing.assert_allclose(velocity[:, exact.columns] @ exact.times, error, atol=1e-11)
+    # final_band 0: the exact plan
+    planner.set_settings(dataclasses.replace(c, final_band=0.0))
+    assert planner.plan(error, final=True).total_time == pytest.approx(exact.total_time)
 
 
 def test_square_solve_uses_one_frequency_per_motor_and_both_senses():

@@ -46,17 +46,28 @@ def offered_columns(frequencies: np.ndarray, velocity: np.ndarray, limit: int = 
     return moving[np.unique(np.linspace(0, moving.size - 1, limit).round().astype(int))]
 
 
-def dwell_times(velocity: np.ndarray, displacement: np.ndarray, columns: np.ndarray | None = None) -> Plan:
+def dwell_times(velocity: np.ndarray, displacement: np.ndarray, columns: np.ndarray | None = None,
+                band: float = 0.0) -> Plan:
     """The minimum-total-time dwell times (LP), or the non-negative least-squares ones if infeasible.
 
     ``velocity`` (M, F) m/s, ``displacement`` (M,) m.  Units are scaled to um inside (HiGHS
-    tolerances are absolute).
+    tolerances are absolute).  With ``band`` > 0 (m), a motor already within ``band`` of its goal
+    (|dz_m| <= band) only has to stay within it, |dz_m - sum_k t_k U_m(F_k)| <= band, instead of
+    landing on it: the other motors' equalities then need fewer frequencies and less time.
     """
     if columns is None:
         columns = np.arange(velocity.shape[1])
     matrix = velocity[:, columns] * 1e6  # um/s
     target = np.asarray(displacement, dtype=float) * 1e6  # um
-    result = linprog(np.ones(columns.size), A_eq=matrix, b_eq=target, bounds=(0, None), method="highs")
+    free = np.abs(target) <= band * 1e6
+    if band > 0 and free.any():
+        width, fixed = band * 1e6, ~free
+        result = linprog(np.ones(columns.size), A_ub=np.vstack([matrix[free], -matrix[free]]),
+                         b_ub=np.concatenate([target[free] + width, width - target[free]]),
+                         A_eq=matrix[fixed] if fixed.any() else None, b_eq=target[fixed] if fixed.any() else None,
+                         bounds=(0, None), method="highs")
+    else:
+        result = linprog(np.ones(columns.size), A_eq=matrix, b_eq=target, bounds=(0, None), method="highs")
     if result.status == 0:
         times = np.clip(result.x, 0.0, None)
         exact = True

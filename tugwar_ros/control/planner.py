@@ -87,6 +87,8 @@ class Settings:
     goal_tolerance: float = 2.0e-6  # m
     stop_fraction: float = 0.25
     fleet_stop_fraction: float = 0.6
+    final_approach: float = 6.0e-6  # m: simultaneous, the final approach once every motor is within this
+    final_band: float = 0.5e-6  # m: ... where a motor within this of its goal only has to stay within it
     max_corrections: int = 8
     control_rate: float = 20.0  # Hz
     approach_time: float = 2.0  # s
@@ -408,7 +410,7 @@ class Planner:
                         + ", ".join(f"'{self.names[r]}' {settled[r] * 1e6:+.2f} um" for r in out)))
             self.set_mode(Mode.MOVING)
         largest = float(np.abs(error).max())
-        plan = self.plan(error)
+        plan = self.plan(error, final=largest <= c.final_approach)
         if not plan.exact:
             stuck = np.flatnonzero(np.abs(plan.residual) > c.goal_tolerance)
             if not self.plan_warned:
@@ -434,13 +436,24 @@ class Planner:
         self.decision = decision
         return self.output(decision.frequency, log, decision)
 
-    def plan(self, error: np.ndarray) -> Plan:
+    def plan(self, error: np.ndarray, final: bool = False) -> Plan:
         """Minimum-time dwell times for ``error`` on the learned table (not the robust one: the
         columns the plan runs at are corrected by what they were seen to do).
 
         An LP basis's optimality does not depend on the right-hand side, so while the table is
         unchanged and the last optimal basis B keeps B^-1 error >= 0, that is the new optimum
-        (re-planned every slot at the cost of one small solve); otherwise HiGHS solves afresh."""
+        (re-planned every slot at the cost of one small solve); otherwise HiGHS solves afresh.
+
+        In the ``final`` approach the motors within ``final_band`` of their goals only have to stay
+        within it (:func:`~.lp.dwell_times`' band; solved afresh every slot): the exact 8-frequency
+        vertex for a few um of error is a few seconds of short dwells whose switches kick the
+        motors and whose re-plans chase the camera noise, so it rarely converges."""
+        band = self.settings.final_band
+        if final and band > 0 and np.any(np.abs(error) <= band):
+            self.basis = None
+            plan = dwell_times(self.learned_table.velocity, error, self.columns, band=band)
+            if plan.exact:
+                return plan
         if self.basis is not None:
             columns, inverse = self.basis
             times = inverse @ error

@@ -53,6 +53,11 @@ SPECS = (
          0.05, 1.0),
     Spec("fleet_stop_fraction", DEFAULTS.fleet_stop_fraction, "simultaneous: stop and check once every motor is "
          "within this fraction of goal_tolerance (each frequency switch kicks the motors)", 0.05, 1.0),
+    Spec("final_approach", DEFAULTS.final_approach, "simultaneous: the final approach starts once every motor is "
+         "within this of its goal (see final_band), m", 0.0, 1.0),
+    Spec("final_band", DEFAULTS.final_band, "simultaneous, final approach: a motor within this of its goal only has "
+         "to stay within it, so the last plans need fewer frequencies and switches; 0: every motor exactly, m",
+         0.0, 1e-3),
     Spec("max_corrections", DEFAULTS.max_corrections, "corrections after a rest found motors off their goals, "
          "before giving up (simultaneous) or moving on (sequential)", 0, 100),
     Spec("control_rate", 20.0, "decisions per second (of the poses' stamps), Hz", 0.1, 1000.0),
