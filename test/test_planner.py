@@ -203,6 +203,48 @@ def test_learner_recovers_a_fabricated_motors_deviation_from_its_segments():
     assert not corrected[:, [0, 1, 4]].any()  # the other sense, and beyond the window
 
 
+def test_learner_fits_each_helixs_own_step_out_scale():
+    """Segments from helices that step out off their design by different factors (x0.88, x1.0,
+    x0.95 on 'low'): the per-helix fit (one sweep over the helices) finds them within two grid
+    steps (here x0.90 for x0.88); one common scale cannot,
+    and the learned velocity near the step-outs is much closer to the truth than the common fit's."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    coefficients = motor_coefficients(lab.motors)
+    critical = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0)
+    true_scale = np.ones_like(critical)
+    true_scale[0, :3] = [0.88, 1.0, 0.95]
+    from tugwar_ros.model.analytic import mean_rotation_rate
+
+    omega = lab.characteristic_frequency
+    rng = np.random.default_rng(7)
+
+    def velocity(frequencies):
+        rates = mean_rotation_rate(2 * math.pi * np.asarray(frequencies)[None, :, None] / omega,
+                                   (true_scale * critical)[:, None, :])
+        return lab.length_scale * omega * np.einsum("mn,mfn->mf", coefficients.propulsion, rates)
+
+    learner = FleetLearner(coefficients, lab.length_scale, position_noise=0.2e-6)
+    frequencies = rng.uniform(-12, 12, 400)
+    moved = velocity(frequencies) * 2.0 + rng.normal(0, 0.2e-6, (3, frequencies.size))
+    for k, frequency in enumerate(frequencies):
+        learner.observe(frequency, omega, 2.0, moved[:, k])
+    learner.fit()
+    helices = coefficients.mask[0]
+    np.testing.assert_allclose(learner.helix_scale[0][helices], true_scale[0][helices], atol=0.021)
+    np.testing.assert_allclose(learner.helix_scale[1:][coefficients.mask[1:]], 1.0, atol=0.011)
+    assert "(helices x0.90, x1.00, x0.95" in learner.describe(lab.names)[0]
+    # against the common-scale fit (the per-helix step skipped): near the step-outs it is far off
+    grid = np.linspace(0.2, 12, 600)
+    nondimensional = 2 * math.pi * grid / omega
+    design = lab.length_scale * omega * np.einsum(
+        "mn,mfn->mf", coefficients.propulsion, mean_rotation_rate(nondimensional[None, :, None], critical[:, None, :]))
+    per_helix = np.abs(design + learner.velocity_change(nondimensional, omega) - velocity(grid))[0].max()
+    learner.helix_scale = np.repeat(learner.scale[:, None], critical.shape[1], axis=1)
+    learner.propulsion = learner.solve(learner.helix_scale[None])[0][0]
+    common = np.abs(design + learner.velocity_change(nondimensional, omega) - velocity(grid))[0].max()
+    assert per_helix < 0.3 * common
+
+
 def test_identification_sweep_visits_each_motors_fastest_frequency_both_ways():
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner, result = closed_loop(lab, Settings(identify=True, identify_dwell=1.0))

@@ -1,13 +1,15 @@
 """The realized fleet, learned online from the measured poses (numpy only, no ROS).
 
 Every motor's displacement is observed at every frequency the field visits.  A fabricated motor
-differs from its design; here each motor m gets a step-out frequency scale s_m (every helix's f_j
-x s_m) and its own propulsion coefficients A'_mj, fitted by ridge least squares over the observed
-segments (constant frequency F for d seconds, displacement dz) with the decoupled form, Eq (31),
+differs from its design; here each helix j of motor m gets a step-out frequency scale s_mj (its
+f_j x s_mj) and its own propulsion coefficient A'_mj, fitted by ridge least squares over the
+observed segments (constant frequency F for d seconds, displacement dz) with the decoupled form,
+Eq (31),
 
-    dz_m = d R Omega_B sum_j A'_mj <dTheta_j/dtau>(f, s_m f_mj),    f = 2 pi F / Omega_B,
+    dz_m = d R Omega_B sum_j A'_mj <dTheta_j/dtau>(f, s_mj f_mj),    f = 2 pi F / Omega_B,
 
-linear in A' for each s (a grid search over s); the prior pulls A' to the design with the weight
+linear in A' for given scales (a grid search over one scale per motor, then over each helix's in
+turn from there); the prior pulls A' to the design with the weight
 of ``prior_spread`` against ``position_noise``.  Sum_j A'_mj is the motor's balance (Eq 34): a
 "still" tug-of-war motor creeps at F Sigma A R 2 pi below its first step-out.
 
@@ -91,6 +93,7 @@ class FleetLearner:
         self.speed_unit = np.zeros(0)  # R Omega_B x duration, m per unit of U_hat
         self.displacement = np.zeros((0, self.design.shape[0]))
         self.scale = np.ones(self.design.shape[0])
+        self.helix_scale = np.ones_like(self.critical)
         self.propulsion = self.design.copy()
 
     def clear_columns(self) -> None:
@@ -112,11 +115,33 @@ class FleetLearner:
         self.displacement = np.vstack([self.displacement, displacement])[-MAX_SEGMENTS:]
 
     def fit(self) -> None:
-        """Best (s_m, A'_m) per motor, all motors and scales at once."""
+        """Best scales and A'_m per motor, all motors at once: first one scale s_m for every helix
+        of a motor (a grid over ``SCALES``), then, from there, each helix's own s_mj in turn (the
+        same grid with the others held): a fabricated or coupled motor's helices step out off their
+        design by different factors (e.g. x0.85 and x0.94 on two helices of one motor), which one
+        scale cannot follow, and the cusps the LP's plans run at sit exactly there."""
         if self.count == 0:
             return
+        rows = np.arange(self.design.shape[0])
+        candidates = SCALES[:, None, None] * np.ones_like(self.critical)[None]  # (S, M, N)
+        solution, cost = self.solve(candidates)
+        best = np.argmin(cost, axis=0)  # (M,)
+        self.scale = SCALES[best]
+        self.propulsion = solution[best, rows]
+        self.helix_scale = np.repeat(self.scale[:, None], self.critical.shape[1], axis=1)
+        for helix in range(self.critical.shape[1]):
+            candidates = np.repeat(self.helix_scale[None], SCALES.size, axis=0)
+            candidates[:, :, helix] = SCALES[:, None]
+            solution, cost = self.solve(candidates)
+            best = np.argmin(cost, axis=0)
+            self.helix_scale = candidates[best, rows]
+            self.propulsion = solution[best, rows]
+
+    def solve(self, scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For candidate step-out scales (S, M, N): the ridge least-squares A' (S, M, N) and each
+        candidate's cost (S, M): residual, prior on A', prior on the scales (mean over helices)."""
         f = self.nondimensional  # (K,)
-        critical = SCALES[:, None, None] * self.critical[None]  # (S, M, N)
+        critical = scales * self.critical[None]  # (S, M, N)
         rates = mean_rotation_rate(f[None, :, None, None], critical[:, None])  # (S, K, M, N)
         basis = rates * self.speed_unit[None, :, None, None] * self.mask[None, None]
         y = self.displacement  # (K, M)
@@ -127,22 +152,22 @@ class FleetLearner:
         solution = np.linalg.solve(normal, right[..., None])[..., 0]  # (S, M, N)
         predicted = np.einsum("skmn,smn->skm", basis, solution)
         cost = ((predicted - y[None]) ** 2).sum(axis=1) + weight * ((solution - self.design[None]) ** 2).sum(axis=2)
-        cost += (self.position_noise * (SCALES[:, None] - 1.0) / self.scale_spread) ** 2
-        best = np.argmin(cost, axis=0)  # (M,)
-        rows = np.arange(self.design.shape[0])
-        self.scale = SCALES[best]
-        self.propulsion = solution[best, rows]
+        cost += ((self.position_noise * (scales - 1.0) / self.scale_spread) ** 2 * self.mask[None]).sum(axis=2) / (
+            self.mask.sum(axis=1)[None])
+        return solution, cost
 
     def velocity_change(self, nondimensional: np.ndarray, omega: float) -> np.ndarray:
         """Learned minus design velocity (Eq 31 form), (M, F) m/s, at ``nondimensional`` f."""
         f = np.asarray(nondimensional, dtype=float)[None, :, None]
         learned = np.einsum("mn,mfn->mf", self.propulsion,
-                            mean_rotation_rate(f, (self.scale[:, None] * self.critical)[:, None, :]))
+                            mean_rotation_rate(f, (self.helix_scale * self.critical)[:, None, :]))
         design = np.einsum("mn,mfn->mf", self.design, mean_rotation_rate(f, self.critical[:, None, :]))
         return self.length_scale * omega * (learned - design)
 
     def describe(self, names) -> list[str]:
         """One line per motor: what was learned."""
         balance = self.propulsion.sum(axis=1)
-        return [f"'{name}': step-out frequencies x{self.scale[row]:.3f}, Sigma A = {balance[row]:+.4f} "
-                f"(design {self.design[row].sum():+.4f})" for row, name in enumerate(names)]
+        return [f"'{name}': step-out frequencies x{self.scale[row]:.3f} (helices "
+                + ", ".join(f"x{scale:.2f}" for scale in self.helix_scale[row][self.mask[row]])
+                + f"), Sigma A = {balance[row]:+.4f} (design {self.design[row].sum():+.4f})"
+                for row, name in enumerate(names)]
