@@ -2,6 +2,7 @@
 tugwar_ros.control.simulation: fleet physics, camera, planner), its completion rule, its LP and
 what it learns.  Seeded; assertions on stamps, modes and counts."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -113,6 +114,47 @@ def test_dwell_times_are_the_minimum_time_schedule():
     assert not plan.exact and np.abs(plan.residual).max() > 0
 
 
+def test_a_band_frees_the_motors_already_within_it():
+    """dwell_times(band=): a motor within the band only has to stay within it; the others land."""
+    velocity = np.array([[1.0, 0.0, 0.0], [0.2, 1.0, -1.0]]) * 1e-6  # m/s
+    target = np.array([3.0, 0.1]) * 1e-6  # m: motor 1 is within 0.5 um of its goal
+    exact = dwell_times(velocity, target)
+    assert exact.exact and exact.total_time == pytest.approx(3.5) and exact.columns.size == 2
+    plan = dwell_times(velocity, target, band=0.5e-6)
+    assert plan.exact and plan.total_time == pytest.approx(3.0) and plan.columns.tolist() == [0]
+    moved = velocity[:, plan.columns] @ plan.times
+    assert moved[0] == pytest.approx(target[0], abs=1e-12)  # outside the band: exact
+    assert abs(target[1] - moved[1]) <= 0.5e-6 + 1e-12  # inside: stays inside (here at its edge)
+    np.testing.assert_allclose(plan.residual, target - moved, atol=1e-15)
+    # nobody within the band: the equality LP as before
+    far = dwell_times(velocity, np.array([3.0, 2.0]) * 1e-6, band=0.5e-6)
+    assert far.total_time == pytest.approx(dwell_times(velocity, np.array([3.0, 2.0]) * 1e-6).total_time)
+
+
+def test_the_final_approach_plans_with_the_band():
+    """Within final_approach of every goal, motors within final_band of theirs only stay within
+    it: a shorter plan on fewer frequencies that still lands every other motor on its goal."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), np.full(3, 50e-6), Settings(autostart=False))
+    planner.step(np.zeros(3), 0.0, 0.005)
+    c = planner.settings
+    assert (c.final_approach, c.final_band) == (6e-6, 0.5e-6)
+    error = np.array([3.0e-6, -0.3e-6, -2.0e-6])
+    exact = planner.plan(error)
+    final = planner.plan(error, final=True)
+    assert exact.exact and final.exact
+    # on lab.yaml: 1.40 s on 2 frequencies against the exact 1.49 s on 3
+    assert final.total_time < exact.total_time - 0.05 and final.columns.size < exact.columns.size
+    velocity = planner.learned_table.velocity
+    moved = velocity[:, final.columns] @ final.times
+    np.testing.assert_allclose(moved[[0, 2]], error[[0, 2]], atol=1e-11)
+    assert abs(error[1] - moved[1]) <= c.final_band + 1e-11
+    np.testing.assert_allclose(velocity[:, exact.columns] @ exact.times, error, atol=1e-11)
+    # final_band 0: the exact plan
+    planner.set_settings(dataclasses.replace(c, final_band=0.0))
+    assert planner.plan(error, final=True).total_time == pytest.approx(exact.total_time)
+
+
 def test_square_solve_uses_one_frequency_per_motor_and_both_senses():
     frequencies = np.linspace(-3, 3, 7)
     velocity = np.array([np.tanh(frequencies), np.sin(frequencies)]) * 1e-6
@@ -159,6 +201,48 @@ def test_learner_recovers_a_fabricated_motors_deviation_from_its_segments():
     reach = 0.05 * 10.4  # the window of the unvisited column
     np.testing.assert_allclose(corrected[:, 3], (1 - 0.4 / reach) * corrected[:, 2])  # fading with distance
     assert not corrected[:, [0, 1, 4]].any()  # the other sense, and beyond the window
+
+
+def test_learner_fits_each_helixs_own_step_out_scale():
+    """Segments from helices that step out off their design by different factors (x0.88, x1.0,
+    x0.95 on 'low'): the per-helix fit (one sweep over the helices) finds them within two grid
+    steps (here x0.90 for x0.88); one common scale cannot,
+    and the learned velocity near the step-outs is much closer to the truth than the common fit's."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    coefficients = motor_coefficients(lab.motors)
+    critical = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0)
+    true_scale = np.ones_like(critical)
+    true_scale[0, :3] = [0.88, 1.0, 0.95]
+    from tugwar_ros.model.analytic import mean_rotation_rate
+
+    omega = lab.characteristic_frequency
+    rng = np.random.default_rng(7)
+
+    def velocity(frequencies):
+        rates = mean_rotation_rate(2 * math.pi * np.asarray(frequencies)[None, :, None] / omega,
+                                   (true_scale * critical)[:, None, :])
+        return lab.length_scale * omega * np.einsum("mn,mfn->mf", coefficients.propulsion, rates)
+
+    learner = FleetLearner(coefficients, lab.length_scale, position_noise=0.2e-6)
+    frequencies = rng.uniform(-12, 12, 400)
+    moved = velocity(frequencies) * 2.0 + rng.normal(0, 0.2e-6, (3, frequencies.size))
+    for k, frequency in enumerate(frequencies):
+        learner.observe(frequency, omega, 2.0, moved[:, k])
+    learner.fit()
+    helices = coefficients.mask[0]
+    np.testing.assert_allclose(learner.helix_scale[0][helices], true_scale[0][helices], atol=0.021)
+    np.testing.assert_allclose(learner.helix_scale[1:][coefficients.mask[1:]], 1.0, atol=0.011)
+    assert "(helices x0.90, x1.00, x0.95" in learner.describe(lab.names)[0]
+    # against the common-scale fit (the per-helix step skipped): near the step-outs it is far off
+    grid = np.linspace(0.2, 12, 600)
+    nondimensional = 2 * math.pi * grid / omega
+    design = lab.length_scale * omega * np.einsum(
+        "mn,mfn->mf", coefficients.propulsion, mean_rotation_rate(nondimensional[None, :, None], critical[:, None, :]))
+    per_helix = np.abs(design + learner.velocity_change(nondimensional, omega) - velocity(grid))[0].max()
+    learner.helix_scale = np.repeat(learner.scale[:, None], critical.shape[1], axis=1)
+    learner.propulsion = learner.solve(learner.helix_scale[None])[0][0]
+    common = np.abs(design + learner.velocity_change(nondimensional, omega) - velocity(grid))[0].max()
+    assert per_helix < 0.3 * common
 
 
 def test_identification_sweep_visits_each_motors_fastest_frequency_both_ways():
