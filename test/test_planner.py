@@ -316,3 +316,24 @@ def test_the_coupled_table_is_not_corrected_for_its_own_coupling():
     assert planner.learner.count >= 5
     np.testing.assert_allclose(planner.learner.scale, 1.0)
     np.testing.assert_allclose(planner.learned_table.velocity, planner.model_table.velocity, atol=0.05e-6)
+
+
+def test_a_settled_mean_near_the_tolerance_is_not_done_until_it_is_sure():
+    """Done needs every motor within tolerance with its measurement's uncertainty: 1.9 um off by
+    the mean of noisy frames (three standard errors 0.8 um) is a correction, not done; the same mean
+    from steady frames is done."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, Settings())
+    planner.now = 10.0
+    offset = np.zeros(planner.goals.size)
+    offset[0] = 1.9e-6
+    for spread, placed in ((0.6e-6, False), (0.01e-6, True)):
+        signs = np.array([1.0, -1.0] * 3)
+        planner.settle_samples = [(planner.now - 0.2 + 0.03 * k, planner.goals - offset + np.eye(1, offset.size)[0]
+                                   * spread * sign) for k, sign in enumerate(signs)]
+        settled, uncertainty = planner.settled_error()
+        assert settled[0] == pytest.approx(1.9e-6)
+        assert uncertainty[0] == pytest.approx(3 * spread * math.sqrt(6 / 5) / math.sqrt(6))
+        log = []
+        assert planner.finish_if_placed(settled, uncertainty, log) is placed
+        assert (planner.mode is Mode.DONE) is placed

@@ -367,24 +367,34 @@ class Planner:
         shift = np.abs(points[recent].mean(axis=0) - points[earlier].mean(axis=0))
         return bool(np.all(shift <= max(0.05 * c.goal_tolerance, 0.5 * c.position_noise)))
 
-    def settled_error(self) -> np.ndarray:
-        """Error by the mean of the measured positions over the last half of the rest (camera noise)."""
+    def settled_error(self) -> tuple[np.ndarray, np.ndarray]:
+        """Error by the mean of the measured positions over the last half of the rest (camera
+        noise), and how far that mean may be off: three standard errors, from the samples' own
+        spread (the camera's noise and what the motors still drift), or three ``position_noise``
+        where there are fewer than two samples.  A motor counts as placed only if its error plus
+        this stays within tolerance: a mean 1.9 um off by a few noisy frames is not a motor
+        within 2 um (runs had ended `done` with the truth 2.0-2.1 um off)."""
         half = self.now - 0.5 * self.settings.settle_time
-        recent = [p for t, p in self.settle_samples if t >= half] or [self.positions]
-        return self.goals - np.mean(recent, axis=0)
+        recent = np.array([p for t, p in self.settle_samples if t >= half] or [self.positions])
+        if len(recent) >= 2:
+            uncertainty = 3.0 * recent.std(axis=0, ddof=1) / math.sqrt(len(recent))
+        else:
+            uncertainty = np.full(recent.shape[1], 3.0 * self.settings.position_noise)
+        return self.goals - recent.mean(axis=0), uncertainty
 
-    def update_reached(self, error: np.ndarray) -> np.ndarray:
-        """Which motors are within tolerance now (and since when)."""
-        inside = np.abs(error) <= self.settings.goal_tolerance
+    def update_reached(self, error: np.ndarray, uncertainty: np.ndarray | float = 0.0) -> np.ndarray:
+        """Which motors are within tolerance now (and since when), ``uncertainty`` included."""
+        inside = np.abs(error) + uncertainty <= self.settings.goal_tolerance
         self.reached_time[inside & ~self.reached] = self.now
         self.reached_time[~inside] = math.nan
         self.reached = inside
         return inside
 
-    def finish_if_placed(self, error: np.ndarray, log: list) -> bool:
-        """After a rest: done if every motor is within tolerance by the measured positions."""
+    def finish_if_placed(self, error: np.ndarray, uncertainty: np.ndarray, log: list) -> bool:
+        """After a rest: done if every motor is within tolerance by the measured positions, their
+        uncertainty included (see ``settled_error``)."""
         tolerance = self.settings.goal_tolerance
-        if self.update_reached(error).all():
+        if self.update_reached(error, uncertainty).all():
             log.append(("info", f"every motor within {tolerance * 1e6:g} um of its goal: done"))
             self.set_mode(Mode.DONE)
             return True
@@ -398,16 +408,17 @@ class Planner:
             self.settle_samples.append((self.now, self.positions))
             if not self.at_rest():
                 return self.output(self.rest, log)
-            settled = self.settled_error()
-            if self.finish_if_placed(settled, log):
+            settled, uncertainty = self.settled_error()
+            if self.finish_if_placed(settled, uncertainty, log):
                 return self.output(self.rest, log)
-            out = np.flatnonzero(np.abs(settled) > c.goal_tolerance)
+            out = np.flatnonzero(np.abs(settled) + uncertainty > c.goal_tolerance)
             if self.corrections >= c.max_corrections:
                 self.fail(f"still out of tolerance after {c.max_corrections} corrections", out, log)
                 return self.output(self.rest, log)
             self.corrections += 1
             log.append(("info", f"correction {self.corrections} of {c.max_corrections}: "
-                        + ", ".join(f"'{self.names[r]}' {settled[r] * 1e6:+.2f} um" for r in out)))
+                        + ", ".join(f"'{self.names[r]}' {settled[r] * 1e6:+.2f} +- {uncertainty[r] * 1e6:.2f} um"
+                                   for r in out)))
             self.set_mode(Mode.MOVING)
         largest = float(np.abs(error).max())
         plan = self.plan(error, final=largest <= c.final_approach)
@@ -495,28 +506,29 @@ class Planner:
         moving = self.still_settling(error[self.selected], tolerance)
         if moving or self.now - self.mode_since < c.settle_time or not self.at_rest():
             return self.output(self.rest, log)  # every motor, not only the selected one, must have stopped
-        settled = self.settled_error()
-        self.update_reached(settled)
+        settled, uncertainty = self.settled_error()
+        self.update_reached(settled, uncertainty)
         off = abs(settled[self.selected])
-        if off > tolerance and self.corrections < c.max_corrections and self.selected not in self.unplaceable:
+        short = off + uncertainty[self.selected] > tolerance  # not placed for sure
+        if short and self.corrections < c.max_corrections and self.selected not in self.unplaceable:
             self.corrections += 1
             log.append(("info", f"'{self.names[self.selected]}' settled {off * 1e6:.2f} um from its goal; "
                                 f"correction {self.corrections} of {c.max_corrections}"))
             self.set_mode(Mode.MOVING)
             return self.output(self.rest, log)
-        if off > tolerance and self.selected not in self.unplaceable:
+        if short and self.selected not in self.unplaceable:
             log.append(("warning", f"'{self.names[self.selected]}' still {off * 1e6:.2f} um from its goal after "
                                    f"{c.max_corrections} corrections; moving on (a later pass returns to it)"))
         self.corrections = 0
         following = self.next_motor(settled, start=self.selected + 1)
         if following is None:
-            if not self.finish_if_placed(settled, log):  # only unplaceable motors are left
-                out = np.flatnonzero(np.abs(settled) > tolerance)
+            if not self.finish_if_placed(settled, uncertainty, log):  # only unplaceable motors are left
+                out = np.flatnonzero(np.abs(settled) + uncertainty > tolerance)
                 self.fail("; ".join(f"'{self.names[r]}' {self.unplaceable.get(r, 'out of tolerance')}" for r in out),
                           out, log)
         elif following == "passes":
-            self.finish_if_placed(settled, log)
-            out = np.flatnonzero(np.abs(settled) > tolerance)
+            self.finish_if_placed(settled, uncertainty, log)
+            out = np.flatnonzero(np.abs(settled) + uncertainty > tolerance)
             self.fail(f"gave up after {c.max_passes} passes", out, log)
         else:
             self.selected = following
