@@ -120,16 +120,22 @@ def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, doma
 
 
 def test_lab_on_a_full_disk_stops_the_run_with_one_line(ros_context, domain_id, tmp_path):
-    """`tugwar lab --record` whose file may not grow past 48 KiB (RLIMIT_FSIZE: EFBIG, as a full disk):
-    one error line, no traceback, exit 2, and a file that reads back (or recovers) up to its last chunk."""
+    """`tugwar lab --record` whose file may not grow past 96 KiB (RLIMIT_FSIZE: EFBIG, as a full disk):
+    one error line, no traceback, exit 2, and a file that reads back (or recovers) up to its last chunk.
+
+    The lab's header, metadata, attachments, schemas and channels take about 34 kB and a chunk
+    (one second of log time) 14-20 kB: at 48 KiB the first chunk sometimes no longer fitted and
+    the file rightly held no message, which said nothing about what was lost."""
     import resource
 
     from tugwar_ros.errors import TugwarInputError
     from tugwar_ros.recording.recover import recover
 
+    limit = 96 * 1024  # bytes the file may reach
+
     def limit_file_size():
         signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
-        resource.setrlimit(resource.RLIMIT_FSIZE, (48 * 1024, 48 * 1024))
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
 
     path = tmp_path / "lab.mcap"
     environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -145,4 +151,4 @@ def test_lab_on_a_full_disk_stops_the_run_with_one_line(ros_context, domain_id, 
         count = mcap_reader.read_summary(path).message_count
     except TugwarInputError:
         count = recover(path, tmp_path / "fixed.mcap").messages
-    assert count > 0 and path.stat().st_size <= 48 * 1024
+    assert count > 0 and path.stat().st_size <= limit
