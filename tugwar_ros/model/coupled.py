@@ -256,7 +256,7 @@ class _Batch:
         self.phase = np.zeros((count, width))  # every helix starts aligned with the field
         self.rate = self.drive.copy()  # dphi/dtau at phi = 0
         self.turns = np.zeros((count, width))  # whole turns of the lag phases: the slips
-        self.window_level = np.zeros((count, width))
+        self.window_level = np.zeros((count, width))  # the turns at the window's start
         self.steps = np.zeros(count, dtype=np.int64)
         self.window_start = np.zeros(count)
         self.sums = np.zeros((count, 3, width))  # weighted increments: whole window, first, second half
@@ -269,16 +269,12 @@ class _Batch:
         """Start a new window of length ``window`` with step ``dt`` for the cases in ``which``."""
         self.window = np.where(which, window, self.window)
         self.window_start = np.where(which, self.time, self.window_start)
-        self.window_level = np.where(which[:, None], self.level(), self.window_level)
+        self.window_level = np.where(which[:, None], self.turns, self.window_level)
         self.dt = np.where(which, dt, self.dt)
         self.sums[which] = 0
         self.weights[which] = 0
         self.error_sum[which] = 0
         self.peak_rate[which] = 0
-
-    def level(self):
-        """Lag phases in whole turns: their change over a window counts the slips in it."""
-        return self.turns
 
     def keep(self, which):
         for name, value in list(vars(self).items()):
@@ -304,7 +300,7 @@ class _Batch:
         # halves' difference: on a periodic orbit a window of 2n slip periods has halves exactly n
         # periods apart, with the same error, and their difference says nothing.
         uncertainty = np.maximum(np.abs(full - first), np.abs(full - second))
-        crossings = np.abs(self.level() - self.window_level)
+        crossings = np.abs(self.turns - self.window_level)  # the slips in the window
         slipped = crossings >= min_cycles
         # A helix that did not slip is either locked or crawling through a slip bottleneck.  In
         # the Adler picture dphi/dtau = f - f_c sin(phi), a bottleneck approached with stiffness

@@ -3,9 +3,9 @@ case at a fixed step per window, accumulating the bump-weighted window sums and 
 error estimate.
 
 Lanes.  One case's step is a chain of six dependent evaluations of Eq (18) over two to six
-helices: on its own it leaves most of the processor idle, waiting on each evaluation in turn.  So up to ``LANES``
-cases are stepped side by side, their helices' slots laid end to end in flat arrays that the
-compiler vectorizes (the sin is a branch-free polynomial for that reason, ``fast_sin``).  A lane
+helices: on its own it leaves most of the processor idle, waiting on each evaluation in turn.
+So up to ``LANES`` cases are stepped side by side, their helices' slots laid end to end in flat
+arrays that the compiler vectorizes (the sin is a branch-free polynomial for that reason, ``fast_sin``).  A lane
 that ends its window hands its case back and takes the next from a queue (longest first, for
 balance); when the queue is empty the busy lanes close up, so a lone long case costs what it
 would alone.  Each case still has its own step, window and sums, and every operation is per slot
@@ -230,9 +230,15 @@ def move_lane(source, target, slots, lane, lane_steps, width):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def has_steps(time, window_start, window, steps, max_steps):
+    """Whether a case at ``time`` after ``steps`` steps has steps left in its window and budget."""
+    return time < window_start + window and steps < max_steps
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def running(lane, lane_steps, index, max_steps):
-    """Whether lane ``index``'s case has steps left in its window and in the budget."""
-    return lane[TIME, index] < lane[WINDOW_START, index] + lane[WINDOW, index] and lane_steps[index] < max_steps
+    """Whether lane ``index``'s case has steps left (``has_steps``)."""
+    return has_steps(lane[TIME, index], lane[WINDOW_START, index], lane[WINDOW, index], lane_steps[index], max_steps)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -271,7 +277,7 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
         while active < LANES and queued < cases:
             case = queue[queued]
             queued += 1
-            if time[case] < window_start[case] + window[case] and steps[case] < max_steps:
+            if has_steps(time[case], window_start[case], window[case], steps[case], max_steps):
                 load_lane(active, case, slots, lane, lane_steps, gain, correction, propulsion, drive, helices, dt,
                           window_start, window, time, phase, turns, rate, sums, weights, error_sum, peak_rate, steps)
                 case_of[active] = case
