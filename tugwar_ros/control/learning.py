@@ -122,20 +122,19 @@ class FleetLearner:
         scale cannot follow, and the cusps the LP's plans run at sit exactly there."""
         if self.count == 0:
             return
-        rows = np.arange(self.design.shape[0])
-        candidates = SCALES[:, None, None] * np.ones_like(self.critical)[None]  # (S, M, N)
-        solution, cost = self.solve(candidates)
-        best = np.argmin(cost, axis=0)  # (M,)
-        self.scale = SCALES[best]
-        self.propulsion = solution[best, rows]
-        self.helix_scale = np.repeat(self.scale[:, None], self.critical.shape[1], axis=1)
+        self.helix_scale = self.pick(SCALES[:, None, None] * np.ones_like(self.critical)[None])
+        self.scale = self.helix_scale[:, 0]  # the common scale (every motor has a first helix)
         for helix in range(self.critical.shape[1]):
             candidates = np.repeat(self.helix_scale[None], SCALES.size, axis=0)
             candidates[:, :, helix] = SCALES[:, None]
-            solution, cost = self.solve(candidates)
-            best = np.argmin(cost, axis=0)
-            self.helix_scale = candidates[best, rows]
-            self.propulsion = solution[best, rows]
+            self.helix_scale = self.pick(candidates)
+
+    def pick(self, candidates: np.ndarray) -> np.ndarray:
+        """The cheapest of candidate scales (S, M, N) per motor, (M, N); its A' become ``propulsion``."""
+        solution, cost = self.solve(candidates)
+        best, rows = np.argmin(cost, axis=0), np.arange(self.design.shape[0])
+        self.propulsion = solution[best, rows]
+        return candidates[best, rows]
 
     def solve(self, scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """For candidate step-out scales (S, M, N): the ridge least-squares A' (S, M, N) and each
