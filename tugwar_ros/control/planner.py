@@ -411,7 +411,7 @@ class Planner:
             settled, uncertainty = self.settled_error()
             if self.finish_if_placed(settled, uncertainty, log):
                 return self.output(self.rest, log)
-            out = np.flatnonzero(np.abs(settled) + uncertainty > c.goal_tolerance)
+            out = np.flatnonzero(~self.reached)  # as finish_if_placed judged them
             if self.corrections >= c.max_corrections:
                 self.fail(f"still out of tolerance after {c.max_corrections} corrections", out, log)
                 return self.output(self.rest, log)
@@ -509,7 +509,7 @@ class Planner:
         settled, uncertainty = self.settled_error()
         self.update_reached(settled, uncertainty)
         off = abs(settled[self.selected])
-        short = off + uncertainty[self.selected] > tolerance  # not placed for sure
+        short = not self.reached[self.selected]  # not placed for sure
         if short and self.corrections < c.max_corrections and self.selected not in self.unplaceable:
             self.corrections += 1
             log.append(("info", f"'{self.names[self.selected]}' settled {off * 1e6:.2f} um from its goal; "
@@ -523,12 +523,12 @@ class Planner:
         following = self.next_motor(settled, start=self.selected + 1)
         if following is None:
             if not self.finish_if_placed(settled, uncertainty, log):  # only unplaceable motors are left
-                out = np.flatnonzero(np.abs(settled) + uncertainty > tolerance)
+                out = np.flatnonzero(~self.reached)
                 self.fail("; ".join(f"'{self.names[r]}' {self.unplaceable.get(r, 'out of tolerance')}" for r in out),
                           out, log)
         elif following == "passes":
             self.finish_if_placed(settled, uncertainty, log)
-            out = np.flatnonzero(np.abs(settled) + uncertainty > tolerance)
+            out = np.flatnonzero(~self.reached)
             self.fail(f"gave up after {c.max_passes} passes", out, log)
         else:
             self.selected = following
