@@ -10,9 +10,9 @@ latency. The planner sees only the camera; success is judged by the truth. Per f
 strategy it prints: success rate (every motor within goal_tolerance by the true positions at the
 end), median and 95th percentile sim time to done (successful runs), median final error (all motors
 of all runs), and the time as a ratio to the LP optimum on the realized (true, coupled Eq 18)
-velocity table, the lower bound for piecewise-constant inputs; beside it the analytic one-frequency-
-per-swimmer square solve of Amoudruz & Koumoutsakos on the same realized table (ratio to the same
-bound).
+velocity table on the planner's own frequency grid, the lower bound for piecewise-constant inputs
+the planner can command; beside it the analytic one-frequency-per-swimmer square solve of Amoudruz
+& Koumoutsakos on the same realized table (ratio to the same bound).
 
 Usage: OMP_NUM_THREADS=1 python bench/bench_control.py [--trials 20] [--sizes 3,5,8] [--seed 1] [--jobs 2]
 """
@@ -34,6 +34,7 @@ import numpy as np  # noqa: E402
 from tugwar_ros.control import FleetModel, Planner, Settings  # noqa: E402
 from tugwar_ros.control.lp import dwell_times, square_solve  # noqa: E402
 from tugwar_ros.control.simulation import run_closed_loop  # noqa: E402
+from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.model import Prescription, design_motor, velocity_profile  # noqa: E402
 from tugwar_ros.model.camera import Camera, CameraSpec  # noqa: E402
@@ -45,7 +46,11 @@ FIELD = 0.005  # T
 PHYSICAL = PhysicalScales(field=FIELD, length_scale=1e-6, magnetization=94.243, wire_radius=1e-7, viscosity=1e-3)
 TEMPERATURE, FABRICATION_ERROR, GOAL_RANGE = 293.0, 0.05, 30e-6
 CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
-BOUND_FREQUENCIES = np.linspace(0.2, 15.0, 75)  # Hz, positive; the realized table, coupled model
+# Hz, positive: the realized table on the planner's own grid (0.02 Hz up to 15 Hz), so its LP optimum
+# bounds every schedule the planner can command from below (a grid ten times coarser, 0.2 Hz, gave
+# optima 5-50 % higher, median 14 %: no lower bound; a 0.005 Hz grid is within 3 % of this one)
+BOUND_FREQUENCIES = np.arange(1, int(round(DEFAULT_MAX_FREQUENCY / DEFAULT_FREQUENCY_RESOLUTION)) + 1) * \
+    DEFAULT_FREQUENCY_RESOLUTION
 SIM_LIMIT = 400.0  # s of sim time per run (the planner's time_limit)
 
 
