@@ -33,8 +33,9 @@ import numpy as np  # noqa: E402
 
 from tugwar_ros.control import FleetModel, Planner, Settings  # noqa: E402
 from tugwar_ros.control.lp import dwell_times, square_solve  # noqa: E402
+from tugwar_ros.control.planner import STRATEGIES  # noqa: E402
 from tugwar_ros.control.simulation import run_closed_loop  # noqa: E402
-from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY  # noqa: E402
+from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, with_velocity  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.model import Prescription, design_motor, velocity_profile  # noqa: E402
 from tugwar_ros.model.camera import Camera, CameraSpec  # noqa: E402
@@ -52,6 +53,9 @@ CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
 BOUND_FREQUENCIES = np.arange(1, int(round(DEFAULT_MAX_FREQUENCY / DEFAULT_FREQUENCY_RESOLUTION)) + 1) * \
     DEFAULT_FREQUENCY_RESOLUTION
 SIM_LIMIT = 400.0  # s of sim time per run (the planner's time_limit)
+KNOWN = "known-table"  # the diagnostic row: simultaneous, handed the realized table, no learning
+MAX_FLEET, MAX_TRIALS = 32, 1000  # what one benchmark run may ask for
+APPROACHED = 5e-6  # m: "within 5 um" column, when every motor is first truly this close to its goal
 
 
 def tail_free_velocity(frequencies, u2) -> float:
@@ -90,6 +94,27 @@ def realized_table(fleet: Fleet, omega: float) -> tuple[np.ndarray, np.ndarray]:
     return frequencies, np.concatenate([-velocity[:, ::-1], np.zeros((velocity.shape[0], 1)), velocity], axis=1)
 
 
+class KnownFleetPlanner(Planner):
+    """A diagnostic, not a mode: the simultaneous planner handed the realized (true) velocity table
+    instead of the designs' and not learning, to measure what perfect knowledge of the fleet gives."""
+
+    def __init__(self, *args, realized: np.ndarray, **kwargs):
+        self.realized = realized
+        super().__init__(*args, **kwargs)
+
+    def design_table(self, amplitude: float):
+        table = super().design_table(amplitude)
+        if self.realized.shape != table.velocity.shape:
+            raise ValueError(f"realized table {self.realized.shape} does not match the planner's {table.velocity.shape}")
+        return with_velocity(table, self.realized)
+
+
+def first_within(result, goals, distance: float) -> float:
+    """The first decision stamp (s) at which every motor is truly within ``distance`` of its goal."""
+    inside = np.flatnonzero(np.all(np.abs(np.array(result.truth) - goals) <= distance, axis=1))
+    return float(result.stamps[inside[0]]) if inside.size else math.nan
+
+
 def trial(size: int, seed: int, strategies) -> dict:
     rng = np.random.default_rng(seed)
     motors = random_fleet(rng, size)
@@ -100,20 +125,23 @@ def trial(size: int, seed: int, strategies) -> dict:
     model = FleetModel(names=tuple(m.name for m in motors), motors=tuple(motors), length_scale=PHYSICAL.length_scale,
                        omega_per_tesla=omega / FIELD)
     outcome = {}
-    truth_fleet = None
+    velocity = None
     for strategy in strategies:
         fleet = Fleet(motors, start, axis=np.array([0.0, 0.0, 1.0]), length_scale=PHYSICAL.length_scale,
                       omega_per_tesla=omega / FIELD, fabrication_errors=[FABRICATION_ERROR] * size, seed=seed,
                       temperature=TEMPERATURE, physical=PHYSICAL)
-        truth_fleet = fleet
-        planner = Planner(model, goals, Settings(strategy=strategy, time_limit=SIM_LIMIT))
+        if velocity is None:  # the same fabricated motors in every run of this trial (same seed)
+            _, velocity = realized_table(fleet, omega)
+        if strategy == KNOWN:
+            planner = KnownFleetPlanner(model, goals, Settings(time_limit=SIM_LIMIT, learn=False), realized=velocity)
+        else:
+            planner = Planner(model, goals, Settings(strategy=strategy, time_limit=SIM_LIMIT))
         started = time.perf_counter()
         result = run_closed_loop(planner, fleet, Camera(CAMERA, seed), amplitude=FIELD, duration=SIM_LIMIT)
         error = np.abs(result.final_truth - goals)
         outcome[strategy] = {"success": bool(np.all(error <= planner.settings.goal_tolerance)),
                              "mode": result.mode.value, "time": result.end_time, "errors": error,
-                             "wall": time.perf_counter() - started}
-    frequencies, velocity = realized_table(truth_fleet, omega)
+                             "within": first_within(result, goals, APPROACHED), "wall": time.perf_counter() - started}
     bound = dwell_times(velocity, goals)
     square = square_solve(velocity, goals)
     outcome["bound"] = bound.total_time if bound.exact else math.nan
@@ -126,18 +154,30 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=20)
     parser.add_argument("--sizes", default="3,5,8")
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--strategies", default="simultaneous,sequential")
+    parser.add_argument("--strategies", default="simultaneous,sequential",
+                        help=f"comma-separated: simultaneous, sequential, and {KNOWN!r} (a diagnostic: the "
+                             "simultaneous planner handed the realized table, no learning)")
     parser.add_argument("--jobs", type=int, default=2, help="trials run in parallel processes (default 2)")
     args = parser.parse_args()
     strategies = args.strategies.split(",")
+    allowed = (*STRATEGIES, KNOWN)
+    unknown = [name for name in strategies if name not in allowed]
+    if unknown:
+        parser.error(f"--strategies: {', '.join(map(repr, unknown))} unknown; allowed: {', '.join(allowed)}")
+    try:
+        sizes = [int(s) for s in args.sizes.split(",")]
+    except ValueError:
+        parser.error(f"--sizes {args.sizes!r}: comma-separated integers expected, e.g. 3,5,8")
+    if not all(1 <= size <= MAX_FLEET for size in sizes) or not 1 <= args.trials <= MAX_TRIALS:
+        parser.error(f"--sizes {args.sizes} --trials {args.trials}: allowed fleets of 1-{MAX_FLEET} motors and "
+                     f"1-{MAX_TRIALS} trials")
     print(f"fleet planner, closed loop in sim time: {args.trials} seeded trials per fleet size; designs in "
           f"0.5-15 Hz at {FIELD * 1e3:g} mT, goals within +-{GOAL_RANGE * 1e6:g} um, {FABRICATION_ERROR:.0%} "
           f"fabrication error, {TEMPERATURE:g} K, camera {CAMERA.frame_rate:g} fps / {CAMERA.position_noise * 1e6:g} "
           f"um / {CAMERA.latency * 1e3:g} ms; success by the truth")
     print(f"{'motors':>6} {'strategy':>13} {'success':>8} {'median s':>9} {'p95 s':>8} {'median err um':>14} "
-          f"{'time / LP bound':>16} {'square solve / bound':>21} {'wall s':>7}")
+          f"{'time / LP bound':>16} {'within 5 um / bound':>20} {'square solve / bound':>21} {'wall s':>7}")
     started = time.perf_counter()
-    sizes = [int(s) for s in args.sizes.split(",")]
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         futures = {size: [pool.submit(trial, size, args.seed * 1000 + 17 * size + k, strategies)
                           for k in range(args.trials)] for size in sizes}
@@ -159,12 +199,15 @@ def report(size: int, outcomes: list, strategies) -> None:
         errors = np.concatenate([r["errors"] for r in runs])
         ratio = times[ok] / bounds[ok]
         ratio = ratio[np.isfinite(ratio)]
+        within = np.array([r["within"] for r in runs])[ok] / bounds[ok]
+        within = within[np.isfinite(within)]
         square_ratio = squares / bounds
         square_ratio = square_ratio[np.isfinite(square_ratio)]
         median = float(np.median(times[ok])) if ok.any() else math.nan
         p95 = float(np.percentile(times[ok], 95)) if ok.any() else math.nan
         print(f"{size:6d} {strategy:>13} {success.mean():8.0%} {median:9.1f} {p95:8.1f} "
               f"{np.median(errors) * 1e6:14.2f} {np.median(ratio) if ratio.size else math.nan:15.2f}x "
+              f"{np.median(within) if within.size else math.nan:19.2f}x "
               f"{np.median(square_ratio) if square_ratio.size else math.nan:20.2f}x "
               f"{sum(r['wall'] for r in runs):7.1f}")
         failed = [f"{r['mode']}" for r in runs if not r["success"]]

@@ -337,3 +337,25 @@ def test_a_settled_mean_near_the_tolerance_is_not_done_until_it_is_sure():
         log = []
         assert planner.finish_if_placed(settled, uncertainty, log) is placed
         assert (planner.mode is Mode.DONE) is placed
+
+
+def test_the_planner_plans_on_the_table_design_table_gives_it():
+    """``design_table`` is the one seam for the model the planner starts from (the benchmark's
+    known-table diagnostic hands it the realized table): a table twice as fast halves the plan."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    fleet, goals = lab_fleet_model(lab), lab.goals() @ lab.rotation_axis
+    start = lab.positions() @ lab.rotation_axis
+
+    class TwiceAsFast(Planner):
+        def design_table(self, amplitude):
+            table = super().design_table(amplitude)
+            return dataclasses.replace(table, velocity=2.0 * table.velocity)
+
+    plans = []
+    for kind in (Planner, TwiceAsFast):
+        planner = kind(fleet, goals, Settings(learn=False, robustness=0.0))
+        planner.step(start, 0.0, lab.reference_field)
+        plans.append(planner.plan(goals - start))
+    assert plans[0].exact and plans[1].exact
+    assert plans[1].total_time == pytest.approx(0.5 * plans[0].total_time, rel=1e-6)
+    np.testing.assert_allclose(plans[1].times, 0.5 * plans[0].times, rtol=1e-6)

@@ -35,6 +35,7 @@ from tugwar_ros.control.tables import (
     DEFAULT_MAX_FREQUENCY,
     DEFAULT_MIN_SELECTIVITY,
     Decision,
+    VelocityTable,
     candidate_mask,
     check_table_size,
     choose_frequency,
@@ -201,8 +202,7 @@ class Planner:
             return
         c = self.settings
         self.omega = self.fleet.omega_per_tesla * amplitude
-        self.model_table = velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
-                                          c.max_frequency, c.frequency_resolution, c.model)
+        self.model_table = self.design_table(amplitude)
         self.nondimensional = 2 * math.pi * self.model_table.frequencies / self.omega
         # the learner fits deviations of the design in the decoupled form (Eq 31); with another model
         # the table's own difference from that form is taken out of what it observes (else the
@@ -226,6 +226,14 @@ class Planner:
         log.append(("info", f"{c.model} velocity tables at {amplitude * 1e3:g} mT, robust to +-{c.robustness:g} x F; "
                             f"bands: " + "; ".join(bands) + f"; rest at {self.rest:g} Hz; strategy {c.strategy}"))
         log.extend(("warning", line) for line in self.diagnose())
+
+    def design_table(self, amplitude: float) -> VelocityTable:
+        """The model the planner starts from (before learning): the designs' velocity table at
+        ``amplitude`` T (Omega_B = ``self.omega``).  A diagnostic may override it, e.g. with the
+        realized fleet's table, to measure what perfect knowledge would give."""
+        c = self.settings
+        return velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
+                              c.max_frequency, c.frequency_resolution, c.model)
 
     def rebuild_learned(self) -> None:
         velocity = self.model_table.velocity
