@@ -8,7 +8,7 @@ selector:
     frequency_resolution: 0.02 # Hz
     goal_tolerance: 2.0e-6     # m (the stopping kick of a tug-of-war motor is up to R |A_j| pi, 1.3 um for lab_low)
     stop_fraction: 0.25        # sequential: stop a move within this fraction of goal_tolerance
-    fleet_stop_fraction: 0.6   # simultaneous: stop and check once every motor is within this fraction
+    fleet_stop_fraction: 0.75  # simultaneous: stop and check once every motor is within this fraction
     final_approach: 6.0e-6     # m: simultaneous, the final approach once every motor is within this
     final_band: 5.0e-7         # m: ... where a motor within this of its goal only has to stay within it
     control_rate: 20.0         # Hz

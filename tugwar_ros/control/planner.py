@@ -87,7 +87,7 @@ class Settings:
     frequency_resolution: float = DEFAULT_FREQUENCY_RESOLUTION  # Hz
     goal_tolerance: float = 2.0e-6  # m
     stop_fraction: float = 0.25
-    fleet_stop_fraction: float = 0.6
+    fleet_stop_fraction: float = 0.75
     final_approach: float = 6.0e-6  # m: simultaneous, the final approach once every motor is within this
     final_band: float = 0.5e-6  # m: ... where a motor within this of its goal only has to stay within it
     max_corrections: int = 8
