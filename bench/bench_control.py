@@ -35,7 +35,12 @@ from tugwar_ros.control import FleetModel, Planner, Settings  # noqa: E402
 from tugwar_ros.control.lp import dwell_times, square_solve  # noqa: E402
 from tugwar_ros.control.planner import STRATEGIES  # noqa: E402
 from tugwar_ros.control.simulation import run_closed_loop  # noqa: E402
-from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, with_velocity  # noqa: E402
+from tugwar_ros.control.tables import (  # noqa: E402
+    DEFAULT_FREQUENCY_RESOLUTION,
+    DEFAULT_MAX_FREQUENCY,
+    frequency_grid,
+    with_velocity,
+)
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.model import Prescription, design_motor, velocity_profile  # noqa: E402
 from tugwar_ros.model.camera import Camera, CameraSpec  # noqa: E402
@@ -47,11 +52,10 @@ FIELD = 0.005  # T
 PHYSICAL = PhysicalScales(field=FIELD, length_scale=1e-6, magnetization=94.243, wire_radius=1e-7, viscosity=1e-3)
 TEMPERATURE, FABRICATION_ERROR, GOAL_RANGE = 293.0, 0.05, 30e-6
 CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
-# Hz, positive: the realized table on the planner's own grid (0.02 Hz up to 15 Hz), so its LP optimum
-# bounds every schedule the planner can command from below (a grid ten times coarser, 0.2 Hz, gave
-# optima 5-50 % higher, median 14 %: no lower bound; a 0.005 Hz grid is within 3 % of this one)
-BOUND_FREQUENCIES = np.arange(1, int(round(DEFAULT_MAX_FREQUENCY / DEFAULT_FREQUENCY_RESOLUTION)) + 1) * \
-    DEFAULT_FREQUENCY_RESOLUTION
+# Hz, both senses: the realized table on the planner's own grid (0.02 Hz up to 15 Hz), so its LP
+# optimum bounds every schedule the planner can command from below (a grid ten times coarser, 0.2 Hz,
+# gave optima 5-50 % higher, median 14 %: no lower bound; a 0.005 Hz grid is within 3 % of this one)
+BOUND_FREQUENCIES = frequency_grid(DEFAULT_MAX_FREQUENCY, DEFAULT_FREQUENCY_RESOLUTION)
 SIM_LIMIT = 400.0  # s of sim time per run (the planner's time_limit)
 KNOWN = "known-table"  # the diagnostic row: simultaneous, handed the realized table, no learning
 MAX_FLEET, MAX_TRIALS = 32, 1000  # what one benchmark run may ask for
@@ -86,12 +90,13 @@ def random_fleet(rng, size: int):
     return motors
 
 
-def realized_table(fleet: Fleet, omega: float) -> tuple[np.ndarray, np.ndarray]:
-    """The true velocity table: the coupled model (Eq 18) of the fabricated motors, both senses."""
-    profile = velocity_profile(fleet.coefficients, 2 * math.pi * BOUND_FREQUENCIES / omega, model="coupled")
+def realized_table(fleet: Fleet, omega: float) -> np.ndarray:
+    """The true velocity table (M, F) at BOUND_FREQUENCIES: the coupled model (Eq 18) of the fabricated
+    motors, computed at each |F| once (U(-F) = -U(F))."""
+    positive = BOUND_FREQUENCIES > 0
+    profile = velocity_profile(fleet.coefficients, 2 * math.pi * BOUND_FREQUENCIES[positive] / omega, model="coupled")
     velocity = fleet.length_scale * omega * profile.velocity
-    frequencies = np.concatenate([-BOUND_FREQUENCIES[::-1], [0.0], BOUND_FREQUENCIES])
-    return frequencies, np.concatenate([-velocity[:, ::-1], np.zeros((velocity.shape[0], 1)), velocity], axis=1)
+    return np.concatenate([-velocity[:, ::-1], np.zeros((velocity.shape[0], 1)), velocity], axis=1)
 
 
 class KnownFleetPlanner(Planner):
@@ -104,8 +109,8 @@ class KnownFleetPlanner(Planner):
 
     def design_table(self, amplitude: float):
         table = super().design_table(amplitude)
-        if self.realized.shape != table.velocity.shape:
-            raise ValueError(f"realized table {self.realized.shape} does not match the planner's {table.velocity.shape}")
+        if not np.array_equal(table.frequencies, BOUND_FREQUENCIES):
+            raise ValueError("the realized table's frequencies are not the planner's grid")
         return with_velocity(table, self.realized)
 
 
@@ -131,7 +136,7 @@ def trial(size: int, seed: int, strategies) -> dict:
                       omega_per_tesla=omega / FIELD, fabrication_errors=[FABRICATION_ERROR] * size, seed=seed,
                       temperature=TEMPERATURE, physical=PHYSICAL)
         if velocity is None:  # the same fabricated motors in every run of this trial (same seed)
-            _, velocity = realized_table(fleet, omega)
+            velocity = realized_table(fleet, omega)
         if strategy == KNOWN:
             planner = KnownFleetPlanner(model, goals, Settings(time_limit=SIM_LIMIT, learn=False), realized=velocity)
         else:

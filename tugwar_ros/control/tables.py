@@ -69,6 +69,14 @@ class Decision:
     index: int = -1  # in the table's frequency grid
 
 
+def frequency_grid(max_frequency: float, resolution: float) -> np.ndarray:
+    """The tables' symmetric grid of field frequencies, Hz: -max .. 0 .. +max in steps of about
+    ``resolution`` (at least two per sense), 0 in the middle."""
+    count = max(2, int(round(max_frequency / resolution)))
+    positive = np.linspace(0.0, max_frequency, count + 1)
+    return np.concatenate([-positive[:0:-1], positive])
+
+
 def velocity_table(motors: Sequence[Motor], omega: float, length_scale: float, amplitude: float,
                    max_frequency: float, resolution: float, model: str = "decoupled") -> VelocityTable:
     """The planner's model: velocity of every motor at every frequency (Eqs 15, 24, 31 or 18).
@@ -76,9 +84,8 @@ def velocity_table(motors: Sequence[Motor], omega: float, length_scale: float, a
     ``omega`` is Omega_B at ``amplitude`` (rad/s, Eq 15), ``length_scale`` R (m).
     """
     check_table_size(max_frequency, resolution, len(motors))
-    count = max(2, int(round(max_frequency / resolution)))
-    positive = np.linspace(0.0, max_frequency, count + 1)
-    frequencies = np.concatenate([-positive[:0:-1], positive])
+    frequencies = frequency_grid(max_frequency, resolution)
+    count = frequencies.size // 2
     coefficients = motor_coefficients(motors)
     if model == "coupled" and count > COUPLED_POINTS:
         # the coupled averages cost seconds per hundred frequencies: compute them on a coarser
