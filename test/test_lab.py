@@ -213,9 +213,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     try:
-        # a guard against a hang, not a measurement: the run ends at "done" (~10 s on a quiet machine);
-        # with both cores busy elsewhere it took longer than the 60 s this guard once allowed
-        deadline = time.monotonic() + 180.0
+        deadline = time.monotonic() + 60.0
         while time.monotonic() < deadline and not (modes and modes[-1] == "done"):
             executor.spin_once(timeout_sec=0.05)
         assert modes and modes[-1] == "done", modes[-5:]
