@@ -186,7 +186,9 @@ def test_lab_without_goals_is_refused(tmp_path, domain_id):
 
 
 def test_the_same_experiment_as_three_processes_with_params_files(ros_context, domain_id):
-    """docs/lab.md's separate-process recipe: each node with its params file, sim time, Ctrl-C."""
+    """docs/lab.md's separate-process recipe as it is written (each node with its params file, sim
+    time x10, /clock at 500 Hz), then Ctrl-C.  At x20 on a loaded machine the selector's process lags
+    the simulator's clock by seconds of sim time and 1 run in 9 did not finish (docs/lab.md)."""
     import signal
     import time
 
@@ -197,7 +199,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     binaries = os.path.dirname(sys.executable)
     commands = {
-        "swimmer_simulator": ["-p", "use_sim_time:=true", "-p", "time_scale:=20.0", "-p", "clock_rate:=1000.0"],
+        "swimmer_simulator": ["-p", "use_sim_time:=true", "-p", "time_scale:=10.0", "-p", "clock_rate:=500.0"],
         "field_generator": ["-p", "use_sim_time:=true"],
         "selector": ["-p", "use_sim_time:=true"],
     }
@@ -216,7 +218,6 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
         deadline = time.monotonic() + 60.0
         while time.monotonic() < deadline and not (modes and modes[-1] == "done"):
             executor.spin_once(timeout_sec=0.05)
-        assert modes and modes[-1] == "done", modes[-5:]
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
@@ -225,6 +226,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
             process.send_signal(signal.SIGINT)
         for name, process in processes.items():
             outputs[name] = process.communicate(timeout=20)
+    assert modes and modes[-1] == "done", (modes[-3:], outputs["selector"][1][-3000:])
     for name, process in processes.items():
         assert process.returncode == 0, (name, outputs[name][1][-2000:])
         assert "Traceback" not in outputs[name][1], name
