@@ -29,3 +29,4 @@ selector:
     identify_dwell: 1.0        # s per frequency and sense of the sweep
     position_noise: 5.0e-7     # m, expected error of one measured displacement (weighs learning against the design)
     time_limit: 1200.0         # s of control before giving up (mode failed)
+    max_pose_age: 1.0          # s: poses older than this by the node's clock are skipped (a lagging selector); 0 off

@@ -188,7 +188,7 @@ def test_lab_without_goals_is_refused(tmp_path, domain_id):
 def test_the_same_experiment_as_three_processes_with_params_files(ros_context, domain_id):
     """docs/lab.md's separate-process recipe as it is written (each node with its params file, sim
     time x10, /clock at 500 Hz), then Ctrl-C.  At x20 on a loaded machine the selector's process lags
-    the simulator's clock by seconds of sim time and 1 run in 9 did not finish (docs/lab.md)."""
+    the simulator's clock by seconds of sim time (docs/lab.md)."""
     import signal
     import time
 

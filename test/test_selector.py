@@ -242,3 +242,36 @@ def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
     finally:
         first.destroy_node()
         second.destroy_node()
+
+
+def test_poses_older_than_max_pose_age_are_not_decided_on(ros_context, lab):
+    """A selector lagging its clock decides on fresh poses, not on a backlog of stale ones; poses
+    stamped far off this clock (a replay without /clock) are decided on as before."""
+    from geometry_msgs.msg import Pose, PoseArray
+    from sensor_msgs.msg import JointState
+
+    def poses(stamp):
+        message = PoseArray(poses=[Pose() for _ in lab.names])
+        nanoseconds = int(round(stamp * 1e9))
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(nanoseconds, 10**9)
+        for pose, (x, y, z) in zip(message.poses, lab.positions()):
+            pose.position.x, pose.position.y, pose.position.z = x, y, z
+        return message
+
+    selector = Selector(lab=lab, context=ros_context)
+    try:
+        assert selector.config["max_pose_age"] == 1.0
+        selector.on_field(JointState(effort=[lab.reference_field]))
+        now = selector.clock_seconds()
+        selector.on_poses(poses(now - 5.0))  # 5 s behind the clock
+        assert selector.step is None and selector.stale_poses == 1 and selector.decision_time is None
+        fresh = selector.clock_seconds() - 0.01
+        selector.on_poses(poses(fresh))
+        assert selector.step is not None and selector.decision_time == pytest.approx(fresh, abs=1e-6)
+        assert selector.stale_poses == 1
+        assert selector.set_parameters([Parameter("max_pose_age", value=0.0)])[0].successful
+        old = selector.clock_seconds() - 5.0
+        selector.on_poses(poses(old))  # off: every pose is decided on (time went back: plan restarted)
+        assert selector.decision_time == pytest.approx(old, abs=1e-6) and selector.stale_poses == 1
+    finally:
+        selector.destroy_node()

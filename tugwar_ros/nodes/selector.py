@@ -8,7 +8,8 @@ selected and failed motors on ``selector/status`` (diagnostic_msgs/DiagnosticArr
 ``simultaneous`` (every motor at once, minimum-time dwell times, re-planned every slot) or
 ``sequential`` (one motor at a time in its band).  Goals: the lab file, the ``goals`` parameter or
 ``swimmers/<name>/goal`` (geometry_msgs/PointStamped); service ``selector/restart``
-(std_srvs/Trigger) starts over.  Poses whose shape does not fit the fleet are ignored and counted.
+(std_srvs/Trigger) starts over.  Poses whose shape does not fit the fleet are ignored and counted, and so are poses
+older than ``max_pose_age`` by the node's clock (a selector lagging its clock decides on fresh ones).
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ from tugwar_ros.nodes.parameters import Spec
 
 DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
+NOT_ON_THIS_CLOCK = 60.0  # s: poses older than this by the node's clock are not stamped on it (a replay
+#                           without /clock): max_pose_age does not apply to them
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True,
          constraint="a lab YAML path, or empty"),
@@ -83,6 +86,9 @@ SPECS = (
     Spec("position_noise", DEFAULTS.position_noise, "expected error of one measured displacement (camera noise, "
          "re-locking kicks): weighs what is learned against the design, m", 1e-9, 1e-3),
     Spec("time_limit", DEFAULTS.time_limit, "give up (mode failed) after this much control time, s", 1.0, 1e6),
+    Spec("max_pose_age", 1.0, "decide only on poses at most this old by this node's clock; older ones (the "
+         "selector lagging its clock, e.g. sim time run faster than it keeps up with) are skipped; 0: decide on "
+         "every pose, s", 0.0, 3600.0),
     Spec("goals", [0.0], "goals, x y z per motor in fleet order, m; [0.0]: the lab file's goals",
          constraint="3 finite numbers per motor, or [0.0]"),
     Spec("autostart", True, "start moving as soon as poses and field arrive"),
@@ -108,6 +114,7 @@ class Selector(Node):
         self.planner = Planner(lab_fleet_model(self.lab), self.goals @ self.axis, self._settings())
         self.positions = self.amplitude = self.step = None
         self.rejected_poses = 0
+        self.stale_poses = 0  # poses older than max_pose_age, not decided on
         self.decision_time = self.decision_slot = None  # stamp (s) and slot of the poses decided on
         self.last_publish = -math.inf
         self.command_publisher = self.create_publisher(Float64, "field/frequency_command", 10)
@@ -197,9 +204,24 @@ class Selector(Node):
             self.planner.restart()
             self.decision_slot = None
         slot = math.floor(stamp * self.config["control_rate"] + 1e-6)
-        if slot != self.decision_slot:  # the first poses of this control slot: decide on them
+        if slot != self.decision_slot and not self.stale(stamp):  # the first poses of this slot: decide on them
             self.decision_slot, self.decision_time = slot, stamp
             self.tick()
+
+    def stale(self, stamp: float) -> bool:
+        """Poses older than ``max_pose_age`` by this node's clock are not decided on: a selector that
+        lags its clock (sim time faster than it keeps up with, on a busy machine) would command the
+        field seconds late, and learn motion under frequencies the field had not yet taken (a run
+        of docs/lab.md's recipe at x20 lagged by 4-7 s of sim time and did not place the fleet).
+        It decides on the first fresh poses instead; the deep queue is worked off meanwhile."""
+        age, limit = self.clock_seconds() - stamp, self.config["max_pose_age"]
+        if not 0 < limit < age < NOT_ON_THIS_CLOCK:
+            return False
+        self.stale_poses += 1
+        self.get_logger().warning(f"skipped poses {age:.3g} s old (max_pose_age {limit:g} s; {self.stale_poses} so "
+                                  "far): the selector lags its clock; deciding on fresh poses only",
+                                  throttle_duration_sec=5.0)
+        return True
 
     def on_field(self, message: JointState) -> None:
         if message.effort and math.isfinite(message.effort[0]) and message.effort[0] > 0:
@@ -286,6 +308,7 @@ class Selector(Node):
             KeyValue(key="failed_motors", value=",".join(self.names[row] for row in failure[1])),
             KeyValue(key="failure", value=failure[0]),
             KeyValue(key="rejected_poses", value=str(self.rejected_poses)),
+            KeyValue(key="stale_poses", value=str(self.stale_poses)),
         ]
         array.status.append(summary)
         if self.positions is not None:
