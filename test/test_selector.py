@@ -207,11 +207,21 @@ def test_follows_the_field_amplitude_and_rejects_nan_poses(ros_context, lab):
             node.destroy_node()
 
 
+def start_poses(lab, nanoseconds: int):
+    """swimmers/poses with every motor at its start, stamped ``nanoseconds``."""
+    from geometry_msgs.msg import Pose, PoseArray
+
+    message = PoseArray(poses=[Pose() for _ in lab.names])
+    message.header.stamp.sec, message.header.stamp.nanosec = divmod(nanoseconds, 10**9)
+    for pose, (x, y, z) in zip(message.poses, lab.positions()):
+        pose.position.x, pose.position.y, pose.position.z = x, y, z
+    return message
+
+
 def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
     """Decisions are a function of the pose stream: one per 1/control_rate of the poses' stamps,
     timed by the stamp, the same for two selectors fed the same poses; poses that go back in time
     restart the plan."""
-    from geometry_msgs.msg import Pose, PoseArray
     from sensor_msgs.msg import JointState
 
     def run(selector, nanoseconds):
@@ -222,11 +232,7 @@ def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
         selector.publish = lambda command: (commands.append(command), publish(command))
         selector.on_field(JointState(effort=[lab.reference_field]))
         for stamp in nanoseconds:
-            message = PoseArray(poses=[Pose() for _ in lab.names])
-            message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp, 10**9)
-            for pose, (x, y, z) in zip(message.poses, lab.positions()):
-                pose.position.x, pose.position.y, pose.position.z = x, y, z
-            selector.on_poses(message)
+            selector.on_poses(start_poses(lab, stamp))
         return decisions, commands
 
     stamps = [100 * 10**9 + k * 10_000_000 for k in range(21)]  # 100 Hz poses, 100.00 .. 100.20 s
@@ -247,16 +253,10 @@ def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
 def test_poses_older_than_max_pose_age_are_not_decided_on(ros_context, lab):
     """A selector lagging its clock decides on fresh poses, not on a backlog of stale ones; poses
     stamped far off this clock (a replay without /clock) are decided on as before."""
-    from geometry_msgs.msg import Pose, PoseArray
     from sensor_msgs.msg import JointState
 
     def poses(stamp):
-        message = PoseArray(poses=[Pose() for _ in lab.names])
-        nanoseconds = int(round(stamp * 1e9))
-        message.header.stamp.sec, message.header.stamp.nanosec = divmod(nanoseconds, 10**9)
-        for pose, (x, y, z) in zip(message.poses, lab.positions()):
-            pose.position.x, pose.position.y, pose.position.z = x, y, z
-        return message
+        return start_poses(lab, int(round(stamp * 1e9)))
 
     selector = Selector(lab=lab, context=ros_context)
     try:

@@ -8,8 +8,9 @@ selected and failed motors on ``selector/status`` (diagnostic_msgs/DiagnosticArr
 ``simultaneous`` (every motor at once, minimum-time dwell times, re-planned every slot) or
 ``sequential`` (one motor at a time in its band).  Goals: the lab file, the ``goals`` parameter or
 ``swimmers/<name>/goal`` (geometry_msgs/PointStamped); service ``selector/restart``
-(std_srvs/Trigger) starts over.  Poses whose shape does not fit the fleet are ignored and counted, and so are poses
-older than ``max_pose_age`` by the node's clock (a selector lagging its clock decides on fresh ones).
+(std_srvs/Trigger) starts over.  Poses whose shape does not fit the fleet are ignored and counted,
+and so are poses older than ``max_pose_age`` by the node's clock (a selector lagging its clock
+decides on fresh ones).
 """
 
 from __future__ import annotations
