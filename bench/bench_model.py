@@ -14,8 +14,13 @@ wall times carry other jobs' load; the speed-ups are CPU-time ratios measured in
   fig6     the Fig. 6 motor at f = 6.264673913043477 (slip rates near 1:2) against a DOP853
            reference over a 15,900-unit window.
   fig8     the Fig. 8 protocol, K realizations x F frequencies, against naive and a reference.
+  mean-field  the closed-form closure of Eq (18) (model/mean_field.py) and the decoupled Eq (31)
+           against the coupled model on the same random family and frequencies, and on fabricated
+           tug-of-war motors (bench_control's inverse designs, 5 % error): error relative to each
+           motor's peak |U| (rms and max over its frequencies), and CPU time per case as ratios
+           (coupled / mean-field, mean-field / decoupled).
 
-Usage: python bench/bench_model.py [--parts family,weak,fig6,fig8] [--motors 12] [--frequencies 40]
+Usage: python bench/bench_model.py [--parts family,weak,fig6,fig8,mean-field] [--motors 12] [--frequencies 40]
        [--sample 16] [--naive-sample 48] [--seed 10]
 """
 
@@ -38,11 +43,12 @@ from tugwar_ros.model import (
     monte_carlo,
     motor_coefficients,
 )
+from tugwar_ros.model.mean_field import mean_field_velocity
 from tugwar_ros.model.reference import naive_velocity, random_family, reference_velocity
 
 DEFAULT_TOLERANCE = 2e-4  # coupled_velocity's default
 REFERENCE_RTOLS = (1e-9, 1e-11)
-PARTS = ("family", "weak", "fig6", "fig8")
+PARTS = ("family", "weak", "fig6", "fig8", "mean-field")
 
 
 def timed(function, *args, **kwargs):
@@ -200,6 +206,61 @@ def fig8(args) -> None:
           f"error against DOP853 (window 400) on {args.sample} sampled: max {max(errors):.1e}")
 
 
+def closure_errors(batches) -> None:
+    """Per motor, |model - coupled| relative to its peak |U|, rms and max over its frequencies; CPU per case."""
+    rows, cpu = {"mean-field": [], "decoupled": []}, {"coupled": 0.0, "mean-field": 0.0, "decoupled": 0.0}
+    cases = 0
+    for coefficients, grid in batches:
+        coupled, _, seconds = timed(coupled_velocity, coefficients, grid)
+        cpu["coupled"] += seconds
+        (closure, _), _, seconds = timed(mean_field_velocity, coefficients, grid)
+        cpu["mean-field"] += seconds
+        decoupled, _, seconds = timed(decoupled_velocity, coefficients, grid)
+        cpu["decoupled"] += seconds
+        peak = np.abs(coupled.velocity).max(axis=1, keepdims=True)
+        for name, value in (("mean-field", closure), ("decoupled", decoupled)):
+            relative = np.abs(value - coupled.velocity) / peak
+            rows[name].extend(zip(np.sqrt((relative**2).mean(axis=1)), relative.max(axis=1)))
+        cases += coupled.velocity.size
+    for name, values in rows.items():
+        values = np.array(values)
+        print(f"  {name:>10}: error / peak |U| per motor: rms median {np.median(values[:, 0]):.1e}, worst "
+              f"{values[:, 0].max():.1e}; max over frequencies median {np.median(values[:, 1]):.1e}, worst "
+              f"{values[:, 1].max():.1e}")
+    print(f"  CPU per case: coupled {cpu['coupled'] / cases * 1e6:.0f} us, mean-field {cpu['mean-field'] / cases * 1e6:.2f} "
+          f"us, decoupled {cpu['decoupled'] / cases * 1e6:.2f} us: coupled / mean-field "
+          f"{cpu['coupled'] / cpu['mean-field']:,.0f}x, mean-field / decoupled {cpu['mean-field'] / cpu['decoupled']:.1f}x")
+
+
+def mean_field(args) -> None:
+    rng = np.random.default_rng(args.seed)
+    motors = random_family(args.motors, rng)
+    batches = []
+    for motor in motors:
+        coefficients = motor_coefficients([motor])
+        top = 1.5 * coefficients.critical_frequencies[coefficients.mask].max()
+        batches.append((coefficients, np.linspace(top / args.frequencies, top, args.frequencies)))
+    print(f"mean-field closure against the coupled model (tolerance {DEFAULT_TOLERANCE:g}): the family, "
+          f"{args.motors} motors x {args.frequencies} frequencies up to 1.5x each one's top step-out (seed {args.seed})")
+    closure_errors(batches)
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from bench_control import FABRICATION_ERROR, FIELD, PHYSICAL, random_fleet
+
+    from tugwar_ros.model.fleet import Fleet
+
+    designs = random_fleet(np.random.default_rng(args.seed), args.motors)
+    fabricated = Fleet(designs, np.zeros((len(designs), 3)), axis=np.array([0.0, 0.0, 1.0]),
+                       length_scale=PHYSICAL.length_scale, omega_per_tesla=PHYSICAL.characteristic_frequency / FIELD,
+                       fabrication_errors=[FABRICATION_ERROR] * len(designs), seed=args.seed).coefficients
+    grid = np.linspace(15.0 / args.frequencies, 15.0, args.frequencies)  # f = F in Hz at 5 mT (bench_control)
+    print(f"  fabricated tug-of-war motors (bench_control's designs, 5 % error), {args.motors} x {args.frequencies} "
+          "frequencies in 0-15 Hz:")
+    closure_errors([(fabricated, grid)])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated, of {', '.join(PARTS)}")
@@ -221,7 +282,7 @@ def main() -> None:
     warm_up()
     for part in PARTS:
         if part in parts:
-            globals()[part](args)
+            globals()[part.replace("-", "_")](args)
 
 
 if __name__ == "__main__":

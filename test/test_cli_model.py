@@ -47,6 +47,16 @@ def test_profile_json_with_critical_frequencies_and_symmetry(capsys, tmp_path):
     assert plot.stat().st_size > 10_000
 
 
+def test_profile_mean_field_is_close_to_the_integration(capsys):
+    """`--model mean-field` (docs/model.md): the closed form, much closer to Eq (18) than Eq (31)."""
+    argv = ["profile", "fig6", "--frequencies", "4,6.5,9,12", "--format", "json"]
+    velocity = {model: np.array(json.loads(run(capsys, *argv, "--model", model)[1])["motors"]["fig6"]["velocity"])
+                for model in ("coupled", "decoupled", "mean-field")}
+    closure_error = np.abs(velocity["mean-field"] - velocity["coupled"]).max()
+    assert closure_error < 0.1 * np.abs(velocity["decoupled"] - velocity["coupled"]).max()
+    assert closure_error < 5e-3 * np.abs(velocity["coupled"]).max()
+
+
 def test_design_writes_a_motor_and_verifies_it(capsys, tmp_path):
     out_file = tmp_path / "m.yaml"
     code, out, err = run(capsys, "design", "--frequencies", "3,5,8", "--velocities", "0,-0.4,0.6",

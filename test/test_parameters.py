@@ -89,8 +89,8 @@ def test_selector_model_constraint_names_its_choices():
     from tugwar_ros.nodes.selector import SPECS
 
     model = next(spec for spec in SPECS if spec.name == "model")
-    assert model.descriptor().additional_constraints == "one of coupled, decoupled"
-    assert "allowed: coupled, decoupled" in model.problem("linear")
+    assert model.descriptor().additional_constraints == "one of coupled, decoupled, mean-field"
+    assert "allowed: coupled, decoupled, mean-field" in model.problem("linear")
 
 
 def test_every_spec_says_what_it_allows():
@@ -126,5 +126,5 @@ def test_generated_parameter_docs_are_current():
     for node, specs in script.node_specs().items():
         for spec in specs:
             assert f"| `{spec.name}` |" in text.split(f"## {node}")[1].split("\n## ")[0]
-    assert "| `model` | `decoupled` | one of coupled, decoupled |" in text
+    assert "| `model` | `decoupled` | one of coupled, decoupled, mean-field |" in text
     assert script.main(["--check"]) == 0

@@ -18,7 +18,7 @@ MAX_FREQUENCIES = 1_000_000
 MAX_FREQUENCY_HAT = 1000.0  # |f| = |omega_h / Omega|: the paper's profiles end near 30; beyond 1e3 nothing is left
 # velocity cells (motors or realizations x frequencies) one command may compute: about 65 bytes and
 # 0.2 us each decoupled, 0.7 kB and 20 ms each coupled (measured): at most ~0.3 GB or ~30 min of CPU
-MAX_CELLS = {"decoupled": 5_000_000, "coupled": 100_000}
+MAX_CELLS = {"decoupled": 5_000_000, "mean-field": 1_000_000, "coupled": 100_000}
 
 # A word with a leading minus is an option to argparse unless it looks like a negative number, and
 # its own test knows only "-1" and "-.5": "--velocities -0.044,0.5" and "--range -1e-3 ..." became
@@ -87,7 +87,7 @@ def check_cells(rows: int, frequencies: int, model: str, what: str = "motors") -
     if cells > limit:
         raise TugwarInputError(f"{rows} {what} x {frequencies} frequencies = {cells:.3g} velocities with the "
                                f"{model} model; allowed: at most {limit} (fewer frequencies or {what}"
-                               f"{', or --model decoupled' if model == 'coupled' else ''})")
+                               f"{', or --model mean-field' if model == 'coupled' else ''})")
 
 
 def _grid(args) -> np.ndarray:
@@ -119,7 +119,8 @@ def add_model_options(parser: argparse.ArgumentParser, *, tolerance: float, plot
     from tugwar_ros.model import MODELS
 
     parser.add_argument("--model", choices=MODELS, default="coupled",
-                        help="coupled: Eq (18) integrated and averaged; decoupled: Eq (31) (default: coupled)")
+                        help="coupled: Eq (18) integrated and averaged; decoupled: Eq (31); mean-field: the "
+                             "closed-form closure of Eq (18) (docs/model.md) (default: coupled)")
     parser.add_argument("--tolerance", type=finite_float, default=tolerance,
                         help=f"coupled model: target absolute error per average (default: {tolerance:g})")
     parser.add_argument("--format", choices=("csv", "json"), default="csv", help="output format (default: csv)")

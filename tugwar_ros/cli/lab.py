@@ -25,6 +25,7 @@ import numpy as np
 
 from tugwar_ros.analysis import MEASURED_POSES, TRUE_POSES, analyse_run
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.profile import MODELS
 from tugwar_ros.nodes.composition import Recording, build_lab_nodes, make_observer, recorder_factory
 
 
@@ -39,7 +40,7 @@ def register(subparsers) -> None:
                         help="sim seconds per wall second (default: 10)")
     parser.add_argument("--timeout", type=float, default=120.0, metavar="S",
                         help="give up after this many wall seconds (default: 120)")
-    parser.add_argument("--model", choices=("decoupled", "coupled"), default=None,
+    parser.add_argument("--model", choices=MODELS, default=None,
                         help="the selector's velocity model (default: from selector_params.yaml)")
     parser.add_argument("--params-dir", metavar="DIR", default=None,
                         help="directory of <node>_params.yaml files (default: the shipped config/)")

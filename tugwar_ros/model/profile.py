@@ -1,4 +1,4 @@
-"""Velocity-frequency profiles: the one entry point that picks the coupled or decoupled model."""
+"""Velocity-frequency profiles: the one entry point that picks the model (coupled, decoupled, mean-field)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.analytic import decoupled_velocity
 from tugwar_ros.model.coefficients import MotorCoefficients
 from tugwar_ros.model.coupled import coupled_velocity
+from tugwar_ros.model.mean_field import mean_field_velocity
 
-MODELS = ("coupled", "decoupled")
+MODELS = ("coupled", "decoupled", "mean-field")
 
 
 @dataclass(frozen=True)
@@ -20,19 +21,21 @@ class Profile:
 
     frequencies: np.ndarray
     velocity: np.ndarray
-    error: np.ndarray  # estimated absolute error; zero for the closed-form decoupled model
+    error: np.ndarray  # estimated absolute error of the coupled integration; zero for the closed forms
     converged: np.ndarray
     model: str
 
 
 def velocity_profile(coefficients: MotorCoefficients, frequencies, *, model: str = "coupled",
                      **solver) -> Profile:
-    """Nondimensional mean velocity of every motor at every frequency (Eq 18/23 or Eq 31)."""
+    """Nondimensional mean velocity of every motor at every frequency: Eq (18) integrated (``coupled``),
+    Eq (31) (``decoupled``) or the closed-form closure of Eq (18) (``mean-field``, :mod:`.mean_field`)."""
     frequencies = np.asarray(frequencies, dtype=float)
     if model == "coupled":
         result = coupled_velocity(coefficients, frequencies, **solver)
         return Profile(frequencies, result.velocity, result.error, result.converged, model)
-    if model == "decoupled":
-        velocity = decoupled_velocity(coefficients, frequencies)
+    if model in ("decoupled", "mean-field"):
+        velocity = (decoupled_velocity(coefficients, frequencies) if model == "decoupled"
+                    else mean_field_velocity(coefficients, frequencies)[0])
         return Profile(frequencies, velocity, np.zeros_like(velocity), np.ones(velocity.shape, bool), model)
     raise TugwarInputError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")

@@ -1,0 +1,132 @@
+"""The mean-field closure of the coupled model, Eq (18): closed form, close to its integration.
+
+The coupling of Eq (18) runs through one scalar, the motor's velocity.  With the torque balance of
+each helix and the force-free motor (Eqs 12, 13, 23),
+
+    M_i V_i sin(phi_i) = B_i U + D_i dTheta_i/dtau,      U = sum_j A_j dTheta_j/dtau,
+
+so dTheta_i/dtau = g_i sin(phi_i) + beta_i U with g_i = M_i V_i / D_i and beta_i = -B_i / D_i.
+Split U into the helix's own share and the others', U = A_i dTheta_i/dtau + U_-i: the own share
+is kept exactly, and U_-i(tau) is replaced by its mean (the closure).  Each helix is then an
+Adler oscillator (Eq 9),
+
+    dphi_i/dtau = a_i - b_i sin(phi_i),   a_i = f - beta_i <U_-i> / k_i,   b_i = g_i / k_i,
+    k_i = 1 - beta_i A_i,
+
+with b_i = M_i V_i / alpha_ii, the critical frequency of Eq (28), and the mean slip
+s_i = sign(a_i) sqrt(a_i^2 - b_i^2) above it (0 when locked).  <dTheta_i/dtau> = f - s_i and
+<U_-i> = <U> - A_i (f - s_i), so a_i = c_i - d_i s_i with c_i = f - beta_i (<U> - A_i f) / k_i
+and d_i = beta_i A_i / k_i, and s_i solves (1 - d_i^2) s^2 + 2 c_i d_i s - (c_i^2 - b_i^2) = 0.
+What is left is one scalar equation per (motor, frequency),
+
+    h(U) = U - sum_i A_i (f - s_i(U)) = 0,
+
+solved by Newton's method kept inside a bracket (bisection where a step would leave it).
+
+Limits: without the others' share (U_-i = 0) this is the decoupled model, Eq (31); a single helix
+is Eq (9) exactly; while every helix is locked, U is constant and the closure is exact, so the
+first transition is the coupled model's locking frequency (``coupled.locking_frequency``).  What
+it leaves out is the fluctuation of U_-i while a helix slips.  On the benchmark's random
+three-helix tug-of-war family (5 % fabrication error) it is within 0.03 um/s rms of the
+integrated Eq (18) at R = 1 um, 5 mT, against 0.33 um/s for Eq (31); it is largest, up to ~1 um/s,
+just above a step-out.  ``test/test_mean_field.py``; ``bench/bench_models.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.coefficients import MotorCoefficients
+
+NEWTON_STEPS = 12  # quadratic convergence from the locked guess: 8 reach round-off on the random family
+
+
+def torque_feedback(coefficients: MotorCoefficients) -> np.ndarray:
+    """beta_i = -B_i / D_i, (M, N): how the motor's velocity U drives each helix's rotation.
+
+    From ``correction`` c = (B / D) / (1 + A . (B / D)) (Sherman-Morrison, see MotorCoefficients):
+    B / D = c / (1 - A . c).
+    """
+    propulsion = np.where(coefficients.mask, coefficients.propulsion, 0.0)
+    correction = np.where(coefficients.mask, coefficients.correction, 0.0)
+    return -correction / (1.0 - np.einsum("mn,mn->m", propulsion, correction))[:, None]
+
+
+def helix_slip(velocity, frequency, gain, feedback, propulsion):
+    """Each helix's mean slip s_i and ds_i/dU, given the motor's mean velocity ``velocity`` (...,).
+
+    ``frequency`` broadcasts against ``velocity`` with a trailing helix axis added; ``gain`` g_i,
+    ``feedback`` beta_i and ``propulsion`` A_i are (..., N), zero on padded slots.
+    """
+    own = 1.0 - feedback * propulsion  # k_i
+    share = feedback * propulsion / own  # d_i
+    critical = gain / own  # b_i, Eq (28)
+    drive = frequency - feedback * velocity[..., None] / own + share * frequency  # c_i
+    size = np.abs(drive)
+    root = np.sqrt(np.clip((drive * share) ** 2 + (1.0 - share**2) * (drive**2 - critical**2), 0.0, None))
+    slipping = size > critical
+    slip = np.where(slipping, np.sign(drive) * (root - size * share) / (1.0 - share**2), 0.0)
+    lag_rate = drive - share * slip  # a_i
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.where(slipping, lag_rate / (slip * (1.0 - share**2) + drive * share), 0.0)  # ds/dc
+    return slip, slope * (-feedback / own)  # dc/dU = -beta / k
+
+
+def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarray:
+    """<dTheta_i/dtau> of the closure, shape (..., N), at nondimensional ``frequencies`` (...,).
+
+    ``gain`` (g_i = M_i V_i / D_i), ``feedback`` (beta_i) and ``propulsion`` (A_i) are (..., N)
+    and broadcast against ``frequencies[..., None]``; ``mask`` marks the real helices.  The learner
+    calls this with scaled gains (a helix whose torque is s x its design's steps out at s x f_i).
+    """
+    frequency = np.asarray(frequencies, dtype=float)[..., None]
+    propulsion = np.where(mask, propulsion, 0.0)
+    gain = np.where(mask, gain, 0.0)
+    feedback = np.where(mask, feedback, 0.0)
+    own = 1.0 - feedback * propulsion
+    share = np.abs(feedback * propulsion / own)
+    if np.any(share >= 0.5):
+        raise TugwarInputError("mean-field model: a helix's own coupling beta_i A_i reaches 1/3 (drag ratio near 0?); "
+                               "allowed: below 1/3, or use the coupled model")
+    # |s_i| <= |c_i| / (1 - d_i) and |c_i| <= |f| (1 + d_i) + |beta_i / k_i| |U|, so |sum_i A_i (f - s_i)| <=
+    # P + Q |U|: with Q < 1 the root lies in [-P / (1 - Q), P / (1 - Q)] and h changes sign there
+    weight = np.abs(propulsion) / (1.0 - share)
+    reach = (weight * (np.abs(frequency) * (1.0 - share) + np.abs(frequency) * (1.0 + share))).sum(axis=-1)
+    gain_of_u = (weight * np.abs(feedback / own)).sum(axis=-1)
+    if np.any(gain_of_u >= 1.0):
+        raise TugwarInputError("mean-field model: the helices' coupling through the motor's velocity is too strong "
+                               "for the closure (sum |A_i beta_i| / ((1 - d_i) k_i) >= 1); use the coupled model")
+    high = reach / (1.0 - gain_of_u)
+    shape = np.broadcast_shapes(frequency.shape, gain.shape, propulsion.shape, feedback.shape)[:-1]
+    high = np.broadcast_to(high, shape).copy()
+    low = -high
+    velocity = np.broadcast_to(frequency[..., 0] * propulsion.sum(axis=-1), shape).copy()  # every helix locked
+    for _ in range(NEWTON_STEPS):
+        slip, slope = helix_slip(velocity, frequency, gain, feedback, propulsion)
+        residual = velocity - (propulsion * (frequency - slip)).sum(axis=-1)
+        derivative = 1.0 + (propulsion * slope).sum(axis=-1)
+        low = np.where(residual < 0, velocity, low)
+        high = np.where(residual > 0, velocity, high)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = velocity - residual / derivative
+        inside = np.isfinite(newton) & (newton > low) & (newton < high)
+        velocity = np.where(residual == 0, velocity, np.where(inside, newton, 0.5 * (low + high)))
+    slip, _ = helix_slip(velocity, frequency, gain, feedback, propulsion)
+    return np.where(mask, frequency - slip, 0.0)
+
+
+def mean_field_velocity(coefficients: MotorCoefficients, frequencies) -> tuple[np.ndarray, np.ndarray]:
+    """<U_hat> (motors, frequencies) of the closure and the helices' <dTheta/dtau> (motors, frequencies, N).
+
+    U(-f) = -U(f) exactly: each |f| is solved once.
+    """
+    frequencies = np.asarray(frequencies, dtype=float)
+    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
+        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
+    mask = coefficients.mask
+    rates = np.sign(frequencies)[None, :, None] * mean_field_rates(
+        np.abs(frequencies)[None, :], coefficients.isolated_gain[:, None], torque_feedback(coefficients)[:, None],
+        coefficients.propulsion[:, None], mask[:, None])
+    velocity = np.einsum("mn,mfn->mf", np.where(mask, coefficients.propulsion, 0.0), rates)
+    return velocity, rates
