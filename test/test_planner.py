@@ -299,13 +299,14 @@ def test_a_long_dwell_is_learned_from_in_one_second_segments():
     assert planner.mode is Mode.WAITING
 
 
-def test_the_coupled_table_is_not_corrected_for_its_own_coupling():
-    """model: coupled. Motors that move exactly as the coupled design table says (here at 7.2 Hz,
-    where it differs from the decoupled form by > 1 um/s) leave nothing to learn: the decoupled
-    fit sees the observations minus the table's coupling, so the learned table stays the model's
-    (before, the fit took the coupling up once more: 2.2 um/s off)."""
+@pytest.mark.parametrize("model", ["coupled", "mean-field"])
+def test_the_coupled_table_is_not_corrected_for_its_own_coupling(model):
+    """model: coupled (or its closed form, mean-field). Motors that move exactly as the design table
+    says (here at 7.2 Hz, where it differs from the decoupled form by > 1 um/s) leave nothing to
+    learn: the decoupled fit sees the observations minus the table's coupling, so the learned table
+    stays the model's (before, the fit took the coupling up once more: 2.2 um/s off)."""
     lab = load_lab(REPO / "config" / "lab.yaml")
-    settings = Settings(autostart=False, model="coupled", rest_frequency=7.2, position_noise=0.2e-6)
+    settings = Settings(autostart=False, model=model, rest_frequency=7.2, position_noise=0.2e-6)
     planner = Planner(lab_fleet_model(lab), np.full(3, 50e-6), settings)
     planner.step(np.zeros(3), 0.0, 0.005)
     column = int(np.argmin(np.abs(planner.model_table.frequencies - 7.2)))
