@@ -203,6 +203,34 @@ def test_learner_recovers_a_fabricated_motors_deviation_from_its_segments():
     assert not corrected[:, [0, 1, 4]].any()  # the other sense, and beyond the window
 
 
+def test_a_motor_beyond_the_searched_scales_is_said_so_once():
+    """Segments of a fleet whose 'low' steps out at 1.3x its design (beyond the learner's search,
+    x0.85-x1.15): its fitted scales sit on the edge, and the planner says so once, naming that motor
+    and no other (a lagging selector had pinned scales there unseen: docs/lab.md)."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), np.zeros(3), Settings(autostart=False))
+    planner.step(np.zeros(3), 0.0, lab.reference_field)
+    coefficients = planner.coefficients
+    critical = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0)
+    true_scale = np.array([[1.3], [1.0], [1.0]])
+    from tugwar_ros.model.analytic import mean_rotation_rate
+
+    rng = np.random.default_rng(11)
+    omega = planner.omega
+    for frequency in rng.uniform(-12, 12, 200):
+        rates = mean_rotation_rate(2 * math.pi * frequency / omega, true_scale * critical)
+        velocity = lab.length_scale * omega * np.einsum("mn,mn->m", coefficients.propulsion, rates)
+        planner.learner.observe(frequency, omega, 1.0, velocity + rng.normal(0, 0.2e-6, 3))
+    logs = []
+    for _ in range(2):
+        log = []
+        planner.fit(log)
+        logs.append([text for level, text in log if "edge of the searched range" in text])
+    assert planner.learner.at_search_edge().tolist() == [True, False, False]
+    assert len(logs[0]) == 1 and "edge of the searched range (x0.85-x1.15): 'low': " in logs[0][0], logs[0]
+    assert logs[1] == []  # said once
+
+
 def test_learner_fits_each_helixs_own_step_out_scale():
     """Segments from helices that step out off their design by different factors (x0.88, x1.0,
     x0.95 on 'low'): the per-helix fit (one sweep over the helices) finds them within two grid

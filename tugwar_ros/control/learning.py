@@ -155,6 +155,13 @@ class FleetLearner:
             self.mask.sum(axis=1)[None])
         return solution, cost
 
+    def at_search_edge(self) -> np.ndarray:
+        """(M,) True where a fitted step-out scale sits on an end of ``SCALES``: the motor may differ
+        from its design by more than the search reaches, or what was observed is not what the field
+        at the filed frequency did (commands that reach the field late)."""
+        edge = np.isclose(self.helix_scale, SCALES[0]) | np.isclose(self.helix_scale, SCALES[-1])
+        return (edge & self.mask).any(axis=1)
+
     def velocity_change(self, nondimensional: np.ndarray, omega: float) -> np.ndarray:
         """Learned minus design velocity (Eq 31 form), (M, F) m/s, at ``nondimensional`` f."""
         f = np.asarray(nondimensional, dtype=float)[None, :, None]

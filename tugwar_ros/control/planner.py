@@ -28,7 +28,7 @@ from enum import Enum
 
 import numpy as np
 
-from tugwar_ros.control.learning import FleetLearner
+from tugwar_ros.control.learning import SCALES, FleetLearner
 from tugwar_ros.control.lp import Plan, dwell_times, independence_problems, offered_columns
 from tugwar_ros.control.tables import (
     DEFAULT_FREQUENCY_RESOLUTION,
@@ -192,6 +192,7 @@ class Planner:
         self.segment = None
         self.last_fit = None
         self.plan_warned = False
+        self.edge_warned = np.zeros(len(self.names), dtype=bool)
         if self.model_table is not None:
             self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
 
@@ -687,6 +688,15 @@ class Planner:
         self.last_fit = self.now
         self.rebuild_learned()
         changed = np.abs(self.learner.scale - before) >= 0.02
+        edge = self.learner.at_search_edge() & ~self.edge_warned
+        if edge.any():
+            self.edge_warned |= edge
+            low, high = SCALES[0], SCALES[-1]
+            log.append(("info", "learned step-out scales at the edge of the searched range "
+                        f"(x{low:.2f}-x{high:.2f}): " + ", ".join(f"'{self.names[r]}'" for r in np.flatnonzero(edge))
+                        + ": the fit would go further (the motor differs from its design by that much, or the "
+                        "fitted form takes up what it cannot follow, or motion is filed under frequencies the "
+                        "field did not have yet: commands reaching it late, the selector's max_pose_age)"))
         if force or changed.any():
             rows = range(len(self.names)) if force else np.flatnonzero(changed)
             lines = self.learner.describe(self.names)
