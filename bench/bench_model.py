@@ -213,7 +213,7 @@ def closure_errors(batches) -> None:
     for coefficients, grid in batches:
         coupled, _, seconds = timed(coupled_velocity, coefficients, grid)
         cpu["coupled"] += seconds
-        (closure, _), _, seconds = timed(mean_field_velocity, coefficients, grid)
+        closure, _, seconds = timed(mean_field_velocity, coefficients, grid)
         cpu["mean-field"] += seconds
         decoupled, _, seconds = timed(decoupled_velocity, coefficients, grid)
         cpu["decoupled"] += seconds

@@ -9,7 +9,7 @@ import pytest
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import Helix, Motor, coupled_velocity, decoupled_velocity, motor_coefficients, velocity_profile
 from tugwar_ros.model.coupled import locking_frequency
-from tugwar_ros.model.mean_field import mean_field_velocity, torque_feedback
+from tugwar_ros.model.mean_field import mean_field_helix_rates, mean_field_velocity, torque_feedback
 from tugwar_ros.model.reference import random_family
 
 
@@ -23,14 +23,14 @@ def test_a_single_helix_is_eq_9_exactly():
                for c, p, n, r, m in ((1, 0.5, 3, 1.0, 2.0), (-1, 1.0, 8, 0.6, 9.0), (1, 0.8, 1.5, 1.8, 0.4))]
     coefficients = motor_coefficients([Motor(f"h{k}", (helix,)) for k, helix in enumerate(helices)])
     frequencies = np.linspace(-12.0, 12.0, 241)
-    closure, _ = mean_field_velocity(coefficients, frequencies)
+    closure = mean_field_velocity(coefficients, frequencies)
     np.testing.assert_allclose(closure, decoupled_velocity(coefficients, frequencies), rtol=0, atol=1e-12)
 
 
 def test_every_helix_turns_with_the_field_up_to_the_coupled_locking_frequency(family):
     locking = locking_frequency(family)
-    below = mean_field_velocity(family, np.concatenate([locking * (1 - 1e-9), [0.0]]))[1]
-    above = mean_field_velocity(family, locking * (1 + 1e-3))[1]
+    below = mean_field_helix_rates(family, np.concatenate([locking * (1 - 1e-9), [0.0]]))
+    above = mean_field_helix_rates(family, locking * (1 + 1e-3))
     rows = np.arange(locking.size)
     np.testing.assert_allclose(below[rows, rows], np.where(family.mask, locking[:, None] * (1 - 1e-9), 0.0),
                                rtol=0, atol=1e-12)
@@ -41,8 +41,8 @@ def test_every_helix_turns_with_the_field_up_to_the_coupled_locking_frequency(fa
 
 def test_velocity_is_odd_in_frequency(family):
     frequencies = np.linspace(0.1, 8.0, 50)
-    positive, _ = mean_field_velocity(family, frequencies)
-    negative, _ = mean_field_velocity(family, -frequencies)
+    positive = mean_field_velocity(family, frequencies)
+    negative = mean_field_velocity(family, -frequencies)
     np.testing.assert_array_equal(negative, -positive)
 
 
@@ -50,7 +50,7 @@ def test_the_closure_holds_at_the_solution(family):
     """U = sum_i A_i <dTheta_i/dtau>, and each helix is the Adler oscillator its drive makes it:
     slip^2 = a^2 - b^2 where it slips, |a| <= b where it is locked (module docstring)."""
     frequencies = np.linspace(0.05, 1.5, 60) * family.critical_frequencies.max()
-    velocity, rates = mean_field_velocity(family, frequencies)
+    velocity, rates = mean_field_velocity(family, frequencies), mean_field_helix_rates(family, frequencies)
     mask = family.mask[:, None, :]
     propulsion = np.where(family.mask, family.propulsion, 0.0)[:, None, :]
     np.testing.assert_allclose(velocity, (propulsion * rates).sum(axis=-1), rtol=0, atol=1e-12)
@@ -77,7 +77,7 @@ def test_is_within_a_fraction_of_a_percent_of_the_integrated_coupled_model(famil
         grid = np.linspace(top / 30, top, 30)
         coupled = coupled_velocity(coefficients, grid, tolerance=1e-4).velocity[0]
         peak = np.abs(coupled).max()
-        closure_error.append(math.sqrt(np.mean((mean_field_velocity(coefficients, grid)[0][0] - coupled) ** 2)) / peak)
+        closure_error.append(math.sqrt(np.mean((mean_field_velocity(coefficients, grid)[0] - coupled) ** 2)) / peak)
         decoupled_error.append(math.sqrt(np.mean((decoupled_velocity(coefficients, grid)[0] - coupled) ** 2)) / peak)
     closure_error, decoupled_error = np.array(closure_error), np.array(decoupled_error)
     assert closure_error.max() < 3e-3, closure_error
@@ -87,8 +87,19 @@ def test_is_within_a_fraction_of_a_percent_of_the_integrated_coupled_model(famil
 def test_is_the_velocity_profile_model_mean_field(family):
     frequencies = np.linspace(-5.0, 5.0, 21)
     profile = velocity_profile(family, frequencies, model="mean-field")
-    np.testing.assert_array_equal(profile.velocity, mean_field_velocity(family, frequencies)[0])
+    np.testing.assert_array_equal(profile.velocity, mean_field_velocity(family, frequencies))
     assert profile.model == "mean-field" and np.all(profile.error == 0) and np.all(profile.converged)
+
+
+def test_a_large_table_is_solved_in_chunks_with_the_same_values(family, monkeypatch):
+    """The work arrays are bounded by CHUNK_ELEMENTS (a 64-helix motor x 1e6 frequencies would
+    otherwise need GBs per array); chunking does not change a value."""
+    from tugwar_ros.model import mean_field
+
+    frequencies = np.linspace(-6.0, 6.0, 301)
+    whole = mean_field_velocity(family, frequencies)
+    monkeypatch.setattr(mean_field, "CHUNK_ELEMENTS", 7 * family.mask.size)  # 7 frequencies a solve
+    np.testing.assert_array_equal(mean_field_velocity(family, frequencies), whole)
 
 
 def test_a_coupling_too_strong_for_the_closure_is_one_clear_error(family):

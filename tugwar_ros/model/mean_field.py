@@ -40,6 +40,7 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import MotorCoefficients
 
 NEWTON_STEPS = 12  # quadratic convergence from the locked guess: 8 reach round-off on the random family
+CHUNK_ELEMENTS = 1 << 18  # (motor, frequency, helix) cases per solve: ~15 work arrays of 2 MB each
 
 
 def torque_feedback(coefficients: MotorCoefficients) -> np.ndarray:
@@ -116,8 +117,8 @@ def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarra
     return np.where(mask, frequency - slip, 0.0)
 
 
-def mean_field_velocity(coefficients: MotorCoefficients, frequencies) -> tuple[np.ndarray, np.ndarray]:
-    """<U_hat> (motors, frequencies) of the closure and the helices' <dTheta/dtau> (motors, frequencies, N).
+def mean_field_helix_rates(coefficients: MotorCoefficients, frequencies) -> np.ndarray:
+    """The helices' <dTheta_i/dtau> of the closure, (motors, frequencies, N); padded slots 0.
 
     U(-f) = -U(f) exactly: each |f| is solved once.
     """
@@ -125,8 +126,23 @@ def mean_field_velocity(coefficients: MotorCoefficients, frequencies) -> tuple[n
     if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
         raise ValueError("frequencies must be a one-dimensional array of finite numbers")
     mask = coefficients.mask
-    rates = np.sign(frequencies)[None, :, None] * mean_field_rates(
+    return np.sign(frequencies)[None, :, None] * mean_field_rates(
         np.abs(frequencies)[None, :], coefficients.isolated_gain[:, None], torque_feedback(coefficients)[:, None],
         coefficients.propulsion[:, None], mask[:, None])
-    velocity = np.einsum("mn,mfn->mf", np.where(mask, coefficients.propulsion, 0.0), rates)
-    return velocity, rates
+
+
+def mean_field_velocity(coefficients: MotorCoefficients, frequencies) -> np.ndarray:
+    """<U_hat> of the closure, (motors, frequencies): Eq (23) over :func:`mean_field_helix_rates`,
+    solved ``CHUNK_ELEMENTS`` (motor, frequency, helix) cases at a time, so that the work arrays stay
+    small whatever the table (only the velocities are kept)."""
+    frequencies = np.asarray(frequencies, dtype=float)
+    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
+        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
+    propulsion = np.where(coefficients.mask, coefficients.propulsion, 0.0)
+    motors, width = propulsion.shape
+    step = max(1, CHUNK_ELEMENTS // (motors * width))
+    velocity = np.empty((motors, frequencies.size))
+    for start in range(0, frequencies.size, step):
+        rates = mean_field_helix_rates(coefficients, frequencies[start:start + step])
+        velocity[:, start:start + step] = np.einsum("mn,mfn->mf", propulsion, rates)
+    return velocity

@@ -36,6 +36,6 @@ def velocity_profile(coefficients: MotorCoefficients, frequencies, *, model: str
         return Profile(frequencies, result.velocity, result.error, result.converged, model)
     if model in ("decoupled", "mean-field"):
         velocity = (decoupled_velocity(coefficients, frequencies) if model == "decoupled"
-                    else mean_field_velocity(coefficients, frequencies)[0])
+                    else mean_field_velocity(coefficients, frequencies))
         return Profile(frequencies, velocity, np.zeros_like(velocity), np.ones(velocity.shape, bool), model)
     raise TugwarInputError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
