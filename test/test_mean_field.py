@@ -91,15 +91,16 @@ def test_is_the_velocity_profile_model_mean_field(family):
     assert profile.model == "mean-field" and np.all(profile.error == 0) and np.all(profile.converged)
 
 
-def test_a_large_table_is_solved_in_chunks_with_the_same_values(family, monkeypatch):
-    """The work arrays are bounded by CHUNK_ELEMENTS (a 64-helix motor x 1e6 frequencies would
-    otherwise need GBs per array); chunking does not change a value."""
-    from tugwar_ros.model import mean_field
+@pytest.mark.parametrize("model", ["mean-field", "decoupled"])
+def test_a_large_table_is_solved_in_chunks_with_the_same_values(family, monkeypatch, model):
+    """The closed forms' work arrays are bounded by CHUNK_ELEMENTS (five 64-helix motors x 1e6
+    frequencies took 7.6 GB resident in one piece); chunking does not change a value."""
+    from tugwar_ros.model import analytic
 
     frequencies = np.linspace(-6.0, 6.0, 301)
-    whole = mean_field_velocity(family, frequencies)
-    monkeypatch.setattr(mean_field, "CHUNK_ELEMENTS", 7 * family.mask.size)  # 7 frequencies a solve
-    np.testing.assert_array_equal(mean_field_velocity(family, frequencies), whole)
+    whole = velocity_profile(family, frequencies, model=model).velocity
+    monkeypatch.setattr(analytic, "CHUNK_ELEMENTS", 7 * family.mask.size)  # 7 frequencies a solve
+    np.testing.assert_array_equal(velocity_profile(family, frequencies, model=model).velocity, whole)
 
 
 def test_a_coupling_too_strong_for_the_closure_is_one_clear_error(family):

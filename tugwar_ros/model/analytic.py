@@ -25,11 +25,31 @@ def mean_rotation_rate(frequency, critical_frequency):
     return np.sign(frequency) * (magnitude - slip)
 
 
-def decoupled_velocity(coefficients: MotorCoefficients, frequencies) -> np.ndarray:
-    """<U_hat> of the decoupled model, Eq (31), shape (motors, frequencies)."""
+CHUNK_ELEMENTS = 1 << 18  # (motor, frequency, helix) cases per vectorized solve: work arrays of 2 MB each
+
+
+def in_frequency_chunks(velocity_of, coefficients: MotorCoefficients, frequencies) -> np.ndarray:
+    """(motors, frequencies) from ``velocity_of(coefficients, chunk)``, called on chunks of the
+    frequencies of at most ``CHUNK_ELEMENTS`` (motor, frequency, helix) cases: a table of 1e6
+    frequencies for motors of 64 helices (what the CLI allows) keeps its work arrays small (7.6 GB
+    resident in one piece for five such motors; the same bytes in chunks)."""
     frequencies = np.asarray(frequencies, dtype=float)
+    motors, width = coefficients.mask.shape
+    step = max(1, CHUNK_ELEMENTS // (motors * width))
+    velocity = np.empty((motors, frequencies.size))
+    for start in range(0, frequencies.size, step):
+        velocity[:, start:start + step] = velocity_of(coefficients, frequencies[start:start + step])
+    return velocity
+
+
+def _decoupled_chunk(coefficients: MotorCoefficients, frequencies: np.ndarray) -> np.ndarray:
     rates = mean_rotation_rate(frequencies[None, :, None], coefficients.critical_frequencies[:, None, :])
     return np.einsum("mn,mfn->mf", coefficients.propulsion, rates)
+
+
+def decoupled_velocity(coefficients: MotorCoefficients, frequencies) -> np.ndarray:
+    """<U_hat> of the decoupled model, Eq (31), shape (motors, frequencies)."""
+    return in_frequency_chunks(_decoupled_chunk, coefficients, frequencies)
 
 
 @dataclass(frozen=True)

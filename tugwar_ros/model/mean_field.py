@@ -37,10 +37,10 @@ from __future__ import annotations
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.analytic import in_frequency_chunks
 from tugwar_ros.model.coefficients import MotorCoefficients
 
 NEWTON_STEPS = 12  # quadratic convergence from the locked guess: 8 reach round-off on the random family
-CHUNK_ELEMENTS = 1 << 18  # (motor, frequency, helix) cases per solve: ~15 work arrays of 2 MB each
 
 
 def torque_feedback(coefficients: MotorCoefficients) -> np.ndarray:
@@ -131,18 +131,16 @@ def mean_field_helix_rates(coefficients: MotorCoefficients, frequencies) -> np.n
         coefficients.propulsion[:, None], mask[:, None])
 
 
+def _velocity_chunk(coefficients: MotorCoefficients, frequencies: np.ndarray) -> np.ndarray:
+    propulsion = np.where(coefficients.mask, coefficients.propulsion, 0.0)
+    return np.einsum("mn,mfn->mf", propulsion, mean_field_helix_rates(coefficients, frequencies))
+
+
 def mean_field_velocity(coefficients: MotorCoefficients, frequencies) -> np.ndarray:
     """<U_hat> of the closure, (motors, frequencies): Eq (23) over :func:`mean_field_helix_rates`,
-    solved ``CHUNK_ELEMENTS`` (motor, frequency, helix) cases at a time, so that the work arrays stay
-    small whatever the table (only the velocities are kept)."""
+    solved in bounded chunks of the frequencies (:func:`~.analytic.in_frequency_chunks`; only the
+    velocities are kept)."""
     frequencies = np.asarray(frequencies, dtype=float)
     if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
         raise ValueError("frequencies must be a one-dimensional array of finite numbers")
-    propulsion = np.where(coefficients.mask, coefficients.propulsion, 0.0)
-    motors, width = propulsion.shape
-    step = max(1, CHUNK_ELEMENTS // (motors * width))
-    velocity = np.empty((motors, frequencies.size))
-    for start in range(0, frequencies.size, step):
-        rates = mean_field_helix_rates(coefficients, frequencies[start:start + step])
-        velocity[:, start:start + step] = np.einsum("mn,mfn->mf", propulsion, rates)
-    return velocity
+    return in_frequency_chunks(_velocity_chunk, coefficients, frequencies)
