@@ -26,10 +26,11 @@ solved by Newton's method kept inside a bracket (bisection where a step would le
 Limits: without the others' share (U_-i = 0) this is the decoupled model, Eq (31); a single helix
 is Eq (9) exactly; while every helix is locked, U is constant and the closure is exact, so the
 first transition is the coupled model's locking frequency (``coupled.locking_frequency``).  What
-it leaves out is the fluctuation of U_-i while a helix slips.  On the benchmark's random
-three-helix tug-of-war family (5 % fabrication error) it is within 0.03 um/s rms of the
-integrated Eq (18) at R = 1 um, 5 mT, against 0.33 um/s for Eq (31); it is largest, up to ~1 um/s,
-just above a step-out.  ``test/test_mean_field.py``; ``bench/bench_models.py``.
+it leaves out is the fluctuation of U_-i while a helix slips, largest just above a step-out.
+Against the integrated Eq (18) (``bench/bench_model.py --parts mean-field``): on the random test
+family (2-4 helices) its rms error is a median 4.5e-4 of each motor's peak |U| (Eq 31: 3e-2); on
+fabricated tug-of-war motors 4e-3 (Eq 31: 5.5e-2); microseconds a case against 0.6 ms.
+``test/test_mean_field.py`` holds the limits, the equations at the solution and the accuracy.
 """
 
 from __future__ import annotations
@@ -78,8 +79,8 @@ def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarra
     """<dTheta_i/dtau> of the closure, shape (..., N), at nondimensional ``frequencies`` (...,).
 
     ``gain`` (g_i = M_i V_i / D_i), ``feedback`` (beta_i) and ``propulsion`` (A_i) are (..., N)
-    and broadcast against ``frequencies[..., None]``; ``mask`` marks the real helices.  The learner
-    calls this with scaled gains (a helix whose torque is s x its design's steps out at s x f_i).
+    and broadcast against ``frequencies[..., None]``; ``mask`` marks the real helices.  A helix
+    whose torque is s x another's steps out at s x its f_i: pass scaled gains to explore deviations.
     """
     frequency = np.asarray(frequencies, dtype=float)[..., None]
     propulsion = np.where(mask, propulsion, 0.0)
@@ -93,7 +94,7 @@ def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarra
     # |s_i| <= |c_i| / (1 - d_i) and |c_i| <= |f| (1 + d_i) + |beta_i / k_i| |U|, so |sum_i A_i (f - s_i)| <=
     # P + Q |U|: with Q < 1 the root lies in [-P / (1 - Q), P / (1 - Q)] and h changes sign there
     weight = np.abs(propulsion) / (1.0 - share)
-    reach = (weight * (np.abs(frequency) * (1.0 - share) + np.abs(frequency) * (1.0 + share))).sum(axis=-1)
+    reach = (weight * 2.0 * np.abs(frequency)).sum(axis=-1)  # P = sum_i |A_i| (|f| + |f| (1 + d_i) / (1 - d_i))
     gain_of_u = (weight * np.abs(feedback / own)).sum(axis=-1)
     if np.any(gain_of_u >= 1.0):
         raise TugwarInputError("mean-field model: the helices' coupling through the motor's velocity is too strong "
