@@ -14,8 +14,13 @@ from tugwar_ros.model.reference import random_family
 
 
 @pytest.fixture(scope="module")
-def family():
-    return motor_coefficients(random_family(12, np.random.default_rng(10)))
+def family_motors():
+    return random_family(12, np.random.default_rng(10))
+
+
+@pytest.fixture(scope="module")
+def family(family_motors):
+    return motor_coefficients(family_motors)
 
 
 def test_a_single_helix_is_eq_9_exactly():
@@ -66,13 +71,13 @@ def test_the_closure_holds_at_the_solution(family):
     assert np.all(np.abs(drive[mask & ~slipping]) <= critical[mask & ~slipping] * (1 + 1e-9))
 
 
-def test_is_within_a_fraction_of_a_percent_of_the_integrated_coupled_model(family):
+def test_is_within_a_fraction_of_a_percent_of_the_integrated_coupled_model(family_motors):
     """The random family (2-4 helices, weak ones common) against Eq (18) integrated: the closure's
     error is below 0.3 % of each motor's peak |U| rms (decoupled Eq 31: 2-5 %) and a tenth of the
     decoupled model's, motor by motor."""
     closure_error, decoupled_error = [], []
-    for row in range(family.mask.shape[0]):
-        coefficients = motor_coefficients([random_family(12, np.random.default_rng(10))[row]])
+    for motor in family_motors:
+        coefficients = motor_coefficients([motor])
         top = 1.5 * coefficients.critical_frequencies[coefficients.mask].max()
         grid = np.linspace(top / 30, top, 30)
         coupled = coupled_velocity(coefficients, grid, tolerance=1e-4).velocity[0]

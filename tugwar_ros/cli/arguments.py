@@ -17,7 +17,8 @@ from tugwar_ros.model.motor import Motor
 MAX_FREQUENCIES = 1_000_000
 MAX_FREQUENCY_HAT = 1000.0  # |f| = |omega_h / Omega|: the paper's profiles end near 30; beyond 1e3 nothing is left
 # velocity cells (motors or realizations x frequencies) one command may compute: about 65 bytes and
-# 0.2 us each decoupled, 0.7 kB and 20 ms each coupled (measured): at most ~0.3 GB or ~30 min of CPU
+# 0.2 us each decoupled, 4-20 us each mean-field (both solved in bounded chunks), 0.7 kB and 20 ms each
+# coupled (measured): at most ~0.3 GB or ~30 min of CPU
 MAX_CELLS = {"decoupled": 5_000_000, "mean-field": 1_000_000, "coupled": 100_000}
 
 # A word with a leading minus is an option to argparse unless it looks like a negative number, and

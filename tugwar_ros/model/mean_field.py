@@ -55,15 +55,13 @@ def torque_feedback(coefficients: MotorCoefficients) -> np.ndarray:
     return -correction / (1.0 - np.einsum("mn,mn->m", propulsion, correction))[:, None]
 
 
-def helix_slip(velocity, frequency, gain, feedback, propulsion):
+def helix_slip(velocity, frequency, feedback, own, share, critical):
     """Each helix's mean slip s_i and ds_i/dU, given the motor's mean velocity ``velocity`` (...,).
 
-    ``frequency`` broadcasts against ``velocity`` with a trailing helix axis added; ``gain`` g_i,
-    ``feedback`` beta_i and ``propulsion`` A_i are (..., N), zero on padded slots.
+    ``frequency`` broadcasts against ``velocity`` with a trailing helix axis added; ``feedback``
+    beta_i, ``own`` k_i = 1 - beta_i A_i, ``share`` d_i = beta_i A_i / k_i and ``critical``
+    b_i = g_i / k_i (Eq 28) are (..., N), fixed over the Newton steps.
     """
-    own = 1.0 - feedback * propulsion  # k_i
-    share = feedback * propulsion / own  # d_i
-    critical = gain / own  # b_i, Eq (28)
     drive = frequency - feedback * velocity[..., None] / own + share * frequency  # c_i
     size = np.abs(drive)
     root = np.sqrt(np.clip((drive * share) ** 2 + (1.0 - share**2) * (drive**2 - critical**2), 0.0, None))
@@ -86,14 +84,15 @@ def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarra
     propulsion = np.where(mask, propulsion, 0.0)
     gain = np.where(mask, gain, 0.0)
     feedback = np.where(mask, feedback, 0.0)
-    own = 1.0 - feedback * propulsion
-    share = np.abs(feedback * propulsion / own)
-    if np.any(share >= 0.5):
+    own = 1.0 - feedback * propulsion  # k_i
+    share = feedback * propulsion / own  # d_i >= 0: beta_i A_i = B_i^2 / (D_i sum A) (Eqs 19-24)
+    critical = gain / own  # b_i, Eq (28)
+    if np.any(np.abs(share) >= 0.5):
         raise TugwarInputError("mean-field model: a helix's own coupling beta_i A_i reaches 1/3 (drag ratio near 0?); "
                                "allowed: below 1/3, or use the coupled model")
     # |s_i| <= |c_i| / (1 - d_i) and |c_i| <= |f| (1 + d_i) + |beta_i / k_i| |U|, so |sum_i A_i (f - s_i)| <=
     # P + Q |U|: with Q < 1 the root lies in [-P / (1 - Q), P / (1 - Q)] and h changes sign there
-    weight = np.abs(propulsion) / (1.0 - share)
+    weight = np.abs(propulsion) / (1.0 - np.abs(share))
     reach = (weight * 2.0 * np.abs(frequency)).sum(axis=-1)  # P = sum_i |A_i| (|f| + |f| (1 + d_i) / (1 - d_i))
     gain_of_u = (weight * np.abs(feedback / own)).sum(axis=-1)
     if np.any(gain_of_u >= 1.0):
@@ -105,7 +104,7 @@ def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarra
     low = -high
     velocity = np.broadcast_to(frequency[..., 0] * propulsion.sum(axis=-1), shape).copy()  # every helix locked
     for _ in range(NEWTON_STEPS):
-        slip, slope = helix_slip(velocity, frequency, gain, feedback, propulsion)
+        slip, slope = helix_slip(velocity, frequency, feedback, own, share, critical)
         residual = velocity - (propulsion * (frequency - slip)).sum(axis=-1)
         derivative = 1.0 + (propulsion * slope).sum(axis=-1)
         low = np.where(residual < 0, velocity, low)
@@ -114,8 +113,21 @@ def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarra
             newton = velocity - residual / derivative
         inside = np.isfinite(newton) & (newton > low) & (newton < high)
         velocity = np.where(residual == 0, velocity, np.where(inside, newton, 0.5 * (low + high)))
-    slip, _ = helix_slip(velocity, frequency, gain, feedback, propulsion)
+    slip, _ = helix_slip(velocity, frequency, feedback, own, share, critical)
     return np.where(mask, frequency - slip, 0.0)
+
+
+def _checked(frequencies) -> np.ndarray:
+    frequencies = np.asarray(frequencies, dtype=float)
+    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
+        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
+    return frequencies
+
+
+def _helix_rates(coefficients: MotorCoefficients, frequencies: np.ndarray) -> np.ndarray:
+    return np.sign(frequencies)[None, :, None] * mean_field_rates(
+        np.abs(frequencies)[None, :], coefficients.isolated_gain[:, None], torque_feedback(coefficients)[:, None],
+        coefficients.propulsion[:, None], coefficients.mask[:, None])
 
 
 def mean_field_helix_rates(coefficients: MotorCoefficients, frequencies) -> np.ndarray:
@@ -123,25 +135,16 @@ def mean_field_helix_rates(coefficients: MotorCoefficients, frequencies) -> np.n
 
     U(-f) = -U(f) exactly: each |f| is solved once.
     """
-    frequencies = np.asarray(frequencies, dtype=float)
-    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
-        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
-    mask = coefficients.mask
-    return np.sign(frequencies)[None, :, None] * mean_field_rates(
-        np.abs(frequencies)[None, :], coefficients.isolated_gain[:, None], torque_feedback(coefficients)[:, None],
-        coefficients.propulsion[:, None], mask[:, None])
+    return _helix_rates(coefficients, _checked(frequencies))
 
 
 def _velocity_chunk(coefficients: MotorCoefficients, frequencies: np.ndarray) -> np.ndarray:
     propulsion = np.where(coefficients.mask, coefficients.propulsion, 0.0)
-    return np.einsum("mn,mfn->mf", propulsion, mean_field_helix_rates(coefficients, frequencies))
+    return np.einsum("mn,mfn->mf", propulsion, _helix_rates(coefficients, frequencies))
 
 
 def mean_field_velocity(coefficients: MotorCoefficients, frequencies) -> np.ndarray:
     """<U_hat> of the closure, (motors, frequencies): Eq (23) over :func:`mean_field_helix_rates`,
     solved in bounded chunks of the frequencies (:func:`~.analytic.in_frequency_chunks`; only the
     velocities are kept)."""
-    frequencies = np.asarray(frequencies, dtype=float)
-    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
-        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
-    return in_frequency_chunks(_velocity_chunk, coefficients, frequencies)
+    return in_frequency_chunks(_velocity_chunk, coefficients, _checked(frequencies))

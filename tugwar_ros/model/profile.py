@@ -13,6 +13,7 @@ from tugwar_ros.model.coupled import coupled_velocity
 from tugwar_ros.model.mean_field import mean_field_velocity
 
 MODELS = ("coupled", "decoupled", "mean-field")
+CLOSED_FORMS = {"decoupled": decoupled_velocity, "mean-field": mean_field_velocity}  # no error estimate, no solver
 
 
 @dataclass(frozen=True)
@@ -34,8 +35,7 @@ def velocity_profile(coefficients: MotorCoefficients, frequencies, *, model: str
     if model == "coupled":
         result = coupled_velocity(coefficients, frequencies, **solver)
         return Profile(frequencies, result.velocity, result.error, result.converged, model)
-    if model in ("decoupled", "mean-field"):
-        velocity = (decoupled_velocity(coefficients, frequencies) if model == "decoupled"
-                    else mean_field_velocity(coefficients, frequencies))
+    if model in CLOSED_FORMS:
+        velocity = CLOSED_FORMS[model](coefficients, frequencies)
         return Profile(frequencies, velocity, np.zeros_like(velocity), np.ones(velocity.shape, bool), model)
     raise TugwarInputError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
