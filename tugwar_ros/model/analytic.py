@@ -25,6 +25,14 @@ def mean_rotation_rate(frequency, critical_frequency):
     return np.sign(frequency) * (magnitude - slip)
 
 
+def checked_frequencies(frequencies) -> np.ndarray:
+    """``frequencies`` as a float array, or ValueError unless it is one-dimensional and finite."""
+    frequencies = np.asarray(frequencies, dtype=float)
+    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
+        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
+    return frequencies
+
+
 CHUNK_ELEMENTS = 1 << 18  # (motor, frequency, helix) cases per vectorized solve: work arrays of 2 MB each
 
 

@@ -68,6 +68,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.analytic import checked_frequencies
 from tugwar_ros.model.coefficients import MotorCoefficients
 
 TWO_PI = 2.0 * np.pi
@@ -364,9 +365,7 @@ def coupled_velocity(
     Returns:
         :class:`CoupledResult`.  U(-f) = -U(f) holds exactly: each |f| is integrated once.
     """
-    frequencies = np.asarray(frequencies, dtype=float)
-    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
-        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
+    frequencies = checked_frequencies(frequencies)
     motors, width = coefficients.propulsion.shape
     if width > MAX_HELICES:
         raise TugwarInputError(f"coupled model: a motor has {width} helices; allowed: at most {MAX_HELICES} "

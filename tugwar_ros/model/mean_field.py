@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.model.analytic import in_frequency_chunks
+from tugwar_ros.model.analytic import checked_frequencies, in_frequency_chunks
 from tugwar_ros.model.coefficients import MotorCoefficients
 
 NEWTON_STEPS = 12  # quadratic convergence from the locked guess: 8 reach round-off on the random family
@@ -117,13 +117,6 @@ def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarra
     return np.where(mask, frequency - slip, 0.0)
 
 
-def _checked(frequencies) -> np.ndarray:
-    frequencies = np.asarray(frequencies, dtype=float)
-    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
-        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
-    return frequencies
-
-
 def _helix_rates(coefficients: MotorCoefficients, frequencies: np.ndarray) -> np.ndarray:
     return np.sign(frequencies)[None, :, None] * mean_field_rates(
         np.abs(frequencies)[None, :], coefficients.isolated_gain[:, None], torque_feedback(coefficients)[:, None],
@@ -135,7 +128,7 @@ def mean_field_helix_rates(coefficients: MotorCoefficients, frequencies) -> np.n
 
     U(-f) = -U(f) exactly: each |f| is solved once.
     """
-    return _helix_rates(coefficients, _checked(frequencies))
+    return _helix_rates(coefficients, checked_frequencies(frequencies))
 
 
 def _velocity_chunk(coefficients: MotorCoefficients, frequencies: np.ndarray) -> np.ndarray:
@@ -147,4 +140,4 @@ def mean_field_velocity(coefficients: MotorCoefficients, frequencies) -> np.ndar
     """<U_hat> of the closure, (motors, frequencies): Eq (23) over :func:`mean_field_helix_rates`,
     solved in bounded chunks of the frequencies (:func:`~.analytic.in_frequency_chunks`; only the
     velocities are kept)."""
-    return in_frequency_chunks(_velocity_chunk, coefficients, _checked(frequencies))
+    return in_frequency_chunks(_velocity_chunk, coefficients, checked_frequencies(frequencies))
