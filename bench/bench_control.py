@@ -120,7 +120,9 @@ def first_within(result, goals, distance: float) -> float:
     return float(result.stamps[inside[0]]) if inside.size else math.nan
 
 
-def trial(size: int, seed: int, strategies) -> dict:
+def trial(size: int, seed: int, strategies, settings=None) -> dict:
+    """One seeded trial (fleet, goals, fabrication, noise) under each strategy; ``settings``: planner
+    parameters over the defaults (bench_paired.py), for every strategy but the known-table diagnostic."""
     rng = np.random.default_rng(seed)
     motors = random_fleet(rng, size)
     start = np.zeros((size, 3))
@@ -140,7 +142,7 @@ def trial(size: int, seed: int, strategies) -> dict:
         if strategy == KNOWN:
             planner = KnownFleetPlanner(model, goals, Settings(time_limit=SIM_LIMIT, learn=False), realized=velocity)
         else:
-            planner = Planner(model, goals, Settings(strategy=strategy, time_limit=SIM_LIMIT))
+            planner = Planner(model, goals, Settings(**{"time_limit": SIM_LIMIT, **(settings or {}), "strategy": strategy}))
         started = time.perf_counter()
         result = run_closed_loop(planner, fleet, Camera(CAMERA, seed), amplitude=FIELD, duration=SIM_LIMIT)
         error = np.abs(result.final_truth - goals)
