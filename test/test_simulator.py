@@ -116,6 +116,8 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     assert watcher.clock and watcher.clock[-1].clock.sec + 1e-9 * watcher.clock[-1].clock.nanosec > 1.0
     last = watcher.poses[-1]
     assert last.header.frame_id == "lab" and len(last.poses) == 2
+    # never stamped 0 (ROS's "unstamped", which the selector times on arrival), not even at sim time 0
+    assert stamp(watcher.poses[0]) > 0 and all(stamp(m) > 0 for m in watcher.pose["m1"] + watcher.helices["m1"])
     assert watcher.pose["m1"][-1].header.frame_id == "lab"
     helices = watcher.helices["m1"][-1]
     assert list(helices.name) == ["m1/helix_1", "m1/helix_2", "m1/helix_3"]

@@ -280,6 +280,11 @@ class SwimmerSimulator(Node):
     # outputs ------------------------------------------------------------------------------
     def publish(self) -> None:
         stamp = stamp_of(self.state_time, self.origin_ns)
+        if stamp.sec == 0 and stamp.nanosec == 0:
+            # sim time's first instant: a stamp of 0 is ROS's "unstamped", which the selector times on
+            # arrival (and then saw the next poses go back in time); the first poses come one step later
+            self.last_publish = -math.inf
+            return
         positions = self.fleet.positions().tolist()
         self.pose_array.header.stamp = stamp
         for pose, (x, y, z) in zip(self.pose_array.poses, positions):
