@@ -33,6 +33,8 @@ import numpy as np  # noqa: E402
 from bench_control import MAX_FLEET, MAX_TRIALS, trial  # noqa: E402
 
 from tugwar_ros.control import STRATEGIES, Settings  # noqa: E402
+from tugwar_ros.control.tables import check_table_size  # noqa: E402
+from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.nodes.selector import PLANNER_KEYS, SPECS  # noqa: E402
 
 BOOTSTRAP_SAMPLES = 4000
@@ -110,6 +112,12 @@ def main() -> None:
     if not (1 <= args.size <= MAX_FLEET and 1 <= args.trials <= MAX_TRIALS and 1 <= len(seeds) <= MAX_SEEDS):
         parser.error(f"--size {args.size} --trials {args.trials} --seeds {args.seeds}: allowed fleets of "
                      f"1-{MAX_FLEET} motors, 1-{MAX_TRIALS} trials and 1-{MAX_SEEDS} seed sets")
+    table = Settings(**{key: value for key, value in settings.items()
+                        if key in ("max_frequency", "frequency_resolution")})
+    try:  # the velocity table the changed planner would allocate, refused before any trial runs
+        check_table_size(table.max_frequency, table.frequency_resolution, args.size)
+    except TugwarInputError as error:
+        parser.error(f"--set: {error}")
     change = " ".join(f"{name}={value}" for name, value in settings.items())
     print(f"paired trials (bench_control's): {args.size} motors, {args.trials} trials per seed set {args.seeds}; "
           f"the {args.strategy} planner with its defaults against {change}; success and times by the truth")
