@@ -250,6 +250,34 @@ def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
         second.destroy_node()
 
 
+def test_the_start_is_set_by_the_stamps_not_by_which_first_message_arrives_first(ros_context, lab):
+    """The plan starts on the first slot whose poses are stamped at least one control slot after the
+    first field state: the same whether that field state or the first poses arrive first (a replay
+    delivers the two topics in either order), so a replayed run starts where the live one did."""
+    from sensor_msgs.msg import JointState
+
+    field = JointState(effort=[lab.reference_field])
+    field.header.stamp.sec = 100  # 100.00 s
+    stamps = [100 * 10**9 + k * 10_000_000 for k in range(11)]  # poses at 100 Hz, 100.00 .. 100.10 s
+
+    def start(field_first: bool) -> float:
+        selector = Selector(lab=lab, context=ros_context)
+        try:
+            if field_first:
+                selector.on_field(field)
+            selector.on_poses(start_poses(lab, stamps[0]))
+            if not field_first:
+                selector.on_field(field)
+            for stamp in stamps[1:]:
+                selector.on_poses(start_poses(lab, stamp))
+            assert selector.mode == "moving"
+            return selector.planner.started
+        finally:
+            selector.destroy_node()
+
+    assert start(field_first=True) == start(field_first=False) == pytest.approx(100.05, abs=1e-9)
+
+
 def test_poses_older_than_max_pose_age_are_not_decided_on(ros_context, lab):
     """A selector lagging its clock decides on fresh poses, not on a backlog of stale ones; poses
     stamped far off this clock (a replay without /clock) are decided on as before."""

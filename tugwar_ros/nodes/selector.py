@@ -114,9 +114,11 @@ class Selector(Node):
         self.goals = self._goals_from_parameter(self.config["goals"])
         self.planner = Planner(lab_fleet_model(self.lab), self.goals @ self.axis, self._settings())
         self.positions = self.amplitude = self.step = None
+        self.field_since = None  # stamp (s) of the first field state with an amplitude
         self.rejected_poses = 0
         self.stale_poses = 0  # poses older than max_pose_age, not decided on
         self.decision_time = self.decision_slot = None  # stamp (s) and slot of the poses decided on
+        self.decision_on_arrival = False  # ... whose stamp is their arrival (they had none)
         self.last_publish = -math.inf
         self.command_publisher = self.create_publisher(Float64, "field/frequency_command", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
@@ -197,16 +199,19 @@ class Selector(Node):
             return
         self.positions = positions
         stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
-        if stamp <= 0:  # unstamped: timed on arrival
+        on_arrival = stamp <= 0
+        if on_arrival:  # unstamped: timed on arrival
             stamp = self.clock_seconds()
         if self.decision_time is not None and stamp < self.decision_time - 1e-9:
             self.get_logger().warning(f"swimmers/poses went back in time by {self.decision_time - stamp:.3g} s "
                                       "(a simulator restart, a replay looping): plan restarted")
             self.planner.restart()
             self.decision_slot = None
+            if self.field_since is not None and self.field_since > stamp:
+                self.field_since = None  # a field stamped after these poses: known again from the next one
         slot = math.floor(stamp * self.config["control_rate"] + 1e-6)
         if slot != self.decision_slot and not self.stale(stamp):  # the first poses of this slot: decide on them
-            self.decision_slot, self.decision_time = slot, stamp
+            self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival
             self.tick()
 
     def stale(self, stamp: float) -> bool:
@@ -227,6 +232,20 @@ class Selector(Node):
     def on_field(self, message: JointState) -> None:
         if message.effort and math.isfinite(message.effort[0]) and message.effort[0] > 0:
             self.amplitude = float(message.effort[0])
+            if self.field_since is None:
+                stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+                self.field_since = stamp if stamp > 0 else -math.inf  # unstamped: known from its arrival on
+
+    def field_known(self) -> bool:
+        """A field amplitude is known for the poses decided on: a field state stamped at least one
+        control slot before them has arrived.  The start is then a function of the stamps, not of
+        which of two topics' first messages arrived first, so a replay of the run starts where it
+        did.  Unstamped poses or field states are judged by arrival: an amplitude has arrived."""
+        if self.amplitude is None or self.field_since is None:
+            return False
+        if self.decision_on_arrival or self.field_since == -math.inf:
+            return True
+        return self.field_since <= self.decision_time - 1.0 / self.config["control_rate"] + 1e-9
 
     def on_goal(self, row: int, message: PointStamped) -> None:
         goal = np.array([message.point.x, message.point.y, message.point.z])
@@ -252,8 +271,9 @@ class Selector(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def tick(self) -> None:
-        """One decision on the poses of this slot (rest until poses and a field amplitude arrived)."""
-        if self.positions is None or (self.amplitude is None and self.planner.mode is Mode.WAITING):
+        """One decision on the poses of this slot (rest until poses, and a field amplitude stamped a slot
+        before them, arrived: see ``field_known``)."""
+        if self.positions is None or (self.planner.mode is Mode.WAITING and not self.field_known()):
             self.publish(self.planner.rest if self.planner.model_table is not None else 0.0)
             return
         self.step = self.planner.step(self.positions @ self.axis, self.decision_time, self.amplitude)
