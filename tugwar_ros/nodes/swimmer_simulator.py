@@ -223,7 +223,10 @@ class SwimmerSimulator(Node):
             for frame in self.frames:
                 self.publish_frame(frame)
             self.frames.clear()
-        if self.now - self.last_publish >= 1.0 / self.config["publish_rate"] - 1e-9:
+        # never at sim time's first instant: a stamp of 0 is ROS's "unstamped", which the selector
+        # times on arrival (and then saw the next poses go back in time); they come one step later
+        stamped = self.origin_ns + self.state_time > 0
+        if stamped and self.now - self.last_publish >= 1.0 / self.config["publish_rate"] - 1e-9:
             self.last_publish = self.now
             self.publish()
         if self.now - self.last_status >= STATUS_PERIOD - 1e-9:
@@ -280,11 +283,6 @@ class SwimmerSimulator(Node):
     # outputs ------------------------------------------------------------------------------
     def publish(self) -> None:
         stamp = stamp_of(self.state_time, self.origin_ns)
-        if stamp.sec == 0 and stamp.nanosec == 0:
-            # sim time's first instant: a stamp of 0 is ROS's "unstamped", which the selector times on
-            # arrival (and then saw the next poses go back in time); the first poses come one step later
-            self.last_publish = -math.inf
-            return
         positions = self.fleet.positions().tolist()
         self.pose_array.header.stamp = stamp
         for pose, (x, y, z) in zip(self.pose_array.poses, positions):
