@@ -97,6 +97,11 @@ SPECS = (
 PLANNER_KEYS = {spec.name for spec in SPECS} - {"lab_file", "goals"}
 
 
+def header_seconds(header) -> float:
+    """A message header's stamp in seconds (0: unstamped, ROS's convention)."""
+    return header.stamp.sec + 1e-9 * header.stamp.nanosec
+
+
 class Selector(Node):
     """The planner's adapter: poses and field in, frequency command and status out."""
 
@@ -198,7 +203,7 @@ class Selector(Node):
             self.get_logger().warning("ignored swimmers/poses with non-finite positions", throttle_duration_sec=2.0)
             return
         self.positions = positions
-        stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+        stamp = header_seconds(message.header)
         on_arrival = stamp <= 0
         if on_arrival:  # unstamped: timed on arrival
             stamp = self.clock_seconds()
@@ -233,7 +238,7 @@ class Selector(Node):
         if message.effort and math.isfinite(message.effort[0]) and message.effort[0] > 0:
             self.amplitude = float(message.effort[0])
             if self.field_since is None:
-                stamp = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
+                stamp = header_seconds(message.header)
                 self.field_since = stamp if stamp > 0 else -math.inf  # unstamped: known from its arrival on
 
     def field_known(self) -> bool:
