@@ -120,29 +120,48 @@ def first_within(result, goals, distance: float) -> float:
     return float(result.stamps[inside[0]]) if inside.size else math.nan
 
 
-def trial(size: int, seed: int, strategies, settings=None) -> dict:
-    """One seeded trial (fleet, goals, fabrication, noise) under each strategy; ``settings``: planner
-    parameters over the defaults (bench_paired.py), for every strategy but the known-table diagnostic."""
+def setup_trial(size: int, seed: int):
+    """The seeded trial's designs, start positions (M, 3) m, goals (M,) m along the axis and the
+    planner's view of the fleet (its designs, not the fabricated motors)."""
     rng = np.random.default_rng(seed)
     motors = random_fleet(rng, size)
     start = np.zeros((size, 3))
     start[:, 0] = 20e-6 * np.arange(size)
     goals = rng.uniform(-GOAL_RANGE, GOAL_RANGE, size)
-    omega = PHYSICAL.characteristic_frequency
     model = FleetModel(names=tuple(m.name for m in motors), motors=tuple(motors), length_scale=PHYSICAL.length_scale,
-                       omega_per_tesla=omega / FIELD)
+                       omega_per_tesla=PHYSICAL.characteristic_frequency / FIELD)
+    return motors, start, goals, model
+
+
+def fabricated_fleet(motors, start, seed: int) -> Fleet:
+    """The trial's physics: the designs fabricated with FABRICATION_ERROR, thermal noise at TEMPERATURE
+    (the same fabricated motors and noise for the same seed)."""
+    return Fleet(motors, start, axis=np.array([0.0, 0.0, 1.0]), length_scale=PHYSICAL.length_scale,
+                 omega_per_tesla=PHYSICAL.characteristic_frequency / FIELD,
+                 fabrication_errors=[FABRICATION_ERROR] * len(motors), seed=seed, temperature=TEMPERATURE,
+                 physical=PHYSICAL)
+
+
+def trial_planner(strategy: str, model: FleetModel, goals, velocity, settings=None) -> Planner:
+    """The planner a trial runs: ``strategy`` with ``settings`` over the defaults, or the known-table
+    diagnostic handed the realized ``velocity``."""
+    if strategy == KNOWN:
+        return KnownFleetPlanner(model, goals, Settings(time_limit=SIM_LIMIT, learn=False), realized=velocity)
+    return Planner(model, goals, Settings(**{"time_limit": SIM_LIMIT, **(settings or {}), "strategy": strategy}))
+
+
+def trial(size: int, seed: int, strategies, settings=None) -> dict:
+    """One seeded trial (fleet, goals, fabrication, noise) under each strategy; ``settings``: planner
+    parameters over the defaults (bench_paired.py), for every strategy but the known-table diagnostic."""
+    motors, start, goals, model = setup_trial(size, seed)
+    omega = PHYSICAL.characteristic_frequency
     outcome = {}
     velocity = None
     for strategy in strategies:
-        fleet = Fleet(motors, start, axis=np.array([0.0, 0.0, 1.0]), length_scale=PHYSICAL.length_scale,
-                      omega_per_tesla=omega / FIELD, fabrication_errors=[FABRICATION_ERROR] * size, seed=seed,
-                      temperature=TEMPERATURE, physical=PHYSICAL)
+        fleet = fabricated_fleet(motors, start, seed)
         if velocity is None:  # the same fabricated motors in every run of this trial (same seed)
             velocity = realized_table(fleet, omega)
-        if strategy == KNOWN:
-            planner = KnownFleetPlanner(model, goals, Settings(time_limit=SIM_LIMIT, learn=False), realized=velocity)
-        else:
-            planner = Planner(model, goals, Settings(**{"time_limit": SIM_LIMIT, **(settings or {}), "strategy": strategy}))
+        planner = trial_planner(strategy, model, goals, velocity, settings)
         started = time.perf_counter()
         result = run_closed_loop(planner, fleet, Camera(CAMERA, seed), amplitude=FIELD, duration=SIM_LIMIT)
         error = np.abs(result.final_truth - goals)
