@@ -161,8 +161,8 @@ def print_tables(outcomes: list) -> None:
     print(f"{'table the LP plans on':>44} {'wasted fraction: median':>24} {'mean':>6} {'1 / (1 - median)':>17}")
     for name in names:
         values = np.array([o[name] for o in outcomes], dtype=float)
-        median = float(np.nanmedian(values))
-        print(f"{name:>44} {median:24.2f} {np.nanmean(values):6.2f} {1 / (1 - median):16.2f}x")
+        median, mean = (round(float(statistic(values)), 2) + 0.0 for statistic in (np.nanmedian, np.nanmean))
+        print(f"{name:>44} {median:24.2f} {mean:6.2f} {1 / (1 - median):16.2f}x")  # + 0.0: no '-0.00'
 
 
 def print_losses(strategy: str, outcomes: list) -> None:
