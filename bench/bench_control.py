@@ -90,11 +90,12 @@ def random_fleet(rng, size: int):
     return motors
 
 
-def realized_table(fleet: Fleet, omega: float) -> np.ndarray:
+def realized_table(fleet: Fleet, omega: float, model: str = "coupled") -> np.ndarray:
     """The true velocity table (M, F) at BOUND_FREQUENCIES: the coupled model (Eq 18) of the fabricated
-    motors, computed at each |F| once (U(-F) = -U(F))."""
+    motors, computed at each |F| once (U(-F) = -U(F)); another ``model``: the fabricated motors in that
+    form (what a learner of that form could at best know)."""
     positive = BOUND_FREQUENCIES > 0
-    profile = velocity_profile(fleet.coefficients, 2 * math.pi * BOUND_FREQUENCIES[positive] / omega, model="coupled")
+    profile = velocity_profile(fleet.coefficients, 2 * math.pi * BOUND_FREQUENCIES[positive] / omega, model=model)
     velocity = fleet.length_scale * omega * profile.velocity
     return np.concatenate([-velocity[:, ::-1], np.zeros((velocity.shape[0], 1)), velocity], axis=1)
 

@@ -15,7 +15,9 @@ on a table with one kind of error and its plan scored on the true table, per tri
 - independent relative noise on every entry (3 %, 10 %);
 - every motor's profile stretched along the frequency axis by its own normal factor (sigma 0.5 %,
   1 %, 2 %, 4 %): each step-out cusp moved by that fraction, the shape kept;
-- the designs' decoupled table (Eq 31), the planner's start before learning.
+- the fabricated motors' own parameters in the decoupled form (Eq 31, the shipped learner's) and
+  in the mean-field closure of Eq (18): the best a learner of that form could know;
+- the designs in the same two forms: the planner's start before learning.
 
 Part 2, ``--closed-loop N``: N closed-loop trials of the default (learning) planner and of the
 known-table diagnostic; every constant-command stretch of a run is charged its loss t - (T*(before)
@@ -63,6 +65,7 @@ from tugwar_ros.model.camera import Camera  # noqa: E402
 NOISE_LEVELS = (0.03, 0.10)  # relative, independent per entry
 STRETCH_LEVELS = (0.005, 0.01, 0.02, 0.04)  # relative sigma of each motor's frequency stretch
 DRAWS = 4  # random perturbations per trial and level
+FORMS = (("decoupled", "decoupled (Eq 31)"), ("mean-field", "mean-field closure of Eq 18"))  # closed forms
 ELAPSED_EDGES = (0.0, 20.0, 40.0, 70.0, 110.0, math.inf)  # s into the run
 ERROR_EDGES = (0.0, 5e-6, 10e-6, 20e-6, math.inf)  # m, the largest remaining true error
 
@@ -102,7 +105,8 @@ def table_trial(size: int, seed: int) -> dict:
     """Part 1 for one seeded trial: the wasted fraction of the plan on each kind of wrong table."""
     motors, start, goals, model = setup_trial(size, seed)
     omega = PHYSICAL.characteristic_frequency
-    truth = realized_table(fabricated_fleet(motors, start, seed), omega)
+    fleet = fabricated_fleet(motors, start, seed)
+    truth = realized_table(fleet, omega)
     _, reduced = reduced_costs(truth, goals)
     every = np.flatnonzero(BOUND_FREQUENCIES != 0)
     rng = np.random.default_rng(seed)
@@ -117,9 +121,13 @@ def table_trial(size: int, seed: int) -> dict:
         out[f"each motor stretched in F, sigma {level:.1%}"] = float(np.nanmean([
             wasted_fraction(reduced, stretched(truth, BOUND_FREQUENCIES, level * rng.standard_normal(size)), goals,
                             every) for _ in range(DRAWS)]))
-    design = velocity_table(motors, omega, PHYSICAL.length_scale, FIELD, float(BOUND_FREQUENCIES[-1]),
-                            float(BOUND_FREQUENCIES[1] - BOUND_FREQUENCIES[0]), "decoupled")
-    out["the designs' decoupled table (Eq 31)"] = wasted_fraction(reduced, design.velocity, goals, every)
+    for form, label in FORMS:
+        out[f"the fabricated motors, {label}"] = wasted_fraction(reduced, realized_table(fleet, omega, form), goals,
+                                                                 every)
+    for form, label in FORMS:
+        design = velocity_table(motors, omega, PHYSICAL.length_scale, FIELD, float(BOUND_FREQUENCIES[-1]),
+                                float(BOUND_FREQUENCIES[1] - BOUND_FREQUENCIES[0]), form)
+        out[f"the designs, {label}"] = wasted_fraction(reduced, design.velocity, goals, every)
     return out
 
 
@@ -158,11 +166,11 @@ def loss_trial(size: int, seed: int, strategy: str) -> dict:
 
 def print_tables(outcomes: list) -> None:
     names = list(outcomes[0])
-    print(f"{'table the LP plans on':>44} {'wasted fraction: median':>24} {'mean':>6} {'1 / (1 - median)':>17}")
+    print(f"{'table the LP plans on':>52} {'wasted fraction: median':>24} {'mean':>6} {'1 / (1 - median)':>17}")
     for name in names:
         values = np.array([o[name] for o in outcomes], dtype=float)
         median, mean = (round(float(statistic(values)), 2) + 0.0 for statistic in (np.nanmedian, np.nanmean))
-        print(f"{name:>44} {median:24.2f} {mean:6.2f} {1 / (1 - median):16.2f}x")  # + 0.0: no '-0.00'
+        print(f"{name:>52} {median:24.2f} {mean:6.2f} {1 / (1 - median):16.2f}x")  # + 0.0: no '-0.00'
 
 
 def print_losses(strategy: str, outcomes: list) -> None:

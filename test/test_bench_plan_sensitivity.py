@@ -75,3 +75,11 @@ def test_the_script_runs_and_refuses_what_it_cannot_do():
     assert "each motor stretched in F, sigma 4.0%" in run.stdout and "total wall time" in run.stdout
     refused = subprocess.run([sys.executable, script, "--size", "0"], capture_output=True, text=True, timeout=60)
     assert refused.returncode == 2 and "allowed fleets of 1-32 motors" in refused.stderr
+
+
+def test_every_table_is_scored_and_the_fabricated_mean_field_table_plans_almost_as_the_truth():
+    out = sensitivity.table_trial(4, 1085)
+    assert len(out) == 2 + len(sensitivity.NOISE_LEVELS) + len(sensitivity.STRETCH_LEVELS) + 2 * len(sensitivity.FORMS)
+    assert all(math.isfinite(value) for value in out.values())
+    # the closure of Eq (18) with the fabricated parameters is within ~0.03 um/s of the truth (test_mean_field)
+    assert out["the fabricated motors, mean-field closure of Eq 18"] < 0.1
