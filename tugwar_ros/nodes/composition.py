@@ -47,6 +47,8 @@ def make_observer(context, recording: Recording, names: list[str]):
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
+    from tugwar_ros.nodes.stamps import header_seconds
+
     # hidden (a leading '_'): not a lab node, so the recorder does not save its parameters as one
     node = Node("_lab_observer", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
     state = {"selected": ""}
@@ -60,7 +62,7 @@ def make_observer(context, recording: Recording, names: list[str]):
             if not np.all(np.isfinite(points)):
                 recording.foreign_poses += 1
                 return
-            times.append(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec)
+            times.append(header_seconds(message.header))
             positions.append(points)
             selected.append(state["selected"].split(",") if recording.mode == "moving" else [])
         return on_poses

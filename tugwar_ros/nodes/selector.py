@@ -38,6 +38,7 @@ from tugwar_ros.io.lab_file import Lab, lab_fleet_model, load_lab
 from tugwar_ros.model import MODELS
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
+from tugwar_ros.nodes.stamps import header_seconds
 
 DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
@@ -95,11 +96,6 @@ SPECS = (
     Spec("autostart", True, "start moving as soon as poses and field arrive"),
 )
 PLANNER_KEYS = {spec.name for spec in SPECS} - {"lab_file", "goals"}
-
-
-def header_seconds(header) -> float:
-    """A message header's stamp in seconds (0: unstamped, ROS's convention)."""
-    return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
 
 class Selector(Node):

@@ -30,7 +30,6 @@ import sys
 import time
 
 import numpy as np
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
 from rclpy.clock import Clock, ClockType
@@ -47,6 +46,7 @@ from tugwar_ros.model.camera import TIME_TOLERANCE, Camera, Frame, camera_seed
 from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_state_problem
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
+from tugwar_ros.nodes.stamps import stamp_of
 
 TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
@@ -78,11 +78,6 @@ def axis_quaternion(axis) -> Quaternion:
     q = np.array([cross[0], cross[1], cross[2], 1.0 + dot])
     q /= np.linalg.norm(q)
     return Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3]))
-
-
-def stamp_of(seconds: float, origin_ns: int) -> TimeMsg:
-    total = origin_ns + int(round(seconds * 1e9))
-    return TimeMsg(sec=total // 1_000_000_000, nanosec=total % 1_000_000_000)
 
 
 class SwimmerSimulator(Node):
