@@ -57,9 +57,13 @@ from bench_control import (  # noqa: E402
 )
 from scipy.optimize import linprog  # noqa: E402
 
-from tugwar_ros.control.lp import offered_columns  # noqa: E402
+from tugwar_ros.control.lp import dwell_times, offered_columns  # noqa: E402
 from tugwar_ros.control.simulation import run_closed_loop  # noqa: E402
-from tugwar_ros.control.tables import velocity_table  # noqa: E402
+from tugwar_ros.control.tables import (  # noqa: E402
+    DEFAULT_FREQUENCY_RESOLUTION,
+    DEFAULT_MAX_FREQUENCY,
+    velocity_table,
+)
 from tugwar_ros.model.camera import Camera  # noqa: E402
 
 NOISE_LEVELS = (0.03, 0.10)  # relative, independent per entry
@@ -70,17 +74,14 @@ ELAPSED_EDGES = (0.0, 20.0, 40.0, 70.0, 110.0, math.inf)  # s into the run
 ERROR_EDGES = (0.0, 5e-6, 10e-6, 20e-6, math.inf)  # m, the largest remaining true error
 
 
-def solve(velocity: np.ndarray, displacement: np.ndarray, columns: np.ndarray):
-    """HiGHS on min sum t s.t. V[:, columns] t = displacement, t >= 0, in um (as :mod:`lp` scales it)."""
-    return linprog(np.ones(columns.size), A_eq=velocity[:, columns] * 1e6, b_eq=displacement * 1e6,
-                   bounds=(0, None), method="highs")
-
-
 def reduced_costs(velocity: np.ndarray, displacement: np.ndarray) -> tuple[float, np.ndarray]:
     """The LP optimum T* (s) on every moving column of ``velocity`` (M, F) and each column's reduced
-    cost 1 - pi . U_k (F,), pi the equality constraints' dual prices; NaN where infeasible."""
+    cost 1 - pi . U_k (F,), pi the equality constraints' dual prices (HiGHS, in um as
+    :func:`~tugwar_ros.control.lp.dwell_times` scales it, which does not return them); NaN where
+    infeasible."""
     columns = np.flatnonzero(np.abs(velocity).max(axis=0) > 0)
-    result = solve(velocity, displacement, columns)
+    result = linprog(np.ones(columns.size), A_eq=velocity[:, columns] * 1e6, b_eq=displacement * 1e6,
+                     bounds=(0, None), method="highs")
     if result.status != 0:
         return math.nan, np.full(velocity.shape[1], math.nan)
     return float(result.fun), 1.0 - result.eqlin.marginals @ (velocity * 1e6)
@@ -88,12 +89,13 @@ def reduced_costs(velocity: np.ndarray, displacement: np.ndarray) -> tuple[float
 
 def wasted_fraction(true_reduced: np.ndarray, believed: np.ndarray, displacement: np.ndarray,
                     columns: np.ndarray) -> float:
-    """The fraction of the plan's time that the LP on the ``believed`` table (M, F) wastes on the
-    truth: sum_k t_k r*_k / sum_k t_k over its dwell times t on ``columns``; NaN if it has no plan."""
-    result = solve(believed, displacement, columns)
-    if result.status != 0 or result.x.sum() <= 0:
+    """The fraction of the plan's time that the planner's LP (:func:`~tugwar_ros.control.lp.dwell_times`)
+    on the ``believed`` table (M, F) wastes on the truth: sum_k t_k r*_k / sum_k t_k over its dwell
+    times t on ``columns``; NaN if it has no exact plan."""
+    plan = dwell_times(believed, displacement, columns)
+    if not plan.exact or plan.total_time <= 0:
         return math.nan
-    return float(result.x @ true_reduced[columns] / result.x.sum())
+    return float(plan.times @ true_reduced[plan.columns] / plan.total_time)
 
 
 def stretched(velocity: np.ndarray, frequencies: np.ndarray, factors: np.ndarray) -> np.ndarray:
@@ -125,8 +127,8 @@ def table_trial(size: int, seed: int) -> dict:
         out[f"the fabricated motors, {label}"] = wasted_fraction(reduced, realized_table(fleet, omega, form), goals,
                                                                  every)
     for form, label in FORMS:
-        design = velocity_table(motors, omega, PHYSICAL.length_scale, FIELD, float(BOUND_FREQUENCIES[-1]),
-                                float(BOUND_FREQUENCIES[1] - BOUND_FREQUENCIES[0]), form)
+        design = velocity_table(motors, omega, PHYSICAL.length_scale, FIELD, DEFAULT_MAX_FREQUENCY,
+                                DEFAULT_FREQUENCY_RESOLUTION, form)  # BOUND_FREQUENCIES' grid
         out[f"the designs, {label}"] = wasted_fraction(reduced, design.velocity, goals, every)
     return out
 
