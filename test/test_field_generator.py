@@ -62,9 +62,15 @@ def lab(ros_context):
         listener.node.destroy_node()
 
 
+def nanoseconds(message) -> int:
+    """Stamp in integer ns: differences of these are exact (the generator's own dt is one)."""
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
 def stamp(message):
-    """Stamp in s; integer nanoseconds first, so differences keep their precision."""
-    return (message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec - 1_700_000_000 * 10**9) * 1e-9
+    """Stamp in s, for comparisons; a difference of two wall-clock stamps in float seconds is
+    rounded to ~1e-8 s, so intervals are taken from :func:`nanoseconds`."""
+    return (nanoseconds(message) - 1_700_000_000 * 10**9) * 1e-9
 
 
 def test_slew_step_integrates_the_ramp_exactly():
@@ -87,7 +93,7 @@ def test_phase_is_continuous_across_frequency_steps_and_slew_is_limited(lab):
     assert len(states) > 100
     worst_phase, worst_slew = 0.0, 0.0
     for a, b in zip(states, states[1:]):
-        dt = stamp(b) - stamp(a)
+        dt = (nanoseconds(b) - nanoseconds(a)) * 1e-9  # exactly the generator's dt for this sample
         assert dt > 0
         predicted = 0.5 * (a.velocity[0] + b.velocity[0]) * dt
         jump = (b.position[0] - a.position[0] - predicted + math.pi) % TWO_PI - math.pi
