@@ -19,6 +19,7 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.nodes.field_generator import FieldGenerator, slew_step  # noqa: E402
+from tugwar_ros.nodes.stamps import header_nanoseconds  # noqa: E402
 
 from conftest import REPO, spin_until  # noqa: E402
 
@@ -64,7 +65,7 @@ def lab(ros_context):
 
 def nanoseconds(message) -> int:
     """Stamp in integer ns: differences of these are exact (the generator's own dt is one)."""
-    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+    return header_nanoseconds(message.header)
 
 
 def stamp(message):

@@ -46,7 +46,7 @@ from tugwar_ros.model.camera import TIME_TOLERANCE, Camera, Frame, camera_seed
 from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_state_problem
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
-from tugwar_ros.nodes.stamps import stamp_of
+from tugwar_ros.nodes.stamps import header_nanoseconds, stamp_of
 
 TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
@@ -180,7 +180,7 @@ class SwimmerSimulator(Node):
         except (ValueError, IndexError):
             self._reject("malformed", "no 'field' position, velocity and effort")
             return
-        t = (message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec - self.origin_ns) * 1e-9
+        t = (header_nanoseconds(message.header) - self.origin_ns) * 1e-9
         clock = self.now if self.sim_time_mode else (self.get_clock().now().nanoseconds - self.origin_ns) * 1e-9
         problem = field_state_problem(t, phase, omega, amplitude, self.field.last_time, clock)
         if problem is not None:
