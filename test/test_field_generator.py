@@ -19,7 +19,6 @@ from std_msgs.msg import Float64  # noqa: E402
 
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.nodes.field_generator import FieldGenerator, slew_step  # noqa: E402
-from tugwar_ros.nodes.stamps import header_nanoseconds  # noqa: E402
 
 from conftest import REPO, spin_until  # noqa: E402
 
@@ -64,8 +63,9 @@ def lab(ros_context):
 
 
 def nanoseconds(message) -> int:
-    """Stamp in integer ns: differences of these are exact (the generator's own dt is one)."""
-    return header_nanoseconds(message.header)
+    """Stamp in integer ns: differences of these are exact (the generator's own dt is one); the
+    test's own arithmetic, so that it does not lean on the package's conversions."""
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
 def stamp(message):
