@@ -121,6 +121,12 @@ def first_within(result, goals, distance: float) -> float:
     return float(result.stamps[inside[0]]) if inside.size else math.nan
 
 
+def trial_seeds(seed_set: int, size: int, count: int) -> list[int]:
+    """The seeds of ``count`` trials of ``size`` motors in seed set ``seed_set`` (``--seed``): the
+    benchmarks that pair with these trials (bench_paired.py, bench_plan_sensitivity.py) take them here."""
+    return [seed_set * 1000 + 17 * size + k for k in range(count)]
+
+
 def setup_trial(size: int, seed: int):
     """The seeded trial's designs, start positions (M, 3) m, goals (M,) m along the axis and the
     planner's view of the fleet (its designs, not the fabricated motors)."""
@@ -206,8 +212,8 @@ def main() -> None:
           f"{'time / LP bound':>16} {'within 5 um / bound':>20} {'square solve / bound':>21} {'wall s':>7}")
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {size: [pool.submit(trial, size, args.seed * 1000 + 17 * size + k, strategies)
-                          for k in range(args.trials)] for size in sizes}
+        futures = {size: [pool.submit(trial, size, seed, strategies) for seed in trial_seeds(args.seed, size, args.trials)]
+                   for size in sizes}
         for size in sizes:  # printed as soon as this size is done
             report(size, [future.result() for future in futures[size]], strategies)
     print(f"total wall time {time.perf_counter() - started:.0f} s ({args.jobs} processes; 'wall s' is per strategy, "

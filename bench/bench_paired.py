@@ -30,7 +30,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from bench_control import MAX_FLEET, MAX_TRIALS, trial  # noqa: E402
+from bench_control import MAX_FLEET, MAX_TRIALS, trial, trial_seeds  # noqa: E402
 
 from tugwar_ros.control import STRATEGIES, Settings  # noqa: E402
 from tugwar_ros.control.tables import check_table_size  # noqa: E402
@@ -127,8 +127,8 @@ def main() -> None:
     rng = np.random.default_rng(0)
     every = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        futures = {seed: [pool.submit(run_pair, args.size, seed * 1000 + 17 * args.size + k, args.strategy,
-                                      settings) for k in range(args.trials)] for seed in seeds}
+        futures = {seed: [pool.submit(run_pair, args.size, trial_seed, args.strategy, settings)
+                          for trial_seed in trial_seeds(seed, args.size, args.trials)] for seed in seeds}
         for seed in seeds:
             rows = [future.result() for future in futures[seed]]
             every.extend(rows)

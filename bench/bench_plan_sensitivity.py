@@ -54,6 +54,7 @@ from bench_control import (  # noqa: E402
     realized_table,
     setup_trial,
     trial_planner,
+    trial_seeds,
 )
 from scipy.optimize import linprog  # noqa: E402
 
@@ -103,12 +104,18 @@ def stretched(velocity: np.ndarray, frequencies: np.ndarray, factors: np.ndarray
     return np.stack([np.interp(frequencies * (1.0 + factor), frequencies, row) for row, factor in zip(velocity, factors)])
 
 
+def true_trial(size: int, seed: int):
+    """bench_control's seeded trial: its designs, goals (M,) m, planner's model, fabricated fleet and the
+    true velocity table (M, F) of that fleet at BOUND_FREQUENCIES."""
+    motors, start, goals, model = setup_trial(size, seed)
+    fleet = fabricated_fleet(motors, start, seed)
+    return motors, goals, model, fleet, realized_table(fleet, PHYSICAL.characteristic_frequency)
+
+
 def table_trial(size: int, seed: int) -> dict:
     """Part 1 for one seeded trial: the wasted fraction of the plan on each kind of wrong table."""
-    motors, start, goals, model = setup_trial(size, seed)
+    motors, goals, _, fleet, truth = true_trial(size, seed)
     omega = PHYSICAL.characteristic_frequency
-    fleet = fabricated_fleet(motors, start, seed)
-    truth = realized_table(fleet, omega)
     _, reduced = reduced_costs(truth, goals)
     every = np.flatnonzero(BOUND_FREQUENCIES != 0)
     rng = np.random.default_rng(seed)
@@ -142,10 +149,7 @@ def stretches(frequency: np.ndarray) -> list[tuple[int, int]]:
 
 def loss_trial(size: int, seed: int, strategy: str) -> dict:
     """Part 2 for one seeded trial: the closed loop's stretches, each with its loss on the truth."""
-    motors, start, goals, model = setup_trial(size, seed)
-    omega = PHYSICAL.characteristic_frequency
-    fleet = fabricated_fleet(motors, start, seed)
-    truth = realized_table(fleet, omega)
+    _, goals, model, fleet, truth = true_trial(size, seed)
     planner = trial_planner(strategy, model, goals, truth)
     result = run_closed_loop(planner, fleet, Camera(CAMERA, seed), amplitude=FIELD, duration=SIM_LIMIT)
     stamps, error = np.array(result.stamps), goals - np.array(result.truth)
@@ -205,14 +209,14 @@ def main() -> None:
     if not 1 <= args.size <= MAX_FLEET or not 1 <= args.trials <= MAX_TRIALS or not 0 <= args.closed_loop <= MAX_TRIALS:
         parser.error(f"--size {args.size} --trials {args.trials} --closed-loop {args.closed_loop}: allowed fleets of "
                      f"1-{MAX_FLEET} motors, 1-{MAX_TRIALS} trials and 0-{MAX_TRIALS} closed-loop trials")
-    seeds = [args.seed * 1000 + 17 * args.size + k for k in range(args.trials)]
+    seeds = trial_seeds(args.seed, args.size, args.trials)
     started = time.perf_counter()
     print(f"plan sensitivity: {args.trials} seeded trials of {args.size} motors (bench_control's, seed set "
           f"{args.seed}); each plan scored on the true table by its dual prices")
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
         print_tables(list(pool.map(table_trial, [args.size] * len(seeds), seeds)))
         if args.closed_loop:
-            loops = [args.seed * 1000 + 17 * args.size + k for k in range(args.closed_loop)]  # bench_control's
+            loops = trial_seeds(args.seed, args.size, args.closed_loop)
             for strategy in ("simultaneous", KNOWN):
                 print_losses(strategy, list(pool.map(loss_trial, [args.size] * len(loops), loops,
                                                      [strategy] * len(loops))))
