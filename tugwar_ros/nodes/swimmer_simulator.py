@@ -220,7 +220,7 @@ class SwimmerSimulator(Node):
             self.frames.clear()
         # never at sim time's first instant: a stamp of 0 is ROS's "unstamped", which the selector
         # times on arrival (and then saw the next poses go back in time); they come one step later
-        stamped = self.origin_ns + self.state_time > 0
+        stamped = self.origin_ns > 0 or self.state_time > 0  # sim time's origin is 0 ns
         if stamped and self.now - self.last_publish >= 1.0 / self.config["publish_rate"] - 1e-9:
             self.last_publish = self.now
             self.publish()
