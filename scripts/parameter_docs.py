@@ -23,6 +23,7 @@ NODES = {
     "swimmer_simulator": "tugwar_ros.nodes.swimmer_simulator",
     "selector": "tugwar_ros.nodes.selector",
     "live_view": "tugwar_ros.nodes.live_view",
+    "recorder": "tugwar_ros.nodes.recorder",
 }
 
 HEADER = """# Node parameters

@@ -31,7 +31,8 @@ def load_script():
 
 def test_allowed_values_in_words_for_every_kind():
     assert Spec("model", "decoupled", "m", choices=("decoupled", "coupled")).allowed() == "one of decoupled, coupled"
-    assert Spec("rotation_axis", [0.0, 0.0, 1.0], "a", vector_length=3).allowed() == "3 numbers, nonzero"
+    assert Spec("rotation_axis", [0.0, 0.0, 1.0], "a", vector_length=3).allowed() == (
+        "3 numbers, the largest 1e-100 .. 1e100 in size")
     assert Spec("autostart", True, "a").allowed() == "true or false"
     assert Spec("rate", 2.0, "r", 0.5, 1e6).allowed() == "0.5 .. 1e+06"
     assert Spec("count", 3, "c", 0, 100).allowed() == "0 .. 100"
@@ -46,6 +47,34 @@ def test_empty_frame_id_is_refused_with_a_reason():
     assert spec.problem("lab") is None
     assert spec.problem("") == "frame_id = '' is empty; allowed: a non-empty string"
     assert Spec("lab_file", "", "l").problem("") is None
+
+
+def test_a_direction_whose_norm_would_underflow_or_overflow_is_refused():
+    """A direction is divided by its norm: components of 1e-200 (norm 0 in doubles) or 1e200 (norm inf)
+    would publish a NaN or zero field, so they are refused like the zero vector."""
+    spec = Spec("rotation_axis", [0.0, 0.0, 1.0], "a", vector_length=3)
+    assert spec.problem([0.0, 0.0, 2.5]) is None and spec.problem([1e-90, 0.0, 0.0]) is None
+    for bad in ([0.0, 0.0, 0.0], [1e-200, 1e-200, 0.0], [1e200, 1e200, 0.0], [1e-320, 0.0, 0.0]):
+        assert "allowed: 3 numbers, the largest 1e-100 .. 1e100 in size" in spec.problem(bad)
+
+
+def test_an_override_with_no_value_is_one_line(ros_context):
+    """`-p rotation_axis:=[]` or `publish_rate: null` in a params file declares the parameter without a
+    value (rclpy's NOT_SET), which rclpy then refuses to read: one line naming it and what it takes."""
+    for name in ("rotation_axis", "publish_rate"):
+        with pytest.raises(TugwarInputError, match=f"field_generator: parameter {name}: no value given; allowed: "):
+            FieldGenerator(context=ros_context, parameter_overrides=[Parameter(name, value=None)])
+
+
+def test_a_params_file_value_no_ros_type_holds_is_one_line(tmp_path):
+    from tugwar_ros.nodes.parameters import parameters_from_file
+
+    for value in ("[1, a]", "{a: 1}"):
+        path = tmp_path / "field_generator_params.yaml"
+        path.write_text(f"field_generator:\n  ros__parameters:\n    publish_rate: {value}\n")
+        with pytest.raises(TugwarInputError, match="field_generator_params.yaml: field_generator: parameter "
+                                                   "publish_rate = .* is not a ROS parameter value; allowed: a bool"):
+            parameters_from_file(path, "field_generator")
 
 
 def test_empty_frame_id_override_at_start_is_one_line(ros_context):
@@ -67,7 +96,7 @@ def test_describe_and_set_over_dds_show_and_enforce_the_constraints(ros_context)
         future = describe.call_async(DescribeParameters.Request(names=["rotation_axis", "frame_id", "amplitude"]))
         assert spin_until(executor, future.done, 20.0)
         described = {d.name: d for d in future.result().descriptors}
-        assert described["rotation_axis"].additional_constraints == "3 numbers, nonzero"
+        assert described["rotation_axis"].additional_constraints == "3 numbers, the largest 1e-100 .. 1e100 in size"
         assert described["rotation_axis"].type == ParameterType.PARAMETER_DOUBLE_ARRAY
         assert described["frame_id"].additional_constraints == "a non-empty string"
         assert described["amplitude"].floating_point_range[0].to_value == 1.0

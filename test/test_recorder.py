@@ -321,6 +321,28 @@ def test_bad_parameters_are_refused(ros_context, tmp_path):
     assert not list(tmp_path.glob("*.mcap"))  # refused before any file was created
 
 
+def test_parameters_of_the_wrong_type_or_without_a_value_are_one_line(ros_context, tmp_path):
+    """The recorder's parameters are specs like every node's: `-p discovery_period:=1` (an integer for
+    a float), `-p chunk_size:=big` and `-p topics:=[]` (no value) are refused in one line, no file made."""
+    with pytest.raises(TugwarInputError, match="recorder: parameter discovery_period: wrong type .*allowed: float"):
+        recorder_node(ros_context, tmp_path / "a.mcap", discovery_period=1)
+    with pytest.raises(TugwarInputError, match="recorder: parameter chunk_size: wrong type .*allowed: int"):
+        recorder_node(ros_context, tmp_path / "b.mcap", chunk_size="big")
+    with pytest.raises(TugwarInputError, match="recorder: parameter topics: no value given"):
+        recorder_node(ros_context, tmp_path / "c.mcap", topics=None)
+    with pytest.raises(TugwarInputError, match="recorder: parameter queue_depth: .*out of range. Min: 1, Max: 1000000"):
+        recorder_node(ros_context, tmp_path / "d.mcap", queue_depth=0)
+    assert not list(tmp_path.glob("*.mcap"))
+
+
+def test_an_existing_recording_is_never_overwritten(ros_context, tmp_path):
+    path = tmp_path / "run.mcap"
+    path.write_bytes(b"an earlier run")
+    with pytest.raises(TugwarInputError, match="run.mcap: already exists; allowed: a path that does not exist yet"):
+        recorder_node(ros_context, path)
+    assert path.read_bytes() == b"an earlier run"
+
+
 def test_only_valid_lab_and_motor_files_are_attached(ros_context, tmp_path):
     """A lab naming any readable file as a motor does not carry it off into the recording."""
     import os

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-DEFAULT_QUEUE_DEPTH = 10_000  # the recorder node's default (nodes/recorder.py)
-MAX_QUEUE_DEPTH = 1_000_000
-MAX_CHUNK_SECONDS = 3600.0
+DEFAULT_QUEUE_DEPTH = 10_000  # the recorder node's default (nodes/recorder.py; here without importing rclpy)
 
 
 def register(subparsers) -> None:
@@ -38,12 +36,14 @@ def run(args) -> int:
     from rclpy.parameter import Parameter
 
     from tugwar_ros.io.schema import integer, number
+    from tugwar_ros.nodes.recorder import SPECS
     from tugwar_ros.nodes.recorder import run as record
 
     if args.duration is not None:
         number(args.duration, "tugwar record", "--duration", 0.0, low_open=True)
-    number(args.chunk_seconds, "tugwar record", "--chunk-seconds", 0.0, MAX_CHUNK_SECONDS, low_open=True)
-    integer(args.queue_depth, "tugwar record", "--queue-depth", 1, MAX_QUEUE_DEPTH)
+    chunk, depth = (next(s for s in SPECS if s.name == name) for name in ("chunk_seconds", "queue_depth"))
+    number(args.chunk_seconds, "tugwar record", "--chunk-seconds", chunk.low, chunk.high)  # the node's own bounds
+    integer(args.queue_depth, "tugwar record", "--queue-depth", int(depth.low), int(depth.high))
     check_topic_names(args.topics)
     overrides = [Parameter("output", value=args.output), Parameter("topic_regex", value=args.regex),
                  Parameter("lab_file", value=args.lab), Parameter("compression", value=args.compression),

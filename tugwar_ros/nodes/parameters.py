@@ -24,7 +24,8 @@ class Spec:
     """One ROS parameter: name, default, description (with unit) and allowed values.
 
     ``low``/``high`` bound numbers (inclusive); ``choices`` bound strings; ``vector_length`` makes a
-    double array of that length, finite and not all zero; ``nonempty`` refuses ''; ``constraint``
+    double array of that length, finite, its largest component 1e-100 .. 1e100 in size (a norm that
+    neither underflows nor overflows); ``nonempty`` refuses ''; ``constraint``
     says in words what a node-specific check allows (``ros2 param describe``'s additional_constraints).
     """
 
@@ -44,7 +45,7 @@ class Spec:
         if self.constraint:
             return self.constraint
         if self.vector_length:
-            return f"{self.vector_length} numbers, nonzero"
+            return f"{self.vector_length} numbers, the largest 1e-100 .. 1e100 in size"
         if self.choices:
             return f"one of {', '.join(self.choices)}"
         if isinstance(self.default, bool):
@@ -75,8 +76,10 @@ class Spec:
             if (values is None or len(values) != self.vector_length
                     or not all(isinstance(v, float) and math.isfinite(v) for v in values)):
                 return f"{self.name} = {value!r}: allowed: {self.vector_length} finite numbers"
-            if all(v == 0.0 for v in values):
-                return f"{self.name} = {list(values)!r}: allowed: a nonzero vector"
+            largest = max(abs(v) for v in values)
+            # a direction is normalised by its norm, whose square must neither underflow nor overflow
+            if not 1e-100 <= largest <= 1e100:
+                return f"{self.name} = {list(values)!r}: allowed: {self.allowed()}"
             return None
         if isinstance(self.default, float):
             if not math.isfinite(value):
@@ -95,18 +98,26 @@ class Spec:
 
 def declare(node, specs: Sequence[Spec]) -> None:
     """Declare every parameter; a bad override (params file, -p, parameter_overrides) raises one line."""
-    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+    from rclpy.exceptions import (
+        InvalidParameterTypeException,
+        InvalidParameterValueException,
+        ParameterUninitializedException,
+    )
 
     for spec in specs:
         try:
             node.declare_parameter(spec.name, spec.default, spec.descriptor())
+            value = node.get_parameter(spec.name).value
+        except ParameterUninitializedException:  # an override with no value (`-p name:=[]`, `name: null`)
+            raise TugwarInputError(f"{node.get_name()}: parameter {spec.name}: no value given; allowed: "
+                                   f"{spec.allowed()}, e.g. {spec.default!r}") from None
         except InvalidParameterTypeException as error:
             kind = type(spec.default).__name__ if not spec.vector_length else "list of floats"
             raise TugwarInputError(f"{node.get_name()}: parameter {spec.name}: wrong type ({error}); "
                                    f"allowed: {kind}, e.g. {spec.default!r}") from None
         except InvalidParameterValueException as error:
             raise TugwarInputError(f"{node.get_name()}: parameter {spec.name}: {error}".replace("\n", " ")) from None
-        problem = spec.problem(node.get_parameter(spec.name).value)
+        problem = spec.problem(value)
         if problem:
             raise TugwarInputError(f"{node.get_name()}: parameter {problem}")
 
@@ -151,8 +162,6 @@ def parameters_from_file(path, node_name: str) -> list:
 
     This is how the in-process ``tugwar lab`` uses the same params files as ``--params-file``.
     """
-    from rclpy.parameter import Parameter
-
     from tugwar_ros.io.motor_file import read_yaml
 
     data = read_yaml(path, "params file") or {}
@@ -166,13 +175,22 @@ def parameters_from_file(path, node_name: str) -> list:
         if not isinstance(section, dict) or not isinstance(section.get("ros__parameters", {}), dict):
             raise TugwarInputError(f"{path}: section '{key}' must hold a 'ros__parameters' mapping")
         merged.update(section.get("ros__parameters", {}))
-    return [Parameter(name, value=value) for name, value in merged.items()]
+    return overrides(merged, f"{path}: {node_name}")
 
 
-def overrides(mapping: dict) -> list:
+def overrides(mapping: dict, source: str = "parameter overrides") -> list:
+    """rclpy Parameters from ``name -> value``; a value no ROS parameter type holds (a mapping, a
+    list of mixed types) is refused in one line naming ``source``."""
     from rclpy.parameter import Parameter
 
-    return [Parameter(name, value=value) for name, value in mapping.items()]
+    result = []
+    for name, value in mapping.items():
+        try:
+            result.append(Parameter(str(name), value=value))
+        except (TypeError, ValueError):
+            raise TugwarInputError(f"{source}: parameter {name} = {value!r} is not a ROS parameter value; allowed: "
+                                   "a bool, integer, float, string, or a list of one of these types") from None
+    return result
 
 
 def run(node_factory: Callable, program: str, args: Iterable[str] | None = None) -> int:

@@ -23,13 +23,13 @@ from datetime import datetime
 from pathlib import Path
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.schema import integer, number
+from tugwar_ros.nodes import parameters as params
+from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.recording import metadata as mcap_metadata
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import schema as mcap_schema
@@ -105,42 +105,56 @@ class _ChannelSink:
             pass  # destroyed while draining: the recording is closing
 
 
+SPECS = (  # every one read-only: a recording's settings are fixed when its file opens
+    Spec("output", "", "MCAP file to write; empty: runs/<date-time>.mcap", read_only=True,
+         constraint="an MCAP file path that does not exist yet, or empty"),
+    Spec("topics", [""], "topics to record (relative names resolve in this node's namespace); empty: all",
+         read_only=True, constraint="a list of topic names"),
+    Spec("topic_regex", "", "record topics whose full name matches this regex (with `topics`: either)",
+         read_only=True, constraint="a Python regular expression, or empty"),
+    Spec("exclude_regex", DEFAULT_EXCLUDE, "never record topics whose full name matches this regex",
+         read_only=True, constraint="a Python regular expression, or empty"),
+    Spec("discovery_period", 0.25, "time between graph scans for new topics, s", low=1e-3, high=3600.0,
+         read_only=True),
+    Spec("chunk_size", 256 * 1024, "bytes of messages per MCAP chunk at most", low=1024, high=1 << 30,
+         read_only=True),
+    Spec("chunk_seconds", 0.5, "time span of the data in one chunk at most (what a crash can lose), s", low=1e-3,
+         high=3600.0, read_only=True),
+    Spec("compression", "zstd", "chunk compression", choices=("zstd", "lz4", "none"), read_only=True),
+    Spec("fsync", True, "fsync every completed chunk (durable against power loss)", read_only=True),
+    Spec("queue_depth", DEFAULT_QUEUE_DEPTH, "subscription queue depth per topic (keep-last): messages waiting "
+         "while the recorder is busy before the oldest are dropped", low=1, high=1_000_000, read_only=True),
+    Spec("lab_file", "", "lab file to save in the recording, with every motor file it names", read_only=True,
+         constraint="a lab YAML path, or empty"),
+    Spec("metadata_files", [""], "other files to attach to the recording", read_only=True,
+         constraint="a list of file paths"),
+    Spec("record_parameters", True, "save every discovered node's parameters", read_only=True),
+)
+
+
 class RecorderNode(Node):
     """Record topics of the graph into an MCAP file (see the module docstring)."""
 
     def __init__(self, node_name: str = "recorder", **kwargs):
         super().__init__(node_name, **kwargs)
 
-        def declare(name, default, description):
-            descriptor = ParameterDescriptor(description=description, read_only=True)
-            return self.declare_parameter(name, default, descriptor).value
-
-        output = declare("output", "", "MCAP file to write; empty: runs/<date-time>.mcap")
-        self._topics = [self._absolute(name) for name in declare(
-            "topics", [""], "topics to record (relative names resolve in this node's namespace); empty: all") if name]
-        regex = declare("topic_regex", "", "record topics whose full name matches this regex (with `topics`: either)")
-        exclude = declare("exclude_regex", DEFAULT_EXCLUDE, "never record topics whose full name matches this regex")
-        self._discovery_period = declare("discovery_period", 0.25, "seconds between graph scans for new topics")
-        chunk_size = declare("chunk_size", 256 * 1024, "bytes of messages per MCAP chunk at most")
-        chunk_seconds = declare("chunk_seconds", 0.5, "seconds of data per chunk at most (what a crash can lose)")
-        compression = declare("compression", "zstd", "chunk compression: zstd, lz4 or none")
-        fsync = declare("fsync", True, "fsync every completed chunk (durable against power loss)")
-        self._queue_depth = declare("queue_depth", DEFAULT_QUEUE_DEPTH, "subscription queue depth per topic "
-                                    "(keep-last): messages waiting while the recorder is busy before the oldest "
-                                    "are dropped")
-        lab_file = declare("lab_file", "", "lab file to save in the recording, with every motor file it names")
-        extra_files = [name for name in declare("metadata_files", [""], "other files to attach to the recording")
-                       if name]
-        self._record_parameters = declare("record_parameters", True, "save every discovered node's parameters")
+        params.declare(self, SPECS)
+        value = params.values(self, SPECS)
+        output = value["output"]
+        self._topics = [self._absolute(name) for name in value["topics"] if name]
+        regex, exclude = value["topic_regex"], value["exclude_regex"]
+        self._discovery_period = value["discovery_period"]
+        chunk_size, chunk_seconds = value["chunk_size"], value["chunk_seconds"]
+        compression, fsync = value["compression"], value["fsync"]
+        self._queue_depth = value["queue_depth"]
+        lab_file = value["lab_file"]
+        extra_files = [name for name in value["metadata_files"] if name]
+        self._record_parameters = value["record_parameters"]
         try:
             self._topic_regex = re.compile(regex) if regex else None
             self._exclude = re.compile(exclude) if exclude else None
         except re.error as error:
             raise TugwarInputError(f"recorder: bad topic regex: {error}") from None
-        number(self._discovery_period, "recorder", "discovery_period", 0.0, 3600.0, low_open=True)
-        number(chunk_seconds, "recorder", "chunk_seconds", 0.0, 3600.0, low_open=True)
-        integer(chunk_size, "recorder", "chunk_size", 1024, 1 << 30)
-        integer(self._queue_depth, "recorder", "queue_depth", 1, 1_000_000)
 
         from tugwar_ros import __version__
 

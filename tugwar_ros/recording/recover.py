@@ -302,7 +302,8 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
                     library = record.library or library
                 return
             if writer is None:
-                writer = McapRecordingWriter(temporary, library=f"{library} (recovered)", **writer_options)
+                writer = McapRecordingWriter(temporary, library=f"{library} (recovered)", overwrite=True,  # its own
+                                             **writer_options)
             if opcode == SCHEMA:
                 pending_schemas[record.id] = record
             elif opcode == CHANNEL:

@@ -90,11 +90,12 @@ class McapRecordingWriter:
     Parameters: ``chunk_size`` bytes of uncompressed records per chunk, ``chunk_seconds`` of log
     time (and of wall time when ``flush_if_due`` is called) per chunk at most, ``compression``
     ``zstd``/``lz4``/``none``, ``fsync`` to make every closed chunk durable against power loss.
+    An existing ``path`` is refused (a recording is never overwritten) unless ``overwrite``.
     """
 
     def __init__(self, path, *, chunk_size: int = 512 * 1024, chunk_seconds: float = 1.0,
                  compression: str = "zstd", compression_level: int | None = None, fsync: bool = True,
-                 library: str = "", rosbag2_metadata: bool = True):
+                 library: str = "", rosbag2_metadata: bool = True, overwrite: bool = False):
         if chunk_size < 1024:
             raise TugwarInputError(f"chunk_size = {chunk_size}; allowed: >= 1024 bytes")
         if not chunk_seconds > 0:
@@ -110,7 +111,10 @@ class McapRecordingWriter:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             # unbuffered: every record is one write, so a failed write (disk full) is seen at once and
             # the file can be cut back to the end of the last complete record
-            self._file = open(self.path, "wb", buffering=0)
+            self._file = open(self.path, "wb" if overwrite else "xb", buffering=0)
+        except FileExistsError:
+            raise TugwarInputError(f"{self.path}: already exists; allowed: a path that does not exist yet (a "
+                                   "recording is never overwritten)") from None
         except OSError as error:
             raise TugwarInputError(f"cannot write {self.path}: {error.strerror or error}") from None
         self.failure = ""  # set once a write failed (disk full, I/O error): the file ends at its last good record
