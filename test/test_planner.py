@@ -83,6 +83,37 @@ def test_narrow_bands_and_missing_bands_are_reported_at_start():
     assert any("'mid' band" in text and "narrower than the robustness window" in text for text in warnings)
 
 
+def test_a_rest_frequency_that_moves_motors_is_refused_or_said_at_start():
+    """Above max_frequency it is refused (it was silently clamped into the top band); below it, a
+    rest the table says moves motors is named at start with the speeds."""
+    with pytest.raises(TugwarInputError, match="rest_frequency = 500 Hz is above max_frequency 15 Hz; allowed: < 0"):
+        Settings(rest_frequency=500.0, max_frequency=15.0)
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    log = []
+    Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, Settings(rest_frequency=12.0)).ensure_table(
+        lab.reference_field, log)
+    assert any(level == "warning" and text.startswith("rest_frequency 12 Hz moves 'high'") for level, text in log)
+    log = []
+    Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, Settings()).ensure_table(lab.reference_field, log)
+    assert not any("rest_frequency" in text for _, text in log)  # the automatic rest is below every band
+
+
+@pytest.mark.parametrize("strategy", ["simultaneous", "sequential"])
+def test_a_field_too_weak_to_move_any_motor_fails_in_words(strategy):
+    """At 1e-20 T no frequency moves anything (the table is all zeros): the planner fails, naming why,
+    instead of handing HiGHS an empty problem."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, Settings(strategy=strategy))
+    positions = lab.positions() @ lab.rotation_axis
+    steps = [planner.step(positions, 0.05 * k + 0.05, 1e-20) for k in range(40)]
+    assert steps[-1].mode is Mode.FAILED and steps[-1].frequency == planner.rest
+    texts = [text for step in steps for _, text in step.log]
+    assert any("too weak" in text for text in texts)
+    if strategy == "simultaneous":
+        assert any("no frequency up to max_frequency 15 Hz moves any motor at 1e-20 T" in text for text in texts)
+    assert dwell_times(np.zeros((3, 5)), np.ones(3), np.zeros(0, dtype=int)).exact is False
+
+
 def test_an_oversize_table_is_refused_in_one_line():
     lab = load_lab(REPO / "config" / "lab.yaml")
     with pytest.raises(TugwarInputError, match=r"frequency_resolution 0.0001 Hz.*allowed"):

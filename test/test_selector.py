@@ -92,7 +92,8 @@ def test_parameters_are_validated_and_goals_come_from_a_topic(ros_context, lab):
     try:
         for name, value in (("model", "magic"), ("goal_tolerance", 0.0), ("goals", [1.0, 2.0]),
                             ("control_rate", math.nan), ("max_passes", 0), ("strategy", "magic"),
-                            ("max_frequency", 1000.0)):  # 1000 Hz at 0.02 Hz: 50000 points, too many
+                            ("max_frequency", 1000.0),  # 1000 Hz at 0.02 Hz: 50000 points, too many
+                            ("rest_frequency", 500.0)):  # above max_frequency 15 Hz (it was clamped into a band)
             result = selector.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful and result.reason, name
         goals = [0.0, 0.0, 1e-5, 0.0, 0.0, 2e-5, 2e-5, 0.0, 3e-5]
@@ -205,6 +206,28 @@ def test_follows_the_field_amplitude_and_rejects_nan_poses(ros_context, lab):
         executor.shutdown(timeout_sec=1.0)
         for node in (generator, selector, sender):
             node.destroy_node()
+
+
+def test_field_states_outside_the_physical_range_are_ignored_and_counted(ros_context, lab):
+    """The amplitude is read from the joint named "field" (as the simulator reads it); NaN, negative or
+    above 1 T (the simulator's own limit) is ignored and counted, not handed to the planner; 0 T (the
+    field off) leaves the last amplitude."""
+    from sensor_msgs.msg import JointState
+
+    selector = Selector(lab=lab, context=ros_context)
+    try:
+        for effort in ([1e300], [math.nan], [-0.005], [2.0]):
+            selector.on_field(JointState(name=["field"], position=[0.0], velocity=[0.0], effort=effort))
+        assert selector.amplitude is None and selector.rejected_field_states == 4
+        selector.on_field(JointState(name=["coil", "field"], position=[0.0, 0.0], velocity=[0.0, 0.0],
+                                     effort=[9.0, 0.004]))
+        assert selector.amplitude == 0.004
+        selector.on_field(JointState(name=["field"], position=[0.0], velocity=[0.0], effort=[0.0]))
+        assert selector.amplitude == 0.004 and selector.rejected_field_states == 4
+        selector.on_field(JointState(name=["coil"], position=[0.0], velocity=[0.0], effort=[0.003]))  # no "field"
+        assert selector.amplitude == 0.004 and selector.rejected_field_states == 5
+    finally:
+        selector.destroy_node()
 
 
 def start_poses(lab, nanoseconds: int):

@@ -57,6 +57,9 @@ def dwell_times(velocity: np.ndarray, displacement: np.ndarray, columns: np.ndar
     """
     if columns is None:
         columns = np.arange(velocity.shape[1])
+    columns = np.asarray(columns, dtype=int)
+    if columns.size == 0:  # nothing to run: no placement at all
+        return Plan(columns, np.zeros(0), np.asarray(displacement, dtype=float).copy(), False)
     matrix = velocity[:, columns] * 1e6  # um/s
     target = np.asarray(displacement, dtype=float) * 1e6  # um
     free = np.abs(target) <= band * 1e6

@@ -112,6 +112,9 @@ class Settings:
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
             raise TugwarInputError(f"strategy = {self.strategy!r}; allowed: {', '.join(STRATEGIES)}")
+        if self.rest_frequency > self.max_frequency:
+            raise TugwarInputError(f"rest_frequency = {self.rest_frequency:g} Hz is above max_frequency "
+                                   f"{self.max_frequency:g} Hz; allowed: < 0 (automatic) or 0 .. max_frequency")
 
     @classmethod
     def from_mapping(cls, values: Mapping) -> Settings:
@@ -217,7 +220,7 @@ class Planner:
         self.rebuild_learned()
         self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
         self.region = None
-        self.rest = (rest_frequency(self.table) if c.rest_frequency < 0 else min(c.rest_frequency, c.max_frequency))
+        self.rest = rest_frequency(self.table) if c.rest_frequency < 0 else c.rest_frequency
         self.rest_index = int(np.argmin(np.abs(self.table.frequencies - self.rest)))
         self.columns = offered_columns(self.table.frequencies, self.table.velocity)
         bands = []
@@ -257,6 +260,11 @@ class Planner:
         for row in np.flatnonzero(kick > room):
             lines.append(f"'{self.names[row]}' can be kicked up to {kick[row] * 1e6:.2f} um (R |A_j| pi) when a move "
                          f"stops, more than goal_tolerance {room * 1e6:g} um: expect corrections, maybe no placement")
+        resting = np.abs(self.learned_table.velocity[:, self.rest_index])
+        if c.rest_frequency >= 0 and resting.max() > c.min_speed:
+            lines.append(f"rest_frequency {c.rest_frequency:g} Hz moves " + ", ".join(
+                f"'{self.names[r]}' ({resting[r] * 1e6:.3g} um/s)" for r in np.flatnonzero(resting > c.min_speed))
+                + ": they drift while the fleet rests (< 0 picks a frequency below every band)")
         for row, name in enumerate(self.names):
             low, high, _ = operating_band(self.learned_table, row, c.min_selectivity)
             if not math.isfinite(low):
@@ -429,6 +437,10 @@ class Planner:
                         + ", ".join(f"'{self.names[r]}' {settled[r] * 1e6:+.2f} +- {uncertainty[r] * 1e6:.2f} um"
                                    for r in out)))
             self.set_mode(Mode.MOVING)
+        if self.columns.size == 0:
+            self.fail(f"no frequency up to max_frequency {c.max_frequency:g} Hz moves any motor at "
+                      f"{self.model_table.amplitude:g} T", tuple(range(len(self.names))), log)
+            return self.output(self.rest, log)
         largest = float(np.abs(error).max())
         plan = self.plan(error, final=largest <= c.final_approach)
         if not plan.exact:

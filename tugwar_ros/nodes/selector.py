@@ -36,6 +36,7 @@ from tugwar_ros.control.tables import (
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.lab_file import Lab, lab_fleet_model, load_lab
 from tugwar_ros.model import MODELS
+from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import header_seconds
@@ -117,6 +118,7 @@ class Selector(Node):
         self.positions = self.amplitude = self.step = None
         self.field_since = None  # stamp (s) of the first field state with an amplitude
         self.rejected_poses = 0
+        self.rejected_field_states = 0
         self.stale_poses = 0  # poses older than max_pose_age, not decided on
         self.decision_time = self.decision_slot = None  # stamp (s) and slot of the poses decided on
         self.decision_on_arrival = False  # ... whose stamp is their arrival (they had none)
@@ -152,8 +154,14 @@ class Selector(Node):
             if goals != [0.0] and hasattr(self, "names") and len(goals) != 3 * len(self.names):
                 return (f"goals has {len(goals)} numbers; allowed: [0.0] (the lab file's goals) or "
                         f"3 per motor = {3 * len(self.names)}")
+        current = getattr(self, "config", {})
+        if {"rest_frequency", "max_frequency"} & set(changed):
+            try:  # the planner's own cross-parameter rules
+                Settings.from_mapping({key: value for key, value in {**current, **changed}.items()
+                                       if key in PLANNER_KEYS})
+            except TugwarInputError as error:
+                return str(error)
         if {"max_frequency", "frequency_resolution"} & set(changed) and hasattr(self, "names"):
-            current = getattr(self, "config", {})
             try:
                 check_table_size(changed.get("max_frequency", current.get("max_frequency")),
                                  changed.get("frequency_resolution", current.get("frequency_resolution")),
@@ -231,11 +239,22 @@ class Selector(Node):
         return True
 
     def on_field(self, message: JointState) -> None:
-        if message.effort and math.isfinite(message.effort[0]) and message.effort[0] > 0:
-            self.amplitude = float(message.effort[0])
-            if self.field_since is None:
-                stamp = header_seconds(message.header)
-                self.field_since = stamp if stamp > 0 else -math.inf  # unstamped: known from its arrival on
+        try:  # the joint named "field" (the field generator's), else the first, as the simulator reads it
+            amplitude = float(message.effort[list(message.name).index("field") if message.name else 0])
+        except (ValueError, IndexError):
+            amplitude = math.nan
+        if not 0.0 < amplitude <= MAX_FIELD_AMPLITUDE:  # NaN too; B = 0 is a field that is off
+            if amplitude != 0.0:
+                self.rejected_field_states += 1
+                self.get_logger().warning(
+                    f"ignored field/state with amplitude {amplitude!r} T (or no 'field' effort); allowed: "
+                    f"0 < B <= {MAX_FIELD_AMPLITUDE:g} T ({self.rejected_field_states} ignored so far)",
+                    throttle_duration_sec=2.0)
+            return
+        self.amplitude = amplitude
+        if self.field_since is None:
+            stamp = header_seconds(message.header)
+            self.field_since = stamp if stamp > 0 else -math.inf  # unstamped: known from its arrival on
 
     def field_known(self) -> bool:
         """A field amplitude is known for the poses decided on: a field state stamped at least one
