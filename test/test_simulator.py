@@ -142,6 +142,63 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     assert np.abs(simulator.fleet.displacement()).max() < 0.5e-6
 
 
+def test_a_frame_id_set_at_run_time_is_the_frame_of_every_message_after_it(tmp_path, running):
+    lab = make_lab(tmp_path, ["fig5", "fig6"])
+    executor, generator, simulator, watcher = running(lab, 7.0, publish_markers=True, marker_rate=5.0)
+    assert spin_until(executor, lambda: watcher.markers and watcher.poses and watcher.pose.get("m1")
+                      and watcher.helices.get("m1"), 20.0)
+    assert simulator.set_parameters([Parameter("frame_id", value="world")])[0].successful
+    counts = len(watcher.poses), len(watcher.markers)
+    assert spin_until(executor, lambda: len(watcher.poses) > counts[0] + 20 and len(watcher.markers) > counts[1] + 3,
+                      20.0)
+    newest = [watcher.poses[-1], watcher.pose["m1"][-1], watcher.helices["m1"][-1]] + list(watcher.markers[-1].markers)
+    assert {message.header.frame_id for message in newest} == {"world"}
+
+
+def test_a_long_integration_runs_in_pieces_to_the_same_state(tmp_path, ros_context, monkeypatch):
+    """The field samples of one integration are bounded (MAX_STEPS_PER_CALL steps at once): a span of
+    many pieces ends where one piece would, to the last bit of the state's rounding."""
+    from tugwar_ros.nodes import swimmer_simulator as module
+
+    lab = make_lab(tmp_path, ["lab_low", "lab_mid"])
+    states = []
+    for pieces in (module.MAX_STEPS_PER_CALL, 7):
+        monkeypatch.setattr(module, "MAX_STEPS_PER_CALL", pieces)
+        simulator = SwimmerSimulator(lab=lab, context=ros_context)
+        try:
+            for k in range(401):  # 2 s of a 4.5 Hz field, 5 ms samples
+                t = 0.005 * k
+                simulator.field.append(t, 2 * math.pi * 4.5 * t, 2 * math.pi * 4.5, FIELD)
+            simulator._steps(2.0, with_field=True)
+            states.append((simulator.state_time, simulator.fleet.displacement().copy(), simulator.fleet.angle.copy()))
+        finally:
+            simulator.destroy_node()
+    (time_a, moved_a, angle_a), (time_b, moved_b, angle_b) = states
+    assert time_a == pytest.approx(time_b, abs=1e-12) and time_a == pytest.approx(2.0, abs=0.004)
+    assert np.abs(moved_a).max() > 1e-6  # it moved
+    assert np.allclose(moved_a, moved_b, rtol=1e-9, atol=1e-15) and np.allclose(angle_a, angle_b, rtol=1e-9)
+
+
+def test_sim_time_integrates_at_most_its_step_budget_a_tick(tmp_path, ros_context):
+    """time_scale 1000 at clock_rate 1 with max_step 0.1 ms would be 2e7 steps in one tick (GBs of
+    samples, hours of work): sim time runs slower instead, MAX_STEPS_PER_TICK steps a tick."""
+    import time
+
+    from tugwar_ros.nodes.swimmer_simulator import MAX_STEPS_PER_TICK
+
+    lab = make_lab(tmp_path, ["lab_low"])
+    simulator = SwimmerSimulator(lab=lab, context=ros_context, parameter_overrides=[
+        Parameter("use_sim_time", value=True), Parameter("time_scale", value=1000.0),
+        Parameter("clock_rate", value=1.0), Parameter("max_step", value=1e-4)])
+    try:
+        simulator.last_wall = time.monotonic() - 10.0  # a tick that may advance 2 s of wall x 1000
+        simulator.tick()
+        assert simulator.now == pytest.approx(MAX_STEPS_PER_TICK * 1e-4)
+        assert simulator.state_time == pytest.approx(simulator.now, abs=1e-4)
+    finally:
+        simulator.destroy_node()
+
+
 def test_stale_field_is_no_field_and_nan_field_state_is_rejected(tmp_path, running):
     lab = make_lab(tmp_path, ["lab_mid"])
     executor, generator, simulator, watcher = running(lab, 3.8, field_timeout=0.5)

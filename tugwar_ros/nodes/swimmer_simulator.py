@@ -50,6 +50,8 @@ from tugwar_ros.nodes.stamps import header_nanoseconds, stamp_of
 
 TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
+MAX_STEPS_PER_CALL = 10_000  # RK4 steps integrated at once: bounds the field samples' arrays (~0.5 MB)
+MAX_STEPS_PER_TICK = 5_000  # sim time: at most this many steps a tick (time_scale beyond it is not kept up)
 
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet (empty: the shipped config/lab.yaml)", read_only=True,
@@ -111,7 +113,6 @@ class SwimmerSimulator(Node):
         self.last_publish = -math.inf
         self.last_markers = -math.inf
         self.last_field_time = None  # for the stale warning
-        frame = self.config["frame_id"]
         # a camera's frames come in bursts, all those a tick delivered: a deeper queue keeps them for a slow reader
         self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses",
                                                      10 if self.lab.camera is None else 100)
@@ -134,20 +135,17 @@ class SwimmerSimulator(Node):
         self.create_service(Empty, "reset", self.on_reset)
         orientation = axis_quaternion(self.lab.rotation_axis)
         self.pose_array = PoseArray()
-        self.pose_array.header.frame_id = frame
         self.pose_array.poses = [Pose(orientation=orientation) for _ in self.names]
         self.frame_array = PoseArray()  # reused for every camera frame
-        self.frame_array.header.frame_id = frame
         self.frame_array.poses = [Pose(orientation=orientation) for _ in self.names]
         self.helix_names = [[f"{name}/helix_{k + 1}" for k in np.flatnonzero(self.fleet.mask[row])]
                             for row, name in enumerate(self.names)]
         self.motor_messages = []  # reused each publish: only stamps and numbers change
         for row in range(len(self.names)):
             pose, helices = PoseStamped(), JointState()
-            pose.header.frame_id = helices.header.frame_id = frame
             helices.name = self.helix_names[row]
             self.motor_messages.append((pose, helices))
-        self.marker_array = None  # built at the first markers publish
+        self.set_frame(self.config["frame_id"])
         q = axis_quaternion(self.lab.rotation_axis)
         self.axis_rotation = np.array([q.x, q.y, q.z, q.w])
         self.timer = self.create_timer(1.0 / self.config["clock_rate"], self.tick, clock=self.steady)
@@ -164,8 +162,17 @@ class SwimmerSimulator(Node):
             + (f"sim time x{self.config['time_scale']:g}, /clock at {self.config['clock_rate']:g} Hz"
                if self.sim_time_mode else "wall time"))
 
+    def set_frame(self, frame: str) -> None:
+        """Every message's frame_id (``frame_id`` may change at run time); the markers are rebuilt."""
+        self.pose_array.header.frame_id = self.frame_array.header.frame_id = frame
+        for pose, helices in self.motor_messages:
+            pose.header.frame_id = helices.header.frame_id = frame
+        self.marker_array = None  # built at the next markers publish
+
     def _apply(self, parameters) -> None:
         self.config = params.values(self, SPECS)
+        if any(parameter.name == "frame_id" for parameter in parameters):
+            self.set_frame(self.config["frame_id"])
         if any(parameter.name == "clock_rate" for parameter in parameters):
             self.timer.cancel()
             self.destroy_timer(self.timer)
@@ -207,12 +214,25 @@ class SwimmerSimulator(Node):
             if self.last_wall is not None:
                 # a stall slows sim time, never jumps it
                 elapsed = min(wall - self.last_wall, 2.0 / self.config["clock_rate"])
-                self.now += self.config["time_scale"] * elapsed
+                advance = self.config["time_scale"] * elapsed
+                budget = MAX_STEPS_PER_TICK * self.config["max_step"]
+                if advance > budget:  # sim time runs slower than asked rather than a tick never ending
+                    self.get_logger().warning(
+                        f"sim time runs slower than time_scale {self.config['time_scale']:g}: a tick integrates at "
+                        f"most {MAX_STEPS_PER_TICK} steps of max_step {self.config['max_step']:g} s; raise max_step "
+                        "or clock_rate, or lower time_scale", throttle_duration_sec=10.0)
+                    advance = budget
+                self.now += advance
             self.last_wall = wall
             self.clock_publisher.publish(ClockMsg(clock=stamp_of(self.now, self.origin_ns)))
         else:
             self.now = (self.get_clock().now().nanoseconds - self.origin_ns) * 1e-9
+        span, started = self.now - self.state_time, time.monotonic()
         self.advance_to(self.now)
+        if not self.sim_time_mode and span > 0.05 and time.monotonic() - started > span:
+            self.get_logger().warning(
+                f"the integration is slower than real time ({span:.3g} s took {time.monotonic() - started:.3g} s): "
+                f"raise max_step ({self.config['max_step']:g} s) or run in sim time", throttle_duration_sec=10.0)
         if self.camera is not None:
             self.frames += self.camera.deliver(self.state_time)
             for frame in self.frames:
@@ -267,13 +287,16 @@ class SwimmerSimulator(Node):
             steps = int(math.floor(span / step + 1e-9))
             if steps <= 0:
                 return
-        times = self.state_time + 0.5 * step * np.arange(2 * steps + 1)
-        if with_field:
-            phase, amplitude = self.field.evaluate(times)
-        else:
-            phase, amplitude = np.zeros_like(times), np.zeros_like(times)
-        self.fleet.advance(phase, amplitude, step)
-        self.state_time = target if land else self.state_time + steps * step
+        start = self.state_time
+        for done in range(0, steps, MAX_STEPS_PER_CALL):  # in pieces: the arrays stay bounded
+            count = min(MAX_STEPS_PER_CALL, steps - done)
+            times = start + step * done + 0.5 * step * np.arange(2 * count + 1)
+            if with_field:
+                phase, amplitude = self.field.evaluate(times)
+            else:
+                phase, amplitude = np.zeros_like(times), np.zeros_like(times)
+            self.fleet.advance(phase, amplitude, step)
+        self.state_time = target if land else start + steps * step
 
     # outputs ------------------------------------------------------------------------------
     def publish(self) -> None:
