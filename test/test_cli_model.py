@@ -96,6 +96,22 @@ def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
     assert len(err.strip().splitlines()) == 1 and err.startswith("tugwar ")
 
 
+@pytest.mark.parametrize("command", [["profile", "fig5"], ["montecarlo", "fig8", "--count", "3", "--error", "0.05", "--seed", "1"]])
+def test_an_output_that_cannot_be_written_leaves_the_others_as_they_were(capsys, tmp_path, command):
+    """A plot path inside a regular file is refused before any work; one the check cannot see is bad
+    (/proc takes no new files, even from root) fails before the table's file is touched."""
+    table = tmp_path / "table.csv"
+    table.write_text("precious\n")
+    (tmp_path / "plain").write_text("a file, not a folder\n")
+    grid = ["--range", "1", "5", "3", "--model", "decoupled"]
+    code, out, err = run(capsys, *command, *grid, "--out", str(table), "--plot", str(tmp_path / "plain" / "x.png"))
+    assert code == 2 and "--plot" in err and "not a writable directory" in err and out == ""
+    if Path("/proc/self").is_dir():
+        code, out, err = run(capsys, *command, *grid, "--out", str(table), "--plot", "/proc/x.png")
+        assert code == 2 and "/proc/x.png" in err and out == ""
+    assert table.read_text() == "precious\n"
+
+
 @pytest.mark.parametrize("argv", [
     ["profile", "fig5"],  # no frequency grid
     ["profile", "fig5", "--frequencies", "1,x"],

@@ -139,6 +139,23 @@ def test_tugwar_lab_refuses_a_bad_live_port_before_starting(domain_id):
                                      "allowed: 0 .. 65535 (0: any free port)")
 
 
+def test_tugwar_lab_with_a_busy_live_port_leaves_no_recording_behind(domain_id, tmp_path):
+    """The live view starts before the recorder: a port it cannot take ends the run in one line before
+    a recording file exists (it had left an empty one)."""
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        result = subprocess.run([sys.executable, "-m", "tugwar_ros.cli.main", "lab", "--live", str(port),
+                                 "--record", str(tmp_path / "run.mcap"), "--domain-id", str(domain_id)],
+                                capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert f"cannot listen on 127.0.0.1:{port}" in result.stderr
+    assert not (tmp_path / "run.mcap").exists()
+
+
 def test_tugwar_lab_takes_live_with_and_without_a_port():
     from tugwar_ros.cli.main import build_parser
 

@@ -112,14 +112,16 @@ def run(args) -> int:
     try:
         stop.__enter__()
         selector_overrides = {"model": args.model} if args.model else {}
-        recorders = [] if args.no_record else [recorder_factory(lab, args.record)]
+        extra = []  # the live view before the recorder: a port it cannot take leaves no empty recording
         if args.live is not None:
             from tugwar_ros.live import check_port
             from tugwar_ros.nodes.live_view import live_view_factory
 
-            recorders.append(live_view_factory(check_port(args.live)))
+            extra.append(live_view_factory(check_port(args.live)))
+        if not args.no_record:
+            extra.append(recorder_factory(lab, args.record))
         nodes = build_lab_nodes(context, lab, time_scale=args.time_scale, params_dir=args.params_dir,
-                                selector_overrides=selector_overrides, extra_nodes=recorders)
+                                selector_overrides=selector_overrides, extra_nodes=extra)
         from tugwar_ros.nodes.recorder import RecorderNode
 
         recorder = next((node for node in nodes if isinstance(node, RecorderNode)), None)

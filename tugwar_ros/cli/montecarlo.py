@@ -61,12 +61,13 @@ def run(args) -> int:
                           "model": args.model, "frequencies": frequencies, "design": result.nominal,
                           "mean": result.mean, "spread": result.spread, "wrong_way_fraction": result.wrong_way,
                           "realizations": result.velocities})
-    emit(text, args.out)
+    # the plot first: if it cannot be written, the table's file is left as it was
     if args.plot:
         from tugwar_ros.plotting import plot_ensemble
 
         plot_ensemble(args.plot, frequencies, result.velocities, result.nominal,
                       title=f"{motor.name}: {args.count} realizations, 3 sigma = {args.error:g} x value")
+    emit(text, args.out)
     print(f"tugwar montecarlo: {args.count} realizations of '{motor.name}' x {frequencies.size} frequencies "
           f"({args.model} model, seed {args.seed})", file=sys.stderr)
     return 0

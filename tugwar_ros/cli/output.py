@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -47,6 +48,12 @@ def check_output(path, option: str, suffixes=None) -> None:
         raise TugwarInputError(f"{option} {path}: is a directory; allowed: a file path")
     if path.exists() and not path.is_file():
         raise TugwarInputError(f"{option} {path}: is not a regular file; allowed: a file path")
+    folder = path.absolute().parent  # the writers create missing folders: the nearest existing one must take them
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        raise TugwarInputError(f"{option} {path}: cannot write into {folder} (not a writable directory); "
+                               "allowed: a file path in a writable directory")
     if suffixes is not None and path.suffix.lower().lstrip(".") not in suffixes:
         raise TugwarInputError(f"{option} {path}: unknown file type {path.suffix or '(none)'!r}; allowed: "
                                f"{', '.join('.' + suffix for suffix in sorted(suffixes))}")

@@ -64,7 +64,7 @@ def run(args) -> int:
                               "critical_frequencies": critical[row]}
                        for row, name in enumerate(names)},
         })
-    emit(text, args.out)
+    # the plot first: if it cannot be written, the table's file is left as it was
     if args.plot:
         from tugwar_ros.model import decoupled_velocity
         from tugwar_ros.plotting import plot_profiles
@@ -74,4 +74,5 @@ def run(args) -> int:
             analytic = dict(zip(names, decoupled_velocity(coefficients, frequencies)))
         plot_profiles(args.plot, frequencies, dict(zip(names, profile.velocity)), analytic=analytic,
                       title=f"velocity-frequency profile ({args.model} model)")
+    emit(text, args.out)
     return 0
