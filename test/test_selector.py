@@ -93,7 +93,8 @@ def test_parameters_are_validated_and_goals_come_from_a_topic(ros_context, lab):
         for name, value in (("model", "magic"), ("goal_tolerance", 0.0), ("goals", [1.0, 2.0]),
                             ("control_rate", math.nan), ("max_passes", 0), ("strategy", "magic"),
                             ("max_frequency", 1000.0),  # 1000 Hz at 0.02 Hz: 50000 points, too many
-                            ("rest_frequency", 500.0)):  # above max_frequency 15 Hz (it was clamped into a band)
+                            ("rest_frequency", 500.0),  # above max_frequency 15 Hz (it was clamped into a band)
+                            ("goals", [0.0, 0.0, 1e300] * 3)):  # beyond the lab's metre (a plan of inf s)
             result = selector.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful and result.reason, name
         goals = [0.0, 0.0, 1e-5, 0.0, 0.0, 2e-5, 2e-5, 0.0, 3e-5]
@@ -119,7 +120,7 @@ def test_parameters_are_validated_and_goals_come_from_a_topic(ros_context, lab):
     finally:
         selector.destroy_node()
     with pytest.raises(TugwarInputError, match="goals has 2 numbers"):
-        Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("goals", value=[1.0, 2.0])])
+        Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("goals", value=[0.1, 0.2])])
     with pytest.raises(TugwarInputError, match="frequency_resolution 0.0001 Hz.*allowed"):
         Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("max_frequency", value=1000.0),
                                                                     Parameter("frequency_resolution", value=1e-4)])

@@ -34,7 +34,7 @@ from tugwar_ros.control.tables import (
     check_table_size,
 )
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.lab_file import Lab, lab_fleet_model, load_lab
+from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fleet_model, load_lab
 from tugwar_ros.model import MODELS
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.nodes import parameters as params
@@ -93,7 +93,7 @@ SPECS = (
          "selector lagging its clock, e.g. sim time run faster than it keeps up with) are skipped; 0: decide on "
          "every pose, s", 0.0, 3600.0),
     Spec("goals", [0.0], "goals, x y z per motor in fleet order, m; [0.0]: the lab file's goals",
-         constraint="3 finite numbers per motor, or [0.0]"),
+         constraint="3 numbers per motor, each within +-1 m, or [0.0]"),
     Spec("autostart", True, "start moving as soon as poses and field arrive"),
 )
 PLANNER_KEYS = {spec.name for spec in SPECS} - {"lab_file", "goals"}
@@ -149,8 +149,8 @@ class Selector(Node):
     def _check(self, changed: dict) -> str | None:
         if "goals" in changed:
             goals = list(changed["goals"])
-            if not all(isinstance(v, float) and math.isfinite(v) for v in goals):
-                return f"goals = {goals!r}: allowed: finite numbers (m)"
+            if not all(isinstance(v, float) and abs(v) <= MAX_DISTANCE for v in goals):  # NaN fails too
+                return f"goals = {goals!r}: allowed: numbers within +-{MAX_DISTANCE:g} m (the lab file's bound)"
             if goals != [0.0] and hasattr(self, "names") and len(goals) != 3 * len(self.names):
                 return (f"goals has {len(goals)} numbers; allowed: [0.0] (the lab file's goals) or "
                         f"3 per motor = {3 * len(self.names)}")
@@ -202,9 +202,10 @@ class Selector(Node):
                                       f"{len(self.names)}", throttle_duration_sec=2.0)
             return
         positions = np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses])
-        if not np.all(np.isfinite(positions)):
+        if not np.all(np.abs(positions) <= MAX_DISTANCE):  # NaN too
             self.rejected_poses += 1
-            self.get_logger().warning("ignored swimmers/poses with non-finite positions", throttle_duration_sec=2.0)
+            self.get_logger().warning(f"ignored swimmers/poses with positions not finite or beyond {MAX_DISTANCE:g} m "
+                                      "of the origin", throttle_duration_sec=2.0)
             return
         self.positions = positions
         stamp = header_seconds(message.header)
@@ -269,8 +270,9 @@ class Selector(Node):
 
     def on_goal(self, row: int, message: PointStamped) -> None:
         goal = np.array([message.point.x, message.point.y, message.point.z])
-        if not np.all(np.isfinite(goal)):
-            self.get_logger().warning(f"ignored goal for '{self.names[row]}': not finite")
+        if not np.all(np.abs(goal) <= MAX_DISTANCE):  # NaN too
+            self.get_logger().warning(f"ignored goal for '{self.names[row]}': not finite or beyond {MAX_DISTANCE:g} m "
+                                      "of the origin")
             return
         goals = self.goals.copy()
         goals[row] = goal
