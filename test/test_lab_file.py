@@ -72,7 +72,12 @@ def refused_in_one_line(path, words):
 
 @pytest.mark.parametrize("change, words", [
     ({"fleet": []}, ["fleet", "non-empty list"]),
-    ({"length_scale": -1.0}, ["length_scale", "-1.0", "allowed: a number > 0"]),
+    ({"length_scale": -1.0}, ["length_scale", "-1.0", "allowed: a number >= 1e-09 and <= 1"]),
+    ({"reference_field": 1e300}, ["reference_field", "allowed: a number >= 1e-06 and <= 1"]),  # overflowed Eq 15
+    ({"characteristic_frequency": 1e306}, ["characteristic_frequency", "<= 1e+09"]),
+    ({"physical": {"magnetization": 1e8, "wire_radius": 1e-7, "viscosity": 1e-9}, "characteristic_frequency": None,
+      "reference_field": 1.0},
+     ["physical: gives Omega = ", "rad/s (Eq 15); allowed: 1e-06 .. 1e+09 rad/s"]),
     ({"reference_field": math.nan}, ["reference_field", "allowed"]),
     ({"colour": "red"}, ["unknown key 'colour'", "allowed:"]),
     ({"rotation_axis": [0.0, 0.0]}, ["rotation_axis", "3 finite numbers"]),
@@ -82,7 +87,9 @@ def refused_in_one_line(path, words):
     ({"physical": {"magnetization": 1.0, "wire_radius": 1e-7}}, ["exactly one of"]),
 ])
 def test_bad_top_level_values_are_one_line(tmp_path, change, words):
-    path = write(tmp_path, good(**change))
+    data = good(**change)
+    data = {key: value for key, value in data.items() if value is not None}  # None: the key left out
+    path = write(tmp_path, data)
     refused_in_one_line(path, words)
 
 
@@ -102,6 +109,11 @@ def test_bad_top_level_values_are_one_line(tmp_path, change, words):
             ["fabrication_error", "0 <= error < 1"],
         ),
         ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "speed": 1}, ["unknown key 'speed'"]),
+        # a motor value is data: a ~user that does not exist, a NUL byte, a name the file system refuses
+        ({"name": "a", "motor": "~no_such_user_tugwar/x.yaml", "position": [0, 0, 0]}, ["cannot expand '~'"]),
+        ({"name": "a", "motor": "/tmp/a\0b.yaml", "position": [0, 0, 0]}, ["motor", "contains a NUL byte"]),
+        ({"name": "a", "motor": "x" * 5000, "position": [0, 0, 0]}, ["motor", "too long; allowed: names of at most"]),
+        ({"name": "a", "motor": "d/" + "x" * 300 + ".yaml", "position": [0, 0, 0]}, ["too long"]),
     ],
 )
 def test_bad_fleet_entries_are_one_line(tmp_path, entry, words):

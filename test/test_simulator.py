@@ -510,12 +510,12 @@ def test_fleet_integrates_an_impossible_field_as_no_field_and_goes_on():
 def test_fleet_state_stays_finite_when_an_absurd_lab_overflows():
     """A lab whose Omega / B_ref overflows (1e306 rad/s at 5 mT) must not produce NaN either: a motor whose
     step would be non-finite keeps its state, and the fleet counts those steps."""
-    from tugwar_ros.io.lab_file import lab_from_mapping
+    from tugwar_ros.io.motor_file import load_motor
+    from tugwar_ros.model.fleet import Fleet
 
-    lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": 1e306, "reference_field": FIELD,
-                            "fleet": [{"name": "a", "motor": str(MOTORS / "lab_mid.yaml"), "position": [0, 0, 0]}]},
-                           "absurd")
-    fleet = lab_fleet(lab)
+    # (a lab file refuses such an Omega now, SCALE_LIMITS: the fleet is built directly)
+    fleet = Fleet([load_motor(MOTORS / "lab_mid.yaml")], np.zeros((1, 3)), axis=np.array([0.0, 0.0, 1.0]),
+                  length_scale=LENGTH, omega_per_tesla=1e306 / FIELD)
     fleet.advance(np.linspace(0.0, 1.0, 21), np.full(21, FIELD), 0.004)
     assert np.all(np.isfinite(fleet.positions())) and np.all(np.isfinite(fleet.angle))
     assert fleet.held_motor_steps == 10

@@ -26,6 +26,7 @@ allowed.
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +36,7 @@ import numpy as np
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import config_directory
-from tugwar_ros.io.schema import check_keys, integer, number, read_yaml, vector3
+from tugwar_ros.io.schema import check_keys, checked_path, integer, is_file, number, read_yaml, vector3
 from tugwar_ros.model.camera import CAMERA_LIMITS, CameraSpec
 from tugwar_ros.model.motor import Motor
 from tugwar_ros.model.units import WATER_VISCOSITY, PhysicalScales
@@ -49,6 +50,17 @@ NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")  # a valid ROS topic name 
 AXIS_TOLERANCE = 1e-9  # m: how far off its swimming line a goal may lie
 MAX_FLEET = 10_000  # motors in one lab (the simulator runs 1000 at ~6x real time; the file cap bounds it too)
 MAX_DISTANCE = 1.0  # m: positions and goals lie within a metre of the origin (the lab is micrometres)
+# the lab's scales, SI: wide around micro-swimmers (um, mT, rad/s), narrow enough that Eq (15) and
+# everything after it stay finite in doubles (1e300 overflowed, 1e-300 divided by zero)
+SCALE_LIMITS = {
+    "length_scale": (1e-9, 1.0),  # m
+    "reference_field": (1e-6, 1.0),  # T (the simulator's MAX_FIELD_AMPLITUDE)
+    "characteristic_frequency": (1e-6, 1e9),  # rad/s
+    "magnetization": (1e-6, 1e8),  # A/m
+    "wire_radius": (1e-12, 1.0),  # m
+    "viscosity": (1e-9, 1e6),  # Pa s
+    "temperature": (0.0, 1e4),  # K
+}
 
 
 @dataclass(frozen=True)
@@ -116,7 +128,8 @@ def _positive(data: dict, key: str, where: str, *, default=None, allow_zero: boo
         if default is None:
             raise TugwarInputError(f"{where}: missing key '{key}'; required: a number > 0")
         return default
-    return number(data[key], where, key, 0.0, low_open=not allow_zero)
+    low, high = SCALE_LIMITS.get(key, (0.0, None))
+    return number(data[key], where, key, low, high, low_open=not allow_zero and low == 0.0)
 
 
 def _camera(block, where: str) -> CameraSpec:
@@ -144,14 +157,17 @@ def _vector(value, where: str, key: str) -> np.ndarray:
 def _resolve_motor(value, lab_path: Path, where: str) -> Path:
     if not isinstance(value, str) or not value.strip():
         raise TugwarInputError(f"{where}: motor = {value!r} is invalid; allowed: a motor file path")
-    candidate = Path(value).expanduser()
+    try:
+        candidate = checked_path(value, "motor")
+    except TugwarInputError as error:
+        raise TugwarInputError(f"{where}: {error}") from None
     if candidate.is_absolute():
         return candidate
     for base in (lab_path.parent, config_directory()):
-        if (base / candidate).is_file():
+        if is_file(base / candidate):
             return base / candidate
     shipped = config_directory() / "motors" / f"{value}.yaml"  # a shipped motor's name: fig5
-    if shipped.is_file():
+    if is_file(shipped):
         return shipped
     raise TugwarInputError(f"{where}: motor = {value!r}: no such file (looked next to {lab_path} and in "
                            f"{config_directory()}); allowed: a motor file path or a shipped motor name")
@@ -190,6 +206,12 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
             characteristic_frequency = physical.characteristic_frequency
         except TugwarInputError as error:
             raise TugwarInputError(f"{here}: {error}") from None
+        except ArithmeticError:
+            characteristic_frequency = math.inf
+        low, high = SCALE_LIMITS["characteristic_frequency"]
+        if not low <= characteristic_frequency <= high:
+            raise TugwarInputError(f"{here}: gives Omega = {characteristic_frequency:.3g} rad/s (Eq 15); allowed: "
+                                   f"{low:g} .. {high:g} rad/s")
     else:
         characteristic_frequency = _positive(data, "characteristic_frequency", source)
     axis = vector3(data.get("rotation_axis", [0.0, 0.0, 1.0]), source, "rotation_axis", unit="a direction")

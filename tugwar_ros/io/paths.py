@@ -35,8 +35,14 @@ def motor_directory() -> Path:
 
 def resolve_motor_path(name_or_path: str) -> Path:
     """A motor file path as given, or the shipped motor of that name (``fig5`` -> motors/fig5.yaml)."""
-    path = Path(name_or_path)
-    if path.exists() or path.suffix in (".yaml", ".yml") or "/" in name_or_path:
+    from tugwar_ros.io.schema import checked_path, is_file
+
+    path = checked_path(name_or_path, "motor")
+    try:
+        present = path.exists()
+    except OSError:  # e.g. no permission to look: read it as given, and let the reader say why
+        present = True
+    if present or path.suffix in (".yaml", ".yml") or "/" in name_or_path:
         return path
     shipped = motor_directory() / f"{name_or_path}.yaml"
-    return shipped if shipped.is_file() else path
+    return shipped if is_file(shipped) else path

@@ -27,6 +27,7 @@ import yaml
 from tugwar_ros.errors import TugwarInputError
 
 MAX_YAML_BYTES = 1 << 20  # 1 MiB: a lab, motor or params file is a few kB
+MAX_PATH_BYTES = 4096     # a path in all (Linux's PATH_MAX)
 MAX_DEPTH = 64            # nesting levels of mappings and lists
 MAX_NODES = 200_000       # scalars, lists and mappings in one document
 
@@ -122,13 +123,42 @@ _BoundedLoader.add_constructor("tag:yaml.org,2002:map", _BoundedLoader.construct
 _BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT, list("-+0123456789."))
 
 
-def read_regular_file(path: Path | str, what: str = "file", max_bytes: int = MAX_YAML_BYTES) -> bytes:
-    """The bytes of a regular file of at most ``max_bytes``; anything else is one line.
+def checked_path(value, what: str = "file") -> Path:
+    """``value`` (a path as text, from a file, a message or the command line) as a Path, ``~`` expanded,
+    or one line: not a string, a NUL byte, a name longer than the file system takes (255 bytes a
+    component, MAX_PATH_BYTES in all), a ``~user`` with no such user."""
+    if isinstance(value, Path):
+        value = str(value)
+    if not isinstance(value, str) or not value:
+        raise TugwarInputError(f"{what} = {value!r} is not a path; allowed: a file path")
+    shown = repr(value if len(value) <= 80 else value[:77] + "...")
+    if "\0" in value:
+        raise TugwarInputError(f"{what} {shown}: contains a NUL byte; allowed: a file path")
+    encoded = value.encode("utf-8", "surrogateescape")
+    if len(encoded) > MAX_PATH_BYTES or any(len(part) > 255 for part in encoded.split(b"/")):
+        raise TugwarInputError(f"{what} {shown}: too long; allowed: names of at most 255 bytes, "
+                               f"{MAX_PATH_BYTES} bytes in all")
+    try:
+        return Path(value).expanduser()
+    except RuntimeError:  # ~user with no such user
+        raise TugwarInputError(f"{what} {shown}: cannot expand '~' (no such user); allowed: a file path") from None
+
+
+def is_file(path: Path | str) -> bool:
+    """``Path.is_file`` that says False, not raises, for a name the file system refuses (too long)."""
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):
+        return False
+
+
+def open_regular_file(path: Path | str, what: str = "file") -> int:
+    """A read-only descriptor of the regular file ``path``; anything else is one line.
 
     The file is opened without blocking (a FIFO does not hang) and checked with ``fstat`` on the
-    open descriptor (no race between the check and the read).
+    open descriptor (no race between the check and the read).  The caller closes it.
     """
-    path = Path(path)
+    path = checked_path(path, what)
     try:
         descriptor = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
     except FileNotFoundError:
@@ -144,6 +174,18 @@ def read_regular_file(path: Path | str, what: str = "file", max_bytes: int = MAX
         if not stat.S_ISREG(mode):
             raise TugwarInputError(f"{path}: is not a regular file (a device, FIFO or socket); "
                                    f"allowed: a regular {what}")
+    except BaseException:
+        os.close(descriptor)
+        raise
+    return descriptor
+
+
+def read_regular_file(path: Path | str, what: str = "file", max_bytes: int = MAX_YAML_BYTES) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``; anything else is one line (see
+    :func:`open_regular_file`)."""
+    descriptor = open_regular_file(path, what)
+    path = Path(path)
+    try:
         chunks, size = [], 0
         while size <= max_bytes:
             chunk = os.read(descriptor, max_bytes + 1 - size)

@@ -39,14 +39,16 @@ class Helix:
 
 
 # field name -> (predicate, description of the allowed range); one table drives all validation
+# (nondimensional, Eqs 20-28: lengths in R, torques in the reference magnetization); the bounds keep
+# the coupling matrix alpha (Eq 19) well conditioned in doubles: a radius of 1e-300 made it singular
 _HELIX_RULES = {
     "chirality": (lambda v: v in (1, -1), "+1 (right-handed) or -1 (left-handed)"),
     "pitch_angle": (lambda v: 0.0 < v < math.pi / 2, "0 < pitch_angle < pi/2 (1.5708) rad"),
-    "turns": (lambda v: v > 0.0, "turns > 0"),
-    "radius": (lambda v: v > 0.0, "radius > 0"),
-    "wire_radius": (lambda v: v > 0.0, "wire_radius > 0"),
-    "magnetization": (lambda v: v >= 0.0, "magnetization >= 0"),
-    "drag": (lambda v: v > 0.0, "drag > 0"),
+    "turns": (lambda v: 1e-3 <= v <= 1e4, "1e-3 <= turns <= 1e4"),
+    "radius": (lambda v: 1e-3 <= v <= 1e3, "1e-3 <= radius <= 1e3 (in R)"),
+    "wire_radius": (lambda v: 1e-3 <= v <= 1e3, "1e-3 <= wire_radius <= 1e3"),
+    "magnetization": (lambda v: 0.0 <= v <= 1e6, "0 <= magnetization <= 1e6"),
+    "drag": (lambda v: 1e-3 <= v <= 1e3, "1e-3 <= drag <= 1e3"),
 }
 HELIX_FIELDS = tuple(_HELIX_RULES)
 REQUIRED_HELIX_FIELDS = ("chirality", "pitch_angle", "turns", "magnetization")
