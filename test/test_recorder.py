@@ -571,3 +571,23 @@ def test_record_on_a_full_disk_stops_with_one_line_and_a_finished_file(ros_conte
         recover(path, tmp_path / "fixed.mcap")
         recorded = [m.data for m in mcap_reader.iter_messages(tmp_path / "fixed.mcap")]
     assert len(recorded) > 10
+
+
+def test_files_to_attach_are_bounded_and_a_repeat_is_attached_once(ros_context, tmp_path, monkeypatch):
+    """`--attach big.bin` six times read 384 MiB into memory: a path given twice is attached once, two
+    files of one name get two names, and the count and total size are capped before the file exists."""
+    from tugwar_ros.recording import metadata
+
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "notes.txt").write_text(folder * 10)
+    a, b = str(tmp_path / "a" / "notes.txt"), str(tmp_path / "b" / "notes.txt")
+    assert [(name, data) for name, data, _ in metadata.extra_files([a, b, a])] == [
+        ("files/notes.txt", b"a" * 10), ("files/notes-2.txt", b"b" * 10)]
+    monkeypatch.setattr(metadata, "MAX_EXTRA_BYTES", 15)
+    with pytest.raises(TugwarInputError, match="files to attach: more than 0 MiB in all"):
+        recorder_node(ros_context, tmp_path / "x.mcap", metadata_files=[a, b])
+    monkeypatch.setattr(metadata, "MAX_EXTRA_FILES", 1)
+    with pytest.raises(TugwarInputError, match="2 files to attach; allowed: at most 1"):
+        recorder_node(ros_context, tmp_path / "y.mcap", metadata_files=[a, b, a])
+    assert not list(tmp_path.glob("*.mcap"))

@@ -156,7 +156,10 @@ def test_output_is_never_the_input_a_device_a_directory_or_an_existing_file(tmp_
         ([str(path), str(tmp_path / "no" / "such" / "x.mcap")], "no such directory"),
         ([str(tmp_path), str(tmp_path / "x.mcap")], "is a directory"),
         (["/dev/zero", str(tmp_path / "x.mcap")], "not a regular file"),
+        ([str(path), "x" * 300], "too long"),
     ]
+    if Path("/proc/self").is_dir():  # a folder that takes no new file, even from root: mkstemp fails
+        cases.append(([str(path), "/proc/out.mcap"], "/proc/out.mcap: cannot write"))
     for arguments, words in cases:
         assert main(["recover", *arguments]) == 2, arguments
         error = capsys.readouterr().err
@@ -166,6 +169,9 @@ def test_output_is_never_the_input_a_device_a_directory_or_an_existing_file(tmp_
     import stat
 
     assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    longest = tmp_path / ("y" * 250 + ".mcap")  # a legal name; the temporary beside it was too long
+    assert main(["recover", str(path), str(longest)]) == 0 and mcap_reader.read_summary(longest).message_count == 75
+    capsys.readouterr()
     assert main(["recover", str(path), str(existing), "--force"]) == 0
     assert "recovered 75 messages in 3 chunks" in capsys.readouterr().out
     assert mcap_reader.read_summary(existing).message_count == 75 and path.read_bytes() == original

@@ -312,6 +312,7 @@ def test_replay_says_how_many_messages_were_unreadable(tmp_path, capsys, domain_
     ("--delay", "-1", "--delay = -1.0 is out of range"), ("--start-offset", "nan", "--start-offset = nan"),
     ("--start-offset", "inf", "--start-offset = inf"), ("--clock", "nan", "--clock = nan"),
     ("--rate", "0", "--rate = 0.0 is out of range"), ("--rate", "inf", "--rate = inf"),
+    ("--start-offset", "1e308", "--start-offset = 1e+308 is out of range"),  # overflowed int(ns)
 ])
 def test_bad_replay_options_are_one_line(tmp_path, capsys, option, value, words):
     from tugwar_ros.cli.main import main
@@ -351,3 +352,25 @@ def test_replay_waits_until_each_topic_has_matched_its_subscribers(ros_context, 
     both.destroy_node()
     replay.destroy_node()
     listener.destroy_node()
+
+
+def test_a_recorded_topic_name_ros_refuses_is_one_line(tmp_path, capsys):
+    """A channel named '/bad topic!!' in the file is data: replay refuses it in one line (rclpy raised
+    InvalidTopicNameException from create_publisher)."""
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    from tugwar_ros.cli.main import main
+    from tugwar_ros.recording import schema as mcap_schema
+    from tugwar_ros.recording.writer import McapRecordingWriter
+
+    path = tmp_path / "bad_topic.mcap"
+    writer = McapRecordingWriter(path, fsync=False)
+    schema = writer.add_schema("std_msgs/msg/Float64", "ros2msg", mcap_schema.message_definition(
+        "std_msgs/msg/Float64").encode())
+    channel = writer.add_channel("/bad topic!!", "cdr", schema, {})
+    writer.add_message(channel, 1_000_000_000, 1_000_000_000, serialize_message(Float64(data=1.0)))
+    writer.close()
+    assert main(["replay", str(path), "--delay", "0"]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "recorded topic '/bad topic!!' is not a valid ROS topic name" in error

@@ -261,3 +261,87 @@ def test_report_says_how_many_messages_were_unreadable(tmp_path, capsys):
     said = f"{result['unreadable_messages']} messages in 1 damaged chunk(s) were unreadable"
     assert len(warning) == 1 and said in warning[0]
     assert result["unreadable_messages"] <= poses + frequencies + goals - counted
+
+
+@pytest.mark.parametrize("lab_text", [
+    b"fleet: 5\n",  # not a list
+    b"fleet: [{name: [1], goal: [0, 0, 1]}]\n",  # a name that is not a string
+    b"fleet: [{name: low, goal: [0, 0, " + b"9" * 400 + b"]}]\n",  # a goal no float holds
+])
+def test_a_hostile_recorded_lab_leaves_the_report_without_its_goals(tmp_path, lab_text):
+    """The saved lab file is data: a fleet that is not a list, a name that is not a string, a goal of
+    400 digits give a report without the lab's goals, not a traceback."""
+    from tugwar_ros.report import build_report
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, publish_goals=False,
+                  attachments=lambda files: [("lab/lab.yaml", lab_text, "application/yaml")] + list(files)[1:])
+    result = build_report(path, tmp_path / "report")
+    assert all(motor["goal_m"] is None and motor["reached"] is None for motor in result["motors"].values())
+
+
+def test_a_goal_without_poses_and_an_unwritable_summary(tmp_path):
+    """A motor whose goal was recorded but no pose has no final error and no 'reached' (it crashed on
+    None <= tolerance); a summary.json that cannot be written is one line."""
+    from geometry_msgs.msg import Point, PointStamped
+    from rclpy.serialization import serialize_message
+
+    from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.report import build_report
+
+    path = tmp_path / "goal_only.mcap"
+    writer = McapRecordingWriter(path, fsync=False)
+    schema = writer.add_schema("geometry_msgs/msg/PointStamped", "ros2msg",
+                               mcap_schema.message_definition("geometry_msgs/msg/PointStamped").encode())
+    goal = writer.add_channel("/swimmers/beta/goal", "cdr", schema, {})
+    writer.add_message(goal, 1_000_000_000, 1_000_000_000, serialize_message(PointStamped(point=Point(z=1e-5))))
+    writer.close()
+    result = build_report(path, tmp_path / "report")
+    assert result["motors"]["beta"]["final_error_m"] is None and result["motors"]["beta"]["reached"] is None
+    (tmp_path / "blocked" / "summary.json").mkdir(parents=True)
+    with pytest.raises(TugwarInputError, match="cannot write .*summary.json"):
+        build_report(path, tmp_path / "blocked")
+
+
+def test_two_motor_files_of_one_name_stay_apart(tmp_path):
+    """a/m.yaml and b/m.yaml were both saved as motors/m.yaml, and the report rebuilt both motors from
+    one of them; now the second is saved under the lab's text for it and each band is its own."""
+    import yaml
+
+    from tugwar_ros.report import build_report
+
+    for folder, motor in (("a", "lab_low"), ("b", "lab_high")):
+        (tmp_path / folder).mkdir()
+        (tmp_path / folder / "m.yaml").write_text((REPO / "config" / "motors" / f"{motor}.yaml").read_text())
+    lab = yaml.safe_load(LAB.read_text())
+    lab["fleet"] = [dict(lab["fleet"][0], motor="a/m.yaml"), dict(lab["fleet"][2], motor="b/m.yaml")]
+    lab_path = tmp_path / "lab.yaml"
+    lab_path.write_text(yaml.safe_dump(lab))
+    files = mcap_metadata.lab_files(lab_path)
+    assert [name for name, _, _ in files] == ["lab/lab.yaml", "motors/m.yaml", "motors/b/m.yaml"]
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, attachments=lambda _: files)
+    bands = build_report(path, tmp_path / "report")["bands_hz"]
+    assert set(bands) == {"low", "high"} and bands["low"] != bands["high"]
+    assert max(high for _, high in bands["low"]) < min(low for low, _ in bands["high"] if low > 0)
+
+
+def test_a_fifo_or_an_overlong_name_as_the_recording_is_one_line(tmp_path, capsys):
+    """A FIFO is opened without blocking and refused (report and replay hung on it, deaf to SIGTERM);
+    a name longer than the file system takes is refused, not an OSError."""
+    import os
+    import time
+
+    from tugwar_ros.cli.main import main
+
+    fifo = tmp_path / "fifo.mcap"
+    os.mkfifo(fifo)
+    for argv, words in ((["report", str(fifo)], "not a regular file"),
+                        (["replay", str(fifo), "--delay", "0"], "not a regular file"),
+                        (["report", "x" * 300 + ".mcap"], "too long"),
+                        (["replay", "x" * 300 + ".mcap"], "too long")):
+        started = time.monotonic()
+        assert main(argv) == 2, argv
+        assert time.monotonic() - started < 30
+        error = capsys.readouterr().err
+        assert error.count("\n") == 1 and words in error, (argv, error)

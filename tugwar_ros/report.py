@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import html
 import json
+import math
 import re
 import sys
 from array import array
@@ -142,6 +143,8 @@ def lab_names(lab_text: bytes) -> list[str]:
     except TugwarInputError:
         return []
     fleet = lab.get("fleet", []) if isinstance(lab, dict) else []
+    if not isinstance(fleet, list):
+        return []
     names = [member.get("name") for member in fleet if isinstance(member, dict)]
     return [name for name in names if isinstance(name, str)] if len(names) == len(fleet) else []
 
@@ -152,16 +155,20 @@ def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
         lab = load_yaml_text(lab_text, "recorded lab file") or {}
     except TugwarInputError:
         return
-    for member in lab.get("fleet", []) if isinstance(lab, dict) else []:
-        if not isinstance(member, dict) or member.get("name") not in experiment.motors:
+    fleet = lab.get("fleet", []) if isinstance(lab, dict) else []
+    for member in fleet if isinstance(fleet, list) else []:
+        name = member.get("name") if isinstance(member, dict) else None
+        if not isinstance(name, str) or name not in experiment.motors:
             continue
-        track = experiment.motors[member["name"]]
+        track = experiment.motors[name]
         goal = member.get("goal")
         if track.goal is None and isinstance(goal, (list, tuple)) and len(goal) == 3:
             try:
-                track.goal = tuple(float(value) for value in goal)
-            except (TypeError, ValueError):
+                values = tuple(float(value) for value in goal)
+            except (TypeError, ValueError, OverflowError):  # a 400-digit integer too
                 continue
+            if all(math.isfinite(value) for value in values):
+                track.goal = values
 
 
 def recorded_selector_numbers(metadata: dict) -> dict:
@@ -208,7 +215,9 @@ def lab_from_attachments(attachments: dict):
     def motor_loader(value, where):
         if isinstance(value, str) and value.strip():
             base = PurePosixPath(value).name
-            for candidate in (base, f"{base}.yaml"):  # a path's file name, or a shipped motor's name (fig5)
+            # the lab's own text for it (recordings since motors/<value>), else, in older ones, its file
+            # name or a shipped motor's name (fig5 -> fig5.yaml)
+            for candidate in (value, base, f"{base}.yaml"):
                 if candidate in motors:
                     label = f"recorded {mcap_metadata.MOTOR_PREFIX}{candidate}"
                     return Path(candidate), motor_from_mapping(load_yaml_text(motors[candidate], label), label)
@@ -369,16 +378,20 @@ def build_report(path, out=None) -> dict:
     }
     for name, track in sorted(experiment.motors.items()):
         positions = track.position_matrix()
+        error = track.final_error()  # None without a goal or without poses
         result["motors"][name] = {
             "samples": len(track.times),
             "start_m": positions[0].tolist() if len(positions) else None,
             "final_m": positions[-1].tolist() if len(positions) else None,
             "goal_m": list(track.goal) if track.goal is not None else None,
-            "final_error_m": track.final_error(),
-            "reached": (track.final_error() <= result["goal_tolerance_m"]) if track.goal is not None else None,
+            "final_error_m": error,
+            "reached": (error <= result["goal_tolerance_m"]) if error is not None else None,
         }
-    (out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
-    (out / "index.html").write_text(_html(summary, result))
+    for name, text in (("summary.json", json.dumps(result, indent=2) + "\n"), ("index.html", _html(summary, result))):
+        try:
+            (out / name).write_text(text)
+        except OSError as error:
+            raise TugwarInputError(f"cannot write {out / name}: {error.strerror or error}") from None
     return result
 
 

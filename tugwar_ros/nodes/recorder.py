@@ -160,7 +160,7 @@ class RecorderNode(Node):
 
         # read every file to save before the recording file exists: a bad one refuses the run cleanly
         attachments = mcap_metadata.lab_files(lab_file) if lab_file else []
-        attachments += [mcap_metadata.extra_file(path) for path in extra_files]
+        attachments += mcap_metadata.extra_files(extra_files)
         self.output_path = Path(output) if output else default_output_path()
         self._writer = McapRecordingWriter(self.output_path, chunk_size=chunk_size, chunk_seconds=chunk_seconds,
                                            compression=compression, fsync=fsync,

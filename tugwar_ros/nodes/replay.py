@@ -28,6 +28,7 @@ from tugwar_ros.recording import schema as mcap_schema
 MAX_RATE = 1000.0  # playback speed factor
 MAX_CLOCK_FREQUENCY = 10000.0  # Hz of /clock
 MAX_DELAY = 3600.0  # s to wait for subscribers
+MAX_START_OFFSET = 1e9  # s (31 years) into a recording: in ns it stays an int64
 DEFAULT_DELAY = 5.0  # s: at most this long for the replayed topics to match their subscribers
 SETTLE_SECONDS = 0.2  # after matching: discovery is two-sided, let the subscribers match us back
 
@@ -64,7 +65,15 @@ class ReplayNode(Node):
             selected = list(recorded.values())
         if clock_frequency > 0:  # our /clock replaces a recorded one: two clocks would fight
             selected = [topic for topic in selected if topic.topic != "/clock"]
+        from rclpy.exceptions import InvalidTopicNameException
+        from rclpy.validate_topic_name import validate_topic_name
+
         for topic in selected:
+            try:  # a name read from the file is data: one ROS would refuse is refused here, in one line
+                validate_topic_name(topic.topic)
+            except InvalidTopicNameException:
+                raise TugwarInputError(f"{self.summary.path}: recorded topic {topic.topic[:80]!r} is not a valid "
+                                       "ROS topic name; allowed: replay the others with --topics") from None
             if topic.message_encoding != mcap_schema.MESSAGE_ENCODING:
                 raise TugwarInputError(f"{topic.topic}: message encoding {topic.message_encoding!r} cannot be "
                                        f"published (only cdr)")
@@ -211,7 +220,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def check_arguments(args) -> None:
     """One line for each bad option value (NaN, infinity, negative) before anything starts."""
     number(args.rate, "replay", "--rate", 0.0, MAX_RATE, low_open=True)
-    number(args.start_offset, "replay", "--start-offset", 0.0)
+    number(args.start_offset, "replay", "--start-offset", 0.0, MAX_START_OFFSET)
     number(args.delay, "replay", "--delay", 0.0, MAX_DELAY)
     number(args.clock or 0.0, "replay", "--clock", 0.0, MAX_CLOCK_FREQUENCY)
 

@@ -46,6 +46,8 @@ def run_metadata(domain_id: int | None = None) -> dict[str, str]:
 
 
 MAX_ATTACHMENT_BYTES = 64 << 20  # a file given with --attach: at most 64 MiB, read whole into the recording
+MAX_EXTRA_FILES = 64  # files given with --attach (metadata_files) in one recording
+MAX_EXTRA_BYTES = 128 << 20  # ... and their bytes in all: they are held in memory until written
 
 
 def lab_files(lab_path) -> list[tuple[str, bytes, str]]:
@@ -61,16 +63,50 @@ def lab_files(lab_path) -> list[tuple[str, bytes, str]]:
 
     lab_path = Path(lab_path)
     text = read_regular_file(lab_path, "lab file")
-    lab = lab_from_mapping(load_yaml_text(text, str(lab_path)), lab_path)
+    mapping = load_yaml_text(text, str(lab_path))
+    lab = lab_from_mapping(mapping, lab_path)
     files = [(LAB_PREFIX + lab_path.name, text, "application/yaml")]
-    seen = set()
-    for member in lab.fleet:
-        if member.motor_path in seen:
+    seen, names = set(), set()
+    # each motor file as motors/<its file name>; a second file of that name (a/m.yaml, b/m.yaml) as
+    # motors/<the lab's text for it>, so the two stay apart and the report finds each by its entry
+    for member, entry in zip(lab.fleet, mapping["fleet"]):
+        value = entry["motor"]
+        if value in seen:
             continue
-        seen.add(member.motor_path)
+        seen.add(value)
         data = read_regular_file(member.motor_path, "motor file")
         motor_from_mapping(load_yaml_text(data, str(member.motor_path)), str(member.motor_path))
-        files.append((MOTOR_PREFIX + member.motor_path.name, data, "application/yaml"))
+        name = MOTOR_PREFIX + member.motor_path.name
+        if name in names:
+            name = MOTOR_PREFIX + value
+        names.add(name)
+        files.append((name, data, "application/yaml"))
+    return files
+
+
+def extra_files(paths) -> list[tuple[str, bytes, str]]:
+    """:func:`extra_file` of each of ``paths``, a path given twice once, within MAX_EXTRA_FILES files
+    and MAX_EXTRA_BYTES in all (checked before the recording exists); two files of one name
+    (a/notes.txt, b/notes.txt) as files/notes.txt and files/notes-2.txt."""
+    from tugwar_ros.errors import TugwarInputError
+
+    unique = list(dict.fromkeys(str(path) for path in paths))
+    if len(unique) > MAX_EXTRA_FILES:
+        raise TugwarInputError(f"{len(unique)} files to attach; allowed: at most {MAX_EXTRA_FILES}")
+    files, total, names = [], 0, set()
+    for path in unique:
+        name, data, media_type = extra_file(path)
+        total += len(data)
+        if total > MAX_EXTRA_BYTES:
+            raise TugwarInputError(f"files to attach: more than {MAX_EXTRA_BYTES >> 20} MiB in all (at {path}); "
+                                   f"allowed: at most {MAX_EXTRA_BYTES >> 20} MiB")
+        stem, dot, suffix = name.rpartition(".") if "." in name[len(FILE_PREFIX):] else (name, "", "")
+        count = 1
+        while name in names:
+            count += 1
+            name = f"{stem}-{count}{dot}{suffix}"
+        names.add(name)
+        files.append((name, data, media_type))
     return files
 
 

@@ -9,6 +9,7 @@ Messages are streamed chunk by chunk (the ``mcap`` SeekingReader), never loaded 
 from __future__ import annotations
 
 import io
+import os
 import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ from pathlib import Path
 from typing import NamedTuple
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.schema import checked_path, open_regular_file
 from tugwar_ros.recording.writer import MAGIC
 
 FOOTER_RECORD_SIZE = 1 + 8 + 20
@@ -79,15 +81,13 @@ class RecordedMessage(NamedTuple):
 
 
 def check_file(path) -> Path:
-    """Refuse a missing file, a directory, a non-MCAP file and a truncated MCAP file."""
-    path = Path(path)
-    if not path.exists():
-        raise TugwarInputError(f"{path}: no such file")
-    if path.is_dir():
-        raise TugwarInputError(f"{path}: is a directory, not an .mcap file")
+    """Refuse a missing file, a directory, a FIFO or device (opened without blocking: it never
+    hangs), a non-MCAP file and a truncated MCAP file."""
+    path = checked_path(path, "recording")
+    stream = os.fdopen(open_regular_file(path, "file (an .mcap recording)"), "rb")
     try:
-        size = path.stat().st_size
-        with open(path, "rb") as stream:
+        with stream:
+            size = os.fstat(stream.fileno()).st_size
             head = stream.read(len(MAGIC))
             if head != MAGIC:
                 raise TugwarInputError(f"{path}: not an MCAP file (it does not start with the MCAP magic bytes)")
@@ -288,6 +288,14 @@ def read_metadata(path) -> dict[str, dict[str, str]]:
 
 
 def read_attachments(path) -> dict[str, bytes]:
-    """Every Attachment by name: the lab file, the motor files and anything else saved."""
-    return _read_records(path, "attachment",
-                         lambda reader: {record.name: bytes(record.data) for record in reader.iter_attachments()})
+    """Every Attachment by name: the lab file, the motor files and anything else saved.  A name that
+    two attachments share is left out (which of them is meant cannot be told)."""
+    def collect(reader) -> dict[str, bytes]:
+        found, shared = {}, set()
+        for record in reader.iter_attachments():
+            if record.name in found:
+                shared.add(record.name)
+            found[record.name] = bytes(record.data)
+        return {name: data for name, data in found.items() if name not in shared}
+
+    return _read_records(path, "attachment", collect)

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.schema import checked_path
 from tugwar_ros.recording import rosbag2
 from tugwar_ros.recording.writer import MAGIC
 
@@ -274,7 +275,7 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
     """
     from tugwar_ros.recording.writer import McapRecordingWriter
 
-    source, destination = Path(source), Path(destination)
+    source, destination = checked_path(source, "recording"), checked_path(destination, "output")
     _check_paths(source, destination, force)
     with open(source, "rb") as stream:
         size = os.fstat(stream.fileno()).st_size
@@ -284,8 +285,12 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
         if size <= len(MAGIC):
             raise TugwarInputError(f"{source}: nothing to recover (an MCAP file of {size} bytes)")
         data = mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ)
-    descriptor, temporary_name = tempfile.mkstemp(prefix=f".{destination.name}.", suffix=".partial",
-                                                  dir=destination.parent)
+    try:  # beside the output (renamed onto it at the end); a short prefix keeps its name legal
+        descriptor, temporary_name = tempfile.mkstemp(prefix=f".{destination.name[:64]}.", suffix=".partial",
+                                                      dir=destination.parent)
+    except OSError as error:
+        raise TugwarInputError(f"{destination}: cannot write ({error.strerror or error}); allowed: a path in a "
+                               "writable directory") from None
     os.close(descriptor)
     temporary = Path(temporary_name)
     writer = None

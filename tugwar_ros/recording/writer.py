@@ -287,6 +287,14 @@ class McapRecordingWriter:
         chunk_bytes = builder.end()
         chunk_offset = self.bytes_written
         self._write(chunk_bytes)
+        # the chunk is in the file from here on (a failed index write after it leaves it there, and
+        # tugwar recover restores it): its messages count
+        if self._message_count == 0:
+            self._start_time, self._end_time = chunk.start_time, chunk.end_time
+        else:
+            self._start_time = min(self._start_time, chunk.start_time)
+            self._end_time = max(self._end_time, chunk.end_time)
+        self._message_count += chunk.count
         index_start = self.bytes_written
         offsets = {}
         pieces = []
@@ -307,12 +315,6 @@ class McapRecordingWriter:
             chunk_start_offset=chunk_offset, chunk_length=len(chunk_bytes),
             message_index_offsets=offsets, message_index_length=len(index_bytes),
             compression=self.compression, compressed_size=len(compressed), uncompressed_size=len(records)))
-        if self._message_count == 0:
-            self._start_time, self._end_time = chunk.start_time, chunk.end_time
-        else:
-            self._start_time = min(self._start_time, chunk.start_time)
-            self._end_time = max(self._end_time, chunk.end_time)
-        self._message_count += chunk.count
         self._sync()
 
     # -- metadata and attachments ----------------------------------------------------------------
