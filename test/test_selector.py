@@ -327,3 +327,64 @@ def test_poses_older_than_max_pose_age_are_not_decided_on(ros_context, lab):
         assert selector.decision_time == pytest.approx(old, abs=1e-6) and selector.stale_poses == 1
     finally:
         selector.destroy_node()
+
+
+def test_a_backlog_behind_a_stale_pose_is_skipped_to_its_newest_at_once(ros_context, lab):
+    """Over real DDS: 300 stale poses wait in the selector's queue ahead of a fresh one (a lagging
+    executor). Worked off one callback each, a backlog as fast as new poses arrive never ended (a
+    lab run sat 33 s behind for good, every pose skipped); the first stale one now takes the whole
+    queue and the fresh pose is decided on within a few callbacks."""
+    import time
+
+    from geometry_msgs.msg import PoseArray
+    from rclpy.qos import QoSProfile
+    from sensor_msgs.msg import JointState
+
+    selector = Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("max_pose_age", value=5.0)])
+    sender = Node("backlog_sender", context=ros_context)
+    publisher = sender.create_publisher(PoseArray, "swimmers/poses", QoSProfile(depth=1000))
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(selector)
+    try:
+        selector.on_field(JointState(name=["field"], position=[0.0], velocity=[0.0], effort=[lab.reference_field]))
+        assert spin_until(executor, lambda: publisher.get_subscription_count() > 0, 5.0)
+        now = selector.clock_seconds()
+        for k in range(300):
+            publisher.publish(start_poses(lab, int(round((now - 30.0 + 0.001 * k) * 1e9))))
+        fresh = selector.clock_seconds()
+        publisher.publish(start_poses(lab, int(round(fresh * 1e9))))
+        time.sleep(1.0)  # delivered into the reader's queue (loopback), nothing taken yet
+        callbacks = 0
+        while selector.decision_time is None and callbacks < 20:
+            executor.spin_once(timeout_sec=0.5)
+            callbacks += 1
+        assert selector.decision_time == pytest.approx(fresh, abs=1e-6), (callbacks, selector.stale_poses)
+        assert callbacks <= 5 and selector.stale_poses >= 290
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        sender.destroy_node()
+        selector.destroy_node()
+
+
+def test_the_heartbeat_rests_the_field_when_no_fresh_poses_are_decided_on(ros_context, lab):
+    """A selector that decided and then hears only stale poses (or none) stops repeating its moving
+    command after POSE_SILENCE s of its clock and rests the field, saying so once."""
+    from sensor_msgs.msg import JointState
+
+    from tugwar_ros.nodes.selector import POSE_SILENCE
+
+    selector = Selector(lab=lab, context=ros_context)
+    sent = []
+    selector.publish = lambda command: (sent.append(command), setattr(selector, "last_publish", -math.inf))
+    try:
+        selector.on_field(JointState(name=["field"], position=[0.0], velocity=[0.0], effort=[lab.reference_field]))
+        selector.field_since = -math.inf  # known (unstamped field states count from arrival)
+        selector.on_poses(start_poses(lab, int(round((selector.clock_seconds() - 0.01) * 1e9))))
+        assert selector.step is not None and selector.planner.command != selector.planner.rest
+        selector.heartbeat()
+        assert sent[-1] == selector.planner.command and not selector.resting_for_poses
+        selector.last_decision_clock = selector.clock_seconds() - POSE_SILENCE - 0.5
+        selector.heartbeat()
+        assert sent[-1] == selector.planner.rest and selector.resting_for_poses
+    finally:
+        selector.destroy_node()

@@ -21,6 +21,7 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseArray
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -43,6 +44,7 @@ from tugwar_ros.nodes.stamps import header_seconds
 
 DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
+POSE_SILENCE = 2.0  # s of this node's clock without a decision after which the heartbeat rests the field
 NOT_ON_THIS_CLOCK = 60.0  # s: poses older than this by the node's clock are not stamped on it (a replay
 #                           without /clock): max_pose_age does not apply to them
 SPECS = (
@@ -127,7 +129,10 @@ class Selector(Node):
         self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
         # deep queues: a stalled executor catches up on every pose instead of losing some, so the
         # decisions stay a function of the pose stream (a replay of the run makes the same ones)
-        self.create_subscription(PoseArray, "swimmers/poses", self.on_poses, INPUT_QUEUE_DEPTH)
+        self.pose_subscription = self.create_subscription(PoseArray, "swimmers/poses", self.on_poses,
+                                                          INPUT_QUEUE_DEPTH)
+        self.last_decision_clock = None  # this node's clock at the last decision (s)
+        self.resting_for_poses = False  # the heartbeat rests the field: no fresh poses were decided on
         self.create_subscription(JointState, "field/state", self.on_field, INPUT_QUEUE_DEPTH)
         for row, name in enumerate(self.names):
             self.create_subscription(PointStamped, f"swimmers/{name}/goal",
@@ -220,16 +225,42 @@ class Selector(Node):
             if self.field_since is not None and self.field_since > stamp:
                 self.field_since = None  # a field stamped after these poses: known again from the next one
         slot = math.floor(stamp * self.config["control_rate"] + 1e-6)
-        if slot != self.decision_slot and not self.stale(stamp):  # the first poses of this slot: decide on them
-            self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival
-            self.tick()
+        if slot == self.decision_slot:
+            return
+        if self.stale(stamp):
+            newest = self.newest_waiting_poses()  # the backlog behind it is older still: skip to its end
+            if newest is not None:
+                self.on_poses(newest)
+            return
+        self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival  # decide on them
+        self.tick()
+
+    def newest_waiting_poses(self) -> PoseArray | None:
+        """Take every swimmers/poses message waiting in the subscription's queue and return the newest
+        (None if none waits); the others count as skipped.  A deep queue behind a stale pose holds
+        only staler ones: worked off one callback at a time it kept a selector 33 s (its 1000 poses)
+        behind its clock for good, every pose skipped, while new ones arrived as fast as it took them."""
+        newest = None
+        try:
+            with self.pose_subscription.handle:
+                for _ in range(INPUT_QUEUE_DEPTH):
+                    taken = self.pose_subscription.handle.take_message(PoseArray, False)
+                    if taken is None:
+                        break
+                    if newest is not None:
+                        self.stale_poses += 1
+                    newest = taken[0]
+        except InvalidHandle:  # destroyed: shutting down
+            return None
+        return newest
 
     def stale(self, stamp: float) -> bool:
         """Poses older than ``max_pose_age`` by this node's clock are not decided on: a selector that
         lags its clock (sim time faster than it keeps up with, on a busy machine) would command the
         field seconds late, and learn motion under frequencies the field had not yet taken (a run
         of docs/lab.md's recipe at x20 lagged by 4-7 s of sim time and did not place the fleet).
-        It decides on the first fresh poses instead; the deep queue is worked off meanwhile."""
+        It decides on the first fresh poses instead: ``on_poses`` skips the queue behind a stale one to
+        its newest (``newest_waiting_poses``)."""
         age, limit = self.clock_seconds() - stamp, self.config["max_pose_age"]
         if not 0 < limit < age < NOT_ON_THIS_CLOCK:
             return False
@@ -299,20 +330,34 @@ class Selector(Node):
             self.publish(self.planner.rest if self.planner.model_table is not None else 0.0)
             return
         self.step = self.planner.step(self.positions @ self.axis, self.decision_time, self.amplitude)
+        self.last_decision_clock = self.clock_seconds()
+        if self.resting_for_poses:
+            self.resting_for_poses = False
+            self.get_logger().info("deciding on fresh poses again")
         self.write_log(self.step.log)
         self.publish(self.step.frequency)
 
     def heartbeat(self) -> None:
         """Repeat the command when no poses arrived to decide on, so the field generator's
         ``command_timeout`` interlock only trips when the selector itself is gone; follow the field
-        amplitude (Omega_B is linear in B, Eq 15) between poses too."""
+        amplitude (Omega_B is linear in B, Eq 15) between poses too.  After POSE_SILENCE s of its
+        clock with no decision (no poses, or only stale ones) it rests the field instead: a command
+        repeated for ever with no feedback had run motors millimetres off."""
         if self.amplitude is not None:
             log = []
             self.planner.ensure_table(self.amplitude, log)
             self.write_log(log)
-        if 0.0 <= self.clock_seconds() - self.last_publish < 1.5 / self.config["control_rate"]:
+        now = self.clock_seconds()
+        silent = (self.last_decision_clock is not None and self.planner.mode is not Mode.WAITING
+                  and now - self.last_decision_clock > max(POSE_SILENCE, 3.0 / self.config["control_rate"]))
+        if silent and not self.resting_for_poses:
+            self.resting_for_poses = True
+            self.get_logger().warning(f"no fresh poses decided on for {now - self.last_decision_clock:.3g} s: resting "
+                                      f"the field at {self.planner.rest:g} Hz until they come")
+        if 0.0 <= now - self.last_publish < 1.5 / self.config["control_rate"]:
             return
-        self.publish(self.planner.command if self.step is not None else self.planner.rest)
+        resting = silent or self.step is None
+        self.publish(self.planner.rest if resting else self.planner.command)
 
     def write_log(self, lines) -> None:
         logger = self.get_logger()
