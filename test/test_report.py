@@ -152,27 +152,32 @@ def test_report_without_the_motor_files_says_why_it_has_no_bands(tmp_path, capsy
 
 
 def test_bands_are_the_selectors_own_whatever_frequencies_the_run_visited(tmp_path):
-    """A run that never left 0.5-1.5 Hz still shows every motor's band: the report rebuilds the
-    selector's table from its recorded max_frequency, frequency_resolution and min_selectivity."""
-    from tugwar_ros.control.tables import (
-        DEFAULT_FREQUENCY_RESOLUTION,
-        DEFAULT_MAX_FREQUENCY,
-        DEFAULT_MIN_SELECTIVITY,
-        operating_band,
-        velocity_table,
-    )
-    from tugwar_ros.io.lab_file import load_lab
+    """A run that never left 0.5-1.5 Hz still shows every motor's band, and it is the band the
+    selector itself logs at start: the report rebuilds its robust table from the recorded
+    max_frequency, frequency_resolution, min_selectivity, robustness and model (it had left out
+    the robustness: 1.02-2.80 Hz against the selector's 1.08-2.66 Hz)."""
+    from tugwar_ros.control import Planner, Settings
+    from tugwar_ros.control.tables import operating_band
+    from tugwar_ros.io.lab_file import lab_fleet_model, load_lab
     from tugwar_ros.report import build_report
 
     lab = load_lab(LAB)
     slow = tmp_path / "slow.mcap"
     write_lab_run(slow, seconds=1.0, staircase=(1.5, 0.5))
     bands = build_report(slow, tmp_path / "slow")["bands_hz"]
-    table = velocity_table(lab.motors, lab.characteristic_frequency, lab.length_scale, lab.reference_field,
-                           DEFAULT_MAX_FREQUENCY, DEFAULT_FREQUENCY_RESOLUTION)
-    for row, name in enumerate(lab.names):
-        low, high, _ = operating_band(table, row, DEFAULT_MIN_SELECTIVITY)
-        assert bands[name] == [(-high, -low), (low, high)]
+    for robustness, report in ((Settings().robustness, bands), (0.0, None)):
+        planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, Settings(robustness=robustness))
+        log = []
+        planner.ensure_table(lab.reference_field, log)
+        if report is None:
+            unrobust = tmp_path / "unrobust.mcap"
+            write_lab_run(unrobust, seconds=1.0, staircase=(1.5, 0.5), selector_parameters={"robustness": "0.0"})
+            report = build_report(unrobust, tmp_path / "unrobust")["bands_hz"]
+        for row, name in enumerate(lab.names):
+            low, high, _ = operating_band(planner.table, row, planner.settings.min_selectivity)
+            assert report[name] == [(-high, -low), (low, high)], (robustness, name)
+            assert f"{name} {low:.2f}-{high:.2f} Hz" in log[0][1]  # what the selector logs
+    assert bands["low"] != report["low"]  # the robustness window narrows the band
     assert max(high for _, high in bands["high"]) > 5.0  # far above anything the run commanded
 
     narrow = tmp_path / "narrow.mcap"  # a selector told to stay below 4 Hz: 'high' has no band there
@@ -345,3 +350,35 @@ def test_a_fifo_or_an_overlong_name_as_the_recording_is_one_line(tmp_path, capsy
         assert time.monotonic() - started < 30
         error = capsys.readouterr().err
         assert error.count("\n") == 1 and words in error, (argv, error)
+
+
+def test_non_finite_numbers_in_a_recording_are_left_out_and_counted(tmp_path, capsys):
+    """A goal with x = NaN and a pose at infinity are left out (counted, said on stderr): summary.json
+    stays strict JSON (it held "final_error_m": NaN)."""
+    from geometry_msgs.msg import Point, PointStamped, Pose, PoseStamped
+    from rclpy.serialization import serialize_message
+
+    from tugwar_ros.report import build_report
+
+    path = tmp_path / "nan.mcap"
+    writer = McapRecordingWriter(path, fsync=False)
+
+    def channel(topic, type_name):
+        schema = writer.add_schema(type_name, "ros2msg", mcap_schema.message_definition(type_name).encode())
+        return writer.add_channel(topic, "cdr", schema, {})
+
+    goal, pose = channel("/swimmers/a/goal", "geometry_msgs/msg/PointStamped"), channel(
+        "/swimmers/a/pose", "geometry_msgs/msg/PoseStamped")
+    writer.add_message(goal, 1_000_000_000, 1_000_000_000, serialize_message(PointStamped(point=Point(x=float("nan")))))
+    writer.add_message(goal, 1_000_000_001, 1_000_000_001, serialize_message(PointStamped(point=Point(z=1e-5))))
+    for k in range(5):
+        z = float("inf") if k == 4 else 2e-6 * k
+        t = 1_000_000_000 + 10_000_000 * (k + 1)
+        writer.add_message(pose, t, t, serialize_message(PoseStamped(pose=Pose(position=Point(z=z)))))
+    writer.close()
+    result = build_report(path, tmp_path / "report")
+    assert result["non_finite_messages"] == 2 and result["motors"]["a"]["samples"] == 4
+    assert result["motors"]["a"]["final_error_m"] == pytest.approx(1e-5 - 6e-6)
+    json.loads((tmp_path / "report" / "summary.json").read_text(),
+               parse_constant=lambda name: pytest.fail(f"summary.json holds {name}"))
+    assert "left out 2 messages with a NaN or infinite frequency, position or goal" in capsys.readouterr().err

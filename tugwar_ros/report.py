@@ -67,6 +67,7 @@ class Experiment:
     unreadable: mcap_reader.ReadDamage = field(default_factory=mcap_reader.ReadDamage)  # damaged chunks skipped
     source: str = ""  # where the trajectories come from (SOURCES)
     foreign_poses: int = 0  # pose arrays whose length does not match the fleet
+    non_finite: int = 0  # frequencies, poses and goals with a NaN or infinite number, left out
 
 
 def _track(experiment: Experiment, name: str) -> MotorTrack:
@@ -108,23 +109,34 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary, names=()) -> Ex
                                    f"({type(error).__name__})") from None
         seconds = (message.log_time - start) / 1e9
         if kind == "frequency":
-            experiment.frequency_times.append(seconds)
-            experiment.frequencies.append(decoded.data)
+            values = (decoded.data,)
         elif kind == "pose":
-            track = sources["pose"].setdefault(name, MotorTrack(name))
             position = decoded.pose.position
-            track.times.append(seconds)
-            track.positions.extend((position.x, position.y, position.z))
+            values = (position.x, position.y, position.z)
         elif kind == "array":
             if len(decoded.poses) != len(names):
                 experiment.foreign_poses += 1
                 continue
-            for motor, pose in zip(names, decoded.poses):
+            values = tuple(v for pose in decoded.poses for v in (pose.position.x, pose.position.y, pose.position.z))
+        else:
+            values = (decoded.point.x, decoded.point.y, decoded.point.z)
+        if not all(math.isfinite(value) for value in values):  # the summary stays valid JSON, the plots finite
+            experiment.non_finite += 1
+            continue
+        if kind == "frequency":
+            experiment.frequency_times.append(seconds)
+            experiment.frequencies.append(decoded.data)
+        elif kind == "pose":
+            track = sources["pose"].setdefault(name, MotorTrack(name))
+            track.times.append(seconds)
+            track.positions.extend(values)
+        elif kind == "array":
+            for row, motor in enumerate(names):
                 track = sources[name].setdefault(motor, MotorTrack(motor))
                 track.times.append(seconds)
-                track.positions.extend((pose.position.x, pose.position.y, pose.position.z))
+                track.positions.extend(values[3 * row:3 * row + 3])
         else:
-            _track(experiment, name).goal = (decoded.point.x, decoded.point.y, decoded.point.z)
+            _track(experiment, name).goal = values
     for key in SOURCES:  # the truth where recorded, else what was measured
         if sources[key]:
             goals = {name: track.goal for name, track in experiment.motors.items()}
@@ -171,30 +183,51 @@ def apply_lab_goals(experiment: Experiment, lab_text: bytes) -> None:
                 track.goal = values
 
 
-def recorded_selector_numbers(metadata: dict) -> dict:
-    """The selector's recorded parameters that parse as finite numbers > 0 (empty if none was recorded)."""
-    numbers = {}
-    for name, values in metadata.items():
+def recorded_selector_values(metadata: dict) -> dict:
+    """The selector's recorded parameters as parsed YAML values (empty if none was recorded)."""
+    values = {}
+    for name, texts in metadata.items():
         if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/") and name.rsplit("/", 1)[-1] == "selector":
-            for key, text in values.items():
+            for key, text in texts.items():
                 try:
-                    value = float(load_yaml_text(text, "recorded parameter"))
-                except (TypeError, ValueError, OverflowError, TugwarInputError):
+                    values[key] = load_yaml_text(text, "recorded parameter")
+                except TugwarInputError:
                     continue
-                if np.isfinite(value) and value > 0:
-                    numbers[key] = value
+    return values
+
+
+def recorded_selector_numbers(metadata: dict, zero_allowed=("robustness",)) -> dict:
+    """The selector's recorded parameters that parse as finite numbers > 0 (>= 0 for those in
+    ``zero_allowed``); empty if none was recorded."""
+    numbers = {}
+    for key, raw in recorded_selector_values(metadata).items():
+        if isinstance(raw, bool):
+            continue
+        try:
+            value = float(raw)
+        except (TypeError, ValueError, OverflowError):
+            continue
+        if np.isfinite(value) and (value > 0 or (value == 0 and key in zero_allowed)):
+            numbers[key] = value
     return numbers
 
 
 def selector_band_settings(metadata: dict) -> dict:
     """The selector parameters that fix its operating bands, as recorded (its defaults where the
     recording holds no selector, or a value does not parse as a number)."""
+    from tugwar_ros.control import Settings
     from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY
+    from tugwar_ros.model import MODELS
 
+    defaults = Settings()
     settings = {"max_frequency": DEFAULT_MAX_FREQUENCY, "frequency_resolution": DEFAULT_FREQUENCY_RESOLUTION,
-                "min_selectivity": DEFAULT_MIN_SELECTIVITY}
+                "min_selectivity": DEFAULT_MIN_SELECTIVITY, "robustness": defaults.robustness}
     recorded = recorded_selector_numbers(metadata)
-    return {key: recorded.get(key, default) for key, default in settings.items()}
+    result = {key: recorded.get(key, default) for key, default in settings.items()}
+    model = recorded_selector_values(metadata).get("model")
+    result["model"] = model if isinstance(model, str) and model in MODELS else defaults.model
+    result["robustness"] = min(result["robustness"], 0.5)  # the selector's own range
+    return result
 
 
 def lab_from_attachments(attachments: dict):
@@ -236,11 +269,12 @@ def goal_tolerance(metadata: dict) -> float:
 
 
 def operating_bands(attachments: dict, names, max_frequency: float, frequency_resolution: float,
-                    min_selectivity: float) -> dict:
-    """Per fleet member: its operating band (Hz, both senses of rotation) as the selector sees it
-    (:func:`tugwar_ros.control.tables.operating_band`, the widest run with selectivity >=
-    min_selectivity in a table up to max_frequency), from the lab and motor files saved in the recording."""
-    from tugwar_ros.control.tables import check_table_size, operating_band, velocity_table
+                    min_selectivity: float, robustness: float = 0.0, model: str = "decoupled") -> dict:
+    """Per fleet member: its operating band (Hz, both senses of rotation) as the selector logs it at
+    start (:func:`tugwar_ros.control.tables.operating_band`, the widest run with selectivity >=
+    min_selectivity in its ``model``'s table up to max_frequency, robust to +-``robustness`` x F),
+    from the lab and motor files saved in the recording."""
+    from tugwar_ros.control.tables import check_table_size, operating_band, robust_table, velocity_table
 
     lab = lab_from_attachments(attachments)
     if lab is None or len(lab.fleet) < 2:
@@ -249,8 +283,8 @@ def operating_bands(attachments: dict, names, max_frequency: float, frequency_re
         check_table_size(max_frequency, frequency_resolution, len(lab.fleet))
     except TugwarInputError as error:
         raise TugwarInputError(f"the recorded selector settings: {error}") from None
-    table = velocity_table(lab.motors, lab.characteristic_frequency, lab.length_scale, lab.reference_field,
-                           max_frequency, frequency_resolution)
+    table = robust_table(velocity_table(lab.motors, lab.characteristic_frequency, lab.length_scale,
+                                        lab.reference_field, max_frequency, frequency_resolution, model), robustness)
     bands = {}
     for row, name in enumerate(lab.names):
         low, high, _ = operating_band(table, row, min_selectivity)
@@ -352,6 +386,9 @@ def build_report(path, out=None) -> dict:
         except TugwarInputError as error:  # the saved lab no longer loads: report without bands, say why
             print(f"tugwar report: warning: no operating bands: {error}", file=sys.stderr)
             experiment.bands = {}
+    if experiment.non_finite:
+        print(f"tugwar report: warning: left out {experiment.non_finite} messages with a NaN or infinite frequency, "
+              "position or goal", file=sys.stderr)
     if experiment.unreadable:
         print(f"tugwar report: warning: {experiment.unreadable.describe()} (the report shows the rest; "
               f"`tugwar recover` rewrites the file from its intact chunks)", file=sys.stderr)
@@ -374,6 +411,7 @@ def build_report(path, out=None) -> dict:
         "images": [image.name for image in images],
         "positions_source": experiment.source,
         "foreign_poses": experiment.foreign_poses,
+        "non_finite_messages": experiment.non_finite,
         "goal_tolerance_m": goal_tolerance(metadata),
     }
     for name, track in sorted(experiment.motors.items()):
@@ -387,7 +425,8 @@ def build_report(path, out=None) -> dict:
             "final_error_m": error,
             "reached": (error <= result["goal_tolerance_m"]) if error is not None else None,
         }
-    for name, text in (("summary.json", json.dumps(result, indent=2) + "\n"), ("index.html", _html(summary, result))):
+    summary_json = json.dumps(result, indent=2, allow_nan=False) + "\n"  # strict JSON: no NaN from a recording
+    for name, text in (("summary.json", summary_json), ("index.html", _html(summary, result))):
         try:
             (out / name).write_text(text)
         except OSError as error:
