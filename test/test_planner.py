@@ -234,6 +234,59 @@ def test_learner_recovers_a_fabricated_motors_deviation_from_its_segments():
     assert not corrected[:, [0, 1, 4]].any()  # the other sense, and beyond the window
 
 
+def test_a_large_fleet_is_fitted_in_blocks_of_bounded_memory_to_the_same_result(monkeypatch):
+    """Motors are fitted independently: in blocks (FIT_CELLS) the fit of 24 motors gives what one block
+    gives, and 60 motors with 1500 segments fit within a bounded peak (100 motors took 320 MB)."""
+    import tracemalloc
+
+    from tugwar_ros.control import learning
+
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    rng = np.random.default_rng(11)
+
+    def fed(copies, segments):
+        coefficients = motor_coefficients(list(lab.motors) * copies)
+        learner = FleetLearner(coefficients, lab.length_scale)
+        count = coefficients.propulsion.shape[0]
+        for frequency in rng.uniform(-12, 12, segments):
+            learner.observe(frequency, lab.characteristic_frequency, 1.0, rng.normal(0, 1e-6, count))
+        return learner
+
+    learner = fed(8, 200)
+    monkeypatch.setattr(learning, "FIT_CELLS", 10**12)
+    learner.fit()
+    whole = learner.helix_scale.copy(), learner.propulsion.copy()
+    monkeypatch.setattr(learning, "FIT_CELLS", 31 * 200 * 3 * 5)  # blocks of 5 motors
+    learner.fit()
+    np.testing.assert_array_equal(learner.helix_scale, whole[0])
+    np.testing.assert_allclose(learner.propulsion, whole[1], rtol=1e-12, atol=1e-15)
+    monkeypatch.undo()
+    learner = fed(20, learning.MAX_SEGMENTS)
+    tracemalloc.start()
+    try:
+        learner.fit()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 200e6, peak
+
+
+def test_settings_out_of_their_ranges_are_refused_in_one_line():
+    """The planner's own ranges (the selector node's parameters take them): control_rate 0 divided by
+    zero, a negative resolution built a 5-point table, a NaN tolerance could never be met."""
+    for name, value in (("control_rate", 0.0), ("frequency_resolution", -0.02), ("goal_tolerance", math.nan),
+                        ("settle_time", -1.0), ("max_passes", 0)):
+        with pytest.raises(TugwarInputError, match=f"{name} = .* is out of range; allowed: "):
+            Settings(**{name: value})
+    from tugwar_ros.control.planner import LIMITS
+
+    pytest.importorskip("rclpy")  # the node's specs: the rest of this file needs no ROS
+    from tugwar_ros.nodes.selector import SPECS
+
+    specs = {spec.name: spec for spec in SPECS}
+    assert all((specs[name].low, specs[name].high) == limits for name, limits in LIMITS.items())
+
+
 def test_a_motor_beyond_the_searched_scales_is_said_so_once():
     """Segments of a fleet whose 'low' steps out at 1.3x its design (beyond the learner's search,
     x0.85-x1.15): its fitted scales sit on the edge, and the planner says so once, naming that motor

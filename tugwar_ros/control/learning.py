@@ -34,7 +34,8 @@ from tugwar_ros.model.coefficients import MotorCoefficients
 
 TWO_PI = 2.0 * math.pi
 SCALES = np.linspace(0.85, 1.15, 31)  # step-out frequency scales searched
-MAX_SEGMENTS = 1500  # observations kept (the oldest are dropped): bounds the fit to ~10 MB
+MAX_SEGMENTS = 1500  # observations kept (the oldest are dropped)
+FIT_CELLS = 1_500_000  # (scale, segment, motor, helix) cells the fit holds at once: ~12 MB an array
 
 
 class FleetLearner:
@@ -130,29 +131,40 @@ class FleetLearner:
             self.helix_scale = self.pick(candidates)
 
     def pick(self, candidates: np.ndarray) -> np.ndarray:
-        """The cheapest of candidate scales (S, M, N) per motor, (M, N); its A' become ``propulsion``."""
-        solution, cost = self.solve(candidates)
-        best, rows = np.argmin(cost, axis=0), np.arange(self.design.shape[0])
-        self.propulsion = solution[best, rows]
-        return candidates[best, rows]
+        """The cheapest of candidate scales (S, M, N) per motor, (M, N); its A' become ``propulsion``.
+        Motors are fitted independently, in blocks whose (S, K, block, N) arrays stay within
+        FIT_CELLS: a fleet of any size fits in bounded memory (100 motors took 320 MB at once)."""
+        count, width = self.design.shape
+        block = max(1, FIT_CELLS // max(1, candidates.shape[0] * max(self.count, 1) * width))
+        picked, propulsion = np.empty_like(self.critical), np.empty_like(self.design)
+        for first in range(0, count, block):
+            rows = slice(first, min(first + block, count))
+            solution, cost = self.solve(candidates[:, rows], rows)
+            best, index = np.argmin(cost, axis=0), np.arange(rows.stop - rows.start)
+            propulsion[rows] = solution[best, index]
+            picked[rows] = candidates[:, rows][best, index]
+        self.propulsion = propulsion
+        return picked
 
-    def solve(self, scales: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """For candidate step-out scales (S, M, N): the ridge least-squares A' (S, M, N) and each
-        candidate's cost (S, M): residual, prior on A', prior on the scales (mean over helices)."""
+    def solve(self, scales: np.ndarray, rows: slice = slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """For candidate step-out scales (S, M', N) of the motors ``rows``: the ridge least-squares A'
+        (S, M', N) and each candidate's cost (S, M'): residual, prior on A', prior on the scales
+        (mean over helices)."""
         f = self.nondimensional  # (K,)
-        critical = scales * self.critical[None]  # (S, M, N)
-        rates = mean_rotation_rate(f[None, :, None, None], critical[:, None])  # (S, K, M, N)
-        basis = rates * self.speed_unit[None, :, None, None] * self.mask[None, None]
-        y = self.displacement  # (K, M)
+        mask, design = self.mask[rows], self.design[rows]
+        critical = scales * self.critical[rows][None]  # (S, M', N)
+        rates = mean_rotation_rate(f[None, :, None, None], critical[:, None])  # (S, K, M', N)
+        basis = rates * self.speed_unit[None, :, None, None] * mask[None, None]
+        y = self.displacement[:, rows]  # (K, M')
         weight = (self.position_noise / self.prior_spread) ** 2  # ridge toward the design
-        normal = np.einsum("skmi,skmj->smij", basis, basis) + weight * np.eye(self.design.shape[1])
-        normal += np.eye(self.design.shape[1]) * (~self.mask)[None, :, :, None]  # padded helices: identity
-        right = np.einsum("skmi,km->smi", basis, y) + weight * self.design[None]
-        solution = np.linalg.solve(normal, right[..., None])[..., 0]  # (S, M, N)
+        normal = np.einsum("skmi,skmj->smij", basis, basis) + weight * np.eye(design.shape[1])
+        normal += np.eye(design.shape[1]) * (~mask)[None, :, :, None]  # padded helices: identity
+        right = np.einsum("skmi,km->smi", basis, y) + weight * design[None]
+        solution = np.linalg.solve(normal, right[..., None])[..., 0]  # (S, M', N)
         predicted = np.einsum("skmn,smn->skm", basis, solution)
-        cost = ((predicted - y[None]) ** 2).sum(axis=1) + weight * ((solution - self.design[None]) ** 2).sum(axis=2)
-        cost += ((self.position_noise * (scales - 1.0) / self.scale_spread) ** 2 * self.mask[None]).sum(axis=2) / (
-            self.mask.sum(axis=1)[None])
+        cost = ((predicted - y[None]) ** 2).sum(axis=1) + weight * ((solution - design[None]) ** 2).sum(axis=2)
+        cost += ((self.position_noise * (scales - 1.0) / self.scale_spread) ** 2 * mask[None]).sum(axis=2) / (
+            mask.sum(axis=1)[None])
         return solution, cost
 
     def at_search_edge(self) -> np.ndarray:

@@ -77,6 +77,33 @@ STRATEGIES = tuple(strategy.value for strategy in Strategy)
 DEFAULT_STRATEGY = "simultaneous"  # the benchmark's better one (docs/control.md)
 
 
+# the numeric settings' allowed ranges, inclusive (the selector node's parameter ranges are these)
+LIMITS = {
+    "max_frequency": (0.1, 1000.0),
+    "frequency_resolution": (1e-4, 10.0),
+    "goal_tolerance": (1e-9, 1.0),
+    "stop_fraction": (0.05, 1.0),
+    "fleet_stop_fraction": (0.05, 1.0),
+    "final_approach": (0.0, 1.0),
+    "final_band": (0.0, 1e-3),
+    "max_corrections": (0, 100),
+    "control_rate": (0.1, 1000.0),
+    "approach_time": (0.01, 1e4),
+    "min_speed": (0.0, 1.0),
+    "selectivity_target": (1.0, 1e9),
+    "min_selectivity": (1.0, 1e9),
+    "rest_frequency": (-1.0, 1000.0),
+    "settle_time": (0.0, 60.0),
+    "robustness": (0.0, 0.5),
+    "progress_window": (0.05, 600.0),
+    "progress_fraction": (0.0, 1.0),
+    "max_passes": (1, 100),
+    "identify_dwell": (0.1, 60.0),
+    "position_noise": (1e-9, 1e-3),
+    "time_limit": (1.0, 1e6),
+}
+
+
 @dataclass(frozen=True)
 class Settings:
     """The planner's parameters (the selector node's, same names; SI units)."""
@@ -112,6 +139,10 @@ class Settings:
     def __post_init__(self):
         if self.strategy not in STRATEGIES:
             raise TugwarInputError(f"strategy = {self.strategy!r}; allowed: {', '.join(STRATEGIES)}")
+        for name, (low, high) in LIMITS.items():
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:  # NaN too
+                raise TugwarInputError(f"{name} = {value!r} is out of range; allowed: {low:g} .. {high:g}")
         if self.rest_frequency > self.max_frequency:
             raise TugwarInputError(f"rest_frequency = {self.rest_frequency:g} Hz is above max_frequency "
                                    f"{self.max_frequency:g} Hz; allowed: < 0 (automatic) or 0 .. max_frequency")

@@ -28,6 +28,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tugwar_ros.control import STRATEGIES, Mode, Planner, Settings
+from tugwar_ros.control.planner import LIMITS
 from tugwar_ros.control.tables import (
     DEFAULT_FREQUENCY_RESOLUTION,
     DEFAULT_MAX_FREQUENCY,
@@ -54,43 +55,49 @@ SPECS = (
          "sequential: one motor at a time in its band", choices=STRATEGIES),
     Spec("model", "decoupled", "model of the velocity tables", choices=MODELS),
     Spec("max_frequency", DEFAULT_MAX_FREQUENCY, "largest frequency magnitude the selector commands (table range), Hz",
-         0.1, 1000.0),
-    Spec("frequency_resolution", DEFAULT_FREQUENCY_RESOLUTION, "spacing of the velocity table, Hz", 1e-4, 10.0),
-    Spec("goal_tolerance", 2.0e-6, "a motor within this distance of its goal is there, m", 1e-9, 1.0),
+         *LIMITS["max_frequency"]),
+    Spec("frequency_resolution", DEFAULT_FREQUENCY_RESOLUTION, "spacing of the velocity table, Hz",
+         *LIMITS["frequency_resolution"]),
+    Spec("goal_tolerance", 2.0e-6, "a motor within this distance of its goal is there, m", *LIMITS["goal_tolerance"]),
     Spec("stop_fraction", 0.25, "sequential: stop a move once the error is below this fraction of goal_tolerance",
-         0.05, 1.0),
+         *LIMITS["stop_fraction"]),
     Spec("fleet_stop_fraction", DEFAULTS.fleet_stop_fraction, "simultaneous: stop and check once every motor is "
-         "within this fraction of goal_tolerance (each frequency switch kicks the motors)", 0.05, 1.0),
+         "within this fraction of goal_tolerance (each frequency switch kicks the motors)",
+         *LIMITS["fleet_stop_fraction"]),
     Spec("final_approach", DEFAULTS.final_approach, "simultaneous: the final approach starts once every motor is "
-         "within this of its goal (see final_band), m", 0.0, 1.0),
+         "within this of its goal (see final_band), m", *LIMITS["final_approach"]),
     Spec("final_band", DEFAULTS.final_band, "simultaneous, final approach: a motor within this of its goal only has "
          "to stay within it, so the last plans need fewer frequencies and switches; 0: every motor exactly, m",
-         0.0, 1e-3),
+         *LIMITS["final_band"]),
     Spec("max_corrections", DEFAULTS.max_corrections, "corrections after a rest found motors off their goals, "
-         "before giving up (simultaneous) or moving on (sequential)", 0, 100),
-    Spec("control_rate", 20.0, "decisions per second (of the poses' stamps), Hz", 0.1, 1000.0),
-    Spec("approach_time", 2.0, "sequential: near a goal the speed is capped at distance / approach_time, s", 0.01, 1e4),
-    Spec("min_speed", 2.0e-7, "slowest predicted speed worth commanding, m/s", 0.0, 1.0),
-    Spec("selectivity_target", 50.0, "selectivity above which frequencies count as equally clean", 1.0, 1e9),
+         "before giving up (simultaneous) or moving on (sequential)", *LIMITS["max_corrections"]),
+    Spec("control_rate", 20.0, "decisions per second (of the poses' stamps), Hz", *LIMITS["control_rate"]),
+    Spec("approach_time", 2.0, "sequential: near a goal the speed is capped at distance / approach_time, s",
+         *LIMITS["approach_time"]),
+    Spec("min_speed", 2.0e-7, "slowest predicted speed worth commanding, m/s", *LIMITS["min_speed"]),
+    Spec("selectivity_target", 50.0, "selectivity above which frequencies count as equally clean",
+         *LIMITS["selectivity_target"]),
     Spec("min_selectivity", DEFAULT_MIN_SELECTIVITY, "a motor's operating band: where its selectivity is at least "
-         "this; sequential moves never run below it", 1.0, 1e9),
+         "this; sequential moves never run below it", *LIMITS["min_selectivity"]),
     Spec("rest_frequency", -1.0, "field frequency between moves, Hz; < 0: automatic (below every band, or 0)",
-         -1.0, 1000.0),
-    Spec("settle_time", 0.5, "rest between moves before checking the goal again, s", 0.0, 60.0),
+         *LIMITS["rest_frequency"]),
+    Spec("settle_time", 0.5, "rest between moves before checking the goal again, s", *LIMITS["settle_time"]),
     Spec("robustness", 0.05, "trust the model only to +- this fraction of the frequency (fabrication error)",
-         0.0, 0.5),
+         *LIMITS["robustness"]),
     Spec("progress_window", 1.5, "sequential: a move that makes less than progress_fraction of its predicted "
-         "progress in this time gets its frequency blocked, s", 0.05, 600.0),
-    Spec("progress_fraction", 0.25, "see progress_window", 0.0, 1.0),
-    Spec("max_passes", 3, "sequential: passes over the fleet to fix motors the others' moves displaced", 1, 100),
+         "progress in this time gets its frequency blocked, s", *LIMITS["progress_window"]),
+    Spec("progress_fraction", 0.25, "see progress_window", *LIMITS["progress_fraction"]),
+    Spec("max_passes", 3, "sequential: passes over the fleet to fix motors the others' moves displaced",
+         *LIMITS["max_passes"]),
     Spec("learn", True, "learn each motor's realized velocity profile from its observed motion"),
     Spec("identify", False, "start with a short identification sweep (each motor's fastest frequency, both "
          "senses, identify_dwell each)"),
     Spec("identify_dwell", DEFAULTS.identify_dwell, "dwell per frequency and sense of the identification sweep, s",
-         0.1, 60.0),
+         *LIMITS["identify_dwell"]),
     Spec("position_noise", DEFAULTS.position_noise, "expected error of one measured displacement (camera noise, "
-         "re-locking kicks): weighs what is learned against the design, m", 1e-9, 1e-3),
-    Spec("time_limit", DEFAULTS.time_limit, "give up (mode failed) after this much control time, s", 1.0, 1e6),
+         "re-locking kicks): weighs what is learned against the design, m", *LIMITS["position_noise"]),
+    Spec("time_limit", DEFAULTS.time_limit, "give up (mode failed) after this much control time, s",
+         *LIMITS["time_limit"]),
     Spec("max_pose_age", 1.0, "decide only on poses at most this old by this node's clock; older ones (the "
          "selector lagging its clock, e.g. sim time run faster than it keeps up with) are skipped; 0: decide on "
          "every pose, s", 0.0, 3600.0),
