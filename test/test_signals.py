@@ -55,12 +55,13 @@ def finish(process, timeout=60):
     return output, errors
 
 
+@pytest.mark.parametrize("first", ["SIGINT", "SIGHUP"])
 @pytest.mark.parametrize("name, topic", [("field_generator", "/field/frequency"),
                                          ("swimmer_simulator", "/swimmers/poses"), ("selector", "/selector/status")])
-def test_node_mains_ignore_signals_during_teardown(ros_context, domain_id, name, topic):
+def test_node_mains_ignore_signals_during_teardown(ros_context, domain_id, name, topic, first):
     process = start([str(BIN / name)], domain_id)
     wait_for_publisher(ros_context, topic, process)
-    signal_burst(process, signal.SIGINT)
+    signal_burst(process, getattr(signal, first))
     _, errors = finish(process)
     assert process.returncode == 0, errors
     assert "Traceback" not in errors and "KeyboardInterrupt" not in errors, errors
@@ -95,7 +96,8 @@ def test_lab_record_finishes_the_file_on_every_stop_signal(ros_context, domain_i
             {t.topic: t.message_count for t in summary.topics}
 
 
-def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, domain_id, tmp_path):
+@pytest.mark.parametrize("first", ["SIGTERM", "SIGHUP"])
+def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, domain_id, tmp_path, first):
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
@@ -110,7 +112,7 @@ def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, doma
             publisher.publish(Float64(data=float(index)))
             time.sleep(0.002)
         time.sleep(0.5)
-        signal_burst(process, signal.SIGTERM)
+        signal_burst(process, getattr(signal, first))
         output, errors = finish(process)
     finally:
         node.destroy_node()
