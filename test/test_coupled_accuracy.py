@@ -7,6 +7,7 @@ long enough to resolve the beats, kept short enough for the suite.
 """
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -190,3 +191,23 @@ def test_too_many_helices_is_one_clear_error():
     motor = Motor("long", tuple(Helix(1, 0.6, 2.0, 1.0) for _ in range(7)))
     with pytest.raises(TugwarInputError, match="7 helices; allowed: at most 6"):
         coupled_velocity(motor_coefficients([motor]), [5.0])
+
+
+@pytest.mark.parametrize("setting, message", [
+    (dict(step=0.0), "step = 0.0 is out of range; allowed: a finite number > 0"),
+    (dict(step=-1.0), "step = -1.0 is out of range"),
+    (dict(step=math.nan), "step = nan is out of range"),
+    (dict(step=math.inf), "step = inf is out of range"),
+    (dict(tolerance=-1.0), "tolerance = -1.0 is out of range"),
+    (dict(tolerance=math.nan), "tolerance = nan is out of range"),
+    (dict(tolerance=0.0), "tolerance = 0.0 is out of range"),
+    (dict(max_steps=0), "max_steps = 0 is out of range; allowed: an integer >= 1"),
+    (dict(max_steps=2.5), "max_steps = 2.5 is out of range"),
+    (dict(min_cycles=0), "min_cycles = 0 is out of range; allowed: an integer >= 1"),
+])
+def test_solver_settings_out_of_range_are_one_clear_error(setting, message):
+    from tugwar_ros.errors import TugwarInputError
+
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
+    with pytest.raises(TugwarInputError, match=re.escape(message)):
+        coupled_velocity(coefficients, [7.0, 10.0], **setting)

@@ -75,3 +75,58 @@ def test_shipped_fig7_designs_keep_their_prescription():
     points = transition_points(motor_coefficients([motor]))
     np.testing.assert_allclose(points.frequencies, [3, 5, 6, 8, 10], rtol=1e-5)
     np.testing.assert_allclose(points.velocities, [0, 0.6, 0, -0.6, 0], atol=1e-5)
+
+
+def run_design(capsys, *argv):
+    from tugwar_ros.cli.main import main
+
+    code = main(["design", *argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def test_design_takes_as_many_points_as_the_coupled_check_and_refuses_more_up_front(capsys, tmp_path):
+    from tugwar_ros.cli.design import MAX_POINTS
+    from tugwar_ros.model.coupled import MAX_HELICES
+
+    assert MAX_POINTS == MAX_HELICES
+    out = tmp_path / "seven.yaml"
+    code, stdout, err = run_design(capsys, "--frequencies", "3,4,5,6,7,8,9", "--velocities", "0,0.3,0,-0.3,0,0.3,0",
+                                   "--pitch-angle", "0.7", "--out", str(out))
+    assert code == 2 and stdout == "" and err.count("\n") == 1
+    assert "7 transition points; allowed: 1..6" in err and "--model" not in err
+    assert not out.exists()
+
+
+def test_design_writes_its_file_only_after_the_check(capsys, tmp_path, monkeypatch):
+    from tugwar_ros.cli import design
+
+    def failing_check(motor, prescription):
+        raise TugwarInputError("verification failed")
+
+    monkeypatch.setattr(design, "verify_design", failing_check)
+    out = tmp_path / "d.yaml"
+    code, _, err = run_design(capsys, "--frequencies", "4,7", "--velocities", "0,0.8", "--pitch-angle", "0.7",
+                              "--out", str(out))
+    assert code == 2 and "verification failed" in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("frequencies, message", [
+    ((1e-300, 2e-300), "f_1 = 1e-300 and f_2 = 2e-300 are too small or too close together"),
+    ((1e-200, 1.0000001e-200), "are too small or too close together"),
+    ((1e-160, 2e-160), "too small or too close together"),
+])
+def test_tiny_or_crowded_frequencies_are_one_line_without_a_warning(frequencies, message):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(TugwarInputError, match=message) as error:
+            design_motor(Prescription(frequencies, (0.0, 1.0), 0.7))
+    assert "\n" not in str(error.value)
+
+
+def test_tiny_frequencies_cli_prints_one_line(capsys):
+    code, out, err = run_design(capsys, "--frequencies", "1e-300,2e-300", "--velocities", "0,1", "--pitch-angle", "0.7")
+    assert code == 2 and out == "" and err.count("\n") == 1 and "too small or too close" in err

@@ -112,3 +112,16 @@ def test_a_coupling_too_strong_for_the_closure_is_one_clear_error(family):
     strong = dataclasses.replace(family, correction=family.correction * 40.0)
     with pytest.raises(TugwarInputError, match="mean-field model: .*allowed: below 1/3, or use the coupled model"):
         mean_field_velocity(strong, [1.0])
+
+
+@pytest.mark.parametrize("scale", [1e-160, 1e-200, 1e-300])
+def test_the_closure_holds_at_tiny_frequencies(family, scale):
+    """The closure is homogeneous in (f, g_i): scaling both scales every rate (the squares of the
+    slip's quadratic underflowed below |f| ~ 1e-154)."""
+    from tugwar_ros.model.mean_field import mean_field_rates
+
+    frequencies = np.array([0.3, 1.0, 2.5, 6.0])[None, :]
+    arguments = (torque_feedback(family)[:, None], family.propulsion[:, None], family.mask[:, None])
+    rates = mean_field_rates(frequencies, family.isolated_gain[:, None], *arguments)
+    tiny = mean_field_rates(scale * frequencies, scale * family.isolated_gain[:, None], *arguments)
+    np.testing.assert_allclose(tiny / scale, rates, rtol=1e-9, atol=1e-12)

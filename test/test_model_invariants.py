@@ -103,3 +103,32 @@ def test_rotation_rates_average_to_the_velocity():
     via_rates = np.einsum("n,fn->f", coefficients.propulsion[0], result.rotation_rates[0])
     np.testing.assert_allclose(via_rates, result.velocity[0], atol=1e-12)
     np.testing.assert_allclose(result.rotation_rates[0, 0], 2.0, atol=1e-6)  # all synchronous at f = 2
+
+
+@pytest.mark.parametrize("frequencies, message", [
+    ([np.nan, 1.0], "frequency nan is not finite"),
+    ([1.0, np.inf], "frequency inf is not finite"),
+    ([[1.0, 2.0], [3.0, 4.0]], r"shape \(2, 2\); allowed: a one-dimensional array"),
+    (3.0, r"shape \(\); allowed"),
+])
+@pytest.mark.parametrize("model", ["decoupled", "mean-field", "coupled"])
+def test_frequencies_that_are_not_a_finite_list_are_one_line_for_every_model(frequencies, message, model):
+    from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.model import velocity_profile
+
+    coefficients = motor_coefficients(shipped("fig5"))
+    with pytest.raises(TugwarInputError, match=message):
+        velocity_profile(coefficients, frequencies, model=model)
+    if model == "decoupled":
+        with pytest.raises(TugwarInputError, match=message):
+            decoupled_velocity(coefficients, frequencies)
+
+
+@pytest.mark.parametrize("scale", [1e-100, 1e-160, 1e-200, 1e-300])
+def test_eq_9_holds_at_tiny_frequencies(scale):
+    """Eq (9) is homogeneous in (f, f_c): no square may underflow (|f|^2 - f_c^2 did below 1e-154)."""
+    f = np.array([0.5, 1.0, 2.0, 4.0, -2.0])
+    np.testing.assert_allclose(mean_rotation_rate(scale * f, scale * 1.0), scale * mean_rotation_rate(f, 1.0),
+                               rtol=1e-12, atol=0)
+    assert mean_rotation_rate(scale, 0.0) == 0.0  # no torque: the helix does not turn at all
+    assert mean_rotation_rate(scale, 1e-3) == scale  # far below its step-out: locked

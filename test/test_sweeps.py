@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from tugwar_ros.cli.main import main
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.model import monte_carlo, motor_coefficients, velocity_profile
 from tugwar_ros.sweeps import ChunkedProfile, DaskRunner, open_cluster, plan_chunks, serial_runner, validate_scheduler
@@ -82,6 +83,7 @@ def test_without_cluster_options_dask_is_never_imported(tmp_path):
     code = f"""
 import sys
 from tugwar_ros.cli.main import main
+from tugwar_ros.errors import TugwarInputError
 assert main(['profile', 'fig5', '--frequencies', '3,7']) == 0
 assert main(['montecarlo', 'fig8', '--count', '2', '--error', '0.05', '--seed', '1', '--frequencies', '4,20',
              '--tolerance', '2e-3']) == 0
@@ -258,3 +260,50 @@ def test_progress_bar_counts_chunks_on_a_terminal_only(monkeypatch, existing_clu
             # a bar over the 5 chunks (cleared when done), and nothing at all when stderr is no terminal
             assert ("sweep:   0%" in terminal.getvalue() and "0/5 [" in terminal.getvalue()) == shown, \
                 terminal.getvalue()
+
+
+SEVEN = "name: seven\nhelices:\n" + "".join(
+    f"- {{chirality: {1 - 2 * (k % 2)}, pitch_angle: 0.7, turns: 2.0, magnetization: {1.0 + k}}}\n" for k in range(7))
+LOW_DRAG = "name: slick\ndrag_ratio: 0.05\nhelices:\n- {chirality: 1, pitch_angle: 0.785, turns: 5.0, magnetization: 1.0}\n"
+
+
+@pytest.mark.parametrize("text, model, expected", [
+    (SEVEN, "coupled", "coupled model: a motor has 7 helices; allowed: at most 6"),
+    (LOW_DRAG, "mean-field", "mean-field model: a helix's own coupling"),
+])
+def test_a_motor_the_model_refuses_is_refused_before_a_cluster_starts(capsys, monkeypatch, tmp_path, text, model,
+                                                                      expected):
+    from tugwar_ros import sweeps
+
+    def no_cluster(**options):
+        raise AssertionError("a cluster was started")
+
+    monkeypatch.setattr(sweeps, "open_cluster", no_cluster)
+    path = tmp_path / "motor.yaml"
+    path.write_text(text)
+    code, out, err = run(capsys, "profile", str(path), "--frequencies", "1", "--workers", "1", "--model", model)
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith("tugwar profile: error: ") and expected in err, err
+
+
+def test_a_chunked_sweep_checks_the_whole_input_before_any_chunk():
+    def runner(tasks):
+        raise AssertionError("a chunk was solved")
+
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
+    solve = ChunkedProfile(runner, chunk_cases=1)
+    with pytest.raises(TugwarInputError, match="step = 0"):
+        solve(coefficients, [3.0, 7.0], model="coupled", step=0.0)
+    with pytest.raises(TugwarInputError, match="not finite"):
+        solve(coefficients, [3.0, np.nan], model="decoupled")
+    with pytest.raises(TugwarInputError, match="model = 'nope' is unknown"):
+        solve(coefficients, [3.0], model="nope")
+
+
+def test_a_task_that_fails_on_a_worker_prints_no_traceback(capfd):
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
+    with open_cluster(workers=1) as client:
+        with pytest.raises(TugwarInputError, match="model = 'nope' is unknown"):
+            DaskRunner(client, progress=False)([(coefficients, np.array([3.0]), "nope", {})])
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "Compute Failed" not in err, err

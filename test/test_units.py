@@ -1,6 +1,7 @@
 """Physical units (Eq 15) and the fluctuation-dissipation covariance (Eq 46)."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -74,3 +75,25 @@ def test_bad_physical_scales():
         PhysicalScales(field=-1, magnetization=4e5, length_scale=1e-6, wire_radius=2e-7)
     with pytest.raises(TugwarInputError, match="temperature"):
         brownian_covariance(HelixArrays.from_motors([load_motor(MOTORS / "fig5.yaml")]), SCALES, 0.0)
+
+
+@pytest.mark.parametrize("setting, message", [
+    (dict(pitch_angle=0.0), "pitch_angle = 0.0 is out of range; allowed: 0 < pitch_angle < pi/2"),
+    (dict(pitch_angle=-0.5), "pitch_angle = -0.5 is out of range"),
+    (dict(pitch_angle=math.pi / 2), "pitch_angle = 1.57"),
+    (dict(pitch_angle=math.nan), "pitch_angle = nan"),
+    (dict(perpendicular_drag=-1.0), "perpendicular_drag = -1.0 is out of range; allowed: None"),
+    (dict(perpendicular_drag=math.nan), "perpendicular_drag = nan is out of range"),
+    (dict(perpendicular_drag=0.0), "perpendicular_drag = 0.0 is out of range"),
+    (dict(perpendicular_drag=math.inf), "perpendicular_drag = inf is out of range"),
+])
+def test_bad_pitch_angle_or_drag_is_one_line_up_front(setting, message):
+    with pytest.raises(TugwarInputError, match=re.escape(message)) as error:
+        PhysicalScales(field=0.01, magnetization=4e5, length_scale=1e-6, wire_radius=2e-7, **setting)
+    assert "\n" not in str(error.value)
+
+
+def test_a_given_drag_and_any_pitch_angle_inside_the_range_are_taken():
+    scales = PhysicalScales(field=0.01, magnetization=4e5, length_scale=1e-6, wire_radius=2e-7,
+                            perpendicular_drag=2e-3, pitch_angle=0.2)
+    assert scales.drag == 2e-3 and math.isfinite(scales.characteristic_frequency)

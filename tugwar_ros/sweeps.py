@@ -36,7 +36,7 @@ import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import MotorCoefficients
-from tugwar_ros.model.profile import Profile, velocity_profile
+from tugwar_ros.model.profile import Profile, check_profile_input, velocity_profile
 
 DEFAULT_CHUNK_CASES = 256
 MAX_CHUNK_CASES = 1_000_000
@@ -135,10 +135,9 @@ class ChunkedProfile:
 
     def __call__(self, coefficients: MotorCoefficients, frequencies, *, model: str = "coupled",
                  **solver) -> Profile:
+        check_profile_input(coefficients, frequencies, model=model, **solver)  # here, not in a worker
         frequencies = np.asarray(frequencies, dtype=float)
         motors = coefficients.propulsion.shape[0]
-        if frequencies.ndim != 1:
-            raise ValueError("frequencies must be a one-dimensional array")
         chunks = plan_chunks(motors, frequencies.size, self.chunk_cases)
         tasks = [(select_rows(coefficients, chunk.rows), frequencies[chunk.columns], model, solver)
                  for chunk in chunks]
@@ -274,7 +273,7 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
                             scheduler_kwargs=dict(dashboard=False, dashboard_address=f"{LOOPBACK}:0"))
             cluster = stack.enter_context(LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, host=LOOPBACK,
-                silence_logs=logging.ERROR, **http))
+                silence_logs=logging.CRITICAL, **http))  # a task's error reaches the caller
             client = stack.enter_context(Client(cluster))
             if dashboard:
                 print(f"tugwar: dask dashboard at {cluster.dashboard_link}", file=sys.stderr)
@@ -305,6 +304,9 @@ def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dash
         opened: list[ChunkedProfile] = []
 
         def solve(coefficients: MotorCoefficients, frequencies, **solver) -> Profile:
+            # what the model refuses up front is refused before a cluster starts (and in one line,
+            # not as a worker's traceback)
+            check_profile_input(coefficients, frequencies, **solver)
             if not opened:
                 client = stack.enter_context(open_cluster(**options))
                 opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label), chunk_cases))

@@ -8,6 +8,7 @@ from tugwar_ros.cli.arguments import finite_float, number_list
 from tugwar_ros.cli.output import emit
 from tugwar_ros.io.motor_file import dump_motor
 from tugwar_ros.model import Prescription, design_motor
+from tugwar_ros.model.coupled import MAX_HELICES
 from tugwar_ros.model.design import DEFAULT_TURNS_RADIUS
 from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO
 from tugwar_ros.model.verification import verify_design
@@ -39,7 +40,8 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
-MAX_POINTS = 12  # transition points (= helices); the coupled check of 10 takes ~15 s, 30 never finished
+# transition points (= helices): what the coupled model that checks the design takes (coupled.MAX_HELICES)
+MAX_POINTS = MAX_HELICES
 
 
 def run(args) -> int:
@@ -48,11 +50,12 @@ def run(args) -> int:
 
     check_output(args.out, "--out")
     if len(args.frequencies) > MAX_POINTS:
-        raise TugwarInputError(f"--frequencies: {len(args.frequencies)} transition points; allowed: 1..{MAX_POINTS}")
+        raise TugwarInputError(f"--frequencies: {len(args.frequencies)} transition points; allowed: 1..{MAX_POINTS} "
+                               f"(one helix each; the check against the coupled model takes at most {MAX_HELICES})")
     prescription = Prescription(tuple(args.frequencies), tuple(args.velocities), args.pitch_angle,
                                 args.drag_ratio, args.turns_radius)
     motor = design_motor(prescription, name=args.name)
+    report = verify_design(motor, prescription)  # before the motor file is written: a failed check leaves none
     emit(dump_motor(motor), args.out)
-    report = verify_design(motor, prescription)
     print(report.text(), file=sys.stderr)
     return 0

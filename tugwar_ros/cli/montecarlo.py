@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import sys
 
+import numpy as np
+
 from tugwar_ros.cli.arguments import (
     add_cluster_options,
     add_frequency_grid,
@@ -18,6 +20,7 @@ from tugwar_ros.cli.arguments import (
 from tugwar_ros.cli.output import check_outputs, csv_text, emit, json_text
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import monte_carlo
+from tugwar_ros.model.montecarlo import check_ensemble_size
 
 MAX_REALIZATIONS = 100_000
 
@@ -49,10 +52,22 @@ def run(args) -> int:
     (motor,) = load_motors([args.motor])
     frequencies = frequency_grid(args)
     check_cells(args.count + 1, frequencies.size, args.model, "realizations")
+    check_ensemble_size(args.count, motor.helix_count)
     # the realizations are drawn here, once; only their solving goes to the cluster
     with cluster_profile(args) as solve:
         result = monte_carlo(motor, frequencies, count=args.count, error=args.error, seed=args.seed,
                              profile=solve, **solver)
+    if not (np.isfinite(result.velocities).all() and np.isfinite(result.nominal).all()):
+        finite = np.isfinite(result.velocities).all(axis=0) & np.isfinite(result.nominal)
+        bad = frequencies[~finite]
+        raise TugwarInputError(f"no finite velocity at f = {', '.join(f'{f:g}' for f in bad[:5])}; allowed: "
+                               "frequencies where the model is finite")
+    if result.unconverged:
+        converged = result.converged.all(axis=0) & result.nominal_converged
+        bad = frequencies[~converged]
+        print(f"tugwar montecarlo: warning: {result.unconverged} averages did not converge "
+              f"(f = {', '.join(f'{f:g}' for f in bad[:5])}{' ...' if bad.size > 5 else ''}); their velocities "
+              "are less accurate than --tolerance", file=sys.stderr)
     if args.format == "csv":
         text = csv_text(["frequency", "design", "mean", "spread", "wrong_way_fraction"],
                         [frequencies, result.nominal, result.mean, result.spread, result.wrong_way])

@@ -10,7 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import MotorCoefficients
+
+TINY_FREQUENCY = 1e-100  # nondimensional |f| below which squares of frequencies are not formed
 
 
 def mean_rotation_rate(frequency, critical_frequency):
@@ -21,15 +24,29 @@ def mean_rotation_rate(frequency, critical_frequency):
     """
     frequency = np.asarray(frequency, dtype=float)
     magnitude = np.abs(frequency)
-    slip = np.sqrt(np.clip(magnitude**2 - np.asarray(critical_frequency) ** 2, 0.0, None))
+    critical = np.abs(np.asarray(critical_frequency, dtype=float))
+    slip = np.sqrt(np.clip(magnitude**2 - critical**2, 0.0, None))
+    # the squares underflow below |f| ~ 1e-154: there sqrt(f - f_c) sqrt(f + f_c) (elsewhere the
+    # square form is kept, to the bit: the planner is chaotic, and its benchmark is on record)
+    tiny = magnitude < TINY_FREQUENCY
+    if np.any(tiny):
+        slip = np.where(tiny, np.sqrt(np.clip(magnitude - critical, 0.0, None)) * np.sqrt(magnitude + critical), slip)
     return np.sign(frequency) * (magnitude - slip)
 
 
 def checked_frequencies(frequencies) -> np.ndarray:
-    """``frequencies`` as a float array, or ValueError unless it is one-dimensional and finite."""
-    frequencies = np.asarray(frequencies, dtype=float)
-    if frequencies.ndim != 1 or not np.all(np.isfinite(frequencies)):
-        raise ValueError("frequencies must be a one-dimensional array of finite numbers")
+    """``frequencies`` as a float array, or one line (TugwarInputError) unless it is one-dimensional and finite."""
+    try:
+        frequencies = np.asarray(frequencies, dtype=float)
+    except (TypeError, ValueError):
+        raise TugwarInputError("frequencies are not numbers; allowed: a one-dimensional array of finite "
+                               "numbers") from None
+    if frequencies.ndim != 1:
+        raise TugwarInputError(f"frequencies have shape {frequencies.shape}; allowed: a one-dimensional array of "
+                               "finite numbers")
+    if not np.all(np.isfinite(frequencies)):
+        bad = frequencies[~np.isfinite(frequencies)][0]
+        raise TugwarInputError(f"frequency {bad} is not finite; allowed: a one-dimensional array of finite numbers")
     return frequencies
 
 
@@ -57,7 +74,7 @@ def _decoupled_chunk(coefficients: MotorCoefficients, frequencies: np.ndarray) -
 
 def decoupled_velocity(coefficients: MotorCoefficients, frequencies) -> np.ndarray:
     """<U_hat> of the decoupled model, Eq (31), shape (motors, frequencies)."""
-    return in_frequency_chunks(_decoupled_chunk, coefficients, frequencies)
+    return in_frequency_chunks(_decoupled_chunk, coefficients, checked_frequencies(frequencies))
 
 
 @dataclass(frozen=True)

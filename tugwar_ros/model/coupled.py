@@ -340,6 +340,29 @@ class _Batch:
         return full, uncertainty, bias, trusted, needed
 
 
+def _is_integer(value) -> bool:
+    return isinstance(value, int | np.integer) and not isinstance(value, bool)
+
+
+def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2e-4, step: float = 1.5,
+                        min_cycles: int = 4, max_steps: int = 200_000) -> None:
+    """What :func:`coupled_velocity` refuses before it integrates anything (one line each), so that a
+    cluster can check a sweep before it starts: too many helices, and solver settings out of range."""
+    width = coefficients.propulsion.shape[1]
+    if width > MAX_HELICES:
+        raise TugwarInputError(f"coupled model: a motor has {width} helices; allowed: at most {MAX_HELICES} "
+                               "(or --model decoupled)")
+    if not np.array_equal(coefficients.mask, np.arange(width) < coefficients.mask.sum(axis=1, keepdims=True)):
+        raise ValueError("coefficients.mask must list each motor's helices first and its padded slots after")
+    for name, value in (("tolerance", tolerance), ("step", step)):
+        if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
+                or not (np.isfinite(value) and value > 0):
+            raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: a finite number > 0")
+    for name, value in (("min_cycles", min_cycles), ("max_steps", max_steps)):
+        if not _is_integer(value) or value < 1:
+            raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: an integer >= 1")
+
+
 def coupled_velocity(
     coefficients: MotorCoefficients,
     frequencies,
@@ -366,12 +389,8 @@ def coupled_velocity(
         :class:`CoupledResult`.  U(-f) = -U(f) holds exactly: each |f| is integrated once.
     """
     frequencies = checked_frequencies(frequencies)
+    check_coupled_input(coefficients, tolerance=tolerance, step=step, min_cycles=min_cycles, max_steps=max_steps)
     motors, width = coefficients.propulsion.shape
-    if width > MAX_HELICES:
-        raise TugwarInputError(f"coupled model: a motor has {width} helices; allowed: at most {MAX_HELICES} "
-                               "(or --model decoupled)")
-    if not np.array_equal(coefficients.mask, np.arange(width) < coefficients.mask.sum(axis=1, keepdims=True)):
-        raise ValueError("coefficients.mask must list each motor's helices first and its padded slots after")
     shape = (motors, frequencies.size)
     motor_of, frequency_of = (a.ravel() for a in np.meshgrid(np.arange(motors), np.arange(frequencies.size),
                                                               indexing="ij"))

@@ -67,12 +67,26 @@ class Prescription:
 def propulsion_for(frequencies, velocities) -> np.ndarray:
     """script-A_j (in stepping-out order) that put Eq (32) through the prescribed points (Eqs 39, 40)."""
     f, u = np.asarray(frequencies, float), np.asarray(velocities, float)
-    total = u[0] / f[0]  # Eq (33): U_1 = f_1 sum_j A_j
-    propulsion = np.zeros(f.size)
-    for k in range(1, f.size):  # Eq (39) (the paper's l), generalized to U_1 != 0; each step needs the previous ones
-        earlier = np.sqrt(f[k] ** 2 - f[: k - 1] ** 2) @ propulsion[: k - 1]
-        propulsion[k - 1] = (total * f[k] - u[k] - earlier) / math.sqrt(f[k] ** 2 - f[k - 1] ** 2)
-    propulsion[-1] = total - propulsion[:-1].sum()  # Eq (40)
+    squares = f**2
+    gaps = np.diff(squares)  # f_l^2 - f_{l-1}^2: Eq (39) divides by its root
+    if not np.all(np.isfinite(gaps) & (gaps > 0)):
+        k = int(np.argmax(~(np.isfinite(gaps) & (gaps > 0)))) + 2  # the paper's l
+        raise TugwarInputError(
+            f"design: f_{k - 1} = {f[k - 2]:g} and f_{k} = {f[k - 1]:g} are too small or too close together: "
+            f"f_{k}^2 - f_{k - 1}^2 = {gaps[k - 2]:g} in doubles, and Eq (39) divides by its root; allowed: "
+            "transition frequencies whose squares differ (f above ~1e-150)")
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        total = u[0] / f[0]  # Eq (33): U_1 = f_1 sum_j A_j
+        propulsion = np.zeros(f.size)
+        for k in range(1, f.size):  # Eq (39) (the paper's l), generalized to U_1 != 0; each step needs the previous
+            earlier = np.sqrt(squares[k] - squares[: k - 1]) @ propulsion[: k - 1]
+            propulsion[k - 1] = (total * f[k] - u[k] - earlier) / math.sqrt(gaps[k - 1])
+        propulsion[-1] = total - propulsion[:-1].sum()  # Eq (40)
+    if not np.all(np.isfinite(propulsion)):
+        raise TugwarInputError(
+            "design: the coefficients script-A_j of Eqs (39)-(40) overflow: the transition frequencies are too small "
+            "or too close together for the velocities; allowed: points whose Eq (39) coefficients are finite "
+            "(larger or farther apart frequencies, or smaller velocities)")
     return propulsion
 
 
@@ -95,8 +109,14 @@ def design_motor(prescription: Prescription, name: str = "design") -> Motor:
     turns = a / radius
     wire_radius = 1.0
     # Eq (43): M_i = f_i [R_i^2 (rho s^2 + c^2) - h_i (1 - rho) s c R_i A_i] / r_i^2
-    magnetization = f * (radius**2 * (rho * s**2 + c**2) - chirality * (1 - rho) * s * c * radius * propulsion)
+    with np.errstate(over="ignore", invalid="ignore"):
+        magnetization = f * (radius**2 * (rho * s**2 + c**2) - chirality * (1 - rho) * s * c * radius * propulsion)
     magnetization = magnetization / wire_radius**2
+    if not np.all(np.isfinite(radius) & np.isfinite(magnetization)):
+        raise TugwarInputError(
+            "design: the helices of Eqs (42)-(43) overflow (radius or magnetization beyond 1e308): the transition "
+            "frequencies are too small or too close together for the velocities; allowed: points whose design is "
+            "finite (larger or farther apart frequencies, or smaller velocities)")
     helices = tuple(
         Helix(chirality=int(h), pitch_angle=prescription.pitch_angle, turns=float(n), radius=float(r),
               wire_radius=wire_radius, magnetization=float(m))

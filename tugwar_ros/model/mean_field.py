@@ -38,7 +38,7 @@ from __future__ import annotations
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.model.analytic import checked_frequencies, in_frequency_chunks
+from tugwar_ros.model.analytic import TINY_FREQUENCY, checked_frequencies, in_frequency_chunks
 from tugwar_ros.model.coefficients import MotorCoefficients
 
 NEWTON_STEPS = 12  # quadratic convergence from the locked guess: 8 reach round-off on the random family
@@ -55,6 +55,30 @@ def torque_feedback(coefficients: MotorCoefficients) -> np.ndarray:
     return -correction / (1.0 - np.einsum("mn,mn->m", propulsion, correction))[:, None]
 
 
+def _closure_terms(feedback, propulsion):
+    """(k_i, d_i, |A_i| / (1 - |d_i|), Q) of the closure, or one line when it does not hold (padded slots 0)."""
+    own = 1.0 - feedback * propulsion  # k_i
+    share = feedback * propulsion / own  # d_i >= 0: beta_i A_i = B_i^2 / (D_i sum A) (Eqs 19-24)
+    if np.any(np.abs(share) >= 0.5):
+        raise TugwarInputError("mean-field model: a helix's own coupling beta_i A_i reaches 1/3 (drag ratio near 0?); "
+                               "allowed: below 1/3, or use the coupled model")
+    # |s_i| <= |c_i| / (1 - d_i) and |c_i| <= |f| (1 + d_i) + |beta_i / k_i| |U|, so |sum_i A_i (f - s_i)| <=
+    # P + Q |U|: with Q < 1 the root lies in [-P / (1 - Q), P / (1 - Q)] and h changes sign there
+    weight = np.abs(propulsion) / (1.0 - np.abs(share))
+    gain_of_u = (weight * np.abs(feedback / own)).sum(axis=-1)
+    if np.any(gain_of_u >= 1.0):
+        raise TugwarInputError("mean-field model: the helices' coupling through the motor's velocity is too strong "
+                               "for the closure (sum |A_i beta_i| / ((1 - d_i) k_i) >= 1); use the coupled model")
+    return own, share, weight, gain_of_u
+
+
+def check_closure(coefficients: MotorCoefficients) -> None:
+    """The closure's conditions on the motors alone (what :func:`mean_field_velocity` checks first at any
+    frequency): one line when a motor's coupling is too strong for it."""
+    mask = coefficients.mask
+    _closure_terms(np.where(mask, torque_feedback(coefficients), 0.0), np.where(mask, coefficients.propulsion, 0.0))
+
+
 def helix_slip(velocity, frequency, feedback, own, share, critical):
     """Each helix's mean slip s_i and ds_i/dU, given the motor's mean velocity ``velocity`` (...,).
 
@@ -64,8 +88,15 @@ def helix_slip(velocity, frequency, feedback, own, share, critical):
     """
     drive = frequency - feedback * velocity[..., None] / own + share * frequency  # c_i
     size = np.abs(drive)
-    root = np.sqrt(np.clip((drive * share) ** 2 + (1.0 - share**2) * (drive**2 - critical**2), 0.0, None))
     slipping = size > critical
+    root = np.sqrt(np.clip((drive * share) ** 2 + (1.0 - share**2) * (drive**2 - critical**2), 0.0, None))
+    tiny = slipping & (size < TINY_FREQUENCY)
+    if np.any(tiny):  # the squares underflow below |c| ~ 1e-154 (a slipping helix has |c| > b >= 0):
+        #   there |c| sqrt(d^2 + (1 - d^2)(1 - b/|c|)(1 + b/|c|)); elsewhere the square form, to the bit
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(tiny, critical / size, 1.0)
+        scaled = size * np.sqrt(np.clip(share**2 + (1.0 - share**2) * (1.0 - ratio) * (1.0 + ratio), 0.0, None))
+        root = np.where(tiny, scaled, root)
     slip = np.where(slipping, np.sign(drive) * (root - size * share) / (1.0 - share**2), 0.0)
     lag_rate = drive - share * slip  # a_i
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -84,20 +115,9 @@ def mean_field_rates(frequencies, gain, feedback, propulsion, mask) -> np.ndarra
     propulsion = np.where(mask, propulsion, 0.0)
     gain = np.where(mask, gain, 0.0)
     feedback = np.where(mask, feedback, 0.0)
-    own = 1.0 - feedback * propulsion  # k_i
-    share = feedback * propulsion / own  # d_i >= 0: beta_i A_i = B_i^2 / (D_i sum A) (Eqs 19-24)
+    own, share, weight, gain_of_u = _closure_terms(feedback, propulsion)
     critical = gain / own  # b_i, Eq (28)
-    if np.any(np.abs(share) >= 0.5):
-        raise TugwarInputError("mean-field model: a helix's own coupling beta_i A_i reaches 1/3 (drag ratio near 0?); "
-                               "allowed: below 1/3, or use the coupled model")
-    # |s_i| <= |c_i| / (1 - d_i) and |c_i| <= |f| (1 + d_i) + |beta_i / k_i| |U|, so |sum_i A_i (f - s_i)| <=
-    # P + Q |U|: with Q < 1 the root lies in [-P / (1 - Q), P / (1 - Q)] and h changes sign there
-    weight = np.abs(propulsion) / (1.0 - np.abs(share))
     reach = (weight * 2.0 * np.abs(frequency)).sum(axis=-1)  # P = sum_i |A_i| (|f| + |f| (1 + d_i) / (1 - d_i))
-    gain_of_u = (weight * np.abs(feedback / own)).sum(axis=-1)
-    if np.any(gain_of_u >= 1.0):
-        raise TugwarInputError("mean-field model: the helices' coupling through the motor's velocity is too strong "
-                               "for the closure (sum |A_i beta_i| / ((1 - d_i) k_i) >= 1); use the coupled model")
     high = reach / (1.0 - gain_of_u)
     shape = np.broadcast_shapes(frequency.shape, gain.shape, propulsion.shape, feedback.shape)[:-1]
     high = np.broadcast_to(high, shape).copy()

@@ -20,30 +20,72 @@ from tugwar_ros.model.profile import velocity_profile
 DESIGN_FEATURES = ("pitch_angle", "turns", "radius", "wire_radius", "magnetization")
 
 
+# the range a realization's feature may take, a motor's own (``motor._HELIX_RULES``): (low, high,
+# whether the ends are included).  Magnetization may be 0: a helix with M = 0 stays at 0 in every realization
+FEATURE_RANGES = {
+    "pitch_angle": (0.0, np.pi / 2, False),
+    "turns": (1e-3, 1e4, True),
+    "radius": (1e-3, 1e3, True),
+    "wire_radius": (1e-3, 1e3, True),
+    "magnetization": (0.0, 1e6, True),
+}
+MAX_REDRAWS = 100  # rounds of redrawing out-of-range values; even a design at a range's end fails one w.p. 1/2
+MAX_ENSEMBLE_CELLS = 20_000_000  # (realizations + 1) x helices^2: the coupling matrices, 160 MB an array
+
+
+def _outside(value: np.ndarray, name: str) -> np.ndarray:
+    low, high, closed = FEATURE_RANGES[name]
+    if closed:
+        return ~((value >= low) & (value <= high))
+    return ~((value > low) & (value < high))
+
+
 def fabricate(motor: Motor, count: int, error: float, rng: np.random.Generator) -> HelixArrays:
     """``count`` realizations of ``motor`` with relative fabrication error ``error`` (3 sigma).
 
-    A draw that leaves the physical range (theta outside (0, pi/2), a negative length) is drawn
-    again, so the result is a truncated Gaussian; with error <= 0.3 that happens with
-    probability below 1e-9 per feature.
+    A draw that leaves a motor's allowed range (theta outside (0, pi/2), a length below 1e-3, a
+    negative magnetization, see ``FEATURE_RANGES``) is drawn again, so the result is a truncated
+    Gaussian; with error <= 0.3 that happens with probability below 1e-9 per feature away from
+    the range's ends.  A feature whose design value is 0 (magnetization) stays 0.  After
+    ``MAX_REDRAWS`` rounds with values still outside, one line says which.
     """
-    if not isinstance(count, int) or count < 1:
+    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 1:
         raise TugwarInputError(f"montecarlo: count = {count!r} is out of range; allowed: an integer >= 1")
     if not (np.isfinite(error) and 0.0 <= error < 1.0):
         raise TugwarInputError(f"montecarlo: error = {error!r} is out of range; allowed: 0 <= error < 1")
     validate_motor(motor)
-    design = HelixArrays.from_motors([motor] * count)
+    design = HelixArrays.from_motors([motor] * int(count))
     features = {}
     for name in DESIGN_FEATURES:
         mean = getattr(design, name)
         value = mean * (1.0 + error / 3.0 * rng.standard_normal(mean.shape))
-        upper = np.pi / 2 if name == "pitch_angle" else np.inf
-        bad = (value <= 0) | (value >= upper)
-        while bad.any():
+        bad = _outside(value, name)  # the design itself is inside: only drawn values can be out
+        for _ in range(MAX_REDRAWS):
+            if not bad.any():
+                break
             value[bad] = mean[bad] * (1.0 + error / 3.0 * rng.standard_normal(int(bad.sum())))
-            bad = (value <= 0) | (value >= upper)
+            bad = _outside(value, name)
+        else:
+            if bad.any():
+                helix = int(np.argwhere(bad)[0, 1]) + 1
+                low, high, _ = FEATURE_RANGES[name]
+                raise TugwarInputError(
+                    f"montecarlo: motor '{motor.name}', helix {helix}: {name} = {mean[0, helix - 1]:g} with error "
+                    f"{error:g} still fell outside {low:g} .. {high:g} after {MAX_REDRAWS} draws; allowed: a design "
+                    "value farther from the range's end, or a smaller error")
         features[name] = value
     return dataclasses.replace(design, **features)
+
+
+def check_ensemble_size(count: int, helices: int) -> None:
+    """Refuse, before drawing, an ensemble whose (count + 1) coupling matrices of helices^2 cells
+    (Eq 19; ``compute_coefficients`` holds a few arrays of that size) exceed ``MAX_ENSEMBLE_CELLS``."""
+    cells = (count + 1) * helices**2
+    if cells > MAX_ENSEMBLE_CELLS:
+        most = max(MAX_ENSEMBLE_CELLS // helices**2 - 1, 0)
+        raise TugwarInputError(
+            f"montecarlo: {count} realizations (+ the design) x {helices}^2 helix pairs = {cells:.3g} coupling-matrix "
+            f"cells; allowed: at most {MAX_ENSEMBLE_CELLS:.3g} (count <= {most} for a motor of {helices} helices)")
 
 
 @dataclass(frozen=True)
@@ -57,6 +99,13 @@ class MonteCarloResult:
     spread: np.ndarray  # standard deviation over realizations
     wrong_way: np.ndarray  # fraction of realizations moving against the design's direction
     errors: np.ndarray  # (count, F) integration error estimates (0 for the decoupled model)
+    converged: np.ndarray  # (count, F) the coupled averages that met the tolerance (all True for the closed forms)
+    nominal_converged: np.ndarray  # (F,) the same for the design itself
+
+    @property
+    def unconverged(self) -> int:
+        """Averages (the design's and the realizations') that did not meet the tolerance."""
+        return int((~self.converged).sum() + (~self.nominal_converged).sum())
 
 
 def monte_carlo(motor: Motor, frequencies, *, count: int, error: float, seed: int,
@@ -66,6 +115,8 @@ def monte_carlo(motor: Motor, frequencies, *, count: int, error: float, seed: in
     The realizations are drawn here, once, before ``profile`` (a :func:`velocity_profile`
     look-alike, e.g. :class:`tugwar_ros.sweeps.ChunkedProfile` on a cluster) solves them.
     """
+    if isinstance(count, int | np.integer) and not isinstance(count, bool):
+        check_ensemble_size(int(count), motor.helix_count)
     rng = np.random.default_rng(seed)
     realizations = fabricate(motor, count, error, rng)
     everyone = dataclasses.replace(
@@ -84,4 +135,6 @@ def monte_carlo(motor: Motor, frequencies, *, count: int, error: float, seed: in
         spread=velocities.std(axis=0),
         wrong_way=(velocities * nominal < 0).mean(axis=0),
         errors=solved.error[1:],
+        converged=solved.converged[1:],
+        nominal_converged=solved.converged[0],
     )

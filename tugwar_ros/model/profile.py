@@ -7,10 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.model.analytic import decoupled_velocity
+from tugwar_ros.model.analytic import checked_frequencies, decoupled_velocity
 from tugwar_ros.model.coefficients import MotorCoefficients
-from tugwar_ros.model.coupled import coupled_velocity
-from tugwar_ros.model.mean_field import mean_field_velocity
+from tugwar_ros.model.coupled import check_coupled_input, coupled_velocity
+from tugwar_ros.model.mean_field import check_closure, mean_field_velocity
 
 MODELS = ("coupled", "decoupled", "mean-field")
 CLOSED_FORMS = {"decoupled": decoupled_velocity, "mean-field": mean_field_velocity}  # no error estimate, no solver
@@ -39,3 +39,17 @@ def velocity_profile(coefficients: MotorCoefficients, frequencies, *, model: str
         velocity = CLOSED_FORMS[model](coefficients, frequencies)
         return Profile(frequencies, velocity, np.zeros_like(velocity), np.ones(velocity.shape, bool), model)
     raise TugwarInputError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
+
+
+def check_profile_input(coefficients: MotorCoefficients, frequencies, *, model: str = "coupled", **solver) -> None:
+    """What :func:`velocity_profile` refuses before it solves anything, at once (one line each): an
+    unknown model, frequencies that are not a finite 1-D array, a motor the model does not take (the
+    coupled model's helix count, the mean-field closure's coupling) and solver settings out of range.
+    A sweep runs this before it starts a cluster or cuts chunks."""
+    if model not in MODELS:
+        raise TugwarInputError(f"model = {model!r} is unknown; allowed: {', '.join(MODELS)}")
+    checked_frequencies(frequencies)
+    if model == "coupled":
+        check_coupled_input(coefficients, **solver)
+    elif model == "mean-field":
+        check_closure(coefficients)
