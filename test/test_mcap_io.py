@@ -341,3 +341,29 @@ def test_rosbag2_metadata_record_is_what_ros2_bag_info_reads(tmp_path):
     assert last["relative_file_paths"] == ["run.mcap"] and last["files"][0]["message_count"] == 100
     for key in ("compression_format", "compression_mode", "custom_data"):
         assert key in last
+
+
+def test_with_fsync_every_completed_chunk_is_synced_before_the_next(tmp_path, monkeypatch):
+    """recording.md's "fsync each chunk (power-loss safe)": os.fsync runs at each closed chunk, with
+    the chunk's bytes already in the file (fsync=False, the tests' setting, syncs nothing)."""
+    import os
+
+    from tugwar_ros.recording import writer as writer_module
+
+    synced = []
+    monkeypatch.setattr(writer_module.os, "fsync", lambda fd: synced.append(os.fstat(fd).st_size))
+    writer = McapRecordingWriter(tmp_path / "a.mcap", chunk_size=2048, fsync=True)
+    schema = writer.add_schema("std_msgs/msg/Float64", "ros2msg",
+                               mcap_schema.message_definition("std_msgs/msg/Float64").encode())
+    channel = writer.add_channel("/x", "cdr", schema, {})
+    for index in range(400):
+        writer.add_message(channel, 1_000_000 * (index + 1), 1_000_000 * (index + 1), bytes(16))
+    chunks_before_close = len(writer._chunk_indexes)
+    writer.close()
+    summary = mcap_reader.read_summary(tmp_path / "a.mcap")
+    assert chunks_before_close >= 5 and summary.chunk_count >= chunks_before_close
+    assert len(synced) >= summary.chunk_count and synced == sorted(synced)  # each after more bytes were written
+    synced.clear()
+    quiet = McapRecordingWriter(tmp_path / "b.mcap", chunk_size=2048, fsync=False)
+    quiet.close()
+    assert synced == []
