@@ -163,3 +163,21 @@ def test_tugwar_lab_takes_live_with_and_without_a_port():
     assert parser.parse_args(["lab", "--live"]).live == 8765
     assert parser.parse_args(["lab", "--live", "9000"]).live == 9000
     assert parser.parse_args(["lab"]).live is None
+
+
+def test_a_client_offering_only_the_old_subprotocol_is_refused():
+    """lab.md: a client that offers only foxglove.websocket.v1 is refused (HTTP 400) by the SDK's
+    server; one that offers foxglove.sdk.v1 is taken."""
+    from websockets.exceptions import InvalidStatus
+
+    server = LiveServer(port=0)
+    try:
+        with pytest.raises(InvalidStatus) as refused:
+            websockets_client.connect(f"ws://127.0.0.1:{server.port}", subprotocols=["foxglove.websocket.v1"],
+                                      open_timeout=10.0)
+        assert refused.value.response.status_code == 400
+        with websockets_client.connect(f"ws://127.0.0.1:{server.port}", subprotocols=[PROTOCOL],
+                                       open_timeout=10.0) as connection:
+            assert connection.subprotocol == PROTOCOL
+    finally:
+        server.close()
