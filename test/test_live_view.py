@@ -116,10 +116,31 @@ def test_ports_are_checked_in_one_line():
             check_port(bad)
     server = LiveServer(port=0)
     try:
-        with pytest.raises(TugwarInputError, match=f"cannot listen on 127.0.0.1:{server.port} .*allowed: a free port"):
+        with pytest.raises(TugwarInputError,
+                           match=f"cannot listen on host '127.0.0.1', port {server.port} .*allowed: a free port"):
             LiveServer(port=server.port)
     finally:
         server.close()
+    for host in ("a\nb", "   "):  # one line, naming the host as given
+        with pytest.raises(TugwarInputError, match="live view host = .*allowed: an address") as refused:
+            LiveServer(host=host, port=0)
+        assert "\n" not in str(refused.value)
+    ipv6 = LiveServer(host="::1", port=0)
+    try:
+        assert ipv6.url == f"ws://[::1]:{ipv6.port}"
+    finally:
+        ipv6.close()
+
+
+def test_a_type_name_from_the_graph_imports_only_installed_message_packages(capsys):
+    """A graph participant advertising 'this/msg/X' made the live view import Python's `this`
+    (it prints the Zen of Python): a type name is data, checked against the ament index first."""
+    from tugwar_ros.recording.schema import message_class
+
+    with pytest.raises(TugwarInputError, match="not installed"):
+        message_class("this/msg/X")
+    assert "Zen of Python" not in capsys.readouterr().out
+    assert message_class("std_msgs/msg/Float64") is Float64
 
 
 def test_live_view_executable_refuses_a_bad_port(domain_id):
@@ -152,7 +173,7 @@ def test_tugwar_lab_with_a_busy_live_port_leaves_no_recording_behind(domain_id, 
                                  "--record", str(tmp_path / "run.mcap"), "--domain-id", str(domain_id)],
                                 capture_output=True, text=True, timeout=120)
     assert result.returncode == 2, result.stderr
-    assert f"cannot listen on 127.0.0.1:{port}" in result.stderr
+    assert f"cannot listen on host '127.0.0.1', port {port}" in result.stderr
     assert not (tmp_path / "run.mcap").exists()
 
 

@@ -31,8 +31,9 @@ class LiveServer:
                  max_topics: int = MAX_TOPICS):
         import foxglove
 
-        if not host:
-            raise TugwarInputError("live view host = '': allowed: an address to listen on, e.g. 127.0.0.1")
+        if not isinstance(host, str) or not host.strip() or any(ord(c) < 32 for c in host):
+            raise TugwarInputError(f"live view host = {str(host)[:80]!r}: allowed: an address to listen on, "
+                                   "e.g. 127.0.0.1")
         self.max_topics = max_topics
         self.channels: dict[str, object] = {}
         self.message_counts: dict[str, int] = {}
@@ -42,14 +43,16 @@ class LiveServer:
             self._server = foxglove.start_server(name=name, host=host, port=check_port(port), context=self._context,
                                                  message_backlog_size=MESSAGE_BACKLOG)
         except RuntimeError as error:
-            raise TugwarInputError(f"live view: cannot listen on {host}:{port} ({error}); allowed: a free port "
-                                   "on an address of this machine") from None
+            reason = " ".join(str(error).split())[:160]
+            raise TugwarInputError(f"live view: cannot listen on host {host!r}, port {port} ({reason}); allowed: a "
+                                   "free port on an address of this machine") from None
         self.host = host
         self.port = self._server.port
 
     @property
     def url(self) -> str:
-        return f"ws://{self.host}:{self.port}"
+        host = f"[{self.host}]" if ":" in self.host else self.host  # an IPv6 address in a URL: brackets
+        return f"ws://{host}:{self.port}"
 
     def add_topic(self, topic: str, type_name: str) -> bool:
         """Advertise ``topic``; False if it is already there or the topic limit is reached.

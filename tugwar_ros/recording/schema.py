@@ -124,8 +124,13 @@ def type_hash(type_name: str) -> str:
 
 @functools.cache
 def message_class(type_name: str):
-    """The generated Python class of ``type_name`` (needed for type support, not for decoding)."""
+    """The generated Python class of ``type_name`` (needed for type support, not for decoding).
+
+    A type name comes from a recording or the ROS graph: it is data.  Only a message that the
+    ament index installs (``share/<pkg>/msg/<Type>.msg``) is imported, so a name like
+    ``antigravity/msg/X`` never makes Python import (and run) a module of that name."""
     package, name = split_type_name(type_name)
+    message_file_text(type_name)  # one line if not installed, before any import
     try:
         module = importlib.import_module(f"{package}.msg")
         return getattr(module, name)
