@@ -36,7 +36,7 @@ def generate_launch_description():
         DeclareLaunchArgument("record", default_value="false",
                               description="also record every topic (runs/DATE-TIME.mcap)"),
         DeclareLaunchArgument("model", default_value="decoupled",
-                              description="the selector's velocity model: decoupled or coupled"),
+                              description="the selector's velocity model: decoupled, coupled or mean-field"),
         DeclareLaunchArgument("strategy", default_value="simultaneous",
                               description="the selector's strategy: sequential or simultaneous"),
     ]

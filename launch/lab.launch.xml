@@ -16,7 +16,7 @@
   <arg name="clock_rate" default="500.0"
        description="/clock ticks per wall second: 50 per sim second (50 x time_scale, at most 1000)"/>
   <arg name="record" default="false" description="also record every topic (runs/DATE-TIME.mcap)"/>
-  <arg name="model" default="decoupled" description="the selector's velocity model: decoupled or coupled"/>
+  <arg name="model" default="decoupled" description="the selector's velocity model: decoupled, coupled or mean-field"/>
   <arg name="strategy" default="simultaneous"
        description="the selector's strategy: sequential or simultaneous"/>
 
