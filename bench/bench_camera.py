@@ -21,6 +21,7 @@ import os
 import time
 
 import numpy as np
+from limits import MAX_SECONDS, check_float, check_int
 
 from tugwar_ros.io.lab_file import lab_fleet, lab_from_mapping
 from tugwar_ros.io.paths import motor_directory
@@ -28,6 +29,7 @@ from tugwar_ros.model import fleet as fleet_module
 from tugwar_ros.model.fleet import FieldHistory
 
 FREQUENCY, FIELD, SAMPLE, TICK = 4.0, 0.005, 0.005, 0.2  # Hz, T, s, s
+MAX_MOTORS, MAX_REPEAT = 64, 100  # what one run may ask for
 
 
 def make_lab(motors: int, camera: dict | None):
@@ -97,6 +99,11 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=60.0, help="sim seconds per case (default 60)")
     parser.add_argument("--repeat", type=int, default=3, help="timings per case, the best counts (default 3)")
     args = parser.parse_args()
+    check_int(parser, "--motors", args.motors, 1, MAX_MOTORS)
+    check_float(parser, "--seconds", args.seconds, TICK, MAX_SECONDS, unit=f" s, a multiple of the tick {TICK:g} s")
+    if abs(args.seconds / TICK - round(args.seconds / TICK)) > 1e-9:
+        parser.error(f"--seconds {args.seconds!r}: allowed multiples of the tick {TICK:g} s in [{TICK:g}, {MAX_SECONDS:g}]")
+    check_int(parser, "--repeat", args.repeat, 1, MAX_REPEAT)
     import rclpy
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")

@@ -30,6 +30,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from limits import check_int, check_seed, int_list, name_list, workers  # noqa: E402
 
 from tugwar_ros.control import FleetModel, Planner, Settings  # noqa: E402
 from tugwar_ros.control.lp import dwell_times, square_solve  # noqa: E402
@@ -192,18 +193,11 @@ def main() -> None:
                              "simultaneous planner handed the realized table, no learning)")
     parser.add_argument("--jobs", type=int, default=2, help="trials run in parallel processes (default 2)")
     args = parser.parse_args()
-    strategies = args.strategies.split(",")
-    allowed = (*STRATEGIES, KNOWN)
-    unknown = [name for name in strategies if name not in allowed]
-    if unknown:
-        parser.error(f"--strategies: {', '.join(map(repr, unknown))} unknown; allowed: {', '.join(allowed)}")
-    try:
-        sizes = [int(s) for s in args.sizes.split(",")]
-    except ValueError:
-        parser.error(f"--sizes {args.sizes!r}: comma-separated integers expected, e.g. 3,5,8")
-    if not all(1 <= size <= MAX_FLEET for size in sizes) or not 1 <= args.trials <= MAX_TRIALS:
-        parser.error(f"--sizes {args.sizes} --trials {args.trials}: allowed fleets of 1-{MAX_FLEET} motors and "
-                     f"1-{MAX_TRIALS} trials")
+    strategies = name_list(parser, "--strategies", args.strategies, (*STRATEGIES, KNOWN))
+    sizes = int_list(parser, "--sizes", args.sizes, 1, MAX_FLEET, allowed=f"fleets of 1-{MAX_FLEET} motors")
+    check_int(parser, "--trials", args.trials, 1, MAX_TRIALS)
+    check_seed(parser, "--seed", args.seed)
+    jobs = workers(parser, args.jobs, len(sizes) * args.trials)
     print(f"fleet planner, closed loop in sim time: {args.trials} seeded trials per fleet size; designs in "
           f"0.5-15 Hz at {FIELD * 1e3:g} mT, goals within +-{GOAL_RANGE * 1e6:g} um, {FABRICATION_ERROR:.0%} "
           f"fabrication error, {TEMPERATURE:g} K, camera {CAMERA.frame_rate:g} fps / {CAMERA.position_noise * 1e6:g} "
@@ -211,12 +205,12 @@ def main() -> None:
     print(f"{'motors':>6} {'strategy':>13} {'success':>8} {'median s':>9} {'p95 s':>8} {'median err um':>14} "
           f"{'time / LP bound':>16} {'within 5 um / bound':>20} {'square solve / bound':>21} {'wall s':>7}")
     started = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {size: [pool.submit(trial, size, seed, strategies) for seed in trial_seeds(args.seed, size, args.trials)]
                    for size in sizes}
         for size in sizes:  # printed as soon as this size is done
             report(size, [future.result() for future in futures[size]], strategies)
-    print(f"total wall time {time.perf_counter() - started:.0f} s ({args.jobs} processes; 'wall s' is per strategy, "
+    print(f"total wall time {time.perf_counter() - started:.0f} s ({jobs} processes; 'wall s' is per strategy, "
           "summed over its trials)")
 
 

@@ -28,12 +28,14 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np  # noqa: E402
+from limits import MAX_SECONDS, check_float, check_int, int_list  # noqa: E402
 
-from tugwar_ros.io.lab_file import lab_from_mapping, load_lab  # noqa: E402
+from tugwar_ros.io.lab_file import MAX_FLEET, lab_from_mapping, load_lab  # noqa: E402
 from tugwar_ros.io.paths import motor_directory  # noqa: E402
 from tugwar_ros.model.coupled import helix_rates  # noqa: E402
 
 FIELD_RATE, PUBLISH_RATE, FREQUENCY = 200.0, 50.0, 3.8  # Hz
+MAX_NAIVE_SECONDS, MAX_DECISIONS = 60.0, 100_000  # what one run may ask for
 
 
 def fleet_lab(count: int):
@@ -99,7 +101,13 @@ def main() -> None:
     parser.add_argument("--naive-seconds", type=float, default=0.2, help="sim time of the naive baseline")
     parser.add_argument("--decisions", type=int, default=300, help="selector ticks timed (default 300)")
     args = parser.parse_args()
-    counts = [int(c) for c in args.counts.split(",")]
+    check_float(parser, "--sim-seconds", args.sim_seconds, 1.0 / PUBLISH_RATE, MAX_SECONDS,
+                unit=f" s (at least one publishing period, 1/{PUBLISH_RATE:g} Hz)")
+    counts = int_list(parser, "--counts", args.counts, 1, MAX_FLEET, allowed=f"fleets of 1 .. {MAX_FLEET} motors "
+                      "(the lab file's limit)")
+    check_float(parser, "--naive-seconds", args.naive_seconds, 0.01, MAX_NAIVE_SECONDS,
+                unit=" s (at least a few RK4 steps of max_step)")
+    check_int(parser, "--decisions", args.decisions, 1, MAX_DECISIONS)
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))

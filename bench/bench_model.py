@@ -30,6 +30,7 @@ import argparse
 import time
 
 import numpy as np
+from limits import check_float, check_int, check_seed, name_list
 
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import motor_directory
@@ -49,6 +50,20 @@ from tugwar_ros.model.reference import naive_velocity, random_family, reference_
 DEFAULT_TOLERANCE = 2e-4  # coupled_velocity's default
 REFERENCE_RTOLS = (1e-9, 1e-11)
 PARTS = ("family", "weak", "fig6", "fig8", "mean-field")
+FIG8_COUNT, FIG8_COLUMNS = 100, 200  # the Fig. 8 protocol: realizations x frequencies
+MAX_MOTORS, MAX_FREQUENCIES = 1000, 1000  # family and mean-field: what one run may ask for
+MAX_SAMPLE = 1000  # cases checked against DOP853 or timed naive, each a solve_ivp run of its own
+MIN_WINDOW, MAX_WINDOW = 10.0, 100_000.0  # the family's DOP853 averaging window, time units
+
+
+def family_verdict(speed_up: float, errors, ratios) -> str:
+    """The family goals' verdict from the speed-up and the true errors and true/estimate ratios of
+    the converged sampled cases: "MISSES" if any goal is missed, "not checked" if the speed-up meets
+    but no converged case was compared (nothing to judge the error goals by), otherwise "meets"."""
+    errors, ratios = np.asarray(errors, dtype=float), np.asarray(ratios, dtype=float)
+    if not speed_up >= 100 or np.any(~(errors <= 4e-4)) or np.any(~(ratios <= 3)):
+        return "MISSES"
+    return "not checked" if errors.size == 0 else "meets"
 
 
 def timed(function, *args, **kwargs):
@@ -135,6 +150,7 @@ def family(args) -> None:
           f"{args.reference_window:g} (and half of it, for the reference's own uncertainty):")
     print("    motor  helices        f     coupled   estimate   reference   ref. unc.  rtol   true error  true/est")
     worst_error, worst_ratio = 0.0, 0.0
+    compared_errors, compared_ratios = [], []
     for row, frequency, value, estimate, ok, reference, own, rtol in rows:
         true = abs(value - reference)
         ratio = true / estimate if estimate > 0 else (0.0 if true == 0 else np.inf)
@@ -143,10 +159,14 @@ def family(args) -> None:
               f"{own:9.1e}  {rtol:5.0e}  {true:11.1e}  {ratio:8.2f}{flag}")
         if ok:
             worst_error, worst_ratio = max(worst_error, true), max(worst_ratio, ratio)
-    print(f"  worst true error (converged cases): {worst_error:.1e} (goal <= 4e-4); worst true/estimate: "
-          f"{worst_ratio:.2f} (goal <= 3)")
-    verdict = "meets" if speed_up >= 100 and worst_error <= 4e-4 and worst_ratio <= 3 else "MISSES"
-    print(f"  family goals: {verdict}")
+            compared_errors.append(true)
+            compared_ratios.append(ratio)
+    if compared_errors:
+        print(f"  worst true error (converged cases): {worst_error:.1e} (goal <= 4e-4); worst true/estimate: "
+              f"{worst_ratio:.2f} (goal <= 3)")
+    else:
+        print("  worst true error: no converged case among the sample, the error goals not checked")
+    print(f"  family goals: {family_verdict(speed_up, compared_errors, compared_ratios)}")
 
 
 def weak(args) -> None:
@@ -182,7 +202,7 @@ def fig6(args) -> None:
 
 def fig8(args) -> None:
     motor = load_motor(motor_directory() / "fig8.yaml")
-    count, columns = 100, 200
+    count, columns = FIG8_COUNT, FIG8_COLUMNS
     coefficients = compute_coefficients(fabricate(motor, count, 0.05, np.random.default_rng(8)))
     frequencies = np.linspace(30.0 / columns, 30.0, columns)
     cases = count * columns
@@ -275,10 +295,22 @@ def main() -> None:
                         help="family: the DOP853 reference's averaging window (default 2000)")
     parser.add_argument("--seed", type=int, default=10)
     args = parser.parse_args()
-    parts = args.parts.split(",")
-    unknown = sorted(set(parts) - set(PARTS))
-    if unknown:
-        parser.error(f"--parts: {', '.join(unknown)} unknown; allowed: {', '.join(PARTS)}")
+    parts = name_list(parser, "--parts", args.parts, PARTS)
+    check_int(parser, "--motors", args.motors, 1, MAX_MOTORS)
+    check_int(parser, "--frequencies", args.frequencies, 1, MAX_FREQUENCIES)
+    check_int(parser, "--naive-sample", args.naive_sample, 1, MAX_SAMPLE)
+    check_float(parser, "--reference-window", args.reference_window, MIN_WINDOW, MAX_WINDOW, unit=" time units")
+    check_seed(parser, "--seed", args.seed)
+    if "family" in parts:  # half the hardest cases and half drawn at random, without repeats
+        cases = args.motors * args.frequencies
+        if cases < 2:
+            parser.error(f"--motors {args.motors} --frequencies {args.frequencies}: {cases} case; allowed: at least "
+                         "2 cases for --parts family (its --sample checks at least 2)")
+        most = min(cases, MAX_SAMPLE)
+        check_int(parser, "--sample", args.sample, 2, most, f"integers 2 .. {most} for --parts family (at most its "
+                  f"{args.motors} x {args.frequencies} = {cases} cases, and {MAX_SAMPLE})")
+    if "fig8" in parts:
+        check_int(parser, "--sample", args.sample, 1, MAX_SAMPLE, f"integers 1 .. {MAX_SAMPLE} for --parts fig8")
     warm_up()
     for part in PARTS:
         if part in parts:

@@ -31,6 +31,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 from bench_control import MAX_FLEET, MAX_TRIALS, trial, trial_seeds  # noqa: E402
+from limits import MAX_SEED, int_list, workers  # noqa: E402
 
 from tugwar_ros.control import STRATEGIES, Settings  # noqa: E402
 from tugwar_ros.control.tables import check_table_size  # noqa: E402
@@ -105,13 +106,11 @@ def main() -> None:
         settings = dict(parse_setting(text) for text in args.settings)
     except ValueError as error:
         parser.error(str(error))
-    try:
-        seeds = [int(s) for s in args.seeds.split(",")]
-    except ValueError:
-        parser.error(f"--seeds {args.seeds!r}: comma-separated integers expected, e.g. 1,2")
-    if not (1 <= args.size <= MAX_FLEET and 1 <= args.trials <= MAX_TRIALS and 1 <= len(seeds) <= MAX_SEEDS):
-        parser.error(f"--size {args.size} --trials {args.trials} --seeds {args.seeds}: allowed fleets of "
-                     f"1-{MAX_FLEET} motors, 1-{MAX_TRIALS} trials and 1-{MAX_SEEDS} seed sets")
+    seeds = int_list(parser, "--seeds", args.seeds, 0, MAX_SEED, most=MAX_SEEDS)
+    if not (1 <= args.size <= MAX_FLEET and 1 <= args.trials <= MAX_TRIALS):
+        parser.error(f"--size {args.size} --trials {args.trials}: allowed fleets of "
+                     f"1-{MAX_FLEET} motors and 1-{MAX_TRIALS} trials")
+    jobs = workers(parser, args.jobs, len(seeds) * args.trials)
     table = Settings(**{key: value for key, value in settings.items()
                         if key in ("max_frequency", "frequency_resolution")})
     try:  # the velocity table the changed planner would allocate, refused before any trial runs
@@ -126,7 +125,7 @@ def main() -> None:
     started = time.perf_counter()
     rng = np.random.default_rng(0)
     every = []
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {seed: [pool.submit(run_pair, args.size, trial_seed, args.strategy, settings)
                           for trial_seed in trial_seeds(seed, args.size, args.trials)] for seed in seeds}
         for seed in seeds:
@@ -136,7 +135,7 @@ def main() -> None:
     if len(seeds) > 1:
         report("all", every, rng)
     print(f"log ratio: mean over the trials both runs placed of log(changed time / default time); negative: the "
-          f"change is faster. Total wall time {time.perf_counter() - started:.0f} s ({args.jobs} processes)")
+          f"change is faster. Total wall time {time.perf_counter() - started:.0f} s ({jobs} processes)")
 
 
 def report(label: str, rows, rng) -> None:

@@ -56,6 +56,7 @@ from bench_control import (  # noqa: E402
     trial_planner,
     trial_seeds,
 )
+from limits import check_seed, workers  # noqa: E402
 from scipy.optimize import linprog  # noqa: E402
 
 from tugwar_ros.control.lp import dwell_times, offered_columns  # noqa: E402
@@ -209,18 +210,20 @@ def main() -> None:
     if not 1 <= args.size <= MAX_FLEET or not 1 <= args.trials <= MAX_TRIALS or not 0 <= args.closed_loop <= MAX_TRIALS:
         parser.error(f"--size {args.size} --trials {args.trials} --closed-loop {args.closed_loop}: allowed fleets of "
                      f"1-{MAX_FLEET} motors, 1-{MAX_TRIALS} trials and 0-{MAX_TRIALS} closed-loop trials")
+    check_seed(parser, "--seed", args.seed)
+    jobs = workers(parser, args.jobs, max(args.trials, args.closed_loop))
     seeds = trial_seeds(args.seed, args.size, args.trials)
     started = time.perf_counter()
     print(f"plan sensitivity: {args.trials} seeded trials of {args.size} motors (bench_control's, seed set "
           f"{args.seed}); each plan scored on the true table by its dual prices")
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
         print_tables(list(pool.map(table_trial, [args.size] * len(seeds), seeds)))
         if args.closed_loop:
             loops = trial_seeds(args.seed, args.size, args.closed_loop)
             for strategy in ("simultaneous", KNOWN):
                 print_losses(strategy, list(pool.map(loss_trial, [args.size] * len(loops), loops,
                                                      [strategy] * len(loops))))
-    print(f"total wall time {time.perf_counter() - started:.0f} s ({args.jobs} processes)")
+    print(f"total wall time {time.perf_counter() - started:.0f} s ({jobs} processes)")
     sys.stdout.flush()
 
 

@@ -26,10 +26,13 @@ import time
 
 import numpy as np
 import psutil
+from limits import check_float, check_int, check_seed
 
 from tugwar_ros.model import motor_coefficients, velocity_profile
 from tugwar_ros.model.reference import random_family  # the family bench_model.py and the tests use
 from tugwar_ros.sweeps import DaskRunner, open_cluster, plan_chunks, select_rows
+
+MAX_MOTORS, MAX_FREQUENCIES, MAX_CHUNK_CASES = 1000, 10_000, 1_000_000  # what one run may ask for
 
 
 def main() -> None:
@@ -40,6 +43,11 @@ def main() -> None:
     parser.add_argument("--tolerance", type=float, default=1e-3, help="coupled model tolerance (default 1e-3)")
     parser.add_argument("--seed", type=int, default=4)
     args = parser.parse_args()
+    check_int(parser, "--motors", args.motors, 1, MAX_MOTORS)
+    check_int(parser, "--frequencies", args.frequencies, 1, MAX_FREQUENCIES)
+    check_int(parser, "--chunk-cases", args.chunk_cases, 1, MAX_CHUNK_CASES)
+    check_float(parser, "--tolerance", args.tolerance, 0.0, 1.0, low_open=True)
+    check_seed(parser, "--seed", args.seed)
 
     motors = random_family(args.motors, np.random.default_rng(args.seed))
     coefficients = motor_coefficients(motors)

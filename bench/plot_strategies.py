@@ -13,9 +13,11 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+from limits import check_seed
 
 from tugwar_ros.control import Planner, Settings
 from tugwar_ros.control.simulation import run_closed_loop
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model, load_lab
 from tugwar_ros.model.camera import Camera, CameraSpec
 
@@ -28,9 +30,13 @@ def main() -> None:
     parser.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "control.png"))
     parser.add_argument("--seed", type=int, default=3)
     args = parser.parse_args()
+    check_seed(parser, "--seed", args.seed)
+    try:
+        lab = load_lab(args.lab)
+    except TugwarInputError as error:
+        parser.error(f"--lab: {error}")
     from tugwar_ros.plotting import plt, save
 
-    lab = load_lab(args.lab)
     axis = lab.rotation_axis
     goals = lab.goals() @ axis
     figure, axes = plt.subplots(2, 2, sharex=True, sharey="row", figsize=(10.0, 5.6), constrained_layout=True)

@@ -1,0 +1,121 @@
+"""bench/*.py: every bad command-line value is refused in one line (exit 2) that names the option and
+the value, before any work and without a traceback; and bench_model's family verdict says "not
+checked", never "meets", when no converged case was compared."""
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from conftest import REPO
+
+sys.path.insert(0, str(REPO / "bench"))
+import bench_model  # noqa: E402
+import limits  # noqa: E402
+
+TOO_MANY_JOBS = str((os.cpu_count() or 1) + 3)
+NINE = "1,2,3,4,5,6,7,8,9"
+
+BAD = [  # script, arguments, the option the error names
+    ("bench_control", ["--seed", "-1"], "--seed"),
+    ("bench_control", ["--seed", str(2**32)], "--seed"),
+    ("bench_control", ["--jobs", "0"], "--jobs"),
+    ("bench_control", ["--jobs", "-3"], "--jobs"),
+    ("bench_control", ["--jobs", TOO_MANY_JOBS], "--jobs"),
+    ("bench_control", ["--sizes", "1,1"], "--sizes"),
+    ("bench_control", ["--sizes", NINE], "--sizes"),
+    ("bench_control", ["--sizes", "0"], "--sizes"),
+    ("bench_control", ["--sizes", "a"], "--sizes"),
+    ("bench_control", ["--trials", "0"], "--trials"),
+    ("bench_control", ["--strategies", "simultaneous,simultaneous"], "--strategies"),
+    ("bench_control", ["--strategies", "fastest"], "--strategies"),
+    ("bench_paired", ["--set", "learn=false", "--seeds", "-1"], "--seeds"),
+    ("bench_paired", ["--set", "learn=false", "--seeds", "1,1"], "--seeds"),
+    ("bench_paired", ["--set", "learn=false", "--jobs", "0"], "--jobs"),
+    ("bench_paired", ["--set", "learn=false", "--jobs", TOO_MANY_JOBS], "--jobs"),
+    ("bench_plan_sensitivity", ["--seed", "-2"], "--seed"),
+    ("bench_plan_sensitivity", ["--jobs", TOO_MANY_JOBS], "--jobs"),
+    ("bench_plan_sensitivity", ["--jobs", "0"], "--jobs"),
+    ("plot_strategies", ["--seed", "-1"], "--seed"),
+    ("plot_strategies", ["--lab", "/nonexistent.yaml"], "--lab"),
+    ("bench_camera", ["--motors", "0"], "--motors"),
+    ("bench_camera", ["--motors", "65"], "--motors"),
+    ("bench_camera", ["--seconds", "nan"], "--seconds"),
+    ("bench_camera", ["--seconds", "-1"], "--seconds"),
+    ("bench_camera", ["--seconds", "0.3"], "--seconds"),
+    ("bench_camera", ["--motors", "1", "--seconds", "1e15", "--repeat", "1"], "--seconds"),
+    ("bench_camera", ["--repeat", "0"], "--repeat"),
+    ("bench_lab", ["--counts", "a"], "--counts"),
+    ("bench_lab", ["--counts", "0"], "--counts"),
+    ("bench_lab", ["--counts", "10001"], "--counts"),
+    ("bench_lab", ["--counts", "10,10"], "--counts"),
+    ("bench_lab", ["--counts", NINE], "--counts"),
+    ("bench_lab", ["--decisions", "0"], "--decisions"),
+    ("bench_lab", ["--sim-seconds", "inf"], "--sim-seconds"),
+    ("bench_lab", ["--naive-seconds", "0"], "--naive-seconds"),
+    ("bench_model", ["--motors", "0"], "--motors"),
+    ("bench_model", ["--frequencies", "0"], "--frequencies"),
+    ("bench_model", ["--parts", "fig8", "--sample", "0"], "--sample"),
+    ("bench_model", ["--motors", "1", "--frequencies", "2", "--sample", "5"], "--sample"),
+    ("bench_model", ["--parts", "family", "--sample", "0", "--naive-sample", "6"], "--sample"),
+    ("bench_model", ["--parts", "family", "--sample", "1"], "--sample"),
+    ("bench_model", ["--parts", "family", "--motors", "1", "--frequencies", "1"], "--frequencies"),
+    ("bench_model", ["--naive-sample", "0"], "--naive-sample"),
+    ("bench_model", ["--reference-window", "nan"], "--reference-window"),
+    ("bench_model", ["--seed", "-1"], "--seed"),
+    ("bench_model", ["--parts", "weak,weak"], "--parts"),
+    ("bench_sweeps", ["--motors", "0"], "--motors"),
+    ("bench_sweeps", ["--frequencies", "0"], "--frequencies"),
+    ("bench_sweeps", ["--chunk-cases", "0"], "--chunk-cases"),
+    ("bench_sweeps", ["--tolerance", "-1"], "--tolerance"),
+    ("bench_sweeps", ["--tolerance", "2"], "--tolerance"),
+    ("bench_sweeps", ["--seed", "-1"], "--seed"),
+]
+
+
+def run(script, arguments, domain_id, timeout=120):
+    environment = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                   "MPLBACKEND": "Agg", "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, f"bench/{script}.py", *arguments], cwd=REPO, env=environment,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("script, arguments, option", BAD, ids=[f"{s}:{' '.join(a)}" for s, a, _ in BAD])
+def test_a_bad_value_is_refused_in_one_line(script, arguments, option, domain_id):
+    result = run(script, arguments, domain_id)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2, result.stderr + result.stdout
+    assert "Traceback" not in result.stderr and result.stdout == ""
+    error, usage = lines[-1], lines[:-1]  # argparse's usage (wrapped) and one error line
+    assert usage[0].startswith("usage: ") and all(line.startswith(" ") for line in usage[1:]), result.stderr
+    assert error.startswith(f"{script}.py: error: ") and option in error, error
+    assert "allowed" in error or option == "--lab", error  # the lab file's own error says what is wrong
+    value = arguments[arguments.index(option) + 1] if option in arguments else None
+    assert value is None or value in error or str(float(value)) in error, error
+
+
+def test_the_smallest_family_run_still_runs_and_judges(domain_id):
+    result = run("bench_model", ["--parts", "family", "--motors", "1", "--frequencies", "2", "--sample", "2",
+                                 "--naive-sample", "1", "--reference-window", "10"], domain_id, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert "worst true error (converged cases)" in result.stdout
+    assert result.stdout.strip().splitlines()[-1] in ("  family goals: meets", "  family goals: MISSES")
+
+
+def test_the_family_verdict_needs_a_compared_case():
+    assert bench_model.family_verdict(150.0, [], []) == "not checked"
+    assert bench_model.family_verdict(50.0, [], []) == "MISSES"  # the speed-up goal is missed whatever the sample
+    assert bench_model.family_verdict(150.0, [1e-5], [0.5]) == "meets"
+    assert bench_model.family_verdict(150.0, [5e-4], [0.5]) == "MISSES"
+    assert bench_model.family_verdict(150.0, [1e-5], [4.0]) == "MISSES"
+    assert bench_model.family_verdict(150.0, [float("nan")], [0.5]) == "MISSES"  # a NaN never passes
+
+
+def test_workers_are_no_more_than_the_tasks():
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    assert limits.workers(parser, 2, 1) == 1
+    assert limits.workers(parser, 1, 60) == 1
+    assert limits.workers(parser, 2, 60) == 2  # the shipped default runs on any machine
