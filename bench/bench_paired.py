@@ -111,12 +111,12 @@ def main() -> None:
         parser.error(f"--size {args.size} --trials {args.trials}: allowed fleets of "
                      f"1-{MAX_FLEET} motors and 1-{MAX_TRIALS} trials")
     jobs = workers(parser, args.jobs, len(seeds) * args.trials)
-    table = Settings(**{key: value for key, value in settings.items()
-                        if key in ("max_frequency", "frequency_resolution")})
-    try:  # the velocity table the changed planner would allocate, refused before any trial runs
+    try:  # the changed planner's settings (every range and cross-parameter rule) and the velocity table
+        #   it would allocate, refused before any trial runs
+        table = Settings(**settings)
         check_table_size(table.max_frequency, table.frequency_resolution, args.size)
     except TugwarInputError as error:
-        parser.error(f"--set: {error}")
+        parser.error(f"--set {' '.join(args.settings)}: {error}")
     change = " ".join(f"{name}={value}" for name, value in settings.items())
     print(f"paired trials (bench_control's): {args.size} motors, {args.trials} trials per seed set {args.seeds}; "
           f"the {args.strategy} planner with its defaults against {change}; success and times by the truth")

@@ -71,4 +71,5 @@ def test_a_table_too_large_is_refused_before_any_trial():
     run = subprocess.run([sys.executable, str(REPO / "bench" / "bench_paired.py"), "--set", "max_frequency=1000",
                           "--set", "frequency_resolution=1e-4"], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and "Traceback" not in run.stderr
-    assert run.stderr.strip().splitlines()[-1].startswith("bench_paired.py: error: --set: ")
+    assert run.stderr.strip().splitlines()[-1].startswith(
+        "bench_paired.py: error: --set max_frequency=1000 frequency_resolution=1e-4: ")

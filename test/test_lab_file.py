@@ -110,7 +110,7 @@ def test_bad_top_level_values_are_one_line(tmp_path, change, words):
         ),
         ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "speed": 1}, ["unknown key 'speed'"]),
         # a motor value is data: a ~user that does not exist, a NUL byte, a name the file system refuses
-        ({"name": "a", "motor": "~no_such_user_tugwar/x.yaml", "position": [0, 0, 0]}, ["cannot expand '~'"]),
+        ({"name": "a", "motor": "~no_such_user_tugwar/x.yaml", "position": [0, 0, 0]}, ["no such file"]),  # as written
         ({"name": "a", "motor": "/tmp/a\0b.yaml", "position": [0, 0, 0]}, ["motor", "contains a NUL byte"]),
         ({"name": "a", "motor": "x" * 5000, "position": [0, 0, 0]}, ["motor", "too long; allowed: names of at most"]),
         ({"name": "a", "motor": "d/" + "x" * 300 + ".yaml", "position": [0, 0, 0]}, ["too long"]),
@@ -200,3 +200,19 @@ def test_shipped_camera_lab_is_the_default_lab_seen_by_a_camera():
 def test_bad_camera_blocks_are_one_line(tmp_path, camera, words):
     path = write(tmp_path, good(camera=camera))
     refused_in_one_line(path, words)
+
+
+def test_a_file_whose_name_starts_with_a_tilde_is_read_as_written(tmp_path, monkeypatch):
+    """A ~name with no such user stays a literal name, as the shell leaves it: ./~m.yaml is a motor,
+    and --lab '~nouser/lab.yaml' is one line (it raised RuntimeError from expanduser)."""
+    from tugwar_ros.cli.main import main
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "~m.yaml").write_text((MOTORS / "fig5.yaml").read_text())
+    data = good()
+    data["fleet"] = [{"name": "a", "motor": "~m.yaml", "position": [0.0, 0.0, 0.0]}]
+    lab = load_lab(write(tmp_path, data))
+    assert lab.fleet[0].motor.name == "fig5"
+    with pytest.raises(TugwarInputError, match="no such lab file"):
+        load_lab("~no_such_user_tugwar/lab.yaml")
+    assert main(["profile", "~m.yaml", "--frequencies", "1"]) == 0

@@ -382,3 +382,19 @@ def test_non_finite_numbers_in_a_recording_are_left_out_and_counted(tmp_path, ca
     json.loads((tmp_path / "report" / "summary.json").read_text(),
                parse_constant=lambda name: pytest.fail(f"summary.json holds {name}"))
     assert "left out 2 messages with a NaN or infinite frequency, position or goal" in capsys.readouterr().err
+
+
+def test_report_runs_without_an_ament_index(tmp_path):
+    """Reading a recording needs the message classes, not the ament index: with AMENT_PREFIX_PATH
+    unset the report is written (it raised OSError once type names were checked against the index)."""
+    import os
+    import subprocess
+    import sys
+
+    path = tmp_path / "run.mcap"
+    write_lab_run(path, seconds=1.0)
+    environment = {key: value for key, value in os.environ.items() if key != "AMENT_PREFIX_PATH"}
+    result = subprocess.run([sys.executable, "-m", "tugwar_ros.cli.main", "report", str(path), "--out",
+                             str(tmp_path / "report")], capture_output=True, text=True, timeout=120, env=environment)
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "report" / "summary.json").is_file() and "Traceback" not in result.stderr

@@ -279,7 +279,7 @@ def default_lab_path() -> Path:
 
 def load_lab(path: Path | str | None = None) -> Lab:
     """Read and validate a lab file (default: the shipped ``config/lab.yaml``)."""
-    path = default_lab_path() if path in (None, "") else Path(path).expanduser()
+    path = default_lab_path() if path in (None, "") else checked_path(path, "lab file")
     return lab_from_mapping(read_yaml(path, "lab file"), path)
 
 

@@ -126,7 +126,8 @@ _BoundedLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML12_FLOAT, l
 def checked_path(value, what: str = "file") -> Path:
     """``value`` (a path as text, from a file, a message or the command line) as a Path, ``~`` expanded,
     or one line: not a string, a NUL byte, a name longer than the file system takes (255 bytes a
-    component, MAX_PATH_BYTES in all), a ``~user`` with no such user."""
+    component, MAX_PATH_BYTES in all).  A ``~name`` with no such user stays as written (a file
+    called ``~m.yaml`` is read), as the shell leaves it."""
     if isinstance(value, Path):
         value = str(value)
     if not isinstance(value, str) or not value:
@@ -140,8 +141,8 @@ def checked_path(value, what: str = "file") -> Path:
                                f"{MAX_PATH_BYTES} bytes in all")
     try:
         return Path(value).expanduser()
-    except RuntimeError:  # ~user with no such user
-        raise TugwarInputError(f"{what} {shown}: cannot expand '~' (no such user); allowed: a file path") from None
+    except RuntimeError:  # ~name with no such user: a literal name, as the shell leaves it
+        return Path(value)
 
 
 def is_file(path: Path | str) -> bool:

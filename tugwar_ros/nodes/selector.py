@@ -139,6 +139,7 @@ class Selector(Node):
         self.pose_subscription = self.create_subscription(PoseArray, "swimmers/poses", self.on_poses,
                                                           INPUT_QUEUE_DEPTH)
         self.last_decision_clock = None  # this node's clock at the last decision (s)
+        self.last_pose_arrival, self.pose_interval = None, 0.0  # this node's clock (s)
         self.resting_for_poses = False  # the heartbeat rests the field: no fresh poses were decided on
         self.create_subscription(JointState, "field/state", self.on_field, INPUT_QUEUE_DEPTH)
         for row, name in enumerate(self.names):
@@ -208,6 +209,10 @@ class Selector(Node):
 
     # inputs -------------------------------------------------------------------------------
     def on_poses(self, message: PoseArray) -> None:
+        arrival = self.clock_seconds()
+        if self.last_pose_arrival is not None and arrival > self.last_pose_arrival:
+            self.pose_interval = arrival - self.last_pose_arrival  # how often poses come (the heartbeat's patience)
+        self.last_pose_arrival = arrival
         if len(message.poses) != len(self.names):
             self.rejected_poses += 1
             self.get_logger().warning(f"ignored swimmers/poses with {len(message.poses)} poses; the fleet has "
@@ -235,42 +240,47 @@ class Selector(Node):
         if slot == self.decision_slot:
             return
         if self.stale(stamp):
-            newest = self.newest_waiting_poses()  # the backlog behind it is older still: skip to its end
-            if newest is not None:
-                self.on_poses(newest)
+            fresh = self.first_fresh_waiting_poses()  # the stale ones queued behind it are skipped at once
+            if fresh is not None:
+                self.on_poses(fresh)
             return
         self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival  # decide on them
         self.tick()
 
-    def newest_waiting_poses(self) -> PoseArray | None:
-        """Take every swimmers/poses message waiting in the subscription's queue and return the newest
-        (None if none waits); the others count as skipped.  A deep queue behind a stale pose holds
-        only staler ones: worked off one callback at a time it kept a selector 33 s (its 1000 poses)
-        behind its clock for good, every pose skipped, while new ones arrived as fast as it took them."""
-        newest = None
+    def first_fresh_waiting_poses(self) -> PoseArray | None:
+        """Take the swimmers/poses messages waiting in the subscription's queue up to the first that is
+        not stale, and return it (None if the queue holds only stale ones); the stale ones taken count
+        in ``stale_poses``.  Worked off one callback each, a backlog of stale poses arriving as fast as
+        it took them had kept a selector 33 s (its 1000 poses) behind its clock for good."""
         try:
             with self.pose_subscription.handle:
                 for _ in range(INPUT_QUEUE_DEPTH):
                     taken = self.pose_subscription.handle.take_message(PoseArray, False)
                     if taken is None:
-                        break
-                    if newest is not None:
-                        self.stale_poses += 1
-                    newest = taken[0]
+                        return None
+                    stamp = header_seconds(taken[0].header)
+                    if stamp <= 0 or not self.too_old(stamp):  # unstamped poses are timed on arrival: fresh
+                        return taken[0]
+                    self.stale_poses += 1
         except InvalidHandle:  # destroyed: shutting down
             return None
-        return newest
+        return None
+
+    def too_old(self, stamp: float) -> bool:
+        """Older than ``max_pose_age`` by this node's clock (and not stamped on another clock)."""
+        age, limit = self.clock_seconds() - stamp, self.config["max_pose_age"]
+        return 0 < limit < age < NOT_ON_THIS_CLOCK
 
     def stale(self, stamp: float) -> bool:
         """Poses older than ``max_pose_age`` by this node's clock are not decided on: a selector that
         lags its clock (sim time faster than it keeps up with, on a busy machine) would command the
         field seconds late, and learn motion under frequencies the field had not yet taken (a run
         of docs/lab.md's recipe at x20 lagged by 4-7 s of sim time and did not place the fleet).
-        It decides on the first fresh poses instead: ``on_poses`` skips the queue behind a stale one to
-        its newest (``newest_waiting_poses``)."""
-        age, limit = self.clock_seconds() - stamp, self.config["max_pose_age"]
-        if not 0 < limit < age < NOT_ON_THIS_CLOCK:
+        It decides on the first fresh poses instead: ``on_poses`` skips the stale ones queued behind a
+        stale one at once (``first_fresh_waiting_poses``)."""
+        if not self.too_old(stamp):
             return False
+        age, limit = self.clock_seconds() - stamp, self.config["max_pose_age"]
         self.stale_poses += 1
         self.get_logger().warning(f"skipped poses {age:.3g} s old (max_pose_age {limit:g} s; {self.stale_poses} so "
                                   "far): the selector lags its clock; deciding on fresh poses only",
@@ -348,15 +358,17 @@ class Selector(Node):
         """Repeat the command when no poses arrived to decide on, so the field generator's
         ``command_timeout`` interlock only trips when the selector itself is gone; follow the field
         amplitude (Omega_B is linear in B, Eq 15) between poses too.  After POSE_SILENCE s of its
-        clock with no decision (no poses, or only stale ones) it rests the field instead: a command
-        repeated for ever with no feedback had run motors millimetres off."""
+        clock with no decision (no poses, or only stale ones; longer for poses that come more slowly:
+        2.5 of their intervals) it rests the field instead: a command repeated for ever with no
+        feedback had run motors millimetres off."""
         if self.amplitude is not None:
             log = []
             self.planner.ensure_table(self.amplitude, log)
             self.write_log(log)
         now = self.clock_seconds()
+        patience = max(POSE_SILENCE, 3.0 / self.config["control_rate"], 2.5 * self.pose_interval)  # slow cameras
         silent = (self.last_decision_clock is not None and self.planner.mode is not Mode.WAITING
-                  and now - self.last_decision_clock > max(POSE_SILENCE, 3.0 / self.config["control_rate"]))
+                  and now - self.last_decision_clock > patience)
         if silent and not self.resting_for_poses:
             self.resting_for_poses = True
             self.get_logger().warning(f"no fresh poses decided on for {now - self.last_decision_clock:.3g} s: resting "

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import importlib.util
 import json
 import re
 from pathlib import Path
@@ -51,6 +52,9 @@ def _share_directory(package: str) -> Path:
         return Path(get_package_share_directory(package, print_warning=False))
     except (PackageNotFoundError, LookupError, ValueError) as error:
         raise TugwarInputError(f"message package {package!r} is not installed (ament index: {error})") from None
+    except OSError as error:  # no AMENT_PREFIX_PATH at all
+        raise TugwarInputError(f"message package {package!r}: no ament index to look it up in ({error}); allowed: "
+                               "AMENT_PREFIX_PATH set to the ROS 2 install (the venv, with the wheels)") from None
 
 
 @functools.cache
@@ -126,11 +130,17 @@ def type_hash(type_name: str) -> str:
 def message_class(type_name: str):
     """The generated Python class of ``type_name`` (needed for type support, not for decoding).
 
-    A type name comes from a recording or the ROS graph: it is data.  Only a message that the
-    ament index installs (``share/<pkg>/msg/<Type>.msg``) is imported, so a name like
+    A type name comes from a recording or the ROS graph: it is data.  Only a package that has a
+    ``msg`` subpackage (found without importing it) is imported, so a name like
     ``antigravity/msg/X`` never makes Python import (and run) a module of that name."""
     package, name = split_type_name(type_name)
-    message_file_text(type_name)  # one line if not installed, before any import
+    try:  # found, not imported: a ROS message package is a package with a msg subpackage
+        spec = importlib.util.find_spec(package)
+    except (ImportError, ValueError):
+        spec = None
+    locations = list(spec.submodule_search_locations or []) if spec is not None else []
+    if not any((Path(location) / "msg" / "__init__.py").is_file() for location in locations):
+        raise TugwarInputError(f"message type {type_name} is not installed (no ROS message package {package!r})")
     try:
         module = importlib.import_module(f"{package}.msg")
         return getattr(module, name)
