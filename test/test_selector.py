@@ -329,12 +329,12 @@ def test_poses_older_than_max_pose_age_are_not_decided_on(ros_context, lab):
         selector.destroy_node()
 
 
-def test_the_stale_poses_behind_a_stale_pose_are_skipped_at_once(ros_context, lab):
+def test_the_queue_behind_a_stale_pose_is_skipped_to_its_newest_at_once(ros_context, lab):
     """Over real DDS: 300 stale poses wait in the selector's queue ahead of three fresh ones (a
     lagging executor). Worked off one callback each, a backlog as fast as new poses arrive never
     ended (a lab run sat 33 s behind for good, every pose skipped); the first stale one now takes
-    the stale ones behind it, the first fresh pose is decided on within a few callbacks, and only
-    the stale ones count as stale."""
+    the queue, the newest pose is decided on within a few callbacks, and only the stale ones count
+    as stale."""
     import time
 
     from geometry_msgs.msg import PoseArray
@@ -357,13 +357,11 @@ def test_the_stale_poses_behind_a_stale_pose_are_skipped_at_once(ros_context, la
             publisher.publish(start_poses(lab, int(round((fresh + 0.1 * k) * 1e9))))
         time.sleep(1.0)  # delivered into the reader's queue (loopback), nothing taken yet
         callbacks = 0
-        while selector.decision_time is None and callbacks < 20:
+        while selector.decision_time is None and callbacks < 20:  # (then the newest at once)
             executor.spin_once(timeout_sec=0.5)
             callbacks += 1
-        assert selector.decision_time == pytest.approx(fresh, abs=1e-6), (callbacks, selector.stale_poses)
-        assert callbacks <= 5 and selector.stale_poses == 300
-        assert spin_until(executor, lambda: selector.decision_time == pytest.approx(fresh + 0.2, abs=1e-6), 5.0)
-        assert selector.stale_poses == 300  # the fresh ones were decided on, not counted
+        assert selector.decision_time == pytest.approx(fresh + 0.2, abs=1e-6), (callbacks, selector.stale_poses)
+        assert callbacks <= 5 and selector.stale_poses == 300  # the two fresh ones it passed are not stale
     finally:
         executor.shutdown(timeout_sec=1.0)
         sender.destroy_node()

@@ -240,31 +240,34 @@ class Selector(Node):
         if slot == self.decision_slot:
             return
         if self.stale(stamp):
-            fresh = self.first_fresh_waiting_poses()  # the stale ones queued behind it are skipped at once
-            if fresh is not None:
-                self.on_poses(fresh)
+            newest = self.newest_waiting_poses()  # the queue behind a stale pose is skipped to its newest
+            if newest is not None:
+                self.on_poses(newest)
             return
         self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival  # decide on them
         self.tick()
 
-    def first_fresh_waiting_poses(self) -> PoseArray | None:
-        """Take the swimmers/poses messages waiting in the subscription's queue up to the first that is
-        not stale, and return it (None if the queue holds only stale ones); the stale ones taken count
-        in ``stale_poses``.  Worked off one callback each, a backlog of stale poses arriving as fast as
-        it took them had kept a selector 33 s (its 1000 poses) behind its clock for good."""
+    def newest_waiting_poses(self) -> PoseArray | None:
+        """Take every swimmers/poses message waiting in the subscription's queue and return the newest
+        (None if none waits); of the others, those older than ``max_pose_age`` count in
+        ``stale_poses``.  A selector that lags its clock decides on the least late poses it has:
+        worked off one callback each, a backlog arriving as fast as it took it had kept a selector
+        33 s (its 1000 poses) behind its clock for good; deciding on each fresh one in turn keeps it
+        up to ``max_pose_age`` late, which under load made its end game chase its own corrections."""
+        newest = None
         try:
             with self.pose_subscription.handle:
                 for _ in range(INPUT_QUEUE_DEPTH):
                     taken = self.pose_subscription.handle.take_message(PoseArray, False)
                     if taken is None:
-                        return None
-                    stamp = header_seconds(taken[0].header)
-                    if stamp <= 0 or not self.too_old(stamp):  # unstamped poses are timed on arrival: fresh
-                        return taken[0]
-                    self.stale_poses += 1
+                        break
+                    if newest is not None:
+                        stamp = header_seconds(newest.header)
+                        self.stale_poses += int(stamp > 0 and self.too_old(stamp))
+                    newest = taken[0]
         except InvalidHandle:  # destroyed: shutting down
             return None
-        return None
+        return newest
 
     def too_old(self, stamp: float) -> bool:
         """Older than ``max_pose_age`` by this node's clock (and not stamped on another clock)."""
@@ -276,8 +279,8 @@ class Selector(Node):
         lags its clock (sim time faster than it keeps up with, on a busy machine) would command the
         field seconds late, and learn motion under frequencies the field had not yet taken (a run
         of docs/lab.md's recipe at x20 lagged by 4-7 s of sim time and did not place the fleet).
-        It decides on the first fresh poses instead: ``on_poses`` skips the stale ones queued behind a
-        stale one at once (``first_fresh_waiting_poses``)."""
+        It decides on the newest poses instead: ``on_poses`` skips the queue behind a stale one to its
+        newest (``newest_waiting_poses``)."""
         if not self.too_old(stamp):
             return False
         age, limit = self.clock_seconds() - stamp, self.config["max_pose_age"]
