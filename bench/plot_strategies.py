@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 from limits import check_seed
 
+from tugwar_ros.cli.output import check_output, plot_suffixes
 from tugwar_ros.control import Planner, Settings
 from tugwar_ros.control.simulation import run_closed_loop
 from tugwar_ros.errors import TugwarInputError
@@ -33,8 +34,9 @@ def main() -> None:
     check_seed(parser, "--seed", args.seed)
     try:
         lab = load_lab(args.lab)
+        check_output(args.out, "--out", plot_suffixes())  # before the runs: a path the plot cannot take
     except TugwarInputError as error:
-        parser.error(f"--lab: {error}")
+        parser.error(f"--lab: {error}" if not str(error).startswith("--out") else str(error))
     from tugwar_ros.plotting import plt, save
 
     axis = lab.rotation_axis

@@ -40,6 +40,8 @@ BAD = [  # script, arguments, the option the error names
     ("bench_plan_sensitivity", ["--jobs", "0"], "--jobs"),
     ("plot_strategies", ["--seed", "-1"], "--seed"),
     ("plot_strategies", ["--lab", "/nonexistent.yaml"], "--lab"),
+    ("plot_strategies", ["--out", "/etc/hostname/control.png"], "--out"),  # a folder that is a file
+    ("plot_strategies", ["--out", "/tmp/control.nosuchtype"], "--out"),
     ("bench_camera", ["--motors", "0"], "--motors"),
     ("bench_camera", ["--motors", "65"], "--motors"),
     ("bench_camera", ["--seconds", "nan"], "--seconds"),
