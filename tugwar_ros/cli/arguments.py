@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import math
 import re
+import sys
 
 import numpy as np
 
@@ -89,6 +90,22 @@ def check_cells(rows: int, frequencies: int, model: str, what: str = "motors") -
         raise TugwarInputError(f"{rows} {what} x {frequencies} frequencies = {cells:.3g} velocities with the "
                                f"{model} model; allowed: at most {limit} (fewer frequencies or {what}"
                                f"{', or --model mean-field' if model == 'coupled' else ''})")
+
+
+def check_solved(command: str, frequencies: np.ndarray, velocity: np.ndarray, converged: np.ndarray,
+                 consequence: str) -> None:
+    """After a sweep: one line if any velocity (rows, F) is not finite; a warning naming the
+    frequencies (at most five) of the averages that did not converge, then ``consequence``."""
+    finite = np.isfinite(velocity).all(axis=0)
+    if not finite.all():
+        bad = frequencies[~finite]
+        raise TugwarInputError(f"no finite velocity at f = {', '.join(f'{f:g}' for f in bad[:5])}; allowed: "
+                               "frequencies where the model is finite")
+    if not converged.all():
+        bad = frequencies[~converged.all(axis=0)]
+        print(f"tugwar {command}: warning: {int((~converged).sum())} averages did not converge "
+              f"(f = {', '.join(f'{f:g}' for f in bad[:5])}{' ...' if bad.size > 5 else ''}); {consequence}",
+              file=sys.stderr)
 
 
 def _grid(args) -> np.ndarray:

@@ -11,6 +11,7 @@ from tugwar_ros.cli.arguments import (
     add_frequency_grid,
     add_model_options,
     check_cells,
+    check_solved,
     cluster_profile,
     finite_float,
     frequency_grid,
@@ -57,17 +58,9 @@ def run(args) -> int:
     with cluster_profile(args) as solve:
         result = monte_carlo(motor, frequencies, count=args.count, error=args.error, seed=args.seed,
                              profile=solve, **solver)
-    if not (np.isfinite(result.velocities).all() and np.isfinite(result.nominal).all()):
-        finite = np.isfinite(result.velocities).all(axis=0) & np.isfinite(result.nominal)
-        bad = frequencies[~finite]
-        raise TugwarInputError(f"no finite velocity at f = {', '.join(f'{f:g}' for f in bad[:5])}; allowed: "
-                               "frequencies where the model is finite")
-    if result.unconverged:
-        converged = result.converged.all(axis=0) & result.nominal_converged
-        bad = frequencies[~converged]
-        print(f"tugwar montecarlo: warning: {result.unconverged} averages did not converge "
-              f"(f = {', '.join(f'{f:g}' for f in bad[:5])}{' ...' if bad.size > 5 else ''}); their velocities "
-              "are less accurate than --tolerance", file=sys.stderr)
+    check_solved("montecarlo", frequencies, np.vstack([result.nominal, result.velocities]),
+                 np.vstack([result.nominal_converged, result.converged]),
+                 "their velocities are less accurate than --tolerance")
     if args.format == "csv":
         text = csv_text(["frequency", "design", "mean", "spread", "wrong_way_fraction"],
                         [frequencies, result.nominal, result.mean, result.spread, result.wrong_way])

@@ -2,22 +2,18 @@
 
 from __future__ import annotations
 
-import sys
-
-import numpy as np
-
 from tugwar_ros.cli.arguments import (
     add_cluster_options,
     add_frequency_grid,
     add_model_options,
     check_cells,
+    check_solved,
     cluster_profile,
     frequency_grid,
     load_motors,
     solver_options,
 )
 from tugwar_ros.cli.output import check_outputs, csv_text, emit, json_text
-from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import motor_coefficients, transition_points
 
 
@@ -43,15 +39,7 @@ def run(args) -> int:
     coefficients = motor_coefficients(motors)
     with cluster_profile(args) as solve:  # velocity_profile itself unless --workers / --scheduler
         profile = solve(coefficients, frequencies, **solver)
-    if not np.isfinite(profile.velocity).all():
-        bad = frequencies[~np.isfinite(profile.velocity).all(axis=0)]
-        raise TugwarInputError(f"no finite velocity at f = {', '.join(f'{f:g}' for f in bad[:5])}; allowed: "
-                               "frequencies where the model is finite")
-    if not profile.converged.all():
-        bad = frequencies[~profile.converged.all(axis=0)]
-        print(f"tugwar profile: warning: {int((~profile.converged).sum())} averages did not converge "
-              f"(f = {', '.join(f'{f:g}' for f in bad[:5])}{' ...' if bad.size > 5 else ''}); see the error column",
-              file=sys.stderr)
+    check_solved("profile", frequencies, profile.velocity, profile.converged, "see the error column")
     names = [motor.name for motor in motors]
     critical = [transition_points(coefficients, row).frequencies for row in range(len(motors))]
     if args.format == "csv":
