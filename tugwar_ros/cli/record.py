@@ -63,14 +63,10 @@ def run(args) -> int:
 
 def check_topic_names(topics) -> None:
     """One line for the first topic name ROS would refuse (``bad topic!!``)."""
-    from rclpy.exceptions import InvalidTopicNameException
-    from rclpy.validate_topic_name import validate_topic_name
-
     from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.nodes.parameters import topic_name_problem
 
     for topic in topics:
-        try:
-            validate_topic_name(topic)
-        except InvalidTopicNameException as error:
-            reason = str(error).splitlines()[0].rstrip(':')
-            raise TugwarInputError(f"--topics: {topic[:80]!r} is not a valid ROS topic name ({reason})") from None
+        reason = topic_name_problem(topic)
+        if reason is not None:
+            raise TugwarInputError(f"--topics: {topic[:80]!r} is not a valid ROS topic name ({reason})")

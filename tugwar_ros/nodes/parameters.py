@@ -193,6 +193,18 @@ def overrides(mapping: dict, source: str = "parameter overrides") -> list:
     return result
 
 
+def topic_name_problem(name: str) -> str | None:
+    """Why ROS refuses ``name`` as a topic name (the first line of rclpy's reason), or None."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    try:
+        validate_topic_name(name)
+    except InvalidTopicNameException as error:
+        return str(error).splitlines()[0].rstrip(":")
+    return None
+
+
 def run(node_factory: Callable, program: str, args: Iterable[str] | None = None) -> int:
     """Init rclpy, spin the node, and shut down cleanly on SIGINT, SIGTERM, SIGHUP or external shutdown.
 

@@ -21,6 +21,7 @@ from rclpy.node import Node
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.schema import number
+from tugwar_ros.nodes.parameters import topic_name_problem
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import reader as mcap_reader
 from tugwar_ros.recording import schema as mcap_schema
@@ -65,15 +66,10 @@ class ReplayNode(Node):
             selected = list(recorded.values())
         if clock_frequency > 0:  # our /clock replaces a recorded one: two clocks would fight
             selected = [topic for topic in selected if topic.topic != "/clock"]
-        from rclpy.exceptions import InvalidTopicNameException
-        from rclpy.validate_topic_name import validate_topic_name
-
         for topic in selected:
-            try:  # a name read from the file is data: one ROS would refuse is refused here, in one line
-                validate_topic_name(topic.topic)
-            except InvalidTopicNameException:
+            if topic_name_problem(topic.topic) is not None:  # a name read from the file is data: one line
                 raise TugwarInputError(f"{self.summary.path}: recorded topic {topic.topic[:80]!r} is not a valid "
-                                       "ROS topic name; allowed: replay the others with --topics") from None
+                                       "ROS topic name; allowed: replay the others with --topics")
             if topic.message_encoding != mcap_schema.MESSAGE_ENCODING:
                 raise TugwarInputError(f"{topic.topic}: message encoding {topic.message_encoding!r} cannot be "
                                        f"published (only cdr)")
