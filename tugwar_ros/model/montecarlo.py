@@ -14,37 +14,21 @@ import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import HelixArrays, compute_coefficients
-from tugwar_ros.model.motor import Motor, validate_motor
+from tugwar_ros.model.motor import HELIX_RANGES, Motor, validate_motor, within_range
 from tugwar_ros.model.profile import velocity_profile
 
 DESIGN_FEATURES = ("pitch_angle", "turns", "radius", "wire_radius", "magnetization")
 
 
-# the range a realization's feature may take, a motor's own (``motor._HELIX_RULES``): (low, high,
-# whether the ends are included).  Magnetization may be 0: a helix with M = 0 stays at 0 in every realization
-FEATURE_RANGES = {
-    "pitch_angle": (0.0, np.pi / 2, False),
-    "turns": (1e-3, 1e4, True),
-    "radius": (1e-3, 1e3, True),
-    "wire_radius": (1e-3, 1e3, True),
-    "magnetization": (0.0, 1e6, True),
-}
 MAX_REDRAWS = 100  # rounds of redrawing out-of-range values; even a design at a range's end fails one w.p. 1/2
 MAX_ENSEMBLE_CELLS = 20_000_000  # (realizations + 1) x helices^2: the coupling matrices, 160 MB an array
-
-
-def _outside(value: np.ndarray, name: str) -> np.ndarray:
-    low, high, closed = FEATURE_RANGES[name]
-    if closed:
-        return ~((value >= low) & (value <= high))
-    return ~((value > low) & (value < high))
 
 
 def fabricate(motor: Motor, count: int, error: float, rng: np.random.Generator) -> HelixArrays:
     """``count`` realizations of ``motor`` with relative fabrication error ``error`` (3 sigma).
 
     A draw that leaves a motor's allowed range (theta outside (0, pi/2), a length below 1e-3, a
-    negative magnetization, see ``FEATURE_RANGES``) is drawn again, so the result is a truncated
+    negative magnetization: ``motor.HELIX_RANGES``) is drawn again, so the result is a truncated
     Gaussian; with error <= 0.3 that happens with probability below 1e-9 per feature away from
     the range's ends.  A feature whose design value is 0 (magnetization) stays 0.  After
     ``MAX_REDRAWS`` rounds with values still outside, one line says which.
@@ -59,16 +43,16 @@ def fabricate(motor: Motor, count: int, error: float, rng: np.random.Generator) 
     for name in DESIGN_FEATURES:
         mean = getattr(design, name)
         value = mean * (1.0 + error / 3.0 * rng.standard_normal(mean.shape))
-        bad = _outside(value, name)  # the design itself is inside: only drawn values can be out
+        bad = ~within_range(value, name)  # the design itself is inside: only drawn values can be out
         for _ in range(MAX_REDRAWS):
             if not bad.any():
                 break
             value[bad] = mean[bad] * (1.0 + error / 3.0 * rng.standard_normal(int(bad.sum())))
-            bad = _outside(value, name)
+            bad = ~within_range(value, name)
         else:
             if bad.any():
                 helix = int(np.argwhere(bad)[0, 1]) + 1
-                low, high, _ = FEATURE_RANGES[name]
+                low, high, _ = HELIX_RANGES[name]
                 raise TugwarInputError(
                     f"montecarlo: motor '{motor.name}', helix {helix}: {name} = {mean[0, helix - 1]:g} with error "
                     f"{error:g} still fell outside {low:g} .. {high:g} after {MAX_REDRAWS} draws; allowed: a design "

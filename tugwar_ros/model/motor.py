@@ -38,17 +38,35 @@ class Helix:
     drag: float = 1.0
 
 
+# a numeric helix field's range: (low, high, whether the ends are included); nondimensional (Eqs
+# 20-28: lengths in R, torques in the reference magnetization).  The bounds keep the coupling matrix
+# alpha (Eq 19) well conditioned in doubles: a radius of 1e-300 made it singular.  A motor file, a
+# design and every fabricated realization (model/montecarlo.py) are held to these
+HELIX_RANGES = {
+    "pitch_angle": (0.0, math.pi / 2, False),
+    "turns": (1e-3, 1e4, True),
+    "radius": (1e-3, 1e3, True),
+    "wire_radius": (1e-3, 1e3, True),
+    "magnetization": (0.0, 1e6, True),
+    "drag": (1e-3, 1e3, True),
+}
+
+
+def within_range(value, name: str):
+    """Whether ``value`` (a number, or an array elementwise; NaN is not) lies in ``HELIX_RANGES[name]``."""
+    low, high, closed = HELIX_RANGES[name]
+    return ((low <= value) & (value <= high)) if closed else ((low < value) & (value < high))
+
+
 # field name -> (predicate, description of the allowed range); one table drives all validation
-# (nondimensional, Eqs 20-28: lengths in R, torques in the reference magnetization); the bounds keep
-# the coupling matrix alpha (Eq 19) well conditioned in doubles: a radius of 1e-300 made it singular
 _HELIX_RULES = {
     "chirality": (lambda v: v in (1, -1), "+1 (right-handed) or -1 (left-handed)"),
-    "pitch_angle": (lambda v: 0.0 < v < math.pi / 2, "0 < pitch_angle < pi/2 (1.5708) rad"),
-    "turns": (lambda v: 1e-3 <= v <= 1e4, "1e-3 <= turns <= 1e4"),
-    "radius": (lambda v: 1e-3 <= v <= 1e3, "1e-3 <= radius <= 1e3 (in R)"),
-    "wire_radius": (lambda v: 1e-3 <= v <= 1e3, "1e-3 <= wire_radius <= 1e3"),
-    "magnetization": (lambda v: 0.0 <= v <= 1e6, "0 <= magnetization <= 1e6"),
-    "drag": (lambda v: 1e-3 <= v <= 1e3, "1e-3 <= drag <= 1e3"),
+    "pitch_angle": (lambda v: within_range(v, "pitch_angle"), "0 < pitch_angle < pi/2 (1.5708) rad"),
+    "turns": (lambda v: within_range(v, "turns"), "1e-3 <= turns <= 1e4"),
+    "radius": (lambda v: within_range(v, "radius"), "1e-3 <= radius <= 1e3 (in R)"),
+    "wire_radius": (lambda v: within_range(v, "wire_radius"), "1e-3 <= wire_radius <= 1e3"),
+    "magnetization": (lambda v: within_range(v, "magnetization"), "0 <= magnetization <= 1e6"),
+    "drag": (lambda v: within_range(v, "drag"), "1e-3 <= drag <= 1e3"),
 }
 HELIX_FIELDS = tuple(_HELIX_RULES)
 REQUIRED_HELIX_FIELDS = ("chirality", "pitch_angle", "turns", "magnetization")
