@@ -216,6 +216,7 @@ def selector_band_settings(metadata: dict) -> dict:
     """The selector parameters that fix its operating bands, as recorded (its defaults where the
     recording holds no selector, or a value does not parse as a number)."""
     from tugwar_ros.control import Settings
+    from tugwar_ros.control.planner import LIMITS
     from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY
     from tugwar_ros.model import MODELS
 
@@ -226,7 +227,7 @@ def selector_band_settings(metadata: dict) -> dict:
     result = {key: recorded.get(key, default) for key, default in settings.items()}
     model = recorded_selector_values(metadata).get("model")
     result["model"] = model if isinstance(model, str) and model in MODELS else defaults.model
-    result["robustness"] = min(result["robustness"], 0.5)  # the selector's own range
+    result["robustness"] = min(result["robustness"], LIMITS["robustness"][1])  # the selector's own range
     return result
 
 
