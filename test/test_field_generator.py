@@ -18,7 +18,8 @@ from sensor_msgs.msg import JointState, MagneticField  # noqa: E402
 from std_msgs.msg import Float64  # noqa: E402
 
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
-from tugwar_ros.nodes.field_generator import FieldGenerator, slew_step  # noqa: E402
+from tugwar_ros.model.field import slew_step  # noqa: E402
+from tugwar_ros.nodes.field_generator import FieldGenerator  # noqa: E402
 
 from conftest import REPO, spin_until  # noqa: E402
 

@@ -281,7 +281,7 @@ def test_a_stopped_tug_of_war_motor_settles_on_the_lattice_of_its_slipping_helix
     re-locks to the nearest lock phase, and with sum_j A_j = 0 (Eq 23) the motor settles on a
     lattice of spacing 2 pi R |A_1|, whenever it was stopped: the selector's position resolution."""
     from tugwar_ros.io.lab_file import lab_from_mapping
-    from tugwar_ros.nodes.field_generator import slew_step
+    from tugwar_ros.model.field import slew_step
 
     lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": OMEGA, "reference_field": FIELD,
                             "fleet": [{"name": "a", "motor": str(MOTORS / "lab_low.yaml"),

@@ -1,11 +1,12 @@
 """The closed loop without DDS, in sim time: planner, camera and fleet physics (no ROS).
 
 What the lab's nodes do over DDS, step by step: the field ramps to the commanded frequency at the
-field generator's slew limit, :class:`~tugwar_ros.model.fleet.Fleet` integrates Eq (18) with a
-fixed RK4 step, :class:`~tugwar_ros.model.camera.Camera` exposes frames (noise, latency), and the
-planner decides on the first delivered frame of each control slot, timed by its exposure stamp,
-as the selector node does.  The planner sees only the camera's positions; the result keeps the
-truth beside them.  Used by the policy tests and ``bench/bench_control.py``.
+field generator's slew limit (:func:`~tugwar_ros.model.field.slew_step`, the node's own ramp),
+:class:`~tugwar_ros.model.fleet.Fleet` integrates Eq (18) with a fixed RK4 step,
+:class:`~tugwar_ros.model.camera.Camera` exposes frames (noise, latency), and the planner decides
+on the first delivered frame of each control slot, timed by its exposure stamp, as the selector
+node does.  The planner sees only the camera's positions; the result keeps the truth beside them.
+Used by the policy tests and ``bench/bench_control.py``.
 """
 
 from __future__ import annotations
@@ -17,9 +18,8 @@ import numpy as np
 
 from tugwar_ros.control.planner import Mode, Planner
 from tugwar_ros.model.camera import Camera
+from tugwar_ros.model.field import slew_step
 from tugwar_ros.model.fleet import Fleet
-
-TWO_PI = 2.0 * math.pi
 
 
 @dataclass
@@ -37,16 +37,6 @@ class ClosedLoopResult:
     mode: Mode = Mode.WAITING
 
 
-def slew(frequency: float, setpoint: float, rate: float, dt: float) -> tuple[float, float]:
-    """(new frequency, phase advance) of the field generator's slew-limited ramp over ``dt``."""
-    gap = setpoint - frequency
-    reach = abs(gap) / rate
-    if reach <= dt:
-        return setpoint, TWO_PI * (0.5 * (frequency + setpoint) * reach + setpoint * (dt - reach))
-    new = frequency + math.copysign(rate * dt, gap)
-    return new, TWO_PI * 0.5 * (frequency + new) * dt
-
-
 def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude: float, duration: float,
                     step: float = 0.004, slew_rate: float = 50.0, linger: float = 0.0) -> ClosedLoopResult:
     """Run until the planner is done or failed (plus ``linger`` s), at most ``duration`` s of sim time."""
@@ -59,8 +49,8 @@ def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude
     steps = int(math.ceil(duration / step))
     amplitudes = np.full(3, amplitude)
     for _ in range(steps):
-        f_half, advance_half = slew(frequency, setpoint, slew_rate, 0.5 * step)
-        frequency, advance_rest = slew(f_half, setpoint, slew_rate, 0.5 * step)
+        f_half, advance_half = slew_step(frequency, setpoint, slew_rate, 0.5 * step)
+        frequency, advance_rest = slew_step(f_half, setpoint, slew_rate, 0.5 * step)
         phases = np.array([phase, phase + advance_half, phase + advance_half + advance_rest])
         fleet.advance(phases, amplitudes, step)
         phase, t = float(phases[-1]), t + step

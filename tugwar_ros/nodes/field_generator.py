@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState, MagneticField
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
+from tugwar_ros.model.field import rotation_basis, slew_step
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 
@@ -45,31 +46,6 @@ SPECS = (
     Spec("initial_frequency", 0.0, "setpoint before the first command, Hz", -1000.0, 1000.0),
     Spec("frame_id", "lab", "frame of field/vector and of the stamps", nonempty=True),
 )
-
-
-def rotation_basis(axis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Unit (e1, e2, a) with e1 x e2 = a: the field is B (cos psi e1 + sin psi e2)."""
-    a = np.asarray(axis, dtype=float)
-    a = a / np.linalg.norm(a)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = helper - (helper @ a) * a
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(a, e1), a
-
-
-def slew_step(frequency: float, setpoint: float, slew_rate: float, dt: float) -> tuple[float, float]:
-    """(new frequency, phase advance in rad) over ``dt`` for a slew-limited ramp toward ``setpoint``.
-
-    The frequency moves linearly at ``slew_rate`` until it reaches the setpoint, then holds; the
-    phase advance is the exact integral 2 pi int F dt of that piecewise-linear history.
-    """
-    gap = setpoint - frequency
-    reach = abs(gap) / slew_rate if slew_rate > 0 else math.inf
-    if reach <= dt:
-        area = 0.5 * (frequency + setpoint) * reach + setpoint * (dt - reach)
-        return setpoint, TWO_PI * area
-    new = frequency + math.copysign(slew_rate * dt, gap)
-    return new, TWO_PI * 0.5 * (frequency + new) * dt
 
 
 class FieldGenerator(Node):
