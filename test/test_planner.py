@@ -359,7 +359,19 @@ def test_learner_fits_each_helixs_own_step_out_scale():
 
 def test_identification_sweep_visits_each_motors_fastest_frequency_both_ways():
     lab = load_lab(REPO / "config" / "lab.yaml")
-    planner, result = closed_loop(lab, Settings(identify=True, identify_dwell=1.0))
+    fits = []
+    original = Planner.fit
+
+    def recorded(self, log, force=False):
+        fits.append((self.mode, force))
+        original(self, log, force)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(Planner, "fit", recorded)
+        planner, result = closed_loop(lab, Settings(identify=True, identify_dwell=1.0))
+    # no periodic fit while the sweep's fixed commands run: one when it ends, then the periodic ones
+    assert [force for mode, force in fits if mode is Mode.IDENTIFYING] == [True]
+    assert sum(mode is Mode.MOVING for mode, _ in fits) > 10
     texts = [text for _, _, text in result.log]
     sweep = next(text for text in texts if text.startswith("identification sweep"))
     assert "6 dwells of 1 s" in sweep

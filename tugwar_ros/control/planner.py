@@ -720,6 +720,10 @@ class Planner:
                 self.learner.observe_column(column, duration, moved)
 
     def observe(self, log: list) -> None:
+        """Re-fit the fleet every FIT_INTERVAL; not during the identification sweep, whose commands
+        are fixed in advance: its one fit comes when the sweep ends (``fit(force=True)``)."""
+        if self.mode is Mode.IDENTIFYING:
+            return
         if self.settings.learn and (self.last_fit is None or self.now - self.last_fit >= FIT_INTERVAL):
             self.fit(log)
 
