@@ -25,8 +25,9 @@ selector:
     progress_window: 1.5       # s
     progress_fraction: 0.25
     learn: true                # learn each motor's realized profile from its observed motion
-    identify: false            # start with an identification sweep (each motor's fastest frequency, both senses)
+    identify: false            # start with an identification sweep (both senses), once per fleet
     identify_dwell: 1.0        # s per frequency and sense of the sweep
+    identify_points: 0         # 0: each motor's fastest frequency; N: N spread over the LP's columns (a calibration)
     position_noise: 5.0e-7     # m, expected error of one measured displacement (weighs learning against the design)
     time_limit: 1200.0         # s of control before giving up (mode failed)
     max_pose_age: 1.0          # s: poses older than this by the node's clock are skipped (a lagging selector); 0 off

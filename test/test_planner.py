@@ -15,6 +15,7 @@ from tugwar_ros.control.simulation import run_closed_loop
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model, lab_from_mapping, load_lab
 from tugwar_ros.model import motor_coefficients
+from tugwar_ros.model.analytic import mean_rotation_rate
 from tugwar_ros.model.camera import Camera, CameraSpec
 from tugwar_ros.model.fleet import Fleet
 
@@ -357,6 +358,83 @@ def test_learner_fits_each_helixs_own_step_out_scale():
     assert per_helix < 0.3 * common
 
 
+def test_mean_field_learner_recovers_step_out_scales_of_the_coupled_closure():
+    """Segments from motors that move as the mean-field closure of Eq (18) says, with 'low''s
+    helices stepping out at x0.95, x1.05, x1.0 of their design and 'mid''s balance off by +0.01:
+    the learner in that form (model: mean-field) finds the scales on its 0.01 grid and the learned
+    table is within a third of the decoupled learner's largest error on the same segments (whose
+    form cannot follow the coupled cusps)."""
+    from tugwar_ros.model.mean_field import mean_field_rates, torque_feedback
+
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    coefficients = motor_coefficients(lab.motors)
+    mask = coefficients.mask
+    true_scale = np.ones(mask.shape)
+    true_scale[0, :3] = [0.95, 1.05, 1.0]
+    propulsion = np.where(mask, coefficients.propulsion, 0.0)
+    true_propulsion = propulsion.copy()
+    true_propulsion[1, 0] += 0.01
+    omega = lab.characteristic_frequency
+
+    def velocity(frequencies):
+        f = 2 * math.pi * np.asarray(frequencies) / omega
+        rates = mean_field_rates(np.abs(f)[:, None], true_scale * coefficients.isolated_gain,
+                                 torque_feedback(coefficients), propulsion, mask) * np.sign(f)[:, None, None]
+        return lab.length_scale * omega * np.einsum("mn,fmn->mf", true_propulsion, rates)
+
+    rng = np.random.default_rng(11)
+    frequencies = rng.uniform(-12, 12, 300)
+    moved = velocity(frequencies) * 2.0 + rng.normal(0, 0.1e-6, (3, frequencies.size))
+    learners = {form: FleetLearner(coefficients, lab.length_scale, position_noise=0.1e-6, form=form)
+                for form in ("mean-field", "decoupled")}
+    grid = np.linspace(0.2, 12, 400)
+    nondimensional = 2 * math.pi * grid / omega
+    design = lab.length_scale * omega * np.stack([
+        np.einsum("mn,fmn->mf", propulsion, mean_field_rates(nondimensional[:, None], coefficients.isolated_gain,
+                                                            torque_feedback(coefficients), propulsion, mask)),
+        np.einsum("mn,mfn->mf", propulsion, mean_rotation_rate(nondimensional[None, :, None],
+                                                               coefficients.critical_frequencies[:, None, :]))])
+    off = {}
+    for (form, learner), start in zip(learners.items(), design):
+        for k, frequency in enumerate(frequencies):
+            learner.observe(frequency, omega, 2.0, moved[:, k])
+        learner.fit()
+        off[form] = np.abs(start + learner.velocity_change(nondimensional, omega) - velocity(grid)).max()
+    fitted = learners["mean-field"]
+    np.testing.assert_allclose(fitted.helix_scale[mask], true_scale[mask], atol=0.011)
+    assert fitted.propulsion[1].sum() - propulsion[1].sum() == pytest.approx(0.01, abs=0.002)
+    assert off["mean-field"] < 0.2e-6 and off["mean-field"] < 0.4 * off["decoupled"]  # 0.14 and 0.42 um/s
+    with pytest.raises(TugwarInputError, match="learner form = 'coupled'; allowed: decoupled, mean-field"):
+        FleetLearner(coefficients, lab.length_scale, form="coupled")
+
+
+def test_a_calibration_sweep_runs_once_per_fleet_over_the_lps_columns():
+    """identify_points N: +F then -F at N frequencies spread over the positive LP columns; new goals
+    (and restarts) after it reuse what was learned: no second sweep."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner, result = closed_loop(lab, Settings(identify=True, identify_dwell=0.5, identify_points=20))
+    assert result.mode is Mode.DONE
+    texts = [text for _, _, text in result.log]
+    assert any(text.startswith("identification sweep: 40 dwells of 0.5 s at 20 frequencies from +") and
+               text.endswith("Hz and back (20 s)") for text in texts)
+    visited = np.unique(np.round(np.abs([f for f, m in zip(result.frequency, result.modes)
+                                         if m is Mode.IDENTIFYING]), 6))
+    offered = planner.table.frequencies[planner.columns]
+    assert visited.size == 20 and np.isin(visited, np.round(offered[offered > 0], 6)).all()
+    assert visited.min() < 0.2 * visited.max()  # spread over the columns, not bunched
+    segments = planner.learner.count
+    planner.set_goals(planner.goals + 5e-6)
+    assert planner.mode is Mode.WAITING
+    step = planner.step(result.measured[-1], result.stamps[-1] + 0.05, lab.reference_field)
+    assert step.mode is Mode.MOVING and planner.learner.count >= segments
+
+
+@pytest.mark.parametrize("value, problem", [(2.5, "not a whole number"), (121, "out of range"), (-1, "out of range")])
+def test_identify_points_is_a_bounded_count(value, problem):
+    with pytest.raises(TugwarInputError, match=f"identify_points = {value!r} is {problem}; allowed: 0 .. 120"):
+        Settings(identify_points=value)
+
+
 def test_identification_sweep_visits_each_motors_fastest_frequency_both_ways():
     lab = load_lab(REPO / "config" / "lab.yaml")
     fits = []
@@ -427,14 +505,20 @@ def test_a_long_dwell_is_learned_from_in_one_second_segments():
 def test_the_coupled_table_is_not_corrected_for_its_own_coupling(model):
     """model: coupled (or its closed form, mean-field). Motors that move exactly as the design table
     says (here at 7.2 Hz, where it differs from the decoupled form by > 1 um/s) leave nothing to
-    learn: the decoupled fit sees the observations minus the table's coupling, so the learned table
-    stays the model's (before, the fit took the coupling up once more: 2.2 um/s off)."""
+    learn.  Coupled: the decoupled fit sees the observations minus the table's coupling (before, the
+    fit took the coupling up once more: 2.2 um/s off); mean-field: the learner fits that form itself."""
     lab = load_lab(REPO / "config" / "lab.yaml")
     settings = Settings(autostart=False, model=model, rest_frequency=7.2, position_noise=0.2e-6)
     planner = Planner(lab_fleet_model(lab), np.full(3, 50e-6), settings)
     planner.step(np.zeros(3), 0.0, 0.005)
     column = int(np.argmin(np.abs(planner.model_table.frequencies - 7.2)))
-    assert np.abs(planner.coupling[:, column]).max() > 1e-6
+    if model == "coupled":
+        assert planner.learner.form == "decoupled" and np.abs(planner.coupling[:, column]).max() > 1e-6
+    else:
+        assert planner.learner.form == "mean-field" and planner.coupling is None
+        decoupled = Planner(lab_fleet_model(lab), np.full(3, 50e-6), dataclasses.replace(settings, model="decoupled"))
+        decoupled.step(np.zeros(3), 0.0, 0.005)
+        assert np.abs(planner.model_table.velocity - decoupled.model_table.velocity)[:, column].max() > 1e-6
     velocity = planner.model_table.velocity[:, column]
     for k in range(1, 200):
         planner.step(velocity * k / 20, k / 20, 0.005)

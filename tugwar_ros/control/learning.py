@@ -21,6 +21,12 @@ posterior mean of U_m(F_k) given the prior (the fitted table, relative spread
     U = (U_prior / s_U^2 + D T / (n s_d^2)) / (1 / s_U^2 + T^2 / (n s_d^2)),
 
 n segments each with measurement error s_d = ``position_noise``.
+
+With ``form="mean-field"`` the rates are the mean-field closure of Eq (18)
+(:func:`~tugwar_ros.model.mean_field.mean_field_rates`, each helix's torque, hence its step-out,
+scaled by s_mj; the closure's coupling through the motor's velocity taken at the design's A, so
+that the fit stays linear in A'): the form whose table with the fabricated parameters is as good
+as the realized one (docs/control-history.md), at ~3x the decoupled form's cost.
 """
 
 from __future__ import annotations
@@ -29,21 +35,30 @@ import math
 
 import numpy as np
 
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.analytic import mean_rotation_rate
 from tugwar_ros.model.coefficients import MotorCoefficients
+from tugwar_ros.model.mean_field import mean_field_rates, torque_feedback
 
 TWO_PI = 2.0 * math.pi
 SCALES = np.linspace(0.85, 1.15, 31)  # step-out frequency scales searched
 MAX_SEGMENTS = 1500  # observations kept (the oldest are dropped)
 FIT_CELLS = 1_500_000  # (scale, segment, motor, helix) cells the fit holds at once: ~12 MB an array
+FORMS = ("decoupled", "mean-field")  # the fitted form: Eq (31), or the mean-field closure of Eq (18)
 
 
 class FleetLearner:
     """Observed (frequency, duration, displacement) segments and the fitted per-motor deviations."""
 
     def __init__(self, coefficients: MotorCoefficients, length_scale: float, *, position_noise: float = 0.5e-6,
-                 prior_spread: float = 0.03, scale_spread: float = 0.05):
+                 prior_spread: float = 0.03, scale_spread: float = 0.05, form: str = "decoupled"):
+        if form not in FORMS:
+            raise TugwarInputError(f"learner form = {form!r}; allowed: {', '.join(FORMS)}")
+        self.form = form
         self.critical = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0)  # (M, N) f_j
+        if form == "mean-field":  # g_j, beta_j of the closure (Eqs 19-28)
+            self.gain = np.where(coefficients.mask, coefficients.isolated_gain, 0.0)
+            self.feedback = np.where(coefficients.mask, torque_feedback(coefficients), 0.0)
         self.design = np.where(coefficients.mask, coefficients.propulsion, 0.0)  # (M, N) A_j
         self.mask = coefficients.mask
         self.length_scale = length_scale
@@ -152,8 +167,7 @@ class FleetLearner:
         (mean over helices)."""
         f = self.nondimensional  # (K,)
         mask, design = self.mask[rows], self.design[rows]
-        critical = scales * self.critical[rows][None]  # (S, M', N)
-        rates = mean_rotation_rate(f[None, :, None, None], critical[:, None])  # (S, K, M', N)
+        rates = self.rates(f, scales, rows)  # (S, K, M', N)
         basis = rates * self.speed_unit[None, :, None, None] * mask[None, None]
         y = self.displacement[:, rows]  # (K, M')
         weight = (self.position_noise / self.prior_spread) ** 2  # ridge toward the design
@@ -167,6 +181,18 @@ class FleetLearner:
             mask.sum(axis=1)[None])
         return solution, cost
 
+    def rates(self, nondimensional: np.ndarray, scales: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+        """<dTheta_j/dtau> (S, K, M', N) of the motors ``rows`` at nondimensional frequencies (K,)
+        (signed, odd in f) for step-out scales (S, M', N), in the learner's form."""
+        f = np.asarray(nondimensional, dtype=float)
+        if self.form == "decoupled":  # Eq (31): each helix alone, Adler's rate (Eqs 9, 29, 30)
+            return mean_rotation_rate(f[None, :, None, None], (scales * self.critical[rows][None])[:, None])
+        magnitude, inverse = np.unique(np.abs(f), return_inverse=True)  # the closure at each |f| once
+        rates = mean_field_rates(magnitude[None, :, None], (scales * self.gain[rows][None])[:, None],
+                                 self.feedback[rows][None, None], self.design[rows][None, None],
+                                 self.mask[rows][None, None])  # (S, K', M', N)
+        return np.sign(f)[None, :, None, None] * rates[:, inverse]
+
     def at_search_edge(self) -> np.ndarray:
         """(M,) True where a fitted step-out scale sits on an end of ``SCALES``: the motor may differ
         from its design by more than the search reaches, or what was observed is not what the field
@@ -175,11 +201,16 @@ class FleetLearner:
         return (edge & self.mask).any(axis=1)
 
     def velocity_change(self, nondimensional: np.ndarray, omega: float) -> np.ndarray:
-        """Learned minus design velocity (Eq 31 form), (M, F) m/s, at ``nondimensional`` f."""
-        f = np.asarray(nondimensional, dtype=float)[None, :, None]
-        learned = np.einsum("mn,mfn->mf", self.propulsion,
-                            mean_rotation_rate(f, (self.helix_scale * self.critical)[:, None, :]))
-        design = np.einsum("mn,mfn->mf", self.design, mean_rotation_rate(f, self.critical[:, None, :]))
+        """Learned minus design velocity in the learner's form, (M, F) m/s, at ``nondimensional`` f."""
+        if self.form == "decoupled":
+            f = np.asarray(nondimensional, dtype=float)[None, :, None]
+            learned = np.einsum("mn,mfn->mf", self.propulsion,
+                                mean_rotation_rate(f, (self.helix_scale * self.critical)[:, None, :]))
+            design = np.einsum("mn,mfn->mf", self.design, mean_rotation_rate(f, self.critical[:, None, :]))
+        else:
+            rates = self.rates(nondimensional, np.stack([self.helix_scale, np.ones_like(self.helix_scale)]))
+            learned = np.einsum("mn,fmn->mf", self.propulsion, rates[0])
+            design = np.einsum("mn,fmn->mf", self.design, rates[1])
         return self.length_scale * omega * (learned - design)
 
     def describe(self, names) -> list[str]:

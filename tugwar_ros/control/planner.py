@@ -29,7 +29,7 @@ from enum import Enum
 import numpy as np
 
 from tugwar_ros.control.learning import SCALES, FleetLearner
-from tugwar_ros.control.lp import Plan, dwell_times, independence_problems, offered_columns
+from tugwar_ros.control.lp import MAX_COLUMNS, Plan, dwell_times, independence_problems, offered_columns
 from tugwar_ros.control.tables import (
     DEFAULT_FREQUENCY_RESOLUTION,
     DEFAULT_MAX_FREQUENCY,
@@ -57,6 +57,13 @@ LEARN_TRANSIENT = 0.3  # s after a frequency change before a segment is measured
 # within ~1.8 s of entering it instead of ~3.3 s (bench_control at 8 motors: 90 -> 95-100 % success)
 SEGMENT_LENGTH = 1.0
 FIT_INTERVAL = 0.5
+
+
+def learner_form(model: str) -> str:
+    """The form the learner fits for a table ``model``: the mean-field closure for a mean-field table,
+    else the decoupled Eq (31) (the coupled model has no closed form to fit; its table's difference
+    from Eq (31) is taken out of the observations)."""
+    return "mean-field" if model == "mean-field" else "decoupled"
 
 
 class Mode(Enum):
@@ -99,9 +106,13 @@ LIMITS = {
     "progress_fraction": (0.0, 1.0),
     "max_passes": (1, 100),
     "identify_dwell": (0.1, 60.0),
+    "identify_points": (0, MAX_COLUMNS // 2),
     "position_noise": (1e-9, 1e-3),
     "time_limit": (1.0, 1e6),
 }
+
+
+INTEGER_SETTINGS = ("max_corrections", "max_passes", "identify_points")  # counts: whole numbers only
 
 
 @dataclass(frozen=True)
@@ -133,6 +144,7 @@ class Settings:
     learn: bool = True
     identify: bool = False
     identify_dwell: float = 1.0  # s per frequency and sense of the identification sweep
+    identify_points: int = 0  # sweep frequencies: 0 = each motor's fastest; N = N spread over the LP's columns
     position_noise: float = 0.5e-6  # m, expected error of one measured displacement
     time_limit: float = 1200.0  # s of control after which the planner gives up
 
@@ -143,6 +155,8 @@ class Settings:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:  # NaN too
                 raise TugwarInputError(f"{name} = {value!r} is out of range; allowed: {low:g} .. {high:g}")
+            if name in INTEGER_SETTINGS and value != int(value):
+                raise TugwarInputError(f"{name} = {value!r} is not a whole number; allowed: {low:g} .. {high:g}, whole")
         if self.rest_frequency > self.max_frequency:
             raise TugwarInputError(f"rest_frequency = {self.rest_frequency:g} Hz is above max_frequency "
                                    f"{self.max_frequency:g} Hz; allowed: < 0 (automatic) or 0 .. max_frequency")
@@ -182,7 +196,7 @@ class Planner:
         self.names = list(fleet.names)
         self.coefficients = motor_coefficients(list(fleet.motors))
         self.goals = np.asarray(goals, dtype=float).copy()  # (M,) along the axis, m
-        self.learner = FleetLearner(self.coefficients, fleet.length_scale, position_noise=settings.position_noise)
+        self.learner = None
         self.model_table = None
         self.set_settings(settings)
         self.restart()
@@ -193,6 +207,12 @@ class Planner:
         previous = getattr(self, "settings", None)
         self.settings = settings
         self.strategy = Strategy(settings.strategy)
+        form = learner_form(settings.model)
+        if self.learner is None or self.learner.form != form:  # what was learned in another form is dropped
+            self.learner = FleetLearner(self.coefficients, self.fleet.length_scale, form=form,
+                                        position_noise=settings.position_noise)
+            self.identified = False  # the identification sweep (identify) has not run for this learner
+            self.model_table = None
         self.learner.position_noise = settings.position_noise
         if previous is None or any(getattr(previous, key) != getattr(settings, key) for key in
                                    ("model", "max_frequency", "frequency_resolution", "robustness")):
@@ -239,11 +259,11 @@ class Planner:
         self.omega = self.fleet.omega_per_tesla * amplitude
         self.model_table = self.design_table(amplitude)
         self.nondimensional = 2 * math.pi * self.model_table.frequencies / self.omega
-        # the learner fits deviations of the design in the decoupled form (Eq 31); with another model
-        # the table's own difference from that form is taken out of what it observes (else the
-        # coupling would be counted twice: once in the table, once in the fit)
+        # the learner fits deviations of the design in its form (learner_form); with a table of another
+        # model (coupled) the table's own difference from that form is taken out of what it observes
+        # (else the coupling would be counted twice: once in the table, once in the fit)
         self.coupling = None
-        if c.model != "decoupled":
+        if c.model != self.learner.form:
             decoupled = velocity_table(self.fleet.motors, self.omega, self.fleet.length_scale, amplitude,
                                        c.max_frequency, c.frequency_resolution, "decoupled")
             self.coupling = self.model_table.velocity - decoupled.velocity
@@ -328,11 +348,14 @@ class Planner:
             if not c.autostart:
                 return self.output(self.rest, log)
             self.started = self.now
-            if c.identify:
+            if c.identify and not self.identified:  # once per fleet: new goals and restarts reuse what was learned
                 self.sweep = self.identification_sweep()
+                self.identified = True
+                frequencies = [float(self.table.frequencies[k]) for k, _ in self.sweep[::2]]
+                where = (", ".join(f"{f:+.2f}" for f in frequencies) if len(frequencies) <= 12 else
+                         f"{len(frequencies)} frequencies from {frequencies[0]:+.2f} to {frequencies[-1]:+.2f}")
                 log.append(("info", f"identification sweep: {len(self.sweep)} dwells of {c.identify_dwell:g} s at "
-                                    + ", ".join(f"{self.table.frequencies[k]:+.2f}" for k, _ in self.sweep[::2])
-                                    + " Hz and back"))
+                                    f"{where} Hz and back ({len(self.sweep) * c.identify_dwell:g} s)"))
                 self.set_mode(Mode.IDENTIFYING)
             else:
                 self.begin(error, log)
@@ -679,10 +702,17 @@ class Planner:
 
     # learning ------------------------------------------------------------------------------------
     def identification_sweep(self) -> list[tuple[int, float]]:
-        """(column, end stamp) pairs: each motor's fastest frequency, +F then -F (no net travel)."""
+        """(column, end stamp) pairs, +F then -F (no net travel) at each of: every motor's fastest
+        frequency (``identify_points`` 0), or ``identify_points`` frequencies evenly spread over the
+        positive half of the LP's offered columns (a calibration of the fleet where its plans run)."""
         table, c = self.model_table, self.settings
         positive = np.flatnonzero(table.frequencies > 0)
-        peaks = np.unique(positive[np.argmax(np.abs(table.velocity[:, positive]), axis=1)])
+        if c.identify_points:
+            offered = self.columns[table.frequencies[self.columns] > 0]
+            peaks = offered[np.unique(np.linspace(0, offered.size - 1, min(c.identify_points, offered.size))
+                                      .round().astype(int))] if offered.size else offered
+        else:
+            peaks = np.unique(positive[np.argmax(np.abs(table.velocity[:, positive]), axis=1)])
         size = table.frequencies.size
         sweep, end = [], self.now
         for column in peaks:

@@ -90,10 +90,12 @@ SPECS = (
     Spec("max_passes", 3, "sequential: passes over the fleet to fix motors the others' moves displaced",
          *LIMITS["max_passes"]),
     Spec("learn", True, "learn each motor's realized velocity profile from its observed motion"),
-    Spec("identify", False, "start with a short identification sweep (each motor's fastest frequency, both "
-         "senses, identify_dwell each)"),
+    Spec("identify", False, "start with an identification sweep (both senses, identify_dwell each), once per "
+         "fleet: new goals and restarts reuse what was learned"),
     Spec("identify_dwell", DEFAULTS.identify_dwell, "dwell per frequency and sense of the identification sweep, s",
          *LIMITS["identify_dwell"]),
+    Spec("identify_points", DEFAULTS.identify_points, "frequencies of the identification sweep: 0 = each motor's "
+         "fastest; N = N spread over the planner's LP columns (a calibration)", *LIMITS["identify_points"]),
     Spec("position_noise", DEFAULTS.position_noise, "expected error of one measured displacement (camera noise, "
          "re-locking kicks): weighs what is learned against the design, m", *LIMITS["position_noise"]),
     Spec("time_limit", DEFAULTS.time_limit, "give up (mode failed) after this much control time, s",
