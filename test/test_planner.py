@@ -409,11 +409,15 @@ def test_mean_field_learner_recovers_step_out_scales_of_the_coupled_closure():
 
 
 def test_a_calibration_sweep_runs_once_per_fleet_over_the_lps_columns():
-    """identify_points N: +F then -F at N frequencies spread over the positive LP columns; new goals
-    (and restarts) after it reuse what was learned: no second sweep."""
+    """identify_points N: +F then -F at N frequencies spread over the positive LP columns, learned in
+    the mean-field form (bench_control's calibrated row on the shipped lab), then placed by the
+    truth; new goals (and restarts) after it reuse what was learned: no second sweep."""
     lab = load_lab(REPO / "config" / "lab.yaml")
-    planner, result = closed_loop(lab, Settings(identify=True, identify_dwell=0.5, identify_points=20))
-    assert result.mode is Mode.DONE
+    planner, result = closed_loop(lab, Settings(model="mean-field", identify=True, identify_dwell=0.5,
+                                                identify_points=20))
+    assert result.mode is Mode.DONE and planner.learner.form == "mean-field"
+    truth = np.abs(np.array(result.final_truth) - lab.goals() @ lab.rotation_axis)
+    assert np.all(truth <= planner.settings.goal_tolerance)
     texts = [text for _, _, text in result.log]
     assert any(text.startswith("identification sweep: 40 dwells of 0.5 s at 20 frequencies from +") and
                text.endswith("Hz and back (20 s)") for text in texts)
