@@ -59,6 +59,11 @@ CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
 BOUND_FREQUENCIES = frequency_grid(DEFAULT_MAX_FREQUENCY, DEFAULT_FREQUENCY_RESOLUTION)
 SIM_LIMIT = 400.0  # s of sim time per run (the planner's time_limit)
 KNOWN = "known-table"  # the diagnostic row: simultaneous, handed the realized table, no learning
+# the calibrated row: the fleet measured first (a sweep over 60 of the LP's frequencies, 2.5 s each
+# sense), learned in the mean-field form; its time and bound count from the sweep's end
+CALIBRATED = "calibrated"
+CALIBRATION = {"model": "mean-field", "identify": True, "identify_points": 60, "identify_dwell": 2.5}
+CALIBRATION_TIME = 2 * CALIBRATION["identify_points"] * CALIBRATION["identify_dwell"]  # s
 MAX_FLEET, MAX_TRIALS = 32, 1000  # what one benchmark run may ask for
 APPROACHED = 5e-6  # m: "within 5 um" column, when every motor is first truly this close to its goal
 
@@ -116,6 +121,12 @@ class KnownFleetPlanner(Planner):
         return with_velocity(table, self.realized)
 
 
+def lp_bound(velocity: np.ndarray, displacement: np.ndarray) -> float:
+    """The LP optimum (s) for ``displacement`` (M,) m on the realized table ``velocity``; NaN if infeasible."""
+    bound = dwell_times(velocity, displacement)
+    return bound.total_time if bound.exact else math.nan
+
+
 def first_within(result, goals, distance: float) -> float:
     """The first decision stamp (s) at which every motor is truly within ``distance`` of its goal."""
     inside = np.flatnonzero(np.all(np.abs(np.array(result.truth) - goals) <= distance, axis=1))
@@ -151,16 +162,20 @@ def fabricated_fleet(motors, start, seed: int) -> Fleet:
 
 
 def trial_planner(strategy: str, model: FleetModel, goals, velocity, settings=None) -> Planner:
-    """The planner a trial runs: ``strategy`` with ``settings`` over the defaults, or the known-table
-    diagnostic handed the realized ``velocity``."""
+    """The planner a trial runs: ``strategy`` with ``settings`` over the defaults, the calibrated
+    simultaneous planner (CALIBRATION over the defaults), or the known-table diagnostic handed the
+    realized ``velocity``."""
     if strategy == KNOWN:
         return KnownFleetPlanner(model, goals, Settings(time_limit=SIM_LIMIT, learn=False), realized=velocity)
+    if strategy == CALIBRATED:
+        return Planner(model, goals, Settings(time_limit=SIM_LIMIT + CALIBRATION_TIME, **CALIBRATION))
     return Planner(model, goals, Settings(**{"time_limit": SIM_LIMIT, **(settings or {}), "strategy": strategy}))
 
 
 def trial(size: int, seed: int, strategies, settings=None) -> dict:
     """One seeded trial (fleet, goals, fabrication, noise) under each strategy; ``settings``: planner
-    parameters over the defaults (bench_paired.py), for every strategy but the known-table diagnostic."""
+    parameters over the defaults (bench_paired.py), for the two strategies (not the calibrated and
+    known-table rows)."""
     motors, start, goals, model = setup_trial(size, seed)
     omega = PHYSICAL.characteristic_frequency
     outcome = {}
@@ -171,14 +186,20 @@ def trial(size: int, seed: int, strategies, settings=None) -> dict:
             velocity = realized_table(fleet, omega)
         planner = trial_planner(strategy, model, goals, velocity, settings)
         started = time.perf_counter()
-        result = run_closed_loop(planner, fleet, Camera(CAMERA, seed), amplitude=FIELD, duration=SIM_LIMIT)
+        calibration = CALIBRATION_TIME if strategy == CALIBRATED else 0.0
+        result = run_closed_loop(planner, fleet, Camera(CAMERA, seed), amplitude=FIELD,
+                                 duration=SIM_LIMIT + calibration)
         error = np.abs(result.final_truth - goals)
         outcome[strategy] = {"success": bool(np.all(error <= planner.settings.goal_tolerance)),
                              "mode": result.mode.value, "time": result.end_time, "errors": error,
                              "within": first_within(result, goals, APPROACHED), "wall": time.perf_counter() - started}
-    bound = dwell_times(velocity, goals)
+        if calibration:  # from the sweep's end: the time, and the bound from the true positions then
+            end = next(k for k, mode in enumerate(result.modes) if mode.value not in ("waiting", "identifying"))
+            since = result.stamps[end]
+            outcome[strategy].update(time=result.end_time - since, within=outcome[strategy]["within"] - since,
+                                     bound=lp_bound(velocity, goals - result.truth[end]))
     square = square_solve(velocity, goals)
-    outcome["bound"] = bound.total_time if bound.exact else math.nan
+    outcome["bound"] = lp_bound(velocity, goals)
     outcome["square"] = square.total_time if square is not None else math.nan
     return outcome
 
@@ -189,11 +210,13 @@ def main() -> None:
     parser.add_argument("--sizes", default="3,5,8")
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--strategies", default="simultaneous,sequential",
-                        help=f"comma-separated: simultaneous, sequential, and {KNOWN!r} (a diagnostic: the "
-                             "simultaneous planner handed the realized table, no learning)")
+                        help=f"comma-separated: simultaneous, sequential, {CALIBRATED!r} (simultaneous after a "
+                             f"{CALIBRATION_TIME:g} s calibration sweep, mean-field learner; timed from the sweep's "
+                             f"end) and {KNOWN!r} (a diagnostic: the simultaneous planner handed the realized "
+                             "table, no learning)")
     parser.add_argument("--jobs", type=int, default=2, help="trials run in parallel processes (default 2)")
     args = parser.parse_args()
-    strategies = name_list(parser, "--strategies", args.strategies, (*STRATEGIES, KNOWN))
+    strategies = name_list(parser, "--strategies", args.strategies, (*STRATEGIES, CALIBRATED, KNOWN))
     sizes = int_list(parser, "--sizes", args.sizes, 1, MAX_FLEET, allowed=f"fleets of 1-{MAX_FLEET} motors")
     check_int(parser, "--trials", args.trials, 1, MAX_TRIALS)
     check_seed(parser, "--seed", args.seed)
@@ -220,13 +243,14 @@ def report(size: int, outcomes: list, strategies) -> None:
     squares = np.array([o["square"] for o in outcomes])
     for strategy in strategies:
         runs = [o[strategy] for o in outcomes]
+        own = np.array([r.get("bound", o["bound"]) for r, o in zip(runs, outcomes)])  # calibrated: from its start
         success = np.array([r["success"] for r in runs])
         times = np.array([r["time"] for r in runs])
         ok = success & np.isfinite(times)
         errors = np.concatenate([r["errors"] for r in runs])
-        ratio = times[ok] / bounds[ok]
+        ratio = times[ok] / own[ok]
         ratio = ratio[np.isfinite(ratio)]
-        within = np.array([r["within"] for r in runs])[ok] / bounds[ok]
+        within = np.array([r["within"] for r in runs])[ok] / own[ok]
         within = within[np.isfinite(within)]
         square_ratio = squares / bounds
         square_ratio = square_ratio[np.isfinite(square_ratio)]

@@ -3,7 +3,7 @@ selector:
   ros__parameters:
     lab_file: ""               # empty: the shipped config/lab.yaml (fleet and goals)
     strategy: simultaneous     # every motor at once (dwell-time LP, receding horizon) or sequential (band by band)
-    model: decoupled           # the selector's velocity model: decoupled (Eq 31) or coupled (Eq 18)
+    model: decoupled           # velocity tables: decoupled (Eq 31), coupled (Eq 18) or mean-field (its closure, learned in that form)
     max_frequency: 15.0        # Hz
     frequency_resolution: 0.02 # Hz
     goal_tolerance: 2.0e-6     # m (the stopping kick of a tug-of-war motor is up to R |A_j| pi, 1.3 um for lab_low)

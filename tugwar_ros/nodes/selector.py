@@ -53,7 +53,8 @@ SPECS = (
          constraint="a lab YAML path, or empty"),
     Spec("strategy", DEFAULTS.strategy, "simultaneous: every motor at once (dwell-time LP, receding horizon); "
          "sequential: one motor at a time in its band", choices=STRATEGIES),
-    Spec("model", "decoupled", "model of the velocity tables", choices=MODELS),
+    Spec("model", "decoupled", "model of the velocity tables; mean-field: the learner fits that form too",
+         choices=MODELS),
     Spec("max_frequency", DEFAULT_MAX_FREQUENCY, "largest frequency magnitude the selector commands (table range), Hz",
          *LIMITS["max_frequency"]),
     Spec("frequency_resolution", DEFAULT_FREQUENCY_RESOLUTION, "spacing of the velocity table, Hz",
