@@ -433,6 +433,15 @@ def test_a_calibration_sweep_runs_once_per_fleet_over_the_lps_columns():
     assert step.mode is Mode.MOVING and planner.learner.count >= segments
 
 
+def test_a_sweep_cut_short_by_a_restart_runs_again():
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), np.full(3, 10e-6), Settings(identify=True, identify_points=5))
+    modes = [planner.step(np.zeros(3), k / 20, 0.005).mode for k in range(40)]  # 2 s of a 10 s sweep
+    assert modes[-1] is Mode.IDENTIFYING
+    planner.restart()
+    assert planner.step(np.zeros(3), 2.05, 0.005).mode is Mode.IDENTIFYING
+
+
 @pytest.mark.parametrize("value, problem", [(2.5, "not a whole number"), (121, "out of range"), (-1, "out of range")])
 def test_identify_points_is_a_bounded_count(value, problem):
     with pytest.raises(TugwarInputError, match=f"identify_points = {value!r} is {problem}; allowed: 0 .. 120"):

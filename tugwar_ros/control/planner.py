@@ -211,7 +211,7 @@ class Planner:
         if self.learner is None or self.learner.form != form:  # what was learned in another form is dropped
             self.learner = FleetLearner(self.coefficients, self.fleet.length_scale, form=form,
                                         position_noise=settings.position_noise)
-            self.identified = False  # the identification sweep (identify) has not run for this learner
+            self.identified = False  # the identification sweep (identify) has not finished for this learner
             self.model_table = None
         self.learner.position_noise = settings.position_noise
         if previous is None or any(getattr(previous, key) != getattr(settings, key) for key in
@@ -350,7 +350,6 @@ class Planner:
             self.started = self.now
             if c.identify and not self.identified:  # once per fleet: new goals and restarts reuse what was learned
                 self.sweep = self.identification_sweep()
-                self.identified = True
                 frequencies = [float(self.table.frequencies[k]) for k, _ in self.sweep[::2]]
                 where = (", ".join(f"{f:+.2f}" for f in frequencies) if len(frequencies) <= 12 else
                          f"{len(frequencies)} frequencies from {frequencies[0]:+.2f} to {frequencies[-1]:+.2f}")
@@ -364,6 +363,7 @@ class Planner:
                 self.sweep.pop(0)
             if self.sweep:
                 return self.output(float(self.table.frequencies[self.sweep[0][0]]), log)
+            self.identified = True  # a sweep cut short by a restart runs again
             self.fit(log, force=True)
             self.begin(error, log)
         if self.mode in (Mode.DONE, Mode.FAILED):
