@@ -26,7 +26,8 @@ With ``form="mean-field"`` the rates are the mean-field closure of Eq (18)
 (:func:`~tugwar_ros.model.mean_field.mean_field_rates`, each helix's torque, hence its step-out,
 scaled by s_mj; the closure's coupling through the motor's velocity taken at the design's A, so
 that the fit stays linear in A'): the form whose table with the fabricated parameters is as good
-as the realized one (docs/control-history.md), at ~3x the decoupled form's cost.
+as the realized one (docs/control-history.md), at ~4x the decoupled form's cost (eight motors,
+480 segments at 100 frequencies: 0.3 s a fit against 0.08 s).
 """
 
 from __future__ import annotations
