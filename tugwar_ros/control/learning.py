@@ -46,16 +46,21 @@ SCALES = np.linspace(0.85, 1.15, 31)  # step-out frequency scales searched
 MAX_SEGMENTS = 1500  # observations kept (the oldest are dropped)
 FIT_CELLS = 1_500_000  # (scale, segment, motor, helix) cells the fit holds at once: ~12 MB an array
 FORMS = ("decoupled", "mean-field")  # the fitted form: Eq (31), or the mean-field closure of Eq (18)
+# the prior spread of A' about the design, per form: the fabricated A' differ from the design's by
+# 0.008 rms; 0.01 is better for the mean-field form (calibrated eight-motor fleets 1.50x / 1.49x
+# the bound against 1.52x / 1.54x at 0.03), neutral for the decoupled one (docs/control-history.md)
+PRIOR_SPREAD = {"decoupled": 0.03, "mean-field": 0.01}
 
 
 class FleetLearner:
     """Observed (frequency, duration, displacement) segments and the fitted per-motor deviations."""
 
     def __init__(self, coefficients: MotorCoefficients, length_scale: float, *, position_noise: float = 0.5e-6,
-                 prior_spread: float = 0.03, scale_spread: float = 0.05, form: str = "decoupled"):
+                 prior_spread: float | None = None, scale_spread: float = 0.05, form: str = "decoupled"):
         if form not in FORMS:
             raise TugwarInputError(f"learner form = {form!r}; allowed: {', '.join(FORMS)}")
         self.form = form
+        prior_spread = PRIOR_SPREAD[form] if prior_spread is None else prior_spread
         self.critical = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0)  # (M, N) f_j
         if form == "mean-field":  # g_j, beta_j of the closure (Eqs 19-28)
             self.gain = np.where(coefficients.mask, coefficients.isolated_gain, 0.0)
