@@ -208,15 +208,9 @@ class FleetLearner:
 
     def velocity_change(self, nondimensional: np.ndarray, omega: float) -> np.ndarray:
         """Learned minus design velocity in the learner's form, (M, F) m/s, at ``nondimensional`` f."""
-        if self.form == "decoupled":
-            f = np.asarray(nondimensional, dtype=float)[None, :, None]
-            learned = np.einsum("mn,mfn->mf", self.propulsion,
-                                mean_rotation_rate(f, (self.helix_scale * self.critical)[:, None, :]))
-            design = np.einsum("mn,mfn->mf", self.design, mean_rotation_rate(f, self.critical[:, None, :]))
-        else:
-            rates = self.rates(nondimensional, np.stack([self.helix_scale, np.ones_like(self.helix_scale)]))
-            learned = np.einsum("mn,fmn->mf", self.propulsion, rates[0])
-            design = np.einsum("mn,fmn->mf", self.design, rates[1])
+        rates = self.rates(nondimensional, np.stack([self.helix_scale, np.ones_like(self.helix_scale)]))
+        learned = np.einsum("mn,fmn->mf", self.propulsion, rates[0])
+        design = np.einsum("mn,fmn->mf", self.design, rates[1])
         return self.length_scale * omega * (learned - design)
 
     def describe(self, names) -> list[str]:

@@ -706,12 +706,12 @@ class Planner:
         frequency (``identify_points`` 0), or ``identify_points`` frequencies evenly spread over the
         positive half of the LP's offered columns (a calibration of the fleet where its plans run)."""
         table, c = self.model_table, self.settings
-        positive = np.flatnonzero(table.frequencies > 0)
         if c.identify_points:
             offered = self.columns[table.frequencies[self.columns] > 0]
             peaks = offered[np.unique(np.linspace(0, offered.size - 1, min(c.identify_points, offered.size))
                                       .round().astype(int))] if offered.size else offered
         else:
+            positive = np.flatnonzero(table.frequencies > 0)
             peaks = np.unique(positive[np.argmax(np.abs(table.velocity[:, positive]), axis=1)])
         size = table.frequencies.size
         sweep, end = [], self.now
