@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.errors import TugwarInputError, is_integer
 from tugwar_ros.model.coefficients import MotorCoefficients
 from tugwar_ros.model.profile import Profile, check_profile_input, velocity_profile
 
@@ -77,8 +77,7 @@ class Chunk:
 
 
 def validate_chunk_cases(chunk_cases) -> int:
-    if isinstance(chunk_cases, bool) or not isinstance(chunk_cases, int | np.integer) \
-            or not 1 <= chunk_cases <= MAX_CHUNK_CASES:
+    if not is_integer(chunk_cases) or not 1 <= chunk_cases <= MAX_CHUNK_CASES:
         raise TugwarInputError(f"--chunk-cases = {chunk_cases!r} is out of range; allowed: an integer "
                                f"1..{MAX_CHUNK_CASES}")
     return int(chunk_cases)
@@ -179,7 +178,7 @@ class DaskRunner:
 
 def validate_workers(workers) -> int:
     limit = max_workers()
-    if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or not 1 <= workers <= limit:
+    if not is_integer(workers) or not 1 <= workers <= limit:
         raise TugwarInputError(f"--workers = {workers!r} is out of range; allowed: an integer 1..{limit} "
                                f"(4 per core, this machine has {machine_cores()})")
     return int(workers)

@@ -47,7 +47,7 @@ from tugwar_ros.control.tables import (
     velocity_table,
     with_velocity,
 )
-from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.errors import TugwarInputError, is_real
 from tugwar_ros.model import Motor, motor_coefficients
 
 SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many settle_time
@@ -153,7 +153,7 @@ class Settings:
             raise TugwarInputError(f"strategy = {self.strategy!r}; allowed: {', '.join(STRATEGIES)}")
         for name, (low, high) in LIMITS.items():
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:  # NaN too
+            if not is_real(value) or not low <= value <= high:  # NaN too
                 raise TugwarInputError(f"{name} = {value!r} is out of range; allowed: {low:g} .. {high:g}")
             if name in INTEGER_SETTINGS and value != int(value):
                 raise TugwarInputError(f"{name} = {value!r} is not a whole number; allowed: {low:g} .. {high:g}, whole")

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tugwar_ros.errors import is_real
+
 MAX_FRAME_RATE = 1000.0  # Hz: fast tracking cameras; also bounds the frames one simulator step may publish
 MAX_POSITION_NOISE = 1e-3  # m: beyond a microscope's field of view, no position is measured at all
 MAX_LATENCY = 10.0  # s: with MAX_FRAME_RATE at most 10,001 frames wait for delivery (bounded memory)
@@ -48,8 +50,8 @@ class CameraSpec:
     def __post_init__(self):
         for name, low_open, high, unit in CAMERA_LIMITS:
             value = getattr(self, name)
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not (number and math.isfinite(value) and (value > 0 if low_open else value >= 0) and value <= high):
+            if not (is_real(value) and math.isfinite(value)
+                    and (value > 0 if low_open else value >= 0) and value <= high):
                 low = "0 <" if low_open else "0 <="
                 raise ValueError(f"{name} = {value!r}; allowed: a number {low} {name} <= {high:g} ({unit})")
 

@@ -67,7 +67,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.errors import TugwarInputError, is_integer
 from tugwar_ros.model.analytic import checked_frequencies
 from tugwar_ros.model.coefficients import MotorCoefficients
 
@@ -340,10 +340,6 @@ class _Batch:
         return full, uncertainty, bias, trusted, needed
 
 
-def _is_integer(value) -> bool:
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
-
-
 def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2e-4, step: float = 1.5,
                         min_cycles: int = 4, max_steps: int = 200_000) -> None:
     """What :func:`coupled_velocity` refuses before it integrates anything (one line each), so that a
@@ -359,7 +355,7 @@ def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2
                 or not (np.isfinite(value) and value > 0):
             raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: a finite number > 0")
     for name, value in (("min_cycles", min_cycles), ("max_steps", max_steps)):
-        if not _is_integer(value) or value < 1:
+        if not is_integer(value) or value < 1:
             raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: an integer >= 1")
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.errors import TugwarInputError, is_integer
 from tugwar_ros.model.coefficients import HelixArrays, compute_coefficients
 from tugwar_ros.model.motor import HELIX_RANGES, Motor, validate_motor, within_range
 from tugwar_ros.model.profile import velocity_profile
@@ -33,7 +33,7 @@ def fabricate(motor: Motor, count: int, error: float, rng: np.random.Generator) 
     the range's ends.  A feature whose design value is 0 (magnetization) stays 0.  After
     ``MAX_REDRAWS`` rounds with values still outside, one line says which.
     """
-    if isinstance(count, bool) or not isinstance(count, int | np.integer) or count < 1:
+    if not is_integer(count) or count < 1:
         raise TugwarInputError(f"montecarlo: count = {count!r} is out of range; allowed: an integer >= 1")
     if not (np.isfinite(error) and 0.0 <= error < 1.0):
         raise TugwarInputError(f"montecarlo: error = {error!r} is out of range; allowed: 0 <= error < 1")
@@ -99,7 +99,7 @@ def monte_carlo(motor: Motor, frequencies, *, count: int, error: float, seed: in
     The realizations are drawn here, once, before ``profile`` (a :func:`velocity_profile`
     look-alike, e.g. :class:`tugwar_ros.sweeps.ChunkedProfile` on a cluster) solves them.
     """
-    if isinstance(count, int | np.integer) and not isinstance(count, bool):
+    if is_integer(count):
         check_ensemble_size(int(count), motor.helix_count)
     rng = np.random.default_rng(seed)
     realizations = fabricate(motor, count, error, rng)

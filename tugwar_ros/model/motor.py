@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.errors import TugwarInputError, is_real
 
 DEFAULT_DRAG_RATIO = 0.5
 
@@ -100,7 +100,7 @@ class Motor:
 
 
 def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return is_real(value) and math.isfinite(value)
 
 
 def validate_motor(motor: Motor) -> None:

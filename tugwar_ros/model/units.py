@@ -24,14 +24,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.constants import Boltzmann
 
-from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.errors import TugwarInputError, is_real
 from tugwar_ros.model.coefficients import HelixArrays, resistance_terms
 
 WATER_VISCOSITY = 1.0e-3  # Pa s, at about 20 C
-
-
-def _is_real(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 def gray_hancock_drag(viscosity: float, wire_radius: float, wavelength: float) -> tuple[float, float]:
@@ -78,11 +74,11 @@ class PhysicalScales:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise TugwarInputError(f"units: {name} = {value!r} is out of range; allowed: a number > 0")
         drag = self.perpendicular_drag
-        if drag is not None and not (_is_real(drag) and math.isfinite(drag) and drag > 0):
+        if drag is not None and not (is_real(drag) and math.isfinite(drag) and drag > 0):
             raise TugwarInputError(f"units: perpendicular_drag = {drag!r} is out of range; allowed: None (Gray & "
                                    "Hancock's) or a finite number > 0 N s / m^2")
         angle = self.pitch_angle
-        if not (_is_real(angle) and math.isfinite(angle) and 0.0 < angle < math.pi / 2):
+        if not (is_real(angle) and math.isfinite(angle) and 0.0 < angle < math.pi / 2):
             raise TugwarInputError(f"units: pitch_angle = {angle!r} is out of range; allowed: 0 < pitch_angle < "
                                    "pi/2 (1.5708) rad")
 
