@@ -89,3 +89,19 @@ def spinning(context, *nodes):
         stop.set()
         thread.join(timeout=5)
         assert not thread.is_alive()
+
+
+SHIPPED_CAMERA = dict(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)  # bench_control's camera
+
+
+def closed_loop(lab, settings, *, duration=300.0, seed=3):
+    """The planner on ``lab``'s fleet (fabricated, thermal) seen through a 30 fps camera, in sim time."""
+    from tugwar_ros.control import Planner
+    from tugwar_ros.control.simulation import run_closed_loop
+    from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model
+    from tugwar_ros.model.camera import Camera, CameraSpec
+
+    planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, settings)
+    result = run_closed_loop(planner, lab_fleet(lab), Camera(CameraSpec(**SHIPPED_CAMERA), seed),
+                             amplitude=lab.reference_field, duration=duration)
+    return planner, result

@@ -11,24 +11,16 @@ import pytest
 from tugwar_ros.control import FleetModel, Mode, Planner, Settings
 from tugwar_ros.control.learning import FleetLearner
 from tugwar_ros.control.lp import dwell_times, independence_problems, square_solve
-from tugwar_ros.control.simulation import run_closed_loop
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model, lab_from_mapping, load_lab
+from tugwar_ros.io.lab_file import lab_fleet_model, lab_from_mapping, load_lab
 from tugwar_ros.model import motor_coefficients
 from tugwar_ros.model.analytic import mean_rotation_rate
-from tugwar_ros.model.camera import Camera, CameraSpec
+from tugwar_ros.model.camera import CameraSpec
 from tugwar_ros.model.fleet import Fleet
 
-from conftest import MOTORS, REPO
+from conftest import MOTORS, REPO, SHIPPED_CAMERA, closed_loop
 
-CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)
-
-
-def closed_loop(lab, settings, *, duration=300.0, seed=3):
-    planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, settings)
-    result = run_closed_loop(planner, lab_fleet(lab), Camera(CAMERA, seed), amplitude=lab.reference_field,
-                             duration=duration)
-    return planner, result
+CAMERA = CameraSpec(**SHIPPED_CAMERA)
 
 
 @pytest.mark.parametrize("strategy", ["simultaneous", "sequential"])

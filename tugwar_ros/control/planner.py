@@ -28,6 +28,7 @@ from enum import Enum
 
 import numpy as np
 
+from tugwar_ros.control.calibration import Measurements
 from tugwar_ros.control.learning import SCALES, FleetLearner
 from tugwar_ros.control.lp import MAX_COLUMNS, Plan, dwell_times, independence_problems, offered_columns
 from tugwar_ros.control.tables import (
@@ -198,6 +199,7 @@ class Planner:
         self.goals = np.asarray(goals, dtype=float).copy()  # (M,) along the axis, m
         self.learner = None
         self.model_table = None
+        self.measurements = Measurements(len(self.names))  # every segment observed (a calibration's content)
         self.set_settings(settings)
         self.restart()
 
@@ -211,12 +213,29 @@ class Planner:
         if self.learner is None or self.learner.form != form:  # what was learned in another form is dropped
             self.learner = FleetLearner(self.coefficients, self.fleet.length_scale, form=form,
                                         position_noise=settings.position_noise)
-            self.identified = False  # the identification sweep (identify) has not finished for this learner
+            self.learner_fed = self.measurements.count == 0  # a new form learns from what was measured
             self.model_table = None
         self.learner.position_noise = settings.position_noise
         if previous is None or any(getattr(previous, key) != getattr(settings, key) for key in
                                    ("model", "max_frequency", "frequency_resolution", "robustness")):
             self.model_table = None
+
+    def load_measurements(self, measurements: Measurements) -> None:
+        """Start from ``measurements`` of this fleet (a calibration file's): the learner is fed them
+        at the next table (``ensure_table``), and a sweep among them (``identified``) is not run again."""
+        if measurements.motor_count != len(self.names):
+            raise TugwarInputError(f"measurements of {measurements.motor_count} motors; the fleet has "
+                                   f"{len(self.names)}")
+        self.measurements = measurements.copy()
+        self.learner = FleetLearner(self.coefficients, self.fleet.length_scale, form=self.learner.form,
+                                    position_noise=self.settings.position_noise)
+        self.learner_fed = self.measurements.count == 0
+        self.model_table = None
+
+    @property
+    def identified(self) -> bool:
+        """The identification sweep ran to its end for this fleet (``identify``: once per fleet)."""
+        return self.measurements.identified
 
     def set_goals(self, goals: np.ndarray) -> None:
         self.goals = np.asarray(goals, dtype=float).copy()
@@ -268,6 +287,8 @@ class Planner:
                                        c.max_frequency, c.frequency_resolution, "decoupled")
             self.coupling = self.model_table.velocity - decoupled.velocity
         self.learner.clear_columns()  # filed under the old grid
+        if not self.learner_fed:
+            self.feed_learner(log)
         self.rebuild_learned()
         self.blocked = np.zeros(self.table.velocity.shape, dtype=bool)
         self.region = None
@@ -363,7 +384,7 @@ class Planner:
                 self.sweep.pop(0)
             if self.sweep:
                 return self.output(float(self.table.frequencies[self.sweep[0][0]]), log)
-            self.identified = True  # a sweep cut short by a restart runs again
+            self.measurements.identified = True  # a sweep cut short by a restart runs again
             self.fit(log, force=True)
             self.begin(error, log)
         if self.mode in (Mode.DONE, Mode.FAILED):
@@ -742,12 +763,40 @@ class Planner:
         segment = self.segment
         if segment is not None and segment["start"] is not None and self.now > segment["start"]:
             duration, moved = self.now - segment["start"], self.positions - segment["from"]
-            column = int(np.argmin(np.abs(self.model_table.frequencies - segment["frequency"])))
-            gap = abs(self.model_table.frequencies[column] - segment["frequency"])
-            coupling = 0.0 if self.coupling is None else self.coupling[:, column] * duration
-            self.learner.observe(segment["frequency"], self.omega, duration, moved - coupling)
-            if gap <= self.settings.frequency_resolution:
-                self.learner.observe_column(column, duration, moved)
+            self.measurements.append(self.model_table.amplitude, segment["frequency"], duration, moved)
+            self.file_segment(segment["frequency"], self.omega, duration, moved)
+
+    def file_segment(self, frequency: float, omega: float, duration: float, moved: np.ndarray) -> None:
+        """One measured segment to the learner, at the current table (its coupling and columns)."""
+        column = int(np.argmin(np.abs(self.model_table.frequencies - frequency)))
+        gap = abs(self.model_table.frequencies[column] - frequency)
+        coupling = 0.0 if self.coupling is None else self.coupling[:, column] * duration
+        self.learner.observe(frequency, omega, duration, moved - coupling)
+        if gap <= self.settings.frequency_resolution:
+            self.learner.observe_column(column, duration, moved)
+
+    def feed_learner(self, log: list) -> None:
+        """A new learner (a loaded calibration, another form) learns from every measured segment.
+        Segments at the table's amplitude (within 1 %) are filed as they were measured; at another
+        amplitude they enter the fit at their own Omega_B (Eq 15) but not the table's columns, and
+        not at all when the table's model is not the learner's form (its coupling is the table's)."""
+        self.learner_fed = True
+        record, amplitude = self.measurements, self.model_table.amplitude
+        here = np.abs(record.field_amplitude - amplitude) <= 0.01 * amplitude
+        used = here | (self.coupling is None)
+        for k in np.flatnonzero(used):
+            omega = self.omega if here[k] else self.fleet.omega_per_tesla * record.field_amplitude[k]
+            if here[k]:
+                self.file_segment(record.frequency[k], omega, record.duration[k], record.displacement[k])
+            else:
+                self.learner.observe(record.frequency[k], omega, record.duration[k], record.displacement[k])
+        if self.settings.learn and used.any():
+            self.fit(log, force=True)
+        skipped = record.count - int(used.sum())
+        log.append(("info", f"learning from {int(used.sum())} measured segments"
+                            + (" (an identification sweep among them)" if record.identified else "")
+                            + (f"; {skipped} at another field amplitude left out: the {self.settings.model} table's "
+                               "coupling is known at this one only" if skipped else "")))
 
     def observe(self, log: list) -> None:
         """Re-fit the fleet every FIT_INTERVAL; not during the identification sweep, whose commands
