@@ -31,3 +31,5 @@ selector:
     position_noise: 5.0e-7     # m, expected error of one measured displacement (weighs learning against the design)
     time_limit: 1200.0         # s of control before giving up (mode failed)
     max_pose_age: 1.0          # s: poses older than this by the node's clock are skipped (a lagging selector); 0 off
+    calibration_file: ""       # an earlier run's save_calibration to learn from at start ("" none)
+    save_calibration: ""       # write what was measured of the fleet here at done / failed ("" none)

@@ -78,6 +78,8 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
 @pytest.mark.parametrize("arguments, words", [
     (["--time-scale", "0"], ["--time-scale", "allowed"]),
     (["--lab", "/nonexistent/lab.yaml"], ["no such lab file"]),
+    (["--calibration", "/nonexistent/fleet.json"], ["--calibration", "no such file"]),
+    (["--save-calibration", "/"], ["--save-calibration", "is a directory"]),
 ])
 def test_bad_options_are_one_line_errors(domain_id, arguments, words):
     result = run_lab(domain_id, *arguments, timeout=30)
@@ -87,6 +89,38 @@ def test_bad_options_are_one_line_errors(domain_id, arguments, words):
     assert len(lines) == 1 and lines[0].startswith("tugwar lab: error:")
     for word in words:
         assert word in lines[0]
+
+
+def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, domain_id):
+    """--save-calibration writes what the selector measured when it is done; --calibration starts
+    the next run of the same fleet from it (learned at once; the recording holds both files); a
+    calibration of another fleet is refused in one line before the lab starts."""
+    first, second, mcap = tmp_path / "first.json", tmp_path / "second.json", tmp_path / "run.mcap"
+    result = run_lab(domain_id, "--time-scale", "20", "--save-calibration", str(first))
+    assert result.returncode == 0, result.stdout + result.stderr
+    saved = json.loads(first.read_text())
+    segments = len(saved["segments"]["frequency"])
+    assert saved["identified"] is False and segments > 10 and [m["name"] for m in saved["motors"]] == ["low", "mid",
+                                                                                                       "high"]
+    assert f"calibration saved to {first}: {segments} measured segments" in result.stderr
+    result = run_lab(domain_id, "--time-scale", "20", "--calibration", str(first), "--save-calibration", str(second),
+                     "--record", str(mcap))
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert f"calibration {first}: {segments} measured segments" in result.stderr
+    assert f"learning from {segments} measured segments" in result.stderr
+    assert len(json.loads(second.read_text())["segments"]["frequency"]) > segments  # and this run's own
+    from tugwar_ros.recording.reader import read_attachments
+
+    attachments = read_attachments(mcap)
+    assert attachments["files/calibration_start.json"] == first.read_bytes()
+    assert attachments["files/calibration_end.json"] == second.read_bytes()
+    saved["motors"][0]["name"] = "other"
+    foreign = tmp_path / "foreign.json"
+    foreign.write_text(json.dumps(saved))
+    result = run_lab(domain_id, "--calibration", str(foreign), timeout=30)
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and len(lines) == 1 and "Traceback" not in result.stderr
+    assert lines[0].startswith("tugwar lab: error:") and "a calibration of motors other, mid, high" in lines[0]
 
 
 def test_an_uncontrollable_fleet_fails_naming_its_motors(tmp_path, domain_id):

@@ -44,6 +44,12 @@ def register(subparsers) -> None:
                         help="the selector's velocity model (default: from selector_params.yaml)")
     parser.add_argument("--params-dir", metavar="DIR", default=None,
                         help="directory of <node>_params.yaml files (default: the shipped config/)")
+    parser.add_argument("--calibration", metavar="FILE.json", default=None,
+                        help="start from this calibration of the fleet (an earlier run's --save-calibration): "
+                             "its measurements are learned from at once, a sweep in it is not run again")
+    parser.add_argument("--save-calibration", metavar="FILE.json", default=None,
+                        help="write what was measured of the fleet here when the selector is done or gives up "
+                             "(replaced whole; the recording holds a copy)")
     parser.add_argument("--plot", metavar="FILE.png", help="plot positions and frequency against time")
     parser.add_argument("--json", metavar="FILE.json", help="write the results as JSON")
     recording = parser.add_mutually_exclusive_group()
@@ -76,6 +82,24 @@ def check_lab_arguments(args) -> None:
     if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
         raise TugwarInputError(f"ROS_DOMAIN_ID = {environment[:20]!r} is invalid; allowed: 0..{MAX_DOMAIN_ID}")
     check_outputs(args)
+    from tugwar_ros.cli.output import check_output
+
+    check_output(args.save_calibration, "--save-calibration")
+    if args.calibration is not None:
+        from tugwar_ros.io.schema import checked_path, is_file
+
+        if not is_file(checked_path(args.calibration, "--calibration")):
+            raise TugwarInputError(f"--calibration {args.calibration}: no such file; allowed: a calibration file "
+                                   "(an earlier run's --save-calibration)")
+
+
+def check_calibration(args, lab) -> None:
+    """A --calibration of another fleet is one line before any node starts (the selector reads it again)."""
+    if args.calibration is not None:
+        from tugwar_ros.io.calibration_file import read_calibration
+        from tugwar_ros.io.lab_file import lab_fleet_model
+
+        read_calibration(args.calibration, lab_fleet_model(lab))
 
 
 def run(args) -> int:
@@ -94,6 +118,7 @@ def run(args) -> int:
     if missing:
         raise TugwarInputError(f"{lab.path}: motor '{missing[0]}' has no goal; allowed: every fleet entry with a "
                                "goal for `tugwar lab`")
+    check_calibration(args, lab)
     import os
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -112,6 +137,10 @@ def run(args) -> int:
     try:
         stop.__enter__()
         selector_overrides = {"model": args.model} if args.model else {}
+        if args.calibration:
+            selector_overrides["calibration_file"] = str(Path(args.calibration).expanduser().absolute())
+        if args.save_calibration:
+            selector_overrides["save_calibration"] = str(Path(args.save_calibration).expanduser().absolute())
         extra = []  # the live view before the recorder: a port it cannot take leaves no empty recording
         if args.live is not None:
             from tugwar_ros.live import check_port
@@ -129,6 +158,8 @@ def run(args) -> int:
             for node in nodes:
                 if node is not recorder:
                     recorder.add_node_parameters(node)
+            if args.calibration:  # what the run started from, beside the lab and motor files
+                recorder.add_file(args.calibration, "files/calibration_start.json", "application/json")
         nodes.append(make_observer(context, recording, lab.names))
         executor = SingleThreadedExecutor(context=context)
         for node in nodes:
@@ -145,6 +176,11 @@ def run(args) -> int:
         selector = next(node for node in nodes if node.get_name() == "selector")
         tolerance = float(selector.config["goal_tolerance"])
         stop.teardown()
+        if args.save_calibration:  # the selector saves at done and failed; a timeout or a stop saves here
+            saved = selector.calibration_saved or selector.save_calibration()[0]
+            if recorder is not None and saved and not recorder.failed:
+                recorder.add_file(Path(args.save_calibration).expanduser(), "files/calibration_end.json",
+                                  "application/json")
         if recorder is not None:
             recorder.raise_if_failed()  # disk full: the file finished as far as possible, one line
             recorder.close()

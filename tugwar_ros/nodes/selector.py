@@ -8,9 +8,11 @@ selected and failed motors on ``selector/status`` (diagnostic_msgs/DiagnosticArr
 ``simultaneous`` (every motor at once, minimum-time dwell times, re-planned every slot) or
 ``sequential`` (one motor at a time in its band).  Goals: the lab file, the ``goals`` parameter or
 ``swimmers/<name>/goal`` (geometry_msgs/PointStamped); service ``selector/restart``
-(std_srvs/Trigger) starts over.  Poses whose shape does not fit the fleet are ignored and counted,
-and so are poses older than ``max_pose_age`` by the node's clock (a selector lagging its clock
-decides on fresh ones).
+(std_srvs/Trigger) starts over.  What it measured of the fleet can start the next run:
+``calibration_file`` is read at start, ``save_calibration`` written at every done or failed and on
+service ``selector/save_calibration`` (std_srvs/Trigger).  Poses whose shape does not fit the
+fleet are ignored and counted, and so are poses older than ``max_pose_age`` by the node's clock (a
+selector lagging its clock decides on fresh ones).
 """
 
 from __future__ import annotations
@@ -36,7 +38,9 @@ from tugwar_ros.control.tables import (
     check_table_size,
 )
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.calibration_file import read_calibration, write_calibration
 from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fleet_model, load_lab
+from tugwar_ros.io.schema import checked_path
 from tugwar_ros.model import MODELS
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.nodes import parameters as params
@@ -107,8 +111,14 @@ SPECS = (
     Spec("goals", [0.0], "goals, x y z per motor in fleet order, m; [0.0]: the lab file's goals",
          constraint="3 numbers per motor, each within +-1 m, or [0.0]"),
     Spec("autostart", True, "start moving as soon as poses and field arrive"),
+    Spec("calibration_file", "", "calibration JSON of this fleet (an earlier run's save_calibration) to learn from "
+         "at start; a sweep in it is not run again (empty: none)", read_only=True,
+         constraint="a calibration file path, or empty"),
+    Spec("save_calibration", "", "write what was measured of the fleet here (JSON, replaced whole) at every done or "
+         "failed and on selector/save_calibration (empty: not written)", constraint="a file path, or empty"),
 )
-PLANNER_KEYS = {spec.name for spec in SPECS} - {"lab_file", "goals"}
+NODE_KEYS = {"lab_file", "goals", "calibration_file", "save_calibration"}
+PLANNER_KEYS = {spec.name for spec in SPECS} - NODE_KEYS
 
 
 class Selector(Node):
@@ -126,7 +136,12 @@ class Selector(Node):
         if problem:
             raise TugwarInputError(f"selector: parameter {problem}")
         self.goals = self._goals_from_parameter(self.config["goals"])
-        self.planner = Planner(lab_fleet_model(self.lab), self.goals @ self.axis, self._settings())
+        self.fleet_model = lab_fleet_model(self.lab)
+        self.planner = Planner(self.fleet_model, self.goals @ self.axis, self._settings())
+        if self.config["calibration_file"]:
+            self.planner.load_measurements(read_calibration(self.config["calibration_file"], self.fleet_model))
+            self.get_logger().info(f"calibration {self.config['calibration_file']}: "
+                                   f"{self.planner.measurements.count} measured segments")
         self.positions = self.amplitude = self.step = None
         self.field_since = None  # stamp (s) of the first field state with an amplitude
         self.rejected_poses = 0
@@ -149,6 +164,8 @@ class Selector(Node):
             self.create_subscription(PointStamped, f"swimmers/{name}/goal",
                                      lambda message, row=row: self.on_goal(row, message), 10)
         self.create_service(Trigger, "selector/restart", self.on_restart)
+        self.create_service(Trigger, "selector/save_calibration", self.on_save_calibration)
+        self.calibration_saved = False  # save_calibration written at least once
         log = []  # the table at the lab's reference field, before spinning (the coupled model takes seconds)
         self.planner.ensure_table(self.lab.reference_field, log)
         self.write_log(log)
@@ -170,6 +187,13 @@ class Selector(Node):
             if goals != [0.0] and hasattr(self, "names") and len(goals) != 3 * len(self.names):
                 return (f"goals has {len(goals)} numbers; allowed: [0.0] (the lab file's goals) or "
                         f"3 per motor = {3 * len(self.names)}")
+        if changed.get("save_calibration"):
+            try:
+                path = checked_path(changed["save_calibration"], "save_calibration")
+            except TugwarInputError as error:
+                return str(error)
+            if path.is_dir() or (path.exists() and not path.is_file()):
+                return f"save_calibration = {str(path)[:80]!r} is not a regular file; allowed: a file path, or empty"
         current = getattr(self, "config", {})
         if {"rest_frequency", "max_frequency"} & set(changed):
             try:  # the planner's own cross-parameter rules
@@ -342,6 +366,27 @@ class Selector(Node):
         response.success, response.message = True, "plan restarted"
         return response
 
+    def on_save_calibration(self, request, response):
+        response.success, response.message = self.save_calibration()
+        return response
+
+    def save_calibration(self) -> tuple[bool, str]:
+        """Write the planner's measurements to ``save_calibration``; (success, what happened)."""
+        path = self.config["save_calibration"]
+        if not path:
+            return False, "no calibration written: the save_calibration parameter is empty"
+        measurements = self.planner.measurements
+        try:
+            write_calibration(path, self.fleet_model, measurements, self.planner.learner)
+        except TugwarInputError as error:
+            self.get_logger().error(str(error))
+            return False, str(error)
+        self.calibration_saved = True
+        message = (f"calibration saved to {path}: {measurements.count} measured segments"
+                   + (" (an identification sweep among them)" if measurements.identified else ""))
+        self.get_logger().info(message)
+        return True, message
+
     # decisions ----------------------------------------------------------------------------
     def clock_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -352,13 +397,17 @@ class Selector(Node):
         if self.positions is None or (self.planner.mode is Mode.WAITING and not self.field_known()):
             self.publish(self.planner.rest if self.planner.model_table is not None else 0.0)
             return
+        before = self.planner.mode
         self.step = self.planner.step(self.positions @ self.axis, self.decision_time, self.amplitude)
+        ended = self.planner.mode in (Mode.DONE, Mode.FAILED) and self.planner.mode is not before
         self.last_decision_clock = self.clock_seconds()
         if self.resting_for_poses:
             self.resting_for_poses = False
             self.get_logger().info("deciding on fresh poses again")
         self.write_log(self.step.log)
         self.publish(self.step.frequency)
+        if ended and self.config["save_calibration"]:
+            self.save_calibration()
 
     def heartbeat(self) -> None:
         """Repeat the command when no poses arrived to decide on, so the field generator's
