@@ -790,13 +790,13 @@ class Planner:
                 self.file_segment(record.frequency[k], omega, record.duration[k], record.displacement[k])
             else:
                 self.learner.observe(record.frequency[k], omega, record.duration[k], record.displacement[k])
-        if self.settings.learn and used.any():
-            self.fit(log, force=True)
         skipped = record.count - int(used.sum())
         log.append(("info", f"learning from {int(used.sum())} measured segments"
                             + (" (an identification sweep among them)" if record.identified else "")
                             + (f"; {skipped} at another field amplitude left out: the {self.settings.model} table's "
                                "coupling is known at this one only" if skipped else "")))
+        if self.settings.learn and used.any():
+            self.fit(log, force=True)
 
     def observe(self, log: list) -> None:
         """Re-fit the fleet every FIT_INTERVAL; not during the identification sweep, whose commands
