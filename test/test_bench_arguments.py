@@ -74,6 +74,12 @@ BAD = [  # script, arguments, the option the error names
     ("bench_sweeps", ["--tolerance", "-1"], "--tolerance"),
     ("bench_sweeps", ["--tolerance", "2"], "--tolerance"),
     ("bench_sweeps", ["--seed", "-1"], "--seed"),
+    ("bench_learning", ["--motors", "0"], "--motors"),
+    ("bench_learning", ["--motors", "65"], "--motors"),
+    ("bench_learning", ["--segments", "1501"], "--segments"),
+    ("bench_learning", ["--fleets", "0"], "--fleets"),
+    ("bench_learning", ["--repeat", "21"], "--repeat"),
+    ("bench_learning", ["--seed", "-1"], "--seed"),
 ]
 
 
@@ -122,3 +128,12 @@ def test_workers_are_no_more_than_the_tasks():
     assert limits.workers(parser, 2, 1) == 1
     assert limits.workers(parser, 1, 60) == 1
     assert limits.workers(parser, 2, 60) == 2  # the shipped default runs on any machine
+
+
+def test_the_learning_benchmark_prints_both_forms_against_its_baseline(domain_id):
+    result = run("bench_learning", ["--motors", "2", "--segments", "40", "--fleets", "1", "--repeat", "1"], domain_id)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.strip().splitlines()
+    assert "ratios to the decoupled full search" in lines[0] and lines[1].split()[:3] == ["form", "full", "search"]
+    decoupled, mean_field = lines[2].split(), lines[3].split()
+    assert decoupled[0] == "decoupled" and decoupled[3] == "1.00x" and mean_field[0] == "mean-field"

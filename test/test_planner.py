@@ -350,12 +350,10 @@ def test_learner_fits_each_helixs_own_step_out_scale():
     assert per_helix < 0.3 * common
 
 
-def test_mean_field_learner_recovers_step_out_scales_of_the_coupled_closure():
-    """Segments from motors that move as the mean-field closure of Eq (18) says, with 'low''s
-    helices stepping out at x0.95, x1.05, x1.0 of their design and 'mid''s balance off by +0.01:
-    the learner in that form (model: mean-field) finds the scales on its 0.01 grid and the learned
-    table is within a third of the decoupled learner's largest error on the same segments (whose
-    form cannot follow the coupled cusps)."""
+def mean_field_fleet():
+    """The shipped lab's motors moving as the mean-field closure of Eq (18) says, with 'low''s
+    helices stepping out at x0.95, x1.05, x1.0 of their design and 'mid''s balance off by +0.01;
+    300 noisy 2 s segments of them (seeded)."""
     from tugwar_ros.model.mean_field import mean_field_rates, torque_feedback
 
     lab = load_lab(REPO / "config" / "lab.yaml")
@@ -377,8 +375,25 @@ def test_mean_field_learner_recovers_step_out_scales_of_the_coupled_closure():
     rng = np.random.default_rng(11)
     frequencies = rng.uniform(-12, 12, 300)
     moved = velocity(frequencies) * 2.0 + rng.normal(0, 0.1e-6, (3, frequencies.size))
-    learners = {form: FleetLearner(coefficients, lab.length_scale, position_noise=0.1e-6, form=form)
-                for form in ("mean-field", "decoupled")}
+
+    def learner(form):
+        fitted = FleetLearner(coefficients, lab.length_scale, position_noise=0.1e-6, form=form)
+        for k, frequency in enumerate(frequencies):
+            fitted.observe(frequency, omega, 2.0, moved[:, k])
+        return fitted
+
+    return lab, coefficients, true_scale, propulsion, velocity, learner
+
+
+def test_mean_field_learner_recovers_step_out_scales_of_the_coupled_closure():
+    """The learner in the closure's form (model: mean-field) finds the scales of
+    :func:`mean_field_fleet` on its 0.01 grid and the learned table is within a third of the
+    decoupled learner's largest error on the same segments (whose form cannot follow the coupled
+    cusps)."""
+    from tugwar_ros.model.mean_field import mean_field_rates, torque_feedback
+
+    lab, coefficients, true_scale, propulsion, velocity, learner = mean_field_fleet()
+    mask, omega = coefficients.mask, lab.characteristic_frequency
     grid = np.linspace(0.2, 12, 400)
     nondimensional = 2 * math.pi * grid / omega
     design = lab.length_scale * omega * np.stack([
@@ -386,18 +401,62 @@ def test_mean_field_learner_recovers_step_out_scales_of_the_coupled_closure():
                                                             torque_feedback(coefficients), propulsion, mask)),
         np.einsum("mn,mfn->mf", propulsion, mean_rotation_rate(nondimensional[None, :, None],
                                                                coefficients.critical_frequencies[:, None, :]))])
-    off = {}
-    for (form, learner), start in zip(learners.items(), design):
-        for k, frequency in enumerate(frequencies):
-            learner.observe(frequency, omega, 2.0, moved[:, k])
-        learner.fit()
-        off[form] = np.abs(start + learner.velocity_change(nondimensional, omega) - velocity(grid)).max()
+    off, learners = {}, {}
+    for form, start in zip(("mean-field", "decoupled"), design):
+        learners[form] = learner(form)
+        learners[form].fit()
+        off[form] = np.abs(start + learners[form].velocity_change(nondimensional, omega) - velocity(grid)).max()
     fitted = learners["mean-field"]
     np.testing.assert_allclose(fitted.helix_scale[mask], true_scale[mask], atol=0.011)
     assert fitted.propulsion[1].sum() - propulsion[1].sum() == pytest.approx(0.01, abs=0.002)
     assert off["mean-field"] < 0.2e-6 and off["mean-field"] < 0.4 * off["decoupled"]  # 0.14 and 0.42 um/s
     with pytest.raises(TugwarInputError, match="learner form = 'coupled'; allowed: decoupled, mean-field"):
         FleetLearner(coefficients, lab.length_scale, form="coupled")
+
+
+def test_mean_field_refits_search_near_the_last_scales_and_fully_every_tenth_time(monkeypatch):
+    """Refits of the mean-field form search each helix within +-3 grid steps of its last scale
+    (7 candidates instead of 31, no common pass): from the full fit's scales they stay at the truth
+    and never raise the cost; one far from the truth walks to its window's edge, and the next fit
+    is a full search again, which finds it; a full search comes every tenth fit anyway.  The
+    decoupled form (the default) searches fully every time."""
+    from tugwar_ros.control import learning
+
+    lab, coefficients, true_scale, _, _, learner = mean_field_fleet()
+    mask = coefficients.mask
+    fitted = learner("mean-field")
+    sizes = []
+    pick = fitted.pick
+    monkeypatch.setattr(fitted, "pick", lambda candidates: sizes.append(candidates.shape[0]) or pick(candidates))
+    fitted.fit()
+    assert sizes == [31] * 4 and fitted.local_fits == 0
+    np.testing.assert_allclose(fitted.helix_scale[mask], true_scale[mask], atol=0.011)
+
+    def cost(scales):
+        return fitted.solve(scales[None])[1][0]
+
+    for _ in range(3):
+        before, sizes[:] = fitted.helix_scale.copy(), []
+        fitted.fit()
+        assert sizes == [7] * 3 and np.all(cost(fitted.helix_scale) <= cost(before) + 1e-30)
+    np.testing.assert_allclose(fitted.helix_scale[mask], true_scale[mask], atol=0.011)
+    assert fitted.local_fits == 3
+    fitted.helix_scale[0, 0] = 1.05  # 10 steps above low's first helix
+    fitted.fit()
+    assert fitted.helix_scale[0, 0] == pytest.approx(1.02) and fitted.local_fits is None  # its window's edge
+    sizes[:] = []
+    fitted.fit()
+    assert sizes == [31] * 4 and fitted.helix_scale[0, 0] == pytest.approx(true_scale[0, 0], abs=0.011)
+    for _ in range(learning.FULL_SEARCH_EVERY):
+        fitted.fit()
+    assert fitted.local_fits == learning.FULL_SEARCH_EVERY
+    sizes[:] = []
+    fitted.fit()
+    assert sizes == [31] * 4 and fitted.local_fits == 0
+    decoupled = learner("decoupled")
+    decoupled.fit()
+    decoupled.fit()
+    assert decoupled.local_fits == 0  # full every time
 
 
 def test_a_calibration_sweep_runs_once_per_fleet_over_the_lps_columns():

@@ -26,8 +26,10 @@ With ``form="mean-field"`` the rates are the mean-field closure of Eq (18)
 (:func:`~tugwar_ros.model.mean_field.mean_field_rates`, each helix's torque, hence its step-out,
 scaled by s_mj; the closure's coupling through the motor's velocity taken at the design's A, so
 that the fit stays linear in A'): the form whose table with the fabricated parameters is as good
-as the realized one (docs/control-history.md), at ~4x the decoupled form's cost (eight motors,
-480 segments at 100 frequencies: 0.3 s a fit against 0.08 s).
+as the realized one (docs/control-history.md), at ~11x the decoupled form's cost for a full search
+(eight motors, 480 segments: 0.50 s against 0.044 s, ``bench/bench_learning.py``).  So its refits
+search each helix only near its last scale (``LOCAL_REFIT``): 0.064 s, with a full search every
+``FULL_SEARCH_EVERY`` fits and after a pick on its window's edge.
 """
 
 from __future__ import annotations
@@ -50,6 +52,12 @@ FORMS = ("decoupled", "mean-field")  # the fitted form: Eq (31), or the mean-fie
 # 0.008 rms; 0.01 is better for the mean-field form (calibrated eight-motor fleets 1.50x / 1.49x
 # the bound against 1.52x / 1.54x at 0.03), neutral for the decoupled one (docs/control-history.md)
 PRIOR_SPREAD = {"decoupled": 0.03, "mean-field": 0.01}
+# refits of the mean-field form search each helix's scale only within +-LOCAL_STEPS of SCALES' steps
+# of its last value (7 candidates a helix instead of 31 and the common pass: ~6x cheaper), with a
+# full search every FULL_SEARCH_EVERY fits and after any pick on its window's edge
+LOCAL_REFIT = {"decoupled": False, "mean-field": True}
+LOCAL_STEPS = 3
+FULL_SEARCH_EVERY = 10
 
 
 class FleetLearner:
@@ -117,6 +125,7 @@ class FleetLearner:
         self.scale = np.ones(self.design.shape[0])
         self.helix_scale = np.ones_like(self.critical)
         self.propulsion = self.design.copy()
+        self.local_fits = None  # fits since the last full search (None: none yet, or one is due)
 
     def clear_columns(self) -> None:
         self.column_time: dict[int, float] = {}
@@ -144,12 +153,35 @@ class FleetLearner:
         scale cannot follow, and the cusps the LP's plans run at sit exactly there."""
         if self.count == 0:
             return
+        if LOCAL_REFIT[self.form] and self.local_fits is not None and self.local_fits < FULL_SEARCH_EVERY:
+            self.refit_locally()
+            return
+        self.local_fits = 0
         self.helix_scale = self.pick(SCALES[:, None, None] * np.ones_like(self.critical)[None])
         self.scale = self.helix_scale[:, 0]  # the common scale (every motor has a first helix)
         for helix in range(self.critical.shape[1]):
             candidates = np.repeat(self.helix_scale[None], SCALES.size, axis=0)
             candidates[:, :, helix] = SCALES[:, None]
             self.helix_scale = self.pick(candidates)
+
+    def refit_locally(self) -> None:
+        """Each helix's scale in turn within +-LOCAL_STEPS grid steps of its last value (the others
+        held), the common scale kept: the refit of a form whose rates cost ~4x the decoupled ones.
+        A pick on its window's edge (not the grid's) makes the next fit a full search."""
+        self.local_fits += 1
+        offsets = np.arange(-LOCAL_STEPS, LOCAL_STEPS + 1)
+        edge = False
+        for helix in range(self.critical.shape[1]):
+            index = np.argmin(np.abs(self.helix_scale[:, helix, None] - SCALES[None]), axis=1)  # (M,)
+            window = np.clip(index[None] + offsets[:, None], 0, SCALES.size - 1)  # (7, M)
+            candidates = np.repeat(self.helix_scale[None], offsets.size, axis=0)
+            candidates[:, :, helix] = SCALES[window]
+            self.helix_scale = self.pick(candidates)
+            chosen = np.argmin(np.abs(self.helix_scale[:, helix, None] - SCALES[None]), axis=1)
+            inner = (chosen == window[0]) & (window[0] > 0) | (chosen == window[-1]) & (window[-1] < SCALES.size - 1)
+            edge |= bool((inner & self.mask[:, helix]).any())
+        if edge:
+            self.local_fits = None
 
     def pick(self, candidates: np.ndarray) -> np.ndarray:
         """The cheapest of candidate scales (S, M, N) per motor, (M, N); its A' become ``propulsion``.
