@@ -14,7 +14,7 @@ from tugwar_ros.control.learning import MAX_SEGMENTS
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io import calibration_file
 from tugwar_ros.io.calibration_file import read_calibration, write_calibration
-from tugwar_ros.io.lab_file import lab_fleet_model, load_lab
+from tugwar_ros.io.lab_file import lab_fabrication, lab_fleet_model, load_lab
 from tugwar_ros.model.motor import Helix
 
 from conftest import REPO, closed_loop
@@ -153,6 +153,8 @@ BAD_DOCUMENTS = [
     (set_segment("displacement", [[0.0, 0.0], [0.0, 0.0, 0.0]]), "rows of 3 numbers (one per motor, m)"),
     (set_segment("displacement", [[0.0] * 3] * (MAX_SEGMENTS + 1)), "a list of at most 1500 rows"),
     (set_segment("displacement", [[0.0, 0.0, 5.0], [0.0] * 3]), "displacement[2] = 5.0 is out of range"),
+    (edit(lambda d: d.__setitem__("fabrication", {"seed": -1, "fabrication_error": {}})), "fabrication: allowed:"),
+    (edit(lambda d: d.__setitem__("fabrication", {"seed": 1})), "fabrication: allowed:"),
 ]
 
 
@@ -223,3 +225,28 @@ def test_writing_replaces_the_file_whole_and_refuses_a_directory(lab, tmp_path):
     assert sorted(p.name for p in path.parent.iterdir()) == ["fleet.json"]  # no temporary left behind
     with pytest.raises(TugwarInputError, match="is not a regular file; allowed: a file path"):
         write_calibration(tmp_path, fleet, record)
+
+
+def test_a_calibration_of_another_draw_of_the_simulated_motors_is_refused(lab, tmp_path):
+    """The simulator's motors are a seeded draw of the designs' fabrication error: a calibration
+    records the lab's seed and each motor's error, and another seed (with errors drawn) or another
+    error is refused, naming both; with no error drawn the seed makes no other motors."""
+    fleet, record = lab_fleet_model(lab), Measurements(3)
+    fabrication = lab_fabrication(lab)
+    assert fabrication == {"seed": lab.seed, "fabrication_error": {m.name: m.fabrication_error for m in lab.fleet}}
+    assert any(error > 0 for error in fabrication["fabrication_error"].values())
+    path = write_calibration(tmp_path / "fleet.json", fleet, record, fabrication=fabrication)
+    assert json.loads(path.read_text())["fabrication"] == fabrication
+    assert read_calibration(path, fleet, fabrication).count == 0
+    assert read_calibration(path, fleet).count == 0  # a reader with no lab (a real fleet) does not check
+    reseeded = {**fabrication, "seed": lab.seed + 1}
+    with pytest.raises(TugwarInputError, match=f"measured on other simulated motors \\(seed {lab.seed}; this lab "
+                                               f"fabricates seed {lab.seed + 1}\\)"):
+        read_calibration(path, fleet, reseeded)
+    name = lab.names[0]
+    changed = {**fabrication, "fabrication_error": {**fabrication["fabrication_error"], name: 0.5}}
+    with pytest.raises(TugwarInputError, match=f"this lab fabricates {name} 0.5"):
+        read_calibration(path, fleet, changed)
+    exact = {"seed": 1, "fabrication_error": {name: 0.0 for name in lab.names}}
+    path = write_calibration(tmp_path / "exact.json", fleet, record, fabrication=exact)
+    assert read_calibration(path, fleet, {**exact, "seed": 2}).count == 0

@@ -97,9 +97,9 @@ def check_calibration(args, lab) -> None:
     """A --calibration of another fleet is one line before any node starts (the selector reads it again)."""
     if args.calibration is not None:
         from tugwar_ros.io.calibration_file import read_calibration
-        from tugwar_ros.io.lab_file import lab_fleet_model
+        from tugwar_ros.io.lab_file import lab_fabrication, lab_fleet_model
 
-        read_calibration(args.calibration, lab_fleet_model(lab))
+        read_calibration(args.calibration, lab_fleet_model(lab), lab_fabrication(lab))
 
 
 def run(args) -> int:

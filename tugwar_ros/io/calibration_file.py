@@ -4,7 +4,9 @@ A calibration holds the measured segments of :class:`~tugwar_ros.control.calibra
 (field amplitude T, frequency Hz, duration s, each motor's displacement m), whether an
 identification sweep ran to its end among them, each motor's name with a digest of its design
 (a calibration of another fleet, or of motors since redesigned, is refused), and, to read, what
-the learner made of them.  The measurements are SI and model-free: the next run's learner, of
+the learner made of them; from a simulated lab also its ``fabrication`` (seed and each motor's
+fabrication error: the simulator's motors are these draws, and another draw is other motors).  The
+measurements are SI and model-free: the next run's learner, of
 either form, fits them again.  JSON, not YAML, because it is written by the selector and holds
 up to 1500 segments a motor; read with the caps of :mod:`tugwar_ros.io.schema` (a regular file of
 at most ``MAX_CALIBRATION_BYTES``, every count and number checked before anything is built)::
@@ -12,6 +14,7 @@ at most ``MAX_CALIBRATION_BYTES``, every count and number checked before anythin
     {"format": "tugwar_ros calibration", "version": 1, "created": "2026-12-14T02:00:00Z",
      "identified": true,
      "motors": [{"name": "e1", "design": "3f0c..."}, ...],
+     "fabrication": {"seed": 7, "fabrication_error": {"e1": 0.02, ...}},
      "segments": {"field_amplitude": [...], "frequency": [...], "duration": [...],
                   "displacement": [[dz_1, ..., dz_M], ...]},
      "learned": {"form": "mean-field", "motors": {"e1": {"step_out_scales": [...], "propulsion": [...],
@@ -43,7 +46,7 @@ MAX_CALIBRATION_BYTES = 32 << 20  # 32 MiB: eight motors' 1500 segments are ~0.4
 MAX_CELLS = 2_000_000  # segments x motors in one file
 MAX_FREQUENCY = 1000.0  # Hz: the selector's largest max_frequency
 MAX_DURATION = 3600.0  # s: one segment (the planner's are ~1 s)
-KEYS = ("format", "version", "created", "identified", "motors", "segments", "learned")
+KEYS = ("format", "version", "created", "identified", "motors", "fabrication", "segments", "learned")
 SEGMENT_KEYS = ("field_amplitude", "frequency", "duration", "displacement")
 
 
@@ -53,8 +56,9 @@ def design_digest(motor) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
 
 
-def calibration_document(fleet, measurements: Measurements, learner=None) -> dict:
-    """The calibration of ``fleet`` (:class:`~tugwar_ros.control.FleetModel`) as a JSON-ready mapping."""
+def calibration_document(fleet, measurements: Measurements, learner=None, fabrication: dict | None = None) -> dict:
+    """The calibration of ``fleet`` (:class:`~tugwar_ros.control.FleetModel`) as a JSON-ready mapping;
+    ``fabrication``: a simulated lab's (:func:`~tugwar_ros.io.lab_file.lab_fabrication`)."""
     document = {
         "format": FORMAT, "version": VERSION,
         "created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
@@ -64,6 +68,8 @@ def calibration_document(fleet, measurements: Measurements, learner=None) -> dic
                      "frequency": measurements.frequency.tolist(), "duration": measurements.duration.tolist(),
                      "displacement": measurements.displacement.tolist()},
     }
+    if fabrication is not None:
+        document["fabrication"] = fabrication
     if learner is not None and learner.count:
         summaries = learner.describe(fleet.names)
         document["learned"] = {"form": learner.form, "motors": {
@@ -73,13 +79,13 @@ def calibration_document(fleet, measurements: Measurements, learner=None) -> dic
     return document
 
 
-def write_calibration(path, fleet, measurements: Measurements, learner=None) -> Path:
+def write_calibration(path, fleet, measurements: Measurements, learner=None, fabrication: dict | None = None) -> Path:
     """Write the calibration to ``path`` (replacing that file whole: written beside it, then renamed,
     so a reader never sees half of one); every failure is one line."""
     path = checked_path(path, "calibration file")
     if path.is_dir() or (path.exists() and not path.is_file()):
         raise TugwarInputError(f"calibration file {path}: is not a regular file; allowed: a file path")
-    text = json.dumps(calibration_document(fleet, measurements, learner), allow_nan=False) + "\n"
+    text = json.dumps(calibration_document(fleet, measurements, learner, fabrication), allow_nan=False) + "\n"
     temporary = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -122,9 +128,32 @@ def _numbers(values, where: str, key: str, low: float, high: float, *, low_open:
     return array
 
 
-def read_calibration(path, fleet) -> Measurements:
+def check_fabrication(block, fabrication: dict | None, where: str) -> None:
+    """The file's ``fabrication`` block is well formed and, where both sides have one, the same draw:
+    the same fabrication error per motor and, if any is not 0, the same seed."""
+    errors = block.get("fabrication_error") if isinstance(block, dict) else None
+    seed = block.get("seed") if isinstance(block, dict) else None
+    if not (isinstance(block, dict) and set(block) == {"seed", "fabrication_error"} and type(seed) is int
+            and 0 <= seed <= 2**32 - 1 and isinstance(errors, dict)
+            and all(type(v) in (int, float) and 0 <= v < 1 for v in errors.values())):
+        raise TugwarInputError(f"{where}: fabrication: allowed: {{\"seed\": 0 .. 2**32 - 1, \"fabrication_error\": "
+                               "{name: 0 <= error < 1, ...}}")
+    if fabrication is None:
+        return
+    other = [name for name, error in fabrication["fabrication_error"].items() if errors.get(name) != error]
+    drawn = any(error > 0 for error in fabrication["fabrication_error"].values())
+    if other or (drawn and seed != fabrication["seed"]):
+        theirs = ", ".join(f"{name} {errors.get(name, 'none')}" for name in other) if other else f"seed {seed}"
+        ours = (", ".join(f"{name} {fabrication['fabrication_error'][name]}" for name in other) if other
+                else f"seed {fabrication['seed']}")
+        raise TugwarInputError(f"{where}: measured on other simulated motors ({theirs}; this lab fabricates {ours}); "
+                               "allowed: a calibration of this lab's motors")
+
+
+def read_calibration(path, fleet, fabrication: dict | None = None) -> Measurements:
     """The measurements of the calibration file ``path``, in ``fleet``'s motor order; one line
-    naming the file and what is wrong for anything that is not a calibration of this fleet."""
+    naming the file and what is wrong for anything that is not a calibration of this fleet (and,
+    given a simulated lab's ``fabrication``, of these draws of its motors)."""
     path = checked_path(path, "calibration file")
     where = str(path)
     data = read_regular_file(path, "calibration file", MAX_CALIBRATION_BYTES)
@@ -156,6 +185,8 @@ def read_calibration(path, fleet) -> Measurements:
     if changed:
         raise TugwarInputError(f"{where}: calibrated with other designs of {', '.join(changed)} (their motor files "
                                "changed since); allowed: a calibration of these designs")
+    if "fabrication" in document:
+        check_fabrication(document["fabrication"], fabrication, where)
     segments = document["segments"]
     if not isinstance(segments, dict):
         raise TugwarInputError(f"{where}: segments: allowed: a mapping of {', '.join(SEGMENT_KEYS)}")

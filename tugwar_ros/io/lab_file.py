@@ -294,6 +294,11 @@ def lab_fleet(lab: Lab, seed: int | None = None):
                  names=lab.names)
 
 
+def lab_fabrication(lab: Lab) -> dict:
+    """Which draw of its designs the simulator fabricates: the seed and each motor's fabrication error."""
+    return {"seed": lab.seed, "fabrication_error": {member.name: member.fabrication_error for member in lab.fleet}}
+
+
 def lab_fleet_model(lab: Lab):
     """What the planner knows of the lab's fleet (:class:`~tugwar_ros.control.FleetModel`)."""
     from tugwar_ros.control import FleetModel

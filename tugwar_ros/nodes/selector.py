@@ -39,7 +39,7 @@ from tugwar_ros.control.tables import (
 )
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.calibration_file import read_calibration, write_calibration
-from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fleet_model, load_lab
+from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fabrication, lab_fleet_model, load_lab
 from tugwar_ros.io.schema import checked_path
 from tugwar_ros.model import MODELS
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
@@ -139,7 +139,8 @@ class Selector(Node):
         self.fleet_model = lab_fleet_model(self.lab)
         self.planner = Planner(self.fleet_model, self.goals @ self.axis, self._settings())
         if self.config["calibration_file"]:
-            self.planner.load_measurements(read_calibration(self.config["calibration_file"], self.fleet_model))
+            self.planner.load_measurements(read_calibration(self.config["calibration_file"], self.fleet_model,
+                                                            lab_fabrication(self.lab)))
             self.get_logger().info(f"calibration {self.config['calibration_file']}: "
                                    f"{self.planner.measurements.count} measured segments")
         self.positions = self.amplitude = self.step = None
@@ -377,7 +378,7 @@ class Selector(Node):
             return False, "no calibration written: the save_calibration parameter is empty"
         measurements = self.planner.measurements
         try:
-            write_calibration(path, self.fleet_model, measurements, self.planner.learner)
+            write_calibration(path, self.fleet_model, measurements, self.planner.learner, lab_fabrication(self.lab))
         except TugwarInputError as error:
             self.get_logger().error(str(error))
             return False, str(error)
