@@ -39,6 +39,10 @@ def generate_launch_description():
                               description="the selector's velocity model: decoupled, coupled or mean-field"),
         DeclareLaunchArgument("strategy", default_value="simultaneous",
                               description="the selector's strategy: sequential or simultaneous"),
+        DeclareLaunchArgument("calibration_file", default_value="",
+                              description="the selector starts from this calibration JSON (empty: none)"),
+        DeclareLaunchArgument("save_calibration", default_value="",
+                              description="the selector writes what it measured here at done / failed (empty: not)"),
     ]
     sim_time = {"use_sim_time": LaunchConfiguration("use_sim_time")}
     lab_file = {"lab_file": LaunchConfiguration("lab_file")}
@@ -53,6 +57,8 @@ def generate_launch_description():
                                        "clock_rate": LaunchConfiguration("clock_rate"), **lab_file}),
         lab_node("field_generator", {}),
         lab_node("selector", {**lab_file, "model": LaunchConfiguration("model"),
-                              "strategy": LaunchConfiguration("strategy")}),
+                              "strategy": LaunchConfiguration("strategy"),
+                              "calibration_file": LaunchConfiguration("calibration_file"),
+                              "save_calibration": LaunchConfiguration("save_calibration")}),
         lab_node("recorder", lab_file, params_file=False, condition=IfCondition(LaunchConfiguration("record"))),
     ])

@@ -107,6 +107,8 @@ def test_xml_launch_has_the_lab_and_its_arguments():
         assert node["parameters"]["use_sim_time"] == "$(var use_sim_time)"
     assert launch["nodes"]["selector"]["parameters"]["model"] == "$(var model)"
     assert launch["nodes"]["selector"]["parameters"]["strategy"] == "$(var strategy)"
+    for name in ("calibration_file", "save_calibration"):
+        assert launch["nodes"]["selector"]["parameters"][name] == f"$(var {name})" and launch["arguments"][name] == ""
     assert launch["arguments"]["lab_file"] == f"{SHARE}/config/lab.yaml"
 
 
@@ -137,8 +139,9 @@ def test_launch_parameters_are_declared_and_their_defaults_allowed():
             argument = value.startswith("$(var ")
             if argument:
                 value = launch["arguments"][value[len("$(var "):-1]]
-            # launch_ros reads a parameter's text as YAML, like `-p name:=value`
-            parsed = yaml.safe_load(value)
+            # launch_ros reads a parameter's text as YAML, like `-p name:=value`; an empty text is the
+            # empty string (evaluate_parameters quotes it first: ros2/launch_ros#300, in Jazzy)
+            parsed = yaml.safe_load(value or "''")
             spec = by_name[name]
             assert type(parsed) is type(spec.default), f"{executable}.{name} = {value!r}"
             assert spec.problem(parsed) is None, spec.problem(parsed)
