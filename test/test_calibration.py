@@ -250,3 +250,19 @@ def test_a_calibration_of_another_draw_of_the_simulated_motors_is_refused(lab, t
     exact = {"seed": 1, "fabrication_error": {name: 0.0 for name in lab.names}}
     path = write_calibration(tmp_path / "exact.json", fleet, record, fabrication=exact)
     assert read_calibration(path, fleet, {**exact, "seed": 2}).count == 0
+
+
+def test_the_rests_after_a_run_ends_are_not_measured(lab):
+    """After done nothing is learned (no segments, no fits) until new goals: a lab left at rest for
+    hours would otherwise fill the learner's window, and the calibration, with rests."""
+    planner, result = closed_loop(lab, Settings())
+    assert result.mode is Mode.DONE
+    count, fitted = planner.measurements.count, planner.last_fit
+    positions, stamp = result.measured[-1], result.stamps[-1]
+    for k in range(1, 200):  # 10 s more at rest
+        assert planner.step(positions, stamp + k / 20, lab.reference_field).mode is Mode.DONE
+    assert planner.measurements.count == count and planner.learner.count == count and planner.last_fit == fitted
+    planner.set_goals(planner.goals + 3e-6)
+    for k in range(200, 240):
+        planner.step(positions, stamp + k / 20, lab.reference_field)
+    assert planner.measurements.count > count  # moving again: measured again

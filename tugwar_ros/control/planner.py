@@ -76,6 +76,9 @@ class Mode(Enum):
     FAILED = "failed"
 
 
+ENDED = (Mode.DONE, Mode.FAILED)
+
+
 class Strategy(Enum):
     SEQUENTIAL = "sequential"
     SIMULTANEOUS = "simultaneous"
@@ -362,7 +365,8 @@ class Planner:
                 return Step(0.0, self.mode, (), log)
             amplitude = self.model_table.amplitude
         self.ensure_table(amplitude, log)
-        self.observe(log)
+        if self.mode not in ENDED:  # a run that ended learns nothing more until new goals or a restart
+            self.observe(log)
         c = self.settings
         error = self.goals - self.positions
         if self.mode is Mode.WAITING:
@@ -387,7 +391,7 @@ class Planner:
             self.measurements.identified = True  # a sweep cut short by a restart runs again
             self.fit(log, force=True)
             self.begin(error, log)
-        if self.mode in (Mode.DONE, Mode.FAILED):
+        if self.mode in ENDED:
             return self.output(self.rest, log)
         if self.now - self.started > c.time_limit:
             out = tuple(int(r) for r in np.flatnonzero(np.abs(error) > c.goal_tolerance))
@@ -416,7 +420,10 @@ class Planner:
             selected = self.failure[1]
         else:
             selected = ()
-        self.track_segment()
+        if self.mode in ENDED:
+            self.segment = None  # the rests after done or failed are not measured: they would crowd out
+        else:                    # the informative segments (the learner's window, a calibration file)
+            self.track_segment()
         return Step(self.command, self.mode, selected, log, decision)
 
     def set_mode(self, mode: Mode) -> None:

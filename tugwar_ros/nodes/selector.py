@@ -30,7 +30,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tugwar_ros.control import STRATEGIES, Mode, Planner, Settings
-from tugwar_ros.control.planner import LIMITS
+from tugwar_ros.control.planner import ENDED, LIMITS
 from tugwar_ros.control.tables import (
     DEFAULT_FREQUENCY_RESOLUTION,
     DEFAULT_MAX_FREQUENCY,
@@ -400,7 +400,7 @@ class Selector(Node):
             return
         before = self.planner.mode
         self.step = self.planner.step(self.positions @ self.axis, self.decision_time, self.amplitude)
-        ended = self.planner.mode in (Mode.DONE, Mode.FAILED) and self.planner.mode is not before
+        ended = self.planner.mode in ENDED and self.planner.mode is not before
         self.last_decision_clock = self.clock_seconds()
         if self.resting_for_poses:
             self.resting_for_poses = False
