@@ -207,6 +207,7 @@ def read_calibration(path, fleet, fabrication: dict | None = None) -> Measuremen
         raise TugwarInputError(f"{section}: {amplitude.size} amplitudes, {frequency.size} frequencies, "
                                f"{duration.size} durations and {len(rows)} displacement rows; allowed: one of each "
                                "per segment")
-    order = [names.index(name) for name in fleet.names]  # the file's columns in the fleet's order
+    position = {name: column for column, name in enumerate(names)}
+    order = [position[name] for name in fleet.names]  # the file's columns in the fleet's order
     displacement = moved.reshape(len(rows), count)[:, order] if rows else np.zeros((0, count))
     return Measurements(count, amplitude, frequency, duration, displacement, document["identified"])
