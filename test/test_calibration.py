@@ -266,3 +266,15 @@ def test_the_rests_after_a_run_ends_are_not_measured(lab):
     for k in range(200, 240):
         planner.step(positions, stamp + k / 20, lab.reference_field)
     assert planner.measurements.count > count  # moving again: measured again
+
+
+def test_a_fleet_too_large_for_a_file_keeps_its_newest_segments(lab, tmp_path, monkeypatch):
+    """The writer keeps the newest segments the reader's MAX_CELLS takes (segments x motors), so a
+    saved calibration always reads back."""
+    monkeypatch.setattr(calibration_file, "MAX_CELLS", 6)  # 3 motors: 2 segments
+    record = Measurements(3)
+    for k in range(5):
+        record.append(0.005, 1.0 + k, 1.0, [k * 1e-7] * 3)
+    path = write_calibration(tmp_path / "fleet.json", lab_fleet_model(lab), record)
+    measurements = read_calibration(path, lab_fleet_model(lab))
+    np.testing.assert_array_equal(measurements.frequency, [4.0, 5.0])

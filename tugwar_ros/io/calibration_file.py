@@ -43,7 +43,7 @@ from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 FORMAT = "tugwar_ros calibration"
 VERSION = 1
 MAX_CALIBRATION_BYTES = 32 << 20  # 32 MiB: eight motors' 1500 segments are ~0.4 MB
-MAX_CELLS = 2_000_000  # segments x motors in one file
+MAX_CELLS = 1_000_000  # segments x motors in one file (~25 MB of JSON: within MAX_CALIBRATION_BYTES)
 MAX_FREQUENCY = 1000.0  # Hz: the selector's largest max_frequency
 MAX_DURATION = 3600.0  # s: one segment (the planner's are ~1 s)
 KEYS = ("format", "version", "created", "identified", "motors", "fabrication", "segments", "learned")
@@ -58,15 +58,19 @@ def design_digest(motor) -> str:
 
 def calibration_document(fleet, measurements: Measurements, learner=None, fabrication: dict | None = None) -> dict:
     """The calibration of ``fleet`` (:class:`~tugwar_ros.control.FleetModel`) as a JSON-ready mapping;
-    ``fabrication``: a simulated lab's (:func:`~tugwar_ros.io.lab_file.lab_fabrication`)."""
+    ``fabrication``: a simulated lab's (:func:`~tugwar_ros.io.lab_file.lab_fabrication`).  A fleet
+    so large that its segments would pass MAX_CELLS keeps the newest that fit (what the reader takes)."""
+    count = measurements.count
+    keep = slice(count - min(count, MAX_CELLS // max(1, len(fleet.names))), count)
     document = {
         "format": FORMAT, "version": VERSION,
         "created": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "identified": bool(measurements.identified),
         "motors": [{"name": name, "design": design_digest(motor)} for name, motor in zip(fleet.names, fleet.motors)],
-        "segments": {"field_amplitude": measurements.field_amplitude.tolist(),
-                     "frequency": measurements.frequency.tolist(), "duration": measurements.duration.tolist(),
-                     "displacement": measurements.displacement.tolist()},
+        "segments": {"field_amplitude": measurements.field_amplitude[keep].tolist(),
+                     "frequency": measurements.frequency[keep].tolist(),
+                     "duration": measurements.duration[keep].tolist(),
+                     "displacement": measurements.displacement[keep].tolist()},
     }
     if fabrication is not None:
         document["fabrication"] = fabrication
