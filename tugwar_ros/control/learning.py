@@ -166,7 +166,7 @@ class FleetLearner:
 
     def refit_locally(self) -> None:
         """Each helix's scale in turn within +-LOCAL_STEPS grid steps of its last value (the others
-        held), the common scale kept: the refit of a form whose rates cost ~4x the decoupled ones.
+        held), the common scale kept: the refit of a form whose full search costs ~11x the decoupled one.
         A pick on its window's edge (not the grid's) makes the next fit a full search."""
         self.local_fits += 1
         offsets = np.arange(-LOCAL_STEPS, LOCAL_STEPS + 1)

@@ -58,6 +58,7 @@ LEARN_TRANSIENT = 0.3  # s after a frequency change before a segment is measured
 # within ~1.8 s of entering it instead of ~3.3 s (bench_control at 8 motors: 90 -> 95-100 % success)
 SEGMENT_LENGTH = 1.0
 FIT_INTERVAL = 0.5
+AMPLITUDE_TOLERANCE = 0.01  # a table serves field amplitudes within this fraction of its own
 
 
 def learner_form(model: str) -> str:
@@ -213,11 +214,8 @@ class Planner:
         self.settings = settings
         self.strategy = Strategy(settings.strategy)
         form = learner_form(settings.model)
-        if self.learner is None or self.learner.form != form:  # what was learned in another form is dropped
-            self.learner = FleetLearner(self.coefficients, self.fleet.length_scale, form=form,
-                                        position_noise=settings.position_noise)
-            self.learner_fed = self.measurements.count == 0  # a new form learns from what was measured
-            self.model_table = None
+        if self.learner is None or self.learner.form != form:  # a new form learns from what was measured
+            self.new_learner(form)
         self.learner.position_noise = settings.position_noise
         if previous is None or any(getattr(previous, key) != getattr(settings, key) for key in
                                    ("model", "max_frequency", "frequency_resolution", "robustness")):
@@ -230,7 +228,12 @@ class Planner:
             raise TugwarInputError(f"measurements of {measurements.motor_count} motors; the fleet has "
                                    f"{len(self.names)}")
         self.measurements = measurements.copy()
-        self.learner = FleetLearner(self.coefficients, self.fleet.length_scale, form=self.learner.form,
+        self.new_learner(self.learner.form)
+
+    def new_learner(self, form: str) -> None:
+        """A learner of ``form`` with nothing fitted yet; the next table (``ensure_table``) feeds it
+        every measured segment (``feed_learner``)."""
+        self.learner = FleetLearner(self.coefficients, self.fleet.length_scale, form=form,
                                     position_noise=self.settings.position_noise)
         self.learner_fed = self.measurements.count == 0
         self.model_table = None
@@ -275,7 +278,7 @@ class Planner:
     # tables ------------------------------------------------------------------------------------
     def ensure_table(self, amplitude: float, log: list) -> None:
         table = self.model_table
-        if table is not None and abs(amplitude - table.amplitude) <= 0.01 * table.amplitude:
+        if table is not None and abs(amplitude - table.amplitude) <= AMPLITUDE_TOLERANCE * table.amplitude:
             return
         c = self.settings
         self.omega = self.fleet.omega_per_tesla * amplitude
@@ -784,19 +787,19 @@ class Planner:
 
     def feed_learner(self, log: list) -> None:
         """A new learner (a loaded calibration, another form) learns from every measured segment.
-        Segments at the table's amplitude (within 1 %) are filed as they were measured; at another
+        Segments at the table's amplitude (within AMPLITUDE_TOLERANCE) are filed as they were measured; at another
         amplitude they enter the fit at their own Omega_B (Eq 15) but not the table's columns, and
         not at all when the table's model is not the learner's form (its coupling is the table's)."""
         self.learner_fed = True
         record, amplitude = self.measurements, self.model_table.amplitude
-        here = np.abs(record.field_amplitude - amplitude) <= 0.01 * amplitude
+        here = np.abs(record.field_amplitude - amplitude) <= AMPLITUDE_TOLERANCE * amplitude
         used = here | (self.coupling is None)
         for k in np.flatnonzero(used):
-            omega = self.omega if here[k] else self.fleet.omega_per_tesla * record.field_amplitude[k]
             if here[k]:
-                self.file_segment(record.frequency[k], omega, record.duration[k], record.displacement[k])
-            else:
-                self.learner.observe(record.frequency[k], omega, record.duration[k], record.displacement[k])
+                self.file_segment(record.frequency[k], self.omega, record.duration[k], record.displacement[k])
+            else:  # Omega_B at its own amplitude (Eq 15)
+                self.learner.observe(record.frequency[k], self.fleet.omega_per_tesla * record.field_amplitude[k],
+                                     record.duration[k], record.displacement[k])
         skipped = record.count - int(used.sum())
         log.append(("info", f"learning from {int(used.sum())} measured segments"
                             + (" (an identification sweep among them)" if record.identified else "")
