@@ -94,7 +94,8 @@ def test_parameters_are_validated_and_goals_come_from_a_topic(ros_context, lab):
                             ("control_rate", math.nan), ("max_passes", 0), ("strategy", "magic"),
                             ("max_frequency", 1000.0),  # 1000 Hz at 0.02 Hz: 50000 points, too many
                             ("rest_frequency", 500.0),  # above max_frequency 15 Hz (it was clamped into a band)
-                            ("goals", [0.0, 0.0, 1e300] * 3)):  # beyond the lab's metre (a plan of inf s)
+                            ("goals", [0.0, 0.0, 1e300] * 3),  # beyond the lab's metre (a plan of inf s)
+                            ("save_calibration", "/")):  # a directory: no calibration can be written there
             result = selector.set_parameters([Parameter(name, value=value)])[0]
             assert not result.successful and result.reason, name
         goals = [0.0, 0.0, 1e-5, 0.0, 0.0, 2e-5, 2e-5, 0.0, 3e-5]

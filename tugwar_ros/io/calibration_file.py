@@ -34,7 +34,7 @@ import numpy as np
 
 from tugwar_ros.control.calibration import Measurements
 from tugwar_ros.control.learning import MAX_SEGMENTS
-from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.errors import TugwarInputError, is_integer, is_real
 from tugwar_ros.io.lab_file import MAX_DISTANCE, MAX_FLEET
 from tugwar_ros.io.motor_file import motor_to_mapping
 from tugwar_ros.io.schema import check_keys, checked_path, read_regular_file
@@ -83,12 +83,19 @@ def calibration_document(fleet, measurements: Measurements, learner=None, fabric
     return document
 
 
+def checked_output_path(path, what: str = "calibration file") -> Path:
+    """``path`` as a Path if a calibration may be written there (nothing, or a regular file);
+    else one line naming ``what`` (the selector's parameter, or the writer's own check)."""
+    path = checked_path(path, what)
+    if path.is_dir() or (path.exists() and not path.is_file()):
+        raise TugwarInputError(f"{what} {str(path)[:80]}: is not a regular file; allowed: a file path")
+    return path
+
+
 def write_calibration(path, fleet, measurements: Measurements, learner=None, fabrication: dict | None = None) -> Path:
     """Write the calibration to ``path`` (replacing that file whole: written beside it, then renamed,
     so a reader never sees half of one); every failure is one line."""
-    path = checked_path(path, "calibration file")
-    if path.is_dir() or (path.exists() and not path.is_file()):
-        raise TugwarInputError(f"calibration file {path}: is not a regular file; allowed: a file path")
+    path = checked_output_path(path)
     text = json.dumps(calibration_document(fleet, measurements, learner, fabrication), allow_nan=False) + "\n"
     temporary = None
     try:
@@ -121,7 +128,7 @@ def _reject_constant(name: str):
 
 def _numbers(values, where: str, key: str, low: float, high: float, *, low_open: bool = False) -> np.ndarray:
     """A list of finite non-bool numbers within [low, high] (``low`` open if asked) as an array."""
-    if not isinstance(values, list) or not all(type(v) in (int, float) for v in values):
+    if not isinstance(values, list) or not all(is_real(v) for v in values):
         raise TugwarInputError(f"{where}: {key} is not a list of numbers; allowed: a list of numbers")
     array = np.array(values, dtype=float)
     bad = ~(((array > low) if low_open else (array >= low)) & (array <= high))  # NaN is bad too
@@ -137,9 +144,9 @@ def check_fabrication(block, fabrication: dict | None, where: str) -> None:
     the same fabrication error per motor and, if any is not 0, the same seed."""
     errors = block.get("fabrication_error") if isinstance(block, dict) else None
     seed = block.get("seed") if isinstance(block, dict) else None
-    if not (isinstance(block, dict) and set(block) == {"seed", "fabrication_error"} and type(seed) is int
+    if not (isinstance(block, dict) and set(block) == {"seed", "fabrication_error"} and is_integer(seed)
             and 0 <= seed <= 2**32 - 1 and isinstance(errors, dict)
-            and all(type(v) in (int, float) and 0 <= v < 1 for v in errors.values())):
+            and all(is_real(v) and 0 <= v < 1 for v in errors.values())):
         raise TugwarInputError(f"{where}: fabrication: allowed: {{\"seed\": 0 .. 2**32 - 1, \"fabrication_error\": "
                                "{name: 0 <= error < 1, ...}}")
     if fabrication is None:
@@ -170,7 +177,7 @@ def read_calibration(path, fleet, fabrication: dict | None = None) -> Measuremen
     if not isinstance(document, dict) or document.get("format") != FORMAT:
         raise TugwarInputError(f"{where}: not a calibration file; allowed: JSON with \"format\": \"{FORMAT}\"")
     check_keys(document, where, KEYS, ("format", "version", "identified", "motors", "segments"))
-    if document["version"] != VERSION or type(document["version"]) is not int:
+    if not is_integer(document["version"]) or document["version"] != VERSION:
         raise TugwarInputError(f"{where}: version = {_shown(document['version'])}; allowed: {VERSION}")
     if type(document["identified"]) is not bool:
         raise TugwarInputError(f"{where}: identified = {_shown(document['identified'])}; allowed: true or false")

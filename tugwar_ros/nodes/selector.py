@@ -38,9 +38,8 @@ from tugwar_ros.control.tables import (
     check_table_size,
 )
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.calibration_file import read_calibration, write_calibration
+from tugwar_ros.io.calibration_file import checked_output_path, read_calibration, write_calibration
 from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fabrication, lab_fleet_model, load_lab
-from tugwar_ros.io.schema import checked_path
 from tugwar_ros.model import MODELS
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.nodes import parameters as params
@@ -190,11 +189,9 @@ class Selector(Node):
                         f"3 per motor = {3 * len(self.names)}")
         if changed.get("save_calibration"):
             try:
-                path = checked_path(changed["save_calibration"], "save_calibration")
+                checked_output_path(changed["save_calibration"], "save_calibration")
             except TugwarInputError as error:
                 return str(error)
-            if path.is_dir() or (path.exists() and not path.is_file()):
-                return f"save_calibration = {str(path)[:80]!r} is not a regular file; allowed: a file path, or empty"
         current = getattr(self, "config", {})
         if {"rest_frequency", "max_frequency"} & set(changed):
             try:  # the planner's own cross-parameter rules
