@@ -57,6 +57,17 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert "lab/lab.yaml" in attachments and "motors/lab_mid.yaml" in attachments
     metadata = read_metadata(mcap)
     assert {"parameters/field_generator", "parameters/swimmer_simulator", "parameters/selector"} <= set(metadata)
+    # and it holds the status that ended the run (the recorder drains its queues before the file ends)
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+
+    from tugwar_ros.recording.reader import iter_messages
+
+    last = None
+    for message in iter_messages(mcap, topics=["/selector/status"]):
+        last = message
+    values = {value.key: value.value for value in deserialize_message(last.data, DiagnosticArray).status[0].values}
+    assert values["mode"] == "done" and float(values["decision_stamp_s"]) <= data["sim_time_s"] + 0.1
 
 
 def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):

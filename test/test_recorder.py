@@ -176,6 +176,36 @@ def test_context_shutdown_finalizes_the_file(tmp_path, domain_id):
     assert summary.message_count == 20 and summary.topic("/field/frequency").message_count == 20
 
 
+def test_messages_waiting_when_the_spinning_stops_go_in_the_file(ros_context, tmp_path):
+    """A run that stops spinning on the message that ends it (tugwar lab on the selector's `done`)
+    still records what waits in the recorder's queues: ``drain`` and ``close`` take it."""
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile
+    from std_msgs.msg import Float64
+
+    node = Node("lab_publisher", context=ros_context)
+    publisher = node.create_publisher(Float64, "field/frequency", QoSProfile(depth=1000))
+    recorder = recorder_node(ros_context, tmp_path / "run.mcap", record_parameters=False)
+    with spinning(ros_context, node, recorder):
+        assert wait_for(lambda: publisher.get_subscription_count() > 0, 10)
+        publisher.publish(Float64(data=-1.0))
+        assert wait_for(lambda: recorder.message_count == 1, 5)
+    for index in range(700):  # no executor spins: more than one pass of a sink's drain
+        publisher.publish(Float64(data=float(index)))
+    assert recorder.drain(settle=0.2) > 0
+    for index in range(700, 710):  # waiting at close
+        publisher.publish(Float64(data=float(index)))
+    time.sleep(0.2)
+    recorder.close()
+    recorder.destroy_node()
+    node.destroy_node()
+    from rclpy.serialization import deserialize_message
+
+    values = [deserialize_message(message.data, Float64).data
+              for message in mcap_reader.iter_messages(tmp_path / "run.mcap")]
+    assert values == [-1.0] + [float(index) for index in range(710)]
+
+
 def test_sim_time_log_times_follow_clock(ros_context, tmp_path):
     """With use_sim_time the log time is the ROS clock (from /clock), as rosbag2 records in sim time."""
     from builtin_interfaces.msg import Time

@@ -200,15 +200,33 @@ def test_replay_process_stops_cleanly_on_signals(tmp_path, domain_id, how):
     assert output.startswith("replayed ") and "Traceback" not in errors
 
 
+def _decisions(statuses):
+    """The selector's decisions from its selector/status messages, in order: (the stamp of the poses
+    decided on, the mode, the frequency command as published), the first status of each stamp (the
+    heartbeat repeats a decision under the same stamp)."""
+    decisions, seen = [], set()
+    for array in statuses:
+        values = {value.key: value.value for value in array.status[0].values}
+        stamp = values.get("decision_stamp_s", "")
+        if stamp and stamp not in seen:
+            seen.add(stamp)
+            decisions.append((stamp, values["mode"], values["frequency_command_hz"]))
+    return decisions
+
+
 def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, domain_id):
     """A live `tugwar lab` run, recorded; its /clock, field/state and swimmers/poses replayed into a
-    fresh selector: it must command the field as the live selector did, decision for decision."""
+    fresh selector: it must command the field as the live selector did, decision for decision.
+    Decisions are matched by the stamp of the poses they were decided on (``decision_stamp_s`` on
+    selector/status), not by when a listener heard them: the listener's clock runs on /clock
+    messages that, on a loaded machine, reach it late by a varying amount."""
     import os
     import subprocess
 
+    from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from std_msgs.msg import Float64
+    from rclpy.serialization import deserialize_message
 
     from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.io.paths import config_directory
@@ -225,57 +243,43 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
                            "--domain-id", str(live_domain)], capture_output=True, text=True, timeout=120,
                           env=environment)
     assert live.returncode == 0, live.stderr[-2000:]
-    from rclpy.serialization import deserialize_message
-
-    recorded = [(message.log_time / 1e9, deserialize_message(message.data, Float64).data)
-                for message in iter_messages(recording, topics=["/field/frequency_command"])]
-    assert len(recorded) > 100
+    recorded = _decisions(deserialize_message(message.data, DiagnosticArray)
+                          for message in iter_messages(recording, topics=["/selector/status"]))
+    assert len(recorded) > 100 and recorded[-1][1] == "done"
 
     lab = load_lab(None)
     selector = Selector(lab=lab, context=ros_context, parameter_overrides=node_parameters(
         "selector", config_directory(), {"use_sim_time": True, "lab_file": str(lab.path)}))
-    listener = Node("command_listener", context=ros_context, parameter_overrides=[Parameter("use_sim_time", value=True)])
-    replayed = []
-    listener.create_subscription(Float64, "field/frequency_command",
-                                 lambda message: replayed.append((listener.get_clock().now().nanoseconds / 1e9,
-                                                                  message.data)), 1000)
+    listener = Node("status_listener", context=ros_context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    statuses = []
+    listener.create_subscription(DiagnosticArray, "selector/status", statuses.append, 1000)
     # at 4x the recording (the live run went at 10x): the replayed selector must keep up with its
-    # inputs on a loaded 2-core machine, or it decides on a later pose than the live one did
+    # inputs on a loaded 2-core machine, or it skips stale poses the live one decided on
     replay = ReplayNode(recording, rate=4.0, topics=["/clock", "/field/state", "/swimmers/poses"],
                         context=ros_context)
     with spinning(ros_context, selector, listener, replay):
         assert replay.wait_for_subscribers(10)
         replay.play()
-        time.sleep(0.3)
+        wait_for(lambda: len(_decisions(statuses)) >= len(recorded), 5.0)  # its last decisions heard
     replay.destroy_node()
     listener.destroy_node()
+    stale = selector.stale_poses
     selector.destroy_node()
 
-    assert replayed, "the replayed selector commanded nothing"
-    times = np.array([t for t, _ in replayed])
-    values = np.array([v for _, v in replayed])
-    # the replayed selector's command in force at each of the live run's commands
-    agree = 0
-    for t, value in recorded:
-        index = np.searchsorted(times, t + 1e-6, side="right") - 1
-        if index >= 0 and abs(values[index] - value) <= 0.05:
-            agree += 1
-    print(f"replayed selector agrees with the live one at {agree} of {len(recorded)} commands")
-    assert agree >= 0.9 * len(recorded), (agree, len(recorded))
-    # and the same moves in the same order: the senses of rotation of its runs above the rest frequency
-    def moves(series):
-        senses = [int(np.sign(value)) for _, value in series if abs(value) > 1.0]
-        return [sense for k, sense in enumerate(senses) if k == 0 or sense != senses[k - 1]]
-
-    print("senses of the moves, live:", moves(recorded), "replayed:", moves(replayed))
-    assert len(moves(recorded)) >= 3 and moves(replayed) == moves(recorded)
-
-    def distinct(series):  # the run of commands, repeats collapsed
-        return [round(v, 6) for k, (_, v) in enumerate(series) if k == 0 or v != series[k - 1][1]]
-
-    live_run, replayed_run = distinct(recorded), distinct(replayed)
-    print("distinct commands, live:", live_run, "\nreplayed:", replayed_run)
-    assert replayed_run == live_run
+    replayed = _decisions(statuses)
+    assert replayed, "the replayed selector decided nothing"
+    print(f"decisions: live {len(recorded)}, replayed {len(replayed)}; replayed selector skipped {stale} stale poses")
+    # the live selector may have decided on a last pose or two that the recorder, stopped first, did not keep
+    assert len(replayed) >= len(recorded) - 2, (len(replayed), len(recorded), recorded[-3:], replayed[-3:])
+    first_difference = next((k for k, (live_one, replayed_one) in enumerate(zip(recorded, replayed))
+                             if live_one != replayed_one), None)
+    assert first_difference is None, (f"first different decision: #{first_difference}; live "
+                                      f"{recorded[max(first_difference - 2, 0):first_difference + 3]}, replayed "
+                                      f"{replayed[max(first_difference - 2, 0):first_difference + 3]}")
+    assert recorded[-1][1] == replayed[len(recorded) - 1 if len(replayed) >= len(recorded) else -1][1] == "done"
+    # the decisions move the motors: both senses of rotation, several times over
+    senses = [int(np.sign(float(command))) for _, _, command in recorded if abs(float(command)) > 1.0]
+    assert sum(1 for k in range(1, len(senses)) if senses[k] != senses[k - 1]) >= 2
 
 
 def _damage_chunk(path, number):

@@ -173,6 +173,8 @@ def run(args) -> int:
             executor.spin_once(timeout_sec=0.05)
         wall = time.monotonic() - start
         sim_time = simulator.now
+        if recorder is not None:  # what is in flight (the status that ended the run) goes in the file too
+            recorder.drain(settle=0.1)
         selector = next(node for node in nodes if node.get_name() == "selector")
         tolerance = float(selector.config["goal_tolerance"])
         stop.teardown()

@@ -135,6 +135,8 @@ SPECS = (  # every one read-only: a recording's settings are fixed when its file
 class RecorderNode(Node):
     """Record topics of the graph into an MCAP file (see the module docstring)."""
 
+    DRAIN_PASSES = 1000  # drain(): passes over the queues at most (a foreign publisher never ends it)
+
     def __init__(self, node_name: str = "recorder", **kwargs):
         super().__init__(node_name, **kwargs)
 
@@ -232,10 +234,41 @@ class RecorderNode(Node):
             self._writer.add_metadata(mcap_metadata.PARAMETERS_PREFIX + full_name,
                                       mcap_metadata.parameters_metadata(values))
 
+    def drain(self, settle: float = 0.0) -> int:
+        """Write the messages already waiting in the subscriptions' queues, which no executor will
+        hand over once the run stops spinning: with ``settle`` > 0, until none has come for
+        ``settle`` s (at most 20 ``settle``), for messages still in flight.  A lab stopped by the
+        selector's final ``done`` status had ended its recording one status short: the observer
+        that stopped it took the status before the recorder did.  Returns the messages written."""
+        written, deadline = 0, time.monotonic() + 20 * settle
+        quiet_since = time.monotonic()
+        for _ in range(self.DRAIN_PASSES):
+            with self._lock:
+                if self._writer.closed or self._writer.failure:
+                    return written
+                before = self.message_count
+                try:
+                    for sink in self._sinks.values():
+                        sink._drain()
+                except RecordingWriteError:
+                    return written  # kept in ``failed``
+                taken = self.message_count - before
+            written += taken
+            now = time.monotonic()
+            if taken:  # a backlog: take the rest of it at once
+                quiet_since = now
+                continue
+            if now - quiet_since >= settle or now >= deadline:
+                break
+            time.sleep(min(0.01, settle))
+        return written
+
     def close(self) -> None:
-        """Finish the file (last chunk, summary, footer). Idempotent; the node stays usable."""
+        """Finish the file (last chunk, summary, footer), with what waits in the queues. Idempotent;
+        the node stays usable."""
         if self._writer.closed:
             return
+        self.drain()
         for topic, subscription in list(self._raw_subscriptions.items()):
             self._sinks[topic].subscription = None
             try:

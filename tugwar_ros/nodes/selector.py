@@ -463,6 +463,9 @@ class Selector(Node):
             KeyValue(key="strategy", value=planner.strategy.value),
             KeyValue(key="selected", value=names),
             KeyValue(key="frequency_command_hz", value=f"{command:.6g}"),
+            # the stamp of the poses this command was decided on: a decision is a function of the pose
+            # stream, so a replay's decisions can be matched to the live run's by it
+            KeyValue(key="decision_stamp_s", value="" if self.decision_time is None else f"{self.decision_time:.9f}"),
             KeyValue(key="predicted_velocity_m_s", value=f"{decision.velocity:.6g}" if decision else ""),
             KeyValue(key="pass", value=str(planner.passes)),
             KeyValue(key="failed_motors", value=",".join(self.names[row] for row in failure[1])),
