@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO, Helix, Motor
+from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO, Helix, Motor, allowed_range, within_range
 
 DEFAULT_TURNS_RADIUS = 5.0
 
@@ -50,10 +50,9 @@ class Prescription:
             raise TugwarInputError(
                 f"design: frequencies are not strictly increasing at f_{bad} = {f[bad - 1]:g} "
                 f"(after f_{bad - 1} = {f[bad - 2]:g}); allowed: 0 < f_1 < f_2 < ... < f_N")
-        if not 0.0 < self.pitch_angle < math.pi / 2:
+        if not within_range(self.pitch_angle, "pitch_angle"):
             raise TugwarInputError(
-                f"design: pitch_angle = {self.pitch_angle!r} is out of range; "
-                "allowed: 0 < pitch_angle < pi/2 (1.5708) rad"
+                f"design: pitch_angle = {self.pitch_angle!r} is out of range; allowed: {allowed_range('pitch_angle')}"
             )
         if not 0.0 < self.drag_ratio < 1.0:
             raise TugwarInputError(

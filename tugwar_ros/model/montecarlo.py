@@ -52,7 +52,7 @@ def fabricate(motor: Motor, count: int, error: float, rng: np.random.Generator) 
         else:
             if bad.any():
                 helix = int(np.argwhere(bad)[0, 1]) + 1
-                low, high, _ = HELIX_RANGES[name]
+                low, high, _, _ = HELIX_RANGES[name]
                 raise TugwarInputError(
                     f"montecarlo: motor '{motor.name}', helix {helix}: {name} = {mean[0, helix - 1]:g} with error "
                     f"{error:g} still fell outside {low:g} .. {high:g} after {MAX_REDRAWS} draws; allowed: a design "

@@ -42,33 +42,30 @@ class Helix:
 # 20-28: lengths in R, torques in the reference magnetization).  The bounds keep the coupling matrix
 # alpha (Eq 19) well conditioned in doubles: a radius of 1e-300 made it singular.  A motor file, a
 # design and every fabricated realization (model/montecarlo.py) are held to these
-HELIX_RANGES = {
-    "pitch_angle": (0.0, math.pi / 2, False),
-    "turns": (1e-3, 1e4, True),
-    "radius": (1e-3, 1e3, True),
-    "wire_radius": (1e-3, 1e3, True),
-    "magnetization": (0.0, 1e6, True),
-    "drag": (1e-3, 1e3, True),
+HELIX_RANGES = {  # name: (low, high, ends included, the range as an error message states it)
+    "pitch_angle": (0.0, math.pi / 2, False, "0 < pitch_angle < pi/2 (1.5708) rad"),
+    "turns": (1e-3, 1e4, True, "1e-3 <= turns <= 1e4"),
+    "radius": (1e-3, 1e3, True, "1e-3 <= radius <= 1e3 (in R)"),
+    "wire_radius": (1e-3, 1e3, True, "1e-3 <= wire_radius <= 1e3"),
+    "magnetization": (0.0, 1e6, True, "0 <= magnetization <= 1e6"),
+    "drag": (1e-3, 1e3, True, "1e-3 <= drag <= 1e3"),
 }
+CHIRALITIES = (1, -1)
+CHIRALITY_ALLOWED = "+1 (right-handed) or -1 (left-handed)"
 
 
 def within_range(value, name: str):
     """Whether ``value`` (a number, or an array elementwise; NaN is not) lies in ``HELIX_RANGES[name]``."""
-    low, high, closed = HELIX_RANGES[name]
+    low, high, closed, _ = HELIX_RANGES[name]
     return ((low <= value) & (value <= high)) if closed else ((low < value) & (value < high))
 
 
-# field name -> (predicate, description of the allowed range); one table drives all validation
-_HELIX_RULES = {
-    "chirality": (lambda v: v in (1, -1), "+1 (right-handed) or -1 (left-handed)"),
-    "pitch_angle": (lambda v: within_range(v, "pitch_angle"), "0 < pitch_angle < pi/2 (1.5708) rad"),
-    "turns": (lambda v: within_range(v, "turns"), "1e-3 <= turns <= 1e4"),
-    "radius": (lambda v: within_range(v, "radius"), "1e-3 <= radius <= 1e3 (in R)"),
-    "wire_radius": (lambda v: within_range(v, "wire_radius"), "1e-3 <= wire_radius <= 1e3"),
-    "magnetization": (lambda v: within_range(v, "magnetization"), "0 <= magnetization <= 1e6"),
-    "drag": (lambda v: within_range(v, "drag"), "1e-3 <= drag <= 1e3"),
-}
-HELIX_FIELDS = tuple(_HELIX_RULES)
+def allowed_range(name: str) -> str:
+    """``HELIX_RANGES[name]`` as an error message's "allowed: ..." states it."""
+    return HELIX_RANGES[name][3]
+
+
+HELIX_FIELDS = ("chirality", *HELIX_RANGES)
 REQUIRED_HELIX_FIELDS = ("chirality", "pitch_angle", "turns", "magnetization")
 
 
@@ -115,9 +112,9 @@ def validate_motor(motor: Motor) -> None:
     if len(motor.helices) == 0:
         raise TugwarInputError(f"{where}: has no helices; allowed: at least one helix")
     for index, helix in enumerate(motor.helices, start=1):
-        for name, (allowed, description) in _HELIX_RULES.items():
+        for name in HELIX_FIELDS:
             value = getattr(helix, name)
-            if not _is_number(value) or not allowed(value):
-                raise TugwarInputError(
-                    f"{where}, helix {index}: {name} = {value!r} is out of range; allowed: {description}"
-                )
+            chirality = name == "chirality"
+            if not _is_number(value) or not (value in CHIRALITIES if chirality else within_range(value, name)):
+                raise TugwarInputError(f"{where}, helix {index}: {name} = {value!r} is out of range; allowed: "
+                                       f"{CHIRALITY_ALLOWED if chirality else allowed_range(name)}")

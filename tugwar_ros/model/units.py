@@ -26,6 +26,7 @@ from scipy.constants import Boltzmann
 
 from tugwar_ros.errors import TugwarInputError, is_real
 from tugwar_ros.model.coefficients import HelixArrays, resistance_terms
+from tugwar_ros.model.motor import allowed_range, within_range
 
 WATER_VISCOSITY = 1.0e-3  # Pa s, at about 20 C
 
@@ -78,9 +79,9 @@ class PhysicalScales:
             raise TugwarInputError(f"units: perpendicular_drag = {drag!r} is out of range; allowed: None (Gray & "
                                    "Hancock's) or a finite number > 0 N s / m^2")
         angle = self.pitch_angle
-        if not (is_real(angle) and math.isfinite(angle) and 0.0 < angle < math.pi / 2):
-            raise TugwarInputError(f"units: pitch_angle = {angle!r} is out of range; allowed: 0 < pitch_angle < "
-                                   "pi/2 (1.5708) rad")
+        if not (is_real(angle) and math.isfinite(angle) and within_range(angle, "pitch_angle")):
+            raise TugwarInputError(f"units: pitch_angle = {angle!r} is out of range; allowed: "
+                                   f"{allowed_range('pitch_angle')}")
 
     @property
     def drag(self) -> float:
