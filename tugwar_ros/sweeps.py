@@ -135,6 +135,11 @@ class ChunkedProfile:
     def __call__(self, coefficients: MotorCoefficients, frequencies, *, model: str = "coupled",
                  **solver) -> Profile:
         check_profile_input(coefficients, frequencies, model=model, **solver)  # here, not in a worker
+        return self.solve_checked(coefficients, frequencies, model=model, **solver)
+
+    def solve_checked(self, coefficients: MotorCoefficients, frequencies, *, model: str = "coupled",
+                      **solver) -> Profile:
+        """``__call__`` on input :func:`check_profile_input` has already passed."""
         frequencies = np.asarray(frequencies, dtype=float)
         motors = coefficients.propulsion.shape[0]
         chunks = plan_chunks(motors, frequencies.size, self.chunk_cases)
@@ -309,6 +314,6 @@ def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dash
             if not opened:
                 client = stack.enter_context(open_cluster(**options))
                 opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label), chunk_cases))
-            return opened[0](coefficients, frequencies, **solver)
+            return opened[0].solve_checked(coefficients, frequencies, **solver)
 
         yield solve
