@@ -68,6 +68,11 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
         last = message
     values = {value.key: value.value for value in deserialize_message(last.data, DiagnosticArray).status[0].values}
     assert values["mode"] == "done" and float(values["decision_stamp_s"]) <= data["sim_time_s"] + 0.1
+    from tugwar_ros.report import build_report
+
+    selector = build_report(mcap, tmp_path / "report")["selector"]  # what tugwar report says of the same run
+    assert selector["mode"] == "done" and selector["failed_motors"] == [] and selector["stale_poses"] == 0
+    assert selector["decisions"] > 100 and selector["decision_latency_s"]["median"] >= 0.0
 
 
 def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):

@@ -398,3 +398,62 @@ def test_report_runs_without_an_ament_index(tmp_path):
                              str(tmp_path / "report")], capture_output=True, text=True, timeout=120, env=environment)
     assert result.returncode == 0, result.stderr
     assert (tmp_path / "report" / "summary.json").is_file() and "Traceback" not in result.stderr
+
+
+def _status(mode, stamp, decided_on, **values):
+    from builtin_interfaces.msg import Time
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+    array = DiagnosticArray()
+    seconds, nanoseconds = divmod(int(round(stamp * 1e9)), 1_000_000_000)
+    array.header.stamp = Time(sec=seconds, nanosec=nanoseconds)
+    pairs = {"mode": mode, "strategy": "simultaneous", "decision_stamp_s": decided_on, **values}
+    array.status.append(DiagnosticStatus(name="selector", values=[KeyValue(key=k, value=v) for k, v in pairs.items()]))
+    array.status.append(DiagnosticStatus(name="selector/low", values=[KeyValue(key="reached", value="false")]))
+    return array
+
+
+def write_statuses(path, statuses):
+    from rclpy.qos import QoSProfile
+    from rclpy.serialization import serialize_message
+
+    writer = McapRecordingWriter(path, chunk_size=8192, fsync=False)
+    type_name = "diagnostic_msgs/msg/DiagnosticArray"
+    schema = writer.add_schema(type_name, "ros2msg", mcap_schema.message_definition(type_name).encode())
+    channel = writer.add_channel("/selector/status", "cdr", schema,
+                                 {"offered_qos_profiles": mcap_qos.profiles_yaml([QoSProfile(depth=10)]),
+                                  "topic_type_hash": mcap_schema.type_hash(type_name)})
+    for index, status in enumerate(statuses):
+        writer.add_message(channel, 1_000_000_000 + index, 0, serialize_message(status))
+    writer.close()
+
+
+def test_the_selectors_last_word_and_its_decisions_latency(tmp_path, capsys):
+    """The report says how the selector ended (failed: why, which motors), counts its decisions once
+    each (the heartbeat's repeats share their stamp) and times them from their poses' stamps."""
+    from tugwar_ros.cli.main import main
+    from tugwar_ros.report import build_report
+
+    statuses = [_status("waiting", 0.012, "")]
+    statuses += [_status("moving", 0.05 * k + 0.001 * (k % 4), f"{0.05 * k:.9f}") for k in range(1, 101)]
+    statuses += [_status("moving", 5.2, f"{0.05 * 100:.9f}")]  # a heartbeat repeat: not a decision
+    statuses += [_status("moving", 5.3, "not a number"), _status("moving", 5.35, "nan")]  # counted, not timed
+    statuses += [_status("failed", 5.4, "5.350000000", failure="time_limit 5 s reached" + "!" * 10_000,
+                         failed_motors="low,mid", stale_poses="3", rejected_poses="x" * 100)]
+    path = tmp_path / "run.mcap"
+    write_statuses(path, statuses)
+    selector = build_report(path, tmp_path / "out")["selector"]
+    assert selector["mode"] == "failed" and selector["failed_motors"] == ["low", "mid"]
+    assert selector["failure"].startswith("time_limit 5 s reached") and len(selector["failure"]) == 500
+    assert selector["stale_poses"] == 3 and selector["rejected_poses"] is None
+    assert selector["decisions"] == 100 + 3
+    latency = selector["decision_latency_s"]
+    assert latency["median"] == pytest.approx(0.002, abs=1e-6) and latency["max"] == pytest.approx(0.05, abs=1e-6)
+    assert main(["report", str(path), "--out", str(tmp_path / "again")]) == 0
+    line = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("selector:"))
+    assert line.startswith("selector: failed: time_limit 5 s reached") and "(low, mid); 103 decisions, 2.0 ms" in line
+    assert "3 stale poses skipped" in line
+    assert "selector: failed: time_limit" in (tmp_path / "again" / "index.html").read_text()
+    # a recording without the selector says so
+    write_lab_run(tmp_path / "plain.mcap", seconds=1.0)
+    assert build_report(tmp_path / "plain.mcap", tmp_path / "plain")["selector"] is None

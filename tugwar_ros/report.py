@@ -5,7 +5,9 @@ One streaming pass over the lab topics (``field/frequency``, ``swimmers/true_pos
 chunk in memory at a time) gives per motor its trajectory, goal and final error and the frequency
 timeline.  Trajectories come from the truth (``swimmers/true_poses``, when the simulator's camera
 recorded it), else from the measured ``swimmers/poses`` (fleet order from the saved lab file), else
-from the per-motor pose topics; the summary says which (:mod:`tugwar_ros.analysis`). each motor's operating band (the
+from the per-motor pose topics; the summary says which (:mod:`tugwar_ros.analysis`).  From
+``selector/status``: the selector's last mode (and why it failed), its decisions and how long after
+their poses' stamps it made them.  Each motor's operating band (the
 frequencies where it is the fastest motor, decoupled model Eq 31) is computed from the lab and
 motor files saved in the recording and shaded on the timeline; a motor whose goal was not
 published takes the goal of its fleet entry in the saved lab file.  Output: ``summary.json``,
@@ -37,6 +39,8 @@ _POSE = re.compile(r"^(?:.*/)?swimmers/([^/]+)/pose$")
 _GOAL = re.compile(r"^(?:.*/)?swimmers/([^/]+)/goal$")
 _FREQUENCY = re.compile(r"^(?:.*/)?field/frequency$")
 _POSE_ARRAY = re.compile(r"^(?:.*/)?swimmers/(poses|true_poses)$")
+_STATUS = re.compile(r"^(?:.*/)?selector/status$")
+MAX_STATUS_TEXT = 500  # characters of one recorded status value kept (a failure's reason fits)
 SOURCES = {"true_poses": TRUE_POSES, "poses": MEASURED_POSES, "pose": "per-motor poses (swimmers/<name>/pose)"}
 MAX_PLOT_POINTS = 20000
 
@@ -59,6 +63,74 @@ class MotorTrack:
 
 
 @dataclass
+class SelectorRecord:
+    """What the selector said on ``selector/status``: its last summary status, and its decisions
+    (one per ``decision_stamp_s``: the heartbeat repeats a decision under its stamp) with their
+    latency, the status's stamp minus the stamp of the poses decided on (s of the selector's clock:
+    the camera's latency is not in it, the time the poses took to arrive and be decided on is)."""
+    last: dict = field(default_factory=dict)
+    decisions: int = 0
+    latency: array = field(default_factory=lambda: array("d"))
+    previous_stamp: str = ""
+
+    def add(self, message) -> None:
+        status = next((status for status in message.status if status.name == "selector"), None)
+        if status is None:
+            return
+        self.last = {value.key[:MAX_STATUS_TEXT]: value.value[:MAX_STATUS_TEXT] for value in status.values[:100]}
+        stamp = self.last.get("decision_stamp_s", "")
+        if not stamp or stamp == self.previous_stamp:
+            return
+        self.previous_stamp = stamp
+        self.decisions += 1
+        try:
+            latency = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 - float(stamp)
+        except ValueError:
+            return
+        if math.isfinite(latency):
+            self.latency.append(latency)
+
+    def summary(self) -> dict | None:
+        """For summary.json; None when no selector status was recorded."""
+        if not self.last:
+            return None
+        last = self.last
+
+        def count(key):
+            text = last.get(key, "")
+            return int(text) if text.isdigit() and len(text) <= 15 else None
+
+        latency = np.frombuffer(self.latency, dtype=float)
+        return {
+            "mode": last.get("mode", ""), "strategy": last.get("strategy", ""),
+            "failure": last.get("failure", ""),
+            "failed_motors": [name for name in last.get("failed_motors", "").split(",") if name],
+            "stale_poses": count("stale_poses"), "rejected_poses": count("rejected_poses"),
+            "decisions": self.decisions,
+            "decision_latency_s": {"median": float(np.median(latency)), "p95": float(np.percentile(latency, 95)),
+                                   "max": float(latency.max())} if latency.size else None,
+        }
+
+
+def selector_line(selector: dict | None) -> str:
+    """One line on what the selector said last, for the report's text and HTML."""
+    if selector is None:
+        return "selector: no selector/status recorded"
+    mode = selector["mode"] or "?"
+    if mode == "failed":
+        mode = f"failed: {selector['failure']}" + (f" ({', '.join(selector['failed_motors'])})"
+                                                    if selector["failed_motors"] else "")
+    line = f"selector: {mode}; {selector['decisions']} decisions"
+    latency = selector["decision_latency_s"]
+    if latency is not None:
+        line += (f", {latency['median'] * 1e3:.1f} ms after their poses' stamps (p95 {latency['p95'] * 1e3:.1f} ms, "
+                 f"max {latency['max'] * 1e3:.1f} ms)")
+    if selector["stale_poses"]:
+        line += f"; {selector['stale_poses']} stale poses skipped"
+    return line
+
+
+@dataclass
 class Experiment:
     motors: dict = field(default_factory=dict)
     frequency_times: array = field(default_factory=lambda: array("d"))
@@ -68,6 +140,7 @@ class Experiment:
     source: str = ""  # where the trajectories come from (SOURCES)
     foreign_poses: int = 0  # pose arrays whose length does not match the fleet
     non_finite: int = 0  # frequencies, poses and goals with a NaN or infinite number, left out
+    selector: SelectorRecord = field(default_factory=SelectorRecord)
 
 
 def _track(experiment: Experiment, name: str) -> MotorTrack:
@@ -89,7 +162,8 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary, names=()) -> Ex
         for kind, pattern, type_name in (("pose", _POSE, "geometry_msgs/msg/PoseStamped"),
                                          ("goal", _GOAL, "geometry_msgs/msg/PointStamped"),
                                          ("frequency", _FREQUENCY, "std_msgs/msg/Float64"),
-                                         ("array", _POSE_ARRAY, "geometry_msgs/msg/PoseArray")):
+                                         ("array", _POSE_ARRAY, "geometry_msgs/msg/PoseArray"),
+                                         ("status", _STATUS, "diagnostic_msgs/msg/DiagnosticArray")):
             match = pattern.match(topic.topic)
             if match and topic.type_name == type_name:
                 check_schema(topic.topic, topic.type_name, topic.schema_encoding, topic.schema_data)
@@ -108,6 +182,9 @@ def read_experiment(path, summary: mcap_reader.RecordingSummary, names=()) -> Ex
             raise TugwarInputError(f"{path}: a {message.type_name} message on {message.topic} does not decode "
                                    f"({type(error).__name__})") from None
         seconds = (message.log_time - start) / 1e9
+        if kind == "status":
+            experiment.selector.add(decoded)
+            continue
         if kind == "frequency":
             values = (decoded.data,)
         elif kind == "pose":
@@ -414,6 +491,7 @@ def build_report(path, out=None) -> dict:
         "foreign_poses": experiment.foreign_poses,
         "non_finite_messages": experiment.non_finite,
         "goal_tolerance_m": goal_tolerance(metadata),
+        "selector": experiment.selector.summary(),
     }
     for name, track in sorted(experiment.motors.items()):
         positions = track.position_matrix()
@@ -463,6 +541,7 @@ td,th{{border:1px solid #ccc;padding:3px 8px}}</style>
 <p>{summary.duration_seconds:.3f} s, {summary.message_count} messages, {summary.chunk_count} chunks
 ({html.escape(summary.compression)}),
 {summary.size_bytes / 1024:.1f} KiB</p>
+<p>{html.escape(selector_line(result["selector"]))}</p>
 <h2>Topics</h2><table><tr><th>topic</th><th>type</th><th>count</th><th>rate (Hz)</th></tr>{topic_rows}</table>
 <h2>Motors</h2><table><tr><th>motor</th><th>start (m)</th><th>goal (m)</th><th>final (m)</th>
 <th>final error (m)</th><th>band (Hz)</th></tr>{motor_rows}</table>

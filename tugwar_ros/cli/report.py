@@ -18,7 +18,7 @@ def run(args) -> int:
     from pathlib import Path
 
     from tugwar_ros.recording.reader import read_summary
-    from tugwar_ros.report import build_report, format_bands, summary_text
+    from tugwar_ros.report import build_report, format_bands, selector_line, summary_text
 
     result = build_report(args.file, args.out)
     print(summary_text(read_summary(args.file)))
@@ -28,6 +28,7 @@ def run(args) -> int:
             f"motor {name}: {motor['samples']} poses, final error "
             f"{'n/a' if error is None else f'{error * 1e6:.2f} um'}, band {format_bands(result['bands_hz'].get(name))}"
         )
+    print(selector_line(result["selector"]))
     out = Path(args.out) if args.out else Path(args.file).with_name(Path(args.file).stem + "_report")
     print(f"report: {out / 'index.html'}")
     return 0
