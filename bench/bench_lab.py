@@ -140,7 +140,7 @@ def main() -> None:
         selector.timer.cancel()
         selector.amplitude = lab.reference_field
         selector.positions = lab.positions()
-        selector.decision_time = 1.0  # the stamp decided on
+        selector.pacing.decision_time = 1.0  # the stamp decided on
         selector.tick()  # builds the tables
         latencies = []
         for _ in range(args.decisions):

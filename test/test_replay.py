@@ -263,7 +263,7 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
         wait_for(lambda: len(_decisions(statuses)) >= len(recorded), 5.0)  # its last decisions heard
     replay.destroy_node()
     listener.destroy_node()
-    stale = selector.stale_poses
+    stale = selector.pacing.stale_poses
     selector.destroy_node()
 
     replayed = _decisions(statuses)

@@ -253,7 +253,7 @@ def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
         decisions = []
         commands = []
         tick, publish = selector.tick, selector.publish
-        selector.tick = lambda: (decisions.append(selector.decision_time), tick())
+        selector.tick = lambda: (decisions.append(selector.pacing.decision_time), tick())
         selector.publish = lambda command: (commands.append(command), publish(command))
         selector.on_field(JointState(effort=[lab.reference_field]))
         for stamp in nanoseconds:
@@ -317,15 +317,15 @@ def test_poses_older_than_max_pose_age_are_not_decided_on(ros_context, lab):
         selector.on_field(JointState(effort=[lab.reference_field]))
         now = selector.clock_seconds()
         selector.on_poses(poses(now - 5.0))  # 5 s behind the clock
-        assert selector.step is None and selector.stale_poses == 1 and selector.decision_time is None
+        assert selector.step is None and selector.pacing.stale_poses == 1 and selector.pacing.decision_time is None
         fresh = selector.clock_seconds() - 0.01
         selector.on_poses(poses(fresh))
-        assert selector.step is not None and selector.decision_time == pytest.approx(fresh, abs=1e-6)
-        assert selector.stale_poses == 1
+        assert selector.step is not None and selector.pacing.decision_time == pytest.approx(fresh, abs=1e-6)
+        assert selector.pacing.stale_poses == 1
         assert selector.set_parameters([Parameter("max_pose_age", value=0.0)])[0].successful
         old = selector.clock_seconds() - 5.0
         selector.on_poses(poses(old))  # off: every pose is decided on (time went back: plan restarted)
-        assert selector.decision_time == pytest.approx(old, abs=1e-6) and selector.stale_poses == 1
+        assert selector.pacing.decision_time == pytest.approx(old, abs=1e-6) and selector.pacing.stale_poses == 1
     finally:
         selector.destroy_node()
 
@@ -358,11 +358,11 @@ def test_the_queue_behind_a_stale_pose_is_skipped_to_its_newest_at_once(ros_cont
             publisher.publish(start_poses(lab, int(round((fresh + 0.1 * k) * 1e9))))
         time.sleep(1.0)  # delivered into the reader's queue (loopback), nothing taken yet
         callbacks = 0
-        while selector.decision_time is None and callbacks < 20:  # (then the newest at once)
+        while selector.pacing.decision_time is None and callbacks < 20:  # (then the newest at once)
             executor.spin_once(timeout_sec=0.5)
             callbacks += 1
-        assert selector.decision_time == pytest.approx(fresh + 0.2, abs=1e-6), (callbacks, selector.stale_poses)
-        assert callbacks <= 5 and selector.stale_poses == 300  # the two fresh ones it passed are not stale
+        assert selector.pacing.decision_time == pytest.approx(fresh + 0.2, abs=1e-6), (callbacks, selector.pacing.stale_poses)
+        assert callbacks <= 5 and selector.pacing.stale_poses == 300  # the two fresh ones it passed are not stale
     finally:
         executor.shutdown(timeout_sec=1.0)
         sender.destroy_node()
@@ -374,20 +374,20 @@ def test_the_heartbeat_rests_the_field_when_no_fresh_poses_are_decided_on(ros_co
     command after POSE_SILENCE s of its clock and rests the field, saying so once."""
     from sensor_msgs.msg import JointState
 
-    from tugwar_ros.nodes.selector import POSE_SILENCE
+    from tugwar_ros.control.pacing import POSE_SILENCE
 
     selector = Selector(lab=lab, context=ros_context)
     sent = []
     selector.publish = lambda command: (sent.append(command), setattr(selector, "last_publish", -math.inf))
     try:
         selector.on_field(JointState(name=["field"], position=[0.0], velocity=[0.0], effort=[lab.reference_field]))
-        selector.field_since = -math.inf  # known (unstamped field states count from arrival)
+        selector.pacing.field_since = -math.inf  # known (unstamped field states count from arrival)
         selector.on_poses(start_poses(lab, int(round((selector.clock_seconds() - 0.01) * 1e9))))
         assert selector.step is not None and selector.planner.command != selector.planner.rest
         selector.heartbeat()
-        assert sent[-1] == selector.planner.command and not selector.resting_for_poses
-        selector.last_decision_clock = selector.clock_seconds() - POSE_SILENCE - 0.5
+        assert sent[-1] == selector.planner.command and not selector.pacing.resting
+        selector.pacing.last_decision_clock = selector.clock_seconds() - POSE_SILENCE - 0.5
         selector.heartbeat()
-        assert sent[-1] == selector.planner.rest and selector.resting_for_poses
+        assert sent[-1] == selector.planner.rest and selector.pacing.resting
     finally:
         selector.destroy_node()

@@ -30,6 +30,7 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tugwar_ros.control import STRATEGIES, Mode, Planner, Settings
+from tugwar_ros.control.pacing import Pacing, Verdict
 from tugwar_ros.control.planner import ENDED, LIMITS
 from tugwar_ros.control.tables import (
     DEFAULT_FREQUENCY_RESOLUTION,
@@ -48,9 +49,6 @@ from tugwar_ros.nodes.stamps import header_seconds
 
 DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
-POSE_SILENCE = 2.0  # s of this node's clock without a decision after which the heartbeat rests the field
-NOT_ON_THIS_CLOCK = 60.0  # s: poses older than this by the node's clock are not stamped on it (a replay
-#                           without /clock): max_pose_age does not apply to them
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True,
          constraint="a lab YAML path, or empty"),
@@ -143,12 +141,9 @@ class Selector(Node):
             self.get_logger().info(f"calibration {self.config['calibration_file']}: "
                                    f"{self.planner.measurements.count} measured segments")
         self.positions = self.amplitude = self.step = None
-        self.field_since = None  # stamp (s) of the first field state with an amplitude
+        self.pacing = Pacing(self.config["control_rate"], self.config["max_pose_age"])  # when to decide, on what
         self.rejected_poses = 0
         self.rejected_field_states = 0
-        self.stale_poses = 0  # poses older than max_pose_age, not decided on
-        self.decision_time = self.decision_slot = None  # stamp (s) and slot of the poses decided on
-        self.decision_on_arrival = False  # ... whose stamp is their arrival (they had none)
         self.last_publish = -math.inf
         self.command_publisher = self.create_publisher(Float64, "field/frequency_command", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
@@ -156,9 +151,6 @@ class Selector(Node):
         # decisions stay a function of the pose stream (a replay of the run makes the same ones)
         self.pose_subscription = self.create_subscription(PoseArray, "swimmers/poses", self.on_poses,
                                                           INPUT_QUEUE_DEPTH)
-        self.last_decision_clock = None  # this node's clock at the last decision (s)
-        self.last_pose_arrival, self.pose_interval = None, 0.0  # this node's clock (s)
-        self.resting_for_poses = False  # the heartbeat rests the field: no fresh poses were decided on
         self.create_subscription(JointState, "field/state", self.on_field, INPUT_QUEUE_DEPTH)
         for row, name in enumerate(self.names):
             self.create_subscription(PointStamped, f"swimmers/{name}/goal",
@@ -212,6 +204,7 @@ class Selector(Node):
         names = {parameter.name for parameter in parameters}
         self.config = params.values(self, SPECS)
         self.planner.set_settings(self._settings())
+        self.pacing.max_pose_age = self.config["max_pose_age"]
         if "goals" in names:
             self.goals = self._goals_from_parameter(self.config["goals"])
             self.planner.set_goals(self.goals @ self.axis)
@@ -219,7 +212,7 @@ class Selector(Node):
             self.timer.cancel()
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / self.config["control_rate"], self.heartbeat)
-            self.decision_slot = None
+            self.pacing.set_control_rate(self.config["control_rate"])
 
     def _goals_from_parameter(self, goals) -> np.ndarray:
         goals = list(goals)
@@ -234,10 +227,7 @@ class Selector(Node):
 
     # inputs -------------------------------------------------------------------------------
     def on_poses(self, message: PoseArray) -> None:
-        arrival = self.clock_seconds()
-        if self.last_pose_arrival is not None and arrival > self.last_pose_arrival:
-            self.pose_interval = arrival - self.last_pose_arrival  # how often poses come (the heartbeat's patience)
-        self.last_pose_arrival = arrival
+        self.pacing.poses_arrived(self.clock_seconds())
         if len(message.poses) != len(self.names):
             self.rejected_poses += 1
             self.get_logger().warning(f"ignored swimmers/poses with {len(message.poses)} poses; the fleet has "
@@ -254,23 +244,23 @@ class Selector(Node):
         on_arrival = stamp <= 0
         if on_arrival:  # unstamped: timed on arrival
             stamp = self.clock_seconds()
-        if self.decision_time is not None and stamp < self.decision_time - 1e-9:
-            self.get_logger().warning(f"swimmers/poses went back in time by {self.decision_time - stamp:.3g} s "
-                                      "(a simulator restart, a replay looping): plan restarted")
+        back = self.pacing.went_back(stamp)
+        if back:
+            self.get_logger().warning(f"swimmers/poses went back in time by {back:.3g} s (a simulator restart, a "
+                                      "replay looping): plan restarted")
             self.planner.restart()
-            self.decision_slot = None
-            if self.field_since is not None and self.field_since > stamp:
-                self.field_since = None  # a field stamped after these poses: known again from the next one
-        slot = math.floor(stamp * self.config["control_rate"] + 1e-6)
-        if slot == self.decision_slot:
-            return
-        if self.stale(stamp):
+        clock = self.clock_seconds()
+        verdict = self.pacing.judge(stamp, clock, on_arrival)
+        if verdict is Verdict.STALE:
+            self.get_logger().warning(
+                f"skipped poses {clock - stamp:.3g} s old (max_pose_age {self.pacing.max_pose_age:g} s; "
+                f"{self.pacing.stale_poses} so far): the selector lags its clock; deciding on fresh poses only",
+                throttle_duration_sec=5.0)
             newest = self.newest_waiting_poses()  # the queue behind a stale pose is skipped to its newest
             if newest is not None:
                 self.on_poses(newest)
-            return
-        self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival  # decide on them
-        self.tick()
+        elif verdict is Verdict.DECIDE:
+            self.tick()
 
     def newest_waiting_poses(self) -> PoseArray | None:
         """Take every swimmers/poses message waiting in the subscription's queue and return the newest
@@ -288,32 +278,11 @@ class Selector(Node):
                         break
                     if newest is not None:
                         stamp = header_seconds(newest.header)
-                        self.stale_poses += int(stamp > 0 and self.too_old(stamp))
+                        self.pacing.stale_poses += int(stamp > 0 and self.pacing.too_old(stamp, self.clock_seconds()))
                     newest = taken[0]
         except InvalidHandle:  # destroyed: shutting down
             return None
         return newest
-
-    def too_old(self, stamp: float) -> bool:
-        """Older than ``max_pose_age`` by this node's clock (and not stamped on another clock)."""
-        age, limit = self.clock_seconds() - stamp, self.config["max_pose_age"]
-        return 0 < limit < age < NOT_ON_THIS_CLOCK
-
-    def stale(self, stamp: float) -> bool:
-        """Poses older than ``max_pose_age`` by this node's clock are not decided on: a selector that
-        lags its clock (sim time faster than it keeps up with, on a busy machine) would command the
-        field seconds late, and learn motion under frequencies the field had not yet taken (a run
-        of docs/lab.md's recipe at x20 lagged by 4-7 s of sim time and did not place the fleet).
-        It decides on the newest poses instead: ``on_poses`` skips the queue behind a stale one to its
-        newest (``newest_waiting_poses``)."""
-        if not self.too_old(stamp):
-            return False
-        age, limit = self.clock_seconds() - stamp, self.config["max_pose_age"]
-        self.stale_poses += 1
-        self.get_logger().warning(f"skipped poses {age:.3g} s old (max_pose_age {limit:g} s; {self.stale_poses} so "
-                                  "far): the selector lags its clock; deciding on fresh poses only",
-                                  throttle_duration_sec=5.0)
-        return True
 
     def on_field(self, message: JointState) -> None:
         try:  # the joint named "field" (the field generator's), else the first, as the simulator reads it
@@ -329,20 +298,7 @@ class Selector(Node):
                     throttle_duration_sec=2.0)
             return
         self.amplitude = amplitude
-        if self.field_since is None:
-            stamp = header_seconds(message.header)
-            self.field_since = stamp if stamp > 0 else -math.inf  # unstamped: known from its arrival on
-
-    def field_known(self) -> bool:
-        """A field amplitude is known for the poses decided on: a field state stamped at least one
-        control slot before them has arrived.  The start is then a function of the stamps, not of
-        which of two topics' first messages arrived first, so a replay of the run starts where it
-        did.  Unstamped poses or field states are judged by arrival: an amplitude has arrived."""
-        if self.amplitude is None or self.field_since is None:
-            return False
-        if self.decision_on_arrival or self.field_since == -math.inf:
-            return True
-        return self.field_since <= self.decision_time - 1.0 / self.config["control_rate"] + 1e-9
+        self.pacing.field_arrived(header_seconds(message.header))
 
     def on_goal(self, row: int, message: PointStamped) -> None:
         goal = np.array([message.point.x, message.point.y, message.point.z])
@@ -391,16 +347,15 @@ class Selector(Node):
 
     def tick(self) -> None:
         """One decision on the poses of this slot (rest until poses, and a field amplitude stamped a slot
-        before them, arrived: see ``field_known``)."""
-        if self.positions is None or (self.planner.mode is Mode.WAITING and not self.field_known()):
+        before them, arrived: see :meth:`~tugwar_ros.control.pacing.Pacing.field_known`)."""
+        field_known = self.amplitude is not None and self.pacing.field_known()
+        if self.positions is None or (self.planner.mode is Mode.WAITING and not field_known):
             self.publish(self.planner.rest if self.planner.model_table is not None else 0.0)
             return
         before = self.planner.mode
-        self.step = self.planner.step(self.positions @ self.axis, self.decision_time, self.amplitude)
+        self.step = self.planner.step(self.positions @ self.axis, self.pacing.decision_time, self.amplitude)
         ended = self.planner.mode in ENDED and self.planner.mode is not before
-        self.last_decision_clock = self.clock_seconds()
-        if self.resting_for_poses:
-            self.resting_for_poses = False
+        if self.pacing.decided(self.clock_seconds()):
             self.get_logger().info("deciding on fresh poses again")
         self.write_log(self.step.log)
         self.publish(self.step.frequency)
@@ -410,25 +365,23 @@ class Selector(Node):
     def heartbeat(self) -> None:
         """Repeat the command when no poses arrived to decide on, so the field generator's
         ``command_timeout`` interlock only trips when the selector itself is gone; follow the field
-        amplitude (Omega_B is linear in B, Eq 15) between poses too.  After POSE_SILENCE s of its
+        amplitude (Omega_B is linear in B, Eq 15) between poses too.  After ``pacing.POSE_SILENCE`` s of its
         clock with no decision (no poses, or only stale ones; longer for poses that come more slowly:
-        2.5 of their intervals) it rests the field instead: a command repeated for ever with no
-        feedback had run motors millimetres off."""
+        :meth:`~tugwar_ros.control.pacing.Pacing.patience`) it rests the field instead: a command
+        repeated for ever with no feedback had run motors millimetres off."""
         if self.amplitude is not None:
             log = []
             self.planner.ensure_table(self.amplitude, log)
             self.write_log(log)
         now = self.clock_seconds()
-        patience = max(POSE_SILENCE, 3.0 / self.config["control_rate"], 2.5 * self.pose_interval)  # slow cameras
-        silent = (self.last_decision_clock is not None and self.planner.mode is not Mode.WAITING
-                  and now - self.last_decision_clock > patience)
-        if silent and not self.resting_for_poses:
-            self.resting_for_poses = True
-            self.get_logger().warning(f"no fresh poses decided on for {now - self.last_decision_clock:.3g} s: resting "
-                                      f"the field at {self.planner.rest:g} Hz until they come")
+        quiet = self.pacing.silent(now, waiting=self.planner.mode is Mode.WAITING)
+        if quiet is not None and not self.pacing.resting:
+            self.pacing.resting = True
+            self.get_logger().warning(f"no fresh poses decided on for {quiet:.3g} s: resting the field at "
+                                      f"{self.planner.rest:g} Hz until they come")
         if 0.0 <= now - self.last_publish < 1.5 / self.config["control_rate"]:
             return
-        resting = silent or self.step is None
+        resting = quiet is not None or self.step is None
         self.publish(self.planner.rest if resting else self.planner.command)
 
     def write_log(self, lines) -> None:
@@ -458,6 +411,7 @@ class Selector(Node):
         summary.message = (f"failed: {failure[0]}" if planner.mode is Mode.FAILED
                            else f"{planner.mode.value} {shown}".strip())
         decision = self.step.decision if self.step is not None else None
+        decided_on = self.pacing.decision_time
         summary.values = [
             KeyValue(key="mode", value=planner.mode.value),
             KeyValue(key="strategy", value=planner.strategy.value),
@@ -465,13 +419,13 @@ class Selector(Node):
             KeyValue(key="frequency_command_hz", value=f"{command:.6g}"),
             # the stamp of the poses this command was decided on: a decision is a function of the pose
             # stream, so a replay's decisions can be matched to the live run's by it
-            KeyValue(key="decision_stamp_s", value="" if self.decision_time is None else f"{self.decision_time:.9f}"),
+            KeyValue(key="decision_stamp_s", value="" if decided_on is None else f"{decided_on:.9f}"),
             KeyValue(key="predicted_velocity_m_s", value=f"{decision.velocity:.6g}" if decision else ""),
             KeyValue(key="pass", value=str(planner.passes)),
             KeyValue(key="failed_motors", value=",".join(self.names[row] for row in failure[1])),
             KeyValue(key="failure", value=failure[0]),
             KeyValue(key="rejected_poses", value=str(self.rejected_poses)),
-            KeyValue(key="stale_poses", value=str(self.stale_poses)),
+            KeyValue(key="stale_poses", value=str(self.pacing.stale_poses)),
         ]
         array.status.append(summary)
         if self.positions is not None:

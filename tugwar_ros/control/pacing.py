@@ -1,0 +1,123 @@
+"""When the selector decides, and on which poses: the pacing of the closed loop, ROS-free.
+
+The selector decides on the first poses of each 1/``control_rate`` slot of their stamps, with the
+stamp as the time of the decision, so that its decisions are a function of the pose stream (a
+replay of a recording decides as the live run did).  Around that rule:
+
+* poses older than ``max_pose_age`` by the node's clock are *stale*: a selector that lags its
+  clock (sim time run faster than it keeps up with) would command the field seconds late and learn
+  motion under frequencies the field had not yet taken, so it skips them and decides on the newest;
+* poses that go back in time (a simulator restart, a looping replay) restart the plan;
+* unstamped poses (stamp 0) are timed on their arrival;
+* the field amplitude counts as known for poses stamped at least one slot after the first field
+  state, so the start is a function of the stamps, not of which topic's first message came first;
+* after ``POSE_SILENCE`` s of the clock with no decision the field is rested: a command repeated
+  for ever with no feedback had run motors millimetres off.
+
+:class:`Pacing` keeps that state; the selector node only feeds it stamps and its clock.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+POSE_SILENCE = 2.0  # s of the node's clock without a decision after which the field is rested
+NOT_ON_THIS_CLOCK = 60.0  # s: poses older than this by the node's clock are not stamped on it (a replay
+#                           without /clock): max_pose_age does not apply to them
+
+
+class Verdict(enum.Enum):
+    """What to do with poses that arrived."""
+
+    DECIDE = "decide"  # the first poses of a new slot: decide on them
+    SAME_SLOT = "same slot"  # a slot already decided on
+    STALE = "stale"  # older than max_pose_age: skip to the newest waiting poses
+
+
+class Pacing:
+    """The selector's decision slots, stale poses and silence (see the module docstring).
+
+    Times are seconds of the node's clock (``clock``) and of the poses' stamps (``stamp``), the
+    same clock in a lab (sim time from /clock, or the system clock)."""
+
+    def __init__(self, control_rate: float, max_pose_age: float):
+        self.control_rate = float(control_rate)
+        self.max_pose_age = float(max_pose_age)
+        self.decision_time = self.decision_slot = None  # stamp (s) and slot of the poses decided on
+        self.decision_on_arrival = False  # ... whose stamp is their arrival (they had none)
+        self.last_decision_clock = None  # the clock at the last decision
+        self.last_pose_arrival, self.pose_interval = None, 0.0  # the clock at the last poses; how often they come
+        self.field_since = None  # stamp of the first field state with an amplitude (-inf: unstamped)
+        self.stale_poses = 0  # poses older than max_pose_age, not decided on
+        self.resting = False  # rested for want of fresh poses
+
+    def set_control_rate(self, control_rate: float) -> None:
+        self.control_rate = float(control_rate)
+        self.decision_slot = None
+
+    def poses_arrived(self, clock: float) -> None:
+        """Any poses, even ones to ignore, arrived: how often they come sets the silence's patience."""
+        if self.last_pose_arrival is not None and clock > self.last_pose_arrival:
+            self.pose_interval = clock - self.last_pose_arrival
+        self.last_pose_arrival = clock
+
+    def went_back(self, stamp: float) -> float:
+        """How far (s) poses stamped ``stamp`` go back before the last decision (0: they do not).
+        Going back forgets the slot, and a field state stamped after them, so the plan restarts
+        on them."""
+        if self.decision_time is None or stamp >= self.decision_time - 1e-9:
+            return 0.0
+        back = self.decision_time - stamp
+        self.decision_slot = None
+        if self.field_since is not None and self.field_since > stamp:
+            self.field_since = None  # a field stamped after these poses: known again from the next one
+        return back
+
+    def judge(self, stamp: float, clock: float, on_arrival: bool) -> Verdict:
+        """Decide on poses stamped ``stamp`` (their arrival when ``on_arrival``), skip them as stale,
+        or not (their slot was decided on); on DECIDE they become the decision's poses."""
+        slot = math.floor(stamp * self.control_rate + 1e-6)
+        if slot == self.decision_slot:
+            return Verdict.SAME_SLOT
+        if self.too_old(stamp, clock):
+            self.stale_poses += 1
+            return Verdict.STALE
+        self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival
+        return Verdict.DECIDE
+
+    def too_old(self, stamp: float, clock: float) -> bool:
+        """Older than ``max_pose_age`` by the clock (and not stamped on another clock)."""
+        return 0 < self.max_pose_age < clock - stamp < NOT_ON_THIS_CLOCK
+
+    def field_arrived(self, stamp: float) -> None:
+        """A field state with an amplitude, stamped ``stamp`` (<= 0: unstamped)."""
+        if self.field_since is None:
+            self.field_since = stamp if stamp > 0 else -math.inf  # unstamped: known from its arrival on
+
+    def field_known(self) -> bool:
+        """A field state stamped at least one control slot before the poses decided on has arrived
+        (unstamped poses or field states: one has arrived)."""
+        if self.field_since is None:
+            return False
+        if self.decision_on_arrival or self.field_since == -math.inf:
+            return True
+        return self.field_since <= self.decision_time - 1.0 / self.control_rate + 1e-9
+
+    def decided(self, clock: float) -> bool:
+        """The planner decided at ``clock``; True if that ends a rest for want of poses."""
+        self.last_decision_clock = clock
+        ended, self.resting = self.resting, False
+        return ended
+
+    def patience(self) -> float:
+        """Clock seconds without a decision before the field is rested (longer for slow cameras)."""
+        return max(POSE_SILENCE, 3.0 / self.control_rate, 2.5 * self.pose_interval)
+
+    def silent(self, clock: float, waiting: bool) -> float | None:
+        """The seconds without a decision, if that is past :meth:`patience` (None otherwise, and
+        while the planner waits for its first poses)."""
+        if self.last_decision_clock is None or waiting:
+            return None
+        quiet = clock - self.last_decision_clock
+        return quiet if quiet > self.patience() else None
