@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tugwar_ros.control.pacing import Pacing, Verdict
 from tugwar_ros.control.planner import Mode, Planner
 from tugwar_ros.model.camera import Camera
 from tugwar_ros.model.field import slew_step
@@ -45,7 +46,7 @@ def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude
     start_axial = fleet.start @ axis
     frequency, setpoint, phase, t = 0.0, 0.0, 0.0, 0.0
     slot_length = 1.0 / planner.settings.control_rate
-    slot = None
+    pacing = Pacing(planner.settings.control_rate, max_pose_age=0.0)  # the selector's slots; it never lags here
     steps = int(math.ceil(duration / step))
     amplitudes = np.full(3, amplitude)
     for _ in range(steps):
@@ -55,10 +56,8 @@ def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude
         fleet.advance(phases, amplitudes, step)
         phase, t = float(phases[-1]), t + step
         for frame in camera.observe(t, fleet.positions()):
-            current = math.floor(frame.stamp * planner.settings.control_rate + 1e-6)
-            if current == slot:
+            if pacing.judge(frame.stamp, t, on_arrival=False) is not Verdict.DECIDE:
                 continue
-            slot = current
             measured = frame.positions @ axis
             decided = planner.step(measured, frame.stamp, amplitude)
             setpoint = decided.frequency
