@@ -91,6 +91,7 @@ def main() -> None:
     import rclpy
     from rclpy.parameter import Parameter
 
+    from tugwar_ros.control import Mode
     from tugwar_ros.control.tables import velocity_table
     from tugwar_ros.nodes.selector import Selector
     from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
@@ -140,6 +141,7 @@ def main() -> None:
         selector.timer.cancel()
         selector.amplitude = lab.reference_field
         selector.positions = lab.positions()
+        selector.pacing.field_arrived(0.5)  # a field state stamped before the poses: the planner moves
         selector.pacing.decision_time = 1.0  # the stamp decided on
         selector.tick()  # builds the tables
         latencies = []
@@ -147,6 +149,8 @@ def main() -> None:
             started = time.perf_counter()
             selector.tick()
             latencies.append(time.perf_counter() - started)
+        if selector.planner.mode is Mode.WAITING:  # a decision that never reached the planner measures nothing
+            raise SystemExit("bench_lab: the selector never left 'waiting'; its decision latency was not measured")
         c = selector.config
         rebuild = []
         for _ in range(max(10, args.decisions // 10)):
