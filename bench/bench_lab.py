@@ -7,13 +7,16 @@ Prints, all measured in this run:
     (swimmers/poses, per-motor pose and helices, markers at 10 Hz), and swimmers/poses only;
   - the baseline: the same physics one motor at a time (the RK4 loop over motors the simulator
     avoids), and the speed-up of the vectorized step;
-  - the selector's decision latency (one control tick: feedback, choice, command and status
-    published) against the baseline of rebuilding the decoupled velocity table at every decision.
+  - the selector's decision latency (one control tick: feedback, learning, choice, command and
+    status published), in closed loop on the planner's own prediction (the motors move by the
+    learned table's velocity at each command; a placed fleet gets new seeded goals), against the
+    baseline of rebuilding the decoupled velocity table at every decision.
 
 The simulator node's own code runs (``advance_to`` on ``FieldHistory`` samples, ``publish``); its
 wall timer is not spun, so the numbers are the node's work, not the executor's idle time.
 
 Usage: OMP_NUM_THREADS=1 python bench/bench_lab.py [--sim-seconds 4] [--counts 10,100,1000]
+       [--naive-seconds 0.2] [--decisions 300]
 """
 
 from __future__ import annotations
@@ -144,13 +147,29 @@ def main() -> None:
         selector.pacing.field_arrived(0.5)  # a field state stamped before the poses: the planner moves
         selector.pacing.decision_time = 1.0  # the stamp decided on
         selector.tick()  # builds the tables
-        latencies = []
-        for _ in range(args.decisions):
+        # closed loop on the planner's own prediction: each slot the motors move by the learned table's
+        # velocity at the command, so segments close, the learner fits every FIT_INTERVAL and rests
+        # settle as in a run; a placed fleet gets new (seeded) goals
+        rng = np.random.default_rng(1)
+        planner, axis, slot = selector.planner, lab.rotation_axis, 1.0 / selector.config["control_rate"]
+        start = lab.positions() @ axis
+        latencies, modes = [], []
+        for tick in range(1, args.decisions + 1):
+            selector.pacing.decision_time = 1.0 + tick * slot
             started = time.perf_counter()
             selector.tick()
             latencies.append(time.perf_counter() - started)
-        if selector.planner.mode is Mode.WAITING:  # a decision that never reached the planner measures nothing
-            raise SystemExit("bench_lab: the selector never left 'waiting'; its decision latency was not measured")
+            modes.append(planner.mode)
+            table = planner.learned_table
+            velocity = table.velocity[:, int(np.argmin(np.abs(table.frequencies - planner.command)))]
+            selector.positions = selector.positions + np.outer(velocity * slot, axis)
+            if planner.mode in (Mode.DONE, Mode.FAILED):
+                planner.set_goals(start + rng.uniform(-30e-6, 30e-6, start.size))
+        moving = sum(mode is Mode.MOVING for mode in modes)
+        if not moving:  # a decision that never reached the planner's strategy measures nothing
+            raise SystemExit("bench_lab: the selector never moved; its decision latency was not measured")
+        shares = ", ".join(f"{mode.value} {sum(m is mode for m in modes) / len(modes):.0%}" for mode in Mode
+                           if any(m is mode for m in modes))
         c = selector.config
         rebuild = []
         for _ in range(max(10, args.decisions // 10)):
@@ -160,8 +179,9 @@ def main() -> None:
             rebuild.append(time.perf_counter() - started)
         latency, baseline = float(np.median(latencies)), float(np.median(rebuild))
         print(
-            f"selector: decision latency median {latency * 1e3:.3f} ms, p95 {np.percentile(latencies, 95) * 1e3:.3f} ms "
-            f"({len(lab.names)} motors, {selector.planner.table.frequencies.size} table frequencies, mode {selector.mode}); "
+            f"selector: decision latency median {latency * 1e3:.3f} ms, p95 {np.percentile(latencies, 95) * 1e3:.3f} ms, "
+            f"max {max(latencies) * 1e3:.3f} ms ({len(lab.names)} motors, {selector.planner.table.frequencies.size} table "
+            f"frequencies, {len(latencies)} ticks: {shares}; {planner.learner.count} segments learned); "
             f"baseline (rebuild the decoupled table per decision) {baseline * 1e3:.3f} ms: "
             f"{baseline / latency:.1f}x faster"
         )

@@ -3,7 +3,8 @@
 The selector fits every 0.5 s of control time, inside its pose callback: a fit that takes longer
 than that much wall time makes it lag its clock.  On seeded random fleets (designed as in
 bench_control.py: three-helix motors in 0.5-15 Hz at 5 mT) each learner is given the same
-segments (frequencies from the planner's 0.05 Hz grid within +-15 Hz, 1 s each, displacements of
+segments (at the frequencies the planner offers its LP, ``lp.offered_columns`` of its default
+table: 240 of the 0.02 Hz grid within +-15 Hz; 1 s each), displacements of
 the fabricated fleet's mean-field closure plus 0.3 um of noise), then timed on:
 
 - a full search (``fit`` from nothing: the common scale, then each helix over all 31 scales);
@@ -33,12 +34,17 @@ import numpy as np  # noqa: E402
 from bench_control import FIELD, PHYSICAL, random_fleet  # noqa: E402
 
 from tugwar_ros.control.learning import FORMS, MAX_SEGMENTS, FleetLearner  # noqa: E402
+from tugwar_ros.control.lp import offered_columns  # noqa: E402
+from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, frequency_grid  # noqa: E402
 from tugwar_ros.model import motor_coefficients  # noqa: E402
 from tugwar_ros.model.fleet import Fleet  # noqa: E402
 from tugwar_ros.model.profile import velocity_profile  # noqa: E402
 
 MAX_MOTORS = 64  # the fit's memory is bounded in blocks (learning.FIT_CELLS), its time is not
 NOISE = 0.3e-6  # m per segment: camera frames and thermal motion (docs/control-history.md)
+_TABLE = frequency_grid(DEFAULT_MAX_FREQUENCY, DEFAULT_FREQUENCY_RESOLUTION)
+# what the planner runs at, and so files its segments at: the columns it offers its LP
+PLANNER_FREQUENCIES = _TABLE[offered_columns(_TABLE, np.ones((1, _TABLE.size)))]
 
 
 def segments(rng: np.random.Generator, size: int, count: int):
@@ -48,8 +54,7 @@ def segments(rng: np.random.Generator, size: int, count: int):
     fleet = Fleet(motors, np.zeros((size, 3)), axis=np.array([0.0, 0.0, 1.0]), length_scale=1e-6,
                   omega_per_tesla=omega / FIELD, fabrication_errors=[0.05] * size,
                   seed=int(rng.integers(2**31)), temperature=0.0, physical=PHYSICAL)
-    grid = np.round(np.arange(-300, 301) * 0.05, 10)
-    frequencies = rng.choice(grid[grid != 0], count)
+    frequencies = rng.choice(PLANNER_FREQUENCIES, count)
     magnitude, inverse = np.unique(np.abs(frequencies), return_inverse=True)  # U(-f) = -U(f)
     profile = velocity_profile(fleet.coefficients, 2 * math.pi * magnitude / omega, model="mean-field")
     velocity = 1e-6 * omega * profile.velocity[:, inverse] * np.sign(frequencies)[None]  # (M, K) m/s
