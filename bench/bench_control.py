@@ -7,14 +7,15 @@ stops, up to R |A_j| pi, stays below the 2 um goal tolerance) and U3 chosen so t
 = 0 (no 1/f tail above f3), random goals within +-30 um, 5 % fabrication error (3 sigma, every
 design feature), thermal noise at 293 K (Eq 46), a camera at 30 fps with 0.2 um noise and 50 ms
 latency. The planner sees only the camera; success is judged by the truth. Per fleet size and
-strategy it prints: success rate (every motor within goal_tolerance by the true positions at the
-end), median and 95th percentile sim time to done (successful runs), median final error (all motors
+strategy it prints: success rate (the planner said done, and every motor is within goal_tolerance
+by the true positions at the end), median and 95th percentile sim time to done (successful runs), median final error (all motors
 of all runs), and the time as a ratio to the LP optimum on the realized (true, coupled Eq 18)
 velocity table on the planner's own frequency grid, the lower bound for piecewise-constant inputs
 the planner can command; beside it the analytic one-frequency-per-swimmer square solve of Amoudruz
 & Koumoutsakos on the same realized table (ratio to the same bound).
 
-Usage: OMP_NUM_THREADS=1 python bench/bench_control.py [--trials 20] [--sizes 3,5,8] [--seed 1] [--jobs 2]
+Usage: OMP_NUM_THREADS=1 python bench/bench_control.py [--trials 20] [--sizes 3,5,8] [--seed 1]
+       [--strategies simultaneous,sequential] [--jobs 2]
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from limits import check_int, check_seed, int_list, name_list, workers  # noqa: E402
 
-from tugwar_ros.control import FleetModel, Planner, Settings  # noqa: E402
+from tugwar_ros.control import FleetModel, Mode, Planner, Settings  # noqa: E402
 from tugwar_ros.control.lp import dwell_times, square_solve  # noqa: E402
 from tugwar_ros.control.planner import STRATEGIES  # noqa: E402
 from tugwar_ros.control.simulation import run_closed_loop  # noqa: E402
@@ -127,6 +128,12 @@ def lp_bound(velocity: np.ndarray, displacement: np.ndarray) -> float:
     return bound.total_time if bound.exact else math.nan
 
 
+def placed(result, goals, tolerance: float) -> bool:
+    """Success as the benchmarks count it: the planner said ``done`` and the truth agrees, every
+    motor within ``tolerance`` (m) of its goal (a run that gave up is no success, wherever it stopped)."""
+    return result.mode is Mode.DONE and bool(np.all(np.abs(result.final_truth - goals) <= tolerance))
+
+
 def first_within(result, goals, distance: float) -> float:
     """The first decision stamp (s) at which every motor is truly within ``distance`` of its goal."""
     inside = np.flatnonzero(np.all(np.abs(np.array(result.truth) - goals) <= distance, axis=1))
@@ -190,7 +197,7 @@ def trial(size: int, seed: int, strategies, settings=None) -> dict:
         result = run_closed_loop(planner, fleet, Camera(CAMERA, seed), amplitude=FIELD,
                                  duration=SIM_LIMIT + calibration)
         error = np.abs(result.final_truth - goals)
-        outcome[strategy] = {"success": bool(np.all(error <= planner.settings.goal_tolerance)),
+        outcome[strategy] = {"success": placed(result, goals, planner.settings.goal_tolerance),
                              "mode": result.mode.value, "time": result.end_time, "errors": error,
                              "within": first_within(result, goals, APPROACHED), "wall": time.perf_counter() - started}
         if calibration:  # from the sweep's end: the time, and the bound from the true positions then
@@ -206,9 +213,10 @@ def trial(size: int, seed: int, strategies, settings=None) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--trials", type=int, default=20)
-    parser.add_argument("--sizes", default="3,5,8")
-    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--trials", type=int, default=20, help="seeded trials per fleet size (default 20)")
+    parser.add_argument("--sizes", default="3,5,8", help="comma-separated fleet sizes (default 3,5,8)")
+    parser.add_argument("--seed", type=int, default=1, help="seed set: trial k of size M has seed 1000 x SEED + 17 M + k "
+                        "(default 1)")
     parser.add_argument("--strategies", default="simultaneous,sequential",
                         help=f"comma-separated: simultaneous, sequential, {CALIBRATED!r} (simultaneous after a "
                              f"{CALIBRATION_TIME:g} s calibration sweep, mean-field learner; timed from the sweep's "

@@ -21,7 +21,7 @@ wall times carry other jobs' load; the speed-ups are CPU-time ratios measured in
            (coupled / mean-field, mean-field / decoupled).
 
 Usage: python bench/bench_model.py [--parts family,weak,fig6,fig8,mean-field] [--motors 12] [--frequencies 40]
-       [--sample 16] [--naive-sample 48] [--seed 10]
+       [--sample 16] [--naive-sample 48] [--reference-window 2000] [--seed 10]
 """
 
 from __future__ import annotations
@@ -293,7 +293,7 @@ def main() -> None:
                         help="family: cases drawn uniformly to time naive solve_ivp on (default 48)")
     parser.add_argument("--reference-window", type=float, default=2000.0,
                         help="family: the DOP853 reference's averaging window (default 2000)")
-    parser.add_argument("--seed", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=10, help="seed of the random motor family (default 10)")
     args = parser.parse_args()
     parts = name_list(parser, "--parts", args.parts, PARTS)
     check_int(parser, "--motors", args.motors, 1, MAX_MOTORS)

@@ -40,9 +40,11 @@ from tugwar_ros.nodes.selector import PLANNER_KEYS, SPECS  # noqa: E402
 
 BOOTSTRAP_SAMPLES = 4000
 # the planner's parameters a comparison may change: not the strategy (--strategy), not the time limit
-# (the trials' sim duration) and not autostart (a run that never starts)
+# (the trials' sim duration), not autostart (a run that never starts) and not goal_tolerance (success
+# is judged by it: a looser one would "place" faster by a weaker test).  max_frequency and
+# frequency_resolution may change; the bound stays the defaults' (15 Hz, 0.02 Hz grid)
 COMPARABLE = ({field.name for field in dataclasses.fields(Settings)} & PLANNER_KEYS) - {"strategy", "time_limit",
-                                                                                        "autostart"}
+                                                                                        "autostart", "goal_tolerance"}
 MAX_SEEDS = 10
 
 
@@ -51,7 +53,8 @@ def parse_setting(text: str) -> tuple[str, object]:
     name, equals, raw = text.partition("=")
     specs = {spec.name: spec for spec in SPECS if spec.name in COMPARABLE}
     if not equals or name not in specs:
-        raise ValueError(f"--set {text!r}: expected NAME=VALUE with NAME one of {', '.join(sorted(specs))}")
+        raise ValueError(f"--set {text!r}: allowed: NAME=VALUE with NAME one of the comparable parameters, "
+                         f"{', '.join(sorted(specs))}")
     spec = specs[name]
     try:
         if isinstance(spec.default, bool):

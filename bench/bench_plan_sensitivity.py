@@ -51,6 +51,7 @@ from bench_control import (  # noqa: E402
     PHYSICAL,
     SIM_LIMIT,
     fabricated_fleet,
+    placed,
     realized_table,
     setup_trial,
     trial_planner,
@@ -168,7 +169,8 @@ def loss_trial(size: int, seed: int, strategy: str) -> dict:
         rows.append({"moving": result.modes[first].value == "moving", "at": float(stamps[first]), "time": duration,
                      "largest": float(np.abs(error[first]).max()),
                      "loss": duration - (time_to_go(first) - time_to_go(last))})
-    return {"bound": time_to_go(0), "end": result.end_time, "stretches": rows}
+    return {"bound": time_to_go(0), "end": result.end_time, "stretches": rows,
+            "success": placed(result, goals, planner.settings.goal_tolerance)}
 
 
 def print_tables(outcomes: list) -> None:
@@ -176,7 +178,7 @@ def print_tables(outcomes: list) -> None:
     print(f"{'table the LP plans on':>52} {'wasted fraction: median':>24} {'mean':>6} {'1 / (1 - median)':>17}")
     for name in names:
         values = np.array([o[name] for o in outcomes], dtype=float)
-        median, mean = (round(float(statistic(values)), 2) + 0.0 for statistic in (np.nanmedian, np.nanmean))
+        median, mean = (float(statistic(values)) + 0.0 for statistic in (np.nanmedian, np.nanmean))
         print(f"{name:>52} {median:24.2f} {mean:6.2f} {1 / (1 - median):16.2f}x")  # + 0.0: no '-0.00'
 
 
@@ -184,8 +186,9 @@ def print_losses(strategy: str, outcomes: list) -> None:
     rows = [row for o in outcomes for row in o["stretches"] if row["moving"] and math.isfinite(row["loss"])]
     time_, loss = np.array([r["time"] for r in rows]), np.array([r["loss"] for r in rows])
     at, largest = np.array([r["at"] for r in rows]), np.array([r["largest"] for r in rows])
-    ratio = np.array([o["end"] / o["bound"] for o in outcomes])
-    print(f"{strategy}: median time / bound {np.nanmedian(ratio):.2f}x; moving {time_.sum():.0f} s, "
+    ratio = np.array([o["end"] / o["bound"] for o in outcomes if o["success"]])  # as bench_control counts
+    print(f"{strategy}: placed {ratio.size} of {len(outcomes)}, median time / bound {np.nanmedian(ratio):.2f}x; "
+          f"moving {time_.sum():.0f} s, "
           f"of it wasted {loss.sum():.0f} s ({loss.sum() / time_.sum():.2f})")
     for label, values, edges, unit in (("s into the run", at, ELAPSED_EDGES, 1.0),
                                        ("um largest error", largest, ERROR_EDGES, 1e6)):

@@ -172,7 +172,13 @@ def bench_throughput(rates, seconds, directory) -> None:
     for rate in rates:
         base, ours = results[rate, "baseline"], results[rate, "tugwar record"]
         ratio = (ours["received"] / ours["sent"]) / max(base["received"] / base["sent"], 1e-9)
-        print(f"   {rate:.0f}/s: delivered fraction tugwar record / baseline = {ratio:.4f}")
+        offered = {kind: results[rate, kind]["sent"] / results[rate, kind]["publish_seconds"] for kind in
+                   ("baseline", "tugwar record")}
+        # a publisher that could not keep the target rate offered its subscriber another load
+        unequal = abs(offered["baseline"] - offered["tugwar record"]) > 0.05 * rate
+        print(f"   {rate:.0f}/s: delivered fraction tugwar record / baseline = {ratio:.4f}"
+              + (f" (not at equal load: offered {offered['tugwar record']:.0f}/s to tugwar record, "
+                 f"{offered['baseline']:.0f}/s to the baseline)" if unequal else ""))
 
 
 def lab_mix(seconds: float):

@@ -15,7 +15,8 @@ Prints, all measured in this run:
     (their CPU seconds over the wall time), the speed-up of 2 workers over 1, and the ratio of
     their CPU seconds (what splitting the sweep itself costs).
 
-Usage: python bench/bench_sweeps.py [--motors 60] [--frequencies 120] [--chunk-cases 128] [--seed 4]
+Usage: python bench/bench_sweeps.py [--motors 60] [--frequencies 120] [--chunk-cases 128] [--tolerance 1e-3]
+       [--seed 4]
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def main() -> None:
     parser.add_argument("--frequencies", type=int, default=120, help="frequencies per motor (default 120)")
     parser.add_argument("--chunk-cases", type=int, default=128, help="cases per chunk (default 128)")
     parser.add_argument("--tolerance", type=float, default=1e-3, help="coupled model tolerance (default 1e-3)")
-    parser.add_argument("--seed", type=int, default=4)
+    parser.add_argument("--seed", type=int, default=4, help="seed of the random motors (default 4)")
     args = parser.parse_args()
     check_int(parser, "--motors", args.motors, 1, MAX_MOTORS)
     check_int(parser, "--frequencies", args.frequencies, 1, MAX_FREQUENCIES)

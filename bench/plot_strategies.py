@@ -4,7 +4,7 @@ The shipped three-motor lab (config/lab.yaml), seen by a camera at 30 fps with 0
 50 ms latency; top row: true positions along the axis (dotted: goals), bottom row: the commanded
 field frequency; left sequential, right simultaneous.  Seeded.
 
-Usage: python bench/plot_strategies.py [--lab config/lab.yaml] [--out docs/control.png]
+Usage: python bench/plot_strategies.py [--lab config/lab.yaml] [--out docs/control.png] [--seed 3]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--lab", default=None, help="lab file (default: the shipped config/lab.yaml)")
     parser.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "control.png"))
-    parser.add_argument("--seed", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=3, help="seed of the fabrication, noise and camera (default 3)")
     args = parser.parse_args()
     check_seed(parser, "--seed", args.seed)
     try:

@@ -32,6 +32,7 @@ BAD = [  # script, arguments, the option the error names
     ("bench_control", ["--strategies", "fastest"], "--strategies"),
     ("bench_paired", ["--set", "learn=false", "--seeds", "-1"], "--seeds"),
     ("bench_paired", ["--set", "rest_frequency=20"], "--set"),  # above max_frequency: refused before any trial
+    ("bench_paired", ["--set", "goal_tolerance=3e-6"], "--set"),  # success is judged by it: not comparable
     ("bench_paired", ["--set", "learn=false", "--seeds", "1,1"], "--seeds"),
     ("bench_paired", ["--set", "learn=false", "--jobs", "0"], "--jobs"),
     ("bench_paired", ["--set", "learn=false", "--jobs", TOO_MANY_JOBS], "--jobs"),

@@ -28,7 +28,7 @@ def test_a_setting_is_parsed_as_the_selector_parameter_takes_it():
     ("strategy=sequential", "NAME one of"),  # --strategy says which, for both runs
     ("time_limit=10", "NAME one of"),  # the trials' sim duration
     ("no_such_parameter=1", "NAME one of"),
-    ("fleet_stop_fraction", "expected NAME=VALUE"),
+    ("fleet_stop_fraction", "allowed: NAME=VALUE"),
 ])
 def test_a_bad_setting_says_what_is_allowed(text, says):
     with pytest.raises(ValueError, match="^--set") as raised:
