@@ -178,8 +178,9 @@ def print_tables(outcomes: list) -> None:
     print(f"{'table the LP plans on':>52} {'wasted fraction: median':>24} {'mean':>6} {'1 / (1 - median)':>17}")
     for name in names:
         values = np.array([o[name] for o in outcomes], dtype=float)
-        median, mean = (float(statistic(values)) + 0.0 for statistic in (np.nanmedian, np.nanmean))
-        print(f"{name:>52} {median:24.2f} {mean:6.2f} {1 / (1 - median):16.2f}x")  # + 0.0: no '-0.00'
+        median, mean = (float(statistic(values)) for statistic in (np.nanmedian, np.nanmean))
+        shown = [round(value, 9) + 0.0 for value in (median, mean)]  # + 0.0: no '-0.00' for a -1e-17
+        print(f"{name:>52} {shown[0]:24.2f} {shown[1]:6.2f} {1 / (1 - median):16.2f}x")
 
 
 def print_losses(strategy: str, outcomes: list) -> None:
