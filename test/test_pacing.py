@@ -26,6 +26,10 @@ def test_poses_older_than_max_pose_age_by_the_clock_are_stale_unless_on_another_
     assert pacing.judge(10.6, clock=11.5, on_arrival=False) is Verdict.DECIDE
     # stamped on another clock (a replay without /clock): max_pose_age does not apply
     assert pacing.judge(20.0, clock=20.0 + NOT_ON_THIS_CLOCK + 1.0, on_arrival=False) is Verdict.DECIDE
+    pacing.passed_over(9.0, clock=11.5)  # skipped for newer ones behind it: stale, counted
+    pacing.passed_over(11.2, clock=11.5)  # skipped but fresh: not stale
+    pacing.passed_over(0.0, clock=11.5)  # unstamped: not stale
+    assert pacing.stale_poses == 2
     off = Pacing(control_rate=20.0, max_pose_age=0.0)  # 0: every pose is decided on
     assert off.judge(10.0, clock=50.0, on_arrival=False) is Verdict.DECIDE and off.stale_poses == 0
 

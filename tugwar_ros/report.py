@@ -32,6 +32,7 @@ import numpy as np
 from tugwar_ros.analysis import MEASURED_POSES, TRUE_POSES, goal_error
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.schema import load_yaml_text
+from tugwar_ros.nodes.stamps import header_seconds
 from tugwar_ros.recording import metadata as mcap_metadata
 from tugwar_ros.recording import reader as mcap_reader
 
@@ -84,7 +85,7 @@ class SelectorRecord:
         self.previous_stamp = stamp
         self.decisions += 1
         try:
-            latency = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9 - float(stamp)
+            latency = header_seconds(message.header) - float(stamp)
         except ValueError:
             return
         if math.isfinite(latency):

@@ -86,6 +86,11 @@ class Pacing:
         self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival
         return Verdict.DECIDE
 
+    def passed_over(self, stamp: float, clock: float) -> None:
+        """Poses stamped ``stamp`` were skipped for newer ones waiting behind them: counted as stale
+        if they were (unstamped ones are not)."""
+        self.stale_poses += int(stamp > 0 and self.too_old(stamp, clock))
+
     def too_old(self, stamp: float, clock: float) -> bool:
         """Older than ``max_pose_age`` by the clock (and not stamped on another clock)."""
         return 0 < self.max_pose_age < clock - stamp < NOT_ON_THIS_CLOCK

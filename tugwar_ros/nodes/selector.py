@@ -277,8 +277,7 @@ class Selector(Node):
                     if taken is None:
                         break
                     if newest is not None:
-                        stamp = header_seconds(newest.header)
-                        self.pacing.stale_poses += int(stamp > 0 and self.pacing.too_old(stamp, self.clock_seconds()))
+                        self.pacing.passed_over(header_seconds(newest.header), self.clock_seconds())
                     newest = taken[0]
         except InvalidHandle:  # destroyed: shutting down
             return None
