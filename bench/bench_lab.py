@@ -95,6 +95,7 @@ def main() -> None:
     from rclpy.parameter import Parameter
 
     from tugwar_ros.control import Mode
+    from tugwar_ros.control.planner import ENDED
     from tugwar_ros.control.tables import velocity_table
     from tugwar_ros.nodes.selector import Selector
     from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
@@ -163,7 +164,7 @@ def main() -> None:
             table = planner.learned_table
             velocity = table.velocity[:, int(np.argmin(np.abs(table.frequencies - planner.command)))]
             selector.positions = selector.positions + np.outer(velocity * slot, axis)
-            if planner.mode in (Mode.DONE, Mode.FAILED):
+            if planner.mode in ENDED:
                 planner.set_goals(start + rng.uniform(-30e-6, 30e-6, start.size))
         moving = sum(mode is Mode.MOVING for mode in modes)
         if not moving:  # a decision that never reached the planner's strategy measures nothing
