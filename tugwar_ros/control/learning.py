@@ -26,9 +26,10 @@ With ``form="mean-field"`` the rates are the mean-field closure of Eq (18)
 (:func:`~tugwar_ros.model.mean_field.mean_field_rates`, each helix's torque, hence its step-out,
 scaled by s_mj; the closure's coupling through the motor's velocity taken at the design's A, so
 that the fit stays linear in A'): the form whose table with the fabricated parameters is as good
-as the realized one (docs/control-history.md), at ~11x the decoupled form's cost for a full search
-(eight motors, 480 segments: 0.50 s against 0.044 s, ``bench/bench_learning.py``).  So its refits
-search each helix only near its last scale (``LOCAL_REFIT``): 0.064 s, with a full search every
+as the realized one (docs/control-history.md), at ~5x the decoupled form's cost for a full search
+(eight motors, 480 segments at the planner's LP columns: 0.22 s against 0.044 s,
+``bench/bench_learning.py``).  So its refits search each helix only near its last scale
+(``LOCAL_REFIT``): 0.034 s, with a full search every
 ``FULL_SEARCH_EVERY`` fits and after a pick on its window's edge.
 """
 
@@ -166,7 +167,7 @@ class FleetLearner:
 
     def refit_locally(self) -> None:
         """Each helix's scale in turn within +-LOCAL_STEPS grid steps of its last value (the others
-        held), the common scale kept: the refit of a form whose full search costs ~11x the decoupled one.
+        held), the common scale kept: the refit of a form whose full search costs ~5x the decoupled one.
         A pick on its window's edge (not the grid's) makes the next fit a full search."""
         self.local_fits += 1
         offsets = np.arange(-LOCAL_STEPS, LOCAL_STEPS + 1)
