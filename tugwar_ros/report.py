@@ -68,7 +68,8 @@ class SelectorRecord:
     """What the selector said on ``selector/status``: its last summary status, and its decisions
     (one per ``decision_stamp_s``: the heartbeat repeats a decision under its stamp) with their
     latency, the status's stamp minus the stamp of the poses decided on (s of the selector's clock:
-    the camera's latency is not in it, the time the poses took to arrive and be decided on is)."""
+    the time the poses took to arrive and be decided on, and a camera's latency, for its frames are
+    stamped at their exposure)."""
     last: dict = field(default_factory=dict)
     decisions: int = 0
     latency: array = field(default_factory=lambda: array("d"))
