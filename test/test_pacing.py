@@ -5,11 +5,18 @@ import math
 
 import pytest
 
-from tugwar_ros.control.pacing import NOT_ON_THIS_CLOCK, POSE_SILENCE, Pacing, Verdict
+from tugwar_ros.control.pacing import FIELD_WAIT, NOT_ON_THIS_CLOCK, POSE_SILENCE, Pacing, Verdict
+
+
+def _with_field(control_rate=20.0, max_pose_age=1.0):
+    """A pacing that has heard an (unstamped) field state: poses are decided on, not held."""
+    pacing = Pacing(control_rate=control_rate, max_pose_age=max_pose_age)
+    pacing.field_arrived(0.0)
+    return pacing
 
 
 def test_the_first_poses_of_each_slot_of_their_stamps_are_decided_on():
-    pacing = Pacing(control_rate=20.0, max_pose_age=1.0)
+    pacing = _with_field()
     stamps = [0.101, 0.120, 0.149, 0.150, 0.1999, 0.2, 0.37]  # slots 2, 2, 2, 3, 3, 4, 7
     verdicts = [pacing.judge(stamp, clock=stamp + 0.01, on_arrival=False) for stamp in stamps]
     assert verdicts == [Verdict.DECIDE, Verdict.SAME_SLOT, Verdict.SAME_SLOT, Verdict.DECIDE, Verdict.SAME_SLOT,
@@ -20,7 +27,7 @@ def test_the_first_poses_of_each_slot_of_their_stamps_are_decided_on():
 
 
 def test_poses_older_than_max_pose_age_by_the_clock_are_stale_unless_on_another_clock():
-    pacing = Pacing(control_rate=20.0, max_pose_age=1.0)
+    pacing = _with_field()
     assert pacing.judge(10.0, clock=11.5, on_arrival=False) is Verdict.STALE
     assert pacing.stale_poses == 1 and pacing.decision_time is None  # not decided on
     assert pacing.judge(10.6, clock=11.5, on_arrival=False) is Verdict.DECIDE
@@ -30,7 +37,7 @@ def test_poses_older_than_max_pose_age_by_the_clock_are_stale_unless_on_another_
     pacing.passed_over(11.2, clock=11.5)  # skipped but fresh: not stale
     pacing.passed_over(0.0, clock=11.5)  # unstamped: not stale
     assert pacing.stale_poses == 2
-    off = Pacing(control_rate=20.0, max_pose_age=0.0)  # 0: every pose is decided on
+    off = _with_field(max_pose_age=0.0)  # 0: every pose is decided on
     assert off.judge(10.0, clock=50.0, on_arrival=False) is Verdict.DECIDE and off.stale_poses == 0
 
 
@@ -80,3 +87,35 @@ def test_the_field_is_rested_after_a_silence_longer_for_slow_poses():
     assert pacing.patience() == pytest.approx(6.0)
     pacing.resting = True
     assert pacing.decided(30.0) and not pacing.resting and not pacing.decided(30.1)
+
+
+def test_poses_before_any_field_state_are_held_and_decided_on_in_turn_once_one_arrives():
+    """The topics reach the node in no fixed order: poses stamped after a field state may come
+    first.  Held, they are decided on as if it had come first, so the decisions are a function of
+    the stamps (a replay decides as the live run did)."""
+    pacing = Pacing(control_rate=20.0, max_pose_age=1.0)
+    stamps = [0.028, 0.068, 0.108, 0.120]  # slots 0, 1, 2, 2: the last is of a held slot
+    verdicts = [pacing.judge(stamp, clock=stamp, on_arrival=False, poses=f"poses {stamp}") for stamp in stamps]
+    assert verdicts == [Verdict.HOLD, Verdict.HOLD, Verdict.HOLD, Verdict.SAME_SLOT]
+    assert list(pacing.released()) == [] and pacing.decision_time is None  # no field yet: still held
+    pacing.field_arrived(0.0308)  # stamped before the last two poses, heard after them
+    known = []
+    for poses in pacing.released():  # each becomes the decision's as it is yielded
+        known.append((poses, pacing.decision_time, pacing.field_known()))
+    assert known == [("poses 0.028", 0.028, False), ("poses 0.068", 0.068, False), ("poses 0.108", 0.108, True)]
+    assert pacing.held == [] and pacing.judge(0.16, clock=0.16, on_arrival=False) is Verdict.DECIDE
+
+
+def test_without_a_field_state_held_poses_go_once_newer_ones_are_field_wait_on():
+    """A lab without a field generator: decided on ("no field") a little late, never kept for good."""
+    pacing = Pacing(control_rate=20.0, max_pose_age=0.0)
+    stamps = [0.05 * k for k in range(1, 60)]  # 2.9 s of slots
+    released = []
+    for stamp in stamps:
+        assert pacing.judge(stamp, clock=stamp, on_arrival=False, poses=stamp) is Verdict.HOLD
+        released.extend((poses, pacing.decision_time) for poses in pacing.released())
+        assert pacing.held[-1][0] - pacing.held[0][0] <= FIELD_WAIT + 1e-9  # bounded
+    assert [poses for poses, _ in released] == stamps[:len(released)]  # in turn, each as its own decision
+    assert all(poses == decided for poses, decided in released) and not pacing.field_known()
+    assert stamps[len(released)] >= stamps[-1] - FIELD_WAIT - 1e-9
+    assert pacing.went_back(1.0) > 0 and pacing.held == []  # a timeline left: its held poses are dropped

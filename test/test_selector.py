@@ -277,30 +277,40 @@ def test_decides_on_the_first_poses_of_each_control_slot(ros_context, lab):
 
 def test_the_start_is_set_by_the_stamps_not_by_which_first_message_arrives_first(ros_context, lab):
     """The plan starts on the first slot whose poses are stamped at least one control slot after the
-    first field state: the same whether that field state or the first poses arrive first (a replay
-    delivers the two topics in either order), so a replayed run starts where the live one did."""
+    first field state: the same whether that field state or the first poses arrive first, or poses
+    of later slots too (the two topics reach the node in no fixed order; a CI run's replay took
+    poses stamped 0.108 s before the field state of 0.031 s), so a replayed run starts where the
+    live one did, and decides as it did on every slot before."""
     from sensor_msgs.msg import JointState
 
     field = JointState(effort=[lab.reference_field])
     field.header.stamp.sec = 100  # 100.00 s
-    stamps = [100 * 10**9 + k * 10_000_000 for k in range(11)]  # poses at 100 Hz, 100.00 .. 100.10 s
+    stamps = [100 * 10**9 + k * 10_000_000 for k in range(16)]  # poses at 100 Hz, 100.00 .. 100.15 s
 
-    def start(field_first: bool) -> float:
+    def start(field_after: int) -> tuple:
+        """(when the plan started, the decisions as (stamp, mode, command)) with the field state
+        taken after ``field_after`` poses."""
         selector = Selector(lab=lab, context=ros_context)
+        decisions = []
+        publish = selector.publish
+        selector.publish = lambda command: (decisions.append((selector.pacing.decision_time, selector.mode,
+                                                              command)), publish(command))
         try:
-            if field_first:
-                selector.on_field(field)
-            selector.on_poses(start_poses(lab, stamps[0]))
-            if not field_first:
-                selector.on_field(field)
-            for stamp in stamps[1:]:
+            for k, stamp in enumerate(stamps):
+                if k == field_after:
+                    selector.on_field(field)
                 selector.on_poses(start_poses(lab, stamp))
             assert selector.mode == "moving"
-            return selector.planner.started
+            return selector.planner.started, decisions
         finally:
             selector.destroy_node()
 
-    assert start(field_first=True) == start(field_first=False) == pytest.approx(100.05, abs=1e-9)
+    first = start(field_after=0)
+    assert first[0] == pytest.approx(100.05, abs=1e-9)
+    assert [stamp for stamp, _, _ in first[1]] == pytest.approx([100.0, 100.05, 100.10, 100.15], abs=1e-9)
+    assert [mode for _, mode, _ in first[1]] == ["waiting", "moving", "moving", "moving"]
+    for field_after in (1, 9, 12):  # after the first poses; after poses of two later slots
+        assert start(field_after) == first, field_after
 
 
 def test_poses_older_than_max_pose_age_are_not_decided_on(ros_context, lab):

@@ -11,6 +11,10 @@ replay of a recording decides as the live run did).  Around that rule:
 * unstamped poses (stamp 0) are timed on their arrival;
 * the field amplitude counts as known for poses stamped at least one slot after the first field
   state, so the start is a function of the stamps, not of which topic's first message came first;
+  poses to decide on before any field state arrived are *held* (up to ``FIELD_WAIT`` s of their
+  stamps) and decided on once one does: the two topics reach the node in no fixed order (a replay
+  had its poses stamped 0.108 s taken before the field state stamped 0.031 s published ahead of them),
+  and deciding "no field yet" on them at once had made the first decisions a function of that order;
 * after ``POSE_SILENCE`` s of the clock with no decision the field is rested: a command repeated
   for ever with no feedback had run motors millimetres off.
 
@@ -22,6 +26,7 @@ from __future__ import annotations
 import enum
 import math
 
+FIELD_WAIT = 1.0  # s of pose stamps that poses wait for a first field state before they are decided on without
 POSE_SILENCE = 2.0  # s of the node's clock without a decision after which the field is rested
 NOT_ON_THIS_CLOCK = 60.0  # s: poses older than this by the node's clock are not stamped on it (a replay
 #                           without /clock): max_pose_age does not apply to them
@@ -33,6 +38,7 @@ class Verdict(enum.Enum):
     DECIDE = "decide"  # the first poses of a new slot: decide on them
     SAME_SLOT = "same slot"  # a slot already decided on
     STALE = "stale"  # older than max_pose_age: skip to the newest waiting poses
+    HOLD = "hold"  # a new slot, but no field state has arrived: held (see Pacing.released)
 
 
 class Pacing:
@@ -51,6 +57,7 @@ class Pacing:
         self.field_since = None  # stamp of the first field state with an amplitude (-inf: unstamped)
         self.stale_poses = 0  # poses older than max_pose_age, not decided on
         self.resting = False  # rested for want of fresh poses
+        self.held = []  # (stamp, on_arrival, poses) of new slots waiting for a first field state, oldest first
 
     def set_control_rate(self, control_rate: float) -> None:
         self.control_rate = float(control_rate)
@@ -66,25 +73,43 @@ class Pacing:
         """How far (s) poses stamped ``stamp`` go back before the last decision (0: they do not).
         Going back forgets the slot, and a field state stamped after them, so the plan restarts
         on them."""
-        if self.decision_time is None or stamp >= self.decision_time - 1e-9:
+        latest = self.held[-1][0] if self.held else self.decision_time
+        if latest is None or stamp >= latest - 1e-9:
             return 0.0
-        back = self.decision_time - stamp
+        back = latest - stamp
         self.decision_slot = None
+        self.held.clear()  # poses of the timeline left: no field state came for them, nothing to decide
         if self.field_since is not None and self.field_since > stamp:
             self.field_since = None  # a field stamped after these poses: known again from the next one
         return back
 
-    def judge(self, stamp: float, clock: float, on_arrival: bool) -> Verdict:
+    def judge(self, stamp: float, clock: float, on_arrival: bool, poses=None) -> Verdict:
         """Decide on poses stamped ``stamp`` (their arrival when ``on_arrival``), skip them as stale,
-        or not (their slot was decided on); on DECIDE they become the decision's poses."""
+        or not (their slot was decided on); on DECIDE they become the decision's poses.  Before any
+        field state arrived a new slot's ``poses`` (what the node decides on) are held instead:
+        :meth:`released` gives them back."""
         slot = math.floor(stamp * self.control_rate + 1e-6)
         if slot == self.decision_slot:
             return Verdict.SAME_SLOT
         if self.too_old(stamp, clock):
             self.stale_poses += 1
             return Verdict.STALE
-        self.decision_slot, self.decision_time, self.decision_on_arrival = slot, stamp, on_arrival
+        self.decision_slot = slot
+        if self.field_since is None:
+            self.held.append((stamp, on_arrival, poses))
+            return Verdict.HOLD
+        self.decision_time, self.decision_on_arrival = stamp, on_arrival
         return Verdict.DECIDE
+
+    def released(self):
+        """The held poses to decide on now, oldest first: all of them once a field state has arrived,
+        else those ``FIELD_WAIT`` s of stamps older than the newest held (a lab without a field
+        generator decides "no field" on them a little late).  Each becomes the decision's poses as
+        it is yielded, so the node decides on it before taking the next."""
+        while self.held and (self.field_since is not None or self.held[-1][0] - self.held[0][0] > FIELD_WAIT):
+            stamp, self.decision_on_arrival, poses = self.held.pop(0)
+            self.decision_time = stamp
+            yield poses
 
     def passed_over(self, stamp: float, clock: float) -> None:
         """Poses stamped ``stamp`` were skipped for newer ones waiting behind them: counted as stale

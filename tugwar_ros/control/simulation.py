@@ -47,6 +47,7 @@ def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude
     frequency, setpoint, phase, t = 0.0, 0.0, 0.0, 0.0
     slot_length = 1.0 / planner.settings.control_rate
     pacing = Pacing(planner.settings.control_rate, max_pose_age=0.0)  # the selector's slots; it never lags here
+    pacing.field_arrived(0.0)  # the amplitude is known from the start (as from an unstamped field state)
     steps = int(math.ceil(duration / step))
     amplitudes = np.full(3, amplitude)
     for _ in range(steps):

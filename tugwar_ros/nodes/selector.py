@@ -250,7 +250,7 @@ class Selector(Node):
                                       "replay looping): plan restarted")
             self.planner.restart()
         clock = self.clock_seconds()
-        verdict = self.pacing.judge(stamp, clock, on_arrival)
+        verdict = self.pacing.judge(stamp, clock, on_arrival, positions)
         if verdict is Verdict.STALE:
             self.get_logger().warning(
                 f"skipped poses {clock - stamp:.3g} s old (max_pose_age {self.pacing.max_pose_age:g} s; "
@@ -261,6 +261,8 @@ class Selector(Node):
                 self.on_poses(newest)
         elif verdict is Verdict.DECIDE:
             self.tick()
+        elif verdict is Verdict.HOLD:  # no field state yet: decided on when one comes
+            self.decide_held()
 
     def newest_waiting_poses(self) -> PoseArray | None:
         """Take every swimmers/poses message waiting in the subscription's queue and return the newest
@@ -298,6 +300,16 @@ class Selector(Node):
             return
         self.amplitude = amplitude
         self.pacing.field_arrived(header_seconds(message.header))
+        self.decide_held()
+
+    def decide_held(self) -> None:
+        """Decide on the poses held for a first field state that :meth:`Pacing.released` lets go,
+        in turn (see :mod:`~tugwar_ros.control.pacing`)."""
+        newest = self.positions
+        for positions in self.pacing.released():
+            self.positions = positions
+            self.tick()
+        self.positions = newest
 
     def on_goal(self, row: int, message: PointStamped) -> None:
         goal = np.array([message.point.x, message.point.y, message.point.z])
