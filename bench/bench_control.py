@@ -32,6 +32,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 from limits import check_int, check_seed, int_list, name_list, workers  # noqa: E402
+from machine import describe  # noqa: E402
 
 from tugwar_ros.control import FleetModel, Mode, Planner, Settings  # noqa: E402
 from tugwar_ros.control.lp import dwell_times, square_solve  # noqa: E402
@@ -233,6 +234,7 @@ def main() -> None:
           f"0.5-15 Hz at {FIELD * 1e3:g} mT, goals within +-{GOAL_RANGE * 1e6:g} um, {FABRICATION_ERROR:.0%} "
           f"fabrication error, {TEMPERATURE:g} K, camera {CAMERA.frame_rate:g} fps / {CAMERA.position_noise * 1e6:g} "
           f"um / {CAMERA.latency * 1e3:g} ms; success by the truth")
+    print(describe())
     print(f"{'motors':>6} {'strategy':>13} {'success':>8} {'median s':>9} {'p95 s':>8} {'median err um':>14} "
           f"{'time / LP bound':>16} {'within 5 um / bound':>20} {'square solve / bound':>21} {'wall s':>7}")
     started = time.perf_counter()

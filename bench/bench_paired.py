@@ -32,6 +32,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 from bench_control import MAX_FLEET, MAX_TRIALS, trial, trial_seeds  # noqa: E402
 from limits import MAX_SEED, int_list, workers  # noqa: E402
+from machine import describe  # noqa: E402
 
 from tugwar_ros.control import STRATEGIES, Settings  # noqa: E402
 from tugwar_ros.control.tables import check_table_size  # noqa: E402
@@ -123,6 +124,7 @@ def main() -> None:
     change = " ".join(f"{name}={value}" for name, value in settings.items())
     print(f"paired trials (bench_control's): {args.size} motors, {args.trials} trials per seed set {args.seeds}; "
           f"the {args.strategy} planner with its defaults against {change}; success and times by the truth")
+    print(describe())
     print(f"{'seed':>4} {'default: success':>17} {'median / bound':>15} {'changed: success':>17} "
           f"{'median / bound':>15} {'faster':>7} {'slower':>7} {'mean log ratio (95 % interval)':>31}")
     started = time.perf_counter()

@@ -58,6 +58,7 @@ from bench_control import (  # noqa: E402
     trial_seeds,
 )
 from limits import check_seed, workers  # noqa: E402
+from machine import describe  # noqa: E402
 from scipy.optimize import linprog  # noqa: E402
 
 from tugwar_ros.control.lp import dwell_times, offered_columns  # noqa: E402
@@ -220,6 +221,7 @@ def main() -> None:
     started = time.perf_counter()
     print(f"plan sensitivity: {args.trials} seeded trials of {args.size} motors (bench_control's, seed set "
           f"{args.seed}); each plan scored on the true table by its dual prices")
+    print(describe())
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         print_tables(list(pool.map(table_trial, [args.size] * len(seeds), seeds)))
         if args.closed_loop:

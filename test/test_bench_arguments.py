@@ -138,3 +138,27 @@ def test_the_learning_benchmark_prints_both_forms_against_its_baseline(domain_id
     assert "ratios to the decoupled full search" in lines[0] and lines[1].split()[:3] == ["form", "full", "search"]
     decoupled, mean_field = lines[2].split(), lines[3].split()
     assert decoupled[0] == "decoupled" and decoupled[3] == "1.00x" and mean_field[0] == "mean-field"
+
+
+def test_the_closed_loop_benchmarks_name_the_machine_and_the_stack_they_ran_on(monkeypatch, tmp_path):
+    """A trial's time depends on the machine (numba compiles for the host CPU): bench_control,
+    bench_paired and bench_plan_sensitivity print the versions, the CPU and its vector extension."""
+    import re
+    from importlib import metadata
+
+    import machine
+
+    line = machine.describe()
+    for name in ("numpy", "scipy", "numba"):
+        assert f"{name} {metadata.version(name)}" in line
+    assert re.search(rf", {os.cpu_count()} cores$", line)
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nmodel name\t: Test CPU 9000\n")
+    monkeypatch.setattr(machine, "CPUINFO", str(cpuinfo))
+    assert machine.cpu_model() == "Test CPU 9000"
+    monkeypatch.setattr(machine, "CPUINFO", str(tmp_path))  # not a regular file: not read
+    assert machine.cpu_model()
+    run = subprocess.run([sys.executable, str(REPO / "bench" / "bench_control.py"), "--trials", "1", "--sizes", "1",
+                          "--strategies", "known-table", "--jobs", "1"], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines()[1] == line  # bench_paired's and bench_plan_sensitivity's: their own tests

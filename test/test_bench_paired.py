@@ -57,8 +57,8 @@ def test_one_pair_of_trials_runs_and_reports():
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
     lines = run.stdout.splitlines()
-    assert "against learn=False" in lines[0]
-    assert lines[2].split()[0] == "1" and "(" in lines[2]
+    assert "against learn=False" in lines[0] and lines[1].startswith("machine: numpy ")
+    assert lines[3].split()[0] == "1" and "(" in lines[3]
 
 
 def test_no_setting_is_refused_in_one_line():

@@ -73,6 +73,7 @@ def test_the_script_runs_and_refuses_what_it_cannot_do():
                          capture_output=True, text=True, timeout=600)
     assert run.returncode == 0, run.stderr
     assert "each motor stretched in F, sigma 4.0%" in run.stdout and "total wall time" in run.stdout
+    assert run.stdout.splitlines()[1].startswith("machine: numpy ")
     refused = subprocess.run([sys.executable, script, "--size", "0"], capture_output=True, text=True, timeout=60)
     assert refused.returncode == 2 and "allowed fleets of 1-32 motors" in refused.stderr
 
