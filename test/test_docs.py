@@ -1,7 +1,9 @@
 """The README is a front door and every relative link in it and in docs/*.md resolves (files and
 #anchors, as GitHub renders them); docs/parameters.md is checked in test_parameters.py."""
 
+import math
 import re
+import shlex
 
 import pytest
 
@@ -69,3 +71,55 @@ def test_readme_is_a_front_door():
 @pytest.mark.parametrize("document", DOCUMENTS, ids=lambda path: path.name)
 def test_no_document_points_outside_the_repository(document):
     assert "shared/" not in document.read_text(), f"{document.name} points at shared/, not in the repository"
+
+
+CONSOLE = re.compile(r"^```console\n(.*?)^```", re.MULTILINE | re.DOTALL)
+NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
+
+
+def transcripts(path, commands):
+    """(argv, redirected, expected lines) of each console block in ``path`` run as `$ tugwar <command>`."""
+    found = []
+    for block in CONSOLE.findall(path.read_text()):
+        first, *expected = block.rstrip("\n").splitlines()
+        words = shlex.split(first.removeprefix("$ "))
+        if words[0] != "tugwar" or words[1] not in commands:
+            continue
+        redirected = ">" in words
+        found.append((words[1:words.index(">")] if redirected else words[1:], redirected, expected))
+    return found
+
+
+def same_but_for_the_last_digits(expected: str, printed: str) -> bool:
+    """The text equal, and every number equal within the coupled model's own error (~2e-4)."""
+    if NUMBER.split(expected) != NUMBER.split(printed):
+        return False
+    return all(math.isclose(float(a), float(b), rel_tol=2e-3, abs_tol=1e-4)
+               for a, b in zip(NUMBER.findall(expected), NUMBER.findall(printed), strict=True))
+
+
+MODEL_TRANSCRIPTS = transcripts(REPO / "docs" / "model.md", ("profile", "design"))
+
+
+@pytest.mark.parametrize("argv, redirected, expected", MODEL_TRANSCRIPTS, ids=lambda value: str(value)[:30])
+def test_the_transcripts_in_the_model_docs_are_what_the_commands_print(argv, redirected, expected,
+                                                                       capsys, tmp_path, monkeypatch):
+    """docs/model.md shows `tugwar profile` and `tugwar design` with their output (the check that
+    `design` writes to stderr when its motor file goes to a file): the same commands print the
+    same lines, numbers within the coupled average's error."""
+    from tugwar_ros.cli.main import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(list(argv)) == 0
+    captured = capsys.readouterr()
+    printed = (captured.err if redirected else captured.out).rstrip("\n").splitlines()
+    assert len(printed) == len(expected), printed
+    stale = [(e, p) for e, p in zip(expected, printed) if not same_but_for_the_last_digits(e, p)]
+    assert not stale, f"docs/model.md shows {stale[0][0]!r}, the command prints {stale[0][1]!r}"
+
+
+def test_the_transcript_check_sees_a_changed_number_and_finds_the_model_transcripts():
+    assert len(MODEL_TRANSCRIPTS) == 2
+    assert same_but_for_the_last_digits("8,0.9927831823,0.72", "8,0.9927934572,0.72")
+    assert not same_but_for_the_last_digits("8,0.9927831823,0.72", "8,0.9827831823,0.72")
+    assert not same_but_for_the_last_digits("f = 2.8889 (prescribed", "f = 2.8889 (wanted")

@@ -164,6 +164,47 @@ def test_an_uncontrollable_fleet_fails_naming_its_motors(tmp_path, domain_id):
     assert [motor["reached"] for motor in data["motors"]] == [False, False]
 
 
+def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
+    """--timeout passes long before the default lab can be placed (x1, 3 s of wall time): exit 1,
+    the verdict says so, and the JSON has "finished": false."""
+    results = tmp_path / "late.json"
+    result = run_lab(domain_id, "--time-scale", "1", "--timeout", "3", "--json", str(results))
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
+    assert "NOT finished within --timeout 3 s" in result.stdout
+    assert "every motor within" not in result.stdout
+    data = json.loads(results.read_text())
+    assert data["finished"] is False and data["mode"] not in ("done", "failed")
+    assert 0 < data["sim_time_s"] < 10
+
+
+def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, capsys):
+    """The selector decides on measured poses; the lab's verdict is the truth's.  A run whose
+    selector says done with a motor truly off its goal exits 1 and names the motor."""
+    from argparse import Namespace
+
+    from tugwar_ros.cli.lab import report
+    from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.nodes.composition import Recording
+
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    goals = lab.goals()
+    truth = goals.copy()
+    truth[1] += 3.0e-6 * lab.rotation_axis  # 'mid' 3 um past its goal; the others on theirs
+    recording = Recording(time=[0.0, 1.0], positions=[goals, goals], true_time=[0.0, 1.0],
+                          true_positions=[lab.positions(), truth], mode="done")
+    results = tmp_path / "run.json"
+    arguments = Namespace(timeout=120.0, json=str(results), plot=None)
+    assert report(arguments, lab, recording, tolerance=2.0e-6, wall=1.0, sim_time=1.0) == 1
+    out = capsys.readouterr().out
+    assert "NOT finished: the selector says done, but mid are off their goals" in out
+    assert "; by the true poses (swimmers/true_poses):" in out
+    assert [line.split()[5:7] for line in out.splitlines()[1:4]] == [["yes", "nan"], ["NO", "*"], ["yes", "nan"]]
+    data = json.loads(results.read_text())
+    assert data["finished"] is False and data["mode"] == "done"
+    assert [motor["reached"] for motor in data["motors"]] == [True, False, True]
+
+
 def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path):
     """Another process publishing swimmers/poses with the wrong number of poses: the lab runs on."""
     import time

@@ -131,7 +131,7 @@ def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path 
 
 
 def lab_clock_rate(time_scale: float) -> float:
-    """/clock ticks per wall second for ``time_scale``: 50 per sim second (at most 1000 per wall second).
+    """/clock ticks per wall second for ``time_scale``: 50 per sim second, within 100-1000 per wall second.
 
     In sim time a timer fires at most once per /clock tick, so 50 Hz topics need 50 ticks per sim
     second, or the 200 Hz field samples and 50 Hz poses are recorded at 10 Hz (x10, 100 Hz ticks).
