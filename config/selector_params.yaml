@@ -6,7 +6,7 @@ selector:
     model: decoupled           # velocity tables: decoupled (Eq 31), coupled (Eq 18) or mean-field (its closure, learned in that form)
     max_frequency: 15.0        # Hz
     frequency_resolution: 0.02 # Hz
-    goal_tolerance: 2.0e-6     # m (the stopping kick of a tug-of-war motor is up to R |A_j| pi, 1.3 um for lab_low)
+    goal_tolerance: 2.0e-6     # m (the stopping kick of a tug-of-war motor is up to R |A_j| pi, 1.87 um for lab_low; the selector warns at start)
     stop_fraction: 0.25        # sequential: stop a move within this fraction of goal_tolerance
     fleet_stop_fraction: 0.75  # simultaneous: stop and check once every motor is within this fraction
     final_approach: 6.0e-6     # m: simultaneous, the final approach once every motor is within this

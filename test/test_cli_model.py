@@ -90,6 +90,11 @@ def test_montecarlo_is_reproducible(capsys):
     (["design", "--frequencies", "3,5", "--velocities", "0,1", "--pitch-angle", "1.7"], "pitch_angle = 1.7"),
     (["montecarlo", "fig8", "--count", "0", "--error", "0.05", "--seed", "1", "--range", "1", "2", "2"],
      "count = 0"),
+    # each model's cap on velocities one command computes (docs/reliability.md), refused before any is
+    (["profile", "fig5", "fig6", "--model", "mean-field", "--range", "0", "10", "600000"],
+     "2 motors x 600000 frequencies = 1.2e+06 velocities with the mean-field model; allowed: at most 1000000"),
+    (["profile", "fig5", "--model", "coupled", "--range", "0", "10", "100001"],
+     "velocities with the coupled model; allowed: at most 100000"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
     code, out, err = run(capsys, *argv)

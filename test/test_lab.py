@@ -164,6 +164,13 @@ def test_an_uncontrollable_fleet_fails_naming_its_motors(tmp_path, domain_id):
     assert [motor["reached"] for motor in data["motors"]] == [False, False]
 
 
+def test_the_lab_clock_ticks_50_times_a_sim_second_within_100_to_1000_hz():
+    """docs/lab.md: 50 x time_scale ticks per wall second, at least 100 and at most 1000."""
+    from tugwar_ros.nodes.composition import lab_clock_rate
+
+    assert [lab_clock_rate(scale) for scale in (0.5, 1.0, 2.0, 10.0, 20.0, 40.0)] == [100, 100, 100, 500, 1000, 1000]
+
+
 def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
     """--timeout passes long before the default lab can be placed (x1, 3 s of wall time): exit 1,
     the verdict says so, and the JSON has "finished": false."""

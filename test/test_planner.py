@@ -4,6 +4,7 @@ what it learns.  Seeded; assertions on stamps, modes and counts."""
 
 import dataclasses
 import math
+import re
 
 import numpy as np
 import pytest
@@ -64,6 +65,61 @@ def test_done_only_when_every_motor_is_within_tolerance():
     assert result.mode is Mode.FAILED
     assert "corrections" in planner.failure[0] and len(planner.failure[1]) >= 1
     assert Mode.DONE not in result.modes
+
+
+def test_time_limit_fails_naming_the_motors_still_out():
+    """Out of time is failed, not done: the reason says which limit, and the motors out of tolerance are named."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner, result = closed_loop(lab, Settings(time_limit=5.0), duration=30.0)
+    assert result.mode is Mode.FAILED and Mode.DONE not in result.modes
+    reason, rows = planner.failure
+    assert reason == "time_limit 5 s reached" and len(rows) >= 1
+    assert result.stamps[result.modes.index(Mode.FAILED)] == pytest.approx(5.0 + planner.started, abs=0.11)
+
+
+def test_sequential_gives_up_after_max_passes():
+    """A tolerance below the camera's reach, no corrections: the sequential strategy moves each motor
+    once a pass, and after ``max_passes`` passes it fails with every motor named."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner, result = closed_loop(lab, Settings(strategy="sequential", goal_tolerance=1e-8, max_corrections=0,
+                                                max_passes=1), duration=600.0)
+    assert result.mode is Mode.FAILED and Mode.DONE not in result.modes
+    assert planner.failure == ("gave up after 1 passes", (0, 1, 2))
+    assert planner.passes == 2
+
+
+def test_the_re_locking_kick_is_said_at_start_where_it_exceeds_the_tolerance():
+    """lab_low's largest kick when a move stops is R |A_j| pi = 1.87 um: said under a 1.5 um
+    tolerance, not under the default 2 um."""
+    lab = load_lab(REPO / "config" / "lab.yaml")
+
+    def warnings(settings):
+        log = []
+        Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, settings).ensure_table(lab.reference_field, log)
+        return [text for level, text in log if level == "warning" and "kicked" in text]
+
+    assert warnings(Settings(goal_tolerance=1.5e-6)) == [
+        "'low' can be kicked up to 1.87 um (R |A_j| pi) when a move stops, more than goal_tolerance 1.5 um: "
+        "expect corrections, maybe no placement"]
+    assert warnings(Settings()) == []
+
+
+def test_the_automatic_rest_is_half_the_lowest_step_out_where_every_motor_is_still():
+    """tables.rest_frequency: the balanced lab rests at half its lowest step-out frequency; a fleet
+    that moves there (an unbalanced motor, Sigma A != 0) rests at 0 Hz instead."""
+    from tugwar_ros.control.tables import rest_frequency, with_velocity
+
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, Settings())
+    planner.ensure_table(lab.reference_field, [])
+    table = planner.model_table
+    lowest = float(np.nanmin(table.critical_frequencies))
+    rest = rest_frequency(table)
+    assert rest == pytest.approx(0.5 * lowest, abs=table.frequencies[1] - table.frequencies[0])
+    assert planner.rest == rest
+    creeping = table.velocity.copy()
+    creeping[0] += 0.01 * np.abs(table.velocity).max() * np.sign(table.frequencies)  # U(-f) = -U(f) kept
+    assert rest_frequency(with_velocity(table, creeping)) == 0.0
 
 
 def test_narrow_bands_and_missing_bands_are_reported_at_start():
@@ -519,7 +575,16 @@ def test_identification_sweep_visits_each_motors_fastest_frequency_both_ways():
     assert "6 dwells of 1 s" in sweep
     identifying = [stamp for stamp, mode in zip(result.stamps, result.modes) if mode is Mode.IDENTIFYING]
     assert identifying and max(identifying) - min(identifying) == pytest.approx(6.0, abs=0.1)
-    assert any(text.startswith("learned from") and "'low'" in text and "'high'" in text for text in texts)
+    learned = [text for text in texts if text.startswith("learned from")]
+    assert any("'low'" in text for text in learned) and any("'high'" in text for text in learned)
+    # the form docs/lab.md and docs/control.md quote: per motor that changed, its overall scale, its
+    # helices' and its balance, "; " between motors
+    motor = re.compile(r"'(low|mid|high)': step-out frequencies x\d\.\d{3} \(helices (x\d\.\d{2}, )*x\d\.\d{2}\), "
+                       r"Sigma A = [+-]\d\.\d{4} \(design [+-]\d\.\d{4}\)")
+    for text in learned:
+        head, _, motors = text.partition(": ")
+        assert re.fullmatch(r"learned from \d+ segments", head), text
+        assert all(motor.fullmatch(part) for part in motors.split("; ")), text
     assert result.mode is Mode.DONE
 
 
@@ -632,3 +697,31 @@ def test_the_planner_plans_on_the_table_design_table_gives_it():
     assert plans[0].exact and plans[1].exact
     assert plans[1].total_time == pytest.approx(0.5 * plans[0].total_time, rel=1e-6)
     np.testing.assert_allclose(plans[1].times, 0.5 * plans[0].times, rtol=1e-6)
+
+
+def test_a_coupled_table_is_averaged_on_150_frequencies_and_interpolated(monkeypatch):
+    """`model: coupled` (docs/lab.md): Eq (18) averaged once on 150 positive frequencies (plus 0),
+    interpolated onto the table's grid and mirrored (U(-F) = -U(F)); at the averaged frequencies
+    the table is the average itself."""
+    from tugwar_ros.control import tables
+    from tugwar_ros.model import motor_coefficients, velocity_profile
+
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    calls = []
+
+    def counted(coefficients, nondimensional, model="decoupled", **options):
+        calls.append((model, np.size(nondimensional)))
+        return velocity_profile(coefficients, nondimensional, model=model, **options)
+
+    monkeypatch.setattr(tables, "velocity_profile", counted)
+    omega = lab.characteristic_frequency
+    table = tables.velocity_table(lab.motors, omega, lab.length_scale, lab.reference_field,
+                                  max_frequency=15.0, resolution=0.02, model="coupled")
+    assert calls == [("coupled", tables.COUPLED_POINTS + 1)]
+    assert table.frequencies.size == 1501
+    np.testing.assert_array_equal(table.velocity[:, ::-1], -table.velocity)
+    averaged = np.array([4.0, 9.5])  # on the 0.1 Hz grid of the averages
+    direct = lab.length_scale * omega * velocity_profile(
+        motor_coefficients(lab.motors), 2 * math.pi * averaged / omega, model="coupled").velocity
+    columns = np.searchsorted(table.frequencies, averaged - 1e-9)
+    np.testing.assert_allclose(table.velocity[:, columns], direct, rtol=1e-9, atol=1e-15)

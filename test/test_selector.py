@@ -21,7 +21,7 @@ from tugwar_ros.control.tables import choose_frequency, operating_band, rest_fre
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
 from tugwar_ros.nodes.composition import build_lab_nodes  # noqa: E402
-from tugwar_ros.nodes.selector import Selector  # noqa: E402
+from tugwar_ros.nodes.selector import MAX_DISTANCE, Selector  # noqa: E402
 
 from conftest import MOTORS, REPO, spin_until  # noqa: E402
 
@@ -178,7 +178,8 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
 
 
 def test_follows_the_field_amplitude_and_rejects_nan_poses(ros_context, lab):
-    """Omega is linear in B (Eq 15): a stronger field moves every band up; NaN poses are ignored."""
+    """Omega is linear in B (Eq 15): a stronger field moves every band up; NaN poses, poses beyond
+    MAX_DISTANCE and pose arrays of another fleet's length are ignored and counted."""
     from geometry_msgs.msg import Pose, PoseArray
 
     from tugwar_ros.nodes.field_generator import FieldGenerator
@@ -196,6 +197,11 @@ def test_follows_the_field_amplitude_and_rejects_nan_poses(ros_context, lab):
         assert spin_until(executor, lambda: poses.get_subscription_count() > 0, 5.0)
         poses.publish(message)
         assert spin_until(executor, lambda: selector.rejected_poses == 1, 5.0)
+        message.poses[0].position.z = 2 * MAX_DISTANCE
+        poses.publish(message)
+        poses.publish(PoseArray(poses=[Pose() for _ in range(len(lab.names) + 1)]))
+        poses.publish(PoseArray())
+        assert spin_until(executor, lambda: selector.rejected_poses == 4, 5.0)
         assert selector.positions is None
         message.poses[0].position.z = 0.0
         poses.publish(message)
