@@ -96,9 +96,20 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     (["--lab", "/nonexistent/lab.yaml"], ["no such lab file"]),
     (["--calibration", "/nonexistent/fleet.json"], ["--calibration", "no such file"]),
     (["--save-calibration", "/"], ["--save-calibration", "is a directory"]),
+    (["--calibration", "/dev/zero"], ["--calibration /dev/zero: is not a regular file"]),
+    # two options naming one file: the second write would destroy the first (a recording lost)
+    (["--record", "{tmp}/run.mcap", "--json", "{tmp}/run.mcap"], ["--record and --json name the same file"]),
+    (["--record", "{tmp}/run.mcap", "--save-calibration", "{tmp}/./run.mcap"],
+     ["--record and --save-calibration name the same file"]),
+    (["--no-record", "--save-calibration", "{tmp}/out.json", "--json", "{tmp}/out.json"],
+     ["--json and --save-calibration name the same file"]),
+    (["--no-record", "--lab", "{tmp}/lab.yaml", "--plot", "{tmp}/link.png"], ["--plot and --lab name the same file"]),
+    (["--no-record", "--json", str(REPO / "config" / "lab.yaml")], ["--json and --lab name the same file"]),
 ])
-def test_bad_options_are_one_line_errors(domain_id, arguments, words):
-    result = run_lab(domain_id, *arguments, timeout=30)
+def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path):
+    (tmp_path / "lab.yaml").write_text((REPO / "config" / "lab.yaml").read_text())
+    (tmp_path / "link.png").symlink_to(tmp_path / "lab.yaml")
+    result = run_lab(domain_id, *[argument.format(tmp=tmp_path) for argument in arguments], timeout=30)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     lines = result.stderr.strip().splitlines()

@@ -20,8 +20,9 @@ from conftest import spinning, wait_for  # noqa: E402
 PERIOD_NS = 10_000_000  # 100 Hz
 
 
-def write_recording(path, count=60):
-    """/field/frequency at 100 Hz, /swimmers/low/goal (transient local) at 10 Hz; returns {topic: [(t, bytes)]}."""
+def write_recording(path, count=60, gap=0):
+    """/field/frequency at 100 Hz, /swimmers/low/goal (transient local) at 10 Hz, the second half
+    ``gap`` ns later; returns {topic: [(t, bytes)]}."""
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from rclpy.serialization import serialize_message
 
@@ -46,7 +47,7 @@ def write_recording(path, count=60):
         for topic, (type_name, _, every) in plan.items():
             if index % every == 0:
                 data = serialize_message(sample_message(type_name, index))
-                log_time = start + index * PERIOD_NS
+                log_time = start + index * PERIOD_NS + (gap if index >= count // 2 else 0)
                 writer.add_message(channels[topic], log_time, log_time, data, index)
                 written[topic].append((log_time, data))
     writer.close()
@@ -198,6 +199,32 @@ def test_replay_process_stops_cleanly_on_signals(tmp_path, domain_id, how):
             process.wait(timeout=10)
     assert process.returncode == 0, errors
     assert output.startswith("replayed ") and "Traceback" not in errors
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
+def test_a_replay_waiting_out_a_long_gap_stops_on_signals(tmp_path, domain_id, how):
+    """An hour with no message in the recording (or centuries, in a hostile file): the replay waits
+    in slices of MAX_WAIT_SLICE, so a signal ends it at once, with what it replayed said."""
+    import os
+    import signal
+    import subprocess
+
+    path = tmp_path / "gap.mcap"
+    write_recording(path, count=20, gap=3600 * 10**9)
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    process = subprocess.Popen([sys.executable, "-m", "tugwar_ros.nodes.replay", str(path), "--delay", "0"],
+                               env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(3.0)
+        assert process.poll() is None  # in the gap
+        process.send_signal(getattr(signal, how))
+        output, errors = process.communicate(timeout=10)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    assert process.returncode == 0, errors
+    assert output.startswith("replayed 11 messages") and "Traceback" not in errors  # the first half
 
 
 def _decisions(statuses):

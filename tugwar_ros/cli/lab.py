@@ -68,7 +68,8 @@ MAX_DOMAIN_ID = 232  # ROS 2 domain ids: 0..232 (0..101 leave Linux's ephemeral 
 
 
 def check_lab_arguments(args) -> None:
-    """One line for a bad --domain-id, --params-dir, --json or --plot, before anything starts."""
+    """One line for a bad --domain-id, --params-dir, --json, --plot or --calibration, or for two
+    options naming one file, before anything starts."""
     import os
 
     from tugwar_ros.cli.output import check_outputs
@@ -82,14 +83,22 @@ def check_lab_arguments(args) -> None:
     if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
         raise TugwarInputError(f"ROS_DOMAIN_ID = {environment[:20]!r} is invalid; allowed: 0..{MAX_DOMAIN_ID}")
     check_outputs(args)
-    from tugwar_ros.cli.output import check_output
+    from tugwar_ros.cli.output import check_distinct_files, check_output
+    from tugwar_ros.io.lab_file import default_lab_path
 
     check_output(args.save_calibration, "--save-calibration")
+    # a recording, a calibration or the lab file is never lost under another output of the run
+    check_distinct_files([("--record", None if args.no_record else args.record), ("--json", args.json),
+                          ("--plot", args.plot), ("--save-calibration", args.save_calibration)],
+                         inputs=[("--lab", args.lab or default_lab_path()), ("--calibration", args.calibration)],
+                         may_replace={("--save-calibration", "--calibration")})
     if args.calibration is not None:
         from tugwar_ros.io.schema import checked_path, is_file
 
-        if not is_file(checked_path(args.calibration, "--calibration")):
-            raise TugwarInputError(f"--calibration {args.calibration}: no such file; allowed: a calibration file "
+        path = checked_path(args.calibration, "--calibration")
+        if not is_file(path):
+            problem = "is not a regular file" if os.path.exists(path) else "no such file"
+            raise TugwarInputError(f"--calibration {args.calibration}: {problem}; allowed: a calibration file "
                                    "(an earlier run's --save-calibration)")
 
 

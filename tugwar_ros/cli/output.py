@@ -67,11 +67,48 @@ def plot_suffixes() -> set:
 
 
 def check_outputs(args) -> None:
-    """``--out``, ``--json`` and ``--plot`` of a command, checked before it computes anything."""
+    """``--out``, ``--json`` and ``--plot`` of a command, checked before it computes anything: each
+    a writable file path, and no two of them one file."""
     for option in ("out", "json"):
         check_output(getattr(args, option, None), f"--{option}")
     if getattr(args, "plot", None):
         check_output(args.plot, "--plot", plot_suffixes())
+    check_distinct_files([(f"--{option}", getattr(args, option, None)) for option in ("out", "json", "plot")])
+
+
+def file_identity(path) -> tuple:
+    """What makes two paths one file: the device and inode of an existing file (hard links and
+    symbolic links too), else the absolute path with its links resolved."""
+    path = Path(path).expanduser()
+    try:
+        status = path.stat()
+        return ("inode", status.st_dev, status.st_ino)
+    except (OSError, ValueError):
+        pass
+    try:
+        return ("path", str(path.resolve(strict=False)))
+    except (OSError, RuntimeError, ValueError):  # a loop of links, a name the system refuses
+        return ("path", str(path.absolute()))
+
+
+def check_distinct_files(outputs, inputs=(), may_replace=()) -> None:
+    """Refuse, before any work, two options that name one file: an output written over another
+    output, or over an input the run reads.  ``outputs`` and ``inputs`` are (option, path or None)
+    pairs; ``may_replace`` holds (output option, input option) pairs allowed to be one file (a file
+    read at the start and replaced whole at the end)."""
+    named = [(option, path, False) for option, path in outputs if path]
+    named += [(option, path, True) for option, path in inputs if path]
+    seen = {}
+    for option, path, is_input in named:
+        identity = file_identity(path)
+        if identity in seen:
+            other, other_is_input = seen[identity]
+            if not (other_is_input and is_input) and (option, other) not in may_replace \
+                    and (other, option) not in may_replace:
+                raise TugwarInputError(f"{other} and {option} name the same file {path}; allowed: a file of its "
+                                       "own for each output, none of them a file the run reads")
+        else:
+            seen[identity] = (option, is_input)
 
 
 def emit(text: str, path: str | None = None) -> None:

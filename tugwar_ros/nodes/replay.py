@@ -32,6 +32,7 @@ MAX_DELAY = 3600.0  # s to wait for subscribers
 MAX_START_OFFSET = 1e9  # s (31 years) into a recording: in ns it stays an int64
 DEFAULT_DELAY = 5.0  # s: at most this long for the replayed topics to match their subscribers
 SETTLE_SECONDS = 0.2  # after matching: discovery is two-sided, let the subscribers match us back
+MAX_WAIT_SLICE = 0.1  # s: the longest sleep between messages before a stop is looked at again
 
 
 @dataclass
@@ -162,8 +163,8 @@ class ReplayNode(Node):
             if remaining <= 0:
                 return
             step = remaining if period is None else min(remaining, max(state["next_clock"] - now, 0.0))
-            if step > 0.002:
-                time.sleep(step - 0.001)
+            if step > 0.002:  # in slices: a stop (Ctrl-C, SIGTERM) is seen within one, whatever the gap
+                self._stop.wait(min(step - 0.001, MAX_WAIT_SLICE))
             elif step > 0:
                 time.sleep(0)  # the last millisecond: yield, do not oversleep
 
