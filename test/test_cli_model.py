@@ -88,6 +88,8 @@ def test_montecarlo_is_reproducible(capsys):
     (["design", "--frequencies", "5,3", "--velocities", "0,1", "--pitch-angle", "0.7"], "not strictly increasing"),
     (["design", "--frequencies", "3,5", "--velocities", "0,0", "--pitch-angle", "0.7"], "non-physical"),
     (["design", "--frequencies", "3,5", "--velocities", "0,1", "--pitch-angle", "1.7"], "pitch_angle = 1.7"),
+    (["design", "--frequencies", "3,5", "--velocities", "0,1", "--pitch-angle", "0.7", "--name", "x" * 201],
+     "--name: name = 'xxx"),  # a motor file it writes must be one it reads
     (["montecarlo", "fig8", "--count", "0", "--error", "0.05", "--seed", "1", "--range", "1", "2", "2"],
      "count = 0"),
     # each model's cap on velocities one command computes (docs/reliability.md), refused before any is

@@ -98,6 +98,7 @@ def test_bad_top_level_values_are_one_line(tmp_path, change, words):
     [
         ({"name": "alpha", "motor": "fig5"}, ["fleet[1]", "missing key 'position'"]),
         ({"name": "9lives", "motor": "fig5", "position": [0, 0, 0]}, ["name = '9lives'", "topic name"]),
+        ({"name": "a" * 201, "motor": "fig5", "position": [0, 0, 0]}, ["name = 'aaa", "...'", "at most 200 characters"]),
         ({"name": "a", "motor": "nope.yaml", "position": [0, 0, 0]}, ["motor = 'nope.yaml'", "no such file"]),
         ({"name": "a", "motor": "fig5", "position": [0, 0, "x"]}, ["position", "3 finite numbers"]),
         (
@@ -142,6 +143,9 @@ def test_numbers_as_people_write_them_and_duplicate_keys(tmp_path):
     assert lab.length_scale == 1e-6 and lab.reference_field == 5e-3 and lab.fleet[0].goal[2] == 2e-5
     with pytest.raises(TugwarInputError, match="line 2, column 1: duplicate key 'length_scale'"):
         load_lab(write(tmp_path, text.replace("characteristic_frequency", "length_scale"), "twice.yaml"))
+    # an integer where a scale is expected is that number as a float (a ROS double parameter takes no int)
+    lab = load_lab(write(tmp_path, text.replace("reference_field: 5e-3", "reference_field: 1"), "one.yaml"))
+    assert lab.reference_field == 1.0 and isinstance(lab.reference_field, float)
 
 
 def test_axis_overflow_far_positions_and_bombs_are_refused(tmp_path):

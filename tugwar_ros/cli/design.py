@@ -47,8 +47,10 @@ MAX_POINTS = MAX_HELICES
 def run(args) -> int:
     from tugwar_ros.cli.output import check_output
     from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.io.motor_file import check_motor_name
 
     check_output(args.out, "--out")
+    check_motor_name(args.name, "--name")  # the motor file it writes must be one tugwar reads
     if len(args.frequencies) > MAX_POINTS:
         raise TugwarInputError(f"--frequencies: {len(args.frequencies)} transition points; allowed: 1..{MAX_POINTS} "
                                f"(one helix each; the check against the coupled model takes at most {MAX_HELICES})")

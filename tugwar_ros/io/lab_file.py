@@ -36,7 +36,7 @@ import numpy as np
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import config_directory
-from tugwar_ros.io.schema import check_keys, checked_path, integer, is_file, number, read_yaml, vector3
+from tugwar_ros.io.schema import MAX_NAME_LENGTH, check_keys, checked_path, integer, is_file, number, read_yaml, vector3
 from tugwar_ros.model.camera import CAMERA_LIMITS, CameraSpec
 from tugwar_ros.model.motor import Motor
 from tugwar_ros.model.units import WATER_VISCOSITY, PhysicalScales
@@ -129,7 +129,7 @@ def _positive(data: dict, key: str, where: str, *, default=None, allow_zero: boo
             raise TugwarInputError(f"{where}: missing key '{key}'; required: a number > 0")
         return default
     low, high = SCALE_LIMITS.get(key, (0.0, None))
-    return number(data[key], where, key, low, high, low_open=not allow_zero and low == 0.0)
+    return float(number(data[key], where, key, low, high, low_open=not allow_zero and low == 0.0))  # 1 is 1.0
 
 
 def _camera(block, where: str) -> CameraSpec:
@@ -240,9 +240,10 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
             raise TugwarInputError(f"{here}: must be a mapping with keys name, motor, position")
         check_keys(entry, here, FLEET_KEYS, required=("name", "motor", "position"))
         name = entry["name"]
-        if not isinstance(name, str) or not NAME_PATTERN.match(name):
-            raise TugwarInputError(f"{here}: name = {name!r} is invalid; allowed: a letter followed by letters, "
-                                   "digits or '_' (it becomes a topic name)")
+        if not isinstance(name, str) or not NAME_PATTERN.match(name) or len(name) > MAX_NAME_LENGTH:
+            shown = repr(name if not isinstance(name, str) or len(name) <= 60 else name[:57] + "...")
+            raise TugwarInputError(f"{here}: name = {shown} is invalid; allowed: a letter followed by letters, "
+                                   f"digits or '_', at most {MAX_NAME_LENGTH} characters (it becomes a topic name)")
         if name in seen:
             raise TugwarInputError(f"{here}: name = {name!r} is used twice; allowed: distinct names")
         seen.add(name)

@@ -21,13 +21,20 @@ from pathlib import Path
 import yaml
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.schema import check_keys, number, read_yaml
+from tugwar_ros.io.schema import MAX_NAME_LENGTH, check_keys, number, read_yaml
 from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO, HELIX_FIELDS, REQUIRED_HELIX_FIELDS, Helix, Motor
 
 MOTOR_KEYS = ("name", "drag_ratio", "helices", "description")
 
 
 MAX_HELICES = 64  # a multi-helical motor has a handful; the model's cost grows with the count
+
+
+def check_motor_name(name, source: str) -> None:
+    """A motor's name: a non-empty string of at most MAX_NAME_LENGTH characters, or one line."""
+    if not isinstance(name, str) or not name.strip() or len(name) > MAX_NAME_LENGTH:
+        raise TugwarInputError(f"{source}: name = {str(name)[:60]!r} is invalid; allowed: a non-empty string of "
+                               f"at most {MAX_NAME_LENGTH} characters")
 
 
 def motor_from_mapping(data, source: str = "motor") -> Motor:
@@ -37,9 +44,7 @@ def motor_from_mapping(data, source: str = "motor") -> Motor:
         raise TugwarInputError(f"{source}: the motor must be a mapping with keys name, helices; got {kind}")
     check_keys(data, source, MOTOR_KEYS, required=("name", "helices"))
     name = data["name"]
-    if not isinstance(name, str) or not name.strip() or len(name) > 200:
-        raise TugwarInputError(f"{source}: name = {str(name)[:60]!r} is invalid; allowed: a non-empty string of "
-                               "at most 200 characters")
+    check_motor_name(name, source)
     where = f"{source}: motor '{name}'"
     helices_data = data["helices"]
     if not isinstance(helices_data, list) or not helices_data:

@@ -30,6 +30,7 @@ MAX_YAML_BYTES = 1 << 20  # 1 MiB: a lab, motor or params file is a few kB
 MAX_PATH_BYTES = 4096     # a path in all (Linux's PATH_MAX)
 MAX_DEPTH = 64            # nesting levels of mappings and lists
 MAX_NODES = 200_000       # scalars, lists and mappings in one document
+MAX_NAME_LENGTH = 200     # characters of a motor's or a fleet member's name (topics take 247 in all)
 
 # YAML 1.2 (and rcl's parameter parser) floats: 1e-6, 1.0e300, .5, -.inf, .nan
 _YAML12_FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)
