@@ -77,6 +77,24 @@ def test_a_params_file_value_no_ros_type_holds_is_one_line(tmp_path):
             parameters_from_file(path, "field_generator")
 
 
+def test_a_misspelt_parameter_in_a_params_dir_file_is_one_line(tmp_path):
+    """`tugwar lab --params-dir`: a name the node does not declare in its own section is refused with
+    the nearest declared one (ROS would ignore it and run on the default); `/**` names are not checked."""
+    from tugwar_ros.nodes import selector
+    from tugwar_ros.nodes.composition import node_parameters
+
+    path = tmp_path / "selector_params.yaml"
+    path.write_text("selector:\n  ros__parameters:\n    goal_tolerence: 1.0e-5\n")
+    with pytest.raises(TugwarInputError, match=r"selector_params.yaml: selector: unknown parameter 'goal_tolerence' "
+                                               r"\(did you mean 'goal_tolerance'\?\); allowed: the node's parameters, "):
+        node_parameters("selector", tmp_path, {}, selector.SPECS)
+    path.write_text("/**:\n  ros__parameters:\n    time_scale: 2.0\n"
+                    "selector:\n  ros__parameters:\n    goal_tolerance: 1.0e-5\n    use_sim_time: true\n")
+    loaded = {parameter.name: parameter.value for parameter in node_parameters("selector", tmp_path, {},
+                                                                                 selector.SPECS)}
+    assert loaded == {"time_scale": 2.0, "goal_tolerance": 1.0e-5, "use_sim_time": True}
+
+
 def test_empty_frame_id_override_at_start_is_one_line(ros_context):
     with pytest.raises(TugwarInputError, match="field_generator: parameter frame_id = '' is empty"):
         FieldGenerator(context=ros_context, parameter_overrides=[Parameter("frame_id", value="")])

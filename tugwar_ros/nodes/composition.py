@@ -94,11 +94,14 @@ def make_observer(context, recording: Recording, names: list[str]):
     return node
 
 
-def node_parameters(node_name: str, params_dir: Path, extra: dict) -> list:
+def node_parameters(node_name: str, params_dir: Path, extra: dict, specs=None) -> list:
+    """The node's parameters from ``params_dir/<node>_params.yaml`` (names it does not declare, in
+    ``specs``, refused), then ``extra`` over them."""
     from tugwar_ros.nodes.parameters import overrides, parameters_from_file
 
     path = params_dir / f"{node_name}_params.yaml"
-    loaded = parameters_from_file(path, node_name) if path.is_file() else []
+    declared = None if specs is None else [spec.name for spec in specs]
+    loaded = parameters_from_file(path, node_name, declared) if path.is_file() else []
     extra_names = set(extra)
     return [p for p in loaded if p.name not in extra_names] + overrides(extra)
 
@@ -111,6 +114,7 @@ def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path 
     three (the hook for a recorder: ``sim_parameters`` is ``{"use_sim_time": True}``).
     """
     from tugwar_ros.io.paths import config_directory
+    from tugwar_ros.nodes import field_generator, selector, swimmer_simulator
     from tugwar_ros.nodes.field_generator import FieldGenerator
     from tugwar_ros.nodes.selector import Selector
     from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
@@ -119,14 +123,18 @@ def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path 
     sim = {"use_sim_time": True}
     axis = [float(v) for v in lab.rotation_axis]
     lab_file = str(lab.path)
+    # every params file read and checked before any node starts: a bad one is one line, no node's log
+    field = node_parameters("field_generator", params_dir,
+                            {**sim, "rotation_axis": axis, "amplitude": lab.reference_field}, field_generator.SPECS)
+    simulator = node_parameters("swimmer_simulator", params_dir,
+                                {**sim, "time_scale": float(time_scale), "lab_file": lab_file,
+                                 "clock_rate": lab_clock_rate(time_scale)}, swimmer_simulator.SPECS)
+    control = node_parameters("selector", params_dir, {**sim, "lab_file": lab_file, **(selector_overrides or {})},
+                              selector.SPECS)
     return [
-        FieldGenerator(context=context, parameter_overrides=node_parameters(
-            "field_generator", params_dir, {**sim, "rotation_axis": axis, "amplitude": lab.reference_field})),
-        SwimmerSimulator(lab=lab, context=context, parameter_overrides=node_parameters(
-            "swimmer_simulator", params_dir, {**sim, "time_scale": float(time_scale), "lab_file": lab_file,
-                                              "clock_rate": lab_clock_rate(time_scale)})),
-        Selector(lab=lab, context=context, parameter_overrides=node_parameters(
-            "selector", params_dir, {**sim, "lab_file": lab_file, **(selector_overrides or {})})),
+        FieldGenerator(context=context, parameter_overrides=field),
+        SwimmerSimulator(lab=lab, context=context, parameter_overrides=simulator),
+        Selector(lab=lab, context=context, parameter_overrides=control),
     ] + [factory(context, dict(sim)) for factory in extra_nodes]
 
 

@@ -157,10 +157,17 @@ def validator(specs: Sequence[Spec], check: Callable[[dict], str | None] | None 
     return callback
 
 
-def parameters_from_file(path, node_name: str) -> list:
+ROS_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})  # every rclpy node's own
+
+
+def parameters_from_file(path, node_name: str, declared: Iterable[str] | None = None) -> list:
     """rclpy Parameters for ``node_name`` from a ROS params file (``node:`` or ``/**:`` sections).
 
     This is how the in-process ``tugwar lab`` uses the same params files as ``--params-file``.
+    With ``declared`` (the node's parameter names), a name in the node's own section that the node
+    does not declare is one line, with the nearest declared name: ROS would ignore a misspelt
+    ``goal_tolerence`` and run on the default.  Names under ``/**`` are meant for many nodes and are
+    not checked.
     """
     from tugwar_ros.io.motor_file import read_yaml
 
@@ -174,7 +181,19 @@ def parameters_from_file(path, node_name: str) -> list:
             continue
         if not isinstance(section, dict) or not isinstance(section.get("ros__parameters", {}), dict):
             raise TugwarInputError(f"{path}: section '{key}' must hold a 'ros__parameters' mapping")
-        merged.update(section.get("ros__parameters", {}))
+        values = section.get("ros__parameters", {})
+        if declared is not None and key != "/**":
+            known = set(declared) | ROS_PARAMETERS
+            unknown = sorted(str(name) for name in values if str(name) not in known and not str(name).startswith(
+                "qos_overrides."))
+            if unknown:
+                import difflib
+
+                near = difflib.get_close_matches(unknown[0], sorted(known), n=1)
+                hint = f" (did you mean '{near[0]}'?)" if near else ""
+                raise TugwarInputError(f"{path}: {node_name}: unknown parameter '{unknown[0][:80]}'{hint}; allowed: "
+                                       f"the node's parameters, {', '.join(sorted(declared))}")
+        merged.update(values)
     return overrides(merged, f"{path}: {node_name}")
 
 
