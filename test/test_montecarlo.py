@@ -172,3 +172,33 @@ def test_unconverged_averages_are_carried_and_warned_about(capsys):
     err = capsys.readouterr().err
     assert code == 0
     assert "tugwar montecarlo: warning: 2 averages did not converge (f = 13.48)" in err
+
+
+def test_a_large_ensemble_is_drawn_as_its_first_curves_and_the_envelope_of_all(tmp_path, monkeypatch):
+    """`montecarlo --plot` with 100,000 realizations drew 100,000 lines (minutes, 1.6 GB): now at
+    most MAX_DRAWN_REALIZATIONS curves, in one collection, and the envelope of the whole ensemble."""
+    import matplotlib.pyplot as plt
+    from matplotlib.collections import LineCollection
+
+    from tugwar_ros import plotting
+
+    figures = []
+    monkeypatch.setattr(plotting, "save", lambda figure, path: figures.append(figure) or path)
+    frequencies = np.linspace(0.0, 10.0, 40)
+    velocities = np.random.default_rng(7).normal(size=(5000, 40))
+    for count in (5000, 20):
+        plotting.plot_ensemble(tmp_path / "ensemble.png", frequencies, velocities[:count], velocities.mean(axis=0))
+    try:
+        for figure, count in zip(figures, (5000, 20)):
+            axes = figure.axes[0]
+            (curves,) = [item for item in axes.collections if isinstance(item, LineCollection)]
+            labels = axes.get_legend_handles_labels()[1]
+            assert len(curves.get_paths()) == min(count, plotting.MAX_DRAWN_REALIZATIONS)
+            if count > plotting.MAX_DRAWN_REALIZATIONS:
+                assert "1000 of 5000 realizations" in labels and "envelope of all" in labels
+            else:
+                assert "20 realizations" in labels and "envelope of all" not in labels
+        np.testing.assert_array_equal(curves.get_paths()[3].vertices[:, 1], velocities[3])
+    finally:
+        for figure in figures:
+            plt.close(figure)

@@ -77,10 +77,25 @@ def plot_profiles(path, frequencies, curves: Mapping[str, np.ndarray], *, title:
     return save(figure, path)
 
 
+MAX_DRAWN_REALIZATIONS = 1000  # curves drawn one by one; a larger ensemble is drawn as its envelope too
+
+
 def plot_ensemble(path, frequencies, velocities: np.ndarray, nominal: np.ndarray, *, title: str = "") -> Path:
-    """Every realization (thin grey), their mean and the design (Fig. 8 style)."""
+    """Every realization (thin grey; at most MAX_DRAWN_REALIZATIONS of them, the rest within the
+    shaded envelope of all), their mean and the design (Fig. 8 style)."""
+    from matplotlib.collections import LineCollection
+
     figure, axes = new_axes(title)
-    axes.plot(frequencies, velocities.T, color="0.55", linewidth=0.4, alpha=0.5)
+    count = velocities.shape[0]
+    drawn = velocities[:MAX_DRAWN_REALIZATIONS]
+    curves = np.stack([np.broadcast_to(frequencies, drawn.shape), drawn], axis=-1)  # (K, F, 2)
+    axes.add_collection(LineCollection(curves, colors="0.55", linewidths=0.4, alpha=0.5,
+                                       label=f"{len(drawn)} of {count} realizations" if count > len(drawn)
+                                       else f"{count} realizations"))
+    if count > len(drawn):
+        axes.fill_between(frequencies, velocities.min(axis=0), velocities.max(axis=0), color="0.85", zorder=0,
+                          label="envelope of all")
+    axes.autoscale_view()
     axes.plot(frequencies, velocities.mean(axis=0), color="tab:blue", linewidth=1.8, label="ensemble mean")
     axes.plot(frequencies, nominal, color="tab:red", linestyle="--", linewidth=1.4, label="design")
     axes.legend(fontsize="small")
