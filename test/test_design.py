@@ -113,11 +113,12 @@ def test_design_writes_its_file_only_after_the_check(capsys, tmp_path, monkeypat
 
 
 @pytest.mark.parametrize("frequencies, message", [
-    ((1e-300, 2e-300), "f_1 = 1e-300 and f_2 = 2e-300 are too small or too close together"),
-    ((1e-200, 1.0000001e-200), "are too small or too close together"),
-    ((1e-160, 2e-160), "too small or too close together"),
+    ((1e-300, 2e-300), "f_1 = 1e-300 and f_2 = 2e-300 are too small, too large or too close together"),
+    ((1e-200, 1.0000001e-200), "are too small, too large or too close together"),
+    ((1e-160, 2e-160), "too small or too close together for the velocities"),  # the helices overflow
+    ((5.0, 1e300), "f_1 = 5 and f_2 = 1e\\+300 are too small, too large .* = inf in doubles"),  # it overflowed
 ])
-def test_tiny_or_crowded_frequencies_are_one_line_without_a_warning(frequencies, message):
+def test_tiny_huge_or_crowded_frequencies_are_one_line_without_a_warning(frequencies, message):
     import warnings
 
     with warnings.catch_warnings():
@@ -129,4 +130,4 @@ def test_tiny_or_crowded_frequencies_are_one_line_without_a_warning(frequencies,
 
 def test_tiny_frequencies_cli_prints_one_line(capsys):
     code, out, err = run_design(capsys, "--frequencies", "1e-300,2e-300", "--velocities", "0,1", "--pitch-angle", "0.7")
-    assert code == 2 and out == "" and err.count("\n") == 1 and "too small or too close" in err
+    assert code == 2 and out == "" and err.count("\n") == 1 and "too small, too large or too close" in err

@@ -223,6 +223,28 @@ def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, cap
     assert [motor["reached"] for motor in data["motors"]] == [True, False, True]
 
 
+def test_no_poses_from_a_camera_too_slow_for_the_run_blames_the_camera(capsys):
+    """A camera frame_rate of 1e-6 Hz (allowed) gives no frame in a run: the one line says so, and
+    does not send the user to look for a DDS problem."""
+    import dataclasses
+    from argparse import Namespace
+
+    from tugwar_ros.cli.lab import report
+    from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.model.camera import CameraSpec
+    from tugwar_ros.nodes.composition import Recording
+
+    lab = load_lab(REPO / "config" / "lab.yaml")
+    slow = dataclasses.replace(lab, camera=CameraSpec(frame_rate=1e-6, position_noise=0.0, latency=0.05))
+    arguments = Namespace(timeout=3.0, json=None, plot=None)
+    with pytest.raises(TugwarInputError, match=r"no poses were received in 28.9 s of sim time: the lab's camera takes "
+                                               r"a frame every 1e\+06 s \(frame_rate 1e-06 Hz\)"):
+        report(arguments, slow, Recording(), tolerance=2e-6, wall=3.0, sim_time=28.9)
+    with pytest.raises(TugwarInputError, match="no poses were received; is DDS working on this machine"):
+        report(arguments, lab, Recording(), tolerance=2e-6, wall=3.0, sim_time=28.9)
+
+
 def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path):
     """Another process publishing swimmers/poses with the wrong number of poses: the lab runs on."""
     import time

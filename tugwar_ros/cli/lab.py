@@ -221,7 +221,14 @@ def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_t
     """The table, the verdict, the JSON and the plot; 0 only if done and every motor within tolerance."""
     names = lab.names
     if not recording.positions:
-        raise TugwarInputError("tugwar lab: no poses were received; is DDS working on this machine?")
+        camera = lab.camera
+        if camera is not None and 1.0 / camera.frame_rate + camera.latency > sim_time:
+            raise TugwarInputError(
+                f"no poses were received in {sim_time:.3g} s of sim time: the lab's camera takes a frame every "
+                f"{1.0 / camera.frame_rate:.3g} s (frame_rate {camera.frame_rate:g} Hz), each delivered "
+                f"{camera.latency:g} s after it is taken; allowed: a camera whose frames come within the run "
+                "(a higher frame_rate, or a longer --timeout)")
+        raise TugwarInputError("no poses were received; is DDS working on this machine?")
     truth = recording.has_truth
     times = np.asarray(recording.true_time if truth else recording.time)
     positions = np.asarray(recording.true_positions if truth else recording.positions)

@@ -66,14 +66,15 @@ class Prescription:
 def propulsion_for(frequencies, velocities) -> np.ndarray:
     """script-A_j (in stepping-out order) that put Eq (32) through the prescribed points (Eqs 39, 40)."""
     f, u = np.asarray(frequencies, float), np.asarray(velocities, float)
-    squares = f**2
-    gaps = np.diff(squares)  # f_l^2 - f_{l-1}^2: Eq (39) divides by its root
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below, in one line
+        squares = f**2
+        gaps = np.diff(squares)  # f_l^2 - f_{l-1}^2: Eq (39) divides by its root
     if not np.all(np.isfinite(gaps) & (gaps > 0)):
         k = int(np.argmax(~(np.isfinite(gaps) & (gaps > 0)))) + 2  # the paper's l
         raise TugwarInputError(
-            f"design: f_{k - 1} = {f[k - 2]:g} and f_{k} = {f[k - 1]:g} are too small or too close together: "
-            f"f_{k}^2 - f_{k - 1}^2 = {gaps[k - 2]:g} in doubles, and Eq (39) divides by its root; allowed: "
-            "transition frequencies whose squares differ (f above ~1e-150)")
+            f"design: f_{k - 1} = {f[k - 2]:g} and f_{k} = {f[k - 1]:g} are too small, too large or too close "
+            f"together: f_{k}^2 - f_{k - 1}^2 = {gaps[k - 2]:g} in doubles, and Eq (39) divides by its root; "
+            "allowed: transition frequencies whose squares differ (f within ~1e-150 .. 1e150)")
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         total = u[0] / f[0]  # Eq (33): U_1 = f_1 sum_j A_j
         propulsion = np.zeros(f.size)
