@@ -457,3 +457,21 @@ def test_the_selectors_last_word_and_its_decisions_latency(tmp_path, capsys):
     # a recording without the selector says so
     write_lab_run(tmp_path / "plain.mcap", seconds=1.0)
     assert build_report(tmp_path / "plain.mcap", tmp_path / "plain")["selector"] is None
+
+
+def test_a_fleet_too_large_to_label_gets_a_note_instead_of_a_legend():
+    """Thousands of motors drew a legend of thousands of entries (and a warning): beyond
+    MAX_LEGEND_ENTRIES lines the plot says how many there are instead."""
+    from tugwar_ros.plotting import MAX_LEGEND_ENTRIES, legend, plt
+
+    for count in (3, MAX_LEGEND_ENTRIES + 1):
+        figure, axes = plt.subplots()
+        try:
+            for row in range(count):
+                axes.plot([0, 1], [row, row], label=f"m{row}")
+            legend(axes, count)
+            assert (axes.get_legend() is not None) == (count <= MAX_LEGEND_ENTRIES)
+            notes = [text.get_text() for text in axes.texts]
+            assert notes == ([] if count <= MAX_LEGEND_ENTRIES else [f"{count} motors: too many to label"])
+        finally:
+            plt.close(figure)

@@ -42,6 +42,18 @@ def new_grid(rows: int, columns: int, *, width: float, height: float, title: str
     return figure, axes
 
 
+MAX_LEGEND_ENTRIES = 24  # beyond this a legend hides the plot (and matplotlib's "best" place costs seconds)
+
+
+def legend(axes, entries: int, what: str = "motors", **options) -> None:
+    """A legend of ``entries`` labelled lines, or where there are too many, a note of how many."""
+    if entries <= MAX_LEGEND_ENTRIES:
+        axes.legend(**options)
+    else:
+        axes.text(0.01, 0.99, f"{entries} {what}: too many to label", transform=axes.transAxes, va="top",
+                  fontsize="small")
+
+
 def save(figure, path: Path | str) -> Path:
     """Write the figure (type from the suffix); a path that cannot be written is one line."""
     from tugwar_ros.errors import TugwarInputError

@@ -388,7 +388,7 @@ def _decimate(times, values):
 
 def plot_report(experiment: Experiment, out: Path) -> list[Path]:
     """trajectories.png and frequency.png (only those with data)."""
-    from tugwar_ros.plotting import plt, save
+    from tugwar_ros.plotting import legend, plt, save
 
     written = []
     colors = {name: f"C{index}" for index, name in enumerate(sorted(experiment.motors))}
@@ -405,7 +405,7 @@ def plot_report(experiment: Experiment, out: Path) -> list[Path]:
         axes.set_xlabel("time (s)")
         axes.set_ylabel(f"position {'xyz'[axis]} (µm); dashed: goal")
         axes.set_title(f"motor trajectories ({experiment.source})" if experiment.source else "motor trajectories")
-        axes.legend(loc="best")
+        legend(axes, len(experiment.motors), loc="best")
         axes.grid(True, alpha=0.3)
         figure.tight_layout()
         written.append(save(figure, out / "trajectories.png"))
@@ -420,7 +420,7 @@ def plot_report(experiment: Experiment, out: Path) -> list[Path]:
         axes.set_xlabel("time (s)")
         axes.set_ylabel("frequency (Hz, signed)")
         axes.set_title("field frequency; shaded: each motor's operating band")
-        axes.legend(loc="best")
+        legend(axes, len(experiment.bands) + 1, "bands and the field frequency", loc="best")
         axes.grid(True, alpha=0.3)
         figure.tight_layout()
         written.append(save(figure, out / "frequency.png"))

@@ -278,7 +278,7 @@ def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_t
 
 def plot_lab(path, times, axial, goal, names, recording: Recording) -> None:
     """Positions along the axis and the field frequency against sim time."""
-    from tugwar_ros.plotting import plt, save
+    from tugwar_ros.plotting import legend, plt, save
 
     figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.6), constrained_layout=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
@@ -287,7 +287,7 @@ def plot_lab(path, times, axial, goal, names, recording: Recording) -> None:
         top.plot(times, axial[:, row] * 1e6, color=color, label=name)
         top.axhline(goal[row] * 1e6, color=color, linestyle=":", linewidth=1.0)
     top.set_ylabel("position along the axis (um)")
-    top.legend(fontsize="small")
+    legend(top, len(names), fontsize="small")
     top.set_title("tugwar lab: selective control in closed loop")
     bottom.plot(recording.frequency_time, recording.frequency, color="0.2", linewidth=1.0)
     bottom.axhline(0.0, color="0.6", linewidth=0.8)
