@@ -177,27 +177,34 @@ def test_cli_replay_and_unknown_topic(tmp_path, capsys, domain_id, monkeypatch):
     assert "/nope not in" in error and "\n" not in error
 
 
-@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
-def test_replay_process_stops_cleanly_on_signals(tmp_path, domain_id, how):
+def signalled_replay(path, domain_id, how, *options, wait=2.0):
+    """A replay process on ``path``, sent signal ``how`` after ``wait`` s (still running then): its
+    exit status, stdout and stderr."""
     import os
     import signal
     import subprocess
 
-    path = tmp_path / "run.mcap"
-    write_recording(path, count=50)
     environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    process = subprocess.Popen([sys.executable, "-m", "tugwar_ros.nodes.replay", str(path), "--loop", "--delay", "0"],
+    process = subprocess.Popen([sys.executable, "-m", "tugwar_ros.nodes.replay", str(path), "--delay", "0", *options],
                                env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(2.0)
-        assert process.poll() is None  # looping
+        time.sleep(wait)
+        assert process.poll() is None  # still replaying
         process.send_signal(getattr(signal, how))
         output, errors = process.communicate(timeout=20)
     finally:
         if process.poll() is None:
             process.kill()
             process.wait(timeout=10)
-    assert process.returncode == 0, errors
+    return process.returncode, output, errors
+
+
+@pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
+def test_replay_process_stops_cleanly_on_signals(tmp_path, domain_id, how):
+    path = tmp_path / "run.mcap"
+    write_recording(path, count=50)
+    status, output, errors = signalled_replay(path, domain_id, how, "--loop")
+    assert status == 0, errors
     assert output.startswith("replayed ") and "Traceback" not in errors
 
 
@@ -205,25 +212,10 @@ def test_replay_process_stops_cleanly_on_signals(tmp_path, domain_id, how):
 def test_a_replay_waiting_out_a_long_gap_stops_on_signals(tmp_path, domain_id, how):
     """An hour with no message in the recording (or centuries, in a hostile file): the replay waits
     in slices of MAX_WAIT_SLICE, so a signal ends it at once, with what it replayed said."""
-    import os
-    import signal
-    import subprocess
-
     path = tmp_path / "gap.mcap"
     write_recording(path, count=20, gap=3600 * 10**9)
-    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    process = subprocess.Popen([sys.executable, "-m", "tugwar_ros.nodes.replay", str(path), "--delay", "0"],
-                               env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        time.sleep(3.0)
-        assert process.poll() is None  # in the gap
-        process.send_signal(getattr(signal, how))
-        output, errors = process.communicate(timeout=10)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.wait(timeout=10)
-    assert process.returncode == 0, errors
+    status, output, errors = signalled_replay(path, domain_id, how, wait=3.0)
+    assert status == 0, errors
     assert output.startswith("replayed 11 messages") and "Traceback" not in errors  # the first half
 
 

@@ -111,8 +111,10 @@ def test_displacement_over_constant_frequency_matches_the_model_mean_velocity(tm
 def test_topics_clock_markers_and_reset(tmp_path, running):
     lab = make_lab(tmp_path, ["fig5", "fig6"])
     executor, generator, simulator, watcher = running(lab, 7.0, publish_markers=True, marker_rate=5.0)
+    # until the field turns the helices (on a loaded machine the first field states can come late)
     assert spin_until(executor, lambda: len(watcher.markers) >= 2 and len(watcher.poses) > 10
-                      and all(watcher.helices.get(n) for n in lab.names), 20.0)
+                      and all(watcher.helices.get(n) for n in lab.names)
+                      and any(v != 0 for v in watcher.helices["m1"][-1].velocity), 20.0)
     assert watcher.clock and watcher.clock[-1].clock.sec + 1e-9 * watcher.clock[-1].clock.nanosec > 1.0
     last = watcher.poses[-1]
     assert last.header.frame_id == "lab" and len(last.poses) == 2
@@ -125,21 +127,28 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     markers = watcher.markers[-1].markers
     assert len(markers) == 5  # 2 + 3 helices, each a line strip
     assert all(m.type == m.LINE_STRIP and len(m.points) > 8 for m in markers)
-    # turning: the line strips' orientations differ between two publishes; moving: with the motor
-    earlier = watcher.markers[-2].markers
-    assert any(abs(a.pose.orientation.z - b.pose.orientation.z) > 1e-3 for a, b in zip(earlier, markers))
+    # turning: the line strips' orientations change from publish to publish (over all of them: on a
+    # loaded machine two in a row can come from one integrated state)
+    assert spin_until(executor, lambda: len({stamp(array.markers[0]) for array in watcher.markers}) >= 3, 20.0)
+    orientations = np.array([[m.pose.orientation.z for m in array.markers] for array in watcher.markers])
+    assert np.ptp(orientations, axis=0).max() > 1e-3
     assert all(abs(m.pose.orientation.x ** 2 + m.pose.orientation.y ** 2 + m.pose.orientation.z ** 2
                    + m.pose.orientation.w ** 2 - 1.0) < 1e-9 for m in markers)
     assert [m.ns for m in markers] == ["m0", "m0", "m1", "m1", "m1"]
     assert simulator.camera is None and "/swimmers/true_poses" not in dict(watcher.node.get_topic_names_and_types())
     assert np.abs(simulator.fleet.displacement()).max() > 1e-6
-    # reset service: every motor back at its start
+    # reset service: every motor back at its start (Fleet.reset, tested alone below).  The field keeps
+    # turning, so they swim on at once: by the check, as far as the state time integrated since the
+    # reset (recorded; how much that is depends on the machine's load) lets them, plus a slip's wobble
     client = watcher.node.create_client(Empty, "reset")
     assert client.wait_for_service(timeout_sec=5.0)
     future = client.call_async(Empty.Request())
     assert spin_until(executor, future.done, 5.0)
-    # the field keeps turning, so it moves again at once; right after the reset it is near the start
-    assert np.abs(simulator.fleet.displacement()).max() < 0.5e-6
+    assert simulator.resets == 1 and simulator.last_reset_s is not None
+    since = simulator.state_time - simulator.last_reset_s
+    speed = LENGTH * OMEGA * np.abs(velocity_profile(motor_coefficients(lab.motors),
+                                                     [2 * math.pi * 7.0 / OMEGA]).velocity[:, 0])
+    assert np.all(np.abs(simulator.fleet.displacement()) <= 1.05 * speed * since + 1.5e-6)
 
 
 def test_a_frame_id_set_at_run_time_is_the_frame_of_every_message_after_it(tmp_path, running):
@@ -519,3 +528,29 @@ def test_fleet_state_stays_finite_when_an_absurd_lab_overflows():
     fleet.advance(np.linspace(0.0, 1.0, 21), np.full(21, FIELD), 0.004)
     assert np.all(np.isfinite(fleet.positions())) and np.all(np.isfinite(fleet.angle))
     assert fleet.held_motor_steps == 10
+
+
+def test_a_reset_aligns_every_helix_with_the_field_so_no_motor_snaps_away():
+    """Fleet.reset(psi): the motors at their starts with every moment along the field.  In a static
+    field at psi = 2 rad the fleet then stays put; reset with the angles at 0 instead, the helices
+    snap to the field and carry their motors by R sum_j A_j x the snap (what the reset service did;
+    the paper's Fig. 5 and 6 motors are not balanced, Sigma A != 0)."""
+    from tugwar_ros.io.lab_file import lab_from_mapping
+
+    lab = lab_from_mapping({"length_scale": LENGTH, "characteristic_frequency": OMEGA, "reference_field": FIELD,
+                            "fleet": [{"name": name, "motor": str(MOTORS / f"{name}.yaml"), "position": [0, 0, 0]}
+                                      for name in ("fig5", "fig6")]}, "reset")
+    nodes = 501  # 1 s of 4 ms steps
+    static = (np.full(nodes, 2.0), np.full(nodes, FIELD))
+    moved = {}
+    for phase in (2.0, 0.0):
+        fleet = lab_fleet(lab)
+        fleet.advance(2 * math.pi * 3.0 * 0.002 * np.arange(nodes), np.full(nodes, FIELD), 0.004)  # it swam
+        assert np.abs(fleet.displacement()).max() > 1e-9
+        fleet.reset(phase)
+        assert np.array_equal(fleet.positions(), fleet.start) and np.all(fleet.angle == phase)
+        fleet.advance(*static, 0.004)
+        moved[phase] = np.abs(fleet.displacement()).max()
+    sigma_a = np.abs(motor_coefficients(lab.motors).propulsion.sum(axis=1)).max()
+    assert moved[2.0] == 0.0  # already along the field: no torque, no motion
+    assert moved[0.0] == pytest.approx(LENGTH * sigma_a * 2.0, rel=0.05)  # the whole 2 rad snap, R Sigma A x 2

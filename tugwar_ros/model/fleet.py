@@ -203,18 +203,22 @@ class Fleet:
     def count(self) -> int:
         return self.mask.shape[0]
 
-    def reset(self) -> None:
+    def reset(self, field_phase: float = 0.0) -> None:
+        """Every motor at its start, each helix's moment along the field (Theta_i = ``field_phase``,
+        psi's value now, rad): a helix set elsewhere would first snap to the field, up to pi, and
+        carry its motor by up to R |A_j| pi."""
         self.rejected_field_nodes = 0  # field nodes integrated as no field: impossible phase or amplitude
         self.held_motor_steps = 0  # motor-steps whose state would have become non-finite, kept instead
         self.rng = np.random.default_rng(self.seed + 1)
-        self.angle = np.zeros(self.mask.shape)  # Theta_i, rad
+        self.angle = np.full(self.mask.shape, float(field_phase))  # Theta_i, rad
+        self.angle_origin = self.angle.copy()  # Theta_i where z = 0 (the start positions)
         self.rate = np.zeros(self.mask.shape)  # dTheta_i/dt of the last step, rad/s
         self.noise_angle = np.zeros(self.mask.shape)  # Brownian part of Theta
         self.noise_displacement = np.zeros(self.count)  # Brownian part of z, m
 
     def displacement(self) -> np.ndarray:
-        """z along the axis from the start, m: R sum_j A_j (Theta_j - Brownian part) + Brownian z."""
-        deterministic = np.einsum("mn,mn->m", self.propulsion, self.angle - self.noise_angle)
+        """z along the axis from the start, m: R sum_j A_j (Theta_j - its start - Brownian part) + Brownian z."""
+        deterministic = np.einsum("mn,mn->m", self.propulsion, self.angle - self.angle_origin - self.noise_angle)
         return self.length_scale * deterministic + self.noise_displacement
 
     def positions(self) -> np.ndarray:

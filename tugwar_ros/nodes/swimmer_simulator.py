@@ -108,6 +108,7 @@ class SwimmerSimulator(Node):
         else:
             self.origin_ns = self.get_clock().now().nanoseconds
         self.now = 0.0  # s since origin: the clock (sim time, or ROS time minus origin)
+        self.resets, self.last_reset_s = 0, None  # calls of the reset service; state time of the last
         self.state_time = 0.0  # s since origin: the time the fleet state is at
         self.last_wall = None
         self.last_publish = -math.inf
@@ -203,8 +204,11 @@ class SwimmerSimulator(Node):
                                   throttle_duration_sec=2.0)
 
     def on_reset(self, request, response):
-        self.fleet.reset()
-        self.get_logger().info("reset: every motor back at its start, helix angles 0")
+        phase, _ = self.field.evaluate(np.array([self.state_time]))  # psi where the fleet is integrated to
+        self.fleet.reset(float(phase[0]))
+        self.resets += 1
+        self.last_reset_s = self.state_time
+        self.get_logger().info("reset: every motor back at its start, each helix's moment along the field")
         return response
 
     # the loop -----------------------------------------------------------------------------
@@ -339,6 +343,8 @@ class SwimmerSimulator(Node):
             values[f"rejected_{reason}"] = str(self.rejected_by_reason.get(reason, 0))
         values["rejected_field_nodes"] = str(self.fleet.rejected_field_nodes)
         values["held_motor_steps"] = str(self.fleet.held_motor_steps)
+        values["resets"] = str(self.resets)  # the reset service's calls, the last at last_reset_s of state time
+        values["last_reset_s"] = "" if self.last_reset_s is None else f"{self.last_reset_s:.9g}"
         if self.camera is not None:
             values["camera_frames_exposed"] = str(self.camera.exposed)
             values["camera_frames_delivered"] = str(self.camera.delivered)
