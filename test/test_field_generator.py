@@ -222,3 +222,15 @@ def test_console_command_refuses_a_bad_parameter(domain_id):
     assert "Traceback" not in result.stderr
     lines = [line for line in result.stderr.splitlines() if "error" in line]
     assert len(lines) == 1 and "max_slew_rate" in lines[0]
+
+
+def test_initial_frequency_is_read_only_after_start(ros_context):
+    """It sets the first setpoint and nothing after: a change at run time, accepted and ignored
+    before, is refused, and the setpoint stays."""
+    generator = FieldGenerator(context=ros_context, parameter_overrides=[Parameter("initial_frequency", value=3.0)])
+    try:
+        result = generator.set_parameters([Parameter("initial_frequency", value=8.0)])[0]
+        assert not result.successful and generator.setpoint == 3.0
+        assert generator.get_parameter("initial_frequency").value == 3.0
+    finally:
+        generator.destroy_node()

@@ -238,6 +238,39 @@ def test_field_states_outside_the_physical_range_are_ignored_and_counted(ros_con
         selector.destroy_node()
 
 
+def test_poses_and_field_states_stamped_in_the_future_are_ignored_and_counted(ros_context, lab):
+    """One pose stamped 5000 s ahead had put the planner past time_limit (failed); one field state
+    stamped 1e6 s ahead, kept as the first, had held the start for good.  Both are ignored and
+    counted; stamps up to FIELD_STAMP_TOLERANCE ahead (clocks of two processes) are taken.  A goal
+    that is not finite is ignored and counted too."""
+    from sensor_msgs.msg import JointState
+
+    from tugwar_ros.control import Mode
+
+    selector = Selector(lab=lab, context=ros_context)
+    try:
+        now = selector.get_clock().now().nanoseconds
+        field = JointState(name=["field"], position=[0.0], velocity=[0.0], effort=[0.005])
+        field.header.stamp.sec = now // 10**9 + 10**6
+        selector.on_field(field)
+        assert selector.rejected_field_states == 1 and selector.amplitude is None
+        selector.on_poses(start_poses(lab, now + 5000 * 10**9))
+        assert selector.rejected_poses == 1 and selector.positions is None
+        assert selector.planner.mode is Mode.WAITING
+        field.header.stamp.sec, field.header.stamp.nanosec = divmod(now + 200_000_000, 10**9)  # 0.2 s ahead
+        selector.on_field(field)
+        assert selector.rejected_field_states == 1 and selector.amplitude == 0.005
+        selector.on_poses(start_poses(lab, now + 400_000_000))
+        assert selector.rejected_poses == 1 and selector.positions is not None
+        assert selector.planner.mode is not Mode.FAILED
+        goal = PointStamped()
+        goal.point.z = math.nan
+        selector.on_goal(0, goal)  # a goal not finite: ignored, counted on selector/status
+        assert selector.rejected_goals == 1
+    finally:
+        selector.destroy_node()
+
+
 def start_poses(lab, nanoseconds: int):
     """swimmers/poses with every motor at its start, stamped ``nanoseconds``."""
     from geometry_msgs.msg import Pose, PoseArray

@@ -24,15 +24,21 @@ def start(command, domain_id):
     return subprocess.Popen(command, env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
-def wait_for_publisher(context, topic, process, timeout=60):
+@pytest.fixture
+def probe(ros_context):
+    """A node that watches the graph, destroyed after the test: destroyed while the process under test
+    was still announcing its endpoints, its DDS participant's teardown once waited for ever on a
+    discovery callback (Fast DDS 2.14, a loaded machine)."""
     from rclpy.node import Node
 
-    node = Node("signal_probe", context=context)
-    try:
-        up = wait_for(lambda: process.poll() is not None or node.count_publishers(topic) > 0, timeout, 0.05)
-        assert up and process.poll() is None, process.stderr.read() if process.poll() is not None else "no publisher"
-    finally:
-        node.destroy_node()
+    node = Node("signal_probe", context=ros_context)
+    yield node
+    node.destroy_node()
+
+
+def wait_for_publisher(node, topic, process, timeout=60):
+    up = wait_for(lambda: process.poll() is not None or node.count_publishers(topic) > 0, timeout, 0.05)
+    assert up and process.poll() is None, process.stderr.read() if process.poll() is not None else "no publisher"
 
 
 def signal_burst(process, first, repeats=(signal.SIGINT,) * 6, interval=0.03):
@@ -58,9 +64,9 @@ def finish(process, timeout=60):
 @pytest.mark.parametrize("first", ["SIGINT", "SIGHUP"])
 @pytest.mark.parametrize("name, topic", [("field_generator", "/field/frequency"),
                                          ("swimmer_simulator", "/swimmers/poses"), ("selector", "/selector/status")])
-def test_node_mains_ignore_signals_during_teardown(ros_context, domain_id, name, topic, first):
+def test_node_mains_ignore_signals_during_teardown(probe, domain_id, name, topic, first):
     process = start([str(BIN / name)], domain_id)
-    wait_for_publisher(ros_context, topic, process)
+    wait_for_publisher(probe, topic, process)
     signal_burst(process, getattr(signal, first))
     _, errors = finish(process)
     assert process.returncode == 0, errors
@@ -68,12 +74,12 @@ def test_node_mains_ignore_signals_during_teardown(ros_context, domain_id, name,
 
 
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGHUP", "SIGINT"])
-def test_lab_record_finishes_the_file_on_every_stop_signal(ros_context, domain_id, tmp_path, how):
+def test_lab_record_finishes_the_file_on_every_stop_signal(probe, domain_id, tmp_path, how):
     path = tmp_path / "lab.mcap"
     # in real time (x1), so the run cannot reach its goals before the signal comes
     process = start([str(BIN / "tugwar"), "lab", "--record", str(path), "--timeout", "600", "--time-scale", "1",
                      "--domain-id", str(domain_id)], domain_id)
-    wait_for_publisher(ros_context, "/swimmers/poses", process)
+    wait_for_publisher(probe, "/swimmers/poses", process)
     time.sleep(1.0)  # a second of the run recorded
     sent = getattr(signal, how)
     signal_burst(process, sent, repeats=(signal.SIGINT, signal.SIGTERM, signal.SIGHUP) * 2)

@@ -246,6 +246,19 @@ def test_field_history_is_continuous_and_exact_at_samples():
     assert history.evaluate(np.array([0.5]))[1][0] == 0.0  # beyond the last sample: no field known
 
 
+def test_a_first_field_phase_of_1e18_rad_does_not_freeze_the_field():
+    """The first sample is kept within one turn: stored as 1e18 rad, every later sample unwrapped
+    against it moved by less than one unit in the last place, and the field stood still."""
+    history = FieldHistory()
+    omega = 2 * math.pi * 3.8
+    history.append(0.0, 1e18, omega, 0.005)
+    for k in range(1, 11):
+        t = 0.005 * k
+        history.append(t, math.fmod(math.fmod(1e18, 2 * math.pi) + omega * t, 2 * math.pi), omega, 0.005)
+    assert abs(history.phase[0]) <= math.pi  # which angle 1e18 rad is, doubles cannot say: one in a turn
+    np.testing.assert_allclose(np.diff(history.phase)[1:], omega * 0.005, rtol=1e-9)  # the field turns on
+
+
 def test_thermal_noise_follows_the_fluctuation_dissipation_covariance(tmp_path):
     count = 400
     data = {"length_scale": 1e-6, "reference_field": 0.005, "temperature": 300.0, "seed": 3,

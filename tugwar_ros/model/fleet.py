@@ -126,6 +126,8 @@ class FieldHistory:
         if self.time.size:
             predicted = self.phase[-1] + 0.5 * (self.omega[-1] + omega) * (t - self.time[-1])
             phase = predicted + float(wrap_to_pi(phase - predicted))
+        else:  # the first sample within one turn: at |psi| ~ 1e18 rad a step of the field is below one ulp
+            phase = float(wrap_to_pi(phase))
         self.time = np.append(self.time, t)[-self.keep:]
         self.phase = np.append(self.phase, phase)[-self.keep:]
         self.omega = np.append(self.omega, omega)[-self.keep:]

@@ -43,7 +43,7 @@ SPECS = (
     Spec("command_timeout", 1.0, "ramp to 0 Hz when no command arrived for this long, s of ROS time (sim seconds "
          "with use_sim_time); 0 = hold the last command",
          0.0, 3600.0),
-    Spec("initial_frequency", 0.0, "setpoint before the first command, Hz", -1000.0, 1000.0),
+    Spec("initial_frequency", 0.0, "setpoint before the first command, Hz", -1000.0, 1000.0, read_only=True),
     Spec("frame_id", "lab", "frame of field/vector and of the stamps", nonempty=True),
 )
 

@@ -42,7 +42,7 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.calibration_file import checked_output_path, read_calibration, write_calibration
 from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fabrication, lab_fleet_model, load_lab
 from tugwar_ros.model import MODELS
-from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
+from tugwar_ros.model.fleet import FIELD_STAMP_TOLERANCE, MAX_FIELD_AMPLITUDE  # the simulator's bounds too
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import header_seconds
@@ -144,6 +144,7 @@ class Selector(Node):
         self.pacing = Pacing(self.config["control_rate"], self.config["max_pose_age"])  # when to decide, on what
         self.rejected_poses = 0
         self.rejected_field_states = 0
+        self.rejected_goals = 0
         self.last_publish = -math.inf
         self.command_publisher = self.create_publisher(Float64, "field/frequency_command", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
@@ -239,15 +240,22 @@ class Selector(Node):
             self.get_logger().warning(f"ignored swimmers/poses with positions not finite or beyond {MAX_DISTANCE:g} m "
                                       "of the origin", throttle_duration_sec=2.0)
             return
-        self.positions = positions
         stamp = header_seconds(message.header)
         on_arrival = stamp <= 0
         if on_arrival:  # unstamped: timed on arrival
             stamp = self.clock_seconds()
+        elif stamp > self.clock_seconds() + FIELD_STAMP_TOLERANCE:  # one such pose had ended a run at time_limit
+            self.rejected_poses += 1
+            self.get_logger().warning(
+                f"ignored swimmers/poses stamped {stamp - self.clock_seconds():.3g} s ahead of the clock; allowed: at "
+                f"most {FIELD_STAMP_TOLERANCE:g} s ({self.rejected_poses} poses ignored so far)",
+                throttle_duration_sec=2.0)
+            return
+        self.positions = positions
         back = self.pacing.went_back(stamp)
         if back:
             self.get_logger().warning(f"swimmers/poses went back in time by {back:.3g} s (a simulator restart, a "
-                                      "replay looping): plan restarted")
+                                      "replay looping): plan restarted", throttle_duration_sec=2.0)
             self.planner.restart()
         clock = self.clock_seconds()
         verdict = self.pacing.judge(stamp, clock, on_arrival, positions)
@@ -298,8 +306,16 @@ class Selector(Node):
                     f"0 < B <= {MAX_FIELD_AMPLITUDE:g} T ({self.rejected_field_states} ignored so far)",
                     throttle_duration_sec=2.0)
             return
+        stamp = header_seconds(message.header)
+        if stamp > self.clock_seconds() + FIELD_STAMP_TOLERANCE:  # kept as the first, it held the start for good
+            self.rejected_field_states += 1
+            self.get_logger().warning(
+                f"ignored field/state stamped {stamp - self.clock_seconds():.3g} s ahead of the clock; allowed: at "
+                f"most {FIELD_STAMP_TOLERANCE:g} s ({self.rejected_field_states} ignored so far)",
+                throttle_duration_sec=2.0)
+            return
         self.amplitude = amplitude
-        self.pacing.field_arrived(header_seconds(message.header))
+        self.pacing.field_arrived(stamp)
         self.decide_held()
 
     def decide_held(self) -> None:
@@ -314,14 +330,17 @@ class Selector(Node):
     def on_goal(self, row: int, message: PointStamped) -> None:
         goal = np.array([message.point.x, message.point.y, message.point.z])
         if not np.all(np.abs(goal) <= MAX_DISTANCE):  # NaN too
+            self.rejected_goals += 1
             self.get_logger().warning(f"ignored goal for '{self.names[row]}': not finite or beyond {MAX_DISTANCE:g} m "
-                                      "of the origin")
+                                      f"of the origin ({self.rejected_goals} goals ignored so far)",
+                                      throttle_duration_sec=2.0)
             return
         goals = self.goals.copy()
         goals[row] = goal
         goals = self._onto_lines(goals)
         if np.linalg.norm(goals[row] - goal) > self.config["goal_tolerance"]:
-            self.get_logger().warning(f"goal for '{self.names[row]}' is off its swimming line; using its projection")
+            self.get_logger().warning(f"goal for '{self.names[row]}' is off its swimming line; using its projection",
+                                      throttle_duration_sec=2.0)
         self.goals = goals
         self.get_logger().info(f"new goal for '{self.names[row]}': z = {goals[row] @ self.axis * 1e6:.2f} um")
         self.planner.set_goals(goals @ self.axis)
@@ -436,6 +455,7 @@ class Selector(Node):
             KeyValue(key="failed_motors", value=",".join(self.names[row] for row in failure[1])),
             KeyValue(key="failure", value=failure[0]),
             KeyValue(key="rejected_poses", value=str(self.rejected_poses)),
+            KeyValue(key="rejected_goals", value=str(self.rejected_goals)),
             KeyValue(key="stale_poses", value=str(self.pacing.stale_poses)),
         ]
         array.status.append(summary)
