@@ -241,7 +241,7 @@ def test_field_states_outside_the_physical_range_are_ignored_and_counted(ros_con
 def test_poses_and_field_states_stamped_in_the_future_are_ignored_and_counted(ros_context, lab):
     """One pose stamped 5000 s ahead had put the planner past time_limit (failed); one field state
     stamped 1e6 s ahead, kept as the first, had held the start for good.  Both are ignored and
-    counted; stamps up to FIELD_STAMP_TOLERANCE ahead (clocks of two processes) are taken.  A goal
+    counted; stamps up to STAMP_TOLERANCE ahead (the /clock a tick behind them) are taken.  A goal
     that is not finite is ignored and counted too."""
     from sensor_msgs.msg import JointState
 
@@ -257,10 +257,10 @@ def test_poses_and_field_states_stamped_in_the_future_are_ignored_and_counted(ro
         selector.on_poses(start_poses(lab, now + 5000 * 10**9))
         assert selector.rejected_poses == 1 and selector.positions is None
         assert selector.planner.mode is Mode.WAITING
-        field.header.stamp.sec, field.header.stamp.nanosec = divmod(now + 200_000_000, 10**9)  # 0.2 s ahead
+        field.header.stamp.sec, field.header.stamp.nanosec = divmod(now + 2 * 10**9, 10**9)  # 2 s ahead
         selector.on_field(field)
         assert selector.rejected_field_states == 1 and selector.amplitude == 0.005
-        selector.on_poses(start_poses(lab, now + 400_000_000))
+        selector.on_poses(start_poses(lab, now + 3 * 10**9))
         assert selector.rejected_poses == 1 and selector.positions is not None
         assert selector.planner.mode is not Mode.FAILED
         goal = PointStamped()

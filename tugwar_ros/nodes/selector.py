@@ -42,13 +42,15 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.calibration_file import checked_output_path, read_calibration, write_calibration
 from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fabrication, lab_fleet_model, load_lab
 from tugwar_ros.model import MODELS
-from tugwar_ros.model.fleet import FIELD_STAMP_TOLERANCE, MAX_FIELD_AMPLITUDE  # the simulator's bounds too
+from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import header_seconds
 
 DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
+STAMP_TOLERANCE = 10.0  # s: how far ahead of the selector's clock a pose or field state may be stamped (its
+# /clock can trail their stamps by a tick of the sim clock: 1 s at x1000, or a replay's rate / clock_frequency)
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True,
          constraint="a lab YAML path, or empty"),
@@ -244,11 +246,11 @@ class Selector(Node):
         on_arrival = stamp <= 0
         if on_arrival:  # unstamped: timed on arrival
             stamp = self.clock_seconds()
-        elif stamp > self.clock_seconds() + FIELD_STAMP_TOLERANCE:  # one such pose had ended a run at time_limit
+        elif self.stamp_ahead(stamp):  # one such pose had ended a run at time_limit
             self.rejected_poses += 1
             self.get_logger().warning(
                 f"ignored swimmers/poses stamped {stamp - self.clock_seconds():.3g} s ahead of the clock; allowed: at "
-                f"most {FIELD_STAMP_TOLERANCE:g} s ({self.rejected_poses} poses ignored so far)",
+                f"most {STAMP_TOLERANCE:g} s ({self.rejected_poses} poses ignored so far)",
                 throttle_duration_sec=2.0)
             return
         self.positions = positions
@@ -307,11 +309,11 @@ class Selector(Node):
                     throttle_duration_sec=2.0)
             return
         stamp = header_seconds(message.header)
-        if stamp > self.clock_seconds() + FIELD_STAMP_TOLERANCE:  # kept as the first, it held the start for good
+        if self.stamp_ahead(stamp):  # kept as the first, it held the start for good
             self.rejected_field_states += 1
             self.get_logger().warning(
                 f"ignored field/state stamped {stamp - self.clock_seconds():.3g} s ahead of the clock; allowed: at "
-                f"most {FIELD_STAMP_TOLERANCE:g} s ({self.rejected_field_states} ignored so far)",
+                f"most {STAMP_TOLERANCE:g} s ({self.rejected_field_states} ignored so far)",
                 throttle_duration_sec=2.0)
             return
         self.amplitude = amplitude
@@ -374,6 +376,12 @@ class Selector(Node):
     # decisions ----------------------------------------------------------------------------
     def clock_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def stamp_ahead(self, stamp: float) -> bool:
+        """``stamp`` is more than STAMP_TOLERANCE ahead of the clock (not judged before sim time's first
+        /clock, while the clock reads 0: a replay's first poses may come before it)."""
+        clock = self.clock_seconds()
+        return clock > 0 and stamp > clock + STAMP_TOLERANCE
 
     def tick(self) -> None:
         """One decision on the poses of this slot (rest until poses, and a field amplitude stamped a slot
