@@ -725,3 +725,14 @@ def test_a_coupled_table_is_averaged_on_150_frequencies_and_interpolated(monkeyp
         motor_coefficients(lab.motors), 2 * math.pi * averaged / omega, model="coupled").velocity
     columns = np.searchsorted(table.frequencies, averaged - 1e-9)
     np.testing.assert_allclose(table.velocity[:, columns], direct, rtol=1e-9, atol=1e-15)
+
+
+def test_the_band_log_says_none_where_a_motor_has_no_band():
+    """config/fleet8.yaml's overlapping bands vanish in the robust table: the start-up line says so in
+    words (it printed 'nan-nan Hz')."""
+    lab = load_lab(REPO / "config" / "fleet8.yaml")
+    log = []
+    Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, Settings()).ensure_table(lab.reference_field, log)
+    (line,) = [text for _, text in log if "bands: " in text]
+    assert "nan" not in line and "m2 none (selectivity >= 5 nowhere)" in line
+    assert re.search(r"m1 \d+\.\d{2}-\d+\.\d{2} Hz \(best selectivity ", line)

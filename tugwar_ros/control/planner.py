@@ -304,7 +304,8 @@ class Planner:
         bands = []
         for row, name in enumerate(self.names):
             low, high, best = operating_band(self.table, row, c.min_selectivity)
-            bands.append(f"{name} {low:.2f}-{high:.2f} Hz (best selectivity {selectivity_text(best)})")
+            bands.append(f"{name} {low:.2f}-{high:.2f} Hz (best selectivity {selectivity_text(best)})"
+                         if math.isfinite(low) else f"{name} none (selectivity >= {c.min_selectivity:g} nowhere)")
         log.append(("info", f"{c.model} velocity tables at {amplitude * 1e3:g} mT, robust to +-{c.robustness:g} x F; "
                             f"bands: " + "; ".join(bands) + f"; rest at {self.rest:g} Hz; strategy {c.strategy}"))
         log.extend(("warning", line) for line in self.diagnose())
