@@ -246,12 +246,7 @@ class Selector(Node):
         on_arrival = stamp <= 0
         if on_arrival:  # unstamped: timed on arrival
             stamp = self.clock_seconds()
-        elif self.stamp_ahead(stamp):  # one such pose had ended a run at time_limit
-            self.rejected_poses += 1
-            self.get_logger().warning(
-                f"ignored swimmers/poses stamped {stamp - self.clock_seconds():.3g} s ahead of the clock; allowed: at "
-                f"most {STAMP_TOLERANCE:g} s ({self.rejected_poses} poses ignored so far)",
-                throttle_duration_sec=2.0)
+        elif self.too_far_ahead(stamp, "swimmers/poses", "rejected_poses"):  # one had ended a run at time_limit
             return
         self.positions = positions
         back = self.pacing.went_back(stamp)
@@ -309,12 +304,7 @@ class Selector(Node):
                     throttle_duration_sec=2.0)
             return
         stamp = header_seconds(message.header)
-        if self.stamp_ahead(stamp):  # kept as the first, it held the start for good
-            self.rejected_field_states += 1
-            self.get_logger().warning(
-                f"ignored field/state stamped {stamp - self.clock_seconds():.3g} s ahead of the clock; allowed: at "
-                f"most {STAMP_TOLERANCE:g} s ({self.rejected_field_states} ignored so far)",
-                throttle_duration_sec=2.0)
+        if self.too_far_ahead(stamp, "field/state", "rejected_field_states"):  # as the first, it held the start
             return
         self.amplitude = amplitude
         self.pacing.field_arrived(stamp)
@@ -377,11 +367,18 @@ class Selector(Node):
     def clock_seconds(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def stamp_ahead(self, stamp: float) -> bool:
-        """``stamp`` is more than STAMP_TOLERANCE ahead of the clock (not judged before sim time's first
-        /clock, while the clock reads 0: a replay's first poses may come before it)."""
+    def too_far_ahead(self, stamp: float, topic: str, counter: str) -> bool:
+        """``stamp`` is more than STAMP_TOLERANCE ahead of the clock: the message is ignored, counted in
+        the attribute ``counter`` and said (throttled).  Not judged before sim time's first /clock,
+        while the clock reads 0: a replay's first poses may come before it."""
         clock = self.clock_seconds()
-        return clock > 0 and stamp > clock + STAMP_TOLERANCE
+        if not (clock > 0 and stamp > clock + STAMP_TOLERANCE):
+            return False
+        setattr(self, counter, getattr(self, counter) + 1)
+        self.get_logger().warning(f"ignored {topic} stamped {stamp - clock:.3g} s ahead of the clock; allowed: at most "
+                                  f"{STAMP_TOLERANCE:g} s ({getattr(self, counter)} ignored so far)",
+                                  throttle_duration_sec=2.0)
+        return True
 
     def tick(self) -> None:
         """One decision on the poses of this slot (rest until poses, and a field amplitude stamped a slot
