@@ -223,8 +223,30 @@ def test_writing_replaces_the_file_whole_and_refuses_a_directory(lab, tmp_path):
     write_calibration(path, fleet, record)  # replaced, not appended to
     assert read_calibration(path, fleet).count == 0
     assert sorted(p.name for p in path.parent.iterdir()) == ["fleet.json"]  # no temporary left behind
-    with pytest.raises(TugwarInputError, match="is not a regular file; allowed: a file path"):
+    with pytest.raises(TugwarInputError, match="is a directory; allowed: a file path"):
         write_calibration(tmp_path, fleet, record)
+    with pytest.raises(TugwarInputError, match="/dev/null: is not a regular file"):
+        write_calibration("/dev/null", fleet, record)
+
+
+def test_a_save_calibration_the_selector_cannot_write_is_refused_when_it_is_set(ros_context, lab, tmp_path):
+    """A save_calibration inside a regular file was accepted and failed only at done; now the
+    parameter is refused with the reason, and the old value stays.  (A folder the file system
+    refuses although its modes allow it, /proc as root, is still found only when written.)"""
+    from rclpy.parameter import Parameter
+
+    from tugwar_ros.nodes.selector import Selector
+
+    plain = tmp_path / "plain"
+    plain.write_text("a file, not a folder\n")
+    selector = Selector(lab=lab, context=ros_context)
+    try:
+        result = selector.set_parameters([Parameter("save_calibration", value=str(plain / "x.json"))])[0]
+        assert not result.successful
+        assert f"x.json: cannot write into {plain} (not a writable directory)" in result.reason
+        assert selector.get_parameter("save_calibration").value == ""
+    finally:
+        selector.destroy_node()
 
 
 def test_a_calibration_of_another_draw_of_the_simulated_motors_is_refused(lab, tmp_path):

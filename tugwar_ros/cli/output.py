@@ -5,13 +5,13 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.io.schema import output_file_problem
 
 
 def csv_text(header: list[str], columns: list) -> str:
@@ -44,16 +44,10 @@ def check_output(path, option: str, suffixes=None) -> None:
     if not path:
         return
     path = Path(path)
-    if path.is_dir():
-        raise TugwarInputError(f"{option} {path}: is a directory; allowed: a file path")
-    if path.exists() and not path.is_file():
-        raise TugwarInputError(f"{option} {path}: is not a regular file; allowed: a file path")
-    folder = path.absolute().parent  # the writers create missing folders: the nearest existing one must take them
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-        raise TugwarInputError(f"{option} {path}: cannot write into {folder} (not a writable directory); "
-                               "allowed: a file path in a writable directory")
+    problem = output_file_problem(path)  # the writers create missing folders: the nearest existing one must take them
+    if problem:
+        allowed = "a file path in a writable directory" if problem.startswith("cannot write") else "a file path"
+        raise TugwarInputError(f"{option} {path}: {problem}; allowed: {allowed}")
     if suffixes is not None and path.suffix.lower().lstrip(".") not in suffixes:
         raise TugwarInputError(f"{option} {path}: unknown file type {path.suffix or '(none)'!r}; allowed: "
                                f"{', '.join('.' + suffix for suffix in sorted(suffixes))}")

@@ -37,7 +37,7 @@ from tugwar_ros.control.learning import MAX_SEGMENTS
 from tugwar_ros.errors import TugwarInputError, is_integer, is_real
 from tugwar_ros.io.lab_file import MAX_DISTANCE, MAX_FLEET
 from tugwar_ros.io.motor_file import motor_to_mapping
-from tugwar_ros.io.schema import check_keys, checked_path, read_regular_file
+from tugwar_ros.io.schema import check_keys, checked_path, output_file_problem, read_regular_file
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 
 FORMAT = "tugwar_ros calibration"
@@ -84,11 +84,13 @@ def calibration_document(fleet, measurements: Measurements, learner=None, fabric
 
 
 def checked_output_path(path, what: str = "calibration file") -> Path:
-    """``path`` as a Path if a calibration may be written there (nothing, or a regular file);
-    else one line naming ``what`` (the selector's parameter, or the writer's own check)."""
+    """``path`` as a Path if a calibration may be written there (nothing, or a regular file, in a
+    folder that takes it); else one line naming ``what`` (the selector's parameter, checked when it
+    is set, or the writer's own check)."""
     path = checked_path(path, what)
-    if path.is_dir() or (path.exists() and not path.is_file()):
-        raise TugwarInputError(f"{what} {str(path)[:80]}: is not a regular file; allowed: a file path")
+    problem = output_file_problem(path)
+    if problem:
+        raise TugwarInputError(f"{what} {str(path)[:80]}: {problem}; allowed: a file path in a writable directory")
     return path
 
 

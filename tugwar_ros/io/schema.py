@@ -146,6 +146,23 @@ def checked_path(value, what: str = "file") -> Path:
         return Path(value)
 
 
+def output_file_problem(path: Path) -> str | None:
+    """Why a file cannot be written at ``path`` (a directory, a device or other non-regular file, or
+    no writable folder to create it in; missing folders count as creatable), or None."""
+    import os
+
+    if path.is_dir():
+        return "is a directory"
+    if path.exists() and not path.is_file():
+        return "is not a regular file"
+    folder = path.absolute().parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+        return f"cannot write into {folder} (not a writable directory)"
+    return None
+
+
 def is_file(path: Path | str) -> bool:
     """``Path.is_file`` that says False, not raises, for a name the file system refuses (too long)."""
     try:
