@@ -271,6 +271,24 @@ def test_poses_and_field_states_stamped_in_the_future_are_ignored_and_counted(ro
         selector.destroy_node()
 
 
+def test_two_field_sources_do_not_rebuild_the_tables_at_every_message(ros_context, lab):
+    """A second field generator on the domain alternates its amplitude with the first's every
+    message; each change rebuilt the tables.  Now a new amplitude is taken once two field states in a
+    row carry it, and the alternation is counted and said."""
+    from sensor_msgs.msg import JointState
+
+    selector = Selector(lab=lab, context=ros_context)
+    try:
+        for effort in [0.005, 0.0045] * 10:
+            selector.on_field(JointState(name=["field"], position=[0.0], velocity=[0.0], effort=[effort]))
+        assert selector.amplitude == 0.005 and selector.alternating_amplitudes == 17  # the 3rd change on
+        for _ in range(2):  # one source left, at another amplitude: taken at its second state
+            selector.on_field(JointState(name=["field"], position=[0.0], velocity=[0.0], effort=[0.006]))
+        assert selector.amplitude == 0.006 and selector.alternating_amplitudes == 18
+    finally:
+        selector.destroy_node()
+
+
 def start_poses(lab, nanoseconds: int):
     """swimmers/poses with every motor at its start, stamped ``nanoseconds``."""
     from geometry_msgs.msg import Pose, PoseArray

@@ -147,6 +147,8 @@ class Selector(Node):
         self.rejected_poses = 0
         self.rejected_field_states = 0
         self.rejected_goals = 0
+        self.alternating_amplitudes = 0  # field states whose amplitude alternated with another's
+        self.last_amplitude, self.amplitude_changes = None, 0  # the last field state's amplitude; changes in a row
         self.last_publish = -math.inf
         self.command_publisher = self.create_publisher(Float64, "field/frequency_command", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
@@ -306,9 +308,26 @@ class Selector(Node):
         stamp = header_seconds(message.header)
         if self.too_far_ahead(stamp, "field/state", "rejected_field_states"):  # as the first, it held the start
             return
-        self.amplitude = amplitude
+        self.take_amplitude(amplitude)
         self.pacing.field_arrived(stamp)
         self.decide_held()
+
+    def take_amplitude(self, amplitude: float) -> None:
+        """The field amplitude the tables are built for: the first one at once, a new one once two
+        field states in a row carry it.  Two field sources on one domain alternate theirs every
+        message, and each change rebuilt the tables (0.5 s with ``model: coupled``); they are said."""
+        previous, self.last_amplitude = self.last_amplitude, amplitude
+        if self.amplitude is None or amplitude == previous:
+            self.amplitude = amplitude
+            self.amplitude_changes = 0
+            return
+        self.amplitude_changes += 1  # field states in a row, each with another amplitude than the last
+        if self.amplitude_changes >= 3:
+            self.alternating_amplitudes += 1
+            self.get_logger().warning(
+                f"field/state amplitudes alternate ({previous * 1e3:g}, {amplitude * 1e3:g} mT; "
+                f"{self.alternating_amplitudes} such states so far): more than one field source on this ROS domain? "
+                f"the tables stay at {self.amplitude * 1e3:g} mT until one amplitude holds", throttle_duration_sec=5.0)
 
     def decide_held(self) -> None:
         """Decide on the poses held for a first field state that :meth:`Pacing.released` lets go,
