@@ -49,6 +49,17 @@ def test_empty_frame_id_is_refused_with_a_reason():
     assert Spec("lab_file", "", "l").problem("") is None
 
 
+@pytest.mark.parametrize("node", ["field_generator", "swimmer_simulator"])
+def test_a_frame_id_tf2_refuses_is_refused_with_a_reason(node):
+    """frame_id "/lab" or "with space" was taken; tf2 refuses both (a leading '/', white space)."""
+    (spec,) = [spec for spec in load_script().node_specs()[node] if spec.name == "frame_id"]
+    assert spec.problem("lab") is None and spec.problem("microscope_1") is None
+    allowed = "allowed: a frame id: non-empty, no leading '/', no white space"
+    assert spec.problem("/lab") == f"frame_id = '/lab' is not a frame id tf2 takes; {allowed}"
+    assert spec.problem("with space") == f"frame_id = 'with space' is not a frame id tf2 takes; {allowed}"
+    assert spec.problem("") == f"frame_id = '' is empty; {allowed}"
+
+
 def test_a_direction_whose_norm_would_underflow_or_overflow_is_refused():
     """A direction is divided by its norm: components of 1e-200 (norm 0 in doubles) or 1e200 (norm inf)
     would publish a NaN or zero field, so they are refused like the zero vector."""
@@ -116,7 +127,7 @@ def test_describe_and_set_over_dds_show_and_enforce_the_constraints(ros_context)
         described = {d.name: d for d in future.result().descriptors}
         assert described["rotation_axis"].additional_constraints == "3 numbers, the largest 1e-100 .. 1e100 in size"
         assert described["rotation_axis"].type == ParameterType.PARAMETER_DOUBLE_ARRAY
-        assert described["frame_id"].additional_constraints == "a non-empty string"
+        assert described["frame_id"].additional_constraints == "a frame id: non-empty, no leading '/', no white space"
         assert described["amplitude"].floating_point_range[0].to_value == 1.0
 
         empty = ParameterMessage(name="frame_id", value=ParameterValue(type=ParameterType.PARAMETER_STRING,
@@ -124,7 +135,7 @@ def test_describe_and_set_over_dds_show_and_enforce_the_constraints(ros_context)
         future = set_parameters.call_async(SetParameters.Request(parameters=[empty]))
         assert spin_until(executor, future.done, 20.0)
         result = future.result().results[0]
-        assert not result.successful and "allowed: a non-empty string" in result.reason
+        assert not result.successful and "allowed: a frame id: non-empty" in result.reason
         assert generator.get_parameter("frame_id").value == "lab"
     finally:
         executor.shutdown(timeout_sec=1.0)

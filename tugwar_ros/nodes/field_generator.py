@@ -44,7 +44,7 @@ SPECS = (
          "with use_sim_time); 0 = hold the last command",
          0.0, 3600.0),
     Spec("initial_frequency", 0.0, "setpoint before the first command, Hz", -1000.0, 1000.0, read_only=True),
-    Spec("frame_id", "lab", "frame of field/vector and of the stamps", nonempty=True),
+    Spec("frame_id", "lab", "frame of field/vector and of the stamps", frame=True),
 )
 
 

@@ -25,7 +25,8 @@ class Spec:
 
     ``low``/``high`` bound numbers (inclusive); ``choices`` bound strings; ``vector_length`` makes a
     double array of that length, finite, its largest component 1e-100 .. 1e100 in size (a norm that
-    neither underflows nor overflows); ``nonempty`` refuses ''; ``constraint``
+    neither underflows nor overflows); ``nonempty`` refuses ''; ``frame`` takes a tf2 frame id only
+    (non-empty, no leading '/', no white space: tf2 refuses such names); ``constraint``
     says in words what a node-specific check allows (``ros2 param describe``'s additional_constraints).
     """
 
@@ -38,6 +39,7 @@ class Spec:
     vector_length: int = 0
     read_only: bool = False
     nonempty: bool = False
+    frame: bool = False
     constraint: str = ""
 
     def allowed(self) -> str:
@@ -54,6 +56,8 @@ class Spec:
             return f"{int(self.low)} .. {int(self.high)}"
         if isinstance(self.default, float):
             return f"{self.low:g} .. {self.high:g}"
+        if self.frame:
+            return "a frame id: non-empty, no leading '/', no white space"
         if isinstance(self.default, str):
             return "a non-empty string" if self.nonempty else "a string"
         return "any"
@@ -91,8 +95,10 @@ class Spec:
                 return f"{self.name} = {value!r} is out of range; allowed: {int(self.low)} .. {int(self.high)}"
         if self.choices and value not in self.choices:
             return f"{self.name} = {value!r} is not allowed; allowed: {', '.join(self.choices)}"
-        if self.nonempty and not value:
+        if (self.nonempty or self.frame) and not value:
             return f"{self.name} = {value!r} is empty; allowed: {self.allowed()}"
+        if self.frame and (value.startswith("/") or any(character.isspace() for character in value)):
+            return f"{self.name} = {value!r} is not a frame id tf2 takes; allowed: {self.allowed()}"
         return None
 
 

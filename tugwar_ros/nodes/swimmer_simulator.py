@@ -63,7 +63,7 @@ SPECS = (
     Spec("clock_rate", 100.0, "wall-clock rate of the integration loop (and of /clock with use_sim_time), Hz",
          1.0, 5000.0),
     Spec("field_timeout", 1.0, "a field/state older than this counts as no field, s", 1e-3, 60.0),
-    Spec("frame_id", "lab", "frame of every pose and marker", nonempty=True),
+    Spec("frame_id", "lab", "frame of every pose and marker", frame=True),
     Spec("per_motor_topics", True, "also publish swimmers/<name>/pose and swimmers/<name>/helices", read_only=True),
     Spec("publish_markers", True, "publish swimmers/markers (helices as line strips)"),
     Spec("marker_rate", 10.0, "rate of swimmers/markers, Hz", 0.1, 100.0),
