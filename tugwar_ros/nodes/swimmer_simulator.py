@@ -66,7 +66,8 @@ SPECS = (
     Spec("frame_id", "lab", "frame of every pose and marker", frame=True),
     Spec("per_motor_topics", True, "also publish swimmers/<name>/pose and swimmers/<name>/helices", read_only=True),
     Spec("publish_markers", True, "publish swimmers/markers (helices as line strips)"),
-    Spec("marker_rate", 10.0, "rate of swimmers/markers, Hz", 0.1, 100.0),
+    Spec("marker_rate", 10.0, "rate of swimmers/markers, Hz (they go out with the poses: at most publish_rate)", 0.1,
+         100.0),
 )
 
 
