@@ -46,8 +46,7 @@ def check_output(path, option: str, suffixes=None) -> None:
     path = Path(path)
     problem = output_file_problem(path)  # the writers create missing folders: the nearest existing one must take them
     if problem:
-        allowed = "a file path in a writable directory" if problem.startswith("cannot write") else "a file path"
-        raise TugwarInputError(f"{option} {path}: {problem}; allowed: {allowed}")
+        raise TugwarInputError(f"{option} {path}: {problem}")
     if suffixes is not None and path.suffix.lower().lstrip(".") not in suffixes:
         raise TugwarInputError(f"{option} {path}: unknown file type {path.suffix or '(none)'!r}; allowed: "
                                f"{', '.join('.' + suffix for suffix in sorted(suffixes))}")

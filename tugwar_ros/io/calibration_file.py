@@ -90,7 +90,7 @@ def checked_output_path(path, what: str = "calibration file") -> Path:
     path = checked_path(path, what)
     problem = output_file_problem(path)
     if problem:
-        raise TugwarInputError(f"{what} {str(path)[:80]}: {problem}; allowed: a file path in a writable directory")
+        raise TugwarInputError(f"{what} {str(path)[:80]}: {problem}")
     return path
 
 

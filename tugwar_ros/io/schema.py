@@ -147,19 +147,20 @@ def checked_path(value, what: str = "file") -> Path:
 
 
 def output_file_problem(path: Path) -> str | None:
-    """Why a file cannot be written at ``path`` (a directory, a device or other non-regular file, or
-    no writable folder to create it in; missing folders count as creatable), or None."""
+    """Why a file cannot be written at ``path`` and what is allowed ("is a directory; allowed: a file
+    path"): a directory, a device or other non-regular file, or no writable folder to create it in
+    (missing folders count as creatable); None if it can."""
     import os
 
     if path.is_dir():
-        return "is a directory"
+        return "is a directory; allowed: a file path"
     if path.exists() and not path.is_file():
-        return "is not a regular file"
+        return "is not a regular file; allowed: a file path"
     folder = path.absolute().parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
     if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-        return f"cannot write into {folder} (not a writable directory)"
+        return f"cannot write into {folder} (not a writable directory); allowed: a file path in a writable directory"
     return None
 
 

@@ -115,9 +115,6 @@ def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path 
     """
     from tugwar_ros.io.paths import config_directory
     from tugwar_ros.nodes import field_generator, selector, swimmer_simulator
-    from tugwar_ros.nodes.field_generator import FieldGenerator
-    from tugwar_ros.nodes.selector import Selector
-    from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
 
     params_dir = Path(params_dir) if params_dir else config_directory()
     sim = {"use_sim_time": True}
@@ -132,9 +129,9 @@ def build_lab_nodes(context, lab, *, time_scale: float = 10.0, params_dir: Path 
     control = node_parameters("selector", params_dir, {**sim, "lab_file": lab_file, **(selector_overrides or {})},
                               selector.SPECS)
     return [
-        FieldGenerator(context=context, parameter_overrides=field),
-        SwimmerSimulator(lab=lab, context=context, parameter_overrides=simulator),
-        Selector(lab=lab, context=context, parameter_overrides=control),
+        field_generator.FieldGenerator(context=context, parameter_overrides=field),
+        swimmer_simulator.SwimmerSimulator(lab=lab, context=context, parameter_overrides=simulator),
+        selector.Selector(lab=lab, context=context, parameter_overrides=control),
     ] + [factory(context, dict(sim)) for factory in extra_nodes]
 
 
