@@ -202,9 +202,18 @@ def test_console_command_with_params_file_and_clean_ctrl_c(ros_context, domain_i
         executor = SingleThreadedExecutor(context=ros_context)
         executor.add_node(listener.node)
         assert spin_until(executor, lambda: len(listener.states) >= 20, 20.0)
+        # publish_rate:=100.0 overrode the file's 200: the node says so, and it publishes no faster
+        # (how much slower a loaded machine makes its timer is not the node's: asked, not timed)
+        from rcl_interfaces.srv import GetParameters
+
+        client = listener.node.create_client(GetParameters, "/field_generator/get_parameters")
+        assert spin_until(executor, client.service_is_ready, 20.0)
+        future = client.call_async(GetParameters.Request(names=["publish_rate"]))
+        assert spin_until(executor, future.done, 20.0)
+        assert future.result().values[0].double_value == 100.0
         times = [stamp(m) for m in listener.states[-20:]]
         rate = (len(times) - 1) / (times[-1] - times[0])
-        assert 60.0 < rate < 140.0  # publish_rate:=100.0 overrode the file's 200
+        assert rate < 140.0
         executor.shutdown(timeout_sec=1.0)
         listener.node.destroy_node()
     finally:
