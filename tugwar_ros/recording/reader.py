@@ -1,13 +1,19 @@
 """Reading recordings: validation, summary, streamed messages, metadata and attachments.
 
+Every valid MCAP layout reads: chunked or not, indexed or not, with or without a summary section,
+Statistics or repeated schemas and channels, records with unknown trailing fields, zstd, lz4 or
+no compression.  A file whose summary indexes its chunks is read through that index (the
+``mcap`` library's SeekingReader for header and summary, chunks one at a time); any other file is
+read front to back with the library's StreamReader.  Messages are streamed, never loaded whole.
+
 Every failure a user can cause (missing file, not MCAP, truncated, corrupted chunk, unknown
-schema) is a :class:`TugwarInputError` with a one-line message; for a file without its summary
+schema) is a :class:`TugwarInputError` with a one-line message; for a file without its footer
 (recorder killed, disk full, power loss) the message says to run ``tugwar recover``.
-Messages are streamed chunk by chunk (the ``mcap`` SeekingReader), never loaded whole.
 """
 
 from __future__ import annotations
 
+import enum
 import io
 import os
 import struct
@@ -18,9 +24,9 @@ from typing import NamedTuple
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.schema import checked_path, open_regular_file
+from tugwar_ros.recording import records
+from tugwar_ros.recording.records import FOOTER_RECORD_SIZE
 from tugwar_ros.recording.writer import MAGIC
-
-FOOTER_RECORD_SIZE = 1 + 8 + 20
 
 
 def _recover_hint(path) -> str:
@@ -60,6 +66,7 @@ class RecordingSummary:
     topics: list[TopicSummary] = field(default_factory=list)
     metadata_names: list[str] = field(default_factory=list)
     attachment_names: list[str] = field(default_factory=list)
+    count_source: CountSource | None = None  # where message_count and the times come from
 
     @property
     def duration_seconds(self) -> float:
@@ -102,58 +109,203 @@ def check_file(path) -> Path:
     return path
 
 
-def _open_reader(path: Path):
+class CountSource(enum.Enum):
+    """Where a summary's message counts and times come from (``tugwar report`` says which)."""
+    STATISTICS = "the Statistics record"
+    MESSAGE_INDEXES = "the message indexes"
+    SCAN = "a scan of every message"
+
+
+class _Layout(NamedTuple):
+    """What the start and end of a file say: its header and its summary section (None: no summary)."""
+    header: object
+    summary: object
+
+
+def _layout(path: Path, stream) -> _Layout:
+    """The header and the (optional) summary of an open file, one line on a damaged one."""
     from mcap.reader import SeekingReader
 
-    stream = open(path, "rb")
     try:
-        return stream, SeekingReader(stream, validate_crcs=True)
-    except Exception as error:  # noqa: BLE001 - any parse failure is a corrupted file
-        stream.close()
-        raise TugwarInputError(f"{path}: corrupted MCAP file ({type(error).__name__}: {error})") from None
-
-
-def _summary_of(path: Path, reader):
-    try:
-        summary = reader.get_summary()
-        header = reader.get_header()
-    except TugwarInputError:
-        raise
-    except Exception as error:  # noqa: BLE001
+        reader = SeekingReader(stream, validate_crcs=True, record_size_limit=os.fstat(stream.fileno()).st_size)
+        return _Layout(reader.get_header(), reader.get_summary())
+    except Exception as error:  # noqa: BLE001 - any parse failure of the header, summary or footer
         raise TugwarInputError(f"{path}: corrupted MCAP summary ({type(error).__name__}: {error}); "
                                f"{_recover_hint(path)}") from None
-    if summary is None:
-        raise TugwarInputError(f"{path}: MCAP file without a summary section; {_recover_hint(path)}")
-    return header, summary
+
+
+def _indexed(summary) -> bool:
+    """True if the summary's chunk indexes lead to every chunk (the seeking path); else the stream path."""
+    return summary is not None and bool(summary.chunk_indexes)
+
+
+class _Scan:
+    """Every schema, channel and message count of a file, read front to back (the stream path)."""
+
+    def __init__(self):
+        self.schemas: dict = {}
+        self.channels: dict = {}
+        self.counts: dict[int, int] = {}
+        self.start_time = 0
+        self.end_time = 0
+        self.metadata_names: list[str] = []
+        self.attachment_names: list[str] = []
+
+    @property
+    def message_count(self) -> int:
+        return sum(self.counts.values())
+
+
+def _stream_records(path: Path, stream, damage: ReadDamage | None = None) -> Iterator:
+    """Schemas, channels, messages, metadata and attachments in file order, with the ``mcap``
+    library's StreamReader (padding and unknown records skipped) and chunks opened by
+    :func:`records.chunk_contents` (capped, CRC-checked, unknown fields ignored inside too)."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    stream.seek(0)
+    reader = StreamReader(stream, skip_magic=False, emit_chunks=True,
+                          record_size_limit=os.fstat(stream.fileno()).st_size)
+    try:
+        for record in reader.records:
+            if not isinstance(record, Chunk):
+                yield record
+                continue
+            try:
+                contents = records.chunk_contents(records.decompress(
+                    record.compression, record.uncompressed_size, record.uncompressed_crc, record.data))
+            except Exception as error:  # noqa: BLE001 - zstd/lz4/CRC/struct errors: a damaged chunk
+                if damage is None:
+                    raise TugwarInputError(f"{path}: corrupted MCAP data ({type(error).__name__}: {error}); "
+                                           f"{_recover_hint(path)}") from None
+                damage.damaged_chunks += 1
+                damage.uncounted_chunks += 1  # no index to count its messages from
+                continue
+            yield from contents
+    except TugwarInputError:
+        raise
+    except Exception as error:  # noqa: BLE001 - a top-level record that does not parse
+        raise TugwarInputError(f"{path}: corrupted MCAP data ({type(error).__name__}: {error}); "
+                               f"{_recover_hint(path)}") from None
+
+
+def _scan(path: Path, stream) -> _Scan:
+    from mcap.records import Attachment, Channel, Message, Metadata, Schema
+
+    scan = _Scan()
+    first, last = None, None
+    for record in _stream_records(path, stream):
+        if isinstance(record, Message):
+            scan.counts[record.channel_id] = scan.counts.get(record.channel_id, 0) + 1
+            first = record.log_time if first is None else min(first, record.log_time)
+            last = record.log_time if last is None else max(last, record.log_time)
+        elif isinstance(record, Channel):
+            scan.channels.setdefault(record.id, record)
+        elif isinstance(record, Schema):
+            scan.schemas.setdefault(record.id, record)
+        elif isinstance(record, Metadata):
+            scan.metadata_names.append(record.name)
+        elif isinstance(record, Attachment):
+            scan.attachment_names.append(record.name)
+    scan.start_time, scan.end_time = first or 0, last or 0
+    return scan
+
+
+def _index_counts(stream, summary) -> dict[int, int] | None:
+    """Messages per channel from the chunks' MessageIndex records; None if a chunk has none."""
+    counts: dict[int, int] = {}
+    for index in summary.chunk_indexes:
+        if not index.message_index_offsets:
+            return None
+        for channel_id, offset in index.message_index_offsets.items():
+            stream.seek(offset)
+            head = stream.read(9 + 2 + 4)
+            if len(head) < 15 or head[0] != records.MESSAGE_INDEX:
+                return None
+            _, _, entries_length = struct.unpack_from("<QHI", head, 1)
+            counts[channel_id] = counts.get(channel_id, 0) + entries_length // 16
+    return counts
+
+
+def _top_level_names(stream, opcode: int) -> list[str]:
+    """Names of the top-level Metadata or Attachment records (headers read, other bodies skipped)."""
+    names = []
+    size = os.fstat(stream.fileno()).st_size
+    for _, offset, length in records.top_level_records(stream, len(MAGIC), size - len(MAGIC), {opcode}):
+        skip = 8 + 8 if opcode == records.ATTACHMENT else 0  # an attachment's log and create times
+        stream.seek(offset + 9 + skip)
+        head = stream.read(4)
+        (name_length,) = struct.unpack("<I", head) if len(head) == 4 else (length + 1,)
+        if skip + 4 + name_length > length:
+            raise ValueError(f"record at byte {offset}: name longer than the record")
+        names.append(stream.read(name_length).decode("utf-8", "replace"))
+    return names
 
 
 def read_summary(path) -> RecordingSummary:
-    """The recording's topics, counts, times and metadata names, from its summary section."""
+    """The recording's topics, counts, times and metadata names.
+
+    From the summary section when it has them; counts and times from its Statistics record, else
+    from the chunks' message indexes, else from a scan of the file (``count_source`` says which);
+    channels and schemas that the summary does not repeat are read from the data section."""
     path = check_file(path)
-    stream, reader = _open_reader(path)
-    with stream:
-        header, summary = _summary_of(path, reader)
-    statistics = summary.statistics
-    counts = statistics.channel_message_counts if statistics else {}
+    with open(path, "rb") as stream:
+        header, summary = _layout(path, stream)
+        schemas = dict(summary.schemas) if summary else {}
+        channels = dict(summary.channels) if summary else {}
+        statistics = summary.statistics if summary else None
+        counts, source, scan = None, CountSource.SCAN, None
+        start_time = end_time = 0
+        if statistics is not None:
+            counts, source = dict(statistics.channel_message_counts), CountSource.STATISTICS
+            start_time, end_time = statistics.message_start_time, statistics.message_end_time
+        elif _indexed(summary):
+            try:
+                counts = _index_counts(stream, summary)
+            except OSError:
+                counts = None
+            if counts is not None:
+                source = CountSource.MESSAGE_INDEXES
+                timed = [index for index in summary.chunk_indexes
+                         if any(counts.get(channel_id) for channel_id in index.message_index_offsets)]
+                start_time = min((index.message_start_time for index in timed), default=0)
+                end_time = max((index.message_end_time for index in timed), default=0)
+        missing_channels = counts is None or any(channel_id not in channels for channel_id in counts) or (
+            statistics is not None and statistics.channel_count > len(channels))
+        if missing_channels or any(c.schema_id and c.schema_id not in schemas for c in channels.values()):
+            scan = _scan(path, stream)
+            for channel_id, channel in scan.channels.items():
+                channels.setdefault(channel_id, channel)
+            for schema_id, schema in scan.schemas.items():
+                schemas.setdefault(schema_id, schema)
+            if counts is None:
+                counts, start_time, end_time = scan.counts, scan.start_time, scan.end_time
+        try:
+            metadata_names = ([index.name for index in summary.metadata_indexes] if summary and summary.metadata_indexes
+                              else scan.metadata_names if scan else _top_level_names(stream, records.METADATA))
+            attachment_names = ([index.name for index in summary.attachment_indexes]
+                                if summary and summary.attachment_indexes
+                                else scan.attachment_names if scan else _top_level_names(stream, records.ATTACHMENT))
+        except (OSError, ValueError, struct.error) as error:
+            raise TugwarInputError(f"{path}: corrupted MCAP data ({error}); {_recover_hint(path)}") from None
     topics = []
-    for channel_id, channel in sorted(summary.channels.items()):
-        schema = summary.schemas.get(channel.schema_id)
+    for channel_id, channel in sorted(channels.items()):
+        schema = schemas.get(channel.schema_id)
         topics.append(TopicSummary(
             topic=channel.topic, type_name=schema.name if schema else "", message_count=int(counts.get(channel_id, 0)),
             channel_id=channel_id, schema_encoding=schema.encoding if schema else "",
             message_encoding=channel.message_encoding,
             offered_qos_profiles=channel.metadata.get("offered_qos_profiles", ""),
             topic_type_hash=channel.metadata.get("topic_type_hash", ""), schema_data=schema.data if schema else b""))
-    compressions = sorted({index.compression or "none" for index in summary.chunk_indexes})
+    chunk_indexes = summary.chunk_indexes if summary else []
+    compressions = sorted({index.compression or "none" for index in chunk_indexes})
     return RecordingSummary(
         path=path, size_bytes=path.stat().st_size, profile=header.profile, library=header.library,
-        message_count=statistics.message_count if statistics else sum(t.message_count for t in topics),
-        start_time=statistics.message_start_time if statistics else 0,
-        end_time=statistics.message_end_time if statistics else 0,
-        chunk_count=len(summary.chunk_indexes), compression=",".join(compressions) or "none",
-        topics=topics,
-        metadata_names=[index.name for index in summary.metadata_indexes],
-        attachment_names=[index.name for index in summary.attachment_indexes])
+        message_count=statistics.message_count if statistics else sum(int(n) for n in counts.values()),
+        start_time=start_time, end_time=end_time,
+        chunk_count=statistics.chunk_count if statistics else len(chunk_indexes),
+        compression=",".join(compressions) or "none",
+        topics=topics, metadata_names=metadata_names, attachment_names=attachment_names, count_source=source)
 
 
 @dataclass
@@ -172,18 +324,17 @@ class ReadDamage:
         return f"{count} messages in {self.damaged_chunks} damaged chunk(s) were unreadable"
 
 
-_MESSAGE_FIXED = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
-
-
 def _indexed_count(stream, index, channel_ids, start_time, end_time) -> int | None:
     """Messages of ``channel_ids`` in [start, end) per the chunk's MessageIndex records; None if unreadable."""
+    if not index.message_index_offsets:
+        return None
     total = 0
     for channel_id, offset in index.message_index_offsets.items():
         if channel_ids is not None and channel_id not in channel_ids:
             continue
         stream.seek(offset)
         head = stream.read(9 + 2 + 4)
-        if len(head) < 15 or head[0] != 0x07:
+        if len(head) < 15 or head[0] != records.MESSAGE_INDEX:
             return None
         _, _, entries_length = struct.unpack_from("<QHI", head, 1)
         if entries_length % 16 or entries_length > index.message_index_length:
@@ -197,105 +348,163 @@ def _indexed_count(stream, index, channel_ids, start_time, end_time) -> int | No
     return total
 
 
+def _in_window(log_time: int, start_time, end_time) -> bool:
+    return (start_time is None or log_time >= start_time) and (end_time is None or log_time < end_time)
+
+
 def iter_messages(path, topics=None, start_time: int | None = None, end_time: int | None = None,
                   damage: ReadDamage | None = None) -> Iterator[RecordedMessage]:
-    """Stream the recording's messages in log-time order, one chunk in memory at a time.
+    """Stream the recording's messages, one chunk in memory at a time.
 
-    ``topics``: names to keep (None: all); ``start_time``/``end_time``: log-time bounds (ns,
-    end exclusive).  A damaged chunk (bad CRC, bad compressed data, bad records) stops the
-    iteration with a TugwarInputError, unless ``damage`` is given: then it is skipped and its
-    messages are counted in ``damage`` (from the chunk's message index), so the caller can say how
-    many were unreadable.
+    ``topics``: names to keep, as recorded (None: all); ``start_time``/``end_time``: log-time
+    bounds (ns, end exclusive).  A file whose summary indexes its chunks is read through the index
+    in log-time order (the order of the ``mcap`` library's seeking reader); any other file (no
+    summary, no chunk index, messages outside chunks) is read front to back in file order, with
+    channels and schemas learned as they come.  A damaged chunk (bad CRC, bad compressed data, bad
+    records) stops the iteration with a TugwarInputError, unless ``damage`` is given: then it is
+    skipped and its messages are counted in ``damage`` (from the chunk's message index, when it has
+    one), so the caller can say how many were unreadable.
     """
+    path = check_file(path)
+    wanted = None if topics is None else set(topics)
+    with open(path, "rb") as stream:
+        _, summary = _layout(path, stream)
+        if _indexed(summary):
+            yield from _indexed_messages(path, stream, summary, wanted, start_time, end_time, damage)
+        else:
+            yield from _streamed_messages(path, stream, wanted, start_time, end_time, damage)
+
+
+def _streamed_messages(path, stream, wanted, start_time, end_time, damage):
+    from mcap.records import Channel, Message, Schema
+
+    schemas, channels = {}, {}
+    for record in _stream_records(path, stream, damage):
+        if isinstance(record, Message):
+            channel = channels.get(record.channel_id)
+            if channel is None:
+                raise TugwarInputError(f"{path}: corrupted MCAP data (message on channel {record.channel_id} "
+                                       f"before its Channel record); {_recover_hint(path)}")
+            if (wanted is None or channel.topic in wanted) and _in_window(record.log_time, start_time, end_time):
+                schema = schemas.get(channel.schema_id)
+                yield RecordedMessage(channel.topic, schema.name if schema else "", record.log_time,
+                                      record.publish_time, record.data, record.sequence, record.channel_id)
+        elif isinstance(record, Channel):
+            channels.setdefault(record.id, record)
+        elif isinstance(record, Schema):
+            schemas.setdefault(record.id, record)
+
+
+def _indexed_messages(path, stream, summary, wanted, start_time, end_time, damage):
+    """Through the summary's chunk indexes in log-time order; channels the summary does not repeat
+    are taken from the chunks' own Channel records."""
     import heapq
 
-    from tugwar_ros.recording.recover import _decompressed_records, _inner_records
+    schemas, channels = dict(summary.schemas), dict(summary.channels)
 
-    path = check_file(path)
-    stream, reader = _open_reader(path)
-    with stream:
-        _, summary = _summary_of(path, reader)
-        type_names = {schema_id: schema.name for schema_id, schema in summary.schemas.items()}
-        channels = summary.channels
-        wanted = None if topics is None else set(topics)
-        channel_ids = None if wanted is None else {cid for cid, channel in channels.items() if channel.topic in wanted}
-        indexes = sorted((index for index in summary.chunk_indexes
-                          if (end_time is None or index.message_start_time < end_time)
-                          and (start_time is None or index.message_end_time >= start_time)),
-                         key=lambda index: (index.message_start_time, index.chunk_start_offset))
+    def wanted_ids():
+        return None if wanted is None else {cid for cid, channel in channels.items() if channel.topic in wanted}
 
-        def load(index):  # messages as (log time, chunk offset, position, ...): the mcap library's order
-            stream.seek(index.chunk_start_offset)
-            raw = stream.read(index.chunk_length)
-            try:
-                if len(raw) != index.chunk_length or raw[0] != 0x06:
-                    raise ValueError("no chunk record at the indexed offset")
-                messages = []
-                for opcode, body in _inner_records(_decompressed_records(raw[9:])):
-                    if opcode != 0x05:
-                        continue
-                    channel_id, sequence, log_time, publish_time = _MESSAGE_FIXED.unpack_from(body, 0)
-                    if channel_id not in channels:
-                        raise ValueError(f"message on unknown channel {channel_id}")
-                    if ((channel_ids is None or channel_id in channel_ids)
-                            and (start_time is None or log_time >= start_time)
-                            and (end_time is None or log_time < end_time)):
-                        messages.append((log_time, index.chunk_start_offset, len(messages), channel_id, publish_time,
-                                         sequence, body[_MESSAGE_FIXED.size:]))
-                return messages
-            except Exception as error:  # noqa: BLE001 - zstd/lz4/CRC/struct errors: a damaged chunk
-                if damage is None:
-                    raise TugwarInputError(f"{path}: corrupted MCAP data ({type(error).__name__}: {error}); "
-                                           f"{_recover_hint(path)}") from None
-                damage.damaged_chunks += 1
-                count = _indexed_count(stream, index, channel_ids, start_time, end_time)
-                if count is None:
-                    damage.uncounted_chunks += 1
-                else:
-                    damage.unreadable_messages += count
-                return []
+    def may_hold_wanted(index) -> bool:  # chunks whose message index shows only other topics are not opened
+        if wanted is None or not index.message_index_offsets:
+            return True
+        return any(cid not in channels or channels[cid].topic in wanted for cid in index.message_index_offsets)
 
-        heap: list = []
-        following = 0
-        while following < len(indexes) or heap:
-            while following < len(indexes) and (not heap or indexes[following].message_start_time <= heap[0][0]):
-                for item in load(indexes[following]):
-                    heapq.heappush(heap, item)
-                following += 1
-            if heap:
-                log_time, _, _, channel_id, publish_time, sequence, data = heapq.heappop(heap)
-                channel = channels[channel_id]
-                yield RecordedMessage(channel.topic, type_names.get(channel.schema_id, ""), log_time, publish_time,
-                                      bytes(data), sequence, channel_id)
+    indexes = sorted((index for index in summary.chunk_indexes
+                      if (end_time is None or index.message_start_time < end_time)
+                      and (start_time is None or index.message_end_time >= start_time) and may_hold_wanted(index)),
+                     key=lambda index: (index.message_start_time, index.chunk_start_offset))
 
-
-def _read_records(path, kind: str, records):
-    """``records(reader)`` over the summary's index, with one-line errors for a damaged ``kind``."""
-    path = check_file(path)
-    stream, reader = _open_reader(path)
-    with stream:
-        _summary_of(path, reader)
+    def load(index):  # messages as (log time, chunk offset, position, ...): the mcap library's order
+        stream.seek(index.chunk_start_offset)
+        raw = stream.read(index.chunk_length)
         try:
-            return records(reader)
+            if len(raw) != index.chunk_length or raw[0] != records.CHUNK:
+                raise ValueError("no chunk record at the indexed offset")
+            messages = []
+            for opcode, body in records.inner_records(records.decompressed_records(raw[9:])):
+                if opcode == records.MESSAGE:
+                    channel_id, sequence, log_time, publish_time = records.MESSAGE_FIXED.unpack_from(body, 0)
+                    channel = channels.get(channel_id)
+                    if channel is None:
+                        raise ValueError(f"message on unknown channel {channel_id}")
+                    if (wanted is None or channel.topic in wanted) and _in_window(log_time, start_time, end_time):
+                        messages.append((log_time, index.chunk_start_offset, len(messages), channel_id, publish_time,
+                                         sequence, body[records.MESSAGE_FIXED.size:]))
+                elif opcode == records.CHANNEL:
+                    record = records.parse(opcode, body)
+                    channels.setdefault(record.id, record)
+                elif opcode == records.SCHEMA:
+                    record = records.parse(opcode, body)
+                    schemas.setdefault(record.id, record)
+            return messages
+        except Exception as error:  # noqa: BLE001 - zstd/lz4/CRC/struct errors: a damaged chunk
+            if damage is None:
+                raise TugwarInputError(f"{path}: corrupted MCAP data ({type(error).__name__}: {error}); "
+                                       f"{_recover_hint(path)}") from None
+            damage.damaged_chunks += 1
+            count = _indexed_count(stream, index, wanted_ids(), start_time, end_time)
+            if count is None:
+                damage.uncounted_chunks += 1
+            else:
+                damage.unreadable_messages += count
+            return []
+
+    heap: list = []
+    following = 0
+    while following < len(indexes) or heap:
+        while following < len(indexes) and (not heap or indexes[following].message_start_time <= heap[0][0]):
+            for item in load(indexes[following]):
+                heapq.heappush(heap, item)
+            following += 1
+        if heap:
+            log_time, _, _, channel_id, publish_time, sequence, data = heapq.heappop(heap)
+            channel = channels[channel_id]
+            schema = schemas.get(channel.schema_id)
+            yield RecordedMessage(channel.topic, schema.name if schema else "", log_time, publish_time,
+                                  bytes(data), sequence, channel_id)
+
+
+def _read_records(path, kind: str, opcode: int, from_index, from_record):
+    """Every top-level Metadata or Attachment record, through the summary's index when it has one,
+    else by walking the file's top-level records; one-line errors for a damaged ``kind``."""
+    from mcap.reader import SeekingReader
+
+    path = check_file(path)
+    with open(path, "rb") as stream:
+        _, summary = _layout(path, stream)
+        try:
+            if summary is not None and (summary.metadata_indexes if opcode == records.METADATA
+                                        else summary.attachment_indexes):
+                return from_index(SeekingReader(stream, validate_crcs=True))
+            size = os.fstat(stream.fileno()).st_size
+            found = []
+            for _, offset, length in records.top_level_records(stream, len(MAGIC), size - len(MAGIC), {opcode}):
+                stream.seek(offset + 9)
+                found.append(records.parse(opcode, stream.read(length)))
+            return from_record(found)
         except Exception as error:  # noqa: BLE001 - CRC/struct/decompression errors: a damaged record
             raise TugwarInputError(f"{path}: corrupted {kind} record ({type(error).__name__}: {error})") from None
 
 
 def read_metadata(path) -> dict[str, dict[str, str]]:
     """Every Metadata record by name (a later record of the same name replaces an earlier one)."""
-    return _read_records(path, "metadata",
-                         lambda reader: {record.name: dict(record.metadata) for record in reader.iter_metadata()})
+    def collect(found) -> dict[str, dict[str, str]]:
+        return {record.name: dict(record.metadata) for record in found}
+
+    return _read_records(path, "metadata", records.METADATA, lambda reader: collect(reader.iter_metadata()), collect)
 
 
 def read_attachments(path) -> dict[str, bytes]:
     """Every Attachment by name: the lab file, the motor files and anything else saved.  A name that
     two attachments share is left out (which of them is meant cannot be told)."""
-    def collect(reader) -> dict[str, bytes]:
-        found, shared = {}, set()
-        for record in reader.iter_attachments():
-            if record.name in found:
+    def collect(found) -> dict[str, bytes]:
+        named, shared = {}, set()
+        for record in found:
+            if record.name in named:
                 shared.add(record.name)
-            found[record.name] = bytes(record.data)
-        return {name: data for name, data in found.items() if name not in shared}
+            named[record.name] = bytes(record.data)
+        return {name: data for name, data in named.items() if name not in shared}
 
-    return _read_records(path, "attachment", collect)
+    return _read_records(path, "attachment", records.ATTACHMENT, lambda reader: collect(reader.iter_attachments()),
+                         collect)

@@ -15,27 +15,21 @@ the same directory and renamed into place once complete.
 
 from __future__ import annotations
 
-import io
 import mmap
 import os
 import re
 import stat
 import struct
 import tempfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.schema import checked_path
-from tugwar_ros.recording import rosbag2
+from tugwar_ros.recording import records, rosbag2
+from tugwar_ros.recording.records import DamagedAttachment, decompressed_records, inner_records, parse
 from tugwar_ros.recording.writer import MAGIC
 
-HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, ATTACHMENT = range(1, 10)
-ATTACHMENT_INDEX, STATISTICS, METADATA, METADATA_INDEX, SUMMARY_OFFSET, DATA_END = range(0x0A, 0x10)
-KNOWN_OPCODES = frozenset(range(0x01, 0x10))
-COMPRESSIONS = ("", "zstd", "lz4")
-MAX_CHUNK_BYTES = 1 << 30  # decompressed size of one chunk: a corrupted size field cannot ask for more
 _CANDIDATE = re.compile(rb"[\x01-\x0f]")  # where a record may start when resynchronizing
 
 
@@ -50,6 +44,7 @@ class RecoveryReport:
     attachments: int = 0
     damaged_attachments: int = 0
     orphan_messages: int = 0  # in intact chunks, but on a channel whose record was lost
+    unknown_records: int = 0  # records of kinds this reader does not know (skipped, as the spec asks)
     skipped_bytes: int = 0  # bytes the scan passed over to resynchronize
     skipped_regions: int = 0
     had_footer: bool = False
@@ -71,73 +66,6 @@ class RecoveryReport:
         return f", skipped {', '.join(parts)}" if parts else ""
 
 
-def _decompressed_records(body: bytes) -> bytes:
-    """The records inside one Chunk record body, CRC-checked; raises ValueError on any damage."""
-    if len(body) < 8 + 8 + 8 + 4 + 4:
-        raise ValueError("chunk too short")
-    start, end, size, crc, name_length = struct.unpack_from("<QQQII", body, 0)
-    offset = 32
-    if name_length > 16 or offset + name_length + 8 > len(body):
-        raise ValueError("bad compression field")
-    compression = body[offset: offset + name_length].decode("ascii", "replace")
-    offset += name_length
-    if compression not in COMPRESSIONS:
-        raise ValueError(f"unknown compression {compression!r}")
-    (records_length,) = struct.unpack_from("<Q", body, offset)
-    offset += 8
-    if offset + records_length != len(body) or size > MAX_CHUNK_BYTES:
-        raise ValueError("chunk length fields disagree")
-    data = body[offset:]
-    if compression == "zstd":
-        import zstandard
-
-        data = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    elif compression == "lz4":
-        import lz4.frame
-
-        data = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size)
-    if len(data) != size:
-        raise ValueError("uncompressed size mismatch")
-    if crc and zlib.crc32(data) != crc:
-        raise ValueError("CRC mismatch")
-    return data
-
-
-def _inner_records(data: bytes):
-    offset = 0
-    while offset < len(data):
-        if offset + 9 > len(data):
-            raise ValueError("record header overruns chunk")
-        opcode, length = struct.unpack_from("<BQ", data, offset)
-        if offset + 9 + length > len(data):
-            raise ValueError("record overruns chunk")
-        yield opcode, data[offset + 9: offset + 9 + length]
-        offset += 9 + length
-
-
-def _parse(opcode: int, body: bytes):
-    """The mcap record of ``body``, parsed and required to use every byte; raises on damage."""
-    from mcap.data_stream import ReadDataStream
-    from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
-
-    kinds = {HEADER: Header, SCHEMA: Schema, CHANNEL: Channel, METADATA: Metadata, ATTACHMENT: Attachment}
-    stream = ReadDataStream(io.BytesIO(body))
-    if opcode == MESSAGE:
-        return Message.read(stream, len(body))
-    record = kinds[opcode].read(stream)
-    if stream.count != len(body):
-        raise ValueError("record shorter than its length")
-    if opcode == ATTACHMENT:
-        (crc,) = struct.unpack_from("<I", body, len(body) - 4)
-        if crc and zlib.crc32(body[:-4]) != crc:
-            raise _DamagedAttachment()
-    return record
-
-
-class _DamagedAttachment(ValueError):
-    pass
-
-
 class _Scanner:
     """Plausible top-level records of a memory-mapped MCAP file, resynchronizing past damage."""
 
@@ -147,9 +75,10 @@ class _Scanner:
         self.report = report
 
     def _header_fits(self, position: int) -> bool:
-        if position == self.size:
+        """A plausible record header (or the end of the file, or the closing magic) at ``position``."""
+        if position == self.size or (position + len(MAGIC) == self.size and self.data[position:] == MAGIC):
             return True
-        if position + 9 > self.size or self.data[position] not in KNOWN_OPCODES:
+        if position + 9 > self.size or self.data[position] not in records.KNOWN_OPCODES:
             return False
         (length,) = struct.unpack_from("<Q", self.data, position + 1)
         return position + 9 + length <= self.size
@@ -165,22 +94,27 @@ class _Scanner:
             return None
         opcode = data[position]
         (length,) = struct.unpack_from("<Q", data, position + 1)
-        if opcode not in KNOWN_OPCODES or position + 9 + length > self.size:
+        if position + 9 + length > self.size:
             return None
-        body = data[position + 9: position + 9 + length]
         end = position + 9 + length
-        if opcode == CHUNK:
+        if opcode not in records.KNOWN_OPCODES:  # a record kind this reader does not know: skipped, as the spec asks
+            if strict or opcode == 0 or not self._header_fits(end):  # 0 (reserved) is what zeroed damage reads as
+                return None
+            self.report.unknown_records += 1
+            return opcode, length, None
+        body = data[position + 9: end]
+        if opcode == records.CHUNK:
             try:
-                return opcode, length, _decompressed_records(body)
+                return opcode, length, decompressed_records(body)
             except Exception:  # noqa: BLE001 - zstd/lz4/struct errors: a damaged chunk
                 if not strict and self._header_fits(end):  # the header is sound, its data is not
                     self.report.damaged_chunks += 1
                     return opcode, length, None
                 return None
-        if opcode in (HEADER, SCHEMA, CHANNEL, MESSAGE, METADATA, ATTACHMENT):
+        if opcode in records.COPIED_KINDS:
             try:
-                parsed = _parse(opcode, body)
-            except _DamagedAttachment:
+                parsed = parse(opcode, body)
+            except DamagedAttachment:
                 if not strict and self._header_fits(end):
                     self.report.damaged_attachments += 1
                     return opcode, length, None
@@ -189,8 +123,8 @@ class _Scanner:
                 return None
         else:
             parsed = None  # indexes, statistics, footer, data end: rebuilt, not copied
-            fixed = {FOOTER: 20, DATA_END: 4}
-            if opcode in fixed and length != fixed[opcode]:
+            known_size = {records.FOOTER: 20, records.DATA_END: 4}  # at least their known fields (more: unknown fields)
+            if opcode in known_size and length < known_size[opcode]:
                 return None
         if strict and not self._header_fits(end):
             return None
@@ -221,7 +155,7 @@ class _Scanner:
             position += 9 + length
             report.stopped_at = position
             yield opcode, parsed
-            if opcode == FOOTER:
+            if opcode == records.FOOTER:
                 report.had_footer = True
                 report.reason = "complete file"
                 return
@@ -273,7 +207,7 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
 
     Returns what was copied and skipped; see the module docstring for the rules.
     """
-    from tugwar_ros.recording.writer import McapRecordingWriter
+    from tugwar_ros.recording.writer import PROFILE, McapRecordingWriter
 
     source, destination = checked_path(source, "recording"), checked_path(destination, "output")
     _check_paths(source, destination, force)
@@ -295,23 +229,31 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
     temporary = Path(temporary_name)
     writer = None
     try:
-        library = "tugwar_ros"
+        header = None  # the input's Header record: its profile and library are kept
         schema_map: dict[int, int] = {}
         channel_map: dict[int, int] = {}
         pending_schemas: dict = {}
 
-        def copy(opcode, record):
-            nonlocal writer, library
-            if opcode == HEADER:
-                if writer is None:
-                    library = record.library or library
+        def open_writer():
+            nonlocal writer
+            if writer is not None:
                 return
-            if writer is None:
-                writer = McapRecordingWriter(temporary, library=f"{library} (recovered)", overwrite=True,  # its own
-                                             **writer_options)
-            if opcode == SCHEMA:
+            profile, library = (header.profile, header.library) if header is not None else (PROFILE, "tugwar_ros")
+            # a ros2 file gets rosbag2's metadata record rebuilt with the counts it really holds; others get none
+            writer = McapRecordingWriter(temporary, library=f"{library} (recovered)".lstrip(), profile=profile,
+                                         rosbag2_metadata=profile == PROFILE, overwrite=True,  # its own temporary
+                                         **writer_options)
+
+        def copy(opcode, record):
+            nonlocal header
+            if opcode == records.HEADER:
+                if writer is None and header is None:
+                    header = record
+                return
+            open_writer()
+            if opcode == records.SCHEMA:
                 pending_schemas[record.id] = record
-            elif opcode == CHANNEL:
+            elif opcode == records.CHANNEL:
                 if record.id in channel_map:
                     return
                 schema_id = 0
@@ -325,41 +267,43 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
                 channel_map[record.id] = writer.add_channel(record.topic, record.message_encoding, schema_id,
                                                             dict(record.metadata))
                 report.channels += 1
-            elif opcode == MESSAGE:
+            elif opcode == records.MESSAGE:
                 channel = channel_map.get(record.channel_id)
                 if channel is None:
                     report.orphan_messages += 1
                     return
                 writer.add_message(channel, record.log_time, record.publish_time, record.data, record.sequence)
                 report.messages += 1
-            elif opcode == METADATA:
-                if record.name == rosbag2.METADATA_NAME:
+            elif opcode == records.METADATA:
+                if record.name == rosbag2.METADATA_NAME and writer.rosbag2_metadata:
                     return  # the recovered file gets its own, with the counts it really holds
                 writer.add_metadata(record.name, dict(record.metadata))
                 report.metadata += 1
-            elif opcode == ATTACHMENT:
-                writer.add_attachment(record.name, record.data, record.media_type, record.create_time)
+            elif opcode == records.ATTACHMENT:
+                writer.add_attachment(record.name, record.data, record.media_type, record.create_time,
+                                      log_time=record.log_time)
                 report.attachments += 1
 
         with data:
             for opcode, parsed in _Scanner(data, report).records():
                 if parsed is None:
                     continue
-                if opcode != CHUNK:
+                if opcode != records.CHUNK:
                     copy(opcode, parsed)
                     continue
                 try:
-                    inner_records = [(inner_opcode, _parse(inner_opcode, inner))
-                                     for inner_opcode, inner in _inner_records(parsed)
-                                     if inner_opcode in (HEADER, SCHEMA, CHANNEL, MESSAGE, METADATA, ATTACHMENT)]
+                    contents = [(inner_opcode, parse(inner_opcode, inner))
+                                for inner_opcode, inner in inner_records(parsed)
+                                if inner_opcode in records.COPIED_KINDS]
                 except Exception:  # noqa: BLE001 - a CRC-valid chunk whose records do not parse
                     report.damaged_chunks += 1
                     continue
                 report.chunks += 1
-                for inner_opcode, record in inner_records:
+                for inner_opcode, record in contents:
                     copy(inner_opcode, record)
-        if writer is None:
+        if writer is None and header is None:
             raise TugwarInputError(f"{source}: nothing to recover (no readable MCAP record after the magic bytes)")
+        open_writer()  # a file of a header only (valid: no data) is copied as that
         writer.close()
         os.replace(temporary, destination)
     except BaseException:

@@ -95,7 +95,8 @@ class McapRecordingWriter:
 
     def __init__(self, path, *, chunk_size: int = 512 * 1024, chunk_seconds: float = 1.0,
                  compression: str = "zstd", compression_level: int | None = None, fsync: bool = True,
-                 library: str = "", rosbag2_metadata: bool = True, overwrite: bool = False):
+                 library: str = "", rosbag2_metadata: bool = True, overwrite: bool = False,
+                 profile: str = PROFILE):
         if chunk_size < 1024:
             raise TugwarInputError(f"chunk_size = {chunk_size}; allowed: >= 1024 bytes")
         if not chunk_seconds > 0:
@@ -133,12 +134,17 @@ class McapRecordingWriter:
         self.bytes_written = 0
         self._write(MAGIC)
         builder = RecordBuilder()
-        Header(profile=PROFILE, library=library or "tugwar_ros").write(builder)
+        Header(profile=profile, library=library or "tugwar_ros").write(builder)
         self._write(builder.end())
         self._sync()
         self._rosbag2_metadata = bool(rosbag2_metadata)
         if self._rosbag2_metadata:  # as rosbag2 does when it opens a bag: no topics yet
             self._add_rosbag2_metadata()
+
+    @property
+    def rosbag2_metadata(self) -> bool:
+        """True if the file gets rosbag2's own metadata record (at open and at close)."""
+        return self._rosbag2_metadata
 
     def _add_rosbag2_metadata(self) -> None:
         """rosbag2's ``rosbag2`` Metadata record (its BagMetadata YAML) for this file as it stands."""
@@ -332,12 +338,13 @@ class McapRecordingWriter:
         self._sync()
 
     def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream",
-                       create_time: int | None = None) -> None:
-        """An Attachment record (a whole file), written between chunks and indexed."""
+                       create_time: int | None = None, log_time: int | None = None) -> None:
+        """An Attachment record (a whole file), written between chunks and indexed; times default to now."""
         self._check_open()
         self.flush()
         now = time.time_ns()
-        record = Attachment(create_time=now if create_time is None else create_time, log_time=now,
+        record = Attachment(create_time=now if create_time is None else create_time,
+                            log_time=now if log_time is None else log_time,
                             name=name, media_type=media_type, data=bytes(data))
         builder = RecordBuilder()
         record.write(builder)

@@ -1,0 +1,138 @@
+"""MCAP record walking shared by the reader and ``recover``: opcodes, chunk bodies, inner records.
+
+Records are parsed by their known fields with the ``mcap`` library's record classes; bytes after
+the known fields are ignored, as the specification asks of readers ("Readers should ignore any
+unknown fields"), so files written with padding or by a newer writer read exactly.  What is ours
+is the hostile-input checking: a decompressed chunk is capped (``MAX_CHUNK_BYTES``), lengths must
+fit, a CRC is checked when present, and every failure is a ``ValueError`` for the caller to turn
+into its one line or its damage count.
+"""
+
+from __future__ import annotations
+
+import io
+import struct
+import zlib
+from collections.abc import Iterator
+
+HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, ATTACHMENT = range(1, 10)
+ATTACHMENT_INDEX, STATISTICS, METADATA, METADATA_INDEX, SUMMARY_OFFSET, DATA_END = range(0x0A, 0x10)
+KNOWN_OPCODES = frozenset(range(0x01, 0x10))
+COMPRESSIONS = ("", "zstd", "lz4")
+MAX_CHUNK_BYTES = 1 << 30  # decompressed size of one chunk: a corrupted size field cannot ask for more
+RECORD_HEADER = struct.Struct("<BQ")  # opcode, length
+MESSAGE_FIXED = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
+FOOTER_RECORD_SIZE = RECORD_HEADER.size + 20
+COPIED_KINDS = (HEADER, SCHEMA, CHANNEL, MESSAGE, METADATA, ATTACHMENT)  # what a file's content is made of
+
+
+class DamagedAttachment(ValueError):
+    """An attachment whose CRC does not match its bytes."""
+
+
+def decompressed_records(body) -> bytes:
+    """The records inside one Chunk record body, CRC-checked; raises ValueError on any damage.
+
+    Bytes after the chunk's records field would be unknown fields: the records field's own length
+    says where the records end."""
+    if len(body) < 8 + 8 + 8 + 4 + 4:
+        raise ValueError("chunk too short")
+    _, _, size, crc, name_length = struct.unpack_from("<QQQII", body, 0)
+    offset = 32
+    if name_length > 16 or offset + name_length + 8 > len(body):
+        raise ValueError("bad compression field")
+    compression = bytes(body[offset: offset + name_length]).decode("ascii", "replace")
+    offset += name_length
+    (records_length,) = struct.unpack_from("<Q", body, offset)
+    offset += 8
+    if offset + records_length > len(body):
+        raise ValueError("chunk length fields disagree")
+    return decompress(compression, size, crc, bytes(body[offset: offset + records_length]))
+
+
+def decompress(compression: str, size: int, crc: int, data: bytes) -> bytes:
+    """A chunk's records from its compressed bytes: at most ``size`` (capped) bytes, CRC-checked."""
+    if compression not in COMPRESSIONS:
+        raise ValueError(f"unknown compression {compression!r}")
+    if size > MAX_CHUNK_BYTES:
+        raise ValueError(f"uncompressed size {size} over the cap of {MAX_CHUNK_BYTES}")
+    if compression == "zstd":
+        import zstandard
+
+        data = zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    elif compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size)
+    if len(data) != size:
+        raise ValueError("uncompressed size mismatch")
+    if crc and zlib.crc32(data) != crc:
+        raise ValueError("CRC mismatch")
+    return data
+
+
+def inner_records(data: bytes) -> Iterator[tuple[int, memoryview]]:
+    """(opcode, body) of every record inside a decompressed chunk; raises ValueError on an overrun."""
+    view = memoryview(data)
+    offset = 0
+    while offset < len(data):
+        if offset + RECORD_HEADER.size > len(data):
+            raise ValueError("record header overruns chunk")
+        opcode, length = RECORD_HEADER.unpack_from(data, offset)
+        start = offset + RECORD_HEADER.size
+        if start + length > len(data):
+            raise ValueError("record overruns chunk")
+        yield opcode, view[start: start + length]
+        offset = start + length
+
+
+def parse(opcode: int, body):
+    """The mcap record of ``body`` read by its known fields (trailing unknown fields ignored).
+
+    Raises ValueError (or the library's struct/EOF errors) when the known fields do not fit;
+    an attachment whose CRC does not match is a :class:`DamagedAttachment`."""
+    from mcap.data_stream import ReadDataStream
+    from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema
+
+    if opcode == MESSAGE:  # its data runs to the end of the record: no room for unknown fields
+        channel_id, sequence, log_time, publish_time = MESSAGE_FIXED.unpack_from(body, 0)
+        return Message(channel_id=channel_id, sequence=sequence, log_time=log_time, publish_time=publish_time,
+                       data=bytes(body[MESSAGE_FIXED.size:]))
+    kinds = {HEADER: Header, SCHEMA: Schema, CHANNEL: Channel, METADATA: Metadata, ATTACHMENT: Attachment}
+    raw = bytes(body)
+    stream = ReadDataStream(io.BytesIO(raw))
+    record = kinds[opcode].read(stream)
+    if stream.count > len(raw):
+        raise ValueError("record longer than its length")
+    if opcode == ATTACHMENT:
+        known = stream.count  # the CRC covers every field before it
+        (crc,) = struct.unpack_from("<I", raw, known - 4)
+        if crc and zlib.crc32(raw[:known - 4]) != crc:
+            raise DamagedAttachment("attachment CRC mismatch")
+    return record
+
+
+def chunk_contents(body) -> list:
+    """The schemas, channels and messages of one Chunk record body, in order; ValueError on damage."""
+    return [parse(opcode, inner) for opcode, inner in inner_records(decompressed_records(body))
+            if opcode in (SCHEMA, CHANNEL, MESSAGE)]
+
+
+def top_level_records(stream, start: int, end: int, wanted) -> Iterator[tuple[int, int, int]]:
+    """(opcode, offset, length) of the top-level records in [start, end) of a seekable ``stream``,
+    reading only record headers (bodies are skipped by seeking); stops at a footer or a record
+    that does not fit.  ``wanted``: opcodes to yield."""
+    position = start
+    while position + RECORD_HEADER.size <= end:
+        stream.seek(position)
+        head = stream.read(RECORD_HEADER.size)
+        if len(head) < RECORD_HEADER.size:
+            return
+        opcode, length = RECORD_HEADER.unpack(head)
+        if position + RECORD_HEADER.size + length > end:
+            raise ValueError(f"record at byte {position} overruns the file")
+        if opcode in wanted:
+            yield opcode, position, length
+        if opcode == FOOTER:
+            return
+        position += RECORD_HEADER.size + length
