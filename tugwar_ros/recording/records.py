@@ -112,9 +112,9 @@ def parse(opcode: int, body):
     return record
 
 
-def chunk_contents(body) -> list:
-    """The schemas, channels and messages of one Chunk record body, in order; ValueError on damage."""
-    return [parse(opcode, inner) for opcode, inner in inner_records(decompressed_records(body))
+def chunk_contents(data: bytes) -> list:
+    """The schemas, channels and messages of a chunk's decompressed records, in order; ValueError on damage."""
+    return [parse(opcode, inner) for opcode, inner in inner_records(data)
             if opcode in (SCHEMA, CHANNEL, MESSAGE)]
 
 
