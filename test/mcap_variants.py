@@ -15,7 +15,7 @@ import struct
 import zlib
 from dataclasses import dataclass
 
-from mcap import records as r
+from mcap import records as mcap_records
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 
@@ -27,21 +27,21 @@ FEATURES = (CHUNKED, MESSAGE_INDEX, STATISTICS, REPEATED_SCHEMAS, REPEATED_CHANN
 PAD = b"\xa5unknown-fields\x00"
 
 _TEN_TIMES = (0, 2, 1, 3, 3, 5, 4, 7, 8, 9)  # out of log-time order on purpose, as in the suite
-_SCHEMA = r.Schema(id=1, name="Example", encoding="c", data=bytes([4, 5, 6]))
-_CHANNEL = r.Channel(id=1, topic="example", schema_id=1, message_encoding="a", metadata={"foo": "bar"})
+_SCHEMA = mcap_records.Schema(id=1, name="Example", encoding="c", data=bytes([4, 5, 6]))
+_CHANNEL = mcap_records.Channel(id=1, topic="example", schema_id=1, message_encoding="a", metadata={"foo": "bar"})
 
 INPUTS = {
     "NoData": [],
     "OneSchemalessMessage": [
-        r.Channel(id=1, topic="example", schema_id=0, message_encoding="text", metadata={}),
-        r.Message(channel_id=1, sequence=10, log_time=2, publish_time=1, data=bytes([1, 2, 3]))],
+        mcap_records.Channel(id=1, topic="example", schema_id=0, message_encoding="text", metadata={}),
+        mcap_records.Message(channel_id=1, sequence=10, log_time=2, publish_time=1, data=bytes([1, 2, 3]))],
     "OneMessage": [_SCHEMA, _CHANNEL,
-                   r.Message(channel_id=1, sequence=10, log_time=2, publish_time=1, data=bytes([1, 2, 3]))],
-    "OneAttachment": [r.Attachment(name="myFile", media_type="application/octet-stream", log_time=2, create_time=1,
+                   mcap_records.Message(channel_id=1, sequence=10, log_time=2, publish_time=1, data=bytes([1, 2, 3]))],
+    "OneAttachment": [mcap_records.Attachment(name="myFile", media_type="application/octet-stream", log_time=2, create_time=1,
                                  data=bytes([1, 2, 3]))],
-    "OneMetadata": [r.Metadata(name="myMetadata", metadata={"foo": "bar"})],
+    "OneMetadata": [mcap_records.Metadata(name="myMetadata", metadata={"foo": "bar"})],
     "TenMessages": [_SCHEMA, _CHANNEL] + [
-        r.Message(channel_id=1, sequence=index, log_time=time, publish_time=time, data=bytes([1, 2, 3]))
+        mcap_records.Message(channel_id=1, sequence=index, log_time=time, publish_time=time, data=bytes([1, 2, 3]))
         for index, time in enumerate(_TEN_TIMES)],
 }
 
@@ -62,15 +62,15 @@ class Variant:
 def sensible(features: frozenset, records) -> bool:
     """The suite's rules: a switch is only used where the records give it something to do."""
     kinds = {type(record) for record in records}
-    if ATTACHMENT_INDEX in features and r.Attachment not in kinds:
+    if ATTACHMENT_INDEX in features and mcap_records.Attachment not in kinds:
         return False
-    if METADATA_INDEX in features and r.Metadata not in kinds:
+    if METADATA_INDEX in features and mcap_records.Metadata not in kinds:
         return False
-    if REPEATED_SCHEMAS in features and r.Schema not in kinds:
+    if REPEATED_SCHEMAS in features and mcap_records.Schema not in kinds:
         return False
-    if REPEATED_CHANNELS in features and r.Channel not in kinds:
+    if REPEATED_CHANNELS in features and mcap_records.Channel not in kinds:
         return False
-    if not kinds & {r.Message, r.Channel, r.Schema} and features & {CHUNKED, CHUNK_INDEX, MESSAGE_INDEX}:
+    if not kinds & {mcap_records.Message, mcap_records.Channel, mcap_records.Schema} and features & {CHUNKED, CHUNK_INDEX, MESSAGE_INDEX}:
         return False
     if SUMMARY_OFFSETS in features and not features & {CHUNK_INDEX, REPEATED_SCHEMAS, REPEATED_CHANNELS,
                                                        METADATA_INDEX, ATTACHMENT_INDEX, STATISTICS}:
@@ -91,7 +91,7 @@ def _serialized(record, pad: bool) -> bytes:
     builder = RecordBuilder()
     record.write(builder)
     raw = builder.end()
-    if not pad or isinstance(record, (r.Message, r.Footer)):
+    if not pad or isinstance(record, (mcap_records.Message, mcap_records.Footer)):
         return raw
     opcode, length = struct.unpack_from("<BQ", raw)
     return struct.pack("<BQ", opcode, length + len(PAD)) + raw[9:] + PAD
@@ -109,7 +109,7 @@ def _compressed(data: bytes, compression: str) -> bytes:
     return data
 
 
-def generate(variant: Variant, header: r.Header | None = None) -> bytes:
+def generate(variant: Variant, header: mcap_records.Header | None = None) -> bytes:
     """The bytes of one variant's file."""
     features, pad = variant.features, PADDING in variant.features
     out = bytearray(MAGIC)
@@ -119,50 +119,50 @@ def generate(variant: Variant, header: r.Header | None = None) -> bytes:
         out.extend(_serialized(record, pad))
         return offset, len(out) - offset
 
-    write(header or r.Header(profile="", library=""))
+    write(header or mcap_records.Header(profile="", library=""))
     chunk_records, message_positions = bytearray(), {}
     metadata_indexes, attachment_indexes, chunk_indexes = [], [], []
-    messages = [record for record in variant.records if isinstance(record, r.Message)]
+    messages = [record for record in variant.records if isinstance(record, mcap_records.Message)]
     counts: dict[int, int] = {}
     for record in variant.records:
-        if isinstance(record, r.Message):
+        if isinstance(record, mcap_records.Message):
             counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
-        if isinstance(record, (r.Schema, r.Channel, r.Message)):
+        if isinstance(record, (mcap_records.Schema, mcap_records.Channel, mcap_records.Message)):
             if CHUNKED in features:
-                if isinstance(record, r.Message):
+                if isinstance(record, mcap_records.Message):
                     message_positions.setdefault(record.channel_id, []).append((record.log_time, len(chunk_records)))
                 chunk_records.extend(_serialized(record, pad))
             else:
                 write(record)
-        elif isinstance(record, r.Attachment):
+        elif isinstance(record, mcap_records.Attachment):
             offset, length = write(record)
             if ATTACHMENT_INDEX in features:
-                attachment_indexes.append(r.AttachmentIndex(
+                attachment_indexes.append(mcap_records.AttachmentIndex(
                     offset=offset, length=length, log_time=record.log_time, create_time=record.create_time,
                     data_size=len(record.data), name=record.name, media_type=record.media_type))
-        elif isinstance(record, r.Metadata):
+        elif isinstance(record, mcap_records.Metadata):
             offset, length = write(record)
             if METADATA_INDEX in features:
-                metadata_indexes.append(r.MetadataIndex(offset=offset, length=length, name=record.name))
+                metadata_indexes.append(mcap_records.MetadataIndex(offset=offset, length=length, name=record.name))
     start_time = min((message.log_time for message in messages), default=0)
     end_time = max((message.log_time for message in messages), default=0)
     if CHUNKED in features:
         records_bytes = bytes(chunk_records)
         data = _compressed(records_bytes, variant.compression)
-        chunk_offset, chunk_length = write(r.Chunk(
+        chunk_offset, chunk_length = write(mcap_records.Chunk(
             compression=variant.compression, data=data, message_start_time=start_time, message_end_time=end_time,
             uncompressed_crc=zlib.crc32(records_bytes), uncompressed_size=len(records_bytes)))
         index_offsets, index_length = {}, 0
         if MESSAGE_INDEX in features:
             for channel_id, entries in message_positions.items():
-                index_offsets[channel_id], length = write(r.MessageIndex(channel_id=channel_id, records=entries))
+                index_offsets[channel_id], length = write(mcap_records.MessageIndex(channel_id=channel_id, records=entries))
                 index_length += length
         if CHUNK_INDEX in features:
-            chunk_indexes.append(r.ChunkIndex(
+            chunk_indexes.append(mcap_records.ChunkIndex(
                 chunk_start_offset=chunk_offset, chunk_length=chunk_length, compression=variant.compression,
                 compressed_size=len(data), uncompressed_size=len(records_bytes), message_start_time=start_time,
                 message_end_time=end_time, message_index_length=index_length, message_index_offsets=index_offsets))
-    write(r.DataEnd(data_section_crc=zlib.crc32(out)))
+    write(mcap_records.DataEnd(data_section_crc=zlib.crc32(out)))
 
     summary_start = len(out)
     groups = []
@@ -172,16 +172,16 @@ def generate(variant: Variant, header: r.Header | None = None) -> bytes:
         for item in items:
             write(item)
         if len(out) > start:
-            groups.append(r.SummaryOffset(group_opcode=opcode, group_start=start, group_length=len(out) - start))
+            groups.append(mcap_records.SummaryOffset(group_opcode=opcode, group_start=start, group_length=len(out) - start))
 
-    group(Opcode.SCHEMA, [r for r in variant.records if isinstance(r, r.Schema)] if REPEATED_SCHEMAS in features else [])
-    group(Opcode.CHANNEL, [r for r in variant.records if isinstance(r, r.Channel)] if REPEATED_CHANNELS in features else [])
+    group(Opcode.SCHEMA, [r for r in variant.records if isinstance(r, mcap_records.Schema)] if REPEATED_SCHEMAS in features else [])
+    group(Opcode.CHANNEL, [r for r in variant.records if isinstance(r, mcap_records.Channel)] if REPEATED_CHANNELS in features else [])
     if STATISTICS in features:
-        group(Opcode.STATISTICS, [r.Statistics(
-            message_count=len(messages), schema_count=sum(isinstance(r, r.Schema) for r in variant.records),
-            channel_count=sum(isinstance(r, r.Channel) for r in variant.records),
-            attachment_count=sum(isinstance(r, r.Attachment) for r in variant.records),
-            metadata_count=sum(isinstance(r, r.Metadata) for r in variant.records),
+        group(Opcode.STATISTICS, [mcap_records.Statistics(
+            message_count=len(messages), schema_count=sum(isinstance(r, mcap_records.Schema) for r in variant.records),
+            channel_count=sum(isinstance(r, mcap_records.Channel) for r in variant.records),
+            attachment_count=sum(isinstance(r, mcap_records.Attachment) for r in variant.records),
+            metadata_count=sum(isinstance(r, mcap_records.Metadata) for r in variant.records),
             chunk_count=int(CHUNKED in features), message_start_time=start_time, message_end_time=end_time,
             channel_message_counts=counts)])
     group(Opcode.METADATA_INDEX, metadata_indexes)
@@ -195,7 +195,7 @@ def generate(variant: Variant, header: r.Header | None = None) -> bytes:
             write(offset)
     footer_start = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start if has_summary else 0, summary_offset_start)
     crc = zlib.crc32(footer_start, zlib.crc32(out[summary_start:]))
-    write(r.Footer(summary_start=summary_start if has_summary else 0, summary_offset_start=summary_offset_start,
+    write(mcap_records.Footer(summary_start=summary_start if has_summary else 0, summary_offset_start=summary_offset_start,
                  summary_crc=crc))
     out.extend(MAGIC)
     return bytes(out)
@@ -204,7 +204,7 @@ def generate(variant: Variant, header: r.Header | None = None) -> bytes:
 def expected_messages(variant: Variant) -> list[tuple]:
     """(topic, log time, publish time, data, sequence) in the order a reader yields them: log-time
     order through a chunk index (stable), file order otherwise."""
-    channels = {record.id: record for record in variant.records if isinstance(record, r.Channel)}
+    channels = {record.id: record for record in variant.records if isinstance(record, mcap_records.Channel)}
     messages = [(channels[record.channel_id].topic, record.log_time, record.publish_time, bytes(record.data),
-                 record.sequence) for record in variant.records if isinstance(record, r.Message)]
+                 record.sequence) for record in variant.records if isinstance(record, mcap_records.Message)]
     return sorted(messages, key=lambda message: message[1]) if variant.indexed else messages
