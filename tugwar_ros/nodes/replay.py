@@ -35,6 +35,30 @@ SETTLE_SECONDS = 0.2  # after matching: discovery is two-sided, let the subscrib
 MAX_WAIT_SLICE = 0.1  # s: the longest sleep between messages before a stop is looked at again
 
 
+def _resolved(name: str) -> str:
+    """A topic name as the replay node resolves it: a relative name (rosbag2 records them so) gets '/'."""
+    return name if name.startswith("/") else "/" + name
+
+
+def _is_service_event(topic: mcap_reader.TopicSummary) -> bool:
+    """A service-event topic as rosbag2 records it (type ``pkg/srv/Name_Event``, schema as ``.srv`` text)."""
+    return "/srv/" in topic.type_name or topic.topic.endswith("/_service_event")
+
+
+def _unplayable(topic: mcap_reader.TopicSummary) -> str:
+    """Why this topic's messages cannot be published here ('' if they can)."""
+    if _is_service_event(topic):
+        return "service events are not replayed"
+    if topic.message_encoding != mcap_schema.MESSAGE_ENCODING:
+        return f"message encoding {topic.message_encoding!r} (only cdr is published)"
+    try:
+        mcap_schema.check_schema(topic.topic, topic.type_name, topic.schema_encoding, topic.schema_data)
+        mcap_schema.message_class(topic.type_name)
+    except TugwarInputError as error:
+        return str(error).removeprefix(f"{topic.topic}: ")
+    return ""
+
+
 @dataclass
 class ReplayStatistics:
     """What one ``play()`` did."""
@@ -55,27 +79,47 @@ class ReplayNode(Node):
         number(start_offset, "replay", "--start-offset", 0.0)
         number(clock_frequency, "replay", "--clock", 0.0, MAX_CLOCK_FREQUENCY)
         self.summary = mcap_reader.read_summary(path)
-        recorded = {topic.topic: topic for topic in self.summary.topics}
+        self.skipped: list[str] = []  # one line per reason a recorded topic is not replayed (run() prints them)
+        recorded = self.summary.topics
         if topics:
-            topics = [name if name.startswith("/") else "/" + name for name in topics]
-            unknown = [name for name in topics if name not in recorded]
+            selected, unknown = [], []
+            for name in topics:
+                matches = [topic for topic in recorded if _resolved(topic.topic) == _resolved(name)]
+                selected += [topic for topic in matches if topic not in selected]
+                if not matches:
+                    unknown.append(name)
             if unknown:
-                raise TugwarInputError(f"--topics: {', '.join(unknown)} not in {self.summary.path} "
-                                       f"(recorded: {', '.join(sorted(recorded)) or 'none'})")
-            selected = [recorded[name] for name in topics]
+                raise TugwarInputError(f"--topics: {', '.join(unknown)} not in {self.summary.path} (recorded: "
+                                       f"{', '.join(sorted(t.topic for t in recorded)) or 'none'}; a name matches "
+                                       "with or without its leading /)")
+            for topic in selected:  # asked for by name: what cannot be played is refused, not skipped
+                problem = _unplayable(topic)
+                if problem:
+                    raise TugwarInputError(f"--topics: {topic.topic} cannot be replayed: {problem}")
         else:
-            selected = list(recorded.values())
+            selected, missing = [], []
+            for topic in recorded:
+                if _is_service_event(topic):
+                    self.skipped.append(f"skipped {topic.topic} ({topic.type_name or 'no schema'}): service events "
+                                        "are not replayed")
+                elif _unplayable(topic):
+                    missing.append(topic)
+                else:
+                    selected.append(topic)
+            if missing:
+                shown = ", ".join(f"{topic.topic} ({topic.type_name or 'no schema'})" for topic in missing[:5])
+                self.skipped.append(f"skipped {len(missing)} topic(s) whose messages cannot be published here: "
+                                    f"{shown}{', ...' if len(missing) > 5 else ''} ({_unplayable(missing[0])}"
+                                    f"{' and others' if len(missing) > 1 else ''})")
+            if recorded and not selected:
+                raise TugwarInputError(f"{self.summary.path}: no recorded topic can be replayed; "
+                                       f"{'; '.join(self.skipped)}")
         if clock_frequency > 0:  # our /clock replaces a recorded one: two clocks would fight
-            selected = [topic for topic in selected if topic.topic != "/clock"]
+            selected = [topic for topic in selected if _resolved(topic.topic) != "/clock"]
         for topic in selected:
             if topic_name_problem(topic.topic) is not None:  # a name read from the file is data: one line
                 raise TugwarInputError(f"{self.summary.path}: recorded topic {topic.topic[:80]!r} is not a valid "
                                        "ROS topic name; allowed: replay the others with --topics")
-            if topic.message_encoding != mcap_schema.MESSAGE_ENCODING:
-                raise TugwarInputError(f"{topic.topic}: message encoding {topic.message_encoding!r} cannot be "
-                                       f"published (only cdr)")
-            mcap_schema.check_schema(topic.topic, topic.type_name, topic.schema_encoding, topic.schema_data)
-            mcap_schema.message_class(topic.type_name)
         super().__init__(node_name, **kwargs)
         self.path = self.summary.path
         self.rate = float(rate)
@@ -205,7 +249,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="start this many seconds into the recording (default: 0)")
     parser.add_argument("--loop", action="store_true", help="play again from the start when done")
     parser.add_argument("--topics", nargs="+", metavar="TOPIC",
-                        help="replay only these topics (names as recorded; a missing leading / is added)")
+                        help="replay only these topics (names as recorded, with or without the leading /)")
     parser.add_argument("--clock", type=float, default=0.0, metavar="HZ", nargs="?", const=100.0,
                         help="publish /clock at this rate (default without value: 100 Hz)")
     parser.add_argument("--delay", type=float, default=DEFAULT_DELAY, metavar="SECONDS",
@@ -239,6 +283,8 @@ def run(args, context=None) -> ReplayStatistics:
         try:
             node = ReplayNode(args.file, rate=args.rate, start_offset=args.start_offset, loop=args.loop,
                               topics=args.topics, clock_frequency=args.clock or 0.0, context=context)
+            for line in node.skipped:
+                print(f"replay: warning: {line}", file=sys.stderr)
             if not stop.received:
                 node.wait_for_subscribers(args.delay)
             return node.play() if not stop.received else node.statistics

@@ -154,11 +154,16 @@ def check_schema(topic: str, name: str, encoding: str, data: bytes) -> None:
     if encoding != SCHEMA_ENCODING:
         raise TugwarInputError(f"{topic}: schema {name!r} has encoding {encoding!r}; "
                                f"only {SCHEMA_ENCODING} is supported")
+    import contextlib
+    import io
+
     try:
         from mcap_ros2._dynamic import generate_dynamic
 
         text = bytes(data).decode("utf-8")
-        if name not in generate_dynamic(name, text):
+        with contextlib.redirect_stderr(io.StringIO()):  # its parser prints "Error with: ..." before raising
+            types = generate_dynamic(name, text)
+        if name not in types:
             raise ValueError("root type missing")
     except Exception as error:  # noqa: BLE001 - any parse failure of the definition text
         reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
