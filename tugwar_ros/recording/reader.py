@@ -422,18 +422,22 @@ def _indexed_messages(path, stream, summary, wanted, start_time, end_time, damag
             if len(raw) != index.chunk_length or raw[0] != records.CHUNK:
                 raise ValueError("no chunk record at the indexed offset")
             messages = []
+            keep = wanted_ids()  # the loop runs once per message: names bound locally, channel ids not topics
+            unpack, fixed = records.MESSAGE_FIXED.unpack_from, records.MESSAGE_FIXED.size
+            message_opcode = records.MESSAGE
             for opcode, body in records.inner_records(records.decompressed_records(raw[9:])):
-                if opcode == records.MESSAGE:
-                    channel_id, sequence, log_time, publish_time = records.MESSAGE_FIXED.unpack_from(body, 0)
-                    channel = channels.get(channel_id)
-                    if channel is None:
+                if opcode == message_opcode:
+                    channel_id, sequence, log_time, publish_time = unpack(body, 0)
+                    if channel_id not in channels:
                         raise ValueError(f"message on unknown channel {channel_id}")
-                    if (wanted is None or channel.topic in wanted) and _in_window(log_time, start_time, end_time):
+                    if ((keep is None or channel_id in keep) and (start_time is None or log_time >= start_time)
+                            and (end_time is None or log_time < end_time)):
                         messages.append((log_time, index.chunk_start_offset, len(messages), channel_id, publish_time,
-                                         sequence, body[records.MESSAGE_FIXED.size:]))
+                                         sequence, body[fixed:]))
                 elif opcode == records.CHANNEL:
                     record = records.parse(opcode, body)
                     channels.setdefault(record.id, record)
+                    keep = wanted_ids()
                 elif opcode == records.SCHEMA:
                     record = records.parse(opcode, body)
                     schemas.setdefault(record.id, record)

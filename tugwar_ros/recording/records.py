@@ -71,9 +71,9 @@ def decompress(compression: str, size: int, crc: int, data: bytes) -> bytes:
     return data
 
 
-def inner_records(data: bytes) -> Iterator[tuple[int, memoryview]]:
-    """(opcode, body) of every record inside a decompressed chunk; raises ValueError on an overrun."""
-    view = memoryview(data)
+def inner_records(data: bytes) -> Iterator[tuple[int, bytes]]:
+    """(opcode, body) of every record inside a decompressed chunk; raises ValueError on an overrun.
+    (Bodies are bytes slices: for records of a few dozen bytes that is faster than memoryviews.)"""
     offset = 0
     while offset < len(data):
         if offset + RECORD_HEADER.size > len(data):
@@ -82,7 +82,7 @@ def inner_records(data: bytes) -> Iterator[tuple[int, memoryview]]:
         start = offset + RECORD_HEADER.size
         if start + length > len(data):
             raise ValueError("record overruns chunk")
-        yield opcode, view[start: start + length]
+        yield opcode, data[start: start + length]
         offset = start + length
 
 
