@@ -189,3 +189,49 @@ def test_a_file_of_only_magic_or_garbage_is_one_line(tmp_path):
     with pytest.raises(TugwarInputError, match="nothing to recover"):
         recover(garbage, tmp_path / "b.mcap")
     assert not list(tmp_path.glob("*.partial")) and not (tmp_path / "b.mcap").exists()
+
+
+def _ten_messages(tmp_path):
+    import mcap_variants as variants
+
+    variant = next(v for v in variants.variants() if v.name == "TenMessages-ch-chx-mx-rch-rsh-st-sum")
+    return variant, variants.generate(variant)
+
+
+def test_a_record_of_an_unknown_kind_is_skipped_not_counted_as_damage(tmp_path):
+    """The spec lets writers add record kinds (opcodes 0x10 and up): readers skip them."""
+    variant, data = _ten_messages(tmp_path)
+    header_end = 8 + 9 + struct.unpack_from("<Q", data, 9)[0]
+    unknown = struct.pack("<BQ", 0x80, 5) + b"extra"
+    path = tmp_path / "unknown.mcap"
+    path.write_bytes(data[:header_end] + unknown + data[header_end:])
+    report = recover(path, tmp_path / "out.mcap")
+    assert (report.had_footer, report.damage(), report.messages, report.unknown_records) == (True, "", 10, 1)
+
+
+def test_the_footer_is_taken_after_a_resynchronization(tmp_path):
+    """Damage just before the footer: the scan resynchronizes onto the footer, and the file is complete."""
+    variant, data = _ten_messages(tmp_path)
+    footer = len(data) - 8 - 29
+    path = tmp_path / "damaged_summary.mcap"
+    path.write_bytes(data[:footer - 26] + b"\xff" * 26 + data[footer:])  # the last summary offset record
+    report = recover(path, tmp_path / "out.mcap")
+    assert report.had_footer and report.reason == "complete file" and report.messages == 10
+    assert report.skipped_regions == 1
+
+
+def test_recover_keeps_the_header_and_the_attachment_times(tmp_path):
+    from mcap.reader import make_reader
+
+    path = tmp_path / "run.mcap"
+    writer = McapRecordingWriter(path, fsync=False, library="other-writer 1.0", profile="", rosbag2_metadata=False)
+    writer.add_attachment("notes.txt", b"hello", "text/plain", create_time=11, log_time=22)
+    writer.close()
+    recover(path, tmp_path / "out.mcap")
+    with open(tmp_path / "out.mcap", "rb") as stream:
+        reader = make_reader(stream)
+        header = reader.get_header()
+        assert (header.profile, header.library) == ("", "other-writer 1.0 (recovered)")
+        assert [(a.name, a.create_time, a.log_time, a.media_type, a.data) for a in reader.iter_attachments()] == [
+            ("notes.txt", 11, 22, "text/plain", b"hello")]
+        assert [m.name for m in reader.iter_metadata()] == []  # no rosbag2 record added to a non-ros2 file
