@@ -23,7 +23,8 @@ import time
 import numpy as np
 from limits import MAX_SECONDS, check_float, check_int
 
-from tugwar_ros.io.lab_file import lab_fleet, lab_from_mapping
+from tugwar_ros.fleets import lab_fleet
+from tugwar_ros.io.lab_file import lab_from_mapping
 from tugwar_ros.io.paths import motor_directory
 from tugwar_ros.model import fleet as fleet_module
 from tugwar_ros.model.fleet import FieldHistory

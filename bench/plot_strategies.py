@@ -19,7 +19,8 @@ from tugwar_ros.cli.output import check_output, plot_suffixes
 from tugwar_ros.control import Planner, Settings
 from tugwar_ros.control.simulation import run_closed_loop
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model, load_lab
+from tugwar_ros.fleets import lab_fleet, lab_fleet_model
+from tugwar_ros.io.lab_file import load_lab
 from tugwar_ros.model.camera import Camera, CameraSpec
 
 CAMERA = CameraSpec(frame_rate=30.0, position_noise=0.2e-6, latency=0.05)

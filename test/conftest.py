@@ -98,7 +98,7 @@ def closed_loop(lab, settings, *, duration=300.0, seed=3):
     """The planner on ``lab``'s fleet (fabricated, thermal) seen through a 30 fps camera, in sim time."""
     from tugwar_ros.control import Planner
     from tugwar_ros.control.simulation import run_closed_loop
-    from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model
+    from tugwar_ros.fleets import lab_fleet, lab_fleet_model
     from tugwar_ros.model.camera import Camera, CameraSpec
 
     planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, settings)

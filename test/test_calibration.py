@@ -12,9 +12,10 @@ from tugwar_ros.control import Mode, Planner, Settings
 from tugwar_ros.control.calibration import Measurements
 from tugwar_ros.control.learning import MAX_SEGMENTS
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.fleets import lab_fleet_model
 from tugwar_ros.io import calibration_file
 from tugwar_ros.io.calibration_file import read_calibration, write_calibration
-from tugwar_ros.io.lab_file import lab_fabrication, lab_fleet_model, load_lab
+from tugwar_ros.io.lab_file import lab_fabrication, load_lab
 from tugwar_ros.model.motor import Helix
 
 from conftest import REPO, closed_loop

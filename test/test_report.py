@@ -158,7 +158,8 @@ def test_bands_are_the_selectors_own_whatever_frequencies_the_run_visited(tmp_pa
     the robustness: 1.02-2.80 Hz against the selector's 1.08-2.66 Hz)."""
     from tugwar_ros.control import Planner, Settings
     from tugwar_ros.control.tables import operating_band
-    from tugwar_ros.io.lab_file import lab_fleet_model, load_lab
+    from tugwar_ros.fleets import lab_fleet_model
+    from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.report import build_report
 
     lab = load_lab(LAB)

@@ -18,7 +18,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Empty  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
-from tugwar_ros.io.lab_file import lab_fleet, load_lab  # noqa: E402
+from tugwar_ros.fleets import lab_fleet  # noqa: E402
+from tugwar_ros.io.lab_file import load_lab  # noqa: E402
 from tugwar_ros.model import brownian_covariance, motor_coefficients, velocity_profile  # noqa: E402
 from tugwar_ros.model.fleet import FieldHistory  # noqa: E402
 from tugwar_ros.nodes.field_generator import FieldGenerator  # noqa: E402

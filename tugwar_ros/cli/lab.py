@@ -105,8 +105,9 @@ def check_lab_arguments(args) -> None:
 def check_calibration(args, lab) -> None:
     """A --calibration of another fleet is one line before any node starts (the selector reads it again)."""
     if args.calibration is not None:
+        from tugwar_ros.fleets import lab_fleet_model
         from tugwar_ros.io.calibration_file import read_calibration
-        from tugwar_ros.io.lab_file import lab_fabrication, lab_fleet_model
+        from tugwar_ros.io.lab_file import lab_fabrication
 
         read_calibration(args.calibration, lab_fleet_model(lab), lab_fabrication(lab))
 

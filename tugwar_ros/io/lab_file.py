@@ -284,25 +284,7 @@ def load_lab(path: Path | str | None = None) -> Lab:
     return lab_from_mapping(read_yaml(path, "lab file"), path)
 
 
-def lab_fleet(lab: Lab, seed: int | None = None):
-    """The lab's fleet as the simulator integrates it (:class:`~tugwar_ros.model.fleet.Fleet`)."""
-    from tugwar_ros.model.fleet import Fleet
-
-    return Fleet(lab.motors, lab.positions(), axis=lab.rotation_axis, length_scale=lab.length_scale,
-                 omega_per_tesla=lab.characteristic_frequency / lab.reference_field,
-                 fabrication_errors=[member.fabrication_error for member in lab.fleet],
-                 seed=lab.seed if seed is None else seed, temperature=lab.temperature, physical=lab.physical,
-                 names=lab.names)
-
-
 def lab_fabrication(lab: Lab) -> dict:
     """Which draw of its designs the simulator fabricates: the seed and each motor's fabrication error."""
     return {"seed": lab.seed, "fabrication_error": {member.name: member.fabrication_error for member in lab.fleet}}
 
-
-def lab_fleet_model(lab: Lab):
-    """What the planner knows of the lab's fleet (:class:`~tugwar_ros.control.FleetModel`)."""
-    from tugwar_ros.control import FleetModel
-
-    return FleetModel(names=tuple(lab.names), motors=tuple(lab.motors), length_scale=lab.length_scale,
-                      omega_per_tesla=lab.characteristic_frequency / lab.reference_field)

@@ -47,7 +47,7 @@ def make_observer(context, recording: Recording, names: list[str]):
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
-    from tugwar_ros.nodes.stamps import header_seconds
+    from tugwar_ros.stamps import header_seconds
 
     # hidden (a leading '_'): not a lab node, so the recorder does not save its parameters as one
     node = Node("_lab_observer", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])

@@ -25,6 +25,7 @@ from tugwar_ros.nodes.parameters import topic_name_problem
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import reader as mcap_reader
 from tugwar_ros.recording import schema as mcap_schema
+from tugwar_ros.stamps import stamp_parts
 
 MAX_RATE = 1000.0  # playback speed factor
 MAX_CLOCK_FREQUENCY = 10000.0  # Hz of /clock
@@ -145,7 +146,7 @@ class ReplayNode(Node):
     # -- playback --------------------------------------------------------------------------------
     def _publish_clock(self, recording_time: int) -> None:
         message = self._clock_type()
-        message.clock.sec, message.clock.nanosec = divmod(int(recording_time), 1_000_000_000)
+        message.clock.sec, message.clock.nanosec = stamp_parts(int(recording_time))
         self._clock_publisher.publish(message)
 
     def _wait_until(self, due: float, wall_start: float, first: int, state: dict) -> None:

@@ -39,13 +39,14 @@ from tugwar_ros.control.tables import (
     check_table_size,
 )
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.fleets import lab_fleet_model
 from tugwar_ros.io.calibration_file import checked_output_path, read_calibration, write_calibration
-from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fabrication, lab_fleet_model, load_lab
+from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fabrication, load_lab
 from tugwar_ros.model import MODELS
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
-from tugwar_ros.nodes.stamps import header_seconds
+from tugwar_ros.stamps import header_seconds
 
 DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)

@@ -41,12 +41,14 @@ from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Empty
 from visualization_msgs.msg import Marker, MarkerArray
 
-from tugwar_ros.io.lab_file import Lab, lab_fleet, load_lab
+from tugwar_ros.fleets import lab_fleet
+from tugwar_ros.io.lab_file import Lab, load_lab
 from tugwar_ros.model.camera import TIME_TOLERANCE, Camera, Frame, camera_seed
 from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_state_problem
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
-from tugwar_ros.nodes.stamps import header_nanoseconds, stamp_of
+from tugwar_ros.nodes.stamps import stamp_of
+from tugwar_ros.stamps import header_nanoseconds
 
 TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages

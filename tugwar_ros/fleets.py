@@ -1,0 +1,31 @@
+"""A lab file's fleet in the forms its users take: the simulator's and the planner's.
+
+:mod:`tugwar_ros.io.lab_file` reads the file into a :class:`~tugwar_ros.io.lab_file.Lab` record;
+here it becomes the fleet the simulator integrates (:class:`~tugwar_ros.model.fleet.Fleet`, the
+lab's motors as fabricated) and what the planner knows of it
+(:class:`~tugwar_ros.control.FleetModel`, the designs), so io builds neither layer's types.  Each
+type is imported where it is built: the simulator's process does not import the planner.
+"""
+
+from __future__ import annotations
+
+from tugwar_ros.io.lab_file import Lab
+
+
+def lab_fleet(lab: Lab, seed: int | None = None):
+    """The lab's fleet as the simulator integrates it (its ``seed`` draws fabrication and thermal noise)."""
+    from tugwar_ros.model.fleet import Fleet
+
+    return Fleet(lab.motors, lab.positions(), axis=lab.rotation_axis, length_scale=lab.length_scale,
+                 omega_per_tesla=lab.characteristic_frequency / lab.reference_field,
+                 fabrication_errors=[member.fabrication_error for member in lab.fleet],
+                 seed=lab.seed if seed is None else seed, temperature=lab.temperature, physical=lab.physical,
+                 names=lab.names)
+
+
+def lab_fleet_model(lab: Lab):
+    """What the planner knows of the lab's fleet: the names and designs, and the lab's scales."""
+    from tugwar_ros.control import FleetModel
+
+    return FleetModel(names=tuple(lab.names), motors=tuple(lab.motors), length_scale=lab.length_scale,
+                      omega_per_tesla=lab.characteristic_frequency / lab.reference_field)
