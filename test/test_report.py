@@ -55,7 +55,8 @@ def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda file
 
 def test_report_summarizes_the_experiment(tmp_path):
     from tugwar_ros.recording.reader import read_summary
-    from tugwar_ros.report import build_report, summary_text
+    from tugwar_ros.report import build_report
+    from tugwar_ros.report.summary import summary_text
 
     path = tmp_path / "run.mcap"
     write_lab_run(path)

@@ -18,7 +18,10 @@ def run(args) -> int:
     from pathlib import Path
 
     from tugwar_ros.recording.reader import read_summary
-    from tugwar_ros.report import build_report, format_bands, selector_line, summary_text
+    from tugwar_ros.report import build_report
+    from tugwar_ros.report.bands import format_bands
+    from tugwar_ros.report.selector import selector_line
+    from tugwar_ros.report.summary import summary_text
 
     result = build_report(args.file, args.out)
     print(summary_text(read_summary(args.file)))

@@ -5,7 +5,8 @@ the root ``.msg`` file as installed in ``share/<pkg>/msg/``, then every message 
 each after a line of 80 ``=`` and a ``MSG: pkg/Type`` line (dependencies depth first, each
 package's dependencies in sorted order, each type once), which is what ``mcap_ros2`` (Foxglove)
 and ``ros2 bag`` parse.  The RIHS01 type hash comes from the ``.json`` type description that
-rosidl installs next to the ``.msg`` file.
+rosidl installs next to the ``.msg`` file.  Reading back, :func:`message_decoder` decodes a
+recording's messages from its own schema text, without rclpy.
 """
 
 from __future__ import annotations
@@ -149,8 +150,11 @@ def message_class(type_name: str):
                                f"(no Python module {package}.msg.{name})") from None
 
 
-def check_schema(topic: str, name: str, encoding: str, data: bytes) -> None:
-    """Refuse a schema that a ros2msg decoder (mcap_ros2, Foxglove) cannot build a decoder from."""
+def message_decoder(topic: str, name: str, encoding: str, data: bytes):
+    """The decoder of one recorded schema: CDR bytes -> a message with the schema's fields, built from
+    the schema's own definition text as a ros2msg decoder (mcap_ros2, Foxglove) builds it, so reading
+    a recording back needs neither rclpy nor the message packages.  A schema it cannot be built from
+    is refused in one line."""
     if encoding != SCHEMA_ENCODING:
         raise TugwarInputError(f"{topic}: schema {name!r} has encoding {encoding!r}; "
                                f"only {SCHEMA_ENCODING} is supported")
@@ -158,8 +162,15 @@ def check_schema(topic: str, name: str, encoding: str, data: bytes) -> None:
         from mcap_ros2._dynamic import generate_dynamic
 
         text = bytes(data).decode("utf-8")
-        if name not in generate_dynamic(name, text):
+        decoders = generate_dynamic(name, text)
+        if name not in decoders:
             raise ValueError("root type missing")
     except Exception as error:  # noqa: BLE001 - any parse failure of the definition text
         reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
         raise TugwarInputError(f"{topic}: schema {name} cannot be decoded ({reason[:120]})") from None
+    return decoders[name]
+
+
+def check_schema(topic: str, name: str, encoding: str, data: bytes) -> None:
+    """Refuse a schema that a ros2msg decoder (mcap_ros2, Foxglove) cannot build a decoder from."""
+    message_decoder(topic, name, encoding, data)
