@@ -42,6 +42,8 @@ class MotorTrack:
 
 @dataclass
 class Experiment:
+    """What a recording says the experiment did: each motor's track, the frequency timeline, the
+    selector's status, the bands (filled in later), and what was skipped or left out."""
     motors: dict = field(default_factory=dict)
     frequency_times: array = field(default_factory=lambda: array("d"))
     frequencies: array = field(default_factory=lambda: array("d"))
