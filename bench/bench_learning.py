@@ -41,7 +41,7 @@ from tugwar_ros.model.fleet import Fleet  # noqa: E402
 from tugwar_ros.model.profile import velocity_profile  # noqa: E402
 
 MAX_MOTORS = 64  # the fit's memory is bounded in blocks (learning.FIT_CELLS), its time is not
-NOISE = 0.3e-6  # m per segment: camera frames and thermal motion (docs/control-history.md)
+NOISE = 0.3e-6  # m per segment: camera frames and thermal motion (docs/control.md, why learning costs what it does)
 _TABLE = frequency_grid(DEFAULT_MAX_FREQUENCY, DEFAULT_FREQUENCY_RESOLUTION)
 # what the planner runs at, and so files its segments at: the columns it offers its LP
 PLANNER_FREQUENCIES = _TABLE[offered_columns(_TABLE, np.ones((1, _TABLE.size)))]

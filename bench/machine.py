@@ -3,8 +3,8 @@
 The learning closed-loop trials are chaotic: a last-bit difference early in a trial grows into
 another plan sequence, so a trial's time may differ from one machine to another while the
 statistics agree within the trials' spread (eight motors: 1.89x / 1.72x the bound on one machine,
-1.99x / 1.66x on another, the same code; which part of the machine makes the difference was not
-pinned down: docs/control-history.md, 2026-12-21).  A figure is quoted with the line this prints.
+1.99x / 1.66x on another, the same code; which part of the machine makes the difference is not
+known: docs/control.md, Benchmark).  A figure is quoted with the line this prints.
 Imported as ``machine`` (bench/ is first on sys.path).
 """
 

@@ -73,6 +73,23 @@ def test_no_document_points_outside_the_repository(document):
     assert "shared/" not in document.read_text(), f"{document.name} points at shared/, not in the repository"
 
 
+DOCS_PATH = re.compile(r"(?<![\w/])(?:shared|docs)/[\w.-]+\.(?:md|png)")
+
+
+def test_every_document_the_code_names_is_in_the_repository():
+    """Docstrings and comments that cite a page (``docs/control.md``) cite one that exists: a page
+    removed or renamed, or a note outside the repository (``shared/...``), fails here."""
+    missing = []
+    for folder in ("tugwar_ros", "bench", "scripts", "test", "config", "launch"):
+        for path in sorted((REPO / folder).rglob("*")):
+            if not path.is_file() or path.suffix not in (".py", ".yaml", ".xml", ".sh", ""):
+                continue
+            for cited in DOCS_PATH.findall(path.read_text(errors="replace")):
+                if not (REPO / cited).is_file():
+                    missing.append(f"{path.relative_to(REPO)}: {cited}")
+    assert not missing, f"cited but not in the repository: {missing}"
+
+
 CONSOLE = re.compile(r"^```console\n(.*?)^```", re.MULTILINE | re.DOTALL)
 NUMBER = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 

@@ -26,7 +26,7 @@ With ``form="mean-field"`` the rates are the mean-field closure of Eq (18)
 (:func:`~tugwar_ros.model.mean_field.mean_field_rates`, each helix's torque, hence its step-out,
 scaled by s_mj; the closure's coupling through the motor's velocity taken at the design's A, so
 that the fit stays linear in A'): the form whose table with the fabricated parameters is as good
-as the realized one (docs/control-history.md), at ~5x the decoupled form's cost for a full search
+as the realized one (docs/control.md), at ~5x the decoupled form's cost for a full search
 (eight motors, 480 segments at the planner's LP columns: 0.22 s against 0.044 s,
 ``bench/bench_learning.py``).  So its refits search each helix only near its last scale
 (``LOCAL_REFIT``): 0.034 s, with a full search every
@@ -51,7 +51,7 @@ FIT_CELLS = 1_500_000  # (scale, segment, motor, helix) cells the fit holds at o
 FORMS = ("decoupled", "mean-field")  # the fitted form: Eq (31), or the mean-field closure of Eq (18)
 # the prior spread of A' about the design, per form: the fabricated A' differ from the design's by
 # 0.008 rms; 0.01 is better for the mean-field form (calibrated eight-motor fleets 1.50x / 1.49x
-# the bound against 1.52x / 1.54x at 0.03), neutral for the decoupled one (docs/control-history.md)
+# the bound against 1.52x / 1.54x at 0.03), neutral for the decoupled one (docs/control.md)
 PRIOR_SPREAD = {"decoupled": 0.03, "mean-field": 0.01}
 # refits of the mean-field form search each helix's scale only within +-LOCAL_STEPS of SCALES' steps
 # of its last value (7 candidates a helix instead of 31 and the common pass: ~6x cheaper), with a

@@ -1,7 +1,7 @@
 """The physics of multi-helical magnetic motors, numpy/scipy only (no ROS).
 
 Equation numbers are those of "Micro-Tug-of-War: A Selective Control Mechanism for Magnetic
-Swimmers"; ``shared/paper-notes.md`` lists its misprints, corrected here.
+Swimmers"; ``docs/paper-notes.md`` lists its misprints, corrected here.
 """
 
 from tugwar_ros.model.analytic import (
