@@ -32,9 +32,8 @@ window and over each of its halves, independently.  The error estimate has two p
   drift from the fifth-order one: its bias of each mean rate, and an estimate from above of the
   fifth-order run's (which is reported).  It holds in the asymptotic regime: no step advances a
   phase by more than ``MAX_ADVANCE`` rad (at 2.5 rad it fell short 5x on the random family).
-  (The previous integrator, RK4 with a shadow run at twice the step for Richardson's estimate,
-  spent a third of its work on the shadow and had the shadow's stability and asymptotic regime
-  to respect at twice the step.)
+  (RK4 with a shadow run at twice the step for Richardson's estimate would spend a third of its
+  work on the shadow, and need the shadow's stability and asymptotic regime at twice the step.)
 
 The decoupled guess can be off, most of all near a critical frequency, where the slip period
 diverges, so a window is accepted only if
@@ -430,7 +429,7 @@ def coupled_velocity(
     # The warm-up lets the transient go, at the step of the a-priori rate bound; its sums are
     # dropped.  The first window's step then counts each helix the decoupled picture has slipping
     # at its a-priori bound (f + its row sum of |G|), the others at the fastest rate the warm-up
-    # saw: a strong helix that is locked no longer holds the step down as if it could slip.
+    # saw, so that a strong helix that is locked does not hold the step down as if it could slip.
     batch.advance(max_steps)
     slipping_bound = magnitude + np.where(above, row_sums, 0.0).max(axis=1)
     rate_estimate = np.maximum.reduce([batch.peak_rate, slipping_bound, magnitude])

@@ -11,7 +11,7 @@ protocol) and thermal noise (the fluctuation-dissipation covariance of Eq 46).  
 simulator node feeds them from ``field/state`` and publishes what they compute.
 
 Physically impossible field states are refused before they reach the state (one finite message
-with B = 1e308 T used to turn every later pose into NaN): :func:`field_state_problem` names what is
+with B = 1e308 T would turn every later pose into NaN): :func:`field_state_problem` names what is
 wrong with a ``field/state`` sample, and :meth:`Fleet.advance` itself integrates an impossible node
 as no field and never lets a motor's state become non-finite.  The limits are the field
 generator's own: amplitude 0 <= B <= MAX_FIELD_AMPLITUDE, |F| <= MAX_FIELD_FREQUENCY.
