@@ -27,7 +27,8 @@
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>launch_xml</exec_depend>
   <exec_depend>ros2launch</exec_depend>
-  <!-- Python packages: rosdep keys, one per install_requires entry of setup.py (test_install.py) -->
+  <!-- Python packages: the rosdep keys rosdistro defines for setup.py's install_requires
+       (test/test_install.py checks both against a list verified in ros/rosdistro) -->
   <exec_depend>python3-setuptools</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
@@ -35,16 +36,10 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
-  <exec_depend>python3-lz4</exec_depend>
-  <!-- dask.distributed, for sweeps of tugwar profile, montecarlo and figures on a cluster (imported
-       only then); pip install distributed where rosdep has no python3-distributed -->
-  <exec_depend>python3-dask</exec_depend>
-  <exec_depend>python3-distributed</exec_depend>
-  <!-- no system package: pip keys (rosdep's "-pip" convention; `pip install mcap mcap-ros2-support foxglove-sdk`) -->
-  <exec_depend>python3-mcap-pip</exec_depend>
-  <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
-  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <!-- a pip key: installs mcap-ros2-support and with it mcap, zstandard and lz4 -->
+  <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- rosdistro has no key for foxglove-sdk (the live view) or dask and distributed (sweeps on a
+       cluster): `pip install foxglove-sdk distributed` after rosdep (docs/install.md) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-websockets</test_depend>

@@ -41,23 +41,65 @@ def package_xml_depends(kind: str) -> set[str]:
     return {element.text.strip() for element in root.iter(kind)}
 
 
-# rosdep keys of PyPI distributions: python3-<name>, except these; and pip keys (python3-<name>-pip,
-# rosdep's convention) for what no Debian/Ubuntu release packages
-ROSDEP_KEY_NAMES = {"pyyaml": "yaml"}
-PIP_ONLY = {"mcap", "mcap-ros2-support", "foxglove-sdk", "ruff"}
+# The rosdep key of each PyPI requirement of setup.py, or None where rosdistro has none (docs/install.md
+# says to pip install those); mcap, zstandard and lz4 come with mcap-ros2-support's pip key.
+ROSDEP_KEY = {
+    "setuptools": "python3-setuptools", "numpy": "python3-numpy", "scipy": "python3-scipy",
+    "numba": "python3-numba", "pyyaml": "python3-yaml", "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm",
+    "mcap-ros2-support": "mcap-ros2-support", "mcap": None, "zstandard": None, "lz4": None,
+    "foxglove-sdk": None, "dask": None, "distributed": None,
+    "pytest": "python3-pytest", "websockets": "python3-websockets", "ruff": "python3-ruff-pip",
+}
+# Keys rosdep resolves for ROS 2 Jazzy on Ubuntu, checked in github.com/ros/rosdistro at commit 8468e88
+# (2026-08-22): the Python ones in rosdep/python.yaml (each with an ubuntu rule; the -pip ones and
+# mcap-ros2-support install with pip), the ROS packages released in jazzy/distribution.yaml. A key added
+# to package.xml is checked there and added here.
+ROSDISTRO_KEYS = {
+    "python3-setuptools", "python3-numpy", "python3-scipy", "python3-numba", "python3-yaml",
+    "python3-matplotlib", "python3-tqdm", "python3-pytest", "python3-websockets", "python3-ruff-pip",
+    "mcap-ros2-support",
+    "rclpy", "std_msgs", "std_srvs", "geometry_msgs", "sensor_msgs", "visualization_msgs", "rosgraph_msgs",
+    "diagnostic_msgs", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "launch", "launch_ros",
+    "launch_xml", "ros2launch",
+}
+ROS_PACKAGE_KEYS = ROSDISTRO_KEYS - {key for key in ROSDEP_KEY.values() if key}
 
 
-def rosdep_key(requirement: str) -> str:
-    name = requirement.lower().replace("_", "-")
-    name = ROSDEP_KEY_NAMES.get(name, name)
-    return f"python3-{name}-pip" if name in PIP_ONLY else f"python3-{name}"
+def requirement_name(requirement: str) -> str:
+    return requirement.lower().replace("_", "-")
+
+
+def package_xml_python_keys(kind: str) -> set[str]:
+    return package_xml_depends(kind) - ROS_PACKAGE_KEYS
 
 
 def test_package_xml_declares_what_setup_py_requires():
-    python_keys = {key for key in package_xml_depends("exec_depend") if key.startswith("python3-")}
-    assert python_keys == {rosdep_key(name) for name in setup_keyword("install_requires")}
-    test_keys = {key for key in package_xml_depends("test_depend") if key.startswith("python3-")}
-    assert test_keys == {rosdep_key(name) for name in setup_keyword("extras_require")["test"]}
+    """Every requirement of setup.py has its rosdep key in package.xml, or is one rosdistro has no key for."""
+    for kind, requirements in (("exec_depend", setup_keyword("install_requires")),
+                               ("test_depend", setup_keyword("extras_require")["test"])):
+        names = {requirement_name(requirement) for requirement in requirements}
+        assert names <= set(ROSDEP_KEY), f"no rosdep key (or None) in ROSDEP_KEY for {names - set(ROSDEP_KEY)}"
+        assert package_xml_python_keys(kind) == {ROSDEP_KEY[name] for name in names} - {None}, kind
+
+
+def test_every_rosdep_key_in_package_xml_is_one_rosdistro_defines():
+    """rosdep install reports a key rosdistro does not define as unresolved (python3-zstandard,
+    python3-mcap-pip and five more were); every key package.xml declares is in the verified list."""
+    declared = set()
+    for kind in ("depend", "exec_depend", "build_depend", "build_export_depend", "test_depend", "buildtool_depend"):
+        declared |= package_xml_depends(kind)
+    assert declared, "package.xml declares no dependency"
+    assert not declared - ROSDISTRO_KEYS, f"not rosdep keys in rosdistro: {sorted(declared - ROSDISTRO_KEYS)}"
+
+
+def test_install_md_says_what_to_pip_install_where_rosdep_has_no_key():
+    """docs/install.md's rosdep recipe has a pip install line naming every requirement without a key
+    (mcap, zstandard and lz4 come with the mcap-ros2-support key)."""
+    text = (REPO / "docs" / "install.md").read_text()
+    recipe = text[text.index("rosdep install --from-paths"):]
+    line = next(line for line in recipe.splitlines() if line.startswith("pip install"))
+    keyless = {name for name, key in ROSDEP_KEY.items() if key is None} - {"mcap", "zstandard", "lz4", "dask"}
+    assert keyless <= set(line.split("#")[0].split()), f"docs/install.md: {line!r} does not pip install {keyless}"
 
 
 def test_every_imported_package_is_declared():
