@@ -1,8 +1,8 @@
 name: lab_high
 description: 'inverse design (Eqs 39-43) through (f, U) = (5.6, 0), (7.2, 0.8), (9.5,
-  -0.323168); U_3 chosen so that sum_j A_j f_j^2 = 0 (no 1/f tail above f_3), made
-  with: tugwar design --frequencies ... --velocities ... --pitch-angle 0.785398 (see
-  README, lab section)'
+  -0.323168); U_3 chosen so that sum_j A_j f_j^2 = 0 (no 1/f tail above f_3), made with: tugwar design
+  --frequencies 5.6,7.2,9.5 --velocities 0,0.8,-0.323168 --pitch-angle 0.785398
+  --name lab_high (docs/lab.md, The lab file)'
 drag_ratio: 0.5
 helices:
 - chirality: -1

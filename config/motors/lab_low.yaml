@@ -1,8 +1,8 @@
 name: lab_low
 description: 'inverse design (Eqs 39-43) through (f, U) = (1, 0), (1.6, 0.5), (2.4,
-  -0.191825); U_3 chosen so that sum_j A_j f_j^2 = 0 (no 1/f tail above f_3), made
-  with: tugwar design --frequencies ... --velocities ... --pitch-angle 0.785398 (see
-  README, lab section)'
+  -0.191825); U_3 chosen so that sum_j A_j f_j^2 = 0 (no 1/f tail above f_3), made with: tugwar design
+  --frequencies 1.0,1.6,2.4 --velocities 0,0.5,-0.191825 --pitch-angle 0.785398
+  --name lab_low (docs/lab.md, The lab file)'
 drag_ratio: 0.5
 helices:
 - chirality: -1

@@ -1,8 +1,8 @@
 name: lab_mid
 description: 'inverse design (Eqs 39-43) through (f, U) = (2.8, 0), (3.8, 0.6), (5,
-  -0.265817); U_3 chosen so that sum_j A_j f_j^2 = 0 (no 1/f tail above f_3), made
-  with: tugwar design --frequencies ... --velocities ... --pitch-angle 0.785398 (see
-  README, lab section)'
+  -0.265817); U_3 chosen so that sum_j A_j f_j^2 = 0 (no 1/f tail above f_3), made with: tugwar design
+  --frequencies 2.8,3.8,5.0 --velocities 0,0.6,-0.265817 --pitch-angle 0.785398
+  --name lab_mid (docs/lab.md, The lab file)'
 drag_ratio: 0.5
 helices:
 - chirality: -1
