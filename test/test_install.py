@@ -83,8 +83,8 @@ def test_package_xml_declares_what_setup_py_requires():
 
 
 def test_every_rosdep_key_in_package_xml_is_one_rosdistro_defines():
-    """rosdep install reports a key rosdistro does not define as unresolved (python3-zstandard,
-    python3-mcap-pip and five more were); every key package.xml declares is in the verified list."""
+    """rosdep install stops at a key rosdistro does not define (unresolved), so every key package.xml
+    declares is in the list verified there."""
     declared = set()
     for kind in ("depend", "exec_depend", "build_depend", "build_export_depend", "test_depend", "buildtool_depend"):
         declared |= package_xml_depends(kind)
