@@ -55,7 +55,8 @@ def write_lab_run(path, seconds=4.0, publish_goals=True, attachments=lambda file
 
 def test_report_summarizes_the_experiment(tmp_path):
     from tugwar_ros.recording.reader import read_summary
-    from tugwar_ros.report import build_report, summary_text
+    from tugwar_ros.report import build_report
+    from tugwar_ros.report.summary import summary_text
 
     path = tmp_path / "run.mcap"
     write_lab_run(path)
@@ -158,7 +159,8 @@ def test_bands_are_the_selectors_own_whatever_frequencies_the_run_visited(tmp_pa
     the robustness: 1.02-2.80 Hz against the selector's 1.08-2.66 Hz)."""
     from tugwar_ros.control import Planner, Settings
     from tugwar_ros.control.tables import operating_band
-    from tugwar_ros.io.lab_file import lab_fleet_model, load_lab
+    from tugwar_ros.fleets import lab_fleet_model
+    from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.report import build_report
 
     lab = load_lab(LAB)
