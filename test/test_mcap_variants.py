@@ -113,7 +113,7 @@ def test_variant_recovers_whole(tmp_path, variant):
 
 @pytest.mark.parametrize("variant", [v for v in ALL if v.name.startswith("TenMessages")][::7], ids=lambda v: v.name)
 def test_report_names_the_count_source(tmp_path, variant):
-    from tugwar_ros.report import summary_text
+    from tugwar_ros.report.summary import summary_text
 
     text = summary_text(reader.read_summary(written(tmp_path, variant)))
     assert "Messages:          10 (from " + expected_source(variant).value + ")" in text
