@@ -30,6 +30,7 @@ from rclpy.node import Node
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
+from tugwar_ros.recording import MAX_TOPICS
 from tugwar_ros.recording import metadata as mcap_metadata
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import schema as mcap_schema
@@ -337,6 +338,10 @@ class RecorderNode(Node):
         for topic, types in self.get_topic_names_and_types():
             if topic in self._channels or not self._selected(topic):
                 continue
+            if len(self._channels) >= MAX_TOPICS:  # a peer flooding the graph cannot make the recorder fall behind
+                self._warn_once("max_topics", f"not recording {topic} nor any further topic: at most {MAX_TOPICS} "
+                                "topics are recorded (choose with topics / topic_regex)")
+                break
             if len(types) != 1:
                 self._warn_once(topic, f"not recording {topic}: it has several types {types}")
                 continue

@@ -22,6 +22,7 @@ from rclpy.node import Node
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.schema import number
 from tugwar_ros.nodes.parameters import topic_name_problem
+from tugwar_ros.recording import MAX_TOPICS
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import reader as mcap_reader
 from tugwar_ros.recording import schema as mcap_schema
@@ -93,14 +94,18 @@ class ReplayNode(Node):
                 raise TugwarInputError(f"--topics: {', '.join(unknown)} not in {self.summary.path} (recorded: "
                                        f"{', '.join(sorted(t.topic for t in recorded)) or 'none'}; a name matches "
                                        "with or without its leading /)")
+            if len(selected) > MAX_TOPICS:
+                raise TugwarInputError(f"--topics: {len(selected)} topics selected; allowed: at most {MAX_TOPICS}")
             for topic in selected:  # asked for by name: what cannot be played is refused, not skipped
                 problem = _unplayable(topic)
                 if problem:
                     raise TugwarInputError(f"--topics: {topic.topic} cannot be replayed: {problem}")
         else:
-            selected, missing = [], []
+            selected, missing, over_cap = [], [], 0
             for topic in recorded:
-                if _is_service_event(topic):
+                if len(selected) == MAX_TOPICS:  # a publisher each: the rest is neither checked nor published
+                    over_cap += 1
+                elif _is_service_event(topic):
                     self.skipped.append(f"skipped {topic.topic} ({topic.type_name or 'no schema'}): service events "
                                         "are not replayed")
                 elif _unplayable(topic):
@@ -112,6 +117,9 @@ class ReplayNode(Node):
                 self.skipped.append(f"skipped {len(missing)} topic(s) whose messages cannot be published here: "
                                     f"{shown}{', ...' if len(missing) > 5 else ''} ({_unplayable(missing[0])}"
                                     f"{' and others' if len(missing) > 1 else ''})")
+            if over_cap:
+                self.skipped.append(f"replaying the first {MAX_TOPICS} topics; {over_cap} more are not replayed "
+                                    f"(at most {MAX_TOPICS}; choose with --topics)")
             if recorded and not selected:
                 raise TugwarInputError(f"{self.summary.path}: no recorded topic can be replayed; "
                                        f"{'; '.join(self.skipped)}")
