@@ -235,3 +235,34 @@ def test_recover_keeps_the_header_and_the_attachment_times(tmp_path):
         assert [(a.name, a.create_time, a.log_time, a.media_type, a.data) for a in reader.iter_attachments()] == [
             ("notes.txt", 11, 22, "text/plain", b"hello")]
         assert [m.name for m in reader.iter_metadata()] == []  # no rosbag2 record added to a non-ros2 file
+
+
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGHUP", "SIGINT"])
+def test_a_stop_signal_leaves_nothing_behind_and_says_so(tmp_path, how):
+    """The signal comes while the scan is under way (sent by the process to itself after the first
+    record, so the moment is certain): no OUT, no hidden .partial, one line, exit 128 + N."""
+    import signal
+    import subprocess
+
+    source = tmp_path / "run.mcap"
+    write_recording(source, chunks=4)
+    script = f"""
+import os, signal, sys
+from tugwar_ros.recording import recover as module
+records = module._Scanner.records
+def signalled(self):
+    for number, item in enumerate(records(self)):
+        if number == 1:
+            os.kill(os.getpid(), signal.{how})
+        yield item
+module._Scanner.records = signalled
+from tugwar_ros.cli.main import main
+sys.exit(main())
+"""
+    out = tmp_path / "out" / "fixed.mcap"
+    out.parent.mkdir()
+    result = subprocess.run([sys.executable, "-c", script, "recover", str(source), str(out)], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 128 + getattr(signal, how), result.stderr
+    assert result.stderr == f"tugwar recover: stopped by {how}; {out} was not written\n"
+    assert list(out.parent.iterdir()) == []

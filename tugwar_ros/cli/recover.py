@@ -17,9 +17,20 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from tugwar_ros.recording.recover import recover
+    """SIGINT, SIGTERM and SIGHUP stop it between records: OUT is not written, no temporary file is
+    left, one line says so, and the exit status is 128 + the signal number."""
+    import sys
 
-    report = recover(args.input, args.output, force=args.force)
+    from tugwar_ros.recording.recover import RecoveryStopped, recover
+    from tugwar_ros.signals import StopSignals
+
+    with StopSignals() as stop:
+        try:
+            report = recover(args.input, args.output, force=args.force, should_stop=lambda: stop.received)
+        except RecoveryStopped:
+            stop.teardown()
+            print(f"tugwar recover: stopped by {stop.name}; {args.output} was not written", file=sys.stderr)
+            return stop.exit_status
     state = "it was complete" if report.had_footer else f"it was cut short ({report.reason})"
     print(f"recovered {report.messages} messages in {report.chunks} chunks on {report.channels} channels, "
           f"{report.metadata} metadata records and {report.attachments} attachments into {args.output}; "

@@ -202,10 +202,16 @@ def _check_paths(source: Path, destination: Path, force: bool) -> None:
         raise TugwarInputError(f"{destination}: no such directory {parent}; allowed: a path in an existing directory")
 
 
-def recover(source, destination, *, force: bool = False, **writer_options) -> RecoveryReport:
+class RecoveryStopped(Exception):
+    """``recover`` was asked to stop (a signal): nothing was written, the temporary file is gone."""
+
+
+def recover(source, destination, *, force: bool = False, should_stop=None, **writer_options) -> RecoveryReport:
     """Rewrite ``source`` (truncated, killed mid-run, or with damaged records) into ``destination``.
 
-    Returns what was copied and skipped; see the module docstring for the rules.
+    Returns what was copied and skipped; see the module docstring for the rules.  ``should_stop``
+    (a callable) is asked between records; once it says True the work is abandoned, the temporary
+    file removed and :class:`RecoveryStopped` raised.
     """
     from tugwar_ros.recording.writer import PROFILE, McapRecordingWriter
 
@@ -286,6 +292,8 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
 
         with data:
             for opcode, parsed in _Scanner(data, report).records():
+                if should_stop is not None and should_stop():
+                    raise RecoveryStopped()
                 if parsed is None:
                     continue
                 if opcode != records.CHUNK:
