@@ -157,23 +157,33 @@ class _Scan:
 
 
 def _stream_records(path: Path, stream, damage: ReadDamage | None = None) -> Iterator:
-    """Schemas, channels, messages, metadata and attachments in file order, with the ``mcap``
-    library's StreamReader (padding and unknown records skipped) and chunks opened by
-    :func:`records.chunk_contents` (capped, CRC-checked, unknown fields ignored inside too)."""
-    from mcap.records import Chunk
-    from mcap.stream_reader import StreamReader
+    """Schemas, channels, messages and metadata in file order, and each attachment as its
+    :class:`records.AttachmentHead` (its data never read): top-level records read front to back,
+    padding and unknown kinds skipped, chunks opened by :func:`records.decompressed_records`
+    (capped, CRC-checked) and read by their records' known fields.  (The ``mcap`` library's
+    StreamReader reads every attachment whole, so it is not used here.)"""
+    size = os.fstat(stream.fileno()).st_size
+    descriptor = stream.fileno()
 
-    stream.seek(0)
-    reader = StreamReader(stream, skip_magic=False, emit_chunks=True,
-                          record_size_limit=os.fstat(stream.fileno()).st_size)
+    def read_at(offset: int, count: int) -> bytes:
+        return os.pread(descriptor, count, offset)
+
+    wanted = {records.SCHEMA, records.CHANNEL, records.MESSAGE, records.CHUNK, records.METADATA}
     try:
-        for record in reader.records:
-            if not isinstance(record, Chunk):
-                yield record
+        header = read_at(len(MAGIC), records.RECORD_HEADER.size)
+        if len(header) != records.RECORD_HEADER.size or header[0] != records.HEADER:
+            raise ValueError("no header record after the magic")
+        for opcode, offset, body in records.top_level_bodies(stream, len(MAGIC), size - len(MAGIC), wanted,
+                                                             headed={records.ATTACHMENT}):
+            if opcode == records.ATTACHMENT:  # its fields only: its data stays on disk
+                (length,) = struct.unpack_from("<Q", read_at(offset + 1, 8))
+                yield records.attachment_head(read_at, offset + records.RECORD_HEADER.size, length)
+                continue
+            if opcode != records.CHUNK:
+                yield records.parse(opcode, body)
                 continue
             try:
-                contents = records.chunk_contents(records.decompress(
-                    record.compression, record.uncompressed_size, record.uncompressed_crc, record.data))
+                contents = records.chunk_contents(records.decompressed_records(body))
             except Exception as error:  # noqa: BLE001 - zstd/lz4/CRC/struct errors: a damaged chunk
                 if damage is None:
                     raise TugwarInputError(f"{path}: corrupted MCAP data ({type(error).__name__}: {error}); "
@@ -190,7 +200,7 @@ def _stream_records(path: Path, stream, damage: ReadDamage | None = None) -> Ite
 
 
 def _scan(path: Path, stream) -> _Scan:
-    from mcap.records import Attachment, Channel, Message, Metadata, Schema
+    from mcap.records import Channel, Message, Metadata, Schema
 
     scan = _Scan()
     first, last = None, None
@@ -205,7 +215,7 @@ def _scan(path: Path, stream) -> _Scan:
             scan.schemas.setdefault(record.id, record)
         elif isinstance(record, Metadata):
             scan.metadata_names.append(record.name)
-        elif isinstance(record, Attachment):
+        elif isinstance(record, records.AttachmentHead):
             scan.attachment_names.append(record.name)
     scan.start_time, scan.end_time = first or 0, last or 0
     return scan
@@ -470,8 +480,8 @@ def _indexed_messages(path, stream, summary, wanted, start_time, end_time, damag
 
 
 def _read_records(path, kind: str, opcode: int, from_index, from_record):
-    """Every top-level Metadata or Attachment record, through the summary's index when it has one,
-    else by walking the file's top-level records; one-line errors for a damaged ``kind``."""
+    """Every top-level Metadata record, through the summary's index when it has one, else by walking
+    the file's top-level records; one-line errors for a damaged ``kind``."""
     from mcap.reader import SeekingReader
 
     path = check_file(path)
@@ -499,16 +509,48 @@ def read_metadata(path) -> dict[str, dict[str, str]]:
     return _read_records(path, "metadata", records.METADATA, lambda reader: collect(reader.iter_metadata()), collect)
 
 
-def read_attachments(path) -> dict[str, bytes]:
+def read_attachments(path, prefixes: tuple[str, ...] | None = None) -> dict[str, bytes]:
     """Every Attachment by name: the lab file, the motor files and anything else saved.  A name that
-    two attachments share is left out (which of them is meant cannot be told)."""
-    def collect(found) -> dict[str, bytes]:
-        named, shared = {}, set()
-        for record in found:
-            if record.name in named:
-                shared.add(record.name)
-            named[record.name] = bytes(record.data)
-        return {name: data for name, data in named.items() if name not in shared}
+    two attachments share is left out (which of them is meant cannot be told).
 
-    return _read_records(path, "attachment", records.ATTACHMENT, lambda reader: collect(reader.iter_attachments()),
-                         collect)
+    Only names starting with one of ``prefixes`` are read (None: all); an attachment larger than
+    ``MAX_ATTACHMENT_BYTES`` (the most a recording attaches) is left out unread.  The others are
+    read one at a time, their CRC checked: an attachment is never read to be skipped."""
+    from tugwar_ros.recording.metadata import MAX_ATTACHMENT_BYTES
+
+    path = check_file(path)
+    with open(path, "rb") as stream:
+        _, summary = _layout(path, stream)
+        descriptor = stream.fileno()
+
+        def read_at(offset: int, size: int) -> bytes:
+            return os.pread(descriptor, size, offset)
+
+        try:
+            size = os.fstat(descriptor).st_size
+            if summary is not None and summary.attachment_indexes:
+                offsets = [index.offset for index in summary.attachment_indexes]
+            else:
+                offsets = [offset for _, offset, _ in records.top_level_records(
+                    stream, len(MAGIC), size - len(MAGIC), {records.ATTACHMENT})]
+            found, shared = {}, set()
+            for offset in offsets:
+                head_bytes = read_at(offset, 9)
+                if len(head_bytes) != 9 or head_bytes[0] != records.ATTACHMENT:
+                    raise ValueError(f"no attachment record at byte {offset}")
+                length = records.RECORD_HEADER.unpack(head_bytes)[1]
+                if offset + 9 + length > size:
+                    raise ValueError(f"attachment at byte {offset} overruns the file")
+                head = records.attachment_head(read_at, offset + 9, length)
+                if prefixes is not None and not head.name.startswith(prefixes):
+                    continue
+                if head.name in found:
+                    shared.add(head.name)
+                if head.data_size > MAX_ATTACHMENT_BYTES:
+                    found[head.name] = None
+                    continue
+                records.check_attachment_crc(read_at, head)
+                found[head.name] = b"".join(records.attachment_pieces(read_at, head))
+        except Exception as error:  # noqa: BLE001 - CRC/struct errors: a damaged record
+            raise TugwarInputError(f"{path}: corrupted attachment record ({type(error).__name__}: {error})") from None
+    return {name: data for name, data in found.items() if name not in shared and data is not None}

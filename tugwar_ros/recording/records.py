@@ -13,7 +13,8 @@ from __future__ import annotations
 import io
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 
 HEADER, FOOTER, SCHEMA, CHANNEL, MESSAGE, CHUNK, MESSAGE_INDEX, CHUNK_INDEX, ATTACHMENT = range(1, 10)
 ATTACHMENT_INDEX, STATISTICS, METADATA, METADATA_INDEX, SUMMARY_OFFSET, DATA_END = range(0x0A, 0x10)
@@ -26,8 +27,64 @@ FOOTER_RECORD_SIZE = RECORD_HEADER.size + 20
 COPIED_KINDS = (HEADER, SCHEMA, CHANNEL, MESSAGE, METADATA, ATTACHMENT)  # what a file's content is made of
 
 
+MAX_NAME_BYTES = 1 << 16  # an attachment's name or media type: longer is not a name but damage
+PIECE_BYTES = 1 << 20  # an attachment's data is checked and copied this much at a time, never held whole
+
+
 class DamagedAttachment(ValueError):
     """An attachment whose CRC does not match its bytes."""
+
+
+@dataclass(frozen=True)
+class AttachmentHead:
+    """An Attachment record's fields but its data, and where its data and CRC lie in the file."""
+    log_time: int
+    create_time: int
+    name: str
+    media_type: str
+    fields_offset: int  # where log_time starts: the CRC covers fields_offset .. data_offset + data_size
+    data_offset: int
+    data_size: int
+    crc: int
+
+
+def attachment_head(read_at: Callable[[int, int], bytes], start: int, length: int) -> AttachmentHead:
+    """The fields of the Attachment record whose body is ``length`` bytes at ``start``, its data not
+    read; ``read_at(offset, size)`` reads the file.  ValueError when the fields do not fit."""
+    end = start + length
+    log_time, create_time, name_length = struct.unpack("<QQI", read_at(start, 20))
+    if name_length > MAX_NAME_BYTES or start + 20 + name_length + 4 > end:
+        raise ValueError("attachment name does not fit")
+    name = read_at(start + 20, name_length).decode("utf-8")
+    offset = start + 20 + name_length
+    (media_length,) = struct.unpack("<I", read_at(offset, 4))
+    if media_length > MAX_NAME_BYTES or offset + 4 + media_length + 8 > end:
+        raise ValueError("attachment media type does not fit")
+    media_type = read_at(offset + 4, media_length).decode("utf-8")
+    offset += 4 + media_length
+    (data_size,) = struct.unpack("<Q", read_at(offset, 8))
+    data_offset = offset + 8
+    if data_offset + data_size + 4 > end:  # bytes after the CRC would be unknown fields
+        raise ValueError("attachment data does not fit")
+    (crc,) = struct.unpack("<I", read_at(data_offset + data_size, 4))
+    return AttachmentHead(log_time, create_time, name, media_type, start, data_offset, data_size, crc)
+
+
+def attachment_pieces(read_at: Callable[[int, int], bytes], head: AttachmentHead) -> Iterator[bytes]:
+    """The attachment's data, ``PIECE_BYTES`` at a time."""
+    for offset in range(head.data_offset, head.data_offset + head.data_size, PIECE_BYTES):
+        yield read_at(offset, min(PIECE_BYTES, head.data_offset + head.data_size - offset))
+
+
+def check_attachment_crc(read_at: Callable[[int, int], bytes], head: AttachmentHead) -> None:
+    """Raise :class:`DamagedAttachment` if the CRC (when set) does not match, reading piece by piece."""
+    if not head.crc:
+        return
+    crc = zlib.crc32(read_at(head.fields_offset, head.data_offset - head.fields_offset))
+    for piece in attachment_pieces(read_at, head):
+        crc = zlib.crc32(piece, crc)
+    if crc != head.crc:
+        raise DamagedAttachment("attachment CRC mismatch")
 
 
 def decompressed_records(body) -> bytes:
@@ -136,3 +193,31 @@ def top_level_records(stream, start: int, end: int, wanted) -> Iterator[tuple[in
         if opcode == FOOTER:
             return
         position += RECORD_HEADER.size + length
+
+
+def top_level_bodies(stream, start: int, end: int, wanted, headed=frozenset()) -> Iterator[tuple[int, int, bytes]]:
+    """(opcode, offset, body) of the top-level records in [start, end) whose opcode is in ``wanted``,
+    read front to back, and (opcode, offset, None) for those in ``headed`` (their bodies unread, as
+    all others: skipped by seeking).  Stops at a footer; ValueError on a record that does not fit."""
+    position = start
+    stream.seek(position)
+    while position + RECORD_HEADER.size <= end:
+        head = stream.read(RECORD_HEADER.size)
+        if len(head) < RECORD_HEADER.size:
+            return
+        opcode, length = RECORD_HEADER.unpack(head)
+        body_start = position + RECORD_HEADER.size
+        if body_start + length > end:
+            raise ValueError(f"record at byte {position} overruns the file")
+        if opcode in wanted:
+            body = stream.read(length)
+            if len(body) != length:
+                raise ValueError(f"record at byte {position} cut short")
+            yield opcode, position, body
+        else:
+            if opcode in headed:
+                yield opcode, position, None
+            stream.seek(body_start + length)
+        if opcode == FOOTER:
+            return
+        position = body_start + length

@@ -69,10 +69,11 @@ class RecoveryReport:
 class _Scanner:
     """Plausible top-level records of a memory-mapped MCAP file, resynchronizing past damage."""
 
-    def __init__(self, data, report: RecoveryReport):
+    def __init__(self, data, report: RecoveryReport, read_at):
         self.data = data
         self.size = len(data)
         self.report = report
+        self.read_at = read_at  # (offset, size) -> bytes, by pread: an attachment's data is never mapped whole
 
     def _header_fits(self, position: int) -> bool:
         """A plausible record header (or the end of the file, or the closing magic) at ``position``."""
@@ -102,6 +103,20 @@ class _Scanner:
                 return None
             self.report.unknown_records += 1
             return opcode, length, None
+        if opcode == records.ATTACHMENT:  # its fields parsed and its CRC checked piece by piece, never held whole
+            try:
+                head = records.attachment_head(self.read_at, position + 9, length)
+                records.check_attachment_crc(self.read_at, head)
+            except DamagedAttachment:
+                if not strict and self._header_fits(end):
+                    self.report.damaged_attachments += 1
+                    return opcode, length, None
+                return None
+            except Exception:  # noqa: BLE001 - fields that do not fit: not this record
+                return None
+            if strict and not self._header_fits(end):
+                return None
+            return opcode, length, head
         body = data[position + 9: end]
         if opcode == records.CHUNK:
             try:
@@ -234,6 +249,11 @@ def recover(source, destination, *, force: bool = False, should_stop=None, **wri
     os.close(descriptor)
     temporary = Path(temporary_name)
     writer = None
+    source_descriptor = os.open(source, os.O_RDONLY)
+
+    def read_at(offset: int, size: int) -> bytes:
+        return os.pread(source_descriptor, size, offset)
+
     try:
         header = None  # the input's Header record: its profile and library are kept
         schema_map: dict[int, int] = {}
@@ -286,12 +306,16 @@ def recover(source, destination, *, force: bool = False, should_stop=None, **wri
                 writer.add_metadata(record.name, dict(record.metadata))
                 report.metadata += 1
             elif opcode == records.ATTACHMENT:
-                writer.add_attachment(record.name, record.data, record.media_type, record.create_time,
-                                      log_time=record.log_time)
+                if isinstance(record, records.AttachmentHead):  # top level: copied a piece at a time
+                    size, pieces = record.data_size, records.attachment_pieces(read_at, record)
+                else:  # one found inside a chunk is already in memory
+                    size, pieces = len(record.data), [record.data]
+                writer.add_attachment_pieces(record.name, record.media_type, record.create_time, record.log_time,
+                                             size, pieces)
                 report.attachments += 1
 
         with data:
-            for opcode, parsed in _Scanner(data, report).records():
+            for opcode, parsed in _Scanner(data, report, read_at).records():
                 if should_stop is not None and should_stop():
                     raise RecoveryStopped()
                 if parsed is None:
@@ -319,4 +343,6 @@ def recover(source, destination, *, force: bool = False, should_stop=None, **wri
             writer.abandon()
         temporary.unlink(missing_ok=True)
         raise
+    finally:
+        os.close(source_descriptor)
     return report

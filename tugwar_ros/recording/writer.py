@@ -29,7 +29,6 @@ from pathlib import Path
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
-    Attachment,
     AttachmentIndex,
     Channel,
     Chunk,
@@ -340,20 +339,33 @@ class McapRecordingWriter:
     def add_attachment(self, name: str, data: bytes, media_type: str = "application/octet-stream",
                        create_time: int | None = None, log_time: int | None = None) -> None:
         """An Attachment record (a whole file), written between chunks and indexed; times default to now."""
+        self.add_attachment_pieces(name, media_type, create_time, log_time, len(data), [bytes(data)])
+
+    def add_attachment_pieces(self, name: str, media_type: str, create_time: int | None, log_time: int | None,
+                              size: int, pieces) -> None:
+        """An Attachment record of ``size`` bytes given as ``pieces`` (an iterable of bytes), written as they
+        come: an attachment is never held whole (``recover`` copies one of any size this way)."""
         self._check_open()
         self.flush()
         now = time.time_ns()
-        record = Attachment(create_time=now if create_time is None else create_time,
-                            log_time=now if log_time is None else log_time,
-                            name=name, media_type=media_type, data=bytes(data))
-        builder = RecordBuilder()
-        record.write(builder)
-        raw = builder.end()
+        create_time = now if create_time is None else create_time
+        log_time = now if log_time is None else log_time
+        name_bytes, media_bytes = name.encode("utf-8"), media_type.encode("utf-8")
+        fields = (struct.pack("<QQI", log_time, create_time, len(name_bytes)) + name_bytes
+                  + struct.pack("<I", len(media_bytes)) + media_bytes + struct.pack("<Q", size))
         offset = self.bytes_written
-        self._write(raw)
+        self._write(struct.pack("<BQ", Opcode.ATTACHMENT, len(fields) + size + 4) + fields)
+        crc, written = zlib.crc32(fields), 0
+        for piece in pieces:
+            crc = zlib.crc32(piece, crc)
+            written += len(piece)
+            self._write(piece)
+        if written != size:
+            raise ValueError(f"attachment {name}: {written} bytes given for {size}")
+        self._write(struct.pack("<I", crc))
         self._attachment_indexes.append(AttachmentIndex(
-            offset=offset, length=len(raw), create_time=record.create_time, log_time=record.log_time,
-            data_size=len(record.data), name=name, media_type=media_type))
+            offset=offset, length=self.bytes_written - offset, create_time=create_time, log_time=log_time,
+            data_size=size, name=name, media_type=media_type))
         self._sync()
 
     def _check_open(self) -> None:
