@@ -1,12 +1,16 @@
 """``tugwar recover``: rewrite a truncated or damaged MCAP recording into a valid, indexed file.
 
 The input is scanned record by record.  A record is taken only if it is plausible: a known
-opcode, a length that fits in the file, a body that parses to exactly that length, and for a
-chunk a valid CRC of its decompressed records (for an attachment, a valid CRC of the attachment).
+opcode, a length that fits in the file, known fields that fit in that length (bytes after them
+are unknown fields, ignored as the MCAP specification asks), and for a chunk a valid CRC of its
+decompressed records (for an attachment, a valid CRC of the attachment, checked a piece at a
+time).  A record of an unknown kind followed by a plausible record is skipped (``unknown_records``).
 Where a record is not plausible (a length of 2^63, a zeroed chunk, a cut), the scan resynchronizes:
-it looks for the next offset where a plausible record starts and goes on from there, counting the
-bytes it skipped.  Every schema, channel, metadata record, intact attachment and every message of
-every intact chunk is copied; damaged chunks and attachments are counted, never copied.
+it looks for the next offset where a plausible record starts (the footer too) and goes on from
+there, counting the bytes it skipped.  Every schema, channel, metadata record, intact attachment
+and every message of every intact chunk or outside chunks is copied with every field (the header's
+profile, and its library with " (recovered)"); damaged chunks and attachments are counted, never
+copied.
 
 The output is never the input (not even through a link), never a device or other non-regular
 file, and an existing file is replaced only with ``force``; it is written to a temporary file in
