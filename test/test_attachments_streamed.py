@@ -33,14 +33,18 @@ def sparse_recording(path):
 
 
 def peak_growth_mb(code: str) -> float:
-    """Peak RSS of a child running ``code`` less its RSS just before (MB)."""
+    """Peak RSS of a child running ``code`` less its RSS just before (MB).  VmHWM, not ru_maxrss:
+    that one keeps the parent's peak across fork and exec."""
     script = f"""
-import resource
 import tugwar_ros.recording.reader, tugwar_ros.recording.recover, tugwar_ros.report.summary
-with open("/proc/self/statm") as statm:
-    before = int(statm.read().split()[1]) * resource.getpagesize() / 2**20
+
+def status(field):
+    with open("/proc/self/status") as lines:
+        return next(int(line.split()[1]) for line in lines if line.startswith(field + ":")) / 1024
+
+before = status("VmRSS")
 {code}
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024 - before)
+print(status("VmHWM") - before)
 """
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]

@@ -73,7 +73,7 @@ def build_report(path, out=None) -> dict:
         "topics": [{"topic": t.topic, "type": t.type_name, "count": t.message_count,
                     "rate_hz": t.rate(summary.duration_seconds)} for t in summary.topics],
         "run": metadata.get(mcap_metadata.RUN_METADATA, {}),
-        "attachments": sorted(attachments),
+        "attachments": sorted(set(summary.attachment_names)),  # every one, read or not
         "parameters": {name[len(mcap_metadata.PARAMETERS_PREFIX):]: values for name, values in metadata.items()
                        if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/")},
         "motors": {},
