@@ -101,11 +101,11 @@ def client(port: int, latencies: list, ready: threading.Event, stop: threading.E
 def trial(rate: float, seconds: float) -> dict:
     import rclpy
     from geometry_msgs.msg import PoseArray
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile
 
     from tugwar_ros.nodes.live_view import LiveViewNode
     from tugwar_ros.nodes.parameters import overrides
+    from tugwar_ros.nodes.runtime import spin
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=DOMAIN)
@@ -114,17 +114,10 @@ def trial(rate: float, seconds: float) -> dict:
     baseline_node.create_subscription(PoseArray, TOPIC, lambda m: timed(baseline, m),
                                       QoSProfile(depth=1000))
     live = LiveViewNode(context=context, parameter_overrides=overrides({"port": 0, "discovery_period": 0.1}))
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(baseline_node)
-    executor.add_node(live)
     stop, spin_stop, ready = threading.Event(), threading.Event(), threading.Event()
     forwarded: list[int] = []
-
-    def spin():
-        while not spin_stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
-
-    spinner = threading.Thread(target=spin, daemon=True)
+    spinner = threading.Thread(target=spin, args=([baseline_node, live],), kwargs=dict(until=spin_stop.is_set),
+                               daemon=True)
     spinner.start()
     publisher = subprocess.Popen([sys.executable, "-c", PUBLISHER_SCRIPT, str(rate), str(seconds), str(DOMAIN),
                                   TOPIC, "1.5", MARK], stdout=subprocess.PIPE, text=True)
@@ -142,7 +135,6 @@ def trial(rate: float, seconds: float) -> dict:
     reader.join(timeout=10)
     spin_stop.set()
     spinner.join(timeout=10)
-    executor.shutdown(timeout_sec=1.0)
     live.destroy_node()
     baseline_node.destroy_node()
     context.try_shutdown()

@@ -304,39 +304,19 @@ def bench_size(seconds, directory) -> None:
 
 
 def bench_real_lab(wall_seconds, directory) -> None:
-    """The real lab nodes (``tugwar lab``'s list, sim time x20) recorded for ``wall_seconds``."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
-
-    from tugwar_ros.nodes.recorder import RecorderNode
+    """The real lab nodes (``tugwar lab``'s session, sim time x20) recorded for ``wall_seconds``."""
     from tugwar_ros.recording import reader as mcap_reader
 
     try:
         from tugwar_ros.io.lab_file import load_lab
-        from tugwar_ros.nodes.composition import build_lab_nodes
+        from tugwar_ros.nodes.composition import LabSession
     except ImportError as error:
         print(f"2b. real lab run: skipped ({error})")
         return
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=DOMAIN)
     lab = load_lab(None)
-    nodes = build_lab_nodes(context, lab, time_scale=20.0)
     path = directory / "real_lab.mcap"
-    recorder = RecorderNode(context=context, parameter_overrides=[
-        Parameter("output", value=str(path)), Parameter("use_sim_time", value=True),
-        Parameter("lab_file", value=str(lab.path))])
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes + [recorder]:
-        executor.add_node(node)
-    started = time.monotonic()
-    while time.monotonic() - started < wall_seconds:
-        executor.spin_once(timeout_sec=0.05)
-    recorder.close()
-    for node in nodes + [recorder]:
-        node.destroy_node()
-    executor.shutdown()
-    context.try_shutdown()
+    with LabSession(lab, time_scale=20.0, record=path, domain_id=DOMAIN) as session:
+        session.spin(timeout=wall_seconds)
     summary = mcap_reader.read_summary(path)
     raw = sum(len(message.data) for message in mcap_reader.iter_messages(path))
     seconds = max(summary.duration_seconds, 1e-9)

@@ -69,22 +69,15 @@ def wait_for(condition, timeout, interval=0.02):
 
 @contextmanager
 def spinning(context, *nodes):
-    """Spin the nodes in a background executor; stop and join it on exit."""
-    from rclpy.executors import SingleThreadedExecutor
+    """Spin the nodes in a background thread (the package's one spin loop); stop and join it on exit."""
+    from tugwar_ros.nodes.runtime import spin
 
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes:
-        executor.add_node(node)
     stop = threading.Event()
-
-    def spin():
-        while not stop.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
+    thread = threading.Thread(target=spin, args=(nodes,), kwargs=dict(until=stop.is_set, context=context),
+                              daemon=True)
     thread.start()
     try:
-        yield executor
+        yield
     finally:
         stop.set()
         thread.join(timeout=5)

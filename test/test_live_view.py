@@ -24,8 +24,8 @@ from websockets.sync import client as websockets_client  # noqa: E402  (setup.py
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
 from tugwar_ros.live import LiveServer, check_port  # noqa: E402
-from tugwar_ros.nodes.composition import build_lab_nodes  # noqa: E402
-from tugwar_ros.nodes.live_view import LiveViewNode, live_view_factory  # noqa: E402
+from tugwar_ros.nodes.composition import LabSession  # noqa: E402
+from tugwar_ros.nodes.live_view import LiveViewNode  # noqa: E402
 from tugwar_ros.recording.schema import message_definition  # noqa: E402
 
 from conftest import spinning  # noqa: E402
@@ -39,13 +39,10 @@ WATCHED = {"/swimmers/poses": PoseArray, "/swimmers/markers": MarkerArray, "/fie
 def running_lab(ros_context):
     """The lab's three nodes in sim time and a live view on a free port, spinning in a thread."""
     lab = load_lab(None)
-    nodes = build_lab_nodes(ros_context, lab, time_scale=5.0, extra_nodes=[live_view_factory(0)])
-    live = next(node for node in nodes if isinstance(node, LiveViewNode))
-    with spinning(ros_context, *nodes) as executor:
-        yield lab, live
-    executor.shutdown(timeout_sec=1.0)
-    for node in nodes:
-        node.destroy_node()
+    with LabSession(lab, time_scale=5.0, live_port=0, context=ros_context) as session:
+        assert isinstance(session.live_view, LiveViewNode)
+        with spinning(ros_context, *session.nodes):
+            yield lab, session.live_view
 
 
 def receive_until(connection, predicate, timeout: float):

@@ -277,39 +277,36 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     from rclpy.qos import QoSProfile
 
     from tugwar_ros.io.lab_file import load_lab
-    from tugwar_ros.nodes.composition import build_lab_nodes
+    from tugwar_ros.nodes.composition import LabSession
+    from tugwar_ros.nodes.runtime import spin
     from tugwar_ros.report import build_report
 
     lab = load_lab(REPO / "config" / "lab.yaml")
     path = tmp_path / "lab.mcap"
-    recorder = recorder_node(ros_context, path, use_sim_time=True, lab_file=str(lab.path))
     listener = Node("independent_listener", context=ros_context)
     heard = {}
-    lab_nodes = build_lab_nodes(ros_context, lab, time_scale=20.0)
-    for node in lab_nodes:  # what `tugwar lab` should do: save each node's parameters directly
-        recorder.add_node_parameters(node)
-    with spinning(ros_context, recorder, listener, *lab_nodes) as executor:
-        def subscribe_new():
-            for topic, types in listener.get_topic_names_and_types():
-                if topic not in heard and topic not in ("/rosout", "/parameter_events") and len(types) == 1:
-                    heard[topic] = []
-                    listener.create_subscription(mcap_schema.message_class(types[0]), topic,
-                                                 lambda data, info, topic=topic: heard[topic].append(data),
-                                                 QoSProfile(depth=1000), raw=True)
-            return len(heard) >= 10
+    # `tugwar lab`'s session: the recorder saves each lab node's parameters directly
+    session = LabSession(lab, time_scale=20.0, record=path, recorder_parameters={"fsync": False,
+                         "discovery_period": 0.05}, context=ros_context)
+    with session:
+        recorder = session.recorder
+        with spinning(ros_context, listener, *session.nodes):
+            def subscribe_new():
+                for topic, types in listener.get_topic_names_and_types():
+                    if topic not in heard and topic not in ("/rosout", "/parameter_events") and len(types) == 1:
+                        heard[topic] = []
+                        listener.create_subscription(mcap_schema.message_class(types[0]), topic,
+                                                     lambda data, info, topic=topic: heard[topic].append(data),
+                                                     QoSProfile(depth=1000), raw=True)
+                return len(heard) >= 10
 
-        assert wait_for(subscribe_new, 10, interval=0.05)
-        assert wait_for(lambda: recorder.message_count > 500, 20)
-        time.sleep(2.0)
-        def stop_lab():  # on the executor's thread, so no lab callback runs while its node goes
-            for node in lab_nodes:
-                executor.remove_node(node)
-                node.destroy_node()  # publishing stops; what is in flight is delivered to both
-
-        stopped = executor.create_task(stop_lab)
-        assert wait_for(stopped.done, 5) and stopped.exception() is None
-        time.sleep(0.5)
-    recorder.close()
+            assert wait_for(subscribe_new, 10, interval=0.05)
+            assert wait_for(lambda: recorder.message_count > 500, 20)
+            time.sleep(2.0)
+        for node in session.lab_nodes:  # not spinning: no lab callback runs while its node goes
+            node.destroy_node()  # publishing stops; what is in flight is delivered to both
+        spin([recorder, listener], timeout=0.5)
+        recorder.close()
     recorded = {}
     for message in mcap_reader.iter_messages(path):
         recorded.setdefault(message.topic, []).append(message.data)
@@ -328,7 +325,6 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     result = build_report(path, tmp_path / "report")
     assert set(result["motors"]) == set(lab.names) and all(m["samples"] > 10 for m in result["motors"].values())
     assert set(result["bands_hz"]) == set(lab.names)
-    recorder.destroy_node()
     listener.destroy_node()
 
 

@@ -20,7 +20,8 @@ from tugwar_ros.analysis import largest_drift  # noqa: E402
 from tugwar_ros.control.tables import choose_frequency, operating_band, rest_frequency, velocity_table  # noqa: E402
 from tugwar_ros.errors import TugwarInputError  # noqa: E402
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
-from tugwar_ros.nodes.composition import build_lab_nodes  # noqa: E402
+from tugwar_ros.nodes.composition import LabSession  # noqa: E402
+from tugwar_ros.nodes.runtime import SpinEnd  # noqa: E402
 from tugwar_ros.nodes.selector import MAX_DISTANCE, Selector  # noqa: E402
 
 from conftest import MOTORS, REPO, spin_until  # noqa: E402
@@ -136,27 +137,24 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
     path = tmp_path / "lab.yaml"
     path.write_text(yaml.safe_dump(data))
     lab = load_lab(path)
-    nodes = build_lab_nodes(ros_context, lab, time_scale=20.0, selector_overrides={"strategy": "sequential"})
-    watcher = Node("status_watcher", context=ros_context)
     status = {}
-    watcher.create_subscription(DiagnosticArray, "selector/status",
-                                lambda m: status.update({s.name: {v.key: v.value for v in s.values} for s in m.status}),
-                                10)
-    executor = SingleThreadedExecutor(context=ros_context)
-    for node in nodes + [watcher]:
-        executor.add_node(node)
-    field, simulator, selector = nodes
-    tracks, selected = [], []
+    with LabSession(lab, time_scale=20.0, selector_overrides={"strategy": "sequential"}, context=ros_context) as session:
+        watcher = session.add(Node("status_watcher", context=ros_context))
+        watcher.create_subscription(
+            DiagnosticArray, "selector/status",
+            lambda m: status.update({s.name: {v.key: v.value for v in s.values} for s in m.status}), 10)
+        simulator, selector = session.simulator, session.selector
+        tracks, selected = [], []
 
-    def done():
-        if selector.positions is not None:
-            tracks.append(simulator.fleet.displacement().copy())
-            moving = selector.mode == "moving" and selector.step is not None
-            selected.append([lab.names[k] for k in selector.step.selected] if moving else [])
-        return selector.mode in ("done", "failed")
+        def done():
+            if selector.positions is not None:
+                tracks.append(simulator.fleet.displacement().copy())
+                moving = selector.mode == "moving" and selector.step is not None
+                selected.append([lab.names[k] for k in selector.step.selected] if moving else [])
+            return selector.mode in ("done", "failed")
 
-    try:
-        assert spin_until(executor, done, 60.0), f"not done: mode {selector.mode}, sim time {simulator.now:.1f} s"
+        ended = session.spin(until=done, timeout=60.0)
+        assert ended is SpinEnd.CONDITION, f"not done: mode {selector.mode}, sim time {simulator.now:.1f} s"
         assert selector.mode == "done"
         final = simulator.fleet.positions()
         error = np.linalg.norm(final - lab.goals(), axis=1)
@@ -168,13 +166,10 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
         assert np.all(travel > 1.5e-5)
         assert np.all(drift < 0.25 * travel), (drift, travel)  # bounded: far less than its own trip
         assert np.all(drift > 0)  # they did drift a little: the model is not the simulator
-        assert spin_until(executor, lambda: status.get("selector", {}).get("mode") == "done", 5.0)
+        reported = session.spin(until=lambda: status.get("selector", {}).get("mode") == "done", timeout=5.0)
+        assert reported is SpinEnd.CONDITION
         assert all(status[f"selector/{n}"]["reached"] == "true" for n in lab.names)
         assert simulator.now < 200.0  # sim seconds
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        for node in nodes + [watcher]:
-            node.destroy_node()
 
 
 def test_follows_the_field_amplitude_and_rejects_nan_poses(ros_context, lab):

@@ -1,8 +1,8 @@
 """``tugwar lab``: the whole experiment in one process, in sim time.
 
-The field generator, the swimmer simulator and the selector (built by
-:func:`tugwar_ros.nodes.composition.build_lab_nodes`, the one place that lists the lab's nodes)
-and, unless ``--no-record``, the recorder spin in one executor, over DDS on this machine.  The
+The field generator, the swimmer simulator and the selector and, unless ``--no-record``, the
+recorder spin in one executor, over DDS on this machine (a
+:class:`tugwar_ros.nodes.composition.LabSession`, which builds, spins and tears them down).  The
 recorder writes every topic of the run to one MCAP file (``runs/<date-time>.mcap`` or ``--record
 FILE``) with the lab file, the motor files and every node's parameters.  The lab's observer
 records poses (the truth too, when the simulator publishes ``swimmers/true_poses``), frequency and
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,9 @@ import numpy as np
 from tugwar_ros.analysis import MEASURED_POSES, TRUE_POSES, analyse_run
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.profile import MODELS
-from tugwar_ros.nodes.composition import Recording, build_lab_nodes, make_observer, recorder_factory
+from tugwar_ros.nodes.composition import LabRun, Recording
+from tugwar_ros.nodes.runtime import SpinEnd
+from tugwar_ros.validation import Range
 
 
 def register(subparsers) -> None:
@@ -111,16 +112,26 @@ def check_calibration(args, lab) -> None:
         read_calibration(args.calibration, lab_fleet_model(lab), lab_fabrication(lab))
 
 
-def run(args) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+TIME_SCALE = Range(0.01, 1000.0)  # sim seconds per wall second
+TIMEOUT = Range(0.0, low_open=True, unit="s")  # wall seconds
 
+
+def run(args) -> int:
+    """The lab run the options ask for: checked, run in one :class:`LabSession`, then its verdict."""
+    from tugwar_ros.nodes.composition import LabSession
+
+    lab = checked_lab(args)
+    with LabSession(lab, **session_options(args)) as session:
+        outcome = session.run(args.timeout)
+    return conclude(args, lab, outcome)
+
+
+def checked_lab(args):
+    """The lab file to run, with every option checked first: a bad one is one line, no node started."""
     from tugwar_ros.io.lab_file import load_lab
 
-    if not (math.isfinite(args.time_scale) and 0.01 <= args.time_scale <= 1000):
-        raise TugwarInputError(f"--time-scale = {args.time_scale!r} is out of range; allowed: 0.01 .. 1000")
-    if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise TugwarInputError(f"--timeout = {args.timeout!r} is out of range; allowed: > 0 s")
+    TIME_SCALE.check(args.time_scale, "", "--time-scale")
+    TIMEOUT.check(args.timeout, "", "--timeout")
     check_lab_arguments(args)
     lab = load_lab(args.lab)
     missing = [m.name for m in lab.fleet if m.goal is None]
@@ -128,93 +139,37 @@ def run(args) -> int:
         raise TugwarInputError(f"{lab.path}: motor '{missing[0]}' has no goal; allowed: every fleet entry with a "
                                "goal for `tugwar lab`")
     check_calibration(args, lab)
+    return lab
+
+
+def session_options(args) -> dict:
+    """The :class:`LabSession` keywords of the options; DDS on this machine unless the environment
+    says otherwise."""
     import os
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-    from rclpy.signals import SignalHandlerOptions
+    return dict(time_scale=args.time_scale, params_dir=args.params_dir,
+                selector_overrides={"model": args.model} if args.model else {}, calibration=args.calibration,
+                save_calibration=args.save_calibration, record=None if args.no_record else args.record,
+                live_port=args.live, domain_id=domain)
 
-    from tugwar_ros.signals import StopSignals
 
-    context = rclpy.Context()
-    # no rclpy signal handler: SIGINT, SIGTERM and SIGHUP stop the spin loop below (StopSignals),
-    # the recording is finished, and further signals are ignored while the lab is torn down
-    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    nodes, executor, recorder = [], None, None
-    recording = Recording()
-    stop = StopSignals()
-    try:
-        stop.__enter__()
-        selector_overrides = {"model": args.model} if args.model else {}
-        if args.calibration:
-            selector_overrides["calibration_file"] = str(Path(args.calibration).expanduser().absolute())
-        if args.save_calibration:
-            selector_overrides["save_calibration"] = str(Path(args.save_calibration).expanduser().absolute())
-        extra = []  # the live view before the recorder: a port it cannot take leaves no empty recording
-        if args.live is not None:
-            from tugwar_ros.live import check_port
-            from tugwar_ros.nodes.live_view import live_view_factory
-
-            extra.append(live_view_factory(check_port(args.live)))
-        if not args.no_record:
-            extra.append(recorder_factory(lab, args.record))
-        nodes = build_lab_nodes(context, lab, time_scale=args.time_scale, params_dir=args.params_dir,
-                                selector_overrides=selector_overrides, extra_nodes=extra)
-        from tugwar_ros.nodes.recorder import RecorderNode
-
-        recorder = next((node for node in nodes if isinstance(node, RecorderNode)), None)
-        if recorder is not None:
-            for node in nodes:
-                if node is not recorder:
-                    recorder.add_node_parameters(node)
-            if args.calibration:  # what the run started from, beside the lab and motor files
-                recorder.add_file(args.calibration, "files/calibration_start.json", "application/json")
-        nodes.append(make_observer(context, recording, lab.names))
-        executor = SingleThreadedExecutor(context=context)
-        for node in nodes:
-            executor.add_node(node)
-        start = time.monotonic()
-        from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
-
-        simulator = next(node for node in nodes if isinstance(node, SwimmerSimulator))
-        while (recording.mode not in ("done", "failed") and time.monotonic() - start < args.timeout
-               and not stop.received and not (recorder is not None and recorder.failed)):
-            executor.spin_once(timeout_sec=0.05)
-        wall = time.monotonic() - start
-        sim_time = simulator.now
-        if recorder is not None:  # what is in flight (the status that ended the run) goes in the file too
-            recorder.drain(settle=0.1)
-        selector = next(node for node in nodes if node.get_name() == "selector")
-        tolerance = float(selector.config["goal_tolerance"])
-        stop.teardown()
-        if args.save_calibration:  # the selector saves at done and failed; a timeout or a stop saves here
-            saved = selector.calibration_saved or selector.save_calibration()[0]
-            if recorder is not None and saved and not recorder.failed:
-                recorder.add_file(Path(args.save_calibration).expanduser(), "files/calibration_end.json",
-                                  "application/json")
-        if recorder is not None:
-            recorder.raise_if_failed()  # disk full: the file finished as far as possible, one line
-            recorder.close()
-            print(f"tugwar lab: recorded {recorder.message_count} messages to {recorder.output_path} "
-                  f"(tugwar report {recorder.output_path})", file=sys.stderr)
-        if stop.received:
-            print("tugwar lab: interrupted" if stop.name == "SIGINT" else f"tugwar lab: stopped by {stop.name}",
-                  file=sys.stderr)
-            return stop.exit_status
-    except (KeyboardInterrupt, ExternalShutdownException):
+def conclude(args, lab, outcome: LabRun) -> int:
+    """What was recorded, then how the run was stopped (128 + N for signal N, 130 for a shutdown
+    from outside) or, when it ran to its end, :func:`report`."""
+    if outcome.recording_path is not None:
+        print(f"tugwar lab: recorded {outcome.recorded_messages} messages to {outcome.recording_path} "
+              f"(tugwar report {outcome.recording_path})", file=sys.stderr)
+    stop = outcome.stop
+    if stop.received:
+        print("tugwar lab: interrupted" if stop.name == "SIGINT" else f"tugwar lab: stopped by {stop.name}",
+              file=sys.stderr)
+        return stop.exit_status
+    if outcome.ended is SpinEnd.SHUTDOWN:
         print("tugwar lab: interrupted", file=sys.stderr)
         return 130
-    finally:
-        stop.teardown()
-        if recorder is not None:
-            recorder.close()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        for node in nodes:
-            node.destroy_node()
-        context.try_shutdown()
-        stop.__exit__(None, None, None)
-    return report(args, lab, recording, tolerance, wall, sim_time)
+    return report(args, lab, outcome.recording, outcome.goal_tolerance, outcome.wall_time, outcome.sim_time)
 
 
 def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_time: float) -> int:

@@ -1,17 +1,23 @@
 """The lab's composition: its nodes in one process, and an observer of what the run did.
 
-:func:`build_lab_nodes` is the one list of the lab's nodes (field generator, swimmer simulator,
-selector, plus hooks such as a recorder); :func:`make_observer` records poses (measured
-``swimmers/poses``, and the truth on ``swimmers/true_poses`` when the simulator publishes it), the
-field frequency and the selector's status.  ``tugwar lab``, the tests and the benchmarks share them.
+:class:`LabSession` is the lab in one process, as ``tugwar lab``, the tests and the benchmarks
+run it: the lab's nodes (:func:`build_lab_nodes`, the one list of them: field generator, swimmer
+simulator, selector), optionally a live view and a recorder, and the observer
+(:func:`make_observer`: poses, measured on ``swimmers/poses`` and the truth on
+``swimmers/true_poses`` when the simulator publishes it, the field frequency and the selector's
+status), spun by :mod:`tugwar_ros.nodes.runtime` and torn down on every way out of the ``with``.
 """
 
 from __future__ import annotations
 
+import sys
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from tugwar_ros.nodes.runtime import Runtime, SpinEnd
 
 NODE_NAMES = ("field_generator", "swimmer_simulator", "selector")
 
@@ -144,16 +150,161 @@ def lab_clock_rate(time_scale: float) -> float:
     return float(min(1000.0, max(100.0, 50.0 * time_scale)))
 
 
-def recorder_factory(lab, output: str):
-    """The hook for :func:`build_lab_nodes`: a recorder of every topic, in sim time, with the lab saved."""
+def recorder_factory(lab, output: str, parameters: dict | None = None):
+    """The hook for :func:`build_lab_nodes`: a recorder of every topic, in sim time, with the lab
+    saved (``parameters``: more of the recorder's parameters, e.g. ``{"fsync": False}``)."""
 
     def make(context, sim_parameters):
-        from rclpy.parameter import Parameter
-
+        from tugwar_ros.nodes.parameters import overrides
         from tugwar_ros.nodes.recorder import RecorderNode
 
-        overrides = [Parameter(name, value=value) for name, value in sim_parameters.items()]
-        overrides += [Parameter("lab_file", value=str(lab.path)), Parameter("output", value=output)]
-        return RecorderNode(context=context, parameter_overrides=overrides)
+        values = {**sim_parameters, "lab_file": str(lab.path), "output": str(output), **(parameters or {})}
+        return RecorderNode(context=context, parameter_overrides=overrides(values))
 
     return make
+
+
+ENDED_MODES = ("done", "failed")  # the selector's modes that end a lab run
+
+
+@dataclass
+class LabRun:
+    """How :meth:`LabSession.run` ended and what the run did."""
+
+    ended: SpinEnd
+    recording: Recording  # what the observer saw
+    goal_tolerance: float  # m, the selector's
+    wall_time: float  # s the run spun
+    sim_time: float  # s of sim time it reached
+    stop: object  # the session's StopSignals: ``received``, ``name`` and ``exit_status`` of a stop signal
+    recorded_messages: int = 0
+    recording_path: Path | None = None  # the recording written, if the run was recorded
+
+
+class LabSession:
+    """The lab in one process: ``with LabSession(lab, record="run.mcap") as session: run = session.run(120.0)``.
+
+    Entering starts a :class:`~tugwar_ros.nodes.runtime.Runtime` (a new context on ``domain_id``,
+    or ``context`` as it is), then builds the lab's three nodes (:func:`build_lab_nodes`, with
+    ``time_scale``, ``params_dir`` and ``selector_overrides``), a live view on ``live_port`` if
+    given, a recorder if ``record`` is a path ('' for ``runs/<date-time>.mcap``; None: not
+    recorded) with every other node's parameters and the ``calibration`` file saved in it, and the
+    observer.  ``calibration`` and ``save_calibration`` are the selector's ``calibration_file`` and
+    ``save_calibration``.  Leaving, however the block ends (an exception, a stop signal), the
+    recording is finished, every node destroyed and an own context shut down, with stop signals
+    ignored from then on.  :meth:`add` spins another node with the lab's (a test's watcher).
+    """
+
+    def __init__(self, lab, *, time_scale: float = 10.0, params_dir: Path | None = None,
+                 selector_overrides: dict | None = None, calibration: str | None = None,
+                 save_calibration: str | None = None, record: str | Path | None = None,
+                 recorder_parameters: dict | None = None, live_port: int | None = None,
+                 domain_id: int | None = None, context=None):
+        self.lab = lab
+        self.time_scale, self.params_dir = time_scale, params_dir
+        self.selector_overrides = dict(selector_overrides or {})
+        self.calibration, self.save_calibration = calibration, save_calibration
+        self.record, self.recorder_parameters, self.live_port = record, recorder_parameters, live_port
+        self.runtime = Runtime(domain_id=domain_id, context=context)
+        self.recording = Recording()
+        self.field_generator = self.simulator = self.selector = None
+        self.live_view = self.recorder = self.observer = None
+
+    @property
+    def context(self):
+        return self.runtime.context
+
+    @property
+    def nodes(self) -> list:
+        """Every node the session spins, in the order built."""
+        return list(self.runtime.nodes)
+
+    @property
+    def lab_nodes(self) -> list:
+        """The lab's three nodes: field generator, swimmer simulator, selector."""
+        return [self.field_generator, self.simulator, self.selector]
+
+    def __enter__(self) -> LabSession:
+        self.runtime.__enter__()
+        try:
+            self._build()
+        except BaseException:
+            self.__exit__(*sys.exc_info())
+            raise
+        return self
+
+    def _build(self) -> None:
+        overrides = dict(self.selector_overrides)
+        if self.calibration:
+            overrides["calibration_file"] = str(Path(self.calibration).expanduser().absolute())
+        if self.save_calibration:
+            overrides["save_calibration"] = str(Path(self.save_calibration).expanduser().absolute())
+        extra = []  # the live view before the recorder: a port it cannot take leaves no empty recording
+        if self.live_port is not None:
+            from tugwar_ros.live import check_port
+            from tugwar_ros.nodes.live_view import live_view_factory
+
+            extra.append(live_view_factory(check_port(self.live_port)))
+        if self.record is not None:
+            extra.append(recorder_factory(self.lab, self.record, self.recorder_parameters))
+        nodes = build_lab_nodes(self.context, self.lab, time_scale=self.time_scale, params_dir=self.params_dir,
+                                selector_overrides=overrides, extra_nodes=extra)
+        for node in nodes:
+            self.runtime.add(node)
+        self.field_generator, self.simulator, self.selector = nodes[:3]
+        extras = iter(nodes[3:])
+        self.live_view = next(extras) if self.live_port is not None else None
+        self.recorder = next(extras) if self.record is not None else None
+        if self.recorder is not None:
+            for node in nodes:
+                if node is not self.recorder:
+                    self.recorder.add_node_parameters(node)
+            if self.calibration:  # what the run started from, beside the lab and motor files
+                self.recorder.add_file(self.calibration, "files/calibration_start.json", "application/json")
+        self.observer = self.runtime.add(make_observer(self.context, self.recording, self.lab.names))
+
+    def add(self, node):
+        """Spin ``node`` with the lab's, and destroy it with them; returns it."""
+        return self.runtime.add(node)
+
+    def spin(self, *, until=None, timeout: float | None = None) -> SpinEnd:
+        """Spin every node until ``until()`` holds, ``timeout`` wall seconds pass or a stop signal comes."""
+        return self.runtime.spin(until=until, timeout=timeout)
+
+    def _ended(self) -> bool:
+        return self.recording.mode in ENDED_MODES or (self.recorder is not None and self.recorder.failed)
+
+    def run(self, timeout: float) -> LabRun:
+        """The run as ``tugwar lab`` makes it: spin until the selector is done or failed, ``timeout``
+        wall seconds pass, a stop signal comes or the recording fails; then the recording takes what
+        is still in flight (the status that ended the run), the selector's calibration is saved
+        (``save_calibration``: the selector saves at done and failed, a timeout or a stop saves here)
+        and the recording is finished (a failed write raises its one line)."""
+        start = time.monotonic()
+        ended = self.spin(until=self._ended, timeout=timeout)
+        run = LabRun(ended, self.recording, float(self.selector.config["goal_tolerance"]),
+                     time.monotonic() - start, self.simulator.now, self.runtime.stop)
+        if ended is SpinEnd.SHUTDOWN:  # the context is gone: leaving the session closes what it can
+            return run
+        recorder = self.recorder
+        if recorder is not None:
+            recorder.drain(settle=0.1)
+        self.runtime.ignore_signals()
+        if self.save_calibration:
+            saved = self.selector.calibration_saved or self.selector.save_calibration()[0]
+            if recorder is not None and saved and not recorder.failed:
+                recorder.add_file(Path(self.save_calibration).expanduser(), "files/calibration_end.json",
+                                  "application/json")
+        if recorder is not None:
+            recorder.raise_if_failed()  # disk full: the file finished as far as possible, one line
+            recorder.close()
+            run.recorded_messages, run.recording_path = recorder.message_count, recorder.output_path
+        return run
+
+    def __exit__(self, *exc) -> None:
+        self.runtime.ignore_signals()
+        try:
+            if self.recorder is not None:
+                self.recorder.close()
+        finally:
+            self.runtime.__exit__(*exc)

@@ -173,7 +173,9 @@ class FieldGenerator(Node):
 
 
 def main(args=None) -> int:
-    return params.run(lambda: FieldGenerator(), "field_generator", args)
+    from tugwar_ros.nodes.runtime import run_node
+
+    return run_node(FieldGenerator, "field_generator", args)
 
 
 if __name__ == "__main__":

@@ -130,7 +130,9 @@ def live_view_factory(port: int, host: str = DEFAULT_HOST):
 
 
 def main(args=None) -> int:
-    return params.run(LiveViewNode, "live_view", args)
+    from tugwar_ros.nodes.runtime import run_node
+
+    return run_node(LiveViewNode, "live_view", args)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """Shared node plumbing: declared parameters with descriptions and ranges, run-time validation,
-params-file loading for in-process nodes, and a ``main()`` that shuts down cleanly.
+and params-file loading for in-process nodes (a node's ``main`` is
+:func:`tugwar_ros.nodes.runtime.run_node`).
 
 Every parameter is a :class:`Spec`; :func:`declare` declares them with a ParameterDescriptor
 (description with the SI unit, FloatingPointRange / IntegerRange), and :func:`validator` builds the
@@ -10,7 +11,6 @@ string outside its choices, a malformed vector, or a node-specific check).
 from __future__ import annotations
 
 import math
-import sys
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
@@ -229,46 +229,3 @@ def topic_name_problem(name: str) -> str | None:
         return str(error).splitlines()[0].rstrip(":")
     return None
 
-
-def run(node_factory: Callable, program: str, args: Iterable[str] | None = None) -> int:
-    """Init rclpy, spin the node, and shut down cleanly on SIGINT, SIGTERM, SIGHUP or external shutdown.
-
-    Bad input at start-up (a parameter, the lab file) prints one line and returns 2.  After the
-    first stop signal further ones are ignored (``ros2 launch`` sends SIGINT twice), so teardown
-    is never interrupted by a KeyboardInterrupt.
-    """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from tugwar_ros.signals import StopSignals, ignore_stop_signals
-
-    node = None
-    status = 0
-    with StopSignals() as stop:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            node = node_factory()
-            executor = SingleThreadedExecutor()
-            executor.add_node(node)
-            while not stop.received and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
-        except TugwarInputError as error:
-            message = str(error)
-            message = message[len(program) + 2:] if message.startswith(f"{program}: ") else message
-            print(f"{program}: error: {message}", file=sys.stderr)
-            status = 2
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except RuntimeError:
-            # an external shutdown under a running executor can fail inside a message take
-            # ("Unable to convert call argument ...").  That is shutdown, not an error.
-            if rclpy.ok():
-                raise
-        finally:
-            stop.teardown()
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
-    ignore_stop_signals()  # the process exits now: a late signal must not turn a clean exit into -2
-    return status

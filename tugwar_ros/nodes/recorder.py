@@ -22,7 +22,6 @@ import weakref
 from datetime import datetime
 from pathlib import Path
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
@@ -427,38 +426,17 @@ def _close_open_recorders() -> None:
 
 
 def run(parameter_overrides=None, args=None, duration: float | None = None, context=None) -> Path:
-    """Record until SIGINT/SIGTERM/SIGHUP (or ``duration`` seconds); return the file written.
+    """Record until SIGINT/SIGTERM/SIGHUP (or ``duration`` seconds, or a failed write); return the
+    file written.  After the first signal further ones are ignored until the file is finished."""
+    from tugwar_ros.nodes.runtime import Runtime
 
-    After the first signal further ones are ignored until the file is finished.
-    """
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from tugwar_ros.signals import StopSignals
-
-    own_context = context is None
-    with StopSignals() as stop:
-        if own_context:
-            context = rclpy.Context()
-            rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
-        recorder = None
-        try:
-            recorder = RecorderNode(context=context, parameter_overrides=parameter_overrides or [])
-            executor = SingleThreadedExecutor(context=context)
-            executor.add_node(recorder)
-            deadline = None if duration is None else time.monotonic() + duration
-            while (not stop.received and context.ok() and not recorder.failed
-                   and (deadline is None or time.monotonic() < deadline)):
-                executor.spin_once(timeout_sec=0.1)
-            recorder.raise_if_failed()
-            return recorder.output_path
-        finally:
-            stop.teardown()
-            if recorder is not None:
-                recorder.close()
-                recorder.destroy_node()
-            if own_context:
-                context.try_shutdown()
+    with Runtime(args=args, context=context) as runtime:
+        recorder = runtime.add(RecorderNode(context=runtime.context, parameter_overrides=parameter_overrides or []))
+        runtime.spin(until=lambda: recorder.failed, timeout=duration)
+        runtime.ignore_signals()
+        recorder.raise_if_failed()
+        recorder.close()
+        return recorder.output_path
 
 
 def main(args=None) -> int:

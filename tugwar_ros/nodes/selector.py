@@ -498,7 +498,9 @@ class Selector(Node):
 
 
 def main(args=None) -> int:
-    return params.run(lambda: Selector(), "selector", args)
+    from tugwar_ros.nodes.runtime import run_node
+
+    return run_node(Selector, "selector", args)
 
 
 if __name__ == "__main__":

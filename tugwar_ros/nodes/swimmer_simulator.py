@@ -414,7 +414,9 @@ class SwimmerSimulator(Node):
 
 
 def main(args=None) -> int:
-    return params.run(lambda: SwimmerSimulator(), "swimmer_simulator", args)
+    from tugwar_ros.nodes.runtime import run_node
+
+    return run_node(SwimmerSimulator, "swimmer_simulator", args)
 
 
 if __name__ == "__main__":
