@@ -105,10 +105,22 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
      ["--json and --save-calibration name the same file"]),
     (["--no-record", "--lab", "{tmp}/lab.yaml", "--plot", "{tmp}/link.png"], ["--plot and --lab name the same file"]),
     (["--no-record", "--json", str(REPO / "config" / "lab.yaml")], ["--json and --lab name the same file"]),
+    # nor over any other file the run reads: a motor file of the fleet, a params file
+    (["--no-record", "--json", str(REPO / "config" / "motors" / "lab_mid.yaml")],
+     ["--json and the motor file of 'mid' name the same file", "lab_mid.yaml"]),
+    (["--no-record", "--params-dir", "{tmp}/params", "--save-calibration", "{tmp}/params/selector_params.yaml"],
+     ["--save-calibration and a --params-dir file name the same file", "selector_params.yaml"]),
+    (["--record", "{tmp}/params/../params/field_generator_params.yaml", "--params-dir", "{tmp}/params"],
+     ["--record and a --params-dir file name the same file"]),
+    (["--no-record", "--json", str(REPO / "config" / "swimmer_simulator_params.yaml")],
+     ["--json and a params file name the same file"]),
 ])
 def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path):
     (tmp_path / "lab.yaml").write_text((REPO / "config" / "lab.yaml").read_text())
     (tmp_path / "link.png").symlink_to(tmp_path / "lab.yaml")
+    (tmp_path / "params").mkdir()
+    for name in ("field_generator", "selector"):
+        (tmp_path / "params" / f"{name}_params.yaml").write_text((REPO / "config" / f"{name}_params.yaml").read_text())
     result = run_lab(domain_id, *[argument.format(tmp=tmp_path) for argument in arguments], timeout=30)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr

@@ -69,8 +69,7 @@ MAX_DOMAIN_ID = 232  # ROS 2 domain ids: 0..232 (0..101 leave Linux's ephemeral 
 
 
 def check_lab_arguments(args) -> None:
-    """One line for a bad --domain-id, --params-dir, --json, --plot or --calibration, or for two
-    options naming one file, before anything starts."""
+    """One line for a bad --domain-id, --params-dir, --json, --plot or --calibration, before anything starts."""
     import os
 
     from tugwar_ros.cli.output import check_outputs
@@ -84,15 +83,9 @@ def check_lab_arguments(args) -> None:
     if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
         raise TugwarInputError(f"ROS_DOMAIN_ID = {environment[:20]!r} is invalid; allowed: 0..{MAX_DOMAIN_ID}")
     check_outputs(args)
-    from tugwar_ros.cli.output import check_distinct_files, check_output
-    from tugwar_ros.io.lab_file import default_lab_path
+    from tugwar_ros.cli.output import check_output
 
     check_output(args.save_calibration, "--save-calibration")
-    # a recording, a calibration or the lab file is never lost under another output of the run
-    check_distinct_files([("--record", None if args.no_record else args.record), ("--json", args.json),
-                          ("--plot", args.plot), ("--save-calibration", args.save_calibration)],
-                         inputs=[("--lab", args.lab or default_lab_path()), ("--calibration", args.calibration)],
-                         may_replace={("--save-calibration", "--calibration")})
     if args.calibration is not None:
         from tugwar_ros.io.schema import checked_path, is_file
 
@@ -101,6 +94,23 @@ def check_lab_arguments(args) -> None:
             problem = "is not a regular file" if os.path.exists(path) else "no such file"
             raise TugwarInputError(f"--calibration {args.calibration}: {problem}; allowed: a calibration file "
                                    "(an earlier run's --save-calibration)")
+
+
+def check_inputs_kept(args, lab) -> None:
+    """One line for two options naming one file, or an output naming a file the run reads (the lab
+    file, a motor file of its fleet, a params file, the calibration): a recording, a calibration or an
+    input is never lost under another output of the run.  ``--save-calibration`` alone may replace
+    ``--calibration`` (read at the start, written whole at the end)."""
+    from tugwar_ros.cli.output import check_distinct_files
+    from tugwar_ros.nodes.composition import lab_params_files
+
+    inputs = [("--lab", lab.path), ("--calibration", args.calibration)]
+    inputs += [(f"the motor file of '{member.name}'", member.motor_path) for member in lab.fleet]
+    inputs += [("a --params-dir file" if args.params_dir else "a params file", path)
+               for path in lab_params_files(args.params_dir)]
+    check_distinct_files([("--record", None if args.no_record else args.record), ("--json", args.json),
+                          ("--plot", args.plot), ("--save-calibration", args.save_calibration)],
+                         inputs=inputs, may_replace={("--save-calibration", "--calibration")})
 
 
 def check_calibration(args, lab) -> None:
@@ -134,6 +144,7 @@ def checked_lab(args):
     TIMEOUT.check(args.timeout, "", "--timeout")
     check_lab_arguments(args)
     lab = load_lab(args.lab)
+    check_inputs_kept(args, lab)
     missing = [m.name for m in lab.fleet if m.goal is None]
     if missing:
         raise TugwarInputError(f"{lab.path}: motor '{missing[0]}' has no goal; allowed: every fleet entry with a "

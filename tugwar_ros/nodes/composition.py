@@ -100,12 +100,25 @@ def make_observer(context, recording: Recording, names: list[str]):
     return node
 
 
+def params_file(params_dir: Path | None, node_name: str) -> Path:
+    """Where a lab node's parameters are read: ``<params_dir>/<node>_params.yaml`` (by default in
+    the shipped config/)."""
+    from tugwar_ros.io.paths import config_directory
+
+    return (Path(params_dir) if params_dir else config_directory()) / f"{node_name}_params.yaml"
+
+
+def lab_params_files(params_dir: Path | None) -> list[Path]:
+    """The params files the lab's nodes read (those that exist)."""
+    return [path for path in (params_file(params_dir, name) for name in NODE_NAMES) if path.is_file()]
+
+
 def node_parameters(node_name: str, params_dir: Path, extra: dict, specs=None) -> list:
-    """The node's parameters from ``params_dir/<node>_params.yaml`` (names it does not declare, in
-    ``specs``, refused), then ``extra`` over them."""
+    """The node's parameters from :func:`params_file` (names it does not declare, in ``specs``,
+    refused), then ``extra`` over them."""
     from tugwar_ros.nodes.parameters import overrides, parameters_from_file
 
-    path = params_dir / f"{node_name}_params.yaml"
+    path = params_file(params_dir, node_name)
     declared = None if specs is None else [spec.name for spec in specs]
     loaded = parameters_from_file(path, node_name, declared) if path.is_file() else []
     extra_names = set(extra)
