@@ -208,6 +208,25 @@ def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
     assert 0 < data["sim_time_s"] < 10
 
 
+def test_a_live_run_goes_in_real_time_unless_told_otherwise(tmp_path, domain_id):
+    """`tugwar lab --live` (README, "A first look") runs in real time, so that a person can connect
+    and watch it (at x10 the default lab was over in 5 s, its server with it): in 3 s of wall time
+    its sim time is at most the wall time.  --time-scale still sets it, and without --live it is x10."""
+    from tugwar_ros.cli.lab import session_options
+    from tugwar_ros.cli.main import build_parser
+
+    def scale(*arguments):
+        return session_options(build_parser().parse_args(["lab", *arguments]))["time_scale"]
+
+    assert (scale("--live"), scale("--live", "9000"), scale("--live", "--time-scale", "20"), scale()) == (1, 1, 20, 10)
+    results = tmp_path / "live.json"
+    result = run_lab(domain_id, "--live", "0", "--timeout", "3", "--json", str(results))
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "NOT finished within --timeout 3 s" in result.stdout and "live view on ws://127.0.0.1:" in result.stderr
+    data = json.loads(results.read_text())
+    assert 0 < data["sim_time_s"] <= data["wall_time_s"]
+
+
 def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, capsys):
     """The selector decides on measured poses; the lab's verdict is the truth's.  A run whose
     selector says done with a motor truly off its goal exits 1 and names the motor."""

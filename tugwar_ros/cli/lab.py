@@ -29,6 +29,9 @@ from tugwar_ros.nodes.composition import LabRun, Recording
 from tugwar_ros.nodes.runtime import SpinEnd
 from tugwar_ros.validation import Range
 
+DEFAULT_TIME_SCALE = 10.0  # sim seconds per wall second: the default lab in a few wall seconds
+LIVE_TIME_SCALE = 1.0  # with --live: real time, a run a person can follow in Foxglove (x10 ends in seconds)
+
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
@@ -37,8 +40,9 @@ def register(subparsers) -> None:
                     "every motor to its goal (exit 0) or given up (exit 1); print a table per motor.")
     parser.add_argument("--lab", metavar="LAB.yaml", default=None,
                         help="lab file: fleet, goals, scales (default: the shipped config/lab.yaml)")
-    parser.add_argument("--time-scale", type=float, default=10.0, metavar="X",
-                        help="sim seconds per wall second (default: 10)")
+    parser.add_argument("--time-scale", type=float, default=None, metavar="X",
+                        help=f"sim seconds per wall second (default: {DEFAULT_TIME_SCALE:g}; with --live "
+                             f"{LIVE_TIME_SCALE:g}, real time, so that the run can be watched)")
     parser.add_argument("--timeout", type=float, default=120.0, metavar="S",
                         help="give up after this many wall seconds (default: 120)")
     parser.add_argument("--model", choices=MODELS, default=None,
@@ -58,7 +62,8 @@ def register(subparsers) -> None:
                            help="record the run here (default: runs/<date-time>.mcap)")
     recording.add_argument("--no-record", action="store_true", help="do not record the run")
     parser.add_argument("--live", type=int, nargs="?", const=8765, default=None, metavar="PORT",
-                        help="watch the run in Foxglove: a WebSocket server on 127.0.0.1:PORT (default PORT: 8765)")
+                        help="watch the run in Foxglove: a WebSocket server on 127.0.0.1:PORT (default PORT: 8765), "
+                             "in real time unless --time-scale says otherwise")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS domain id (default: ROS_DOMAIN_ID or 0); discovery is LOCALHOST unless "
                              "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise")
@@ -140,7 +145,7 @@ def checked_lab(args):
     """The lab file to run, with every option checked first: a bad one is one line, no node started."""
     from tugwar_ros.io.lab_file import load_lab
 
-    TIME_SCALE.check(args.time_scale, "", "--time-scale")
+    TIME_SCALE.check(time_scale(args), "", "--time-scale")
     TIMEOUT.check(args.timeout, "", "--timeout")
     check_lab_arguments(args)
     lab = load_lab(args.lab)
@@ -153,6 +158,13 @@ def checked_lab(args):
     return lab
 
 
+def time_scale(args) -> float:
+    """``--time-scale``, else real time with ``--live`` and x10 without."""
+    if args.time_scale is not None:
+        return args.time_scale
+    return LIVE_TIME_SCALE if args.live is not None else DEFAULT_TIME_SCALE
+
+
 def session_options(args) -> dict:
     """The :class:`LabSession` keywords of the options; DDS on this machine unless the environment
     says otherwise."""
@@ -160,7 +172,7 @@ def session_options(args) -> dict:
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-    return dict(time_scale=args.time_scale, params_dir=args.params_dir,
+    return dict(time_scale=time_scale(args), params_dir=args.params_dir,
                 selector_overrides={"model": args.model} if args.model else {}, calibration=args.calibration,
                 save_calibration=args.save_calibration, record=None if args.no_record else args.record,
                 live_port=args.live, domain_id=domain)
