@@ -31,6 +31,8 @@ from tugwar_ros.validation import Range
 
 DEFAULT_TIME_SCALE = 10.0  # sim seconds per wall second: the default lab in a few wall seconds
 LIVE_TIME_SCALE = 1.0  # with --live: real time, a run a person can follow in Foxglove (x10 ends in seconds)
+TIME_SCALE = Range(0.01, 1000.0)  # allowed --time-scale, sim seconds per wall second
+TIMEOUT = Range(0.0, low_open=True, unit="s")  # allowed --timeout, wall seconds
 
 
 def register(subparsers) -> None:
@@ -125,10 +127,6 @@ def check_calibration(args, lab) -> None:
         from tugwar_ros.io.lab_file import lab_fabrication, lab_fleet_model
 
         read_calibration(args.calibration, lab_fleet_model(lab), lab_fabrication(lab))
-
-
-TIME_SCALE = Range(0.01, 1000.0)  # sim seconds per wall second
-TIMEOUT = Range(0.0, low_open=True, unit="s")  # wall seconds
 
 
 def run(args) -> int:

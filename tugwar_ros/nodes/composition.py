@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from tugwar_ros.nodes.runtime import Runtime, SpinEnd
+from tugwar_ros.signals import StopSignals
 
 NODE_NAMES = ("field_generator", "swimmer_simulator", "selector")
 
@@ -189,7 +190,7 @@ class LabRun:
     goal_tolerance: float  # m, the selector's
     wall_time: float  # s the run spun
     sim_time: float  # s of sim time it reached
-    stop: object  # the session's StopSignals: ``received``, ``name`` and ``exit_status`` of a stop signal
+    stop: StopSignals  # the session's: ``received``, ``name`` and ``exit_status`` of a stop signal
     recorded_messages: int = 0
     recording_path: Path | None = None  # the recording written, if the run was recorded
 
