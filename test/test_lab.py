@@ -352,11 +352,11 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     time x10, /clock at 500 Hz), then Ctrl-C.  At x20 on a loaded machine the selector's process lags
     the simulator's clock by seconds of sim time (docs/lab.md)."""
     import signal
-    import time
 
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+
+    from tugwar_ros.nodes.runtime import spin
 
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     binaries = os.path.dirname(sys.executable)
@@ -374,14 +374,9 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     modes = []
     node.create_subscription(DiagnosticArray, "selector/status",
                              lambda m: modes.extend(s.message for s in m.status if s.name == "selector"), 10)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
     try:
-        deadline = time.monotonic() + 60.0
-        while time.monotonic() < deadline and not (modes and modes[-1] == "done"):
-            executor.spin_once(timeout_sec=0.05)
+        spin([node], until=lambda: bool(modes) and modes[-1] == "done", timeout=60.0)
     finally:
-        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         outputs = {}
         for process in processes.values():
