@@ -227,6 +227,43 @@ def test_a_live_run_goes_in_real_time_unless_told_otherwise(tmp_path, domain_id)
     assert 0 < data["sim_time_s"] <= data["wall_time_s"]
 
 
+def test_a_lab_session_tears_down_on_every_way_out(tmp_path, domain_id):
+    """LabSession, whichever way its block ends: an exception inside it still finishes the
+    recording (it reads back whole), destroys every node, shuts the context down and puts the signal
+    handlers back; a lab that cannot be built (a misspelt parameter in a params file) leaves no
+    context running and no recording behind."""
+    import signal
+
+    from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.nodes.composition import LabSession
+    from tugwar_ros.nodes.runtime import SpinEnd
+    from tugwar_ros.recording.reader import read_summary
+
+    lab = load_lab(None)
+    handler = signal.getsignal(signal.SIGINT)
+    path = tmp_path / "run.mcap"
+    with pytest.raises(RuntimeError, match="a failure inside the block"):
+        with LabSession(lab, time_scale=20.0, record=path, domain_id=domain_id) as session:
+            assert signal.getsignal(signal.SIGINT) is not handler  # a stop signal ends the spin instead
+            recorder = session.recorder
+            ended = session.spin(until=lambda: recorder.message_count > 100, timeout=60.0)
+            assert ended is SpinEnd.CONDITION
+            raise RuntimeError("a failure inside the block")
+    assert session.nodes == [] and not session.context.ok() and signal.getsignal(signal.SIGINT) is handler
+    assert read_summary(path).message_count > 100  # summary and footer written
+    params = tmp_path / "params"
+    params.mkdir()
+    (params / "selector_params.yaml").write_text("selector:\n  ros__parameters:\n    goal_tolerence: 1.0e-6\n")
+    never = tmp_path / "never.mcap"
+    session = LabSession(lab, params_dir=params, record=never, domain_id=domain_id)
+    with pytest.raises(TugwarInputError, match="unknown parameter 'goal_tolerence'"):
+        with session:
+            pass
+    assert session.nodes == [] and not session.context.ok() and not never.exists()
+    assert signal.getsignal(signal.SIGINT) is handler
+
+
 def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, capsys):
     """The selector decides on measured poses; the lab's verdict is the truth's.  A run whose
     selector says done with a motor truly off its goal exits 1 and names the motor."""
