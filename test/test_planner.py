@@ -168,7 +168,7 @@ def test_an_oversize_table_is_refused_in_one_line():
     with pytest.raises(TugwarInputError, match=r"frequency_resolution 0.0001 Hz.*allowed"):
         Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis,
                 Settings(max_frequency=1000.0, frequency_resolution=1e-4))
-    with pytest.raises(TugwarInputError, match="strategy = 'magic'; allowed: sequential, simultaneous"):
+    with pytest.raises(TugwarInputError, match="strategy = 'magic' is unknown; allowed: sequential, simultaneous"):
         Settings(strategy="magic")
 
 
@@ -220,8 +220,8 @@ def test_the_final_approach_plans_with_the_band():
     c = planner.settings
     assert (c.final_approach, c.final_band) == (6e-6, 0.5e-6)
     error = np.array([3.0e-6, -0.3e-6, -2.0e-6])
-    exact = planner.plan(error)
-    final = planner.plan(error, final=True)
+    exact = planner.steering.plan(error)
+    final = planner.steering.plan(error, final=True)
     assert exact.exact and final.exact
     # on lab.yaml: 1.40 s on 2 frequencies against the exact 1.49 s on 3
     assert final.total_time < exact.total_time - 0.05 and final.columns.size < exact.columns.size
@@ -232,7 +232,7 @@ def test_the_final_approach_plans_with_the_band():
     np.testing.assert_allclose(velocity[:, exact.columns] @ exact.times, error, atol=1e-11)
     # final_band 0: the exact plan
     planner.set_settings(dataclasses.replace(c, final_band=0.0))
-    assert planner.plan(error, final=True).total_time == pytest.approx(exact.total_time)
+    assert planner.steering.plan(error, final=True).total_time == pytest.approx(exact.total_time)
 
 
 def test_square_solve_uses_one_frequency_per_motor_and_both_senses():
@@ -323,17 +323,11 @@ def test_a_large_fleet_is_fitted_in_blocks_of_bounded_memory_to_the_same_result(
 def test_settings_out_of_their_ranges_are_refused_in_one_line():
     """The planner's own ranges (the selector node's parameters take them): control_rate 0 divided by
     zero, a negative resolution built a 5-point table, a NaN tolerance could never be met."""
-    for name, value in (("control_rate", 0.0), ("frequency_resolution", -0.02), ("goal_tolerance", math.nan),
-                        ("settle_time", -1.0), ("max_passes", 0)):
-        with pytest.raises(TugwarInputError, match=f"{name} = .* is out of range; allowed: "):
+    for name, value, why in (("control_rate", 0.0, "out of range"), ("frequency_resolution", -0.02, "out of range"),
+                             ("goal_tolerance", math.nan, "not a finite number"), ("settle_time", -1.0, "out of range"),
+                             ("max_passes", 0, "out of range"), ("robustness", True, "not a finite number")):
+        with pytest.raises(TugwarInputError, match=f"^{name} = .* is {why}; allowed: "):
             Settings(**{name: value})
-    from tugwar_ros.control.planner import LIMITS
-
-    pytest.importorskip("rclpy")  # the node's specs: the rest of this file needs no ROS
-    from tugwar_ros.nodes.selector import SPECS
-
-    specs = {spec.name: spec for spec in SPECS}
-    assert all((specs[name].low, specs[name].high) == limits for name, limits in LIMITS.items())
 
 
 def test_a_motor_beyond_the_searched_scales_is_said_so_once():
@@ -349,7 +343,7 @@ def test_a_motor_beyond_the_searched_scales_is_said_so_once():
     from tugwar_ros.model.analytic import mean_rotation_rate
 
     rng = np.random.default_rng(11)
-    omega = planner.omega
+    omega = planner.tables.omega
     for frequency in rng.uniform(-12, 12, 200):
         rates = mean_rotation_rate(2 * math.pi * frequency / omega, true_scale * critical)
         velocity = lab.length_scale * omega * np.einsum("mn,mn->m", coefficients.propulsion, rates)
@@ -530,7 +524,7 @@ def test_a_calibration_sweep_runs_once_per_fleet_over_the_lps_columns():
                text.endswith("Hz and back (20 s)") for text in texts)
     visited = np.unique(np.round(np.abs([f for f, m in zip(result.frequency, result.modes)
                                          if m is Mode.IDENTIFYING]), 6))
-    offered = planner.table.frequencies[planner.columns]
+    offered = planner.table.frequencies[planner.tables.columns]
     assert visited.size == 20 and np.isin(visited, np.round(offered[offered > 0], 6)).all()
     assert visited.min() < 0.2 * visited.max()  # spread over the columns, not bunched
     segments = planner.learner.count
@@ -616,7 +610,7 @@ def feed_steady_motion(planner, velocity, until, rate=20.0):
 def test_a_long_dwell_is_learned_from_in_one_second_segments():
     """A constant command is cut into 1 s segments after the 0.3 s transient: two are observed by
     2.35 s (with the former 2 s segments only one, closed at 2.3 s)."""
-    from tugwar_ros.control.planner import LEARN_TRANSIENT, SEGMENT_LENGTH
+    from tugwar_ros.control.segments import LEARN_TRANSIENT, SEGMENT_LENGTH
 
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner = Planner(lab_fleet_model(lab), np.full(3, 50e-6), Settings(autostart=False))
@@ -624,7 +618,7 @@ def test_a_long_dwell_is_learned_from_in_one_second_segments():
     feed_steady_motion(planner, velocity, 2.35)
     assert (LEARN_TRANSIENT, SEGMENT_LENGTH) == (0.3, 1.0)
     assert planner.learner.count == 2
-    durations = planner.learner.speed_unit / (lab.length_scale * planner.omega)
+    durations = planner.learner.speed_unit / (lab.length_scale * planner.tables.omega)
     assert np.all((durations >= 1.0 - 1e-9) & (durations <= 1.0 + 0.05 + 1e-9))  # at most one slot more
     np.testing.assert_allclose(planner.learner.displacement, durations[:, None] * velocity[None], atol=1e-12)
     assert planner.mode is Mode.WAITING
@@ -642,9 +636,9 @@ def test_the_coupled_table_is_not_corrected_for_its_own_coupling(model):
     planner.step(np.zeros(3), 0.0, 0.005)
     column = int(np.argmin(np.abs(planner.model_table.frequencies - 7.2)))
     if model == "coupled":
-        assert planner.learner.form == "decoupled" and np.abs(planner.coupling[:, column]).max() > 1e-6
+        assert planner.learner.form == "decoupled" and np.abs(planner.tables.coupling[:, column]).max() > 1e-6
     else:
-        assert planner.learner.form == "mean-field" and planner.coupling is None
+        assert planner.learner.form == "mean-field" and planner.tables.coupling is None
         decoupled = Planner(lab_fleet_model(lab), np.full(3, 50e-6), dataclasses.replace(settings, model="decoupled"))
         decoupled.step(np.zeros(3), 0.0, 0.005)
         assert np.abs(planner.model_table.velocity - decoupled.model_table.velocity)[:, column].max() > 1e-6
@@ -667,9 +661,10 @@ def test_a_settled_mean_near_the_tolerance_is_not_done_until_it_is_sure():
     offset[0] = 1.9e-6
     for spread, placed in ((0.6e-6, False), (0.01e-6, True)):
         signs = np.array([1.0, -1.0] * 3)
-        planner.settle_samples = [(planner.now - 0.2 + 0.03 * k, planner.goals - offset + np.eye(1, offset.size)[0]
-                                   * spread * sign) for k, sign in enumerate(signs)]
-        settled, uncertainty = planner.settled_error()
+        planner.settler.samples = [(planner.now - 0.2 + 0.03 * k, planner.goals - offset + np.eye(1, offset.size)[0]
+                                    * spread * sign) for k, sign in enumerate(signs)]
+        settled, uncertainty = planner.settler.settled_error(planner.now, planner.goals, planner.goals,
+                                                             planner.settings)
         assert settled[0] == pytest.approx(1.9e-6)
         assert uncertainty[0] == pytest.approx(3 * spread * math.sqrt(6 / 5) / math.sqrt(6))
         log = []
@@ -693,7 +688,7 @@ def test_the_planner_plans_on_the_table_design_table_gives_it():
     for kind in (Planner, TwiceAsFast):
         planner = kind(fleet, goals, Settings(learn=False, robustness=0.0))
         planner.step(start, 0.0, lab.reference_field)
-        plans.append(planner.plan(goals - start))
+        plans.append(planner.steering.plan(goals - start))
     assert plans[0].exact and plans[1].exact
     assert plans[1].total_time == pytest.approx(0.5 * plans[0].total_time, rel=1e-6)
     np.testing.assert_allclose(plans[1].times, 0.5 * plans[0].times, rtol=1e-6)

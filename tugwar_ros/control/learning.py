@@ -36,6 +36,7 @@ as the realized one (docs/control-history.md), at ~5x the decoupled form's cost 
 from __future__ import annotations
 
 import math
+from enum import StrEnum
 
 import numpy as np
 
@@ -43,20 +44,37 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.analytic import mean_rotation_rate
 from tugwar_ros.model.coefficients import MotorCoefficients
 from tugwar_ros.model.mean_field import mean_field_rates, torque_feedback
+from tugwar_ros.model.profile import Model
 
 TWO_PI = 2.0 * math.pi
 SCALES = np.linspace(0.85, 1.15, 31)  # step-out frequency scales searched
 MAX_SEGMENTS = 1500  # observations kept (the oldest are dropped)
 FIT_CELLS = 1_500_000  # (scale, segment, motor, helix) cells the fit holds at once: ~12 MB an array
-FORMS = ("decoupled", "mean-field")  # the fitted form: Eq (31), or the mean-field closure of Eq (18)
+
+
+class LearnerForm(StrEnum):
+    """The form the learner fits: Eq (31), or the mean-field closure of Eq (18)."""
+
+    DECOUPLED = "decoupled"
+    MEAN_FIELD = "mean-field"
+
+    @classmethod
+    def for_model(cls, model: Model) -> LearnerForm:
+        """The form for a table of ``model``: the mean-field closure for a mean-field table, else
+        Eq (31) (the coupled model has no closed form to fit; its table's difference from Eq (31)
+        is taken out of the observations)."""
+        return cls.MEAN_FIELD if model == Model.MEAN_FIELD else cls.DECOUPLED
+
+
+FORMS = tuple(form.value for form in LearnerForm)
 # the prior spread of A' about the design, per form: the fabricated A' differ from the design's by
 # 0.008 rms; 0.01 is better for the mean-field form (calibrated eight-motor fleets 1.50x / 1.49x
 # the bound against 1.52x / 1.54x at 0.03), neutral for the decoupled one (docs/control-history.md)
-PRIOR_SPREAD = {"decoupled": 0.03, "mean-field": 0.01}
+PRIOR_SPREAD = {LearnerForm.DECOUPLED: 0.03, LearnerForm.MEAN_FIELD: 0.01}
 # refits of the mean-field form search each helix's scale only within +-LOCAL_STEPS of SCALES' steps
 # of its last value (7 candidates a helix instead of 31 and the common pass: ~6x cheaper), with a
 # full search every FULL_SEARCH_EVERY fits and after any pick on its window's edge
-LOCAL_REFIT = {"decoupled": False, "mean-field": True}
+LOCAL_REFIT = {LearnerForm.DECOUPLED: False, LearnerForm.MEAN_FIELD: True}
 LOCAL_STEPS = 3
 FULL_SEARCH_EVERY = 10
 
@@ -65,13 +83,14 @@ class FleetLearner:
     """Observed (frequency, duration, displacement) segments and the fitted per-motor deviations."""
 
     def __init__(self, coefficients: MotorCoefficients, length_scale: float, *, position_noise: float = 0.5e-6,
-                 prior_spread: float | None = None, scale_spread: float = 0.05, form: str = "decoupled"):
+                 prior_spread: float | None = None, scale_spread: float = 0.05,
+                 form: LearnerForm | str = LearnerForm.DECOUPLED):
         if form not in FORMS:
             raise TugwarInputError(f"learner form = {form!r}; allowed: {', '.join(FORMS)}")
-        self.form = form
+        self.form = form = LearnerForm(form)
         prior_spread = PRIOR_SPREAD[form] if prior_spread is None else prior_spread
         self.critical = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0)  # (M, N) f_j
-        if form == "mean-field":  # g_j, beta_j of the closure (Eqs 19-28)
+        if form is LearnerForm.MEAN_FIELD:  # g_j, beta_j of the closure (Eqs 19-28)
             self.gain = np.where(coefficients.mask, coefficients.isolated_gain, 0.0)
             self.feedback = np.where(coefficients.mask, torque_feedback(coefficients), 0.0)
         self.design = np.where(coefficients.mask, coefficients.propulsion, 0.0)  # (M, N) A_j
@@ -224,7 +243,7 @@ class FleetLearner:
         """<dTheta_j/dtau> (S, K, M', N) of the motors ``rows`` at nondimensional frequencies (K,)
         (signed, odd in f) for step-out scales (S, M', N), in the learner's form."""
         f = np.asarray(nondimensional, dtype=float)
-        if self.form == "decoupled":  # Eq (31): each helix alone, Adler's rate (Eqs 9, 29, 30)
+        if self.form is LearnerForm.DECOUPLED:  # Eq (31): each helix alone, Adler's rate (Eqs 9, 29, 30)
             return mean_rotation_rate(f[None, :, None, None], (scales * self.critical[rows][None])[:, None])
         magnitude, inverse = np.unique(np.abs(f), return_inverse=True)  # the closure at each |f| once
         rates = mean_field_rates(magnitude[None, :, None], (scales * self.gain[rows][None])[:, None],

@@ -18,11 +18,11 @@ from tugwar_ros.model.coupled import CoupledResult, coupled_velocity, helix_rate
 from tugwar_ros.model.design import Prescription, design_motor
 from tugwar_ros.model.montecarlo import MonteCarloResult, fabricate, monte_carlo
 from tugwar_ros.model.motor import Helix, Motor, validate_motor
-from tugwar_ros.model.profile import MODELS, Profile, velocity_profile
+from tugwar_ros.model.profile import MODELS, Model, Profile, velocity_profile
 from tugwar_ros.model.units import PhysicalScales, brownian_covariance, gray_hancock_drag
 
 __all__ = [
-    "CoupledResult", "Helix", "HelixArrays", "MODELS", "MonteCarloResult", "Motor", "MotorCoefficients",
+    "CoupledResult", "Helix", "HelixArrays", "MODELS", "Model", "MonteCarloResult", "Motor", "MotorCoefficients",
     "PhysicalScales", "Prescription", "Profile", "TransitionPoints", "balance_residual", "balanced_turns",
     "brownian_covariance", "compute_coefficients", "coupled_velocity", "crossover_frequency",
     "decoupled_velocity", "design_motor", "fabricate", "gray_hancock_drag", "helix_rates", "locking_frequency",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import StrEnum
 
 import numpy as np
 
@@ -12,8 +13,18 @@ from tugwar_ros.model.coefficients import MotorCoefficients
 from tugwar_ros.model.coupled import check_coupled_input, coupled_velocity
 from tugwar_ros.model.mean_field import check_closure, mean_field_velocity
 
-MODELS = ("coupled", "decoupled", "mean-field")
-CLOSED_FORMS = {"decoupled": decoupled_velocity, "mean-field": mean_field_velocity}  # no error estimate, no solver
+
+class Model(StrEnum):
+    """The velocity models: Eq (18) integrated, Eq (31), or the closed-form closure of Eq (18)."""
+
+    COUPLED = "coupled"
+    DECOUPLED = "decoupled"
+    MEAN_FIELD = "mean-field"
+
+
+MODELS = tuple(model.value for model in Model)
+# the closed forms: no error estimate, no solver
+CLOSED_FORMS = {Model.DECOUPLED: decoupled_velocity, Model.MEAN_FIELD: mean_field_velocity}
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,50 @@
+"""The planner's records: its modes, what one control slot decided, what it knows of the fleet."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum, StrEnum
+
+from tugwar_ros.control.tables import Decision
+from tugwar_ros.model import Motor
+
+
+class Mode(Enum):
+    WAITING = "waiting"
+    IDENTIFYING = "identifying"
+    MOVING = "moving"
+    SETTLING = "settling"
+    DONE = "done"
+    FAILED = "failed"
+
+
+ENDED = (Mode.DONE, Mode.FAILED)
+
+
+class Level(StrEnum):
+    """The severity of a log line (the selector logs it at this level)."""
+
+    INFO = "info"
+    WARNING = "warning"
+    ERROR = "error"
+
+
+@dataclass(frozen=True)
+class FleetModel:
+    """What the planner knows of the fleet: names, designs and the lab's scales (no lab file)."""
+
+    names: tuple[str, ...]
+    motors: tuple[Motor, ...]
+    length_scale: float  # R, m
+    omega_per_tesla: float  # Omega_B / B, rad/(s T) (Eq 15)
+
+
+@dataclass
+class Step:
+    """What one control slot decided."""
+
+    frequency: float  # Hz
+    mode: Mode
+    selected: tuple[int, ...]
+    log: list = field(default_factory=list)  # (Level, text)
+    decision: Decision | None = None

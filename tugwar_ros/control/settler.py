@@ -1,0 +1,94 @@
+"""Judging a rest: when the motors have stopped, where they settled, and which are placed.
+
+After a move the field rests and the planner waits for the motors to stop (a slipping helix
+re-locks with a kick, the camera is noisy) before it judges where they are.  :class:`Settler`
+collects the measured positions of the rest and says when it is over and what the settled error
+is, with its uncertainty; :class:`Placement` keeps which motors are within tolerance, and since when.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tugwar_ros.control.settings import Settings
+
+SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many settle_time
+
+
+class Settler:
+    """One rest: its start, the samples measured during it, and the watched motor's last error."""
+
+    def __init__(self):
+        self.start(None)
+
+    def start(self, now: float | None) -> None:
+        self.started = self.since = now  # since: the rest's last restart (a motor still moving restarts it)
+        self.watched: float | None = None
+        self.samples: list[tuple[float, np.ndarray]] = []
+
+    def add(self, now: float, positions: np.ndarray) -> None:
+        self.samples.append((now, positions))
+
+    def still_moving(self, now: float, error: float, tolerance: float, settings: Settings) -> bool:
+        """True while the watched motor (its ``error`` m) is still moving after its move stopped (its
+        re-locking kick, up to R |A_j| pi): the rest restarts while it moved more than 1 % of the
+        tolerance plus the measurement noise, for at most ``SETTLE_EXTENSIONS`` settling times."""
+        limit = 0.01 * tolerance + 2 * settings.position_noise
+        moved = self.watched is not None and abs(error - self.watched) > limit
+        self.watched = error
+        if moved and now - self.started < SETTLE_EXTENSIONS * settings.settle_time:
+            self.since = now
+            return True
+        return False
+
+    def at_rest(self, now: float, settings: Settings) -> bool:
+        """Settling is over: ``settle_time`` passed and the motors have stopped (the mean position over
+        the last half of the rest differs from the first half's by less than the noise allows), or
+        ``SETTLE_EXTENSIONS`` settle times passed (thermal noise never stops)."""
+        c = settings
+        elapsed = now - self.started
+        if elapsed < c.settle_time:
+            return False
+        if elapsed >= SETTLE_EXTENSIONS * c.settle_time:
+            return True
+        times = np.array([t for t, _ in self.samples])
+        points = np.array([p for _, p in self.samples])
+        recent = times >= now - 0.5 * c.settle_time
+        earlier = (times < now - 0.5 * c.settle_time) & (times >= now - c.settle_time)
+        if not recent.any() or not earlier.any():
+            return True
+        shift = np.abs(points[recent].mean(axis=0) - points[earlier].mean(axis=0))
+        return bool(np.all(shift <= max(0.05 * c.goal_tolerance, 0.5 * c.position_noise)))
+
+    def settled_error(self, now: float, goals: np.ndarray, positions: np.ndarray,
+                      settings: Settings) -> tuple[np.ndarray, np.ndarray]:
+        """Error by the mean of the measured positions over the last half of the rest (camera
+        noise), and how far that mean may be off: three standard errors, from the samples' own
+        spread (the camera's noise and what the motors still drift), or three ``position_noise``
+        where there are fewer than two samples (then ``positions``, the latest, stand for them).  A
+        motor counts as placed only if its error plus this stays within tolerance: a mean 1.9 um off
+        by a few noisy frames is not a motor within 2 um (runs had ended `done` with the truth 2.0-2.1 um off)."""
+        half = now - 0.5 * settings.settle_time
+        recent = np.array([p for t, p in self.samples if t >= half] or [positions])
+        if len(recent) >= 2:
+            uncertainty = 3.0 * recent.std(axis=0, ddof=1) / math.sqrt(len(recent))
+        else:
+            uncertainty = np.full(recent.shape[1], 3.0 * settings.position_noise)
+        return goals - recent.mean(axis=0), uncertainty
+
+
+class Placement:
+    """Which motors are within tolerance (uncertainty included) by the last judged rest, and since when."""
+
+    def __init__(self, count: int):
+        self.reached = np.zeros(count, dtype=bool)
+        self.reached_time = np.full(count, math.nan)
+
+    def update(self, now: float, error: np.ndarray, uncertainty: np.ndarray | float, tolerance: float) -> np.ndarray:
+        inside = np.abs(error) + uncertainty <= tolerance
+        self.reached_time[inside & ~self.reached] = now
+        self.reached_time[~inside] = math.nan
+        self.reached = inside
+        return inside
