@@ -33,21 +33,23 @@ DEFAULT_STRATEGY = Strategy.SIMULTANEOUS  # the benchmark's better one (docs/con
 
 @dataclass(frozen=True)
 class Setting:
-    """What one setting means (``description``), in which SI ``unit``, and its allowed ``limits``
-    (None: a choice or a switch, whose type says what is allowed)."""
+    """What one setting means (``description``), in which SI ``unit``, its allowed ``limits`` (None:
+    a choice or a switch, whose type says what is allowed) and what special values mean (``note``)."""
 
     description: str
     unit: str = ""
     limits: Range | None = None
+    note: str = ""
 
     def text(self) -> str:
-        """The description with its unit, as the node's parameter says it."""
-        return f"{self.description}, {self.unit}" if self.unit else self.description
+        """The description with its unit and note, as the node's parameter says it."""
+        text = f"{self.description}, {self.unit}" if self.unit else self.description
+        return f"{text}; {self.note}" if self.note else text
 
 
-def setting(default, description: str, unit: str = "", limits: Range | None = None):
+def setting(default, description: str, unit: str = "", limits: Range | None = None, note: str = ""):
     """A :class:`Settings` field: ``default`` and its :class:`Setting`."""
-    return field(default=default, metadata={"setting": Setting(description, unit, limits)})
+    return field(default=default, metadata={"setting": Setting(description, unit, limits, note)})
 
 
 def closed(low: float, high: float) -> Range:
@@ -91,8 +93,8 @@ class Settings:
                                         limits=closed(1.0, 1e9))
     min_selectivity: float = setting(DEFAULT_MIN_SELECTIVITY, "a motor's operating band: where its selectivity is "
                                      "at least this; sequential moves never run below it", limits=closed(1.0, 1e9))
-    rest_frequency: float = setting(-1.0, "field frequency between moves (< 0: automatic, below every band, or 0)",
-                                    "Hz", closed(-1.0, 1000.0))
+    rest_frequency: float = setting(-1.0, "field frequency between moves", "Hz", closed(-1.0, 1000.0),
+                                    note="< 0: automatic (below every band, or 0)")
     settle_time: float = setting(0.5, "rest between moves before checking the goal again", "s", closed(0.0, 60.0))
     robustness: float = setting(0.05, "trust the model only to +- this fraction of the frequency (fabrication "
                                 "error)", limits=closed(0.0, 0.5))

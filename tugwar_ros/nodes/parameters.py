@@ -17,13 +17,15 @@ from dataclasses import dataclass
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.validation import Range, problem_line
 
 
 @dataclass(frozen=True)
 class Spec:
     """One ROS parameter: name, default, description (with unit) and allowed values.
 
-    ``low``/``high`` bound numbers (inclusive); ``choices`` bound strings; ``vector_length`` makes a
+    ``low``/``high`` bound numbers (inclusive: :attr:`range`, checked by
+    :class:`~tugwar_ros.validation.Range`); ``choices`` bound strings; ``vector_length`` makes a
     double array of that length, finite, its largest component 1e-100 .. 1e100 in size (a norm that
     neither underflows nor overflows); ``nonempty`` refuses ''; ``frame`` takes a tf2 frame id only
     (non-empty, no leading '/', no white space: tf2 refuses such names); ``constraint``
@@ -42,6 +44,12 @@ class Spec:
     frame: bool = False
     constraint: str = ""
 
+    @property
+    def range(self) -> Range | None:
+        """The allowed interval of a number (an int or float default with ``low``/``high``), else None."""
+        numeric = isinstance(self.default, int | float) and not isinstance(self.default, bool)
+        return Range(self.low, self.high) if numeric and self.low is not None else None
+
     def allowed(self) -> str:
         """What values are allowed, in words: the docs' "allowed" column and additional_constraints."""
         if self.constraint:
@@ -52,10 +60,10 @@ class Spec:
             return f"one of {', '.join(self.choices)}"
         if isinstance(self.default, bool):
             return "true or false"
-        if isinstance(self.default, int) and self.low is not None:
-            return f"{int(self.low)} .. {int(self.high)}"
-        if isinstance(self.default, float):
-            return f"{self.low:g} .. {self.high:g}"
+        if self.range is not None and isinstance(self.default, int):
+            return f"{int(self.low)} .. {int(self.high)}"  # in full: Range's :g would round 2**30
+        if self.range is not None:
+            return self.range.allowed()
         if self.frame:
             return "a frame id: non-empty, no leading '/', no white space"
         if isinstance(self.default, str):
@@ -65,12 +73,11 @@ class Spec:
     def descriptor(self) -> ParameterDescriptor:
         descriptor = ParameterDescriptor(description=self.description, read_only=self.read_only,
                                          additional_constraints=self.allowed())
-        if self.low is not None and isinstance(self.default, bool) is False:
-            if isinstance(self.default, int):
-                descriptor.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=0)]
-            elif isinstance(self.default, float):
-                descriptor.floating_point_range = [
-                    FloatingPointRange(from_value=float(self.low), to_value=float(self.high), step=0.0)]
+        if self.range is not None and isinstance(self.default, int):
+            descriptor.integer_range = [IntegerRange(from_value=int(self.low), to_value=int(self.high), step=0)]
+        elif self.range is not None:
+            descriptor.floating_point_range = [
+                FloatingPointRange(from_value=float(self.low), to_value=float(self.high), step=0.0)]
         return descriptor
 
     def problem(self, value) -> str | None:
@@ -85,14 +92,10 @@ class Spec:
             if not 1e-100 <= largest <= 1e100:
                 return f"{self.name} = {list(values)!r}: allowed: {self.allowed()}"
             return None
-        if isinstance(self.default, float):
-            if not math.isfinite(value):
-                return f"{self.name} = {value!r} is not finite; allowed: {self.low:g} .. {self.high:g}"
-            if not (self.low <= value <= self.high):
-                return f"{self.name} = {value!r} is out of range; allowed: {self.low:g} .. {self.high:g}"
-        if isinstance(self.default, int) and not isinstance(self.default, bool) and self.low is not None:
-            if not (self.low <= value <= self.high):
-                return f"{self.name} = {value!r} is out of range; allowed: {int(self.low)} .. {int(self.high)}"
+        if self.range is not None:
+            why = self.range.problem(value)
+            if why:
+                return problem_line("", self.name, value, why, self.allowed())
         if self.choices and value not in self.choices:
             return f"{self.name} = {value!r} is not allowed; allowed: {', '.join(self.choices)}"
         if (self.nonempty or self.frame) and not value:

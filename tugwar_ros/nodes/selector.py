@@ -17,8 +17,10 @@ selector lagging its clock decides on fresh ones).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
+from enum import Enum
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -29,95 +31,55 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from tugwar_ros.control import STRATEGIES, Mode, Planner, Settings
+from tugwar_ros.control import Mode, Planner, Settings
 from tugwar_ros.control.pacing import Pacing, Verdict
-from tugwar_ros.control.planner import ENDED, LIMITS
-from tugwar_ros.control.tables import (
-    DEFAULT_FREQUENCY_RESOLUTION,
-    DEFAULT_MAX_FREQUENCY,
-    DEFAULT_MIN_SELECTIVITY,
-    check_table_size,
-)
+from tugwar_ros.control.records import ENDED
+from tugwar_ros.control.tables import check_table_size
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.calibration_file import checked_output_path, read_calibration, write_calibration
 from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fabrication, lab_fleet_model, load_lab
-from tugwar_ros.model import MODELS
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import header_seconds
 
-DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
 STAMP_TOLERANCE = 10.0  # s: how far ahead of the selector's clock a pose or field state may be stamped (its
 # /clock can trail their stamps by a tick of the sim clock: 1 s at x1000, or a replay's rate / clock_frequency)
+
+
+def planner_specs() -> tuple[Spec, ...]:
+    """The planner's settings as the node's parameters: each :class:`~tugwar_ros.control.Settings`
+    field's name, default and range, its description with its unit; an enum's values are the choices."""
+    specs = []
+    for item in dataclasses.fields(Settings):
+        about, default = Settings.about(item.name), item.default
+        if isinstance(default, Enum):
+            specs.append(Spec(item.name, default.value, about.text(), choices=tuple(m.value for m in type(default))))
+        elif about.limits is not None:
+            specs.append(Spec(item.name, default, about.text(), about.limits.low, about.limits.high))
+        else:
+            specs.append(Spec(item.name, default, about.text()))
+    return tuple(specs)
+
+
+PLANNER_SPECS = planner_specs()
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet and goals (empty: the shipped config/lab.yaml)", read_only=True,
          constraint="a lab YAML path, or empty"),
-    Spec("strategy", DEFAULTS.strategy, "simultaneous: every motor at once (dwell-time LP, receding horizon); "
-         "sequential: one motor at a time in its band", choices=STRATEGIES),
-    Spec("model", "decoupled", "model of the velocity tables; mean-field: the learner fits that form too",
-         choices=MODELS),
-    Spec("max_frequency", DEFAULT_MAX_FREQUENCY, "largest frequency magnitude the selector commands (table range), Hz",
-         *LIMITS["max_frequency"]),
-    Spec("frequency_resolution", DEFAULT_FREQUENCY_RESOLUTION, "spacing of the velocity table, Hz",
-         *LIMITS["frequency_resolution"]),
-    Spec("goal_tolerance", 2.0e-6, "a motor within this distance of its goal is there, m", *LIMITS["goal_tolerance"]),
-    Spec("stop_fraction", 0.25, "sequential: stop a move once the error is below this fraction of goal_tolerance",
-         *LIMITS["stop_fraction"]),
-    Spec("fleet_stop_fraction", DEFAULTS.fleet_stop_fraction, "simultaneous: stop and check once every motor is "
-         "within this fraction of goal_tolerance (each frequency switch kicks the motors)",
-         *LIMITS["fleet_stop_fraction"]),
-    Spec("final_approach", DEFAULTS.final_approach, "simultaneous: the final approach starts once every motor is "
-         "within this of its goal (see final_band), m", *LIMITS["final_approach"]),
-    Spec("final_band", DEFAULTS.final_band, "simultaneous, final approach: a motor within this of its goal only has "
-         "to stay within it, so the last plans need fewer frequencies and switches; 0: every motor exactly, m",
-         *LIMITS["final_band"]),
-    Spec("max_corrections", DEFAULTS.max_corrections, "corrections after a rest found motors off their goals, "
-         "before giving up (simultaneous) or moving on (sequential)", *LIMITS["max_corrections"]),
-    Spec("control_rate", 20.0, "decisions per second (of the poses' stamps), Hz", *LIMITS["control_rate"]),
-    Spec("approach_time", 2.0, "sequential: near a goal the speed is capped at distance / approach_time, s",
-         *LIMITS["approach_time"]),
-    Spec("min_speed", 2.0e-7, "slowest predicted speed worth commanding, m/s", *LIMITS["min_speed"]),
-    Spec("selectivity_target", 50.0, "selectivity above which frequencies count as equally clean",
-         *LIMITS["selectivity_target"]),
-    Spec("min_selectivity", DEFAULT_MIN_SELECTIVITY, "a motor's operating band: where its selectivity is at least "
-         "this; sequential moves never run below it", *LIMITS["min_selectivity"]),
-    Spec("rest_frequency", -1.0, "field frequency between moves, Hz; < 0: automatic (below every band, or 0)",
-         *LIMITS["rest_frequency"]),
-    Spec("settle_time", 0.5, "rest between moves before checking the goal again, s", *LIMITS["settle_time"]),
-    Spec("robustness", 0.05, "trust the model only to +- this fraction of the frequency (fabrication error)",
-         *LIMITS["robustness"]),
-    Spec("progress_window", 1.5, "sequential: a move that makes less than progress_fraction of its predicted "
-         "progress in this time gets its frequency blocked, s", *LIMITS["progress_window"]),
-    Spec("progress_fraction", 0.25, "see progress_window", *LIMITS["progress_fraction"]),
-    Spec("max_passes", 3, "sequential: passes over the fleet to fix motors the others' moves displaced",
-         *LIMITS["max_passes"]),
-    Spec("learn", True, "learn each motor's realized velocity profile from its observed motion"),
-    Spec("identify", False, "start with an identification sweep (both senses, identify_dwell each), once per "
-         "fleet: new goals and restarts reuse what was learned"),
-    Spec("identify_dwell", DEFAULTS.identify_dwell, "dwell per frequency and sense of the identification sweep, s",
-         *LIMITS["identify_dwell"]),
-    Spec("identify_points", DEFAULTS.identify_points, "frequencies of the identification sweep: 0 = each motor's "
-         "fastest; N = N spread over the planner's LP columns (a calibration)", *LIMITS["identify_points"]),
-    Spec("position_noise", DEFAULTS.position_noise, "expected error of one measured displacement (camera noise, "
-         "re-locking kicks): weighs what is learned against the design, m", *LIMITS["position_noise"]),
-    Spec("time_limit", DEFAULTS.time_limit, "give up (mode failed) after this much control time, s",
-         *LIMITS["time_limit"]),
+    *PLANNER_SPECS,
     Spec("max_pose_age", 1.0, "decide only on poses at most this old by this node's clock; older ones (the "
          "selector lagging its clock, e.g. sim time run faster than it keeps up with) are skipped; 0: decide on "
          "every pose, s", 0.0, 3600.0),
     Spec("goals", [0.0], "goals, x y z per motor in fleet order, m; [0.0]: the lab file's goals",
          constraint="3 numbers per motor, each within +-1 m, or [0.0]"),
-    Spec("autostart", True, "start moving as soon as poses and field arrive"),
     Spec("calibration_file", "", "calibration JSON of this fleet (an earlier run's save_calibration) to learn from "
          "at start; a sweep in it is not run again (empty: none)", read_only=True,
          constraint="a calibration file path, or empty"),
     Spec("save_calibration", "", "write what was measured of the fleet here (JSON, replaced whole) at every done or "
          "failed and on selector/save_calibration (empty: not written)", constraint="a file path, or empty"),
 )
-NODE_KEYS = {"lab_file", "goals", "calibration_file", "save_calibration"}
-PLANNER_KEYS = {spec.name for spec in SPECS} - NODE_KEYS
+PLANNER_KEYS = {spec.name for spec in PLANNER_SPECS}
 
 
 class Selector(Node):
