@@ -151,6 +151,38 @@ def test_selector_model_constraint_names_its_choices():
     assert "allowed: coupled, decoupled, mean-field" in model.problem("linear")
 
 
+def test_the_selectors_planner_parameters_are_the_planners_settings():
+    """Built from Settings' fields: the same names and order, defaults, ranges and choices; the
+    description says the unit.  Only the node's own parameters are written in the node."""
+    import dataclasses
+
+    from tugwar_ros.control import Settings
+    from tugwar_ros.nodes.selector import PLANNER_SPECS, SPECS
+
+    fields = dataclasses.fields(Settings)
+    assert [spec.name for spec in PLANNER_SPECS] == [item.name for item in fields]
+    assert {spec.name for spec in SPECS} - {item.name for item in fields} == {
+        "lab_file", "max_pose_age", "goals", "calibration_file", "save_calibration"}
+    for spec, item in zip(PLANNER_SPECS, fields):
+        about = Settings.about(item.name)
+        assert spec.default == item.default and type(spec.default) in (bool, int, float, str), spec.name
+        assert spec.description == about.text()
+        if about.limits is not None:
+            assert (spec.low, spec.high) == (about.limits.low, about.limits.high)
+    strategy = next(spec for spec in PLANNER_SPECS if spec.name == "strategy")
+    assert strategy.choices == ("sequential", "simultaneous") and type(strategy.default) is str
+    assert next(spec for spec in PLANNER_SPECS if spec.name == "goal_tolerance").description.endswith(", m")
+
+
+def test_a_number_out_of_its_range_is_refused_in_the_shared_form():
+    rate, count = Spec("rate", 2.0, "r", 0.5, 1e6), Spec("count", 3, "c", 0, 100)
+    assert rate.problem(2.0) is None and count.problem(100) is None
+    assert rate.problem(0.1) == "rate = 0.1 is out of range; allowed: 0.5 .. 1e+06"
+    assert rate.problem(float("nan")) == "rate = nan is not a finite number; allowed: 0.5 .. 1e+06"
+    assert count.problem(101) == "count = 101 is out of range; allowed: 0 .. 100"
+    assert Spec("size", 1024, "s", 1024, 1 << 30).allowed() == "1024 .. 1073741824"  # whole numbers in full
+
+
 def test_every_spec_says_what_it_allows():
     for node, specs in load_script().node_specs().items():
         for spec in specs:

@@ -17,10 +17,23 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from tugwar_ros.control.pacing import Pacing, Verdict
-from tugwar_ros.control.planner import Mode, Planner
+from tugwar_ros.control.planner import Planner
+from tugwar_ros.control.records import ENDED, Mode
 from tugwar_ros.model.camera import Camera
 from tugwar_ros.model.field import slew_step
 from tugwar_ros.model.fleet import Fleet
+
+
+@dataclass(frozen=True)
+class NodeDefaults:
+    """What the closed loop copies of the lab's nodes: the swimmer simulator's fixed RK4 step
+    (its ``max_step``) and the field generator's slew limit (its ``max_slew_rate``)."""
+
+    step: float = 0.004  # s
+    slew_rate: float = 50.0  # Hz/s
+
+
+NODE_DEFAULTS = NodeDefaults()
 
 
 @dataclass
@@ -39,7 +52,8 @@ class ClosedLoopResult:
 
 
 def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude: float, duration: float,
-                    step: float = 0.004, slew_rate: float = 50.0, linger: float = 0.0) -> ClosedLoopResult:
+                    step: float = NODE_DEFAULTS.step, slew_rate: float = NODE_DEFAULTS.slew_rate,
+                    linger: float = 0.0) -> ClosedLoopResult:
     """Run until the planner is done or failed (plus ``linger`` s), at most ``duration`` s of sim time."""
     result = ClosedLoopResult()
     axis = fleet.axis
@@ -68,7 +82,7 @@ def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude
             result.frequency.append(setpoint)
             result.modes.append(decided.mode)
             result.log.extend((frame.stamp, level, text) for level, text in decided.log)
-            if decided.mode in (Mode.DONE, Mode.FAILED) and math.isnan(result.end_time):
+            if decided.mode in ENDED and math.isnan(result.end_time):
                 result.end_time = frame.stamp
         if not math.isnan(result.end_time) and t >= result.end_time + linger + slot_length:
             break
