@@ -131,48 +131,66 @@ class Sequential(Steering):
         self.region = None
 
     def step(self, error: np.ndarray, log: list) -> Decision | None:
-        machine, c = self.machine, self.machine.settings
-        names, row, tolerance = machine.fleet.names, self.selected_row, c.goal_tolerance
-        if machine.mode is Mode.MOVING:
-            e = error[row]
-            if abs(e) <= c.stop_fraction * tolerance:
-                log.append((Level.INFO, f"'{names[row]}' reached its goal ({abs(e) * 1e6:.2f} um off); "
-                                        f"resting the field at {machine.tables.rest:g} Hz"))
-                machine.settle()
-                return None
-            decision = self.decide(e, log)
-            if decision is None:
-                self.unplaceable[row] = (f"cannot move {'forward' if e > 0 else 'backward'} with selectivity "
-                                         f">= {c.min_selectivity:g} below {c.max_frequency:g} Hz")
-                log.append((Level.ERROR, f"'{names[row]}' {self.unplaceable[row]}; skipping it"))
-                machine.settle()
-                self.corrections = c.max_corrections  # no correction of a move that cannot be made
-                return None
-            self.log_decision(decision, e, log)
-            self.decision = decision
-            return decision
+        if self.machine.mode is Mode.MOVING:
+            return self.drive(error[self.selected_row], log)
+        self.judge_rest(error, log)
+        return None
+
+    def drive(self, error: float, log: list) -> Decision | None:
+        """Move the selected motor (``error`` m from its goal) until it is within ``stop_fraction`` of
+        the tolerance; a motor that cannot be moved toward its goal is skipped."""
+        machine, c, row = self.machine, self.machine.settings, self.selected_row
+        name = machine.fleet.names[row]
+        if abs(error) <= c.stop_fraction * c.goal_tolerance:
+            log.append((Level.INFO, f"'{name}' reached its goal ({abs(error) * 1e6:.2f} um off); "
+                                    f"resting the field at {machine.tables.rest:g} Hz"))
+            machine.settle()
+            return None
+        decision = self.decide(error, log)
+        if decision is None:
+            self.unplaceable[row] = (f"cannot move {'forward' if error > 0 else 'backward'} with selectivity "
+                                     f">= {c.min_selectivity:g} below {c.max_frequency:g} Hz")
+            log.append((Level.ERROR, f"'{name}' {self.unplaceable[row]}; skipping it"))
+            machine.settle()
+            self.corrections = c.max_corrections  # no correction of a move that cannot be made
+            return None
+        self.log_decision(decision, error, log)
+        self.decision = decision
+        return decision
+
+    def judge_rest(self, error: np.ndarray, log: list) -> None:
+        """Once every motor has stopped: correct the selected motor if it is not placed for sure
+        (up to ``max_corrections``), else move on."""
+        machine, c, row = self.machine, self.machine.settings, self.selected_row
         settler, now = machine.settler, machine.now
         settler.add(now, machine.positions)
-        moving = settler.still_moving(now, error[row], tolerance, c)
+        moving = settler.still_moving(now, error[row], c.goal_tolerance, c)
         if moving or now - settler.since < c.settle_time or not settler.at_rest(now, c):
-            return None  # every motor, not only the selected one, must have stopped
+            return  # every motor, not only the selected one, must have stopped
         settled, uncertainty = settler.settled_error(now, machine.goals, machine.positions, c)
-        machine.placement.update(now, settled, uncertainty, tolerance)
-        off = abs(settled[row])
+        machine.placement.update(now, settled, uncertainty, c.goal_tolerance)
+        off, name = abs(settled[row]), machine.fleet.names[row]
         short = not machine.placement.reached[row]  # not placed for sure
         if short and self.corrections < c.max_corrections and row not in self.unplaceable:
             self.corrections += 1
-            log.append((Level.INFO, f"'{names[row]}' settled {off * 1e6:.2f} um from its goal; "
+            log.append((Level.INFO, f"'{name}' settled {off * 1e6:.2f} um from its goal; "
                                     f"correction {self.corrections} of {c.max_corrections}"))
             machine.move()
-            return None
+            return
         if short and row not in self.unplaceable:
-            log.append((Level.WARNING, f"'{names[row]}' still {off * 1e6:.2f} um from its goal after "
+            log.append((Level.WARNING, f"'{name}' still {off * 1e6:.2f} um from its goal after "
                                        f"{c.max_corrections} corrections; moving on (a later pass returns to it)"))
         self.corrections = 0
-        start = row + 1
+        self.move_on(settled, uncertainty, log)
+
+    def move_on(self, settled: np.ndarray, uncertainty: np.ndarray, log: list) -> None:
+        """The next motor out of tolerance (a wrap-around starts a new pass); done when there is
+        none and every motor is placed, failed when only unplaceable ones are left or the passes
+        are used up."""
+        machine, c = self.machine, self.machine.settings
+        names, start = machine.fleet.names, self.selected_row + 1
         following = self.next_motor(settled, start)
-        wrapped = following is not None and following < start  # a new pass over the fleet
+        wrapped = following is not None and following < start
         if wrapped:
             self.pass_count += 1
         if following is None:
@@ -187,7 +205,6 @@ class Sequential(Steering):
         else:
             self.selected_row = following
             machine.move()
-        return None
 
     def next_motor(self, error: np.ndarray, start: int) -> int | None:
         """The next placeable motor out of tolerance, cyclic from ``start``; None if there is none."""
@@ -281,25 +298,37 @@ class Simultaneous(Steering):
         self.column = None
 
     def step(self, error: np.ndarray, log: list) -> Decision | None:
+        if self.machine.mode is Mode.SETTLING and not self.judge_rest(log):
+            return None
+        return self.drive(error, log)
+
+    def judge_rest(self, log: list) -> bool:
+        """Once every motor has stopped: done if every one is placed, else a correction (True: move
+        on now) up to ``max_corrections``, then failed."""
+        machine, c = self.machine, self.machine.settings
+        machine.settler.add(machine.now, machine.positions)
+        if not machine.settler.at_rest(machine.now, c):
+            return False
+        settled, uncertainty = machine.settler.settled_error(machine.now, machine.goals, machine.positions, c)
+        if machine.finish_if_placed(settled, uncertainty, log):
+            return False
+        out = np.flatnonzero(~machine.placement.reached)  # as finish_if_placed judged them
+        if self.corrections >= c.max_corrections:
+            machine.fail(f"still out of tolerance after {c.max_corrections} corrections", out, log)
+            return False
+        self.corrections += 1
+        log.append((Level.INFO, f"correction {self.corrections} of {c.max_corrections}: "
+                    + ", ".join(f"'{machine.fleet.names[r]}' {settled[r] * 1e6:+.2f} +- {uncertainty[r] * 1e6:.2f} um"
+                                for r in out)))
+        machine.move()
+        return True
+
+    def drive(self, error: np.ndarray, log: list) -> Decision | None:
+        """The column of the plan for ``error`` (M,) m to run now: the one being run while the plan
+        keeps at least a slot of it, else the plan's longest; a rest once nothing is left to do."""
         machine, c = self.machine, self.machine.settings
         names, tables = machine.fleet.names, machine.tables
         slot = 1.0 / c.control_rate
-        if machine.mode is Mode.SETTLING:
-            machine.settler.add(machine.now, machine.positions)
-            if not machine.settler.at_rest(machine.now, c):
-                return None
-            settled, uncertainty = machine.settler.settled_error(machine.now, machine.goals, machine.positions, c)
-            if machine.finish_if_placed(settled, uncertainty, log):
-                return None
-            out = np.flatnonzero(~machine.placement.reached)  # as finish_if_placed judged them
-            if self.corrections >= c.max_corrections:
-                machine.fail(f"still out of tolerance after {c.max_corrections} corrections", out, log)
-                return None
-            self.corrections += 1
-            log.append((Level.INFO, f"correction {self.corrections} of {c.max_corrections}: "
-                        + ", ".join(f"'{names[r]}' {settled[r] * 1e6:+.2f} +- {uncertainty[r] * 1e6:.2f} um"
-                                    for r in out)))
-            machine.move()
         if tables.columns.size == 0:
             machine.fail(f"no frequency up to max_frequency {c.max_frequency:g} Hz moves any motor at "
                          f"{tables.model.amplitude:g} T", tuple(range(len(names))), log)
