@@ -231,22 +231,18 @@ def test_writing_replaces_the_file_whole_and_refuses_a_directory(lab, tmp_path):
 
 def test_a_save_calibration_the_selector_cannot_write_is_refused_when_it_is_set(ros_context, lab, tmp_path):
     """A save_calibration inside a regular file was accepted and failed only at done; now the
-    parameter is refused with the reason, and the old value stays.  (A folder the file system
-    refuses although its modes allow it, /proc as root, is still found only when written.)"""
+    parameter (fixed at start) is refused with the reason when the selector starts.  (A folder
+    the file system refuses although its modes allow it, /proc as root, is still found only when
+    written.)"""
     from rclpy.parameter import Parameter
 
     from tugwar_ros.nodes.selector import Selector
 
     plain = tmp_path / "plain"
     plain.write_text("a file, not a folder\n")
-    selector = Selector(lab=lab, context=ros_context)
-    try:
-        result = selector.set_parameters([Parameter("save_calibration", value=str(plain / "x.json"))])[0]
-        assert not result.successful
-        assert f"x.json: cannot write into {plain} (not a writable directory)" in result.reason
-        assert selector.get_parameter("save_calibration").value == ""
-    finally:
-        selector.destroy_node()
+    with pytest.raises(TugwarInputError, match=f"x.json: cannot write into {plain} \\(not a writable directory\\)"):
+        Selector(lab=lab, context=ros_context,
+                 parameter_overrides=[Parameter("save_calibration", value=str(plain / "x.json"))])
 
 
 def test_a_calibration_of_another_draw_of_the_simulated_motors_is_refused(lab, tmp_path):

@@ -19,12 +19,14 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseArray
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -49,6 +51,10 @@ from tugwar_ros.nodes.stamps import header_seconds
 
 DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
+# swimmers/poses: best effort matches a best-effort publisher (a camera driver's sensor-data QoS) and a reliable
+# one (the simulator's) alike; a reliable subscription matches only the reliable ones
+POSE_QOS = QoSProfile(depth=INPUT_QUEUE_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT)
+COMMANDERS_CHECK_PERIOD = 1.0  # s (wall): how often to look for another publisher of field/frequency_command
 STAMP_TOLERANCE = 10.0  # s: how far ahead of the selector's clock a pose or field state may be stamped (its
 # /clock can trail their stamps by a tick of the sim clock: 1 s at x1000, or a replay's rate / clock_frequency)
 SPECS = (
@@ -114,7 +120,9 @@ SPECS = (
          "at start; a sweep in it is not run again (empty: none)", read_only=True,
          constraint="a calibration file path, or empty"),
     Spec("save_calibration", "", "write what was measured of the fleet here (JSON, replaced whole) at every done or "
-         "failed and on selector/save_calibration (empty: not written)", constraint="a file path, or empty"),
+         "failed and on selector/save_calibration (empty: not written); fixed at start: a path a peer could set "
+         "at run time would let it overwrite any file this user may write", read_only=True,
+         constraint="a file path, or empty"),
 )
 NODE_KEYS = {"lab_file", "goals", "calibration_file", "save_calibration"}
 PLANNER_KEYS = {spec.name for spec in SPECS} - NODE_KEYS
@@ -154,8 +162,7 @@ class Selector(Node):
         self.status_publisher = self.create_publisher(DiagnosticArray, "selector/status", 10)
         # deep queues: a stalled executor catches up on every pose instead of losing some, so the
         # decisions stay a function of the pose stream (a replay of the run makes the same ones)
-        self.pose_subscription = self.create_subscription(PoseArray, "swimmers/poses", self.on_poses,
-                                                          INPUT_QUEUE_DEPTH)
+        self.pose_subscription = self.create_subscription(PoseArray, "swimmers/poses", self.on_poses, POSE_QOS)
         self.create_subscription(JointState, "field/state", self.on_field, INPUT_QUEUE_DEPTH)
         for row, name in enumerate(self.names):
             self.create_subscription(PointStamped, f"swimmers/{name}/goal",
@@ -163,6 +170,7 @@ class Selector(Node):
         self.create_service(Trigger, "selector/restart", self.on_restart)
         self.create_service(Trigger, "selector/save_calibration", self.on_save_calibration)
         self.calibration_saved = False  # save_calibration written at least once
+        self.commanders_checked = -math.inf  # time.monotonic() of the last look for other commanders
         log = []  # the table at the lab's reference field, before spinning (the coupled model takes seconds)
         self.planner.ensure_table(self.lab.reference_field, log)
         self.write_log(log)
@@ -184,6 +192,11 @@ class Selector(Node):
             if goals != [0.0] and hasattr(self, "names") and len(goals) != 3 * len(self.names):
                 return (f"goals has {len(goals)} numbers; allowed: [0.0] (the lab file's goals) or "
                         f"3 per motor = {3 * len(self.names)}")
+        camera = getattr(getattr(self, "lab", None), "camera", None)
+        if "max_pose_age" in changed and camera is not None and 0 < changed["max_pose_age"] <= camera.latency:
+            return (f"max_pose_age = {changed['max_pose_age']:g} s is not above the lab camera's latency "
+                    f"{camera.latency:g} s: every frame would be skipped as stale; allowed: more than "
+                    f"{camera.latency:g} s, or 0 (off)")
         if changed.get("save_calibration"):
             try:
                 checked_output_path(changed["save_calibration"], "save_calibration")
@@ -423,6 +436,7 @@ class Selector(Node):
         clock with no decision (no poses, or only stale ones; longer for poses that come more slowly:
         :meth:`~tugwar_ros.control.pacing.Pacing.patience`) it rests the field instead: a command
         repeated for ever with no feedback had run motors millimetres off."""
+        self.check_commanders()
         if self.amplitude is not None:
             log = []
             self.planner.ensure_table(self.amplitude, log)
@@ -437,6 +451,23 @@ class Selector(Node):
             return
         resting = quiet is not None or self.step is None
         self.publish(self.planner.rest if resting else self.planner.command)
+
+    def check_commanders(self) -> None:
+        """Say (throttled) when another node publishes field/frequency_command: the field generator
+        follows whichever command came last, so two selectors fight over the field."""
+        now = time.monotonic()
+        if now - self.commanders_checked < COMMANDERS_CHECK_PERIOD:
+            return
+        self.commanders_checked = now
+        topic = self.command_publisher.topic_name
+        ours = (self.get_name(), self.get_namespace())
+        others = sorted({f"{info.node_namespace.rstrip('/')}/{info.node_name}"
+                         for info in self.get_publishers_info_by_topic(topic)
+                         if (info.node_name, info.node_namespace) != ours})
+        if others:
+            self.get_logger().warning(f"{', '.join(others)} also commands {topic}: the field follows whichever "
+                                      "command came last; run one selector per field generator",
+                                      throttle_duration_sec=10.0)
 
     def write_log(self, lines) -> None:
         logger = self.get_logger()
