@@ -1,6 +1,6 @@
 # field_generator parameters (ros2 run tugwar_ros field_generator --ros-args --params-file this)
 # SI units; write floats as floats (1.0, not 1): ROS parameters are typed.
-field_generator:
+/**/field_generator:
   ros__parameters:
     publish_rate: 200.0        # Hz
     max_frequency: 15.0        # Hz, |commands| beyond are clamped

@@ -1,5 +1,5 @@
 # selector parameters (ros2 run tugwar_ros selector --ros-args --params-file this)
-selector:
+/**/selector:
   ros__parameters:
     lab_file: ""               # empty: the shipped config/lab.yaml (fleet and goals)
     strategy: simultaneous     # every motor at once (dwell-time LP, receding horizon) or sequential (band by band)

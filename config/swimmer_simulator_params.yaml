@@ -1,5 +1,5 @@
 # swimmer_simulator parameters (ros2 run tugwar_ros swimmer_simulator --ros-args --params-file this)
-swimmer_simulator:
+/**/swimmer_simulator:
   ros__parameters:
     lab_file: ""               # empty: the shipped config/lab.yaml
     publish_rate: 50.0         # Hz (ROS time)

@@ -1,7 +1,8 @@
 """The launch files. `launch` cannot be installed from PyPI, so they are not run here: the XML file is
 parsed, its arguments and parameters checked against the nodes' specs (test_install.py checks its
 executables and params files against a colcon install), and the Python file, run against a small
-fake of the launch API that records what it is given, must describe the same launch."""
+fake of the launch API that records what it is given, must describe the same launch.  What the
+launch does when a node exits (lab_required.launch.py) is run against the same fake."""
 
 import ast
 import sys
@@ -16,7 +17,8 @@ from conftest import REPO
 
 LAUNCH = REPO / "launch"
 SHARE = "<share>"  # $(find-pkg-share tugwar_ros) / get_package_share_directory('tugwar_ros')
-ARGUMENTS = {"lab_file", "use_sim_time", "time_scale", "record", "model", "strategy"}
+ARGUMENTS = {"lab_file", "namespace", "use_sim_time", "time_scale", "record", "model", "strategy"}
+REQUIRED = "<share>/launch/lab_required.launch.py"
 
 
 def parse_xml_launch(path: Path = LAUNCH / "lab.launch.xml", share: str = SHARE) -> dict:
@@ -28,15 +30,22 @@ def parse_xml_launch(path: Path = LAUNCH / "lab.launch.xml", share: str = SHARE)
         return value.replace("$(find-pkg-share tugwar_ros)", share)
 
     arguments = {arg.get("name"): text(arg.get("default")) for arg in root.findall("arg")}
+    choices = {arg.get("name"): [choice.get("value") for choice in arg.findall("choice")]
+               for arg in root.findall("arg") if arg.findall("choice")}
     nodes = {}
     for node in root.findall("node"):
         params = node.findall("param")
         nodes[node.get("exec")] = {
             "package": node.get("pkg"), "name": node.get("name"), "output": node.get("output"),
-            "condition": node.get("if"),
+            "namespace": node.get("namespace"), "condition": node.get("if"),
+            "remappings": [(remap.get("from"), remap.get("to")) for remap in node.findall("remap")],
             "params_files": [text(p.get("from")) for p in params if p.get("from")],
             "parameters": {p.get("name"): text(p.get("value")) for p in params if p.get("name")}}
-    return {"arguments": arguments, "nodes": nodes}
+    # what comes first: arguments are declared (and checked) before the include and the nodes
+    order = [element.tag for element in root]
+    return {"arguments": arguments, "choices": choices, "nodes": nodes,
+            "includes": [text(element.get("file")) for element in root.findall("include")],
+            "order": [tag for index, tag in enumerate(order) if index == 0 or tag != order[index - 1]]}
 
 
 class LaunchConfiguration:
@@ -54,12 +63,25 @@ class Recorded:
         self.args, self.kwargs = args, kwargs
 
 
+class Include(Recorded):
+    pass
+
+
+class Argument(Recorded):
+    pass
+
+
 def fake_launch_modules(share: str) -> dict:
     modules = {name: types.ModuleType(name) for name in (
-        "launch", "launch.actions", "launch.conditions", "launch.substitutions", "launch_ros",
-        "launch_ros.actions", "ament_index_python", "ament_index_python.packages")}
+        "launch", "launch.actions", "launch.conditions", "launch.substitutions", "launch.event_handlers",
+        "launch.launch_description_sources", "launch_ros", "launch_ros.actions", "ament_index_python",
+        "ament_index_python.packages")}
     modules["launch"].LaunchDescription = Recorded
-    modules["launch.actions"].DeclareLaunchArgument = Recorded
+    modules["launch.actions"].DeclareLaunchArgument = Argument
+    modules["launch.actions"].IncludeLaunchDescription = Include
+    modules["launch.actions"].RegisterEventHandler = Recorded
+    modules["launch.event_handlers"].OnProcessExit = Recorded
+    modules["launch.launch_description_sources"].PythonLaunchDescriptionSource = Recorded
     modules["launch.conditions"].IfCondition = Recorded
     modules["launch.substitutions"].LaunchConfiguration = LaunchConfiguration
     modules["launch_ros.actions"].Node = Recorded
@@ -76,10 +98,18 @@ def run_python_launch(monkeypatch, path: Path = LAUNCH / "lab.launch.py", share:
     exec(compile(path.read_text(), str(path), "exec"), namespace)
     description = namespace["generate_launch_description"]()
     (entities,) = description.args
-    arguments, nodes = {}, {}
+    arguments, choices, nodes, includes, order = {}, {}, {}, [], []
     for entity in entities:
-        if "default_value" in entity.kwargs:
+        tag = {Argument: "arg", Include: "include"}.get(type(entity), "node")
+        order += [tag] if not order or order[-1] != tag else []
+        if tag == "arg":
             arguments[entity.args[0]] = entity.kwargs["default_value"]
+            if "choices" in entity.kwargs:
+                choices[entity.args[0]] = entity.kwargs["choices"]
+            continue
+        if tag == "include":
+            (source,) = entity.args
+            includes.append(source.args[0])
             continue
         kwargs = entity.kwargs
         files = [p for p in kwargs["parameters"] if isinstance(p, str)]
@@ -90,9 +120,10 @@ def run_python_launch(monkeypatch, path: Path = LAUNCH / "lab.launch.py", share:
         condition = kwargs.get("condition")
         nodes[kwargs["executable"]] = {
             "package": kwargs["package"], "name": kwargs["name"], "output": kwargs["output"],
+            "namespace": repr(kwargs.get("namespace")), "remappings": list(kwargs.get("remappings", [])),
             "condition": repr(condition.args[0]) if condition is not None else None,
             "params_files": files, "parameters": overrides}
-    return {"arguments": arguments, "nodes": nodes}
+    return {"arguments": arguments, "choices": choices, "nodes": nodes, "includes": includes, "order": order}
 
 
 def test_xml_launch_has_the_lab_and_its_arguments():
@@ -158,3 +189,66 @@ def test_python_launch_is_plain_python():
     tree = ast.parse((LAUNCH / "lab.launch.py").read_text())
     functions = [node.name for node in tree.body if isinstance(node, ast.FunctionDef)]
     assert functions == ["generate_launch_description"]
+
+
+def test_enumerated_arguments_declare_their_choices(monkeypatch):
+    """record:=maybe was refused only when the recorder's condition was evaluated, after three nodes
+    had started (and were left running, publishing /clock): an argument that names one of a few
+    values declares them, so launch refuses a bad one while the arguments are declared, before
+    anything starts."""
+    from tugwar_ros.model import MODELS
+    from tugwar_ros.nodes import selector
+
+    expected = {"use_sim_time": ["true", "false"], "record": ["true", "false"],
+                "model": sorted(MODELS), "strategy": sorted(selector.STRATEGIES)}
+    for launch in (parse_xml_launch(), run_python_launch(monkeypatch)):
+        assert {name: sorted(values) for name, values in launch["choices"].items()} == \
+            {name: sorted(values) for name, values in expected.items()}
+        for name, values in launch["choices"].items():
+            assert launch["arguments"][name] in values
+        assert launch["order"] == ["arg", "include", "node"], launch["order"]
+    # every argument a node takes for an enumerated or boolean parameter is one of them
+    by_name = {spec.name: spec for spec in selector.SPECS}
+    for name, value in parse_xml_launch()["nodes"]["selector"]["parameters"].items():
+        spec = by_name.get(name)
+        if value.startswith("$(var ") and spec is not None and (spec.choices or isinstance(spec.default, bool)):
+            assert value[len("$(var "):-1] in expected, name
+
+
+def test_every_node_is_required_and_a_node_exit_fails_the_launch(monkeypatch):
+    """model:=fast killed the selector with a clear line and the launch went on (exit 0) with the
+    other nodes: both launch files include lab_required.launch.py, whose handler fails the launch
+    (launch then shuts the others down and exits 1) when a process exits before shutdown."""
+    for launch in (parse_xml_launch(), run_python_launch(monkeypatch)):
+        assert launch["includes"] == [REQUIRED]
+    path = LAUNCH / "lab_required.launch.py"
+    for name, module in fake_launch_modules(SHARE).items():
+        monkeypatch.setitem(sys.modules, name, module)
+    namespace = {"__file__": str(path), "__name__": "lab_required"}
+    exec(compile(path.read_text(), str(path), "exec"), namespace)
+    ((register,),) = namespace["generate_launch_description"]().args
+    (handler,) = register.args
+    assert "target_action" not in handler.kwargs  # every process of the launch
+    on_exit = handler.kwargs["on_exit"]
+    event = types.SimpleNamespace(process_name="selector-3", returncode=2)
+    with pytest.raises(RuntimeError, match="selector-3 exited with status 2; every node of the lab is required"):
+        on_exit(event, types.SimpleNamespace(is_shutdown=False))
+    assert on_exit(event, types.SimpleNamespace(is_shutdown=True)) is None  # Ctrl-C: the others are stopping
+
+
+def test_a_namespace_moves_the_whole_lab_and_its_clock(monkeypatch):
+    """Two labs on one domain shared the absolute /clock; with namespace:=lab1 every node, its clock
+    included, is under /lab1 (the remapping is relative: with no namespace it is /clock again)."""
+    for launch in (parse_xml_launch(), run_python_launch(monkeypatch)):
+        assert launch["arguments"]["namespace"] == ""
+        for executable, node in launch["nodes"].items():
+            assert node["namespace"] == "$(var namespace)", executable
+            assert node["remappings"] == [("/clock", "clock")], executable
+
+
+def test_params_files_apply_in_any_namespace():
+    """A params file keyed `selector:` applies to /selector only: under a namespace ROS ignored it,
+    silently."""
+    for path in sorted((REPO / "config").glob("*_params.yaml")):
+        keys = list(yaml.safe_load(path.read_text()))
+        assert keys == [f"/**/{path.name[:-len('_params.yaml')]}"], (path.name, keys)

@@ -165,7 +165,7 @@ def test_params_files_hold_allowed_values_of_declared_parameters():
     for node in sorted(with_files):
         specs = nodes[node]
         path = REPO / "config" / f"{node}_params.yaml"
-        values = yaml.safe_load(path.read_text())[node]["ros__parameters"]
+        values = yaml.safe_load(path.read_text())[f"/**/{node}"]["ros__parameters"]  # any namespace
         by_name = {spec.name: spec for spec in specs}
         assert set(values) <= set(by_name), f"{path.name}: undeclared {sorted(set(values) - set(by_name))}"
         for name, value in values.items():

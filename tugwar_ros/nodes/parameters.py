@@ -167,7 +167,8 @@ ROS_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})  
 
 
 def parameters_from_file(path, node_name: str, declared: Iterable[str] | None = None) -> list:
-    """rclpy Parameters for ``node_name`` from a ROS params file (``node:`` or ``/**:`` sections).
+    """rclpy Parameters for ``node_name`` from a ROS params file (``node:``, ``/**/node:`` or ``/**:``
+    sections; ``/**/node`` applies to the node in any namespace, as the shipped files key it).
 
     This is how the in-process ``tugwar lab`` uses the same params files as ``--params-file``.
     With ``declared`` (the node's parameter names), a name in the node's own section that the node
@@ -181,7 +182,7 @@ def parameters_from_file(path, node_name: str, declared: Iterable[str] | None = 
     if not isinstance(data, dict):
         raise TugwarInputError(f"{path}: a params file must be a mapping of node names to ros__parameters")
     merged = {}
-    for key in ("/**", node_name, f"/{node_name}"):
+    for key in ("/**", f"/**/{node_name}", node_name, f"/{node_name}"):
         section = data.get(key)
         if section is None:
             continue

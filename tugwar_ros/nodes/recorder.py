@@ -108,7 +108,8 @@ class _ChannelSink:
 SPECS = (  # every one read-only: a recording's settings are fixed when its file opens
     Spec("output", "", "MCAP file to write; empty: runs/<date-time>.mcap", read_only=True,
          constraint="an MCAP file path that does not exist yet, or empty"),
-    Spec("topics", [""], "topics to record (relative names resolve in this node's namespace); empty: all",
+    Spec("topics", [""], "topics to record (relative names resolve in this node's namespace); empty: all (a "
+         "recorder in a namespace: all of its namespace, so that two labs on one domain record only their own)",
          read_only=True, constraint="a list of topic names"),
     Spec("topic_regex", "", "record topics whose full name matches this regex (with `topics`: either)",
          read_only=True, constraint="a Python regular expression, or empty"),
@@ -317,8 +318,13 @@ class RecorderNode(Node):
         if self._exclude is not None and self._exclude.fullmatch(topic) and topic not in self._topics:
             return False
         if not self._topics and self._topic_regex is None:
-            return True
+            return self._in_own_namespace(topic)
         return topic in self._topics or bool(self._topic_regex and self._topic_regex.fullmatch(topic))
+
+    def _in_own_namespace(self, name: str) -> bool:
+        """Whether a topic or node's full name is under this recorder's namespace (all are, at /)."""
+        namespace = self.get_namespace().rstrip("/")
+        return not namespace or name.startswith(namespace + "/")
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -376,7 +382,8 @@ class RecorderNode(Node):
         own = self.get_fully_qualified_name()
         for name, namespace in self.get_node_names_and_namespaces():
             full_name = f"{namespace.rstrip('/')}/{name}"
-            if full_name == own or full_name in self._known_nodes or name.startswith("_"):
+            if (full_name == own or full_name in self._known_nodes or name.startswith("_")
+                    or not self._in_own_namespace(full_name)):
                 continue
             self._known_nodes.add(full_name)
             self._parameter_requests[full_name] = (
