@@ -119,9 +119,24 @@ def closed_port() -> int:
     (["--workers", "2", "--chunk-cases", "0"], "--chunk-cases = 0 is out of range; allowed: an integer 1.."),
     (["--chunk-cases", "8"], "--chunk-cases applies to a cluster run only"),
     (["--connect-timeout", "3"], "--connect-timeout applies to a cluster run only"),
+    # a Dask cluster runs code in the client (pickles): another machine needs TLS (no connection is tried)
+    (["--scheduler", "tcp://10.0.0.5:8786"], "--scheduler tcp://10.0.0.5:8786 is another machine without TLS"),
+    (["--scheduler", "ws://lab-head:8786"], "is another machine without TLS: a Dask scheduler and its workers can run "
+                                            "any code in this process"),
+    (["--scheduler", "tls://127.0.0.1:PORT"], "is encrypted: it needs --tls-ca, --tls-cert and --tls-key"),  # TypeError
+    (["--scheduler", "wss://127.0.0.1:PORT"], "is encrypted: it needs --tls-ca, --tls-cert and --tls-key"),
+    (["--scheduler", "tcp://127.0.0.1:PORT", "--tls-ca", "PEM", "--tls-cert", "PEM", "--tls-key", "PEM"],
+     "--tls-ca/--tls-cert/--tls-key apply to a tls:// or wss:// scheduler; allowed: tls://127.0.0.1:"),
+    (["--scheduler", "tls://127.0.0.1:PORT", "--tls-ca", "PEM"], "TLS needs --tls-ca, --tls-cert and --tls-key "
+                                                                 "together (--tls-cert, --tls-key missing)"),
+    (["--scheduler", "tls://127.0.0.1:PORT", "--tls-ca", "PEM", "--tls-cert", "PEM", "--tls-key", "/nowhere.pem"],
+     "--tls-key '/nowhere.pem' is not a readable file"),
+    (["--workers", "2", "--insecure"], "--tls-ca/--tls-cert/--tls-key and --insecure apply to --scheduler only"),
+    (["--insecure"], "--insecure applies to a cluster run only"),
+    (["--tls-ca", "PEM"], "--tls-ca applies to a cluster run only"),
 ])
 def test_bad_cluster_options_are_one_line_and_exit_2(capsys, options, expected):
-    options = [option.replace("PORT", str(closed_port())) for option in options]
+    options = [option.replace("PORT", str(closed_port())).replace("PEM", __file__) for option in options]
     code, out, err = run(capsys, "profile", "fig5", "--frequencies", "3,7", *options)
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("tugwar profile: error: ") and expected in err, err
@@ -307,3 +322,123 @@ def test_a_task_that_fails_on_a_worker_prints_no_traceback(capfd):
             DaskRunner(client, progress=False)([(coefficients, np.array([3.0]), "nope", {})])
     err = capfd.readouterr().err
     assert "Traceback" not in err and "Compute Failed" not in err, err
+
+
+def silent_peer(answer: bytes | None):
+    """A loopback server in a thread: accepts, then sends ``answer`` and closes (None: never answers,
+    keeping the connection open).  Returns (port, stop)."""
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.settimeout(0.1)
+    held, stop = [], threading.Event()
+
+    def serve():
+        while not stop.is_set():
+            try:
+                connection, _ = server.accept()
+            except OSError:
+                continue
+            if answer is None:
+                held.append(connection)
+            else:
+                connection.sendall(answer)
+                connection.close()
+        for connection in held:
+            connection.close()
+        server.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    return server.getsockname()[1], stop
+
+
+def run_cli(*argv, timeout=120):
+    """The tugwar command in a process of its own (a hang ends in the timeout, not in a stuck test run)."""
+    code = "import sys; from tugwar_ros.cli.main import main; sys.exit(main())"
+    return subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("answer, expected", [
+    (None, "no dask scheduler answered within 2 s"),  # accepted and never answered: hung for ever
+    (b"\xff" * 64, "did not answer as a dask scheduler"),  # garbage: an ArrayMemoryError of EiB, struct.error
+    (b"", "no dask scheduler answered within 2 s"),  # closes at once
+])
+def test_a_peer_that_is_no_scheduler_is_one_line_in_bounded_time(answer, expected):
+    port, stop = silent_peer(answer)
+    try:
+        result = run_cli("profile", "fig5", "--frequencies", "3", "--scheduler", f"tcp://127.0.0.1:{port}",
+                         "--connect-timeout", "2")
+    finally:
+        stop.set()
+    assert result.returncode == 2 and result.stdout == "", result.stderr[-2000:]
+    assert result.stderr.count("\n") == 1 and expected in result.stderr, result.stderr
+
+
+@pytest.fixture(scope="module")
+def certificate(tmp_path_factory):
+    """A self-signed certificate for 127.0.0.1 (its own CA) and its key, made by openssl."""
+    import shutil
+
+    if shutil.which("openssl") is None:
+        pytest.skip("no openssl to make a certificate")
+    folder = tmp_path_factory.mktemp("tls")
+    cert, key = folder / "cert.pem", folder / "key.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "2", "-subj", "/CN=127.0.0.1",
+                    "-addext", "subjectAltName=IP:127.0.0.1", "-keyout", str(key), "-out", str(cert)],
+                   check=True, capture_output=True, timeout=60)
+    return str(cert), str(key)
+
+
+def test_a_tls_scheduler_gives_the_serial_bytes(capsys, certificate):
+    """tls:// failed with a TypeError when no Dask TLS settings existed: --tls-* are those settings."""
+    from distributed import LocalCluster
+    from distributed.security import Security
+
+    cert, key = certificate
+    security = Security(tls_ca_file=cert, tls_scheduler_cert=cert, tls_scheduler_key=key, tls_worker_cert=cert,
+                        tls_worker_key=key, tls_client_cert=cert, tls_client_key=key, require_encryption=True)
+    code, serial, _ = run(capsys, *CASES["profile"])
+    assert code == 0
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1", protocol="tls://",
+                      security=security, dashboard_address=None) as cluster:
+        address = cluster.scheduler_address
+        assert address.startswith("tls://127.0.0.1:")
+        tls = ["--tls-ca", cert, "--tls-cert", cert, "--tls-key", key]
+        code, clustered, err = run(capsys, *CASES["profile"], "--scheduler", address, *tls)
+        assert code == 0, err
+        assert clustered == serial
+        # the same scheduler without TLS is refused in one line (encrypted scheme, no files)
+        code, out, err = run(capsys, *CASES["profile"], "--scheduler", address)
+        assert code == 2 and err.count("\n") == 1 and "is encrypted: it needs --tls-ca" in err
+
+
+def test_a_tls_peer_that_closes_is_one_line(certificate):
+    """wss:// to a server that closes at once raised a ValueError from the websocket layer."""
+    cert, key = certificate
+    port, stop = silent_peer(b"")
+    try:
+        for scheme in ("tls", "wss"):
+            result = run_cli("profile", "fig5", "--frequencies", "3", "--scheduler", f"{scheme}://127.0.0.1:{port}",
+                             "--tls-ca", cert, "--tls-cert", cert, "--tls-key", key, "--connect-timeout", "3")
+            assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr[-2000:]
+            assert f"--scheduler {scheme}://127.0.0.1:{port}" in result.stderr
+    finally:
+        stop.set()
+
+
+def test_a_cluster_whose_workers_all_died_is_one_line():
+    """With its workers (and their nannies) killed, the local cluster had no worker and the sweep
+    waited silently for ever."""
+    import psutil
+
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
+    with open_cluster(workers=1) as client:
+        for child in children():
+            child.kill()
+        psutil.wait_procs(children(), timeout=30)
+        with pytest.raises(TugwarInputError, match="the dask cluster has had no worker for 2 s"):
+            ChunkedProfile(DaskRunner(client, progress=False, no_workers_grace=2.0), 4)(
+                coefficients, np.linspace(1.0, 9.0, 8), tolerance=1e-3)
+    assert not children()

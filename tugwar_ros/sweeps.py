@@ -17,6 +17,12 @@ depend on the other cases of its batch, which the coupled model guarantees (ever
 step, window and convergence test).
 
 Dask is imported only by :func:`open_cluster`: without a cluster nothing here touches it.
+
+A Dask cluster runs code both ways: the client ships pickled functions and arguments, and unpickles
+what the workers send back, so a scheduler or worker can run any code in the command's process.
+:func:`cluster_options` refuses a scheduler on another machine without TLS unless ``insecure``.
+Every wait on a cluster is bounded: the scheduler must answer within ``connect_timeout``, and a
+sweep whose cluster has had no worker for ``NO_WORKERS_GRACE`` s ends in one line.
 """
 
 from __future__ import annotations
@@ -25,10 +31,12 @@ import contextlib
 import dataclasses
 import importlib.metadata
 import importlib.util
+import ipaddress
 import math
 import os
 import re
 import sys
+import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -45,6 +53,9 @@ MAX_CONNECT_TIMEOUT = 300.0
 LOOPBACK = "127.0.0.1"
 DASHBOARD_ADDRESS = f"{LOOPBACK}:8787"
 SCHEMES = ("tcp", "tls", "ws", "wss")  # what a remote dask scheduler listens on
+ENCRYPTED_SCHEMES = ("tls", "wss")
+NO_WORKERS_GRACE = 30.0  # s a sweep waits on a cluster with no worker (a nanny restarts one in a few s)
+POLL_PERIOD = 1.0  # s between looks at the cluster while chunks run
 
 
 def machine_cores() -> int:
@@ -162,11 +173,14 @@ class ChunkedProfile:
 class DaskRunner:
     """Runs the chunks on a ``distributed.Client``, a progress bar over chunks on stderr."""
 
-    def __init__(self, client, progress: bool = True, label: str = "chunks"):
+    def __init__(self, client, progress: bool = True, label: str = "chunks",
+                 no_workers_grace: float = NO_WORKERS_GRACE):
         self.client, self.progress, self.label = client, progress, label
+        self.no_workers_grace = no_workers_grace
 
     def __call__(self, tasks: Sequence[tuple]) -> list[tuple]:
-        from distributed import as_completed
+        from distributed import wait
+        from distributed.scheduler import KilledWorker
         from tqdm import tqdm
 
         # pure=False: every call is its own set of tasks, even for equal arguments
@@ -174,11 +188,37 @@ class DaskRunner:
         try:
             with tqdm(total=len(futures), unit="chunk", desc=self.label, file=sys.stderr, leave=False,
                       disable=not (self.progress and sys.stderr.isatty())) as bar:
-                for _ in as_completed(futures):
-                    bar.update()
+                pending, without_workers = set(futures), None
+                while pending:
+                    try:
+                        done, pending = wait(pending, timeout=POLL_PERIOD, return_when="FIRST_COMPLETED")
+                    except TimeoutError:
+                        done = ()
+                    bar.update(len(done))
+                    without_workers = self._check_workers_left(without_workers) if not done else None
             return self.client.gather(futures)  # in chunk order, whatever order they finished in
+        except KilledWorker as error:
+            raise TugwarInputError(f"a chunk's worker died {self._allowed_failures()} times running it ({error}); "
+                                   "allowed: workers with the memory a chunk needs (fewer --chunk-cases)") from None
         finally:
             self.client.cancel(futures)
+
+    def _check_workers_left(self, since: float | None) -> float | None:
+        """While no chunk finishes: when the cluster has no worker since ``since`` (monotonic s) for
+        longer than ``no_workers_grace``, one line; returns since when it has had none (None: has some)."""
+        if self.client.scheduler_info().get("workers"):
+            return None
+        now = time.monotonic()
+        if since is not None and now - since > self.no_workers_grace:
+            raise TugwarInputError(f"the dask cluster has had no worker for {self.no_workers_grace:g} s (its workers "
+                                   "died and none came back); allowed: a cluster with workers")
+        return since if since is not None else now
+
+    @staticmethod
+    def _allowed_failures() -> int:
+        import dask
+
+        return int(dask.config.get("distributed.scheduler.allowed-failures")) + 1
 
 
 def validate_workers(workers) -> int:
@@ -211,6 +251,93 @@ def validate_scheduler(address) -> str:
     return f"{scheme}://{match['host']}:{int(match['port'])}"
 
 
+def is_loopback(host: str) -> bool:
+    """Whether a scheduler address's host is this machine's loopback (by the address: names other
+    than localhost are never resolved here, so they count as another machine)."""
+    host = host.strip("[]")
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def check_tls_files(tls: dict) -> dict | None:
+    """{ca, cert, key} paths (None each when not given) -> the three readable files, or None for none."""
+    given = {name: path for name, path in tls.items() if path is not None}
+    if not given:
+        return None
+    if len(given) != 3:
+        missing = ", ".join(f"--tls-{name}" for name in tls if name not in given)
+        raise TugwarInputError(f"TLS needs --tls-ca, --tls-cert and --tls-key together ({missing} missing); "
+                               "allowed: all three, or none")
+    for name, path in given.items():
+        if not (isinstance(path, str) and os.path.isfile(path) and os.access(path, os.R_OK)):
+            raise TugwarInputError(f"--tls-{name} {str(path)[:200]!r} is not a readable file; allowed: a PEM file")
+    return given
+
+
+def check_scheduler_security(scheduler: str, tls: dict | None, insecure: bool) -> None:
+    """Refuse what would let a stranger run code here: a plain scheduler on another machine (unless
+    ``insecure``), TLS files with a plain scheme, an encrypted scheme without them."""
+    scheme, rest = scheduler.split("://", 1)
+    host = rest.rsplit(":", 1)[0]
+    if scheme in ENCRYPTED_SCHEMES and tls is None:
+        raise TugwarInputError(f"--scheduler {scheduler} is encrypted: it needs --tls-ca, --tls-cert and --tls-key "
+                               "(the CA of the cluster's certificates, this client's certificate and its key); "
+                               "allowed: all three")
+    if scheme not in ENCRYPTED_SCHEMES and tls is not None:
+        raise TugwarInputError(f"--tls-ca/--tls-cert/--tls-key apply to a tls:// or wss:// scheduler; allowed: "
+                               f"tls://{rest}")
+    if scheme not in ENCRYPTED_SCHEMES and not is_loopback(host) and not insecure:
+        raise TugwarInputError(f"--scheduler {scheduler} is another machine without TLS: a Dask scheduler and its "
+                               "workers can run any code in this process (Dask sends pickles), and so can anyone "
+                               "on the network between; allowed: tls:// with --tls-ca/--tls-cert/--tls-key, a "
+                               "loopback address, or --insecure on a network you trust")
+
+
+def dask_security(tls: dict | None):
+    """distributed's Security for the client's TLS files (None: plain connections)."""
+    if tls is None:
+        return None
+    from distributed.security import Security
+
+    return Security(tls_ca_file=tls["ca"], tls_client_cert=tls["cert"], tls_client_key=tls["key"],
+                    require_encryption=True)
+
+
+def probe_scheduler(address: str, security, timeout: float) -> None:
+    """Ask ``address`` who it is, all of it within ``timeout``: a peer that accepts and never answers,
+    or answers garbage, is one line (distributed's own connect waits on the first for ever and
+    fails on the second with whatever the bytes decoded to)."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def identity():
+        arguments = security.get_connection_args("client") if security is not None else {}
+        comm = await connect(address, timeout=timeout, **arguments)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        answer = asyncio.run(asyncio.wait_for(identity(), timeout))
+    except OSError:  # refused, unreachable, or accepted and silent (TimeoutError is an OSError)
+        raise TugwarInputError(f"--scheduler {address}: no dask scheduler answered within {timeout:g} s; allowed: "
+                               "the address of a running dask scheduler") from None
+    except Exception as error:  # a peer that speaks something else: whatever its bytes decode to
+        reason = " ".join(f"{type(error).__name__}: {error}".split())[:160]
+        raise TugwarInputError(f"--scheduler {address} did not answer as a dask scheduler ({reason}); allowed: the "
+                               "address of a running dask scheduler") from None
+    if not (isinstance(answer, dict) and answer.get("type") == "Scheduler"):
+        raise TugwarInputError(f"--scheduler {address} did not answer as a dask scheduler; allowed: the address of "
+                               "a running dask scheduler")
+
+
 def _check_workers(client, address: str, timeout: float) -> None:
     """The cluster has a worker within ``timeout`` and every worker can import this package."""
     from tugwar_ros import __version__
@@ -233,24 +360,32 @@ def _check_workers(client, address: str, timeout: float) -> None:
 
 
 def cluster_options(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
-                    connect_timeout: float = CONNECT_TIMEOUT) -> dict:
+                    connect_timeout: float = CONNECT_TIMEOUT, tls_ca: str | None = None, tls_cert: str | None = None,
+                    tls_key: str | None = None, insecure: bool = False) -> dict:
     """The options of :func:`open_cluster`, checked (one line naming what is wrong) and normalized."""
     if (workers is None) == (scheduler is None):
         raise TugwarInputError("a cluster needs exactly one of --workers N and --scheduler ADDRESS")
+    tls = {"ca": tls_ca, "cert": tls_cert, "key": tls_key}
+    if scheduler is None and (insecure or any(path is not None for path in tls.values())):
+        raise TugwarInputError("--tls-ca/--tls-cert/--tls-key and --insecure apply to --scheduler only; the "
+                               "local cluster of --workers never leaves loopback")
     if dashboard and workers is None:
         raise TugwarInputError("--dashboard applies to the local cluster of --workers only; an existing "
                                "cluster has its own dashboard")
     if dashboard and importlib.util.find_spec("bokeh") is None:
         raise TugwarInputError("--dashboard needs the bokeh package (pip install 'bokeh>=3.1'); allowed "
                                "without it: --workers with no --dashboard")
-    return dict(workers=validate_workers(workers) if workers is not None else None,
-                scheduler=validate_scheduler(scheduler) if scheduler is not None else None,
-                dashboard=bool(dashboard), connect_timeout=validate_connect_timeout(connect_timeout))
+    scheduler = validate_scheduler(scheduler) if scheduler is not None else None
+    tls = check_tls_files(tls)
+    if scheduler is not None:
+        check_scheduler_security(scheduler, tls, bool(insecure))
+    return dict(workers=validate_workers(workers) if workers is not None else None, scheduler=scheduler,
+                dashboard=bool(dashboard), connect_timeout=validate_connect_timeout(connect_timeout), tls=tls)
 
 
 @contextlib.contextmanager
 def open_cluster(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
-                 connect_timeout: float = CONNECT_TIMEOUT) -> Iterator:
+                 connect_timeout: float = CONNECT_TIMEOUT, tls: dict | None = None, insecure: bool = False) -> Iterator:
     """A ``distributed.Client``: on an embedded local cluster of ``workers`` processes, or on the
     existing cluster at ``scheduler``.  Closed (and the local cluster shut down) on exit.
 
@@ -258,8 +393,10 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
     unless ``dashboard`` (then on 127.0.0.1:8787, or a free port if that one is taken); without
     it the scheduler's HTTP server (which Dask always starts) serves nothing.
     """
+    tls = tls or {}
     options = cluster_options(workers=workers, scheduler=scheduler, dashboard=dashboard,
-                              connect_timeout=connect_timeout)
+                              connect_timeout=connect_timeout, tls_ca=tls.get("ca"), tls_cert=tls.get("cert"),
+                              tls_key=tls.get("key"), insecure=insecure)
     workers, scheduler, timeout = options["workers"], options["scheduler"], options["connect_timeout"]
     import logging
 
@@ -282,8 +419,10 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
             if dashboard:
                 print(f"tugwar: dask dashboard at {cluster.dashboard_link}", file=sys.stderr)
         else:
+            security = dask_security(options["tls"])
+            probe_scheduler(scheduler, security, timeout)  # bounded: Client itself may wait for ever
             try:
-                client = Client(scheduler, timeout=timeout)
+                client = Client(scheduler, timeout=timeout, security=security)
             except OSError:
                 raise TugwarInputError(f"--scheduler {scheduler}: no dask scheduler answered within {timeout:g} s; "
                                        "allowed: the address of a running dask scheduler") from None
@@ -295,14 +434,18 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
 @contextlib.contextmanager
 def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
                connect_timeout: float = CONNECT_TIMEOUT, chunk_cases: int = DEFAULT_CHUNK_CASES,
-               progress: bool = True, label: str = "chunks") -> Iterator[Callable[..., Profile]]:
+               progress: bool = True, label: str = "chunks", tls: dict | None = None,
+               insecure: bool = False) -> Iterator[Callable[..., Profile]]:
     """A :func:`velocity_profile` look-alike on a cluster (see :func:`open_cluster`).
 
     The options are checked at once; the cluster itself starts at the first call, so that input
     the model rejects (checked before it solves anything) never waits for a cluster to start.
     """
+    tls = tls or {}
     options = cluster_options(workers=workers, scheduler=scheduler, dashboard=dashboard,
-                              connect_timeout=connect_timeout)
+                              connect_timeout=connect_timeout, tls_ca=tls.get("ca"), tls_cert=tls.get("cert"),
+                              tls_key=tls.get("key"), insecure=insecure)
+    options["insecure"] = bool(insecure)
     chunk_cases = validate_chunk_cases(chunk_cases)
     with contextlib.ExitStack() as stack:
         opened: list[ChunkedProfile] = []

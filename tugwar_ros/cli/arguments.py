@@ -191,13 +191,21 @@ def add_cluster_options(parser: argparse.ArgumentParser) -> None:
                             "(listening on 127.0.0.1 only)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the cases in chunks on the existing dask cluster at ADDRESS, e.g. "
-                            "tcp://10.0.0.5:8786 (its workers need this tugwar_ros installed)")
+                            "tls://10.0.0.5:8786 (its workers need this tugwar_ros installed). The cluster can run "
+                            "any code in this process (Dask sends pickles): another machine needs TLS or --insecure")
     group.add_argument("--dashboard", action="store_true",
                        help="with --workers: serve the dask dashboard on 127.0.0.1:8787 (needs bokeh)")
     group.add_argument("--chunk-cases", metavar="C",
                        help="cases (motors x frequencies) per chunk (default: 256)")
     group.add_argument("--connect-timeout", metavar="SECONDS",
                        help="with --scheduler: how long to wait for the scheduler and a worker (default: 10)")
+    group.add_argument("--tls-ca", metavar="FILE", help="with a tls:// or wss:// --scheduler: the CA certificate "
+                                                         "(PEM) that signed the cluster's certificates")
+    group.add_argument("--tls-cert", metavar="FILE", help="with --tls-ca: this client's certificate (PEM)")
+    group.add_argument("--tls-key", metavar="FILE", help="with --tls-ca: this client's private key (PEM)")
+    group.add_argument("--insecure", action="store_true",
+                       help="allow a plain tcp:// or ws:// --scheduler on another machine (anyone on the network "
+                            "between can run code in this process)")
 
 
 @contextlib.contextmanager
@@ -209,7 +217,9 @@ def cluster_profile(args, label: str = "chunks"):
     clustered = workers is not None or args.scheduler is not None
     if not clustered:
         for option, value in (("--dashboard", args.dashboard or None), ("--chunk-cases", chunk_cases),
-                              ("--connect-timeout", connect_timeout)):
+                              ("--connect-timeout", connect_timeout), ("--tls-ca", args.tls_ca),
+                              ("--tls-cert", args.tls_cert), ("--tls-key", args.tls_key),
+                              ("--insecure", args.insecure or None)):
             if value is not None:
                 raise TugwarInputError(f"{option} applies to a cluster run only; allowed with --workers N "
                                        "or --scheduler ADDRESS")
@@ -223,5 +233,6 @@ def cluster_profile(args, label: str = "chunks"):
             workers=workers, scheduler=args.scheduler, dashboard=args.dashboard,
             connect_timeout=connect_timeout if connect_timeout is not None else sweeps.CONNECT_TIMEOUT,
             chunk_cases=chunk_cases if chunk_cases is not None else sweeps.DEFAULT_CHUNK_CASES,
-            label=label) as solve:
+            label=label, tls={"ca": args.tls_ca, "cert": args.tls_cert, "key": args.tls_key},
+            insecure=args.insecure) as solve:
         yield solve
