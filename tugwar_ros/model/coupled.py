@@ -285,11 +285,12 @@ class _Batch:
     def advance(self, max_steps: int):
         """Every case to the end of its window (see :func:`coupled_kernel.advance`)."""
         # imported here: numba costs its import only to processes that average the coupled model
-        from tugwar_ros.model.coupled_kernel import advance
+        from tugwar_ros.model.coupled_kernel import advance, first_use
 
-        advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
-                 self.window, self.time, self.phase, self.turns, self.rate, self.sums, self.weights,
-                 self.error_sum, self.peak_rate, self.steps, max_steps)
+        with first_use():  # a cold cache compiles: said on stderr, and Ctrl-C kept
+            advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt,
+                    self.window_start, self.window, self.time, self.phase, self.turns, self.rate, self.sums,
+                    self.weights, self.error_sum, self.peak_rate, self.steps, max_steps)
 
     def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):
         """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the

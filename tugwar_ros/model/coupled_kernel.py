@@ -14,14 +14,21 @@ whatever shared the batch (``test_a_case_does_not_depend_on_its_batch``).
 
 numba, cached on disk (``cache=True``: the first run after installing compiles, later processes
 load), without the GIL (``nogil=True``: ROS executor threads keep running beside a long average).
-Imported only when a coupled average is computed.
+Imported only when a coupled average is computed.  The first call in a process goes through
+:data:`first_use`: a cold cache (seconds of compiling, a minute and more on a loaded machine) is
+said on stderr, and a Ctrl-C during it is not lost (see :class:`FirstUse`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import sys
+import threading
 
 import numba
+import numba.core.event
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
@@ -292,3 +299,64 @@ def advance(gain, correction, propulsion, drive, helices, dt, window_start, wind
                 ended |= not running(lane, lane_steps, index, max_steps)
             if ended:
                 break
+
+
+COMPILING_NOTE = "compiling the coupled model's kernel (first use, ~10 s)..."
+
+
+class FirstUse:
+    """Around the kernel's first call in a process (``with first_use(): advance(...)``); nothing after.
+
+    - A cache miss (numba's ``numba:compile`` event: it fires only when a function is compiled, not
+      when it is loaded from the cache) prints :data:`COMPILING_NOTE` once on stderr, so a first
+      coupled run does not wait on the compiler with nothing said.
+    - A SIGINT that lands while llvmlite is in one of its ctypes callbacks (the object cache's,
+      called from C during compiling and loading) raises its KeyboardInterrupt there, where ctypes
+      prints and swallows it: the compile went on and the command exited 0.  While the first call
+      runs in the main thread, the SIGINT handler notes the signal before raising, and a noted
+      signal that did not come out is raised when the call returns.
+    """
+
+    def __init__(self):
+        self.done = False
+
+    @contextlib.contextmanager
+    def __call__(self):
+        if self.done:
+            yield
+            return
+        interrupted = []
+        guard = (threading.current_thread() is threading.main_thread()
+                 and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+
+        def note_and_raise(signum, frame):
+            interrupted.append(signum)
+            raise KeyboardInterrupt
+
+        with contextlib.ExitStack() as stack:
+            stack.enter_context(numba.core.event.install_listener("numba:compile", _CompilingNote()))
+            if guard:
+                signal.signal(signal.SIGINT, note_and_raise)
+                stack.callback(signal.signal, signal.SIGINT, signal.default_int_handler)
+            yield
+        if interrupted:
+            raise KeyboardInterrupt
+        self.done = True
+
+
+class _CompilingNote(numba.core.event.Listener):
+    """Prints :data:`COMPILING_NOTE` at the first compile it hears of."""
+
+    def __init__(self):
+        self.said = False
+
+    def on_start(self, event):
+        if not self.said:
+            self.said = True
+            print(COMPILING_NOTE, file=sys.stderr, flush=True)
+
+    def on_end(self, event):
+        pass
+
+
+first_use = FirstUse()
