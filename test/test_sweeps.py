@@ -14,7 +14,7 @@ from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.model import monte_carlo, motor_coefficients, velocity_profile
 from tugwar_ros.sweeps import ChunkedProfile, DaskRunner, open_cluster, plan_chunks, serial_runner, validate_scheduler
 
-from conftest import MOTORS
+from conftest import MOTORS, wait_for
 
 
 def run(capsys, *argv):
@@ -429,15 +429,13 @@ def test_a_tls_peer_that_closes_is_one_line(certificate):
 
 
 def test_a_cluster_whose_workers_all_died_is_one_line():
-    """With its workers (and their nannies) killed, the local cluster had no worker and the sweep
-    waited silently for ever."""
-    import psutil
-
+    """After repeated worker deaths the local cluster had no worker left and the sweep waited
+    silently for ever.  (Killed, a worker is restarted by its nanny, which runs in this process;
+    the cluster is brought to no worker by scaling it down instead.)"""
     coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
     with open_cluster(workers=1) as client:
-        for child in children():
-            child.kill()
-        psutil.wait_procs(children(), timeout=30)
+        client.cluster.scale(0)
+        assert wait_for(lambda: not client.scheduler_info()["workers"] and not children(), 60)
         with pytest.raises(TugwarInputError, match="the dask cluster has had no worker for 2 s"):
             ChunkedProfile(DaskRunner(client, progress=False, no_workers_grace=2.0), 4)(
                 coefficients, np.linspace(1.0, 9.0, 8), tolerance=1e-3)

@@ -284,10 +284,12 @@ class _Batch:
 
     def advance(self, max_steps: int):
         """Every case to the end of its window (see :func:`coupled_kernel.advance`)."""
-        # imported here: numba costs its import only to processes that average the coupled model
-        from tugwar_ros.model.coupled_kernel import advance, first_use
+        # imported here: the kernel (built ahead, else numba's JIT) costs its loading only to processes
+        # that average the coupled model
+        from tugwar_ros.model.kernel_ahead import kernel
 
-        with first_use():  # a cold cache compiles: said on stderr, and Ctrl-C kept
+        advance, first_use = kernel()
+        with first_use():  # the JIT's cold cache compiles: said on stderr, and Ctrl-C kept
             advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt,
                     self.window_start, self.window, self.time, self.phase, self.turns, self.rate, self.sums,
                     self.weights, self.error_sum, self.peak_rate, self.steps, max_steps)
