@@ -196,11 +196,12 @@ def test_enumerated_arguments_declare_their_choices(monkeypatch):
     had started (and were left running, publishing /clock): an argument that names one of a few
     values declares them, so launch refuses a bad one while the arguments are declared, before
     anything starts."""
+    from tugwar_ros.control import STRATEGIES
     from tugwar_ros.model import MODELS
     from tugwar_ros.nodes import selector
 
     expected = {"use_sim_time": ["true", "false"], "record": ["true", "false"],
-                "model": sorted(MODELS), "strategy": sorted(selector.STRATEGIES)}
+                "model": sorted(MODELS), "strategy": sorted(STRATEGIES)}
     for launch in (parse_xml_launch(), run_python_launch(monkeypatch)):
         assert {name: sorted(values) for name, values in launch["choices"].items()} == \
             {name: sorted(values) for name, values in expected.items()}
