@@ -23,9 +23,7 @@ fi
 # Compile the coupled model's kernel ahead (docs/benchmarks.md, "Start-up") unless a build of this source is
 # there: else every coupled run loads numba (+1.1 s) and the first one waits on its compiler (10 s
 # quiet, a minute or more under load). Without a C compiler the JIT stays the way, and says so.
-if ! python -c "from tugwar_ros.model.kernel_ahead import load_ahead; assert load_ahead()" 2>/dev/null; then
-    python -m tugwar_ros.model.kernel_ahead || echo "bootstrap: no kernel built ahead; numba's JIT is used" >&2
-fi
+python -m tugwar_ros.model.kernel_ahead --if-needed || true
 # The wheels put share/<pkg> and the ament index under the venv prefix; nothing else sets this.
 export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 # DDS stays on loopback, on a domain of its own unless the caller chose one.

@@ -51,3 +51,22 @@ def test_a_build_from_another_source_is_not_used(monkeypatch, tmp_path):
     assert kernel_ahead.load_ahead() is None  # another source
     (tmp_path / "stamp").write_text(kernel_ahead.stamp())
     assert kernel_ahead.load_ahead() is None  # the stamp fits, the module does not load: the JIT then
+
+
+def test_a_failed_build_is_said_and_not_tried_again_for_the_same_source(monkeypatch, tmp_path, capsys):
+    """What scripts/bootstrap.sh runs: without a C compiler every set-up would try for minutes."""
+    monkeypatch.setattr(kernel_ahead, "BUILD_DIR", tmp_path)
+    monkeypatch.setattr(kernel_ahead, "STAMP", tmp_path / "stamp")
+    monkeypatch.setattr(kernel_ahead, "FAILED", tmp_path / "failed")
+    attempts = []
+
+    def no_compiler(output_dir=None):
+        attempts.append(output_dir)
+        raise OSError("no C compiler")
+
+    monkeypatch.setattr(kernel_ahead, "build", no_compiler)
+    assert kernel_ahead.main(["--if-needed"]) == 1
+    assert "no kernel built ahead (OSError: no C compiler); numba's JIT compiles it" in capsys.readouterr().err
+    assert kernel_ahead.main(["--if-needed"]) == 0 and len(attempts) == 1
+    (tmp_path / "failed").write_text("another source\n")
+    assert kernel_ahead.main(["--if-needed"]) == 1 and len(attempts) == 2

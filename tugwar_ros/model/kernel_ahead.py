@@ -112,9 +112,30 @@ def build(output_dir: Path = BUILD_DIR) -> Path:
     return next(output_dir.glob(f"{MODULE}.*.so"), None) or next(output_dir.glob(f"{MODULE}.*.pyd"))
 
 
-def main() -> int:
+FAILED = BUILD_DIR / f"{MODULE}.failed"  # the stamp of a build that failed: not tried again for it
+
+
+def main(argv=None) -> int:
+    """``python -m tugwar_ros.model.kernel_ahead [--if-needed]``: build (with ``--if-needed`` only
+    when no usable build is there and none failed for this stamp: what scripts/bootstrap.sh runs)."""
+    argv = sys.argv[1:] if argv is None else argv
+    if "--if-needed" in argv:
+        with contextlib.suppress(OSError):
+            if FAILED.read_text() == stamp():
+                return 0
+        if load_ahead() is not None:
+            return 0
     print("compiling the coupled model's kernel ahead (once; about 40 s, minutes under load)...", file=sys.stderr)
-    print(f"built {build()}", file=sys.stderr)
+    try:
+        path = build()
+    except Exception as error:  # no C compiler, a numba without pycc: the JIT stays the way
+        BUILD_DIR.mkdir(parents=True, exist_ok=True)
+        FAILED.write_text(stamp())
+        print(f"no kernel built ahead ({type(error).__name__}: {' '.join(str(error).split())[:200]}); numba's JIT "
+              "compiles it at first use instead", file=sys.stderr)
+        return 1
+    FAILED.unlink(missing_ok=True)
+    print(f"built {path}", file=sys.stderr)
     return 0
 
 
