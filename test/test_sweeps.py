@@ -433,10 +433,11 @@ def test_a_cluster_whose_workers_all_died_is_one_line():
     silently for ever.  (Killed, a worker is restarted by its nanny, which runs in this process;
     the cluster is brought to no worker by scaling it down instead.)"""
     coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
+    before = {child.pid for child in children()}  # an earlier test's processes may still be ending
     with open_cluster(workers=1) as client:
         client.cluster.scale(0)
-        assert wait_for(lambda: not client.scheduler_info()["workers"] and not children(), 60)
+        assert wait_for(lambda: not client.scheduler_info()["workers"], 60)
         with pytest.raises(TugwarInputError, match="the dask cluster has had no worker for 2 s"):
             ChunkedProfile(DaskRunner(client, progress=False, no_workers_grace=2.0), 4)(
                 coefficients, np.linspace(1.0, 9.0, 8), tolerance=1e-3)
-    assert not children()
+    assert not {child.pid for child in children()} - before
