@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from tugwar_ros.model.camera import MAX_FRAME_RATE, MAX_LATENCY, Camera, CameraSpec
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.camera import CAMERA_LIMITS, MAX_FRAME_RATE, MAX_LATENCY, Camera, CameraSpec
 
 TRUTH = np.array([[1e-5, 0.0, 2e-5], [-1e-5, 0.0, 0.0]])  # (M, 3) m
 
@@ -106,8 +107,9 @@ def test_reset_and_time_going_back_start_the_same_sequence_over():
 ])
 def test_spec_refuses_impossible_values_naming_them(field, value):
     values = {"frame_rate": 30.0, "position_noise": 2e-7, "latency": 0.05, field: value}
-    with pytest.raises(ValueError, match=f"^{field} = .*; allowed: a number 0 <"):
+    with pytest.raises(TugwarInputError, match=f"^camera: {field} = .*; allowed: ") as error:
         CameraSpec(**values)
+    assert str(error.value).endswith(CAMERA_LIMITS[field].allowed())
 
 
 def test_observe_refuses_a_non_finite_time():

@@ -142,4 +142,4 @@ def test_bad_motor_file_from_the_shell_has_no_traceback(tmp_path):
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert result.stderr.strip() == (f"tugwar profile: error: {bad}: motor 'm', helix 1: pitch_angle = 1.7 is out "
-                                     "of range; allowed: 0 < pitch_angle < pi/2 (1.5708) rad")
+                                     "of range; allowed: a number > 0 and < 1.5708 rad")

@@ -56,7 +56,7 @@ def test_design_then_simulate_lands_near_the_prescription():
 @pytest.mark.parametrize("frequencies, velocities, pitch_angle, message", [
     ((5.0, 3.0), (0.0, 1.0), 0.7, "not strictly increasing at f_2 = 3"),
     ((3.0, 3.0), (0.0, 1.0), 0.7, "not strictly increasing"),
-    ((0.0, 3.0), (0.0, 1.0), 0.7, "f_1 = 0 is out of range"),
+    ((0.0, 3.0), (0.0, 1.0), 0.7, "f_1 = 0.0 is out of range; allowed: a number > 0"),
     ((3.0, 5.0), (0.0,), 0.7, "2 frequencies and 1 velocities"),
     ((3.0, 5.0), (0.0, 1.0), 1.7, "pitch_angle = 1.7 is out of range"),
     ((3.0, 5.0), (0.0, 0.0), 0.7, "non-physical"),

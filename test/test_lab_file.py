@@ -72,18 +72,18 @@ def refused_in_one_line(path, words):
 
 @pytest.mark.parametrize("change, words", [
     ({"fleet": []}, ["fleet", "non-empty list"]),
-    ({"length_scale": -1.0}, ["length_scale", "-1.0", "allowed: a number >= 1e-09 and <= 1"]),
-    ({"reference_field": 1e300}, ["reference_field", "allowed: a number >= 1e-06 and <= 1"]),  # overflowed Eq 15
-    ({"characteristic_frequency": 1e306}, ["characteristic_frequency", "<= 1e+09"]),
+    ({"length_scale": -1.0}, ["length_scale", "-1.0", "allowed: 1e-09 .. 1 m"]),
+    ({"reference_field": 1e300}, ["reference_field", "allowed: 1e-06 .. 1 T"]),  # overflowed Eq 15
+    ({"characteristic_frequency": 1e306}, ["characteristic_frequency", "allowed: 1e-06 .. 1e+09 rad/s"]),
     ({"physical": {"magnetization": 1e8, "wire_radius": 1e-7, "viscosity": 1e-9}, "characteristic_frequency": None,
       "reference_field": 1.0},
-     ["physical: gives Omega = ", "rad/s (Eq 15); allowed: 1e-06 .. 1e+09 rad/s"]),
+     ["physical: Omega (Eq 15) = ", "is out of range; allowed: 1e-06 .. 1e+09 rad/s"]),
     ({"reference_field": math.nan}, ["reference_field", "allowed"]),
     ({"colour": "red"}, ["unknown key 'colour'", "allowed:"]),
     ({"rotation_axis": [0.0, 0.0]}, ["rotation_axis", "3 finite numbers"]),
     ({"rotation_axis": [0.0, 0.0, 0.0]}, ["rotation_axis", "nonzero"]),
     ({"temperature": 300.0}, ["temperature", "physical"]),
-    ({"seed": -3}, ["seed", "-3", "integer >= 0"]),
+    ({"seed": -3}, ["seed = -3 is out of range", "allowed: 0 .. 4294967295, whole"]),
     ({"physical": {"magnetization": 1.0, "wire_radius": 1e-7}}, ["exactly one of"]),
 ])
 def test_bad_top_level_values_are_one_line(tmp_path, change, words):
@@ -107,7 +107,7 @@ def test_bad_top_level_values_are_one_line(tmp_path, change, words):
         ),
         (
             {"name": "a", "motor": "fig5", "position": [0, 0, 0], "fabrication_error": 1.5},
-            ["fabrication_error", "0 <= error < 1"],
+            ["fabrication_error = 1.5 is out of range", "allowed: a number >= 0 and < 1"],
         ),
         ({"name": "a", "motor": "fig5", "position": [0, 0, 0], "speed": 1}, ["unknown key 'speed'"]),
         # a motor value is data: a ~user that does not exist, a NUL byte, a name the file system refuses
@@ -194,12 +194,12 @@ def test_shipped_camera_lab_is_the_default_lab_seen_by_a_camera():
     ({"frame_rate": 30, "exposure": 0.01}, ["camera", "unknown key 'exposure'", "allowed: frame_rate"]),
     ({"frame_rate": 0}, ["camera: frame_rate = 0", "allowed: a number > 0"]),
     ({"frame_rate": "30 fps"}, ["camera: frame_rate = '30 fps'", "allowed: a number > 0"]),
-    ({"frame_rate": 5000.0}, ["camera: frame_rate = 5000.0", "allowed: 0 < frame_rate <= 1000 (Hz)"]),
-    ({"frame_rate": 30, "position_noise": -1e-7}, ["position_noise = -1e-07", "a number >= 0"]),
-    ({"frame_rate": 30, "position_noise": 0.5}, ["position_noise = 0.5", "0 <= position_noise <= 0.001 (m)"]),
-    ({"frame_rate": 30, "latency": math.inf}, ["latency = inf", "a number >= 0"]),
-    ({"frame_rate": 30, "latency": 60}, ["latency = 60", "0 <= latency <= 10 (s)"]),
-    ({"frame_rate": 30, "latency": True}, ["latency = True", "a number >= 0"]),
+    ({"frame_rate": 5000.0}, ["camera: frame_rate = 5000.0", "allowed: a number > 0 and <= 1000 Hz"]),
+    ({"frame_rate": 30, "position_noise": -1e-7}, ["position_noise = -1e-07", "is out of range; allowed: 0 .. 0.001 m"]),
+    ({"frame_rate": 30, "position_noise": 0.5}, ["position_noise = 0.5", "allowed: 0 .. 0.001 m"]),
+    ({"frame_rate": 30, "latency": math.inf}, ["latency = inf", "is not a finite number; allowed: 0 .. 10 s"]),
+    ({"frame_rate": 30, "latency": 60}, ["latency = 60", "allowed: 0 .. 10 s"]),
+    ({"frame_rate": 30, "latency": True}, ["latency = True", "is not a finite number"]),
 ])
 def test_bad_camera_blocks_are_one_line(tmp_path, camera, words):
     path = write(tmp_path, good(camera=camera))

@@ -34,17 +34,17 @@ def test_optional_keys_take_their_defaults(tmp_path):
 
 @pytest.mark.parametrize("text, message", [
     ("name: m\nhelices:\n  - {chirality: 1, pitch_angle: 1.7, turns: 4, magnetization: 6}\n",
-     "motor 'm', helix 1: pitch_angle = 1.7 is out of range; allowed: 0 < pitch_angle < pi/2"),
+     "motor 'm', helix 1: pitch_angle = 1.7 is out of range; allowed: a number > 0 and < 1.5708 rad"),
     ("name: m\nhelices:\n" + GOOD_HELIX + "  - {chirality: -1, pitch_angle: 0.5, turns: 0, magnetization: 6}\n",
-     "motor 'm', helix 2: turns = 0 is out of range; allowed: 1e-3 <= turns <= 1e4"),
+     "motor 'm', helix 2: turns = 0 is out of range; allowed: 0.001 .. 10000"),
     ("name: m\nhelices:\n  - {chirality: 1, pitch_angle: 0.7, turns: 4, magnetization: 6, radius: 1.0e-300}\n",
-     "helix 1: radius = 1e-300 is out of range; allowed: 1e-3 <= radius <= 1e3 (in R)"),  # alpha was singular
+     "helix 1: radius = 1e-300 is out of range; allowed: 0.001 .. 1000 (in R)"),  # alpha was singular
     ("name: m\nhelices:\n  - {chirality: 0, pitch_angle: 0.5, turns: 2, magnetization: 6}\n",
-     "helix 1: chirality = 0 is out of range; allowed: +1 (right-handed) or -1 (left-handed)"),
+     "helix 1: chirality = 0 is not allowed; allowed: +1 (right-handed) or -1 (left-handed)"),
     ("name: m\nhelices:\n  - {chirality: 1, pitch_angle: 0.5, magnetization: 6}\n",
      "helix 1: missing key 'turns'"),
     ("name: m\nhelices:\n  - {chirality: 1, pitch_angle: 0.5, turns: 2, magnetization: -1}\n",
-     "magnetization = -1 is out of range; allowed: 0 <= magnetization <= 1e6"),
+     "magnetization = -1 is out of range; allowed: 0 .. 1e+06"),
     ("name: m\nhelices:\n  - {chirality: 1, pitch_angle: 0.5, turns: two, magnetization: 6}\n",
      "helix 1: turns = 'two' is not a finite number"),
     ("name: m\nhelices:\n  - {chirality: 1, pitch_angle: 0.5, turns: 2, magnetisation: 6}\n",

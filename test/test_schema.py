@@ -93,7 +93,7 @@ def test_number_integer_vector3_check_keys():
         refused(lambda bad=bad: number(bad, "where", "key"), "where: key =", "not a finite number")
     refused(lambda: number(0.0, "f", "length_scale", 0.0, low_open=True), "length_scale = 0.0 is out of range",
             "allowed: a number > 0")
-    refused(lambda: number(2.0, "f", "k", 0.0, 1.0), "allowed: a number >= 0 and <= 1")
+    refused(lambda: number(2.0, "f", "k", 0.0, 1.0), "allowed: 0 .. 1")
     refused(lambda: number(10**5000, "f", "k"), "digits")
     assert integer(7, "f", "seed", 0) == 7
     refused(lambda: integer(-1, "f", "seed", 0), "seed = -1", ">= 0")

@@ -104,19 +104,19 @@ def closed_port() -> int:
 
 
 @pytest.mark.parametrize("options, expected", [
-    (["--workers", "0"], "--workers = 0 is out of range; allowed: an integer 1.."),
+    (["--workers", "0"], "--workers = 0 is out of range; allowed: 1 .. "),
     (["--workers", "two"], "--workers = 'two' is not an integer; allowed: an integer >= 1"),
     (["--workers", "2", "--chunk-cases", "1.5"], "--chunk-cases = '1.5' is not an integer"),
     (["--scheduler", "tcp://127.0.0.1:PORT", "--connect-timeout", "soon"], "--connect-timeout = 'soon' is not a"),
     (["--scheduler", "tcp://127.0.0.1:PORT", "--connect-timeout", "nan"], "--connect-timeout = 'nan' is not a"),
-    (["--workers", "10000"], "--workers = 10000 is out of range; allowed: an integer 1.."),
+    (["--workers", "10000"], "--workers = 10000 is out of range; allowed: 1 .. "),
     (["--scheduler", "not an address"], "--scheduler 'not an address' is not a scheduler address; allowed:"),
     (["--scheduler", "tcp://127.0.0.1:99999"], "is not a scheduler address; allowed:"),
     (["--scheduler", "udp://127.0.0.1:8786"], "is not a scheduler address; allowed:"),
     (["--scheduler", "tcp://127.0.0.1:PORT", "--connect-timeout", "1"], "no dask scheduler answered within 1 s"),
     (["--scheduler", "tcp://127.0.0.1:PORT", "--connect-timeout", "0"], "--connect-timeout = 0.0 is out of range"),
     (["--scheduler", "tcp://127.0.0.1:PORT", "--dashboard"], "--dashboard applies to the local cluster"),
-    (["--workers", "2", "--chunk-cases", "0"], "--chunk-cases = 0 is out of range; allowed: an integer 1.."),
+    (["--workers", "2", "--chunk-cases", "0"], "--chunk-cases = 0 is out of range; allowed: 1 .. 1000000, whole"),
     (["--chunk-cases", "8"], "--chunk-cases applies to a cluster run only"),
     (["--connect-timeout", "3"], "--connect-timeout applies to a cluster run only"),
 ])

@@ -78,14 +78,14 @@ def test_bad_physical_scales():
 
 
 @pytest.mark.parametrize("setting, message", [
-    (dict(pitch_angle=0.0), "pitch_angle = 0.0 is out of range; allowed: 0 < pitch_angle < pi/2"),
+    (dict(pitch_angle=0.0), "pitch_angle = 0.0 is out of range; allowed: a number > 0 and < 1.5708 rad"),
     (dict(pitch_angle=-0.5), "pitch_angle = -0.5 is out of range"),
     (dict(pitch_angle=math.pi / 2), "pitch_angle = 1.57"),
     (dict(pitch_angle=math.nan), "pitch_angle = nan"),
-    (dict(perpendicular_drag=-1.0), "perpendicular_drag = -1.0 is out of range; allowed: None"),
-    (dict(perpendicular_drag=math.nan), "perpendicular_drag = nan is out of range"),
+    (dict(perpendicular_drag=-1.0), "perpendicular_drag = -1.0 is out of range; allowed: a number > 0 N s / m^2 (or None"),
+    (dict(perpendicular_drag=math.nan), "perpendicular_drag = nan is not a finite number"),
     (dict(perpendicular_drag=0.0), "perpendicular_drag = 0.0 is out of range"),
-    (dict(perpendicular_drag=math.inf), "perpendicular_drag = inf is out of range"),
+    (dict(perpendicular_drag=math.inf), "perpendicular_drag = inf is not a finite number"),
 ])
 def test_bad_pitch_angle_or_drag_is_one_line_up_front(setting, message):
     with pytest.raises(TugwarInputError, match=re.escape(message)) as error:

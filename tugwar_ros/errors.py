@@ -1,17 +1,5 @@
-"""The one exception type for bad input, shared by the model, the file readers and the nodes, and
-the type tests its checks share (a bool is not a number: ``True`` would pass as 1)."""
-
-import numpy as np
-
-
-def is_integer(value) -> bool:
-    """A Python or numpy integer, not a bool."""
-    return isinstance(value, int | np.integer) and not isinstance(value, bool)
-
-
-def is_real(value) -> bool:
-    """A Python int or float (numpy floats included: they are floats), not a bool; NaN and inf too."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
+"""The one exception type for bad input, shared by the model, the file readers and the nodes (the
+rules a value must satisfy, and the one-line message, are in :mod:`tugwar_ros.validation`)."""
 
 
 class TugwarInputError(ValueError):

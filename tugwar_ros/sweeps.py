@@ -34,14 +34,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import TugwarInputError, is_integer
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import MotorCoefficients
 from tugwar_ros.model.profile import Profile, check_profile_input, velocity_profile
+from tugwar_ros.validation import Range
 
 DEFAULT_CHUNK_CASES = 256
 MAX_CHUNK_CASES = 1_000_000
 CONNECT_TIMEOUT = 10.0  # s, default for reaching an existing scheduler
 MAX_CONNECT_TIMEOUT = 300.0
+CONNECT_TIMEOUT_RANGE = Range(0.0, MAX_CONNECT_TIMEOUT, low_open=True, unit="s")
 LOOPBACK = "127.0.0.1"
 DASHBOARD_ADDRESS = f"{LOOPBACK}:8787"
 SCHEMES = ("tcp", "tls", "ws", "wss")  # what a remote dask scheduler listens on
@@ -77,10 +79,7 @@ class Chunk:
 
 
 def validate_chunk_cases(chunk_cases) -> int:
-    if not is_integer(chunk_cases) or not 1 <= chunk_cases <= MAX_CHUNK_CASES:
-        raise TugwarInputError(f"--chunk-cases = {chunk_cases!r} is out of range; allowed: an integer "
-                               f"1..{MAX_CHUNK_CASES}")
-    return int(chunk_cases)
+    return Range(1, MAX_CHUNK_CASES, integer=True).check(chunk_cases, "", "--chunk-cases")
 
 
 def plan_chunks(motors: int, frequencies: int, chunk_cases: int = DEFAULT_CHUNK_CASES) -> tuple[Chunk, ...]:
@@ -182,18 +181,12 @@ class DaskRunner:
 
 
 def validate_workers(workers) -> int:
-    limit = max_workers()
-    if not is_integer(workers) or not 1 <= workers <= limit:
-        raise TugwarInputError(f"--workers = {workers!r} is out of range; allowed: an integer 1..{limit} "
-                               f"(4 per core, this machine has {machine_cores()})")
-    return int(workers)
+    allowed = Range(1, max_workers(), integer=True, unit=f"(4 per core, this machine has {machine_cores()})")
+    return allowed.check(workers, "", "--workers")
 
 
 def validate_connect_timeout(seconds) -> float:
-    if not (isinstance(seconds, int | float) and 0 < seconds <= MAX_CONNECT_TIMEOUT):
-        raise TugwarInputError(f"--connect-timeout = {seconds!r} is out of range; allowed: "
-                               f"0 < seconds <= {MAX_CONNECT_TIMEOUT:g}")
-    return float(seconds)
+    return float(CONNECT_TIMEOUT_RANGE.check(seconds, "", "--connect-timeout"))
 
 
 _ADDRESS = re.compile(r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9a-fA-F:.]+\]|[A-Za-z0-9_.-]+):(?P<port>[0-9]{1,5})$")

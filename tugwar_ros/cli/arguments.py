@@ -13,13 +13,17 @@ import numpy as np
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import resolve_motor_path
+from tugwar_ros.model.coupled import SOLVER_SETTING
 from tugwar_ros.model.motor import Motor
+from tugwar_ros.validation import Range, problem_line
 
 MAX_FREQUENCIES = 1_000_000
 MAX_FREQUENCY_HAT = 1000.0  # |f| = |omega_h / Omega|: the paper's profiles end near 30; beyond 1e3 nothing is left
 # velocity cells (motors or realizations x frequencies) one command may compute: about 65 bytes and
 # 0.2 us each decoupled, 4-20 us each mean-field (both solved in bounded chunks), 0.7 kB and 20 ms each
 # coupled (measured): at most ~0.3 GB or ~30 min of CPU
+FREQUENCY_HAT = Range(-MAX_FREQUENCY_HAT, MAX_FREQUENCY_HAT, unit="(nondimensional, f = omega_h / Omega)")
+FREQUENCY_COUNT = Range(1, MAX_FREQUENCIES, integer=True)
 MAX_CELLS = {"decoupled": 5_000_000, "mean-field": 1_000_000, "coupled": 100_000}
 
 # A word with a leading minus is an option to argparse unless it looks like a negative number, and
@@ -76,9 +80,10 @@ def add_frequency_grid(parser: argparse.ArgumentParser, required: bool = True) -
 def frequency_grid(args) -> np.ndarray:
     """The command's nondimensional frequencies, |f| <= MAX_FREQUENCY_HAT."""
     grid = _grid(args)
-    if grid.size and np.abs(grid).max() > MAX_FREQUENCY_HAT:
-        raise TugwarInputError(f"frequency {grid[np.argmax(np.abs(grid))]:g} is out of range; allowed: "
-                               f"|f| <= {MAX_FREQUENCY_HAT:g} (nondimensional, f = omega_h / Omega)")
+    outside = ~FREQUENCY_HAT.contains_all(grid)
+    if outside.any():
+        raise TugwarInputError(problem_line("", "frequency", float(grid[np.argmax(outside)]), "is out of range",
+                                            FREQUENCY_HAT.allowed()))
     return grid
 
 
@@ -126,9 +131,7 @@ def _grid(args) -> np.ndarray:
     except ValueError:
         raise TugwarInputError(f"--range START STOP COUNT: COUNT = {args.range[2][:30]!r} must be an integer "
                                ">= 1") from None
-    if not 1 <= count <= MAX_FREQUENCIES:
-        raise TugwarInputError(f"--range START STOP COUNT: COUNT = {count} is out of range; "
-                               f"allowed: 1..{MAX_FREQUENCIES}")
+    FREQUENCY_COUNT.check(count, "--range START STOP COUNT", "COUNT")
     return np.linspace(start, stop, count)
 
 
@@ -148,8 +151,7 @@ def add_model_options(parser: argparse.ArgumentParser, *, tolerance: float, plot
 
 def solver_options(args) -> dict:
     """Keyword arguments for the chosen model; the tolerance applies to the coupled one only."""
-    if not args.tolerance > 0:
-        raise TugwarInputError(f"--tolerance = {args.tolerance!r} is out of range; allowed: > 0")
+    SOLVER_SETTING.check(args.tolerance, "", "--tolerance")
     return {"model": args.model, **({"tolerance": args.tolerance} if args.model == "coupled" else {})}
 
 

@@ -27,6 +27,7 @@ from tugwar_ros.analysis import MEASURED_POSES, TRUE_POSES, analyse_run
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.profile import MODELS
 from tugwar_ros.nodes.composition import Recording, build_lab_nodes, make_observer, recorder_factory
+from tugwar_ros.validation import Range, problem_line
 
 
 def register(subparsers) -> None:
@@ -65,6 +66,8 @@ def register(subparsers) -> None:
 
 
 MAX_DOMAIN_ID = 232  # ROS 2 domain ids: 0..232 (0..101 leave Linux's ephemeral ports alone)
+DOMAIN_ID = Range(0, MAX_DOMAIN_ID, integer=True)
+TIMEOUT = Range(0.0, low_open=True, unit="s")
 
 
 def check_lab_arguments(args) -> None:
@@ -74,14 +77,14 @@ def check_lab_arguments(args) -> None:
 
     from tugwar_ros.cli.output import check_outputs
 
-    if args.domain_id is not None and not 0 <= args.domain_id <= MAX_DOMAIN_ID:
-        raise TugwarInputError(f"--domain-id = {args.domain_id} is out of range; allowed: 0..{MAX_DOMAIN_ID}")
+    if args.domain_id is not None:
+        DOMAIN_ID.check(args.domain_id, "", "--domain-id")
     if args.params_dir is not None and not Path(args.params_dir).is_dir():
         raise TugwarInputError(f"--params-dir {args.params_dir}: no such directory; allowed: a directory of "
                                "<node>_params.yaml files")
     environment = os.environ.get("ROS_DOMAIN_ID", "")
     if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
-        raise TugwarInputError(f"ROS_DOMAIN_ID = {environment[:20]!r} is invalid; allowed: 0..{MAX_DOMAIN_ID}")
+        raise TugwarInputError(problem_line("", "ROS_DOMAIN_ID", environment[:20], "is invalid", DOMAIN_ID.allowed()))
     check_outputs(args)
     from tugwar_ros.cli.output import check_distinct_files, check_output
     from tugwar_ros.io.lab_file import default_lab_path
@@ -116,11 +119,10 @@ def run(args) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.nodes.swimmer_simulator import TIME_SCALE
 
-    if not (math.isfinite(args.time_scale) and 0.01 <= args.time_scale <= 1000):
-        raise TugwarInputError(f"--time-scale = {args.time_scale!r} is out of range; allowed: 0.01 .. 1000")
-    if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise TugwarInputError(f"--timeout = {args.timeout!r} is out of range; allowed: > 0 s")
+    TIME_SCALE.check(args.time_scale, "", "--time-scale")  # the simulator's own bounds
+    TIMEOUT.check(args.timeout, "", "--timeout")
     check_lab_arguments(args)
     lab = load_lab(args.lab)
     missing = [m.name for m in lab.fleet if m.goal is None]

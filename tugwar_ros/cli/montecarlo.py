@@ -19,11 +19,12 @@ from tugwar_ros.cli.arguments import (
     solver_options,
 )
 from tugwar_ros.cli.output import check_outputs, csv_text, emit, json_text
-from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import monte_carlo
-from tugwar_ros.model.montecarlo import check_ensemble_size
+from tugwar_ros.model.montecarlo import SEED, check_ensemble_size
+from tugwar_ros.validation import Range
 
 MAX_REALIZATIONS = 100_000
+REALIZATIONS = Range(1, MAX_REALIZATIONS, integer=True)
 
 
 def register(subparsers) -> None:
@@ -46,10 +47,8 @@ def register(subparsers) -> None:
 def run(args) -> int:
     check_outputs(args)
     solver = solver_options(args)
-    if not 1 <= args.count <= MAX_REALIZATIONS:
-        raise TugwarInputError(f"--count = {args.count} is out of range; allowed: 1..{MAX_REALIZATIONS}")
-    if not 0 <= args.seed < 2**32:
-        raise TugwarInputError(f"--seed = {args.seed} is out of range; allowed: 0 .. 2^32 - 1")
+    REALIZATIONS.check(args.count, "", "--count")
+    SEED.check(args.seed, "", "--seed")
     (motor,) = load_motors([args.motor])
     frequencies = frequency_grid(args)
     check_cells(args.count + 1, frequencies.size, args.model, "realizations")

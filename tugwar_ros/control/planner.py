@@ -48,8 +48,9 @@ from tugwar_ros.control.tables import (
     velocity_table,
     with_velocity,
 )
-from tugwar_ros.errors import TugwarInputError, is_real
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model import Motor, motor_coefficients
+from tugwar_ros.validation import is_real
 
 SETTLE_EXTENSIONS = 4  # a settling motor is judged after at most this many settle_time
 LEARN_TRANSIENT = 0.3  # s after a frequency change before a segment is measured (re-locking, latency)

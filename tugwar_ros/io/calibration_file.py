@@ -34,11 +34,13 @@ import numpy as np
 
 from tugwar_ros.control.calibration import Measurements
 from tugwar_ros.control.learning import MAX_SEGMENTS
-from tugwar_ros.errors import TugwarInputError, is_integer, is_real
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.lab_file import MAX_DISTANCE, MAX_FLEET
 from tugwar_ros.io.motor_file import motor_to_mapping
 from tugwar_ros.io.schema import check_keys, checked_path, output_file_problem, read_regular_file
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
+from tugwar_ros.model.montecarlo import FABRICATION_ERROR, SEED
+from tugwar_ros.validation import Choice, Range, is_integer
 
 FORMAT = "tugwar_ros calibration"
 VERSION = 1
@@ -46,6 +48,12 @@ MAX_CALIBRATION_BYTES = 32 << 20  # 32 MiB: eight motors' 1500 segments are ~0.4
 MAX_CELLS = 1_000_000  # segments x motors in one file (~25 MB of JSON: within MAX_CALIBRATION_BYTES)
 MAX_FREQUENCY = 1000.0  # Hz: the selector's largest max_frequency
 MAX_DURATION = 3600.0  # s: one segment (the planner's are ~1 s)
+# what a segment may hold (the field is on during a segment: B > 0)
+SEGMENT_LIMITS = {"field_amplitude": Range(0.0, MAX_FIELD_AMPLITUDE, low_open=True, unit="T"),
+                  "frequency": Range(-MAX_FREQUENCY, MAX_FREQUENCY, unit="Hz"),
+                  "duration": Range(0.0, MAX_DURATION, low_open=True, unit="s"),
+                  "displacement": Range(-2 * MAX_DISTANCE, 2 * MAX_DISTANCE, unit="m")}  # from one goal to another
+IDENTIFIED = Choice((True, False), "true or false")
 KEYS = ("format", "version", "created", "identified", "motors", "fabrication", "segments", "learned")
 SEGMENT_KEYS = ("field_amplitude", "frequency", "duration", "displacement")
 
@@ -128,29 +136,17 @@ def _reject_constant(name: str):
     raise ValueError(f"{name} (allowed: finite numbers)")
 
 
-def _numbers(values, where: str, key: str, low: float, high: float, *, low_open: bool = False) -> np.ndarray:
-    """A list of finite non-bool numbers within [low, high] (``low`` open if asked) as an array."""
-    if not isinstance(values, list) or not all(is_real(v) for v in values):
-        raise TugwarInputError(f"{where}: {key} is not a list of numbers; allowed: a list of numbers")
-    array = np.array(values, dtype=float)
-    bad = ~(((array > low) if low_open else (array >= low)) & (array <= high))  # NaN is bad too
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise TugwarInputError(f"{where}: {key}[{first}] = {values[first]!r} is out of range; allowed: "
-                               f"{'>' if low_open else '>='} {low:g} and <= {high:g}")
-    return array
-
-
 def check_fabrication(block, fabrication: dict | None, where: str) -> None:
     """The file's ``fabrication`` block is well formed and, where both sides have one, the same draw:
     the same fabrication error per motor and, if any is not 0, the same seed."""
-    errors = block.get("fabrication_error") if isinstance(block, dict) else None
-    seed = block.get("seed") if isinstance(block, dict) else None
-    if not (isinstance(block, dict) and set(block) == {"seed", "fabrication_error"} and is_integer(seed)
-            and 0 <= seed <= 2**32 - 1 and isinstance(errors, dict)
-            and all(is_real(v) and 0 <= v < 1 for v in errors.values())):
-        raise TugwarInputError(f"{where}: fabrication: allowed: {{\"seed\": 0 .. 2**32 - 1, \"fabrication_error\": "
-                               "{name: 0 <= error < 1, ...}}")
+    here = f"{where}: fabrication"
+    if not isinstance(block, dict) or not isinstance(block.get("fabrication_error"), dict):
+        raise TugwarInputError(f"{here}: allowed: {{\"seed\": {SEED.allowed()}, \"fabrication_error\": "
+                               f"{{name: {FABRICATION_ERROR.allowed()}, ...}}}}")
+    check_keys(block, here, ("seed", "fabrication_error"), ("seed", "fabrication_error"))
+    seed, errors = SEED.check(block["seed"], here, "seed"), block["fabrication_error"]
+    for name, error in errors.items():
+        FABRICATION_ERROR.check(error, f"{here}: fabrication_error", str(name)[:40])
     if fabrication is None:
         return
     other = [name for name, error in fabrication["fabrication_error"].items() if errors.get(name) != error]
@@ -181,8 +177,7 @@ def read_calibration(path, fleet, fabrication: dict | None = None) -> Measuremen
     check_keys(document, where, KEYS, ("format", "version", "identified", "motors", "segments"))
     if not is_integer(document["version"]) or document["version"] != VERSION:
         raise TugwarInputError(f"{where}: version = {_shown(document['version'])}; allowed: {VERSION}")
-    if type(document["identified"]) is not bool:
-        raise TugwarInputError(f"{where}: identified = {_shown(document['identified'])}; allowed: true or false")
+    IDENTIFIED.check(document["identified"], where, "identified")
     motors = document["motors"]
     if not isinstance(motors, list) or len(motors) > MAX_FLEET or not all(
             isinstance(m, dict) and set(m) == {"name", "design"} and all(isinstance(v, str) for v in m.values())
@@ -211,11 +206,9 @@ def read_calibration(path, fleet, fabrication: dict | None = None) -> Measuremen
     if not all(isinstance(row, list) and len(row) == count for row in rows):
         raise TugwarInputError(f"{where}: segments: displacement: allowed: rows of {count} numbers (one per motor, m)")
     section = f"{where}: segments"
-    amplitude = _numbers(segments["field_amplitude"], section, "field_amplitude", 0.0, MAX_FIELD_AMPLITUDE,
-                         low_open=True)
-    frequency = _numbers(segments["frequency"], section, "frequency", -MAX_FREQUENCY, MAX_FREQUENCY)
-    duration = _numbers(segments["duration"], section, "duration", 0.0, MAX_DURATION, low_open=True)
-    moved = _numbers([v for row in rows for v in row], section, "displacement", -2 * MAX_DISTANCE, 2 * MAX_DISTANCE)
+    amplitude, frequency, duration = (SEGMENT_LIMITS[key].check_all(segments[key], section, key)
+                                      for key in ("field_amplitude", "frequency", "duration"))
+    moved = SEGMENT_LIMITS["displacement"].check_all([v for row in rows for v in row], section, "displacement")
     if not amplitude.size == frequency.size == duration.size == len(rows):
         raise TugwarInputError(f"{section}: {amplitude.size} amplitudes, {frequency.size} frequencies, "
                                f"{duration.size} durations and {len(rows)} displacement rows; allowed: one of each "

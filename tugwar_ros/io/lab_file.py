@@ -36,10 +36,12 @@ import numpy as np
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import config_directory
-from tugwar_ros.io.schema import MAX_NAME_LENGTH, check_keys, checked_path, integer, is_file, number, read_yaml, vector3
+from tugwar_ros.io.schema import MAX_NAME_LENGTH, check_keys, checked_path, is_file, read_yaml
 from tugwar_ros.model.camera import CAMERA_LIMITS, CameraSpec
+from tugwar_ros.model.montecarlo import FABRICATION_ERROR, SEED
 from tugwar_ros.model.motor import Motor
 from tugwar_ros.model.units import WATER_VISCOSITY, PhysicalScales
+from tugwar_ros.validation import Range, Vector, problem_line
 
 LAB_KEYS = ("length_scale", "characteristic_frequency", "reference_field", "physical", "rotation_axis",
             "temperature", "seed", "camera", "fleet", "description")
@@ -50,16 +52,18 @@ NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")  # a valid ROS topic name 
 AXIS_TOLERANCE = 1e-9  # m: how far off its swimming line a goal may lie
 MAX_FLEET = 10_000  # motors in one lab (the simulator runs 1000 at ~6x real time; the file cap bounds it too)
 MAX_DISTANCE = 1.0  # m: positions and goals lie within a metre of the origin (the lab is micrometres)
+POSITION = Vector(3, max_norm=MAX_DISTANCE, unit="m")  # a start position or a goal (the selector's too)
+DIRECTION = Vector(3, unit="a direction")
 # the lab's scales, SI: wide around micro-swimmers (um, mT, rad/s), narrow enough that Eq (15) and
 # everything after it stay finite in doubles (1e300 overflowed, 1e-300 divided by zero)
 SCALE_LIMITS = {
-    "length_scale": (1e-9, 1.0),  # m
-    "reference_field": (1e-6, 1.0),  # T (the simulator's MAX_FIELD_AMPLITUDE)
-    "characteristic_frequency": (1e-6, 1e9),  # rad/s
-    "magnetization": (1e-6, 1e8),  # A/m
-    "wire_radius": (1e-12, 1.0),  # m
-    "viscosity": (1e-9, 1e6),  # Pa s
-    "temperature": (0.0, 1e4),  # K
+    "length_scale": Range(1e-9, 1.0, unit="m"),
+    "reference_field": Range(1e-6, 1.0, unit="T"),  # the simulator's MAX_FIELD_AMPLITUDE at most
+    "characteristic_frequency": Range(1e-6, 1e9, unit="rad/s"),
+    "magnetization": Range(1e-6, 1e8, unit="A/m"),
+    "wire_radius": Range(1e-12, 1.0, unit="m"),
+    "viscosity": Range(1e-9, 1e6, unit="Pa s"),
+    "temperature": Range(0.0, 1e4, unit="K"),
 }
 
 
@@ -123,13 +127,17 @@ class Lab:
         return np.array([member.position if member.goal is None else member.goal for member in self.fleet])
 
 
-def _positive(data: dict, key: str, where: str, *, default=None, allow_zero: bool = False) -> float:
+def _value(data: dict, key: str, where: str, allowed: Range, default: float | None = None) -> float:
+    """``data[key]`` as a float if ``allowed`` takes it (``default`` when absent; None: required)."""
     if key not in data:
         if default is None:
-            raise TugwarInputError(f"{where}: missing key '{key}'; required: a number > 0")
+            raise TugwarInputError(f"{where}: missing key '{key}'; required: {allowed.allowed()}")
         return default
-    low, high = SCALE_LIMITS.get(key, (0.0, None))
-    return float(number(data[key], where, key, low, high, low_open=not allow_zero and low == 0.0))  # 1 is 1.0
+    return float(allowed.check(data[key], where, key))  # 1 is 1.0
+
+
+def _scale(data: dict, key: str, where: str, default: float | None = None) -> float:
+    return _value(data, key, where, SCALE_LIMITS[key], default)
 
 
 def _camera(block, where: str) -> CameraSpec:
@@ -139,19 +147,8 @@ def _camera(block, where: str) -> CameraSpec:
                                f"{', '.join(CAMERA_KEYS)}")
     here = f"{where}: camera"
     check_keys(block, here, CAMERA_KEYS, required=("frame_rate",))
-    values = {"frame_rate": _positive(block, "frame_rate", here),
-              "position_noise": _positive(block, "position_noise", here, default=0.0, allow_zero=True),
-              "latency": _positive(block, "latency", here, default=0.0, allow_zero=True)}
-    for key, low_open, high, unit in CAMERA_LIMITS:
-        if values[key] > high:
-            low = "0 <" if low_open else "0 <="
-            raise TugwarInputError(f"{here}: {key} = {block[key]!r} is out of range; allowed: {low} {key} <= "
-                                   f"{high:g} ({unit})")
-    return CameraSpec(**values)
-
-
-def _vector(value, where: str, key: str) -> np.ndarray:
-    return vector3(value, where, key, max_norm=MAX_DISTANCE)
+    return CameraSpec(**{key: _value(block, key, here, allowed, default=None if key == "frame_rate" else 0.0)
+                         for key, allowed in CAMERA_LIMITS.items()})
 
 
 def _resolve_motor(value, lab_path: Path, where: str) -> Path:
@@ -186,8 +183,8 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
         raise TugwarInputError(f"{source}: the lab must be a mapping with keys length_scale, reference_field, fleet; "
                                f"got {kind}")
     check_keys(data, source, LAB_KEYS)
-    length_scale = _positive(data, "length_scale", source)
-    reference_field = _positive(data, "reference_field", source)
+    length_scale = _scale(data, "length_scale", source)
+    reference_field = _scale(data, "reference_field", source)
     physical = None
     if ("characteristic_frequency" in data) == ("physical" in data):
         raise TugwarInputError(f"{source}: give exactly one of 'characteristic_frequency' (rad/s) or 'physical' "
@@ -199,33 +196,33 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
         check_keys(block, here, PHYSICAL_KEYS)
         physical = PhysicalScales(
             field=reference_field, length_scale=length_scale,
-            magnetization=_positive(block, "magnetization", here),
-            wire_radius=_positive(block, "wire_radius", here),
-            viscosity=_positive(block, "viscosity", here, default=WATER_VISCOSITY))
+            magnetization=_scale(block, "magnetization", here),
+            wire_radius=_scale(block, "wire_radius", here),
+            viscosity=_scale(block, "viscosity", here, default=WATER_VISCOSITY))
         try:
             characteristic_frequency = physical.characteristic_frequency
         except TugwarInputError as error:
             raise TugwarInputError(f"{here}: {error}") from None
         except ArithmeticError:
             characteristic_frequency = math.inf
-        low, high = SCALE_LIMITS["characteristic_frequency"]
-        if not low <= characteristic_frequency <= high:
-            raise TugwarInputError(f"{here}: gives Omega = {characteristic_frequency:.3g} rad/s (Eq 15); allowed: "
-                                   f"{low:g} .. {high:g} rad/s")
+        allowed = SCALE_LIMITS["characteristic_frequency"]
+        if allowed.problem(characteristic_frequency) is not None:
+            raise TugwarInputError(problem_line(here, "Omega (Eq 15)", characteristic_frequency,
+                                                "is out of range", allowed.allowed()))
     else:
-        characteristic_frequency = _positive(data, "characteristic_frequency", source)
-    axis = vector3(data.get("rotation_axis", [0.0, 0.0, 1.0]), source, "rotation_axis", unit="a direction")
+        characteristic_frequency = _scale(data, "characteristic_frequency", source)
+    axis = DIRECTION.check(data.get("rotation_axis", [0.0, 0.0, 1.0]), source, "rotation_axis")
     if np.linalg.norm(axis) < 1e-12:
         raise TugwarInputError(f"{source}: rotation_axis = {data['rotation_axis']!r} is zero; "
                                "allowed: a nonzero vector")
     axis = axis / np.linalg.norm(axis)
-    temperature = _positive(data, "temperature", source, default=0.0, allow_zero=True)
+    temperature = _scale(data, "temperature", source, default=0.0)
     if temperature > 0 and physical is None:
         raise TugwarInputError(f"{source}: temperature = {temperature:g} K needs physical units for the "
                                "fluctuation-dissipation relation (Eq 46); allowed: add 'physical' "
                                "(magnetization, wire_radius, viscosity) instead of characteristic_frequency, "
                                "or temperature: 0")
-    seed = integer(data.get("seed", 0), source, "seed", 0, 2**32 - 1)
+    seed = SEED.check(data.get("seed", 0), source, "seed")
     camera = _camera(data["camera"], source) if data.get("camera") is not None else None
     fleet_data = data.get("fleet")
     if not isinstance(fleet_data, list) or not fleet_data:
@@ -253,10 +250,10 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
             motor = load_motor(motor_path)
         else:
             motor_path, motor = motor_loader(entry["motor"], here)
-        position = _vector(entry["position"], here, "position")
+        position = POSITION.check(entry["position"], here, "position")
         goal = None
         if entry.get("goal") is not None:
-            goal = _vector(entry["goal"], here, "goal")
+            goal = POSITION.check(entry["goal"], here, "goal")
             offset = goal - position
             off_axis = np.linalg.norm(offset - (offset @ axis) * axis)
             if off_axis > AXIS_TOLERANCE:
@@ -264,9 +261,7 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
                     f"{here}: goal = {entry['goal']!r} is {off_axis:.3g} m off the motor's swimming line "
                     f"(motors swim along rotation_axis {axis.round(6).tolist()}); "
                     "allowed: position + s * rotation_axis")
-        error = _positive(entry, "fabrication_error", here, default=0.0, allow_zero=True)
-        if error >= 1.0:
-            raise TugwarInputError(f"{here}: fabrication_error = {error!r} is out of range; allowed: 0 <= error < 1")
+        error = _value(entry, "fabrication_error", here, FABRICATION_ERROR, default=0.0)
         fleet.append(FleetMember(name=name, motor=motor, motor_path=motor_path, position=position, goal=goal,
                                  fabrication_error=error))
     return Lab(path=path, length_scale=length_scale, characteristic_frequency=float(characteristic_frequency),

@@ -1,4 +1,4 @@
-"""One home for input validation: bounded YAML reading and the checks every reader shares.
+"""Bounded YAML reading and the checks every file reader shares.
 
 * :func:`read_regular_file`: only a regular file is read (never a device, FIFO or directory), and
   at most ``max_bytes`` of it, so ``/dev/zero`` or a FIFO named as a motor file is one line;
@@ -7,14 +7,13 @@
   most :data:`MAX_DEPTH` deep, no self-referring anchors, duplicate mapping keys refused (PyYAML
   lets the last one win silently), and numbers as YAML 1.2 and ROS 2's parameter parser read
   them (``1e-6`` is a float, not the string PyYAML's YAML 1.1 resolver makes of it);
-* :func:`number`, :func:`integer`, :func:`vector3`, :func:`check_keys`: a value checked against its
-  allowed range, with one :class:`TugwarInputError` line naming where, the key, the value and what
-  is allowed.
+* :func:`number`, :func:`integer`, :func:`vector3`: a value checked against its allowed range (the
+  rules are :mod:`tugwar_ros.validation`'s), with one :class:`TugwarInputError` line naming where,
+  the key, the value and what is allowed; :func:`check_keys`: no unknown key, no missing one.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import re
 import stat
@@ -25,6 +24,7 @@ import numpy as np
 import yaml
 
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.validation import Range, Vector
 
 MAX_YAML_BYTES = 1 << 20  # 1 MiB: a lab, motor or params file is a few kB
 MAX_PATH_BYTES = 4096     # a path in all (Linux's PATH_MAX)
@@ -255,74 +255,22 @@ def read_yaml(path: Path | str, what: str = "file", max_bytes: int = MAX_YAML_BY
     return load_yaml_text(read_regular_file(path, what, max_bytes), str(path))
 
 
-def _describe(low, high, low_open: bool, high_open: bool, kind: str = "a number") -> str:
-    parts = []
-    if low is not None:
-        parts.append(f"{'>' if low_open else '>='} {low:g}")
-    if high is not None:
-        parts.append(f"{'<' if high_open else '<='} {high:g}")
-    return f"{kind} {' and '.join(parts)}" if parts else f"a finite {kind.removeprefix('a ').removeprefix('an ')}"
-
-
-def _shown(value, limit: int = 40) -> str:
-    """repr of a value from a file, cut short (a 5000-digit integer or a huge list stays one short line)."""
-    if isinstance(value, int) and abs(value) >= 10**30:  # repr of a 5000-digit int fails (int max str digits)
-        text = f"<an integer of about {int(abs(value).bit_length() * 0.30103) + 1} digits>"
-    else:
-        text = repr(value)
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
 def number(value, where: str, key: str, low: float | None = None, high: float | None = None, *,
            low_open: bool = False, high_open: bool = False) -> int | float:
-    """``value`` (an int stays an int) if it is a finite, non-bool number within [low, high] (open ends if asked)."""
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    if ok:
-        try:
-            result = float(value)
-        except OverflowError:  # an int beyond float range
-            ok = False
-        else:
-            ok = math.isfinite(result)
-    shown = _shown(value)
-    allowed = _describe(low, high, low_open, high_open)
-    if not ok:
-        raise TugwarInputError(f"{where}: {key} = {shown} is not a finite number; allowed: {allowed}")
-    if not ((low is None or (result > low if low_open else result >= low))
-            and (high is None or (result < high if high_open else result <= high))):
-        raise TugwarInputError(f"{where}: {key} = {shown} is out of range; allowed: {allowed}")
-    return int(value) if isinstance(value, (int, np.integer)) else result
+    """``value`` (an int stays an int) if it is a finite, non-bool number within [low, high] (open ends
+    if asked): :meth:`Range.check <tugwar_ros.validation.Range.check>`."""
+    return Range(low, high, low_open, high_open).check(value, where, key)
 
 
 def integer(value, where: str, key: str, low: int | None = None, high: int | None = None) -> int:
-    """``value`` as an int if it is a non-bool integer within [low, high]."""
-    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-    if ok:
-        ok = (low is None or value >= low) and (high is None or value <= high)
-    if not ok:
-        raise TugwarInputError(f"{where}: {key} = {_shown(value)} is out of range; allowed: "
-                               f"{_describe(low, high, False, False, 'an integer')}")
-    return int(value)
+    """``value`` as an int if it is a non-bool whole number within [low, high]."""
+    return Range(low, high, integer=True).check(value, where, key)
 
 
 def vector3(value, where: str, key: str, *, max_norm: float | None = None, nonzero: bool = False,
             unit: str = "m") -> np.ndarray:
     """A list of 3 finite numbers (optionally nonzero, and of norm at most ``max_norm``) as an array."""
-    ok = isinstance(value, (list, tuple)) and len(value) == 3
-    if ok:
-        try:
-            array = np.array([number(v, where, key) for v in value], dtype=float)
-        except TugwarInputError:
-            ok = False
-    limit = f" of norm <= {max_norm:g}" if max_norm is not None else ""
-    allowed = f"a list of 3 finite numbers ({unit}){limit}{', not all zero' if nonzero else ''}"
-    if ok:
-        with np.errstate(over="ignore"):
-            norm = float(np.linalg.norm(array))
-        ok = math.isfinite(norm) and (max_norm is None or norm <= max_norm) and (not nonzero or norm > 0)
-    if not ok:
-        raise TugwarInputError(f"{where}: {key} = {_shown(value, 80)} is invalid; allowed: {allowed}")
-    return array
+    return Vector(3, max_norm, nonzero, unit).check(value, where, key)
 
 
 def check_keys(entry: dict, where: str, allowed: Iterable[str], required: Iterable[str] = ()) -> None:

@@ -22,15 +22,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import is_real
+from tugwar_ros.validation import Range
 
 MAX_FRAME_RATE = 1000.0  # Hz: fast tracking cameras; also bounds the frames one simulator step may publish
 MAX_POSITION_NOISE = 1e-3  # m: beyond a microscope's field of view, no position is measured at all
 MAX_LATENCY = 10.0  # s: with MAX_FRAME_RATE at most 10,001 frames wait for delivery (bounded memory)
 TIME_TOLERANCE = 1e-9  # s: a call this close to a grid time is at it (stamps resolve 1 ns)
-# (field, lower bound open?, upper bound, unit): what a CameraSpec, and so a lab file's camera block, allows
-CAMERA_LIMITS = (("frame_rate", True, MAX_FRAME_RATE, "Hz"), ("position_noise", False, MAX_POSITION_NOISE, "m"),
-                 ("latency", False, MAX_LATENCY, "s"))
+# what a CameraSpec, and so a lab file's camera block, allows of each field
+CAMERA_LIMITS = {"frame_rate": Range(0.0, MAX_FRAME_RATE, low_open=True, unit="Hz"),
+                 "position_noise": Range(0.0, MAX_POSITION_NOISE, unit="m"),
+                 "latency": Range(0.0, MAX_LATENCY, unit="s")}
+TIME = Range(unit="s")  # an observation's time: any finite number
 
 
 @dataclass(frozen=True)
@@ -48,12 +50,8 @@ class CameraSpec:
     latency: float = 0.0
 
     def __post_init__(self):
-        for name, low_open, high, unit in CAMERA_LIMITS:
-            value = getattr(self, name)
-            if not (is_real(value) and math.isfinite(value)
-                    and (value > 0 if low_open else value >= 0) and value <= high):
-                low = "0 <" if low_open else "0 <="
-                raise ValueError(f"{name} = {value!r}; allowed: a number {low} {name} <= {high:g} ({unit})")
+        for name, allowed in CAMERA_LIMITS.items():
+            allowed.check(getattr(self, name), "camera", name)
 
     @property
     def frame_period(self) -> float:
@@ -100,9 +98,7 @@ class Camera:
 
     def observe(self, time: float, true_positions: np.ndarray) -> list[Frame]:
         """Expose a frame if one is due at ``time`` (s); return the frames delivered by ``time``."""
-        time = float(time)
-        if not math.isfinite(time):
-            raise ValueError(f"time = {time!r}; allowed: a finite number (s)")
+        time = TIME.check(float(time), "camera", "time")
         if time < self.last_time - TIME_TOLERANCE:  # time went back (sim-time restart): start over
             self.reset(time)
         self.last_time = max(self.last_time, time)

@@ -67,11 +67,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import TugwarInputError, is_integer
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.analytic import checked_frequencies
 from tugwar_ros.model.coefficients import MotorCoefficients
+from tugwar_ros.validation import Range
 
 TWO_PI = 2.0 * np.pi
+SOLVER_SETTING = Range(0.0, low_open=True)  # tolerance, step
+SOLVER_COUNT = Range(1, integer=True)  # min_cycles, max_steps
 # first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
 # before the first window as a fraction of it
 SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 1.0, 0.25
@@ -351,12 +354,9 @@ def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2
     if not np.array_equal(coefficients.mask, np.arange(width) < coefficients.mask.sum(axis=1, keepdims=True)):
         raise ValueError("coefficients.mask must list each motor's helices first and its padded slots after")
     for name, value in (("tolerance", tolerance), ("step", step)):
-        if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
-                or not (np.isfinite(value) and value > 0):
-            raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: a finite number > 0")
+        SOLVER_SETTING.check(value, "coupled model", name)
     for name, value in (("min_cycles", min_cycles), ("max_steps", max_steps)):
-        if not is_integer(value) or value < 1:
-            raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: an integer >= 1")
+        SOLVER_COUNT.check(value, "coupled model", name)
 
 
 def coupled_velocity(

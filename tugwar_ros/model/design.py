@@ -20,9 +20,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO, Helix, Motor, allowed_range, within_range
+from tugwar_ros.model.motor import DEFAULT_DRAG_RATIO, HELIX_RANGES, Helix, Motor
+from tugwar_ros.validation import Range
 
 DEFAULT_TURNS_RADIUS = 5.0
+DESIGN_DRAG_RATIO = Range(0.0, 1.0, low_open=True, high_open=True)  # rho = 1 has no propulsion to design with
+TURNS_RADIUS = Range(0.0, low_open=True)
+FIRST_FREQUENCY = Range(0.0, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -42,25 +46,16 @@ class Prescription:
                 f"design: {f.size} frequencies and {u.size} velocities; allowed: the same number, at least one")
         if not (np.all(np.isfinite(f)) and np.all(np.isfinite(u))):
             raise TugwarInputError("design: frequencies and velocities must be finite numbers")
-        if f[0] <= 0:
-            raise TugwarInputError(f"design: frequency f_1 = {f[0]:g} is out of range; allowed: f_1 > 0")
+        FIRST_FREQUENCY.check(float(f[0]), "design", "frequency f_1")
         steps = np.diff(f)
         if np.any(steps <= 0):
             bad = int(np.argmax(steps <= 0)) + 2
             raise TugwarInputError(
                 f"design: frequencies are not strictly increasing at f_{bad} = {f[bad - 1]:g} "
                 f"(after f_{bad - 1} = {f[bad - 2]:g}); allowed: 0 < f_1 < f_2 < ... < f_N")
-        if not within_range(self.pitch_angle, "pitch_angle"):
-            raise TugwarInputError(
-                f"design: pitch_angle = {self.pitch_angle!r} is out of range; allowed: {allowed_range('pitch_angle')}"
-            )
-        if not 0.0 < self.drag_ratio < 1.0:
-            raise TugwarInputError(
-                f"design: drag_ratio = {self.drag_ratio!r} is out of range; allowed: 0 < drag_ratio < 1 "
-                "(rho = 1 has no propulsion to design with)")
-        if not (math.isfinite(self.turns_radius) and self.turns_radius > 0):
-            raise TugwarInputError(
-                f"design: turns_radius = {self.turns_radius!r} is out of range; allowed: turns_radius > 0")
+        HELIX_RANGES["pitch_angle"].check(self.pitch_angle, "design", "pitch_angle")
+        DESIGN_DRAG_RATIO.check(self.drag_ratio, "design", "drag_ratio")
+        TURNS_RADIUS.check(self.turns_radius, "design", "turns_radius")
 
 
 def propulsion_for(frequencies, velocities) -> np.ndarray:

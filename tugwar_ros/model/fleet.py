@@ -29,6 +29,7 @@ from tugwar_ros.model.coupled import helix_rates
 from tugwar_ros.model.montecarlo import fabricate
 from tugwar_ros.model.motor import Motor
 from tugwar_ros.model.units import PhysicalScales, brownian_covariance
+from tugwar_ros.validation import Range, problem_line
 
 TWO_PI = 2.0 * math.pi
 # The largest field a lab's generator can make (the field_generator's parameter ranges): 1 T is far
@@ -37,6 +38,9 @@ TWO_PI = 2.0 * math.pi
 # exactly representable.  Within them nothing in Eq (18) can overflow: |dTheta/dt| <= Omega_B |G|.
 MAX_FIELD_AMPLITUDE = 1.0  # T
 MAX_FIELD_FREQUENCY = 1000.0  # Hz
+FIELD_AMPLITUDE = Range(0.0, MAX_FIELD_AMPLITUDE, unit="T")  # B = 0: a field that is off
+FIELD_FREQUENCY = Range(-MAX_FIELD_FREQUENCY, MAX_FIELD_FREQUENCY, unit="Hz")
+ANGULAR_FREQUENCY = Range(-TWO_PI * MAX_FIELD_FREQUENCY, TWO_PI * MAX_FIELD_FREQUENCY, unit="rad/s")  # 2 pi F
 FIELD_STAMP_TOLERANCE = 0.5  # s: how far ahead of the receiver's clock a field state may be stamped
 FIELD_STATE_REASONS = ("non_finite", "amplitude", "frequency", "backwards", "future")
 
@@ -58,12 +62,10 @@ def field_state_problem(time: float, phase: float, angular_frequency: float, amp
     """
     if not all(math.isfinite(v) for v in (time, phase, angular_frequency, amplitude)):
         return "non_finite", "not finite"
-    if not 0.0 <= amplitude <= MAX_FIELD_AMPLITUDE:
-        return "amplitude", f"amplitude {amplitude!r} T out of range; allowed: 0 .. {MAX_FIELD_AMPLITUDE:g} T"
-    limit = TWO_PI * MAX_FIELD_FREQUENCY
-    if abs(angular_frequency) > limit:
-        return "frequency", (f"angular frequency {angular_frequency!r} rad/s out of range; allowed: "
-                             f"|2 pi F| <= {limit:.6g} rad/s (|F| <= {MAX_FIELD_FREQUENCY:g} Hz)")
+    for reason, key, value, allowed in (("amplitude", "amplitude", amplitude, FIELD_AMPLITUDE),
+                                        ("frequency", "angular frequency", angular_frequency, ANGULAR_FREQUENCY)):
+        if not allowed.contains(value):
+            return reason, problem_line("", key, value, "is out of range", allowed.allowed())
     if last_time is not None and time < last_time:
         return "backwards", f"stamp {time:.9g} s before the last field state's {last_time:.9g} s: time going backwards"
     if time > clock + FIELD_STAMP_TOLERANCE:
@@ -76,7 +78,7 @@ def usable_field(phase: np.ndarray, amplitude: np.ndarray) -> tuple[np.ndarray, 
     non-finite phase or an amplitude outside 0 .. MAX_FIELD_AMPLITUDE counts as no field (B = 0,
     as an unknown field does); ``count`` says how many nodes did."""
     phase, amplitude = np.asarray(phase, dtype=float), np.asarray(amplitude, dtype=float)
-    bad = ~(np.isfinite(phase) & (amplitude >= 0.0) & (amplitude <= MAX_FIELD_AMPLITUDE))  # NaN fails every test
+    bad = ~(np.isfinite(phase) & FIELD_AMPLITUDE.contains_all(amplitude))  # NaN fails every test
     count = int(np.count_nonzero(bad))
     if count:
         phase, amplitude = np.where(bad, 0.0, phase), np.where(bad, 0.0, amplitude)

@@ -12,16 +12,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import TugwarInputError, is_integer
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import HelixArrays, compute_coefficients
-from tugwar_ros.model.motor import HELIX_RANGES, Motor, validate_motor, within_range
+from tugwar_ros.model.motor import HELIX_RANGES, Motor, validate_motor
 from tugwar_ros.model.profile import velocity_profile
+from tugwar_ros.validation import Range
 
 DESIGN_FEATURES = ("pitch_angle", "turns", "radius", "wire_radius", "magnetization")
 
 
 MAX_REDRAWS = 100  # rounds of redrawing out-of-range values; even a design at a range's end fails one w.p. 1/2
 MAX_ENSEMBLE_CELLS = 20_000_000  # (realizations + 1) x helices^2: the coupling matrices, 160 MB an array
+# a fabrication error (3 sigma, relative): 1 would make a feature's sign a coin toss.  A lab file's
+# fleet and a calibration file's fabrication block are held to it too
+FABRICATION_ERROR = Range(0.0, 1.0, high_open=True)
+REALIZATIONS = Range(1, integer=True)
+SEED = Range(0, 2**32 - 1, integer=True)  # a lab's or a Monte Carlo's seed (numpy's legacy seeds' range)
 
 
 def fabricate(motor: Motor, count: int, error: float, rng: np.random.Generator) -> HelixArrays:
@@ -33,29 +39,27 @@ def fabricate(motor: Motor, count: int, error: float, rng: np.random.Generator) 
     the range's ends.  A feature whose design value is 0 (magnetization) stays 0.  After
     ``MAX_REDRAWS`` rounds with values still outside, one line says which.
     """
-    if not is_integer(count) or count < 1:
-        raise TugwarInputError(f"montecarlo: count = {count!r} is out of range; allowed: an integer >= 1")
-    if not (np.isfinite(error) and 0.0 <= error < 1.0):
-        raise TugwarInputError(f"montecarlo: error = {error!r} is out of range; allowed: 0 <= error < 1")
+    count = REALIZATIONS.check(count, "montecarlo", "count")
+    error = FABRICATION_ERROR.check(error, "montecarlo", "error")
     validate_motor(motor)
     design = HelixArrays.from_motors([motor] * int(count))
     features = {}
     for name in DESIGN_FEATURES:
         mean = getattr(design, name)
         value = mean * (1.0 + error / 3.0 * rng.standard_normal(mean.shape))
-        bad = ~within_range(value, name)  # the design itself is inside: only drawn values can be out
+        allowed = HELIX_RANGES[name]
+        bad = ~allowed.contains_all(value)  # the design itself is inside: only drawn values can be out
         for _ in range(MAX_REDRAWS):
             if not bad.any():
                 break
             value[bad] = mean[bad] * (1.0 + error / 3.0 * rng.standard_normal(int(bad.sum())))
-            bad = ~within_range(value, name)
+            bad = ~allowed.contains_all(value)
         else:
             if bad.any():
                 helix = int(np.argwhere(bad)[0, 1]) + 1
-                low, high, _, _ = HELIX_RANGES[name]
                 raise TugwarInputError(
                     f"montecarlo: motor '{motor.name}', helix {helix}: {name} = {mean[0, helix - 1]:g} with error "
-                    f"{error:g} still fell outside {low:g} .. {high:g} after {MAX_REDRAWS} draws; allowed: a design "
+                    f"{error:g} still fell outside {allowed.allowed()} after {MAX_REDRAWS} draws; allowed: a design "
                     "value farther from the range's end, or a smaller error")
         features[name] = value
     return dataclasses.replace(design, **features)
@@ -99,7 +103,7 @@ def monte_carlo(motor: Motor, frequencies, *, count: int, error: float, seed: in
     The realizations are drawn here, once, before ``profile`` (a :func:`velocity_profile`
     look-alike, e.g. :class:`tugwar_ros.sweeps.ChunkedProfile` on a cluster) solves them.
     """
-    if is_integer(count):
+    if REALIZATIONS.problem(count) is None:
         check_ensemble_size(int(count), motor.helix_count)
     rng = np.random.default_rng(seed)
     realizations = fabricate(motor, count, error, rng)

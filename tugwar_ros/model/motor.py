@@ -10,7 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
-from tugwar_ros.errors import TugwarInputError, is_real
+from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.validation import Choice, Range
 
 DEFAULT_DRAG_RATIO = 0.5
 
@@ -38,32 +39,20 @@ class Helix:
     drag: float = 1.0
 
 
-# a numeric helix field's range: (low, high, whether the ends are included); nondimensional (Eqs
-# 20-28: lengths in R, torques in the reference magnetization).  The bounds keep the coupling matrix
-# alpha (Eq 19) well conditioned in doubles: a radius of 1e-300 made it singular.  A motor file, a
-# design and every fabricated realization (model/montecarlo.py) are held to these
-HELIX_RANGES = {  # name: (low, high, ends included, the range as an error message states it)
-    "pitch_angle": (0.0, math.pi / 2, False, "0 < pitch_angle < pi/2 (1.5708) rad"),
-    "turns": (1e-3, 1e4, True, "1e-3 <= turns <= 1e4"),
-    "radius": (1e-3, 1e3, True, "1e-3 <= radius <= 1e3 (in R)"),
-    "wire_radius": (1e-3, 1e3, True, "1e-3 <= wire_radius <= 1e3"),
-    "magnetization": (0.0, 1e6, True, "0 <= magnetization <= 1e6"),
-    "drag": (1e-3, 1e3, True, "1e-3 <= drag <= 1e3"),
+# a numeric helix field's allowed range; nondimensional (Eqs 20-28: lengths in R, torques in the
+# reference magnetization).  The bounds keep the coupling matrix alpha (Eq 19) well conditioned in
+# doubles: a radius of 1e-300 made it singular.  A motor file, a design and every fabricated
+# realization (model/montecarlo.py) are held to these
+HELIX_RANGES = {
+    "pitch_angle": Range(0.0, math.pi / 2, low_open=True, high_open=True, unit="rad"),
+    "turns": Range(1e-3, 1e4),
+    "radius": Range(1e-3, 1e3, unit="(in R)"),
+    "wire_radius": Range(1e-3, 1e3),
+    "magnetization": Range(0.0, 1e6),
+    "drag": Range(1e-3, 1e3),
 }
-CHIRALITIES = (1, -1)
-CHIRALITY_ALLOWED = "+1 (right-handed) or -1 (left-handed)"
-
-
-def within_range(value, name: str):
-    """Whether ``value`` (a number, or an array elementwise; NaN is not) lies in ``HELIX_RANGES[name]``."""
-    low, high, closed, _ = HELIX_RANGES[name]
-    return ((low <= value) & (value <= high)) if closed else ((low < value) & (value < high))
-
-
-def allowed_range(name: str) -> str:
-    """``HELIX_RANGES[name]`` as an error message's "allowed: ..." states it."""
-    return HELIX_RANGES[name][3]
-
+CHIRALITY = Choice((1, -1), "+1 (right-handed) or -1 (left-handed)")
+DRAG_RATIO = Range(0.0, 1.0, low_open=True)  # rho = c_parallel / c_perp
 
 HELIX_FIELDS = ("chirality", *HELIX_RANGES)
 REQUIRED_HELIX_FIELDS = ("chirality", "pitch_angle", "turns", "magnetization")
@@ -96,25 +85,16 @@ class Motor:
         return replace(self, helices=tuple(helices), name=self.name if name is None else name)
 
 
-def _is_number(value) -> bool:
-    return is_real(value) and math.isfinite(value)
-
-
 def validate_motor(motor: Motor) -> None:
     """Raise :class:`TugwarInputError` naming the motor, helix, field, value and allowed range."""
     where = f"motor '{motor.name}'"
     if not isinstance(motor.name, str) or not motor.name.strip():
         raise TugwarInputError(f"motor name {motor.name!r} is invalid; allowed: a non-empty string")
-    if not _is_number(motor.drag_ratio) or not 0.0 < motor.drag_ratio <= 1.0:
-        raise TugwarInputError(
-            f"{where}: drag_ratio = {motor.drag_ratio!r} is out of range; allowed: 0 < drag_ratio <= 1"
-        )
+    DRAG_RATIO.check(motor.drag_ratio, where, "drag_ratio")
     if len(motor.helices) == 0:
         raise TugwarInputError(f"{where}: has no helices; allowed: at least one helix")
     for index, helix in enumerate(motor.helices, start=1):
-        for name in HELIX_FIELDS:
-            value = getattr(helix, name)
-            chirality = name == "chirality"
-            if not _is_number(value) or not (value in CHIRALITIES if chirality else within_range(value, name)):
-                raise TugwarInputError(f"{where}, helix {index}: {name} = {value!r} is out of range; allowed: "
-                                       f"{CHIRALITY_ALLOWED if chirality else allowed_range(name)}")
+        here = f"{where}, helix {index}"
+        CHIRALITY.check(helix.chirality, here, "chirality")
+        for name, allowed in HELIX_RANGES.items():
+            allowed.check(getattr(helix, name), here, name)

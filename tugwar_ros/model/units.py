@@ -24,11 +24,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.constants import Boltzmann
 
-from tugwar_ros.errors import TugwarInputError, is_real
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.coefficients import HelixArrays, resistance_terms
-from tugwar_ros.model.motor import allowed_range, within_range
+from tugwar_ros.model.motor import HELIX_RANGES
+from tugwar_ros.validation import Range
 
 WATER_VISCOSITY = 1.0e-3  # Pa s, at about 20 C
+POSITIVE = Range(0.0, low_open=True)  # a physical scale (field, magnetization, length, radius, viscosity)
+PERPENDICULAR_DRAG = Range(0.0, low_open=True, unit="N s / m^2 (or None: Gray & Hancock's)")
+TEMPERATURE = Range(0.0, low_open=True, unit="K")  # thermal noise needs T > 0
 
 
 def gray_hancock_drag(viscosity: float, wire_radius: float, wavelength: float) -> tuple[float, float]:
@@ -71,17 +75,10 @@ class PhysicalScales:
 
     def __post_init__(self):
         for name in ("field", "magnetization", "length_scale", "wire_radius", "viscosity"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise TugwarInputError(f"units: {name} = {value!r} is out of range; allowed: a number > 0")
-        drag = self.perpendicular_drag
-        if drag is not None and not (is_real(drag) and math.isfinite(drag) and drag > 0):
-            raise TugwarInputError(f"units: perpendicular_drag = {drag!r} is out of range; allowed: None (Gray & "
-                                   "Hancock's) or a finite number > 0 N s / m^2")
-        angle = self.pitch_angle
-        if not (is_real(angle) and math.isfinite(angle) and within_range(angle, "pitch_angle")):
-            raise TugwarInputError(f"units: pitch_angle = {angle!r} is out of range; allowed: "
-                                   f"{allowed_range('pitch_angle')}")
+            POSITIVE.check(getattr(self, name), "units", name)
+        if self.perpendicular_drag is not None:  # None: Gray & Hancock's
+            PERPENDICULAR_DRAG.check(self.perpendicular_drag, "units", "perpendicular_drag")
+        HELIX_RANGES["pitch_angle"].check(self.pitch_angle, "units", "pitch_angle")
 
     @property
     def drag(self) -> float:
@@ -138,8 +135,7 @@ def brownian_covariance(helix_arrays: HelixArrays, scales: PhysicalScales, tempe
     over dt are Gaussian with covariance ``brownian_covariance * dt``.  Padded helix slots have
     zero variance.
     """
-    if not (math.isfinite(temperature) and temperature > 0):
-        raise TugwarInputError(f"units: temperature = {temperature!r} is out of range; allowed: > 0 K")
+    TEMPERATURE.check(temperature, "units", "temperature")
     force_drag, force_torque, torque_drag = resistance_terms(helix_arrays)
     mask = helix_arrays.mask
     count, width = mask.shape

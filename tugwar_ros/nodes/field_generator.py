@@ -27,23 +27,26 @@ from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from tugwar_ros.model.field import rotation_basis, slew_step
+from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE, MAX_FIELD_FREQUENCY
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
+from tugwar_ros.validation import Range, problem_line
 
 TWO_PI = 2.0 * math.pi
 
 SPECS = (
     Spec("publish_rate", 200.0, "rate of field/state, field/frequency and field/vector, Hz", 1.0, 5000.0),
     Spec("max_frequency", 15.0, "largest magnitude of the rotation frequency, Hz; commands beyond are clamped",
-         0.0, 1000.0),
+         0.0, MAX_FIELD_FREQUENCY),
     Spec("max_slew_rate", 50.0, "largest rate of change of the rotation frequency, Hz/s", 1e-3, 1e6),
-    Spec("amplitude", 0.005, "field amplitude B (= mu0 times the field strength), T", 0.0, 1.0),
+    Spec("amplitude", 0.005, "field amplitude B (= mu0 times the field strength), T", 0.0, MAX_FIELD_AMPLITUDE),
     Spec("rotation_axis", [0.0, 0.0, 1.0], "axis the field turns about (right-handed for F > 0), lab frame, "
          "3 numbers, normalized", vector_length=3),
     Spec("command_timeout", 1.0, "ramp to 0 Hz when no command arrived for this long, s of ROS time (sim seconds "
          "with use_sim_time); 0 = hold the last command",
          0.0, 3600.0),
-    Spec("initial_frequency", 0.0, "setpoint before the first command, Hz", -1000.0, 1000.0, read_only=True),
+    Spec("initial_frequency", 0.0, "setpoint before the first command, Hz", -MAX_FIELD_FREQUENCY, MAX_FIELD_FREQUENCY,
+         read_only=True),
     Spec("frame_id", "lab", "frame of field/vector and of the stamps", frame=True),
 )
 
@@ -82,8 +85,10 @@ class FieldGenerator(Node):
     def _check(self, changed: dict) -> str | None:
         if "initial_frequency" in changed and self.has_parameter("max_frequency"):
             limit = changed.get("max_frequency", self.get_parameter("max_frequency").value)
-            if abs(changed["initial_frequency"]) > limit:
-                return f"initial_frequency = {changed['initial_frequency']!r} exceeds max_frequency = {limit:g} Hz"
+            allowed = Range(-limit, limit, unit="Hz (within max_frequency)")
+            why = allowed.problem(changed["initial_frequency"])
+            if why is not None:
+                return problem_line("", "initial_frequency", changed["initial_frequency"], why, allowed.allowed())
         return None
 
     def _apply(self, parameters) -> None:

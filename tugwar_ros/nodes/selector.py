@@ -40,12 +40,13 @@ from tugwar_ros.control.tables import (
 )
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.calibration_file import checked_output_path, read_calibration, write_calibration
-from tugwar_ros.io.lab_file import MAX_DISTANCE, Lab, lab_fabrication, lab_fleet_model, load_lab
+from tugwar_ros.io.lab_file import MAX_DISTANCE, POSITION, Lab, lab_fabrication, lab_fleet_model, load_lab
 from tugwar_ros.model import MODELS
-from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
+from tugwar_ros.model.fleet import FIELD_AMPLITUDE
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import header_seconds
+from tugwar_ros.validation import problem_line
 
 DEFAULTS = Settings()
 INPUT_QUEUE_DEPTH = 1000  # poses and field states kept while the executor is busy (2 s of poses at x10)
@@ -179,8 +180,10 @@ class Selector(Node):
     def _check(self, changed: dict) -> str | None:
         if "goals" in changed:
             goals = list(changed["goals"])
-            if not all(isinstance(v, float) and abs(v) <= MAX_DISTANCE for v in goals):  # NaN fails too
-                return f"goals = {goals!r}: allowed: numbers within +-{MAX_DISTANCE:g} m (the lab file's bound)"
+            if goals != [0.0] and (not all(isinstance(v, float) for v in goals) or len(goals) % 3 == 0
+                                   and not POSITION.contains_all(np.reshape(goals, (-1, 3))).all()):  # NaN too
+                return problem_line("", "goals", goals, "is not allowed", "[0.0] (the lab file's goals) or 3 numbers "
+                                    f"per motor, each goal {POSITION.allowed()} (the lab file's bound)")
             if goals != [0.0] and hasattr(self, "names") and len(goals) != 3 * len(self.names):
                 return (f"goals has {len(goals)} numbers; allowed: [0.0] (the lab file's goals) or "
                         f"3 per motor = {3 * len(self.names)}")
@@ -239,7 +242,7 @@ class Selector(Node):
                                       f"{len(self.names)}", throttle_duration_sec=2.0)
             return
         positions = np.array([(p.position.x, p.position.y, p.position.z) for p in message.poses])
-        if not np.all(np.abs(positions) <= MAX_DISTANCE):  # NaN too
+        if not POSITION.contains_all(positions).all():  # NaN too
             self.rejected_poses += 1
             self.get_logger().warning(f"ignored swimmers/poses with positions not finite or beyond {MAX_DISTANCE:g} m "
                                       "of the origin", throttle_duration_sec=2.0)
@@ -297,13 +300,14 @@ class Selector(Node):
             amplitude = float(message.effort[list(message.name).index("field") if message.name else 0])
         except (ValueError, IndexError):
             amplitude = math.nan
-        if not 0.0 < amplitude <= MAX_FIELD_AMPLITUDE:  # NaN too; B = 0 is a field that is off
-            if amplitude != 0.0:
-                self.rejected_field_states += 1
-                self.get_logger().warning(
-                    f"ignored field/state with amplitude {amplitude!r} T (or no 'field' effort); allowed: "
-                    f"0 < B <= {MAX_FIELD_AMPLITUDE:g} T ({self.rejected_field_states} ignored so far)",
-                    throttle_duration_sec=2.0)
+        if amplitude == 0.0:  # a field that is off
+            return
+        if not FIELD_AMPLITUDE.contains(amplitude):  # NaN too
+            self.rejected_field_states += 1
+            self.get_logger().warning(
+                problem_line("ignored field/state", "amplitude", amplitude, "is out of range (or no 'field' effort)",
+                             FIELD_AMPLITUDE.allowed()) + f" ({self.rejected_field_states} ignored so far)",
+                throttle_duration_sec=2.0)
             return
         stamp = header_seconds(message.header)
         if self.too_far_ahead(stamp, "field/state", "rejected_field_states"):  # as the first, it held the start
@@ -340,7 +344,7 @@ class Selector(Node):
 
     def on_goal(self, row: int, message: PointStamped) -> None:
         goal = np.array([message.point.x, message.point.y, message.point.z])
-        if not np.all(np.abs(goal) <= MAX_DISTANCE):  # NaN too
+        if not POSITION.contains(goal):  # NaN too
             self.rejected_goals += 1
             self.get_logger().warning(f"ignored goal for '{self.names[row]}': not finite or beyond {MAX_DISTANCE:g} m "
                                       f"of the origin ({self.rejected_goals} goals ignored so far)",

@@ -47,11 +47,13 @@ from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_stat
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import header_nanoseconds, stamp_of
+from tugwar_ros.validation import Range
 
 TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
 MAX_STEPS_PER_CALL = 10_000  # RK4 steps integrated at once: bounds the field samples' arrays (~0.5 MB)
 MAX_STEPS_PER_TICK = 5_000  # sim time: at most this many steps a tick (time_scale beyond it is not kept up)
+TIME_SCALE = Range(0.01, 1000.0)  # sim seconds per wall second (`tugwar lab --time-scale` too)
 
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet (empty: the shipped config/lab.yaml)", read_only=True,
@@ -59,7 +61,7 @@ SPECS = (
     Spec("publish_rate", 50.0, "rate of swimmers/* topics, Hz (of ROS time: sim time when use_sim_time)",
          0.1, 1000.0),
     Spec("max_step", 0.004, "fixed RK4 step of the phase dynamics, s", 1e-5, 0.1),
-    Spec("time_scale", 1.0, "with use_sim_time: sim seconds per wall second", 0.01, 1000.0),
+    Spec("time_scale", 1.0, "with use_sim_time: sim seconds per wall second", TIME_SCALE.low, TIME_SCALE.high),
     Spec("clock_rate", 100.0, "wall-clock rate of the integration loop (and of /clock with use_sim_time), Hz",
          1.0, 5000.0),
     Spec("field_timeout", 1.0, "a field/state older than this counts as no field, s", 1e-3, 60.0),
