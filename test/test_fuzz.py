@@ -73,7 +73,7 @@ def test_bad_arguments_and_resource_bombs_are_one_line(tmp_path, capsys):
         (["profile", fig5, "--range", "0.15", "30", "1000000"], ["1e+06 velocities with the coupled model"]),
         (["profile", fig5, "--range", "0.15", "30", "1000001"], ["COUNT = 1000001 is out of range"]),
         (["profile", fig5, "--range", "0", "1", "9" * 5000], ["COUNT", "must be an integer"]),
-        (["profile", fig5, "--frequencies", "1e200"], ["frequency 1e+200 is out of range"]),
+        (["profile", fig5, "--frequencies", "1e200"], ["frequency = 1e+200 is out of range"]),
         (["profile", fig5, "--frequencies", "1e300", "--format", "json"], ["out of range"]),
         (["profile", fig5, "--range", "0", "1", "3", "--out", tmp_path], ["--out", "is a directory"]),
         (["profile", fig5, "--range", "0", "1", "3", "--plot", tmp_path / "x.nosuchext"], ["unknown file type"]),

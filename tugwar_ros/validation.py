@@ -112,14 +112,15 @@ class Range:
 
     def problem(self, value) -> str | None:
         """Why ``value`` is not allowed (``is not a finite number``, ``is out of range``, ``is not a
-        whole number``), without the key or the allowed text; None if it is allowed."""
+        whole number``), without the key or the allowed text; None if it is allowed.  An integer
+        beyond float range is out of range for an integer range, not a finite number otherwise."""
         if self.integer and not is_integer(value):
             if is_finite_real(value) and float(value) == int(value):
                 pass  # 3.0 for a count: whole, taken as 3
             else:
                 return "is not a whole number" if is_finite_real(value) else "is not an integer"
         if not is_finite_real(value):
-            return "is not a finite number"
+            return "is out of range" if self.integer and is_integer(value) else "is not a finite number"
         if not self.contains(float(value)):
             return "is out of range"
         return None
