@@ -157,7 +157,7 @@ def test_tugwar_lab_refuses_a_bad_live_port_before_starting(domain_id):
                              "--domain-id", str(domain_id)], capture_output=True, text=True, timeout=60)
     assert result.returncode == 2
     assert result.stderr.strip() == ("tugwar lab: error: live view port = 70000 is out of range; "
-                                     "allowed: 0 .. 65535 (0: any free port)")
+                                     "allowed: 0 .. 65535 (0: any free port), whole")
 
 
 def test_tugwar_lab_with_a_busy_live_port_leaves_no_recording_behind(domain_id, tmp_path):

@@ -10,18 +10,18 @@ from __future__ import annotations
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.recording import schema as mcap_schema
+from tugwar_ros.validation import Range
 
 DEFAULT_HOST = "127.0.0.1"  # loopback: nothing leaves this machine unless asked for
 DEFAULT_PORT = 8765  # Foxglove's default WebSocket port
 MAX_TOPICS = 1000  # channels at most (each advertised to every client)
+PORT = Range(0, 65535, integer=True, unit="(0: any free port)")  # a TCP port
 MESSAGE_BACKLOG = 1024  # outgoing messages buffered per client; the oldest is dropped beyond
 
 
 def check_port(port) -> int:
     """A TCP port for the server: 0 (any free port) .. 65535."""
-    if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-        raise TugwarInputError(f"live view port = {port!r} is out of range; allowed: 0 .. 65535 (0: any free port)")
-    return port
+    return PORT.check(port, "", "live view port")
 
 
 class LiveServer:
