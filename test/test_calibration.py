@@ -133,6 +133,7 @@ def set_segment(key, value):
     return edit(lambda d: d["segments"].__setitem__(key, value))
 
 
+HUGE = int("9" * 4000)
 BAD_DOCUMENTS = [
     (edit(lambda d: d.__setitem__("format", "rosbag")), "not a calibration file; allowed: JSON with \"format\""),
     (edit(lambda d: d.__setitem__("version", 2)), "version = 2; allowed: 1"),
@@ -156,6 +157,14 @@ BAD_DOCUMENTS = [
     (edit(lambda d: d.__setitem__("fabrication", {"seed": -1, "fabrication_error": {}})),
      "fabrication: seed = -1 is out of range; allowed: 0 .. 4294967295, whole"),
     (edit(lambda d: d.__setitem__("fabrication", {"seed": 1})), "fabrication: allowed: {\"seed\": 0 .. 4294967295"),
+    # a 4000-digit integer (Python reads up to 4300) overflowed float() in a traceback
+    (set_segment("frequency", [2.0, HUGE]), "frequency[1] = <an integer of about 4001 digits> is not a finite number"),
+    (set_segment("displacement", [[0.0, 0.0, HUGE], [0.0] * 3]), "displacement[2] = <an integer of about 4001 digits>"),
+    (edit(lambda d: d.__setitem__("version", HUGE)), "version = 9999999999999999999999999999999999999..."),
+    (edit(lambda d: d.__setitem__("fabrication", {"seed": HUGE, "fabrication_error": {}})),
+     "fabrication: seed = <an integer of about 4001 digits> is out of range"),
+    (edit(lambda d: d.__setitem__("fabrication", {"seed": 1, "fabrication_error": {"e1": HUGE}})),
+     "fabrication: fabrication_error: e1 = <an integer of about 4001 digits> is not a finite number"),
 ]
 
 
@@ -228,6 +237,35 @@ def test_writing_replaces_the_file_whole_and_refuses_a_directory(lab, tmp_path):
         write_calibration(tmp_path, fleet, record)
     with pytest.raises(TugwarInputError, match="/dev/null: is not a regular file"):
         write_calibration("/dev/null", fleet, record)
+
+
+def test_a_key_given_twice_is_refused_in_one_line(lab, tmp_path):
+    """json lets the last of two equal keys win silently (the YAML reader refuses them): one line."""
+    text = json.dumps(small_document(lab))
+    for twice, key in ((text.replace('"identified": true', '"identified": false, "identified": true'), "identified"),
+                       (text.replace('"frequency": [', '"duration": [1.0, 1.0], "frequency": ['), "duration")):
+        path = tmp_path / "twice.json"
+        path.write_text(twice)
+        with pytest.raises(TugwarInputError) as raised:
+            read_calibration(path, lab_fleet_model(lab))
+        assert str(raised.value) == f"{path}: not a calibration file: duplicate key '{key}' (allowed: each key once)"
+
+
+def test_a_replaced_calibration_keeps_its_mode_and_a_new_one_follows_the_umask(lab, tmp_path):
+    """mkstemp makes its file 0600: a replaced 0644 calibration became unreadable to the group."""
+    fleet, record = lab_fleet_model(lab), Measurements(3)
+    for mode in (0o644, 0o640, 0o664):
+        path = tmp_path / f"fleet-{mode:o}.json"
+        path.write_text("{}")
+        path.chmod(mode)
+        write_calibration(path, fleet, record)
+        assert path.stat().st_mode & 0o777 == mode
+    mask = os.umask(0o027)
+    try:
+        new = write_calibration(tmp_path / "new.json", fleet, record)
+    finally:
+        os.umask(mask)
+    assert new.stat().st_mode & 0o777 == 0o640  # 0666 less the umask, as open() makes a new file
 
 
 def test_a_save_calibration_the_selector_cannot_write_is_refused_when_it_is_set(ros_context, lab, tmp_path):

@@ -177,6 +177,23 @@ def test_output_is_never_the_input_a_device_a_directory_or_an_existing_file(tmp_
     assert mcap_reader.read_summary(existing).message_count == 75 and path.read_bytes() == original
 
 
+def test_a_recovery_keeps_the_mode_of_the_file_it_replaces_and_a_new_one_follows_the_umask(tmp_path):
+    """The output is written to a mkstemp file (0600) and renamed: a replaced 0644 file had become 0600."""
+    path = tmp_path / "run.mcap"
+    write_recording(path, chunks=2)
+    existing = tmp_path / "existing.mcap"
+    existing.write_bytes(b"old")
+    existing.chmod(0o644)
+    recover(path, existing, force=True)
+    assert existing.stat().st_mode & 0o777 == 0o644
+    mask = os.umask(0o027)
+    try:
+        recover(path, tmp_path / "new.mcap")
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "new.mcap").stat().st_mode & 0o777 == 0o640
+
+
 def test_a_file_of_only_magic_or_garbage_is_one_line(tmp_path):
     from tugwar_ros.recording.writer import MAGIC
 

@@ -37,7 +37,7 @@ from tugwar_ros.control.learning import MAX_SEGMENTS
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.lab_file import MAX_DISTANCE, MAX_FLEET
 from tugwar_ros.io.motor_file import motor_to_mapping
-from tugwar_ros.io.schema import check_keys, checked_path, output_file_problem, read_regular_file
+from tugwar_ros.io.schema import check_keys, checked_path, output_file_problem, read_regular_file, replaced_file_mode
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.model.montecarlo import FABRICATION_ERROR, SEED
 from tugwar_ros.validation import Choice, Range, is_integer
@@ -113,6 +113,7 @@ def write_calibration(path, fleet, measurements: Measurements, learner=None, fab
         descriptor, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
         with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
             handle.write(text)
+            os.fchmod(handle.fileno(), replaced_file_mode(path))  # mkstemp's 0600 would lock the group out
         os.replace(temporary, path)
         temporary = None
     except OSError as error:
@@ -134,6 +135,17 @@ def _shown(value) -> str:
 
 def _reject_constant(name: str):
     raise ValueError(f"{name} (allowed: finite numbers)")
+
+
+def _unique_keys(pairs: list) -> dict:
+    """A JSON object as a dict, refusing a key given twice (json lets the last one win silently; the
+    YAML reader refuses it too)."""
+    document = dict(pairs)
+    if len(document) != len(pairs):
+        seen = set()
+        duplicate = next(key for key, _ in pairs if key in seen or seen.add(key))
+        raise ValueError(f"duplicate key {duplicate[:60]!r} (allowed: each key once)")
+    return document
 
 
 def check_fabrication(block, fabrication: dict | None, where: str) -> None:
@@ -167,7 +179,7 @@ def read_calibration(path, fleet, fabrication: dict | None = None) -> Measuremen
     where = str(path)
     data = read_regular_file(path, "calibration file", MAX_CALIBRATION_BYTES)
     try:
-        document = json.loads(data.decode("utf-8"), parse_constant=_reject_constant)
+        document = json.loads(data.decode("utf-8"), parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
     except UnicodeDecodeError:
         raise TugwarInputError(f"{where}: not UTF-8 text; allowed: a calibration file (JSON)") from None
     except (ValueError, RecursionError) as error:  # JSONDecodeError is a ValueError; so are 5000-digit integers

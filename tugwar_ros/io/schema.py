@@ -164,6 +164,31 @@ def output_file_problem(path: Path) -> str | None:
     return None
 
 
+def _umask() -> int:
+    """The process's umask, read without changing it (Linux's /proc), else by setting and restoring it."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def replaced_file_mode(path: Path | str) -> int:
+    """The permission bits a file written elsewhere and renamed onto ``path`` should get: those of
+    the file it replaces, else what ``open`` would give a new one (0666 less the umask).  A
+    temporary file from ``tempfile.mkstemp`` is 0600, which would lock the group out of a
+    replaced 0644 file."""
+    try:
+        return stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        return 0o666 & ~_umask()
+
+
 def is_file(path: Path | str) -> bool:
     """``Path.is_file`` that says False, not raises, for a name the file system refuses (too long)."""
     try:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.schema import checked_path
+from tugwar_ros.io.schema import checked_path, replaced_file_mode
 from tugwar_ros.recording import rosbag2
 from tugwar_ros.recording.writer import MAGIC
 
@@ -361,6 +361,7 @@ def recover(source, destination, *, force: bool = False, **writer_options) -> Re
         if writer is None:
             raise TugwarInputError(f"{source}: nothing to recover (no readable MCAP record after the magic bytes)")
         writer.close()
+        os.chmod(temporary, replaced_file_mode(destination))  # not mkstemp's 0600
         os.replace(temporary, destination)
     except BaseException:
         if writer is not None:
