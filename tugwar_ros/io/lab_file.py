@@ -38,6 +38,7 @@ from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import config_directory
 from tugwar_ros.io.schema import MAX_NAME_LENGTH, check_keys, checked_path, is_file, read_yaml
 from tugwar_ros.model.camera import CAMERA_LIMITS, CameraSpec
+from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
 from tugwar_ros.model.montecarlo import FABRICATION_ERROR, SEED
 from tugwar_ros.model.motor import Motor
 from tugwar_ros.model.units import WATER_VISCOSITY, PhysicalScales
@@ -58,7 +59,7 @@ DIRECTION = Vector(3, unit="a direction")
 # everything after it stay finite in doubles (1e300 overflowed, 1e-300 divided by zero)
 SCALE_LIMITS = {
     "length_scale": Range(1e-9, 1.0, unit="m"),
-    "reference_field": Range(1e-6, 1.0, unit="T"),  # the simulator's MAX_FIELD_AMPLITUDE at most
+    "reference_field": Range(1e-6, MAX_FIELD_AMPLITUDE, unit="T"),  # what the field generator can make
     "characteristic_frequency": Range(1e-6, 1e9, unit="rad/s"),
     "magnetization": Range(1e-6, 1e8, unit="A/m"),
     "wire_radius": Range(1e-12, 1.0, unit="m"),
