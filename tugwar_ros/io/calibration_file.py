@@ -38,7 +38,7 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.lab_file import MAX_DISTANCE, MAX_FLEET
 from tugwar_ros.io.motor_file import motor_to_mapping
 from tugwar_ros.io.schema import check_keys, checked_path, output_file_problem, read_regular_file, replaced_file_mode
-from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE
+from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE, MAX_FIELD_FREQUENCY
 from tugwar_ros.model.montecarlo import FABRICATION_ERROR, SEED
 from tugwar_ros.validation import Choice, Range, is_integer
 
@@ -46,11 +46,10 @@ FORMAT = "tugwar_ros calibration"
 VERSION = 1
 MAX_CALIBRATION_BYTES = 32 << 20  # 32 MiB: eight motors' 1500 segments are ~0.4 MB
 MAX_CELLS = 1_000_000  # segments x motors in one file (~25 MB of JSON: within MAX_CALIBRATION_BYTES)
-MAX_FREQUENCY = 1000.0  # Hz: the selector's largest max_frequency
 MAX_DURATION = 3600.0  # s: one segment (the planner's are ~1 s)
 # what a segment may hold (the field is on during a segment: B > 0)
 SEGMENT_LIMITS = {"field_amplitude": Range(0.0, MAX_FIELD_AMPLITUDE, low_open=True, unit="T"),
-                  "frequency": Range(-MAX_FREQUENCY, MAX_FREQUENCY, unit="Hz"),
+                  "frequency": Range(-MAX_FIELD_FREQUENCY, MAX_FIELD_FREQUENCY, unit="Hz"),  # what the field makes
                   "duration": Range(0.0, MAX_DURATION, low_open=True, unit="s"),
                   "displacement": Range(-2 * MAX_DISTANCE, 2 * MAX_DISTANCE, unit="m")}  # from one goal to another
 IDENTIFIED = Choice((True, False), "true or false")

@@ -39,7 +39,6 @@ TWO_PI = 2.0 * math.pi
 MAX_FIELD_AMPLITUDE = 1.0  # T
 MAX_FIELD_FREQUENCY = 1000.0  # Hz
 FIELD_AMPLITUDE = Range(0.0, MAX_FIELD_AMPLITUDE, unit="T")  # B = 0: a field that is off
-FIELD_FREQUENCY = Range(-MAX_FIELD_FREQUENCY, MAX_FIELD_FREQUENCY, unit="Hz")
 ANGULAR_FREQUENCY = Range(-TWO_PI * MAX_FIELD_FREQUENCY, TWO_PI * MAX_FIELD_FREQUENCY, unit="rad/s")  # 2 pi F
 FIELD_STAMP_TOLERANCE = 0.5  # s: how far ahead of the receiver's clock a field state may be stamped
 FIELD_STATE_REASONS = ("non_finite", "amplitude", "frequency", "backwards", "future")
