@@ -27,11 +27,10 @@ from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.profile import MODELS
 from tugwar_ros.nodes.composition import LabRun, Recording
 from tugwar_ros.nodes.runtime import SpinEnd
-from tugwar_ros.validation import Range
+from tugwar_ros.validation import Range, problem_line
 
 DEFAULT_TIME_SCALE = 10.0  # sim seconds per wall second: the default lab in a few wall seconds
 LIVE_TIME_SCALE = 1.0  # with --live: real time, a run a person can follow in Foxglove (x10 ends in seconds)
-TIME_SCALE = Range(0.01, 1000.0)  # allowed --time-scale, sim seconds per wall second
 TIMEOUT = Range(0.0, low_open=True, unit="s")  # allowed --timeout, wall seconds
 
 
@@ -73,6 +72,7 @@ def register(subparsers) -> None:
 
 
 MAX_DOMAIN_ID = 232  # ROS 2 domain ids: 0..232 (0..101 leave Linux's ephemeral ports alone)
+DOMAIN_ID = Range(0, MAX_DOMAIN_ID, integer=True)
 
 
 def check_lab_arguments(args) -> None:
@@ -81,14 +81,14 @@ def check_lab_arguments(args) -> None:
 
     from tugwar_ros.cli.output import check_outputs
 
-    if args.domain_id is not None and not 0 <= args.domain_id <= MAX_DOMAIN_ID:
-        raise TugwarInputError(f"--domain-id = {args.domain_id} is out of range; allowed: 0..{MAX_DOMAIN_ID}")
+    if args.domain_id is not None:
+        DOMAIN_ID.check(args.domain_id, "", "--domain-id")
     if args.params_dir is not None and not Path(args.params_dir).is_dir():
         raise TugwarInputError(f"--params-dir {args.params_dir}: no such directory; allowed: a directory of "
                                "<node>_params.yaml files")
     environment = os.environ.get("ROS_DOMAIN_ID", "")
     if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
-        raise TugwarInputError(f"ROS_DOMAIN_ID = {environment[:20]!r} is invalid; allowed: 0..{MAX_DOMAIN_ID}")
+        raise TugwarInputError(problem_line("", "ROS_DOMAIN_ID", environment[:20], "is invalid", DOMAIN_ID.allowed()))
     check_outputs(args)
     from tugwar_ros.cli.output import check_output
 
@@ -143,8 +143,9 @@ def run(args) -> int:
 def checked_lab(args):
     """The lab file to run, with every option checked first: a bad one is one line, no node started."""
     from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.nodes.swimmer_simulator import TIME_SCALE
 
-    TIME_SCALE.check(time_scale(args), "", "--time-scale")
+    TIME_SCALE.check(time_scale(args), "", "--time-scale")  # the simulator's own bounds
     TIMEOUT.check(args.timeout, "", "--timeout")
     check_lab_arguments(args)
     lab = load_lab(args.lab)

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.schema import checked_path
+from tugwar_ros.io.schema import checked_path, replaced_file_mode
 from tugwar_ros.recording import records, rosbag2
 from tugwar_ros.recording.records import DamagedAttachment, decompressed_records, inner_records, parse
 from tugwar_ros.recording.writer import MAGIC
@@ -341,6 +341,7 @@ def recover(source, destination, *, force: bool = False, should_stop=None, **wri
             raise TugwarInputError(f"{source}: nothing to recover (no readable MCAP record after the magic bytes)")
         open_writer()  # a file of a header only (valid: no data) is copied as that
         writer.close()
+        os.chmod(temporary, replaced_file_mode(destination))  # not mkstemp's 0600
         os.replace(temporary, destination)
     except BaseException:
         if writer is not None:
