@@ -47,6 +47,8 @@
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-xdist</test_depend>  <!-- scripts/test runs two workers -->
+  <test_depend>python3-pytest-timeout</test_depend>  <!-- the per-test timeout of setup.cfg -->
   <test_depend>python3-websockets</test_depend>
   <test_depend>python3-ruff-pip</test_depend>  <!-- the linter of test/test_lint.py, as ament_flake8 is for other packages -->
 

@@ -33,7 +33,7 @@ setup(
     # distributed (dask.distributed) serves --workers / --scheduler sweeps and is imported only when asked for
     install_requires=["setuptools", "numpy", "scipy", "numba", "pyyaml", "matplotlib", "tqdm", "zstandard", "lz4",
                       "mcap", "mcap-ros2-support", "foxglove-sdk", "dask", "distributed"],
-    extras_require={"test": ["pytest", "websockets", "ruff"]},
+    extras_require={"test": ["pytest", "pytest-xdist", "pytest-timeout", "websockets", "ruff"]},
     zip_safe=True,
     maintainer="tugwar_ros developers",
     maintainer_email="tugwar-ros@example.com",

@@ -13,7 +13,7 @@ fi
 . .venv/bin/activate
 stamp=".venv/.tugwar-installed"
 if [ ! -f "$stamp" ] || [ setup.py -nt "$stamp" ] || [ setup.cfg -nt "$stamp" ] || [ requirements-ros.txt -nt "$stamp" ] \
-        || ! python -c "import tugwar_ros, rclpy, foxglove, mcap_ros2, dask.distributed" 2>/dev/null; then
+        || ! python -c "import tugwar_ros, rclpy, foxglove, mcap_ros2, dask.distributed, xdist, pytest_timeout" 2>/dev/null; then
     echo "bootstrap: installing ROS 2 Jazzy wheels and tugwar_ros into .venv" >&2
     python -m pip install --quiet --disable-pip-version-check --upgrade pip
     python -m pip install --quiet --disable-pip-version-check -r requirements-ros.txt

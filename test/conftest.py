@@ -22,17 +22,37 @@ MOTORS = REPO / "config" / "motors"
 def pytest_sessionstart(session):
     """Compile the package once: in a fresh clone the editable install has no bytecode yet, and
     every command the tests start as a subprocess would compile it again, seconds on a busy
-    machine, which tests that signal a running process must not mistake for start-up."""
+    machine, which tests that signal a running process must not mistake for start-up.  Under
+    pytest-xdist the controller does it before it starts the workers (its own sessionstart hook
+    runs last), so the workers find the bytecode written and never write it at the same time."""
     import compileall
 
+    if hasattr(session.config, "workerinput"):  # a pytest-xdist worker: the controller compiled
+        return
     compileall.compile_dir(REPO / "tugwar_ros", quiet=1)
 
-# Domain ids 1..101 are safe on Linux; start from this run's id and wrap, one per test.
-_domains = itertools.cycle([(int(os.environ["ROS_DOMAIN_ID"]) + k) % 101 + 1 for k in range(101)])
+
+# Domain ids 1..101 are safe on Linux.  This run's id (ROS_DOMAIN_ID as the run started, kept for
+# the xdist workers, which inherit the controller's environment) starts the list; each worker takes
+# every n-th id of it (worker k of n: positions k, k + n, ...), so two workers never share a domain.
+# A worker's first id is its ROS_DOMAIN_ID, for what starts a context of its own without a domain
+# id; the fixture hands out the others, one per test, in a cycle.
+os.environ.setdefault("TUGWAR_TEST_DOMAIN_BASE", os.environ["ROS_DOMAIN_ID"])
+_WORKER = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+_own_domains = [(int(os.environ["TUGWAR_TEST_DOMAIN_BASE"]) + k) % 101 + 1 for k in range(_WORKER, 101, _WORKERS)]
+os.environ["ROS_DOMAIN_ID"] = str(_own_domains[0])
+_domains = itertools.cycle(_own_domains[1:])
 
 
 @pytest.fixture
 def domain_id():
+    return next(_domains)
+
+
+@pytest.fixture
+def second_domain_id(domain_id):
+    """A second domain of this worker's, other than ``domain_id``, for a process that must not hear the test's."""
     return next(_domains)
 
 
