@@ -91,14 +91,36 @@ def run(script, arguments, domain_id, timeout=120):
                           capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.mark.parametrize("script, arguments, option", BAD, ids=[f"{s}:{' '.join(a)}" for s, a, _ in BAD])
-def test_a_bad_value_is_refused_in_one_line(script, arguments, option, domain_id):
-    result = run(script, arguments, domain_id)
-    lines = result.stderr.strip().splitlines()
-    assert result.returncode == 2, result.stderr + result.stdout
-    assert "Traceback" not in result.stderr and result.stdout == ""
+# each script's first case runs as `python bench/<script>.py ...` (its command-line wiring, and no
+# traceback on the way); the others call its main() in this process, which parses the same way at a
+# fraction of a process start
+AS_A_PROCESS = {next(k for k, (script, _, _) in enumerate(BAD) if script == name) for name, _, _ in BAD}
+
+
+def refusal(script, arguments, domain_id, as_process, monkeypatch, capsys):
+    """(exit status, stdout, stderr) of ``bench/<script>.py arguments``: as a process, or its main() here."""
+    import importlib
+
+    if as_process:
+        result = run(script, arguments, domain_id)
+        return result.returncode, result.stdout, result.stderr
+    module = importlib.import_module(script)
+    monkeypatch.setattr(sys, "argv", [f"bench/{script}.py", *arguments])  # argparse's prog: the script's name
+    with pytest.raises(SystemExit) as exit:
+        module.main()
+    out, err = capsys.readouterr()
+    return exit.value.code, out, err
+
+
+@pytest.mark.parametrize("case", range(len(BAD)), ids=[f"{s}:{' '.join(a)}" for s, a, _ in BAD])
+def test_a_bad_value_is_refused_in_one_line(case, domain_id, monkeypatch, capsys):
+    script, arguments, option = BAD[case]
+    status, out, err = refusal(script, arguments, domain_id, case in AS_A_PROCESS, monkeypatch, capsys)
+    lines = err.strip().splitlines()
+    assert status == 2, err + out
+    assert "Traceback" not in err and out == ""
     error, usage = lines[-1], lines[:-1]  # argparse's usage (wrapped) and one error line
-    assert usage[0].startswith("usage: ") and all(line.startswith(" ") for line in usage[1:]), result.stderr
+    assert usage[0].startswith("usage: ") and all(line.startswith(" ") for line in usage[1:]), err
     assert error.startswith(f"{script}.py: error: ") and option in error, error
     assert "allowed" in error or option == "--lab", error  # the lab file's own error says what is wrong
     value = arguments[arguments.index(option) + 1] if option in arguments else None

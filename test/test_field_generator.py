@@ -52,8 +52,10 @@ def lab(ros_context):
         executor.add_node(generator)
         executor.add_node(listener.node)
         created.append((executor, generator, listener))
-        spin_until(executor, lambda: generator.count_subscribers("field/frequency_command") >= 0
-                   and listener.command.get_subscription_count() > 0 and listener.states, 10.0)
+        # both ends matched on the command topic (a command sent earlier could be lost), and a state heard
+        command = next(s for s in generator.subscriptions if s.topic_name == "/field/frequency_command")
+        assert spin_until(executor, lambda: command.get_publisher_count() > 0
+                          and listener.command.get_subscription_count() > 0 and listener.states, 30.0)
         return executor, generator, listener
 
     yield make

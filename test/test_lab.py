@@ -33,7 +33,9 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert "every motor within 2 um of its goal" in lines[4]
     data = json.loads(results.read_text())
     assert data["finished"] is True and data["mode"] == "done" and data["failed_motors"] == []
-    assert data["sim_time_s"] < 200 and data["wall_time_s"] < 60
+    # how long the run took in wall seconds is the machine's business (a loaded one is slower): only
+    # that it is reported, and within the --timeout (default 120 s) that "finished" implies
+    assert data["sim_time_s"] < 200 and 0 < data["wall_time_s"] <= 120
     for motor in data["motors"]:
         assert motor["error_m"] <= 2.0e-6  # goal_tolerance in selector_params.yaml
         assert abs(motor["final_m"] - motor["goal_m"]) <= 2.0e-6
@@ -364,9 +366,24 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     assert "every motor within" in outputs["selector"][1]
 
 
-def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
+def test_ctrl_c_stops_tugwar_lab_cleanly(ros_context, tmp_path, domain_id):
     import signal
-    import time
+
+    from geometry_msgs.msg import PoseArray
+    from rclpy.node import Node
+
+    from conftest import spinning, wait_for
+
+    watcher = Node("ctrl_c_watcher", context=ros_context)
+    poses, since = [], []
+    watcher.create_subscription(PoseArray, "swimmers/poses", poses.append, 100)
+
+    def recording_poses():
+        """The lab's recorder has subscribed to swimmers/poses, and 10 poses went out since."""
+        if not since and any(info.node_name == "recorder"
+                             for info in watcher.get_subscriptions_info_by_topic("/swimmers/poses")):
+            since.append(len(poses))
+        return bool(since) and len(poses) - since[0] >= 10
 
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     mcap, log = tmp_path / "interrupted.mcap", tmp_path / "stderr.txt"
@@ -374,13 +391,15 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
         process = subprocess.Popen([TUGWAR, "lab", "--time-scale", "1", "--domain-id", str(domain_id),
                                     "--record", str(mcap)], stdout=subprocess.PIPE, stderr=stderr, text=True,
                                    env=environment)
-        deadline = time.monotonic() + 60  # a fresh venv compiles every module on first import
-        while "[selector]" not in log.read_text() and time.monotonic() < deadline and process.poll() is None:
-            time.sleep(0.1)
-        time.sleep(1.0)  # the lab is running: the selector is moving motors
-        process.send_signal(signal.SIGINT)
-        out, _ = process.communicate(timeout=20)
+        try:
+            with spinning(ros_context, watcher):  # a fresh venv compiles every module on first import
+                running = wait_for(lambda: process.poll() is not None or recording_poses(), 60)
+        finally:
+            process.send_signal(signal.SIGINT)
+            out, _ = process.communicate(timeout=20)
+            watcher.destroy_node()
     err = log.read_text()
+    assert running and since, (len(poses), err[-3000:])  # the lab is running, its recorder recording poses
     assert process.returncode == 130, err[-3000:]
     assert "Traceback" not in err and "tugwar lab: interrupted" in err.splitlines()
     # nothing recorded is lost: the file was finished and reads back whole

@@ -80,8 +80,7 @@ def test_live_recording_is_exact_and_readable_everywhere(ros_context, tmp_path):
             time.sleep(0.002)
         total = sum(len(values) for values in expected.values())
         assert wait_for(lambda: recorder.message_count >= total, 10), (recorder.message_count, total)
-        assert wait_for(lambda: "/lab_publisher" in recorder._known_nodes, 5)
-        time.sleep(0.3)  # the parameter replies
+        assert wait_for(lambda: "/lab_publisher" in recorder._saved_parameters, 10)  # the parameter replies
     recorder.close()
     recorder.destroy_node()
     lab.destroy_node()
@@ -132,6 +131,13 @@ def test_live_recording_is_exact_and_readable_everywhere(ros_context, tmp_path):
     assert metadata["parameters/lab_publisher"]["publish_rate"] == "200.0"
 
 
+def discovery_passes(recorder) -> list:
+    """A list that grows by one with each graph scan the recorder finishes from now on."""
+    passes, scan = [], recorder._discover_locked
+    recorder._discover_locked = lambda: (scan(), passes.append(None))
+    return passes
+
+
 def test_topic_list_and_regex_select(ros_context, tmp_path):
     from rclpy.node import Node
 
@@ -141,9 +147,15 @@ def test_topic_list_and_regex_select(ros_context, tmp_path):
                             record_parameters=False)
     by_regex = recorder_node(ros_context, tmp_path / "regex.mcap", topic_regex="/swimmers/.*",
                              record_parameters=False)
+    passes = {node: discovery_passes(node) for node in (by_list, by_regex)}
     with spinning(ros_context, lab, by_list, by_regex):
         assert wait_for(lambda: len(by_list.recorded_topics) == 2 and len(by_regex.recorded_topics) == 4, 10)
-        time.sleep(0.3)
+        # then two more graph scans of each, both after the graph showed every topic published: a
+        # topic that does not match is never taken
+        shown = {("/" + topic).replace("//", "/") for topic in TOPICS}
+        assert wait_for(lambda: shown <= {topic for topic, _ in lab.get_topic_names_and_types()}, 10)
+        scanned = {node: len(count) for node, count in passes.items()}
+        assert wait_for(lambda: all(len(count) >= scanned[node] + 2 for node, count in passes.items()), 10)
     assert by_list.recorded_topics == ["/clock", "/field/frequency"]
     assert by_regex.recorded_topics == ["/swimmers/low/goal", "/swimmers/low/pose", "/swimmers/markers", "/swimmers/poses"]
     for node in (by_list, by_regex):
@@ -179,6 +191,7 @@ def test_context_shutdown_finalizes_the_file(tmp_path, domain_id):
 def test_messages_waiting_when_the_spinning_stops_go_in_the_file(ros_context, tmp_path):
     """A run that stops spinning on the message that ends it (tugwar lab on the selector's `done`)
     still records what waits in the recorder's queues: ``drain`` and ``close`` take it."""
+    from rclpy.duration import Duration
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
@@ -195,7 +208,7 @@ def test_messages_waiting_when_the_spinning_stops_go_in_the_file(ros_context, tm
     assert recorder.drain(settle=0.2) > 0
     for index in range(700, 710):  # waiting at close
         publisher.publish(Float64(data=float(index)))
-    time.sleep(0.2)
+    assert publisher.wait_for_all_acked(Duration(seconds=10))  # in the recorder's queue (reliable: acknowledged)
     recorder.close()
     recorder.destroy_node()
     node.destroy_node()
@@ -273,6 +286,8 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
     """The real lab nodes (`tugwar lab`'s list) for a few wall seconds in sim time, recorded with an
     independent raw listener on every lab topic: per topic the recording is exactly the listener's
     byte sequence from the recorder's first message on; the report then finds every motor."""
+    from rclpy.duration import Duration
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
 
@@ -299,16 +314,27 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
             return len(heard) >= 10
 
         assert wait_for(subscribe_new, 10, interval=0.05)
-        assert wait_for(lambda: recorder.message_count > 500, 20)
-        time.sleep(2.0)
+        # about a wall second of the lab at x20 on an idle machine (/clock alone is 1000 a second)
+        assert wait_for(lambda: recorder.message_count > 1000, 60)
+
         def stop_lab():  # on the executor's thread, so no lab callback runs while its node goes
             for node in lab_nodes:
                 executor.remove_node(node)
-                node.destroy_node()  # publishing stops; what is in flight is delivered to both
+                for publisher in node.publishers:  # what is in flight is delivered to both (acknowledged)
+                    assert publisher.wait_for_all_acked(Duration(seconds=10)), publisher.topic_name
+                node.destroy_node()  # publishing stops
 
         stopped = executor.create_task(stop_lab)
-        assert wait_for(stopped.done, 5) and stopped.exception() is None
-        time.sleep(0.5)
+        assert wait_for(stopped.done, 60) and stopped.exception() is None
+    # what waits in the listener's queues, taken to the last (the recorder's close takes its own)
+    leftovers = SingleThreadedExecutor(context=ros_context)
+    leftovers.add_node(listener)
+    while True:
+        before = sum(len(messages) for messages in heard.values())
+        leftovers.spin_once(timeout_sec=0)
+        if sum(len(messages) for messages in heard.values()) == before:
+            break
+    leftovers.remove_node(listener)
     recorder.close()
     recorded = {}
     for message in mcap_reader.iter_messages(path):
@@ -421,8 +447,18 @@ def _publish_batch(publisher, start, count):
     return data
 
 
+def _messages_on_disk(path, scratch) -> int:
+    """How many messages the file a recorder process is writing holds in complete records on disk
+    (its finished chunks), as ``tugwar recover`` finds them."""
+    try:
+        return recover(path, scratch, force=True).messages
+    except TugwarInputError:  # not yet more than the header
+        return 0
+
+
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "SIGKILL"])
 def test_recorder_process_survives_signals(ros_context, domain_id, tmp_path, how):
+    from rclpy.duration import Duration
     from rclpy.node import Node
     from rclpy.qos import QoSProfile
     from std_msgs.msg import Float64
@@ -434,10 +470,11 @@ def test_recorder_process_survives_signals(ros_context, domain_id, tmp_path, how
         publisher = node.create_publisher(Float64, "/test/data", QoSProfile(depth=1000))
         assert wait_for(lambda: publisher.get_subscription_count() > 0, 20), process.stderr.read1().decode()
         first = _publish_batch(publisher, 0, 300)
-        time.sleep(0.8)  # > chunk_seconds + flush period: every chunk of the first batch is complete
+        # every chunk of the first batch complete on disk (chunk_seconds after it began)
+        assert wait_for(lambda: _messages_on_disk(path, tmp_path / "so_far.mcap") >= len(first), 20)
         second = _publish_batch(publisher, 300, 100)
-        if how != "SIGKILL":
-            time.sleep(0.3)  # let the second batch arrive; a graceful stop must keep all of it
+        if how != "SIGKILL":  # the second batch in the recorder's queue: a graceful stop must keep all of it
+            assert publisher.wait_for_all_acked(Duration(seconds=20))
         process.send_signal(getattr(signal, how))
         process.wait(timeout=20)
     finally:

@@ -95,7 +95,46 @@ def test_replay_bytes_order_timing_and_qos(ros_context, tmp_path):
     listener.destroy_node()
 
 
-def test_rate_offset_and_topic_filter(ros_context, tmp_path):
+class ReplayClock:
+    """The replay's monotonic clock in a test: it reads a number that only the replay's own waits
+    advance (its stop event's ``wait`` and its yields, ``time.sleep(0)``), so the schedule the replay
+    keeps is exact and a loaded machine cannot stretch it.  Install with :meth:`install`."""
+
+    YIELD = 1e-4  # s a yield takes on this clock
+
+    def __init__(self):
+        self.now = 0.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += max(seconds, self.YIELD)
+
+    def install(self, monkeypatch, replay) -> None:
+        """Run ``replay``'s playback on this clock: its ``time`` and its stop event's waits."""
+        import types
+
+        from tugwar_ros.nodes import replay as replay_module
+
+        clock, stop = self, replay._stop
+
+        class Stop:  # the replay's stop event, its waits on this clock
+            def is_set(self):
+                return stop.is_set()
+
+            def set(self):
+                stop.set()
+
+            def wait(self, timeout=None):
+                clock.sleep(timeout or 0.0)
+                return stop.is_set()
+
+        monkeypatch.setattr(replay_module, "time", types.SimpleNamespace(monotonic=self.monotonic, sleep=self.sleep))
+        monkeypatch.setattr(replay, "_stop", Stop())
+
+
+def test_rate_offset_and_topic_filter(ros_context, tmp_path, monkeypatch):
     from rclpy.node import Node
 
     from tugwar_ros.nodes.replay import ReplayNode
@@ -109,13 +148,18 @@ def test_rate_offset_and_topic_filter(ros_context, tmp_path):
     assert list(replay.publishers_by_topic) == ["/field/frequency"]
     with spinning(ros_context, listener):
         assert replay.wait_for_subscribers(10)
-        started = time.monotonic()
-        replay.play()
-        took = time.monotonic() - started
+        clock = ReplayClock()  # the messages go over DDS; the replay's schedule runs on this clock
+        clock.install(monkeypatch, replay)
+        statistics = replay.play()
+        took = clock.now
         assert wait_for(lambda: len(frequency) == 30, 5)
     expected = [data for t, data in written["/field/frequency"] if t >= written["/field/frequency"][0][0] + 300_000_000]
     assert [data for _, data in frequency] == expected
-    assert 0.29 / 2 - 0.01 < took < 0.29 / 2 + 0.1  # 0.29 s of recording at twice the speed
+    # 0.29 s of recording at twice the speed, each message at its time (within a yield of it)
+    assert 0.29 / 2 <= took < 0.29 / 2 + 2 * ReplayClock.YIELD, took
+    assert len(statistics.late_seconds) == 30 and all(0 <= late < 2 * ReplayClock.YIELD
+                                                     for late in statistics.late_seconds)
+    monkeypatch.undo()
     with pytest.raises(TugwarInputError, match="/no/such/topic not in"):
         ReplayNode(path, topics=["/no/such/topic"], context=ros_context)
     with pytest.raises(TugwarInputError, match="rate"):
@@ -177,44 +221,58 @@ def test_cli_replay_and_unknown_topic(tmp_path, capsys, domain_id, monkeypatch):
     assert "/nope not in" in error and "\n" not in error
 
 
-def signalled_replay(path, domain_id, how, *options, wait=2.0):
-    """A replay process on ``path``, sent signal ``how`` after ``wait`` s (still running then): its
-    exit status, stdout and stderr."""
+def signalled_replay(context, path, how, *options, heard):
+    """A replay process on ``path`` and the context's domain, which plays once this test's listener
+    has matched both its topics; sent signal ``how`` as soon as ``heard(frequency, goals)`` holds
+    for what the listener received (and it is still running then): its exit status, stdout and stderr."""
     import os
     import signal
     import subprocess
 
-    environment = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    process = subprocess.Popen([sys.executable, "-m", "tugwar_ros.nodes.replay", str(path), "--delay", "0", *options],
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy
+
+    listener = Node("signal_listener", context=context)
+    frequency, goals = [], []
+    subscribe(listener, "/field/frequency", "std_msgs/msg/Float64", frequency)
+    subscribe(listener, "/swimmers/low/goal", "geometry_msgs/msg/PointStamped", goals, DurabilityPolicy.TRANSIENT_LOCAL)
+    environment = dict(os.environ, ROS_DOMAIN_ID=str(context.get_domain_id()), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    process = subprocess.Popen([sys.executable, "-m", "tugwar_ros.nodes.replay", str(path), "--delay", "60", *options],
                                env=environment, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(wait)
-        assert process.poll() is None  # still replaying
-        process.send_signal(getattr(signal, how))
-        output, errors = process.communicate(timeout=20)
+        with spinning(context, listener):
+            assert wait_for(lambda: process.poll() is not None or heard(frequency, goals), 90), (
+                len(frequency), len(goals))
+            assert process.poll() is None, process.communicate()  # still replaying
+            process.send_signal(getattr(signal, how))
+            output, errors = process.communicate(timeout=20)
     finally:
         if process.poll() is None:
             process.kill()
             process.wait(timeout=10)
+        listener.destroy_node()
     return process.returncode, output, errors
 
 
 @pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
-def test_replay_process_stops_cleanly_on_signals(tmp_path, domain_id, how):
+def test_replay_process_stops_cleanly_on_signals(ros_context, tmp_path, how):
     path = tmp_path / "run.mcap"
     write_recording(path, count=50)
-    status, output, errors = signalled_replay(path, domain_id, how, "--loop")
+    # signalled in its second pass of the 50 messages
+    status, output, errors = signalled_replay(ros_context, path, how, "--loop", heard=lambda frequency, _: len(frequency) > 50)
     assert status == 0, errors
     assert output.startswith("replayed ") and "Traceback" not in errors
 
 
 @pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
-def test_a_replay_waiting_out_a_long_gap_stops_on_signals(tmp_path, domain_id, how):
+def test_a_replay_waiting_out_a_long_gap_stops_on_signals(ros_context, tmp_path, how):
     """An hour with no message in the recording (or centuries, in a hostile file): the replay waits
     in slices of MAX_WAIT_SLICE, so a signal ends it at once, with what it replayed said."""
     path = tmp_path / "gap.mcap"
     write_recording(path, count=20, gap=3600 * 10**9)
-    status, output, errors = signalled_replay(path, domain_id, how, wait=3.0)
+    # signalled once the first half is heard (10 /field/frequency, 1 goal): it is in the gap
+    status, output, errors = signalled_replay(ros_context, path, how,
+                                              heard=lambda frequency, goals: len(frequency) == 10 and len(goals) == 1)
     assert status == 0, errors
     assert output.startswith("replayed 11 messages") and "Traceback" not in errors  # the first half
 
@@ -233,7 +291,7 @@ def _decisions(statuses):
     return decisions
 
 
-def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, domain_id):
+def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, second_domain_id):
     """A live `tugwar lab` run, recorded; its /clock, field/state and swimmers/poses replayed into a
     fresh selector: it must command the field as the live selector did, decision for decision.
     Decisions are matched by the stamp of the poses they were decided on (``decision_stamp_s`` on
@@ -255,7 +313,7 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
     from tugwar_ros.recording.reader import iter_messages
 
     recording = tmp_path / "live.mcap"
-    live_domain = (domain_id + 50) % 101 + 1  # the live run talks on a domain of its own
+    live_domain = second_domain_id  # the live run talks on a domain of its own
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(live_domain))
     tugwar = os.path.join(os.path.dirname(sys.executable), "tugwar")
     live = subprocess.run([tugwar, "lab", "--time-scale", "10", "--record", str(recording),

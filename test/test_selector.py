@@ -403,9 +403,8 @@ def test_the_queue_behind_a_stale_pose_is_skipped_to_its_newest_at_once(ros_cont
     ended (a lab run sat 33 s behind for good, every pose skipped); the first stale one now takes
     the queue, the newest pose is decided on within a few callbacks, and only the stale ones count
     as stale."""
-    import time
-
     from geometry_msgs.msg import PoseArray
+    from rclpy.duration import Duration
     from rclpy.qos import QoSProfile
     from sensor_msgs.msg import JointState
 
@@ -423,7 +422,8 @@ def test_the_queue_behind_a_stale_pose_is_skipped_to_its_newest_at_once(ros_cont
         fresh = selector.clock_seconds()
         for k in range(3):  # in three control slots
             publisher.publish(start_poses(lab, int(round((fresh + 0.1 * k) * 1e9))))
-        time.sleep(1.0)  # delivered into the reader's queue (loopback), nothing taken yet
+        # every one delivered into the reader's queue (reliable: acknowledged by it), nothing taken yet
+        assert publisher.wait_for_all_acked(Duration(seconds=30))
         callbacks = 0
         while selector.pacing.decision_time is None and callbacks < 20:  # (then the newest at once)
             executor.spin_once(timeout_sec=0.5)
