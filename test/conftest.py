@@ -45,6 +45,14 @@ os.environ["ROS_DOMAIN_ID"] = str(_own_domains[0])
 _domains = itertools.cycle(_own_domains[1:])
 
 
+def pytest_collection_modifyitems(items):
+    """Mark ``ros`` every test on a ROS domain: the ones that take ``domain_id`` (so ``ros_context``
+    and the fixtures built on it), the fixture every DDS test needs to stay off the others' domains."""
+    for item in items:
+        if "domain_id" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.ros)
+
+
 @pytest.fixture
 def domain_id():
     return next(_domains)

@@ -112,6 +112,7 @@ def refusal(script, arguments, domain_id, as_process, monkeypatch, capsys):
     return exit.value.code, out, err
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("case", range(len(BAD)), ids=[f"{s}:{' '.join(a)}" for s, a, _ in BAD])
 def test_a_bad_value_is_refused_in_one_line(case, domain_id, monkeypatch, capsys):
     script, arguments, option = BAD[case]
@@ -127,6 +128,7 @@ def test_a_bad_value_is_refused_in_one_line(case, domain_id, monkeypatch, capsys
     assert value is None or value in error or str(float(value)) in error, error
 
 
+@pytest.mark.subprocess
 def test_the_smallest_family_run_still_runs_and_judges(domain_id):
     result = run("bench_model", ["--parts", "family", "--motors", "1", "--frequencies", "2", "--sample", "2",
                                  "--naive-sample", "1", "--reference-window", "10"], domain_id, timeout=300)
@@ -153,6 +155,7 @@ def test_workers_are_no_more_than_the_tasks():
     assert limits.workers(parser, 2, 60) == 2  # the shipped default runs on any machine
 
 
+@pytest.mark.subprocess
 def test_the_learning_benchmark_prints_both_forms_against_its_baseline(domain_id):
     result = run("bench_learning", ["--motors", "2", "--segments", "40", "--fleets", "1", "--repeat", "1"], domain_id)
     assert result.returncode == 0, result.stderr
@@ -162,6 +165,7 @@ def test_the_learning_benchmark_prints_both_forms_against_its_baseline(domain_id
     assert decoupled[0] == "decoupled" and decoupled[3] == "1.00x" and mean_field[0] == "mean-field"
 
 
+@pytest.mark.subprocess
 def test_the_closed_loop_benchmarks_name_the_machine_and_the_stack_they_ran_on(monkeypatch, tmp_path):
     """A trial's time depends on the machine (numba compiles for the host CPU): bench_control,
     bench_paired and bench_plan_sensitivity print the versions, the CPU and its vector extension."""

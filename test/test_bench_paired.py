@@ -51,6 +51,7 @@ def test_paired_statistics_see_a_change_and_no_change():
     assert bench_paired.paired_statistics(default, changed, ok, failed, rng)["pairs"] == 35
 
 
+@pytest.mark.subprocess
 def test_one_pair_of_trials_runs_and_reports():
     run = subprocess.run([sys.executable, str(REPO / "bench" / "bench_paired.py"), "--set", "learn=false",
                           "--size", "2", "--trials", "1", "--seeds", "1", "--jobs", "1"],
@@ -61,12 +62,14 @@ def test_one_pair_of_trials_runs_and_reports():
     assert lines[3].split()[0] == "1" and "(" in lines[3]
 
 
+@pytest.mark.subprocess
 def test_no_setting_is_refused_in_one_line():
     run = subprocess.run([sys.executable, str(REPO / "bench" / "bench_paired.py")], capture_output=True, text=True,
                          timeout=120)
     assert run.returncode == 2 and "at least one parameter" in run.stderr and "Traceback" not in run.stderr
 
 
+@pytest.mark.subprocess
 def test_a_table_too_large_is_refused_before_any_trial():
     run = subprocess.run([sys.executable, str(REPO / "bench" / "bench_paired.py"), "--set", "max_frequency=1000",
                           "--set", "frequency_resolution=1e-4"], capture_output=True, text=True, timeout=120)

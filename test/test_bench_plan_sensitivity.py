@@ -67,6 +67,7 @@ def test_the_losses_of_a_closed_loop_run_add_up_to_its_time():
     assert 0 < left <= outcome["bound"] + 1e-6  # what the run removed of T*(start): all but T*(end) >= 0
 
 
+@pytest.mark.subprocess
 def test_the_script_runs_and_refuses_what_it_cannot_do():
     script = str(REPO / "bench" / "bench_plan_sensitivity.py")
     run = subprocess.run([sys.executable, script, "--size", "2", "--trials", "1", "--jobs", "1"],

@@ -134,6 +134,7 @@ def test_usage_errors_exit_2(capsys, argv):
     assert "error:" in capsys.readouterr().err
 
 
+@pytest.mark.subprocess
 def test_bad_motor_file_from_the_shell_has_no_traceback(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("name: m\nhelices:\n  - {chirality: 1, pitch_angle: 1.7, turns: 4, magnetization: 6}\n")

@@ -193,6 +193,7 @@ def _environment(domain_id):
     return environment
 
 
+@pytest.mark.subprocess
 def test_console_command_with_params_file_and_clean_ctrl_c(ros_context, domain_id):
     executable = os.path.join(os.path.dirname(sys.executable), "field_generator")
     process = subprocess.Popen(
@@ -225,6 +226,7 @@ def test_console_command_with_params_file_and_clean_ctrl_c(ros_context, domain_i
     assert "Traceback" not in err
 
 
+@pytest.mark.subprocess
 def test_console_command_refuses_a_bad_parameter(domain_id):
     executable = os.path.join(os.path.dirname(sys.executable), "field_generator")
     result = subprocess.run([executable, "--ros-args", "-p", "max_slew_rate:=-1.0"], env=_environment(domain_id),

@@ -193,6 +193,7 @@ def test_mutated_recordings_through_report_and_recover(tmp_path, capsys):
     assert source.read_bytes() == original
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("arguments", [
     ["profile", "/dev/zero", "--range", "0", "1", "3"],
     ["montecarlo", "fig8", "--count", "1000000000", "--error", "0.05", "--seed", "1", "--range", "1", "2", "3"],

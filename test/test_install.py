@@ -87,6 +87,7 @@ def test_every_imported_package_is_declared():
     assert not undeclared, f"imported but not declared: {undeclared}"
 
 
+@pytest.mark.subprocess
 def test_pip_install_puts_every_executable_on_path():
     from importlib.metadata import entry_points
 
@@ -104,6 +105,15 @@ def test_package_layout_for_ament():
     assert "script_dir=$base/lib/tugwar_ros" in config and "install_scripts=$base/lib/tugwar_ros" in config
     package = (REPO / "package.xml").read_text()
     assert '<package format="3">' in package and "<build_type>ament_python</build_type>" in package
+
+
+# the tests on the colcon workspace: on one pytest-xdist worker, so it is built once; the first of
+# them carries the build (up to 300 s) in its time
+def colcon_test(test):
+    for mark in (pytest.mark.install, pytest.mark.subprocess, pytest.mark.xdist_group("colcon_install"),
+                 pytest.mark.timeout(900)):
+        test = mark(test)
+    return test
 
 
 @pytest.fixture(scope="module")
@@ -128,6 +138,7 @@ def run_in_install(install: Path, code: str):
     return subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=120, env=environment)
 
 
+@colcon_test
 def test_colcon_build_installs_what_ros2_run_finds(colcon_install):
     names = sorted(declared_executables())
     code = f"""
@@ -148,6 +159,7 @@ print(prefix)
     assert Path(result.stdout.strip()).resolve() == (colcon_install / "tugwar_ros").resolve()
 
 
+@colcon_test
 def test_colcon_installed_tugwar_runs_from_the_install(colcon_install):
     """`ros2 run tugwar_ros tugwar profile fig5 ...` is lib/tugwar_ros/tugwar with the install sourced."""
     code = """
@@ -167,6 +179,7 @@ print(out.stdout)
     assert installed, "colcon did not install the tugwar_ros package"
 
 
+@colcon_test
 def test_colcon_install_has_the_launch_files_and_what_they_name(colcon_install):
     """`ros2 launch tugwar_ros lab.launch.py|xml`: both files in share/tugwar_ros/launch/, and every
     executable and params file the XML names (test_launch.py: the Python file names the same) installed."""
@@ -200,6 +213,7 @@ BAD_INPUT = {
 }
 
 
+@colcon_test
 def test_every_installed_executable_starts_and_refuses_bad_input_in_one_line(colcon_install, domain_id):
     assert set(BAD_INPUT) == set(declared_executables())
     code = f"""

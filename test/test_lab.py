@@ -21,6 +21,7 @@ def run_lab(domain_id, *arguments, timeout=90):
                           capture_output=True, text=True, timeout=timeout, env=environment)
 
 
+@pytest.mark.subprocess
 def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path, domain_id):
     results, plot, mcap = tmp_path / "lab.json", tmp_path / "lab.png", tmp_path / "run.mcap"
     result = run_lab(domain_id, "--time-scale", "20", "--json", str(results), "--plot", str(plot),
@@ -77,6 +78,7 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert selector["decisions"] > 100 and selector["decision_latency_s"]["median"] >= 0.0
 
 
+@pytest.mark.subprocess
 def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
     del data["characteristic_frequency"]
@@ -93,6 +95,7 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     assert all(m["error_m"] <= 2.0e-6 for m in json.loads(results.read_text())["motors"])
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("arguments, words", [
     (["--time-scale", "0"], ["--time-scale", "allowed"]),
     (["--lab", "/nonexistent/lab.yaml"], ["no such lab file"]),
@@ -120,6 +123,7 @@ def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path):
         assert word in lines[0]
 
 
+@pytest.mark.subprocess
 def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, domain_id):
     """--save-calibration writes what the selector measured when it is done; --calibration starts
     the next run of the same fleet from it (learned at once; the recording holds both files); a
@@ -152,6 +156,7 @@ def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, d
     assert lines[0].startswith("tugwar lab: error:") and "a calibration of motors other, mid, high" in lines[0]
 
 
+@pytest.mark.subprocess
 def test_an_uncontrollable_fleet_fails_naming_its_motors(tmp_path, domain_id):
     """Two identical motors sent to different goals: no field places them independently.  The
     selector says so at start and gives up; tugwar lab exits 1, marks them, and claims nothing."""
@@ -184,6 +189,7 @@ def test_the_lab_clock_ticks_50_times_a_sim_second_within_100_to_1000_hz():
     assert [lab_clock_rate(scale) for scale in (0.5, 1.0, 2.0, 10.0, 20.0, 40.0)] == [100, 100, 100, 500, 1000, 1000]
 
 
+@pytest.mark.subprocess
 def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
     """--timeout passes long before the default lab can be placed (x1, 3 s of wall time): exit 1,
     the verdict says so, and the JSON has "finished": false."""
@@ -247,6 +253,7 @@ def test_no_poses_from_a_camera_too_slow_for_the_run_blames_the_camera(capsys):
         report(arguments, lab, Recording(), tolerance=2e-6, wall=3.0, sim_time=28.9)
 
 
+@pytest.mark.subprocess
 def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path):
     """Another process publishing swimmers/poses with the wrong number of poses: the lab runs on."""
     import time
@@ -280,6 +287,7 @@ def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path)
     assert count > 0 and f"ignored {count} pose messages whose shape does not match the fleet of 3" in err
 
 
+@pytest.mark.subprocess
 def test_report_of_a_run_without_per_motor_topics_has_trajectories_from_swimmers_poses(tmp_path, domain_id):
     """per_motor_topics:=false leaves only swimmers/poses: the report's trajectories and errors come
     from it (fleet order from the saved lab file), and it says so; tugwar lab's table agrees."""
@@ -307,6 +315,7 @@ def test_report_of_a_run_without_per_motor_topics_has_trajectories_from_swimmers
         assert motor["final_error_m"] == pytest.approx(lab[name]["error_m"], abs=0.2e-6)
 
 
+@pytest.mark.subprocess
 def test_lab_without_goals_is_refused(tmp_path, domain_id):
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
     for entry in data["fleet"]:
@@ -318,6 +327,7 @@ def test_lab_without_goals_is_refused(tmp_path, domain_id):
     assert result.returncode == 2 and "motor 'mid' has no goal" in result.stderr
 
 
+@pytest.mark.subprocess
 def test_the_same_experiment_as_three_processes_with_params_files(ros_context, domain_id):
     """docs/lab.md's separate-process recipe as it is written (each node with its params file, sim
     time x10, /clock at 500 Hz), then Ctrl-C.  At x20 on a loaded machine the selector's process lags
@@ -366,6 +376,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     assert "every motor within" in outputs["selector"][1]
 
 
+@pytest.mark.subprocess
 def test_ctrl_c_stops_tugwar_lab_cleanly(ros_context, tmp_path, domain_id):
     import signal
 
@@ -408,6 +419,7 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(ros_context, tmp_path, domain_id):
     assert read_summary(mcap).topic("/swimmers/poses").message_count > 0
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("command, arguments, words", [
     ("swimmer_simulator", ["-p", "lab_file:=/nonexistent/lab.yaml"], ["no such lab file"]),
     ("swimmer_simulator", ["-p", "max_step:=0.5"], ["max_step", "0.5"]),

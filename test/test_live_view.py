@@ -143,6 +143,7 @@ def test_a_type_name_from_the_graph_imports_only_installed_message_packages(caps
     assert message_class("std_msgs/msg/Float64") is Float64
 
 
+@pytest.mark.subprocess
 def test_live_view_executable_refuses_a_bad_port(domain_id):
     result = subprocess.run([sys.executable, "-m", "tugwar_ros.nodes.live_view", "--ros-args", "-p", "port:=70000"],
                             capture_output=True, text=True, timeout=60,
@@ -152,6 +153,7 @@ def test_live_view_executable_refuses_a_bad_port(domain_id):
     assert len(lines) == 1 and lines[0].startswith("live_view: error: ") and "port" in lines[0]
 
 
+@pytest.mark.subprocess
 def test_tugwar_lab_refuses_a_bad_live_port_before_starting(domain_id):
     result = subprocess.run([sys.executable, "-m", "tugwar_ros.cli.main", "lab", "--live", "70000", "--no-record",
                              "--domain-id", str(domain_id)], capture_output=True, text=True, timeout=60)
@@ -160,6 +162,7 @@ def test_tugwar_lab_refuses_a_bad_live_port_before_starting(domain_id):
                                      "allowed: 0 .. 65535 (0: any free port)")
 
 
+@pytest.mark.subprocess
 def test_tugwar_lab_with_a_busy_live_port_leaves_no_recording_behind(domain_id, tmp_path):
     """The live view starts before the recorder: a port it cannot take ends the run in one line before
     a recording file exists (it had left an empty one)."""

@@ -456,6 +456,7 @@ def _messages_on_disk(path, scratch) -> int:
         return 0
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("how", ["SIGTERM", "SIGINT", "SIGKILL"])
 def test_recorder_process_survives_signals(ros_context, domain_id, tmp_path, how):
     from rclpy.duration import Duration
@@ -592,6 +593,7 @@ def test_a_full_disk_cuts_the_file_back_to_its_last_record_and_says_so_in_one_li
     assert [m.data for m in mcap_reader.iter_messages(tmp_path / "fixed.mcap")] == written[:kept]
 
 
+@pytest.mark.subprocess
 def test_record_on_a_full_disk_stops_with_one_line_and_a_finished_file(ros_context, domain_id, tmp_path):
     """`tugwar record` whose file may not grow past 64 KiB (RLIMIT_FSIZE: EFBIG, as a full disk)."""
     import resource

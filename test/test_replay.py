@@ -254,6 +254,7 @@ def signalled_replay(context, path, how, *options, heard):
     return process.returncode, output, errors
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
 def test_replay_process_stops_cleanly_on_signals(ros_context, tmp_path, how):
     path = tmp_path / "run.mcap"
@@ -264,6 +265,7 @@ def test_replay_process_stops_cleanly_on_signals(ros_context, tmp_path, how):
     assert output.startswith("replayed ") and "Traceback" not in errors
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("how", ["SIGINT", "SIGTERM"])
 def test_a_replay_waiting_out_a_long_gap_stops_on_signals(ros_context, tmp_path, how):
     """An hour with no message in the recording (or centuries, in a hostile file): the replay waits
@@ -291,6 +293,7 @@ def _decisions(statuses):
     return decisions
 
 
+@pytest.mark.subprocess
 def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, second_domain_id):
     """A live `tugwar lab` run, recorded; its /clock, field/state and swimmers/poses replayed into a
     fresh selector: it must command the field as the live selector did, decision for decision.

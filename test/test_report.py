@@ -384,6 +384,7 @@ def test_non_finite_numbers_in_a_recording_are_left_out_and_counted(tmp_path, ca
     assert "left out 2 messages with a NaN or infinite frequency, position or goal" in capsys.readouterr().err
 
 
+@pytest.mark.subprocess
 def test_report_runs_without_an_ament_index(tmp_path):
     """Reading a recording needs the message classes, not the ament index: with AMENT_PREFIX_PATH
     unset the report is written (it raised OSError once type names were checked against the index)."""

@@ -16,6 +16,8 @@ from tugwar_ros.recording import reader as mcap_reader
 sys.path.insert(0, str(Path(__file__).parent))
 from conftest import wait_for  # noqa: E402
 
+pytestmark = pytest.mark.subprocess
+
 BIN = Path(sys.executable).parent
 
 

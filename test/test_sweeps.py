@@ -79,6 +79,7 @@ def test_chunked_monte_carlo_draws_once_and_gives_the_same_bytes():
         assert getattr(chunked, name).tobytes() == getattr(whole, name).tobytes(), name
 
 
+@pytest.mark.subprocess
 def test_without_cluster_options_dask_is_never_imported(tmp_path):
     code = f"""
 import sys
