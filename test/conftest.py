@@ -95,6 +95,31 @@ def wait_for(condition, timeout, interval=0.02):
     return condition()
 
 
+def wait_for_recorded_poses(context, process, count=10, timeout=60.0) -> bool:
+    """Until the recorder of a lab ``process`` (on ``context``'s domain) has subscribed to
+    swimmers/poses and ``count`` poses went out since, heard here; False if ``process`` ended first
+    or ``timeout`` wall seconds passed (a fresh venv compiles every module on first import)."""
+    from geometry_msgs.msg import PoseArray
+    from rclpy.node import Node
+
+    # no parameter services: the lab's recorder saves the parameters of every node that answers
+    watcher = Node("recorded_poses_watcher", context=context, start_parameter_services=False)
+    poses, since = [], []
+    watcher.create_subscription(PoseArray, "swimmers/poses", poses.append, 100)
+
+    def recording():
+        if not since and any(info.node_name == "recorder"
+                             for info in watcher.get_subscriptions_info_by_topic("/swimmers/poses")):
+            since.append(len(poses))
+        return bool(since) and len(poses) - since[0] >= count
+
+    try:
+        with spinning(context, watcher):
+            return wait_for(lambda: process.poll() is not None or recording(), timeout) and process.poll() is None
+    finally:
+        watcher.destroy_node()
+
+
 @contextmanager
 def spinning(context, *nodes):
     """Spin the nodes in a background executor; stop and join it on exit."""

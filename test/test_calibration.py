@@ -243,7 +243,9 @@ def test_a_save_calibration_the_selector_cannot_write_is_refused_when_it_is_set(
     try:
         result = selector.set_parameters([Parameter("save_calibration", value=str(plain / "x.json"))])[0]
         assert not result.successful
-        assert f"x.json: cannot write into {plain} (not a writable directory)" in result.reason
+        # the value is shown cut to 80 characters: pytest-xdist's longer tmp_path cuts "x.json"
+        assert result.reason.startswith(f"save_calibration {str(plain / 'x.json')[:40]}")
+        assert f": cannot write into {plain} (not a writable directory)" in result.reason
         assert selector.get_parameter("save_calibration").value == ""
     finally:
         selector.destroy_node()

@@ -111,13 +111,22 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     (["--no-record", "--lab", "{tmp}/lab.yaml", "--plot", "{tmp}/link.png"], ["--plot and --lab name the same file"]),
     (["--no-record", "--json", str(REPO / "config" / "lab.yaml")], ["--json and --lab name the same file"]),
 ])
-def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path):
+def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path, capsys):
+    from tugwar_ros.cli.main import main
+
     (tmp_path / "lab.yaml").write_text((REPO / "config" / "lab.yaml").read_text())
     (tmp_path / "link.png").symlink_to(tmp_path / "lab.yaml")
-    result = run_lab(domain_id, *[argument.format(tmp=tmp_path) for argument in arguments], timeout=30)
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
+    arguments = [argument.format(tmp=tmp_path) for argument in arguments]
+    if arguments == ["--time-scale", "0"]:  # one as the user runs it, a process; the others in this process
+        result = run_lab(domain_id, *arguments, timeout=30)
+        status, stderr = result.returncode, result.stderr
+    else:
+        recording = [] if "--record" in arguments else ["--no-record"]
+        status = main(["lab", "--domain-id", str(domain_id), *recording, *arguments])
+        stderr = capsys.readouterr().err
+    assert status == 2
+    assert "Traceback" not in stderr
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("tugwar lab: error:")
     for word in words:
         assert word in lines[0]
@@ -380,21 +389,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
 def test_ctrl_c_stops_tugwar_lab_cleanly(ros_context, tmp_path, domain_id):
     import signal
 
-    from geometry_msgs.msg import PoseArray
-    from rclpy.node import Node
-
-    from conftest import spinning, wait_for
-
-    watcher = Node("ctrl_c_watcher", context=ros_context)
-    poses, since = [], []
-    watcher.create_subscription(PoseArray, "swimmers/poses", poses.append, 100)
-
-    def recording_poses():
-        """The lab's recorder has subscribed to swimmers/poses, and 10 poses went out since."""
-        if not since and any(info.node_name == "recorder"
-                             for info in watcher.get_subscriptions_info_by_topic("/swimmers/poses")):
-            since.append(len(poses))
-        return bool(since) and len(poses) - since[0] >= 10
+    from conftest import wait_for_recorded_poses
 
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     mcap, log = tmp_path / "interrupted.mcap", tmp_path / "stderr.txt"
@@ -403,14 +398,12 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(ros_context, tmp_path, domain_id):
                                     "--record", str(mcap)], stdout=subprocess.PIPE, stderr=stderr, text=True,
                                    env=environment)
         try:
-            with spinning(ros_context, watcher):  # a fresh venv compiles every module on first import
-                running = wait_for(lambda: process.poll() is not None or recording_poses(), 60)
+            running = wait_for_recorded_poses(ros_context, process)  # the lab is running, its poses recorded
         finally:
             process.send_signal(signal.SIGINT)
             out, _ = process.communicate(timeout=20)
-            watcher.destroy_node()
     err = log.read_text()
-    assert running and since, (len(poses), err[-3000:])  # the lab is running, its recorder recording poses
+    assert running, err[-3000:]
     assert process.returncode == 130, err[-3000:]
     assert "Traceback" not in err and "tugwar lab: interrupted" in err.splitlines()
     # nothing recorded is lost: the file was finished and reads back whole

@@ -333,14 +333,16 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, s
     listener = Node("status_listener", context=ros_context, parameter_overrides=[Parameter("use_sim_time", value=True)])
     statuses = []
     listener.create_subscription(DiagnosticArray, "selector/status", statuses.append, 1000)
-    # at 4x the recording (the live run went at 10x): the replayed selector must keep up with its
-    # inputs on a loaded 2-core machine, or it skips stale poses the live one decided on
-    replay = ReplayNode(recording, rate=4.0, topics=["/clock", "/field/state", "/swimmers/poses"],
+    # at 2x the recording (the live run went at 10x): the replayed selector must keep up with its
+    # inputs on a loaded 2-core machine (beside the other pytest worker), or it skips stale poses
+    # the live one decided on
+    replay = ReplayNode(recording, rate=2.0, topics=["/clock", "/field/state", "/swimmers/poses"],
                         context=ros_context)
     with spinning(ros_context, selector, listener, replay):
         assert replay.wait_for_subscribers(10)
         replay.play()
-        wait_for(lambda: len(_decisions(statuses)) >= len(recorded), 5.0)  # its last decisions heard
+        # its last decisions heard: those up to its "done" (selector/status comes in order)
+        wait_for(lambda: any(mode == "done" for _, mode, _ in _decisions(statuses)), 60)
     replay.destroy_node()
     listener.destroy_node()
     stale = selector.pacing.stale_poses

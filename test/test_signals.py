@@ -14,7 +14,7 @@ import pytest
 from tugwar_ros.recording import reader as mcap_reader
 
 sys.path.insert(0, str(Path(__file__).parent))
-from conftest import wait_for  # noqa: E402
+from conftest import wait_for, wait_for_recorded_poses  # noqa: E402
 
 pytestmark = pytest.mark.subprocess
 
@@ -82,7 +82,7 @@ def test_lab_record_finishes_the_file_on_every_stop_signal(probe, domain_id, tmp
     process = start([str(BIN / "tugwar"), "lab", "--record", str(path), "--timeout", "600", "--time-scale", "1",
                      "--domain-id", str(domain_id)], domain_id)
     wait_for_publisher(probe, "/swimmers/poses", process)
-    time.sleep(1.0)  # a second of the run recorded
+    assert wait_for_recorded_poses(probe.context, process)  # some of the run recorded
     sent = getattr(signal, how)
     signal_burst(process, sent, repeats=(signal.SIGINT, signal.SIGTERM, signal.SIGHUP) * 2)
     _, errors = finish(process)
