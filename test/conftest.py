@@ -47,10 +47,15 @@ _domains = itertools.cycle(_own_domains[1:])
 
 def pytest_collection_modifyitems(items):
     """Mark ``ros`` every test on a ROS domain: the ones that take ``domain_id`` (so ``ros_context``
-    and the fixtures built on it), the fixture every DDS test needs to stay off the others' domains."""
+    and the fixtures built on it), the fixture every DDS test needs to stay off the others' domains.
+    Under pytest-xdist, the ``slow`` tests go first (in their order; every worker sorts alike): the
+    workers share out the long ones, and the short ones fill in after, instead of one long test
+    ending the run on one worker while the other idles."""
     for item in items:
         if "domain_id" in getattr(item, "fixturenames", ()):
             item.add_marker(pytest.mark.ros)
+    if _WORKERS > 1:
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
 
 
 @pytest.fixture

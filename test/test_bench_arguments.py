@@ -128,6 +128,7 @@ def test_a_bad_value_is_refused_in_one_line(case, domain_id, monkeypatch, capsys
     assert value is None or value in error or str(float(value)) in error, error
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_the_smallest_family_run_still_runs_and_judges(domain_id):
     result = run("bench_model", ["--parts", "family", "--motors", "1", "--frequencies", "2", "--sample", "2",
@@ -165,6 +166,7 @@ def test_the_learning_benchmark_prints_both_forms_against_its_baseline(domain_id
     assert decoupled[0] == "decoupled" and decoupled[3] == "1.00x" and mean_field[0] == "mean-field"
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_the_closed_loop_benchmarks_name_the_machine_and_the_stack_they_ran_on(monkeypatch, tmp_path):
     """A trial's time depends on the machine (numba compiles for the host CPU): bench_control,

@@ -51,6 +51,7 @@ def test_paired_statistics_see_a_change_and_no_change():
     assert bench_paired.paired_statistics(default, changed, ok, failed, rng)["pairs"] == 35
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_one_pair_of_trials_runs_and_reports():
     run = subprocess.run([sys.executable, str(REPO / "bench" / "bench_paired.py"), "--set", "learn=false",

@@ -57,6 +57,7 @@ def test_stretches_cut_a_command_history_at_every_change():
     assert sensitivity.stretches(np.array([0.0, 0.0, 3.0, 3.0, 3.0, -2.0, 0.0])) == [(0, 2), (2, 5), (5, 6)]
 
 
+@pytest.mark.slow
 def test_the_losses_of_a_closed_loop_run_add_up_to_its_time():
     outcome = sensitivity.loss_trial(3, 1051, "simultaneous")
     rows = outcome["stretches"]
@@ -67,6 +68,7 @@ def test_the_losses_of_a_closed_loop_run_add_up_to_its_time():
     assert 0 < left <= outcome["bound"] + 1e-6  # what the run removed of T*(start): all but T*(end) >= 0
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_the_script_runs_and_refuses_what_it_cannot_do():
     script = str(REPO / "bench" / "bench_plan_sensitivity.py")
@@ -79,6 +81,7 @@ def test_the_script_runs_and_refuses_what_it_cannot_do():
     assert refused.returncode == 2 and "allowed fleets of 1-32 motors" in refused.stderr
 
 
+@pytest.mark.slow
 def test_every_table_is_scored_and_the_fabricated_mean_field_table_plans_almost_as_the_truth():
     out = sensitivity.table_trial(4, 1085)
     assert len(out) == 2 + len(sensitivity.NOISE_LEVELS) + len(sensitivity.STRETCH_LEVELS) + 2 * len(sensitivity.FORMS)

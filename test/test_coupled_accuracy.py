@@ -35,6 +35,7 @@ def assert_honest(result, reference, tolerance):
     assert abs(value - reference) <= 3.0 * estimate, (value, reference, estimate)
 
 
+@pytest.mark.slow
 def test_fig6_near_one_to_two_is_within_its_estimate():
     """2 nu_2 - nu_3 = 0.094: a beat of period 67 that the pairwise test missed (issue 10: the
     estimate was 6.5e-5 for a true error of 1e-3)."""
@@ -46,6 +47,7 @@ def test_fig6_near_one_to_two_is_within_its_estimate():
     assert abs(2 * rates[1] - rates[2]) < 0.1  # the case is what it claims to be
 
 
+@pytest.mark.slow
 def test_weak_helix_point_is_cheap_and_honest():
     """f = 10: the weak helix is dragged along by its strong neighbour (a mutual lock, not a beat
     to resolve: the old window test asked for 1200 time units and spent 27,568 steps)."""
@@ -58,6 +60,7 @@ def test_weak_helix_point_is_cheap_and_honest():
     assert_honest(result, reference, 2e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", range(4))
 def test_random_family_cases_are_within_three_estimates(case):
     """Seeded draws from the benchmark's family (2-4 helices, weak helices common)."""
@@ -106,6 +109,7 @@ def test_a_first_order_beat_between_fast_helices_is_resolved():
     assert result.converged[0, 0] and result.error[0, 0] <= 2e-4
 
 
+@pytest.mark.slow
 def test_a_high_order_lock_near_a_critical_frequency_is_waited_for():
     """Motor 7 of random_family(12, default_rng(13)) at f = 10.53: helix 0 just above its
     critical frequency (10.40) slips with harmonics that hardly fall off and settles into a 1:6
@@ -121,6 +125,7 @@ def test_a_high_order_lock_near_a_critical_frequency_is_waited_for():
     assert_honest(result, reference, 2e-4)
 
 
+@pytest.mark.slow
 def test_step_bias_is_in_the_estimate():
     """A coarse first step (step=2.0 is held at MAX_ADVANCE): the estimate counts the step's bias
     (the embedded fourth-order solution's drift), so the result stays within it, and a fine step
@@ -134,6 +139,7 @@ def test_step_bias_is_in_the_estimate():
     assert fine.error[0, 0] < coarse.error[0, 0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("budget", [1000, 3000])
 def test_a_budget_too_small_gives_unconverged_not_a_small_error(budget):
     """With a step budget too small for the 1:2 beat the case says so: unconverged, and an error

@@ -110,7 +110,7 @@ def test_package_layout_for_ament():
 # the tests on the colcon workspace: on one pytest-xdist worker, so it is built once; the first of
 # them carries the build (up to 300 s) in its time
 def colcon_test(test):
-    for mark in (pytest.mark.install, pytest.mark.subprocess, pytest.mark.xdist_group("colcon_install"),
+    for mark in (pytest.mark.install, pytest.mark.subprocess, pytest.mark.slow, pytest.mark.xdist_group("colcon_install"),
                  pytest.mark.timeout(900)):
         test = mark(test)
     return test

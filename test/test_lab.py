@@ -21,6 +21,7 @@ def run_lab(domain_id, *arguments, timeout=90):
                           capture_output=True, text=True, timeout=timeout, env=environment)
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path, domain_id):
     results, plot, mcap = tmp_path / "lab.json", tmp_path / "lab.png", tmp_path / "run.mcap"
@@ -78,6 +79,7 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert selector["decisions"] > 100 and selector["decision_latency_s"]["median"] >= 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
@@ -132,6 +134,7 @@ def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path, 
         assert word in lines[0]
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, domain_id):
     """--save-calibration writes what the selector measured when it is done; --calibration starts
@@ -262,6 +265,7 @@ def test_no_poses_from_a_camera_too_slow_for_the_run_blames_the_camera(capsys):
         report(arguments, lab, Recording(), tolerance=2e-6, wall=3.0, sim_time=28.9)
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path):
     """Another process publishing swimmers/poses with the wrong number of poses: the lab runs on."""
@@ -274,7 +278,7 @@ def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path)
     publisher = node.create_publisher(PoseArray, "swimmers/poses", 10)
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     results = tmp_path / "lab.json"
-    process = subprocess.Popen([TUGWAR, "lab", "--domain-id", str(domain_id), "--no-record", "--time-scale", "5",
+    process = subprocess.Popen([TUGWAR, "lab", "--domain-id", str(domain_id), "--no-record", "--time-scale", "20",
                                 "--json", str(results)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True, env=environment)
     try:
@@ -296,6 +300,7 @@ def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path)
     assert count > 0 and f"ignored {count} pose messages whose shape does not match the fleet of 3" in err
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_report_of_a_run_without_per_motor_topics_has_trajectories_from_swimmers_poses(tmp_path, domain_id):
     """per_motor_topics:=false leaves only swimmers/poses: the report's trajectories and errors come
@@ -336,6 +341,7 @@ def test_lab_without_goals_is_refused(tmp_path, domain_id):
     assert result.returncode == 2 and "motor 'mid' has no goal" in result.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_the_same_experiment_as_three_processes_with_params_files(ros_context, domain_id):
     """docs/lab.md's separate-process recipe as it is written (each node with its params file, sim

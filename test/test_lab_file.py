@@ -148,6 +148,7 @@ def test_numbers_as_people_write_them_and_duplicate_keys(tmp_path):
     assert lab.reference_field == 1.0 and isinstance(lab.reference_field, float)
 
 
+@pytest.mark.slow
 def test_axis_overflow_far_positions_and_bombs_are_refused(tmp_path):
     with pytest.raises(TugwarInputError, match="rotation_axis.*3 finite numbers"):
         load_lab(write(tmp_path, good(rotation_axis=[1e308, 1e308, 1e308])))

@@ -74,6 +74,7 @@ def test_batch_mixes_helix_counts_without_cross_talk():
     assert np.all(coupled_velocity(mixed, f).rotation_rates[1, :, 2] == 0.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, frequency", [("fig6", 14.25), ("fig8", 13.8), ("fig5", 28.5)])
 def test_batched_average_agrees_with_dop853_reference(name, frequency):
     """Cases that need beats resolved (all helices slipping) or sit between bands."""

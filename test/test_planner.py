@@ -77,6 +77,7 @@ def test_time_limit_fails_naming_the_motors_still_out():
     assert result.stamps[result.modes.index(Mode.FAILED)] == pytest.approx(5.0 + planner.started, abs=0.11)
 
 
+@pytest.mark.slow
 def test_sequential_gives_up_after_max_passes():
     """A tolerance below the camera's reach, no corrections: the sequential strategy moves each motor
     once a pass, and after ``max_passes`` passes it fails with every motor named."""
@@ -515,6 +516,7 @@ def test_mean_field_refits_search_near_the_last_scales_and_fully_every_tenth_tim
     assert decoupled.local_fits == 0  # full every time
 
 
+@pytest.mark.slow
 def test_a_calibration_sweep_runs_once_per_fleet_over_the_lps_columns():
     """identify_points N: +F then -F at N frequencies spread over the positive LP columns, learned in
     the mean-field form (bench_control's calibrated row on the shipped lab), then placed by the

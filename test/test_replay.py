@@ -293,6 +293,7 @@ def _decisions(statuses):
     return decisions
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, second_domain_id):
     """A live `tugwar lab` run, recorded; its /clock, field/state and swimmers/poses replayed into a
@@ -323,20 +324,23 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, s
                            "--domain-id", str(live_domain)], capture_output=True, text=True, timeout=120,
                           env=environment)
     assert live.returncode == 0, live.stderr[-2000:]
-    recorded = _decisions(deserialize_message(message.data, DiagnosticArray)
-                          for message in iter_messages(recording, topics=["/selector/status"]))
+    live_statuses = [deserialize_message(message.data, DiagnosticArray)
+                     for message in iter_messages(recording, topics=["/selector/status"])]
+    recorded = _decisions(live_statuses)
     assert len(recorded) > 100 and recorded[-1][1] == "done"
+    live_stale = {value.key: value.value for value in live_statuses[-1].status[0].values}["stale_poses"]
+    assert live_stale == "0", f"the live selector lagged and skipped {live_stale} stale poses: nothing to compare"
 
     lab = load_lab(None)
+    # the live selector decided on every pose; so does the replayed one, however late a loaded
+    # machine delivers them (max_pose_age 0: none is skipped as stale), so its decisions are a
+    # function of the replayed inputs alone
     selector = Selector(lab=lab, context=ros_context, parameter_overrides=node_parameters(
-        "selector", config_directory(), {"use_sim_time": True, "lab_file": str(lab.path)}))
+        "selector", config_directory(), {"use_sim_time": True, "lab_file": str(lab.path), "max_pose_age": 0.0}))
     listener = Node("status_listener", context=ros_context, parameter_overrides=[Parameter("use_sim_time", value=True)])
     statuses = []
     listener.create_subscription(DiagnosticArray, "selector/status", statuses.append, 1000)
-    # at 2x the recording (the live run went at 10x): the replayed selector must keep up with its
-    # inputs on a loaded 2-core machine (beside the other pytest worker), or it skips stale poses
-    # the live one decided on
-    replay = ReplayNode(recording, rate=2.0, topics=["/clock", "/field/state", "/swimmers/poses"],
+    replay = ReplayNode(recording, rate=4.0, topics=["/clock", "/field/state", "/swimmers/poses"],
                         context=ros_context)
     with spinning(ros_context, selector, listener, replay):
         assert replay.wait_for_subscribers(10)

@@ -127,6 +127,7 @@ def test_parameters_are_validated_and_goals_come_from_a_topic(ros_context, lab):
                                                                     Parameter("frequency_resolution", value=1e-4)])
 
 
+@pytest.mark.slow
 def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
     """Closed loop: coupled simulator with 2 % fabrication error, decoupled selector, 20x sim time."""
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())

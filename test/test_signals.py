@@ -129,6 +129,7 @@ def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, doma
     assert [message.log_time > 0 for message in mcap_reader.iter_messages(path)] == [True] * 50
 
 
+@pytest.mark.slow
 def test_lab_on_a_full_disk_stops_the_run_with_one_line(ros_context, domain_id, tmp_path):
     """`tugwar lab --record` whose file may not grow past 96 KiB (RLIMIT_FSIZE: EFBIG, as a full disk):
     one error line, no traceback, exit 2, and a file that reads back (or recovers) up to its last chunk.

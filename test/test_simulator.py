@@ -108,6 +108,7 @@ def test_displacement_over_constant_frequency_matches_the_model_mean_velocity(tm
     assert all(abs(b.position.x - a.position.x) < 1e-12 for a, b in zip(first.poses, last.poses))
 
 
+@pytest.mark.slow
 def test_topics_clock_markers_and_reset(tmp_path, running):
     lab = make_lab(tmp_path, ["fig5", "fig6"])
     executor, generator, simulator, watcher = running(lab, 7.0, publish_markers=True, marker_rate=5.0)

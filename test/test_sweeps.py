@@ -79,6 +79,7 @@ def test_chunked_monte_carlo_draws_once_and_gives_the_same_bytes():
         assert getattr(chunked, name).tobytes() == getattr(whole, name).tobytes(), name
 
 
+@pytest.mark.slow
 @pytest.mark.subprocess
 def test_without_cluster_options_dask_is_never_imported(tmp_path):
     code = f"""
@@ -177,6 +178,7 @@ CASES = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("command", sorted(CASES))
 def test_workers_2_prints_the_serial_bytes(capsys, command):
     code, serial, _ = run(capsys, *CASES[command])
@@ -187,6 +189,7 @@ def test_workers_2_prints_the_serial_bytes(capsys, command):
     assert not children(), "the local cluster's processes outlived the command"
 
 
+@pytest.mark.slow
 def test_figures_with_workers_2_write_the_serial_files(capsys, tmp_path):
     # two figures through one cluster; Fig. 8's Monte Carlo goes through the montecarlo command's test
     code, serial_list, _ = run(capsys, "figures", "--out", str(tmp_path / "serial"), "--only", "3,5")
@@ -222,13 +225,16 @@ def existing_cluster():
     from distributed import LocalCluster
     from distributed.diagnostics.plugin import SchedulerPlugin
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None) as cluster:
+    # no HTTP server on a fixed port (8787): the other pytest-xdist worker may hold it
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None,
+                      scheduler_kwargs=dict(dashboard=False, dashboard_address="127.0.0.1:0")) as cluster:
         finished = type("Recorder", (FinishedTasks, SchedulerPlugin), {})()
         cluster.scheduler.add_plugin(finished)
         yield cluster, finished
 
 
+@pytest.mark.xdist_group("existing_cluster")  # one worker starts the module's cluster for both tests
+@pytest.mark.slow
 def test_scheduler_runs_the_chunks_on_an_existing_cluster(capsys, existing_cluster):
     cluster, finished = existing_cluster
     argv = CASES["profile"]
@@ -246,6 +252,8 @@ class Terminal(io.StringIO):
         return True
 
 
+@pytest.mark.xdist_group("existing_cluster")
+@pytest.mark.slow
 def test_progress_bar_counts_chunks_on_a_terminal_only(monkeypatch, existing_cluster):
     from distributed import Client
 
