@@ -278,7 +278,7 @@ def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path)
     publisher = node.create_publisher(PoseArray, "swimmers/poses", 10)
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     results = tmp_path / "lab.json"
-    process = subprocess.Popen([TUGWAR, "lab", "--domain-id", str(domain_id), "--no-record", "--time-scale", "20",
+    process = subprocess.Popen([TUGWAR, "lab", "--domain-id", str(domain_id), "--no-record", "--time-scale", "5",
                                 "--json", str(results)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True, env=environment)
     try:
