@@ -12,9 +12,10 @@ from tugwar_ros.control import Mode, Planner, Settings
 from tugwar_ros.control.calibration import Measurements
 from tugwar_ros.control.learning import MAX_SEGMENTS
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.fleets import lab_fleet_model
 from tugwar_ros.io import calibration_file
 from tugwar_ros.io.calibration_file import read_calibration, write_calibration
-from tugwar_ros.io.lab_file import lab_fabrication, lab_fleet_model, load_lab
+from tugwar_ros.io.lab_file import lab_fabrication, load_lab
 from tugwar_ros.model.motor import Helix
 
 from conftest import REPO, closed_loop
@@ -231,24 +232,21 @@ def test_writing_replaces_the_file_whole_and_refuses_a_directory(lab, tmp_path):
 
 def test_a_save_calibration_the_selector_cannot_write_is_refused_when_it_is_set(ros_context, lab, tmp_path):
     """A save_calibration inside a regular file was accepted and failed only at done; now the
-    parameter is refused with the reason, and the old value stays.  (A folder the file system
-    refuses although its modes allow it, /proc as root, is still found only when written.)"""
+    parameter (fixed at start) is refused with the reason when the selector starts.  (A folder
+    the file system refuses although its modes allow it, /proc as root, is still found only when
+    written.)"""
     from rclpy.parameter import Parameter
 
     from tugwar_ros.nodes.selector import Selector
 
     plain = tmp_path / "plain"
     plain.write_text("a file, not a folder\n")
-    selector = Selector(lab=lab, context=ros_context)
-    try:
-        result = selector.set_parameters([Parameter("save_calibration", value=str(plain / "x.json"))])[0]
-        assert not result.successful
-        # the value is shown cut to 80 characters: pytest-xdist's longer tmp_path cuts "x.json"
-        assert result.reason.startswith(f"save_calibration {str(plain / 'x.json')[:40]}")
-        assert f": cannot write into {plain} (not a writable directory)" in result.reason
-        assert selector.get_parameter("save_calibration").value == ""
-    finally:
-        selector.destroy_node()
+    # the value is shown cut to 80 characters (pytest-xdist's longer tmp_path cuts "x.json"): the
+    # match is on the folder and the reason
+    with pytest.raises(TugwarInputError, match=f"save_calibration .*: cannot write into {plain} "
+                                               "\\(not a writable directory\\)"):
+        Selector(lab=lab, context=ros_context,
+                 parameter_overrides=[Parameter("save_calibration", value=str(plain / "x.json"))])
 
 
 def test_a_calibration_of_another_draw_of_the_simulated_motors_is_refused(lab, tmp_path):

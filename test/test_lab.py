@@ -112,12 +112,24 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
      ["--json and --save-calibration name the same file"]),
     (["--no-record", "--lab", "{tmp}/lab.yaml", "--plot", "{tmp}/link.png"], ["--plot and --lab name the same file"]),
     (["--no-record", "--json", str(REPO / "config" / "lab.yaml")], ["--json and --lab name the same file"]),
+    # nor over any other file the run reads: a motor file of the fleet, a params file
+    (["--no-record", "--json", str(REPO / "config" / "motors" / "lab_mid.yaml")],
+     ["--json and the motor file of 'mid' name the same file", "lab_mid.yaml"]),
+    (["--no-record", "--params-dir", "{tmp}/params", "--save-calibration", "{tmp}/params/selector_params.yaml"],
+     ["--save-calibration and a --params-dir file name the same file", "selector_params.yaml"]),
+    (["--record", "{tmp}/params/../params/field_generator_params.yaml", "--params-dir", "{tmp}/params"],
+     ["--record and a --params-dir file name the same file"]),
+    (["--no-record", "--json", str(REPO / "config" / "swimmer_simulator_params.yaml")],
+     ["--json and a params file name the same file"]),
 ])
 def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path, capsys):
     from tugwar_ros.cli.main import main
 
     (tmp_path / "lab.yaml").write_text((REPO / "config" / "lab.yaml").read_text())
     (tmp_path / "link.png").symlink_to(tmp_path / "lab.yaml")
+    (tmp_path / "params").mkdir()
+    for name in ("field_generator", "selector"):
+        (tmp_path / "params" / f"{name}_params.yaml").write_text((REPO / "config" / f"{name}_params.yaml").read_text())
     arguments = [argument.format(tmp=tmp_path) for argument in arguments]
     if arguments == ["--time-scale", "0"]:  # one as the user runs it, a process; the others in this process
         result = run_lab(domain_id, *arguments, timeout=30)
@@ -214,6 +226,62 @@ def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
     data = json.loads(results.read_text())
     assert data["finished"] is False and data["mode"] not in ("done", "failed")
     assert 0 < data["sim_time_s"] < 10
+
+
+def test_a_live_run_goes_in_real_time_unless_told_otherwise(tmp_path, domain_id):
+    """`tugwar lab --live` (README, "A first look") runs in real time, so that a person can connect
+    and watch it (at x10 the default lab was over in 5 s, its server with it): in 3 s of wall time
+    its sim time is at most the wall time.  --time-scale still sets it, and without --live it is x10."""
+    from tugwar_ros.cli.lab import session_options
+    from tugwar_ros.cli.main import build_parser
+
+    def scale(*arguments):
+        return session_options(build_parser().parse_args(["lab", *arguments]))["time_scale"]
+
+    assert (scale("--live"), scale("--live", "9000"), scale("--live", "--time-scale", "20"), scale()) == (1, 1, 20, 10)
+    results = tmp_path / "live.json"
+    result = run_lab(domain_id, "--live", "0", "--timeout", "3", "--json", str(results))
+    assert result.returncode == 1, result.stdout + result.stderr
+    assert "NOT finished within --timeout 3 s" in result.stdout and "live view on ws://127.0.0.1:" in result.stderr
+    data = json.loads(results.read_text())
+    assert 0 < data["sim_time_s"] <= data["wall_time_s"]
+
+
+def test_a_lab_session_tears_down_on_every_way_out(tmp_path, domain_id):
+    """LabSession, whichever way its block ends: an exception inside it still finishes the
+    recording (it reads back whole), destroys every node, shuts the context down and puts the signal
+    handlers back; a lab that cannot be built (a misspelt parameter in a params file) leaves no
+    context running and no recording behind."""
+    import signal
+
+    from tugwar_ros.errors import TugwarInputError
+    from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.nodes.composition import LabSession
+    from tugwar_ros.nodes.runtime import SpinEnd
+    from tugwar_ros.recording.reader import read_summary
+
+    lab = load_lab(None)
+    handler = signal.getsignal(signal.SIGINT)
+    path = tmp_path / "run.mcap"
+    with pytest.raises(RuntimeError, match="a failure inside the block"):
+        with LabSession(lab, time_scale=20.0, record=path, domain_id=domain_id) as session:
+            assert signal.getsignal(signal.SIGINT) is not handler  # a stop signal ends the spin instead
+            recorder = session.recorder
+            ended = session.spin(until=lambda: recorder.message_count > 100, timeout=60.0)
+            assert ended is SpinEnd.CONDITION
+            raise RuntimeError("a failure inside the block")
+    assert session.nodes == [] and not session.context.ok() and signal.getsignal(signal.SIGINT) is handler
+    assert read_summary(path).message_count > 100  # summary and footer written
+    params = tmp_path / "params"
+    params.mkdir()
+    (params / "selector_params.yaml").write_text("selector:\n  ros__parameters:\n    goal_tolerence: 1.0e-6\n")
+    never = tmp_path / "never.mcap"
+    session = LabSession(lab, params_dir=params, record=never, domain_id=domain_id)
+    with pytest.raises(TugwarInputError, match="unknown parameter 'goal_tolerence'"):
+        with session:
+            pass
+    assert session.nodes == [] and not session.context.ok() and not never.exists()
+    assert signal.getsignal(signal.SIGINT) is handler
 
 
 def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, capsys):
@@ -348,11 +416,11 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     time x10, /clock at 500 Hz), then Ctrl-C.  At x20 on a loaded machine the selector's process lags
     the simulator's clock by seconds of sim time (docs/lab.md)."""
     import signal
-    import time
 
     from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+
+    from tugwar_ros.nodes.runtime import spin
 
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     binaries = os.path.dirname(sys.executable)
@@ -370,14 +438,9 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     modes = []
     node.create_subscription(DiagnosticArray, "selector/status",
                              lambda m: modes.extend(s.message for s in m.status if s.name == "selector"), 10)
-    executor = SingleThreadedExecutor(context=ros_context)
-    executor.add_node(node)
     try:
-        deadline = time.monotonic() + 60.0
-        while time.monotonic() < deadline and not (modes and modes[-1] == "done"):
-            executor.spin_once(timeout_sec=0.05)
+        spin([node], until=lambda: bool(modes) and modes[-1] == "done", timeout=60.0)
     finally:
-        executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         outputs = {}
         for process in processes.values():
