@@ -280,7 +280,10 @@ def test_a_save_calibration_the_selector_cannot_write_is_refused_when_it_is_set(
 
     plain = tmp_path / "plain"
     plain.write_text("a file, not a folder\n")
-    with pytest.raises(TugwarInputError, match=f"x.json: cannot write into {plain} \\(not a writable directory\\)"):
+    # the value is shown cut to 80 characters (pytest-xdist's longer tmp_path cuts "x.json"): the
+    # match is on the folder and the reason
+    with pytest.raises(TugwarInputError, match=f"save_calibration .*: cannot write into {plain} "
+                                               "\\(not a writable directory\\)"):
         Selector(lab=lab, context=ros_context,
                  parameter_overrides=[Parameter("save_calibration", value=str(plain / "x.json"))])
 

@@ -52,8 +52,10 @@ def lab(ros_context):
         executor.add_node(generator)
         executor.add_node(listener.node)
         created.append((executor, generator, listener))
-        spin_until(executor, lambda: generator.count_subscribers("field/frequency_command") >= 0
-                   and listener.command.get_subscription_count() > 0 and listener.states, 10.0)
+        # both ends matched on the command topic (a command sent earlier could be lost), and a state heard
+        command = next(s for s in generator.subscriptions if s.topic_name == "/field/frequency_command")
+        assert spin_until(executor, lambda: command.get_publisher_count() > 0
+                          and listener.command.get_subscription_count() > 0 and listener.states, 30.0)
         return executor, generator, listener
 
     yield make
@@ -191,6 +193,7 @@ def _environment(domain_id):
     return environment
 
 
+@pytest.mark.subprocess
 def test_console_command_with_params_file_and_clean_ctrl_c(ros_context, domain_id):
     executable = os.path.join(os.path.dirname(sys.executable), "field_generator")
     process = subprocess.Popen(
@@ -223,6 +226,7 @@ def test_console_command_with_params_file_and_clean_ctrl_c(ros_context, domain_i
     assert "Traceback" not in err
 
 
+@pytest.mark.subprocess
 def test_console_command_refuses_a_bad_parameter(domain_id):
     executable = os.path.join(os.path.dirname(sys.executable), "field_generator")
     result = subprocess.run([executable, "--ros-args", "-p", "max_slew_rate:=-1.0"], env=_environment(domain_id),

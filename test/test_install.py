@@ -48,7 +48,8 @@ ROSDEP_KEY = {
     "numba": "python3-numba", "pyyaml": "python3-yaml", "matplotlib": "python3-matplotlib", "tqdm": "python3-tqdm",
     "mcap-ros2-support": "mcap-ros2-support", "mcap": None, "zstandard": None, "lz4": None,
     "foxglove-sdk": None, "dask": None, "distributed": None,
-    "pytest": "python3-pytest", "websockets": "python3-websockets", "ruff": "python3-ruff-pip",
+    "pytest": "python3-pytest", "pytest-xdist": "python3-pytest-xdist", "pytest-timeout": "python3-pytest-timeout",
+    "websockets": "python3-websockets", "ruff": "python3-ruff-pip",
 }
 # Keys rosdep resolves for ROS 2 Jazzy on Ubuntu, checked in github.com/ros/rosdistro at commit 8468e88
 # (2026-08-22): the Python ones in rosdep/python.yaml (each with an ubuntu rule; the -pip ones and
@@ -56,8 +57,8 @@ ROSDEP_KEY = {
 # to package.xml is checked there and added here.
 ROSDISTRO_KEYS = {
     "python3-setuptools", "python3-numpy", "python3-scipy", "python3-numba", "python3-yaml",
-    "python3-matplotlib", "python3-tqdm", "python3-pytest", "python3-websockets", "python3-ruff-pip",
-    "mcap-ros2-support",
+    "python3-matplotlib", "python3-tqdm", "python3-pytest", "python3-pytest-xdist", "python3-pytest-timeout",
+    "python3-websockets", "python3-ruff-pip", "mcap-ros2-support",
     "rclpy", "std_msgs", "std_srvs", "geometry_msgs", "sensor_msgs", "visualization_msgs", "rosgraph_msgs",
     "diagnostic_msgs", "rcl_interfaces", "builtin_interfaces", "ament_index_python", "launch", "launch_ros",
     "launch_xml", "ros2launch",
@@ -129,6 +130,7 @@ def test_every_imported_package_is_declared():
     assert not undeclared, f"imported but not declared: {undeclared}"
 
 
+@pytest.mark.subprocess
 def test_pip_install_puts_every_executable_on_path():
     from importlib.metadata import entry_points
 
@@ -146,6 +148,15 @@ def test_package_layout_for_ament():
     assert "script_dir=$base/lib/tugwar_ros" in config and "install_scripts=$base/lib/tugwar_ros" in config
     package = (REPO / "package.xml").read_text()
     assert '<package format="3">' in package and "<build_type>ament_python</build_type>" in package
+
+
+# the tests on the colcon workspace: on one pytest-xdist worker, so it is built once; the first of
+# them carries the build (up to 300 s) in its time
+def colcon_test(test):
+    for mark in (pytest.mark.install, pytest.mark.subprocess, pytest.mark.slow, pytest.mark.xdist_group("colcon_install"),
+                 pytest.mark.timeout(900)):
+        test = mark(test)
+    return test
 
 
 @pytest.fixture(scope="module")
@@ -170,6 +181,7 @@ def run_in_install(install: Path, code: str):
     return subprocess.run(["bash", "-c", script], capture_output=True, text=True, timeout=120, env=environment)
 
 
+@colcon_test
 def test_colcon_build_installs_what_ros2_run_finds(colcon_install):
     names = sorted(declared_executables())
     code = f"""
@@ -190,6 +202,7 @@ print(prefix)
     assert Path(result.stdout.strip()).resolve() == (colcon_install / "tugwar_ros").resolve()
 
 
+@colcon_test
 def test_colcon_installed_tugwar_runs_from_the_install(colcon_install):
     """`ros2 run tugwar_ros tugwar profile fig5 ...` is lib/tugwar_ros/tugwar with the install sourced."""
     code = """
@@ -209,6 +222,7 @@ print(out.stdout)
     assert installed, "colcon did not install the tugwar_ros package"
 
 
+@colcon_test
 def test_colcon_install_has_the_launch_files_and_what_they_name(colcon_install):
     """`ros2 launch tugwar_ros lab.launch.py|xml`: both files in share/tugwar_ros/launch/, and every
     executable and params file the XML names (test_launch.py: the Python file names the same) installed."""
@@ -242,6 +256,7 @@ BAD_INPUT = {
 }
 
 
+@colcon_test
 def test_every_installed_executable_starts_and_refuses_bad_input_in_one_line(colcon_install, domain_id):
     assert set(BAD_INPUT) == set(declared_executables())
     code = f"""
