@@ -87,6 +87,8 @@ VERDICT_BLOCK, MAX_HELICES = 256, 6
 # negative real axis, about 3.3), and as the phase advance at the fastest rate a case's phases
 # reach, rad (the embedded estimate's asymptotic regime: at 2.5 it fell short on the family)
 MAX_STIFF_STEP, MAX_ADVANCE = 3.0, 1.5
+# a lock must stand this many times the step's bias clear of its step-out (see _Batch.locks)
+STEP_SHIFT = 4.0
 
 
 @dataclass(frozen=True)
@@ -195,7 +197,8 @@ def combination_vectors(width: int, order: int = COMBINATION_ORDER, pair_order: 
 
 
 def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, coupling, combinations, tolerance):
-    """The slowest beat k . nu each case must resolve, (B,); inf where none.
+    """The slowest beat k . nu each case must resolve, (B,), inf where none, and whether a
+    combination is still in doubt, (B,).
 
     Slipping helices beat at every combination k . nu of their mean lag rates with small integers
     (near p:q the slow beat is p nu_i - q nu_k, not nu_i - nu_k); the average has converged only
@@ -231,8 +234,13 @@ def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, co
     reach = _row_dot(np.abs(propulsion), np.ones_like(full)) * coupling
     with np.errstate(divide="ignore"):
         significant = np.log(np.maximum(reach, 1e-300))[:, None] + log_reach > np.log(BEAT_SIGNIFICANCE * tolerance)
-    resolved = valid & significant & (beat > BEAT_CLEARANCE * spread) & (beat > 1e-8 * scale)
-    return np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf)
+    candidate = valid & significant & (beat > 1e-8 * scale)  # not a lock to rounding
+    resolved = candidate & (beat > BEAT_CLEARANCE * spread)
+    # a combination within its uncertainty of zero but not at rounding is a lock still settling,
+    # or a beat slower than the window can yet tell (at a locking band's edge the beat phase
+    # crawls through the ghost of the lock): neither is known until a longer window says which
+    doubtful = (candidate & ~resolved).any(axis=1)
+    return np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf), doubtful
 
 
 class _Batch:
@@ -253,6 +261,8 @@ class _Batch:
         self.drive = np.where(mask, frequency[:, None], 0.0)  # padded slots stay still
         self.helices = mask.sum(axis=1)  # real helices come first, padded slots after
         self.own_gain = np.where(mask, gain - correction * propulsion * gain, 1.0)  # G_jj
+        # sum_k |G_jk| over k != j: how hard the other helices can drive helix j
+        self.cross_drive = np.where(mask, _last_axis_sum(np.abs(response)) - np.abs(self.own_gain), 0.0)
         self.time = np.zeros(count)
         self.phase = np.zeros((count, width))  # every helix starts aligned with the field
         self.rate = self.drive.copy()  # dphi/dtau at phi = 0
@@ -291,6 +301,46 @@ class _Batch:
                  self.window, self.time, self.phase, self.turns, self.rate, self.sums, self.weights,
                  self.error_sum, self.peak_rate, self.steps, max_steps)
 
+    def locks(self, full, crossings, bias):
+        """Which helices that did not slip in the window are locked (or harmless), and which
+        cases must refine their step before that can be told, (B, N) and (B,).
+
+        A helix that did not slip is either locked or crawling through a slip bottleneck.  In
+        the Adler picture dphi/dtau = f - f_c sin(phi), a bottleneck approached with stiffness
+        kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c), while a locked helix only
+        relaxes towards zero mean rate: it is locked when its mean rate is far below that bound
+        and too small to bias U_hat.  Two things can fool that bound, and each is ruled out:
+
+        - the other helices drive this one by up to sum_k |G_jk| (k != j), which moves its
+          effective step-out by as much: just past that step-out a helix crawls through the
+          ghost of its lock, with a stiffness at its present phase that the bound calls a lock,
+          for longer than a window (the passage takes ~ 1/sqrt(F - F_step-out)).  The bound
+          decides only a lock stiffer than that drive can undo (kappa^2 > 2 G_jj sum_k |G_jk|);
+        - the step: the discrete solution sees each helix's drive off by up to its bias, so a
+          lock within STEP_SHIFT |bias| of its step-out (kappa^2 / (2 G_jj), the Adler margin)
+          may be the step's, not Eq (18)'s.
+
+        The rest must pass the sound test, which needs no stiffness: at or near a step-out a
+        helix whose lag rate stays below delta in a bottleneck has a mean lag rate of at most
+        sqrt(2 f_c delta) (Adler), so whether it slips or not cannot move U_hat by more than
+        |A_j| sqrt(2 f_c delta); delta is at most the measured mean rate plus the step's shift.
+        A case that would pass but for the step's shift refines its step.
+        """
+        calm = crossings == 0
+        stiffness = self.own_gain * np.cos(self.phase)
+        margin = stiffness**2 / (2.0 * self.own_gain)  # the Adler distance from the step-out
+        shift = STEP_SHIFT * np.abs(bias)
+        small = np.abs(self.propulsion * full) <= self.lock_threshold
+        adler = calm & (stiffness > 0) & (np.abs(full) <= 0.01 * margin) & small \
+            & (stiffness**2 > 2.0 * self.own_gain * self.cross_drive)
+
+        def harmless(delta):
+            return calm & (np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * delta) <= self.lock_threshold)
+
+        locked = (adler & (margin > shift)) | harmless(np.abs(full) + shift)
+        refine = np.any(self.mask & ~locked & (adler | harmless(np.abs(full))), axis=1)
+        return locked, refine
+
     def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):
         """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the
         window the slowest resolved beat asks for."""
@@ -303,41 +353,34 @@ class _Batch:
         uncertainty = np.maximum(np.abs(full - first), np.abs(full - second))
         crossings = np.abs(self.turns - self.window_level)  # the slips in the window
         slipped = crossings >= min_cycles
-        # A helix that did not slip is either locked or crawling through a slip bottleneck.  In
-        # the Adler picture dphi/dtau = f - f_c sin(phi), a bottleneck approached with stiffness
-        # kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c), while a locked helix only
-        # relaxes towards zero mean rate: call it locked when its mean rate is far below that
-        # bound and too small to bias U_hat.
-        stiffness = self.own_gain * np.cos(self.phase)
-        bottleneck_rate = stiffness**2 / (2.0 * self.own_gain)
-        locked = ((crossings == 0) & (stiffness > 0) & (np.abs(full) <= 0.01 * bottleneck_rate)
-                  & (np.abs(self.propulsion * full) <= self.lock_threshold))
-        # At a critical frequency itself the ghost of the locked state has no stiffness and the
-        # slip may never come.  A helix whose lag rate stays below delta in a bottleneck has a
-        # mean lag rate of at most sqrt(2 f_c delta) (Adler), so whether it slips or not cannot
-        # move U_hat by more than |A_j| sqrt(2 f_c delta): accept it when that is negligible.
-        harmless = (crossings == 0) & (
-            np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * np.abs(full)) <= self.lock_threshold)
-        locked = locked | harmless
-        trusted = np.all(~self.mask | slipped | locked, axis=1)
-        # the beats between the helices that slip (see _slowest_beat)
-        moving = self.mask & ~locked
-        pairs = moving[:, :, None] & moving[:, None, :] & ~np.eye(moving.shape[1], dtype=bool)
-        coupling = np.where(pairs, np.abs(self.response), 0.0).max(axis=(1, 2), initial=0.0)
-        slowest_beat = np.full(full.shape[0], np.inf)
-        for block in range(0, full.shape[0], VERDICT_BLOCK):  # bounded memory: (block, K) at a time
-            rows = slice(block, block + VERDICT_BLOCK)
-            slowest_beat[rows] = _slowest_beat(full[rows], uncertainty[rows], moving[rows], self.own_gain[rows],
-                                               self.frequency[rows], self.propulsion[rows], coupling[rows],
-                                               combinations, tolerance)
-        needed = BEAT_CYCLES * TWO_PI / slowest_beat
         # The step's bias of a mean rate: local errors accumulate along the phases (across them
         # they relax), so the weighted mean of the embedded fourth-order solution's local errors
         # per unit time is its drift from the fifth-order one, an estimate (from above, in the
         # asymptotic regime) of the fifth-order run's bias
         with np.errstate(invalid="ignore", divide="ignore"):
             bias = self.error_sum / (self.weights[:, 0] * self.dt)[:, None]
-        return full, uncertainty, bias, trusted, needed
+        locked, refine = self.locks(full, crossings, bias)
+        trusted = np.all(~self.mask | slipped | locked, axis=1)
+        # the beats between the helices that slip (see _slowest_beat)
+        moving = self.mask & ~locked
+        pairs = moving[:, :, None] & moving[:, None, :] & ~np.eye(moving.shape[1], dtype=bool)
+        coupling = np.where(pairs, np.abs(self.response), 0.0).max(axis=(1, 2), initial=0.0)
+        slowest_beat = np.full(full.shape[0], np.inf)
+        doubtful = np.zeros(full.shape[0], dtype=bool)
+        for block in range(0, full.shape[0], VERDICT_BLOCK):  # bounded memory: (block, K) at a time
+            rows = slice(block, block + VERDICT_BLOCK)
+            slowest_beat[rows], doubtful[rows] = _slowest_beat(full[rows], uncertainty[rows], moving[rows], self.own_gain[rows],
+                                               self.frequency[rows], self.propulsion[rows], coupling[rows],
+                                               combinations, tolerance)
+        needed = BEAT_CYCLES * TWO_PI / slowest_beat
+        trusted &= ~doubtful
+        # A slipping helix's mean rate feels the step's shift of its drive amplified near its
+        # step-out: it crawls through a bottleneck whose depth delta the shift moves, and its
+        # rate nu = sqrt(2 G_jj delta) (Adler) moves by G_jj / nu times the shift
+        with np.errstate(divide="ignore", invalid="ignore"):
+            amplification = np.where(moving, np.maximum(1.0, self.own_gain / np.abs(full)), 1.0)
+        bias = bias * np.where(np.isfinite(amplification), amplification, 1.0)
+        return full, uncertainty, bias, trusted, needed, refine
 
 
 def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2e-4, step: float = 1.5,
@@ -440,7 +483,7 @@ def coupled_velocity(
     combinations = combination_vectors(width)
     while batch.index.size:
         batch.advance(max_steps)  # every case is at the end of its window now (or out of steps)
-        full, uncertainty, bias, trusted, needed = batch.verdict(min_cycles, combinations, tolerance)
+        full, uncertainty, bias, trusted, needed, refine = batch.verdict(min_cycles, combinations, tolerance)
         velocity = _row_dot(batch.propulsion, batch.frequency[:, None] - full)
         # each helix's rate uncertainty counts in full: rates that err together (a mutual lock)
         # must not cancel in the estimate
@@ -465,6 +508,7 @@ def coupled_velocity(
         limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / np.maximum(batch.peak_rate, batch.frequency))
         next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
         next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
+        next_dt = np.where(refine, np.minimum(next_dt, 0.5 * batch.dt), next_dt)  # a lock the step may make
         fits = batch.steps + next_window / next_dt + 2.0 <= max_steps
         exhausted = ~passed & (~fits | (batch.steps >= max_steps))
         done = passed | exhausted
