@@ -47,6 +47,22 @@ def test_profile_json_with_critical_frequencies_and_symmetry(capsys, tmp_path):
     assert plot.stat().st_size > 10_000
 
 
+def test_profile_json_names_the_unconverged_cases_and_writes_the_rest(capsys, tmp_path):
+    """The table is written whole with the unconverged cases named (a tolerance of 1e-9 leaves
+    fig5 near its second step-out unconverged, not f = 2, where every helix is synchronous), and
+    an infinite estimate is JSON's null instead of the whole table refused."""
+    from tugwar_ros.cli.profile import finite_or_null
+
+    out = tmp_path / "profile.json"
+    assert main(["profile", "fig5", "--frequencies", "2,8.47", "--tolerance", "1e-9", "--format", "json",
+                 "--out", str(out)]) == 0
+    assert "did not converge (f = 8.47)" in capsys.readouterr().err
+    data = json.loads(out.read_text())
+    assert data["unconverged"] == [{"motor": "fig5", "frequency": 8.47}]
+    assert data["motors"]["fig5"]["error"][0] == 0.0 and np.isfinite(data["motors"]["fig5"]["velocity"]).all()
+    assert finite_or_null(np.array([1e-5, np.inf, np.nan])) == [1e-5, None, None]
+
+
 def test_profile_mean_field_is_close_to_the_integration(capsys):
     """`--model mean-field` (docs/model.md): the closed form, much closer to Eq (18) than Eq (31)."""
     argv = ["profile", "fig6", "--frequencies", "4,6.5,9,12", "--format", "json"]

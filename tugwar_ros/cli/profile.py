@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from tugwar_ros.cli.arguments import (
     add_cluster_options,
     add_frequency_grid,
@@ -30,6 +32,18 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
+def finite_or_null(values) -> list:
+    """The values as a list, None (JSON null) where one is not finite: an estimate that is
+    infinite because its case did not converge."""
+    return [float(value) if np.isfinite(value) else None for value in np.asarray(values, dtype=float)]
+
+
+def unconverged_cases(names, frequencies, profile) -> list[dict]:
+    """Each case whose average did not converge or has no finite estimate, named."""
+    bad = ~np.asarray(profile.converged, dtype=bool) | ~np.isfinite(profile.error)
+    return [{"motor": names[row], "frequency": float(frequencies[column])} for row, column in np.argwhere(bad)]
+
+
 def run(args) -> int:
     check_outputs(args)
     solver = solver_options(args)
@@ -48,9 +62,10 @@ def run(args) -> int:
         text = json_text({
             "model": args.model,
             "frequencies": frequencies,
-            "motors": {name: {"velocity": profile.velocity[row], "error": profile.error[row],
+            "motors": {name: {"velocity": profile.velocity[row], "error": finite_or_null(profile.error[row]),
                               "critical_frequencies": critical[row]}
                        for row, name in enumerate(names)},
+            "unconverged": unconverged_cases(names, frequencies, profile),
         })
     # the plot first: if it cannot be written, the table's file is left as it was
     if args.plot:
