@@ -53,7 +53,7 @@ def test_weak_helix_point_is_cheap_and_honest():
     result = coupled_velocity(coefficients, [10.0])
     rates = result.rotation_rates[0, 0]
     assert rates[0] == pytest.approx(rates[1], abs=1e-5) and abs(rates[2] - rates[1]) > 1.0
-    assert result.steps[0, 0] < 6000
+    assert result.steps[0, 0] < 10_000  # the lock is waited for until it holds to rounding (7,622 steps)
     reference = reference_velocity(coefficients, 0, 10.0, settle=100.0, window=800.0, rtol=1e-9)
     assert_honest(result, reference, 2e-4)
 
@@ -211,3 +211,38 @@ def test_solver_settings_out_of_range_are_one_clear_error(setting, message):
     coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
     with pytest.raises(TugwarInputError, match=re.escape(message)):
         coupled_velocity(coefficients, [7.0, 10.0], **setting)
+
+
+EDGE_MOTOR = {"name": "edge", "drag_ratio": 0.5, "helices": [
+    {"chirality": 1, "pitch_angle": 0.75, "turns": 4, "radius": 1, "wire_radius": 1, "magnetization": 3, "drag": 1},
+    {"chirality": -1, "pitch_angle": 0.55, "turns": 4, "radius": 1, "wire_radius": 1, "magnetization": 7, "drag": 1}]}
+DESIGN = ("design", "--frequencies", "2.2,4.1,6.5", "--velocities", "0,-0.25,0.45", "--pitch-angle", "0.7")
+
+
+@pytest.mark.parametrize("frequency, reference", [
+    (8.495471074031858, -1.5060773099478972),  # just past the second helix's step-out: a slip every 1,350 units
+    (9.6407, -0.8608998791447945),  # the edges of a 1:2 locking band: 2 nu_1 - nu_0 beats slowly
+    (9.613, -0.8536901942452515),
+])
+def test_a_bottleneck_or_a_slow_beat_is_not_taken_for_a_lock(frequency, reference):
+    """Issue 28's reproducers, each once a converged value 5-110x off its estimate: now within
+    three estimates of the reference (bench/coupled_edges.reference, RK4 at 0.01, Birkhoff over
+    200,000 units) or reported unconverged."""
+    from tugwar_ros.io.motor_file import motor_from_mapping
+
+    result = coupled_velocity(motor_coefficients([motor_from_mapping(EDGE_MOTOR)]), [frequency])
+    error = abs(result.velocity[0, 0] - reference)
+    assert not result.converged[0, 0] or error <= 3 * result.error[0, 0], (result.velocity, result.error)
+
+
+def test_a_design_just_past_a_step_out_is_honest(capsys, tmp_path):
+    """tugwar design's motor at f = 6.43139, 1e-4 below its third transition: once 0.491451
+    with an estimate of 2.5e-5 (reference 0.4910059, 18x); now honest or unconverged."""
+    from tugwar_ros.cli.main import main
+    from tugwar_ros.io.motor_file import load_motor
+
+    path = tmp_path / "design.yaml"
+    assert main([*DESIGN, "--out", str(path)]) == 0
+    result = coupled_velocity(motor_coefficients([load_motor(path)]), [6.4313888058150095])
+    error = abs(result.velocity[0, 0] - 0.4910058508257733)
+    assert not result.converged[0, 0] or error <= 3 * result.error[0, 0], (result.velocity, result.error)
