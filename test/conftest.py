@@ -69,22 +69,15 @@ def wait_for(condition, timeout, interval=0.02):
 
 @contextmanager
 def spinning(context, *nodes):
-    """Spin the nodes in a background executor; stop and join it on exit."""
-    from rclpy.executors import SingleThreadedExecutor
+    """Spin the nodes in a background thread (the package's one spin loop); stop and join it on exit."""
+    from tugwar_ros.nodes.runtime import spin
 
-    executor = SingleThreadedExecutor(context=context)
-    for node in nodes:
-        executor.add_node(node)
     stop = threading.Event()
-
-    def spin():
-        while not stop.is_set() and context.ok():
-            executor.spin_once(timeout_sec=0.05)
-
-    thread = threading.Thread(target=spin, daemon=True)
+    thread = threading.Thread(target=spin, args=(nodes,), kwargs=dict(until=stop.is_set, context=context),
+                              daemon=True)
     thread.start()
     try:
-        yield executor
+        yield
     finally:
         stop.set()
         thread.join(timeout=5)
@@ -98,7 +91,7 @@ def closed_loop(lab, settings, *, duration=300.0, seed=3):
     """The planner on ``lab``'s fleet (fabricated, thermal) seen through a 30 fps camera, in sim time."""
     from tugwar_ros.control import Planner
     from tugwar_ros.control.simulation import run_closed_loop
-    from tugwar_ros.io.lab_file import lab_fleet, lab_fleet_model
+    from tugwar_ros.fleets import lab_fleet, lab_fleet_model
     from tugwar_ros.model.camera import Camera, CameraSpec
 
     planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, settings)

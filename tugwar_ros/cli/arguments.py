@@ -13,13 +13,17 @@ import numpy as np
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
 from tugwar_ros.io.paths import resolve_motor_path
+from tugwar_ros.model.coupled import SOLVER_SETTING
 from tugwar_ros.model.motor import Motor
+from tugwar_ros.validation import Range, problem_line
 
 MAX_FREQUENCIES = 1_000_000
 MAX_FREQUENCY_HAT = 1000.0  # |f| = |omega_h / Omega|: the paper's profiles end near 30; beyond 1e3 nothing is left
 # velocity cells (motors or realizations x frequencies) one command may compute: about 65 bytes and
 # 0.2 us each decoupled, 4-20 us each mean-field (both solved in bounded chunks), 0.7 kB and 20 ms each
 # coupled (measured): at most ~0.3 GB or ~30 min of CPU
+FREQUENCY_HAT = Range(-MAX_FREQUENCY_HAT, MAX_FREQUENCY_HAT, unit="(nondimensional, f = omega_h / Omega)")
+FREQUENCY_COUNT = Range(1, MAX_FREQUENCIES, integer=True)
 MAX_CELLS = {"decoupled": 5_000_000, "mean-field": 1_000_000, "coupled": 100_000}
 
 # A word with a leading minus is an option to argparse unless it looks like a negative number, and
@@ -76,9 +80,10 @@ def add_frequency_grid(parser: argparse.ArgumentParser, required: bool = True) -
 def frequency_grid(args) -> np.ndarray:
     """The command's nondimensional frequencies, |f| <= MAX_FREQUENCY_HAT."""
     grid = _grid(args)
-    if grid.size and np.abs(grid).max() > MAX_FREQUENCY_HAT:
-        raise TugwarInputError(f"frequency {grid[np.argmax(np.abs(grid))]:g} is out of range; allowed: "
-                               f"|f| <= {MAX_FREQUENCY_HAT:g} (nondimensional, f = omega_h / Omega)")
+    outside = ~FREQUENCY_HAT.contains_all(grid)
+    if outside.any():
+        raise TugwarInputError(problem_line("", "frequency", float(grid[np.argmax(outside)]), "is out of range",
+                                            FREQUENCY_HAT.allowed()))
     return grid
 
 
@@ -126,9 +131,7 @@ def _grid(args) -> np.ndarray:
     except ValueError:
         raise TugwarInputError(f"--range START STOP COUNT: COUNT = {args.range[2][:30]!r} must be an integer "
                                ">= 1") from None
-    if not 1 <= count <= MAX_FREQUENCIES:
-        raise TugwarInputError(f"--range START STOP COUNT: COUNT = {count} is out of range; "
-                               f"allowed: 1..{MAX_FREQUENCIES}")
+    FREQUENCY_COUNT.check(count, "--range START STOP COUNT", "COUNT")
     return np.linspace(start, stop, count)
 
 
@@ -148,8 +151,7 @@ def add_model_options(parser: argparse.ArgumentParser, *, tolerance: float, plot
 
 def solver_options(args) -> dict:
     """Keyword arguments for the chosen model; the tolerance applies to the coupled one only."""
-    if not args.tolerance > 0:
-        raise TugwarInputError(f"--tolerance = {args.tolerance!r} is out of range; allowed: > 0")
+    SOLVER_SETTING.check(args.tolerance, "", "--tolerance")
     return {"model": args.model, **({"tolerance": args.tolerance} if args.model == "coupled" else {})}
 
 
@@ -191,13 +193,21 @@ def add_cluster_options(parser: argparse.ArgumentParser) -> None:
                             "(listening on 127.0.0.1 only)")
     where.add_argument("--scheduler", metavar="ADDRESS",
                        help="run the cases in chunks on the existing dask cluster at ADDRESS, e.g. "
-                            "tcp://10.0.0.5:8786 (its workers need this tugwar_ros installed)")
+                            "tls://10.0.0.5:8786 (its workers need this tugwar_ros installed). The cluster can run "
+                            "any code in this process (Dask sends pickles): another machine needs TLS or --insecure")
     group.add_argument("--dashboard", action="store_true",
                        help="with --workers: serve the dask dashboard on 127.0.0.1:8787 (needs bokeh)")
     group.add_argument("--chunk-cases", metavar="C",
                        help="cases (motors x frequencies) per chunk (default: 256)")
     group.add_argument("--connect-timeout", metavar="SECONDS",
                        help="with --scheduler: how long to wait for the scheduler and a worker (default: 10)")
+    group.add_argument("--tls-ca", metavar="FILE", help="with a tls:// or wss:// --scheduler: the CA certificate "
+                                                         "(PEM) that signed the cluster's certificates")
+    group.add_argument("--tls-cert", metavar="FILE", help="with --tls-ca: this client's certificate (PEM)")
+    group.add_argument("--tls-key", metavar="FILE", help="with --tls-ca: this client's private key (PEM)")
+    group.add_argument("--insecure", action="store_true",
+                       help="allow a plain tcp:// or ws:// --scheduler on another machine (anyone on the network "
+                            "between can run code in this process)")
 
 
 @contextlib.contextmanager
@@ -209,7 +219,9 @@ def cluster_profile(args, label: str = "chunks"):
     clustered = workers is not None or args.scheduler is not None
     if not clustered:
         for option, value in (("--dashboard", args.dashboard or None), ("--chunk-cases", chunk_cases),
-                              ("--connect-timeout", connect_timeout)):
+                              ("--connect-timeout", connect_timeout), ("--tls-ca", args.tls_ca),
+                              ("--tls-cert", args.tls_cert), ("--tls-key", args.tls_key),
+                              ("--insecure", args.insecure or None)):
             if value is not None:
                 raise TugwarInputError(f"{option} applies to a cluster run only; allowed with --workers N "
                                        "or --scheduler ADDRESS")
@@ -223,5 +235,6 @@ def cluster_profile(args, label: str = "chunks"):
             workers=workers, scheduler=args.scheduler, dashboard=args.dashboard,
             connect_timeout=connect_timeout if connect_timeout is not None else sweeps.CONNECT_TIMEOUT,
             chunk_cases=chunk_cases if chunk_cases is not None else sweeps.DEFAULT_CHUNK_CASES,
-            label=label) as solve:
+            label=label, tls={"ca": args.tls_ca, "cert": args.tls_cert, "key": args.tls_key},
+            insecure=args.insecure) as solve:
         yield solve

@@ -1,8 +1,8 @@
 """``tugwar lab``: the whole experiment in one process, in sim time.
 
-The field generator, the swimmer simulator and the selector (built by
-:func:`tugwar_ros.nodes.composition.build_lab_nodes`, the one place that lists the lab's nodes)
-and, unless ``--no-record``, the recorder spin in one executor, over DDS on this machine.  The
+The field generator, the swimmer simulator and the selector and, unless ``--no-record``, the
+recorder spin in one executor, over DDS on this machine (a
+:class:`tugwar_ros.nodes.composition.LabSession`, which builds, spins and tears them down).  The
 recorder writes every topic of the run to one MCAP file (``runs/<date-time>.mcap`` or ``--record
 FILE``) with the lab file, the motor files and every node's parameters.  The lab's observer
 records poses (the truth too, when the simulator publishes ``swimmers/true_poses``), frequency and
@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,13 @@ import numpy as np
 from tugwar_ros.analysis import MEASURED_POSES, TRUE_POSES, analyse_run
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.profile import MODELS
-from tugwar_ros.nodes.composition import Recording, build_lab_nodes, make_observer, recorder_factory
+from tugwar_ros.nodes.composition import LabRun, Recording
+from tugwar_ros.nodes.runtime import SpinEnd
+from tugwar_ros.validation import Range, problem_line
+
+DEFAULT_TIME_SCALE = 10.0  # sim seconds per wall second: the default lab in a few wall seconds
+LIVE_TIME_SCALE = 1.0  # with --live: real time, a run a person can follow in Foxglove (x10 ends in seconds)
+TIMEOUT = Range(0.0, low_open=True, unit="s")  # allowed --timeout, wall seconds
 
 
 def register(subparsers) -> None:
@@ -36,8 +41,9 @@ def register(subparsers) -> None:
                     "every motor to its goal (exit 0) or given up (exit 1); print a table per motor.")
     parser.add_argument("--lab", metavar="LAB.yaml", default=None,
                         help="lab file: fleet, goals, scales (default: the shipped config/lab.yaml)")
-    parser.add_argument("--time-scale", type=float, default=10.0, metavar="X",
-                        help="sim seconds per wall second (default: 10)")
+    parser.add_argument("--time-scale", type=float, default=None, metavar="X",
+                        help=f"sim seconds per wall second (default: {DEFAULT_TIME_SCALE:g}; with --live "
+                             f"{LIVE_TIME_SCALE:g}, real time, so that the run can be watched)")
     parser.add_argument("--timeout", type=float, default=120.0, metavar="S",
                         help="give up after this many wall seconds (default: 120)")
     parser.add_argument("--model", choices=MODELS, default=None,
@@ -57,7 +63,8 @@ def register(subparsers) -> None:
                            help="record the run here (default: runs/<date-time>.mcap)")
     recording.add_argument("--no-record", action="store_true", help="do not record the run")
     parser.add_argument("--live", type=int, nargs="?", const=8765, default=None, metavar="PORT",
-                        help="watch the run in Foxglove: a WebSocket server on 127.0.0.1:PORT (default PORT: 8765)")
+                        help="watch the run in Foxglove: a WebSocket server on 127.0.0.1:PORT (default PORT: 8765), "
+                             "in real time unless --time-scale says otherwise")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS domain id (default: ROS_DOMAIN_ID or 0); discovery is LOCALHOST unless "
                              "ROS_AUTOMATIC_DISCOVERY_RANGE says otherwise")
@@ -65,33 +72,27 @@ def register(subparsers) -> None:
 
 
 MAX_DOMAIN_ID = 232  # ROS 2 domain ids: 0..232 (0..101 leave Linux's ephemeral ports alone)
+DOMAIN_ID = Range(0, MAX_DOMAIN_ID, integer=True)
 
 
 def check_lab_arguments(args) -> None:
-    """One line for a bad --domain-id, --params-dir, --json, --plot or --calibration, or for two
-    options naming one file, before anything starts."""
+    """One line for a bad --domain-id, --params-dir, --json, --plot or --calibration, before anything starts."""
     import os
 
     from tugwar_ros.cli.output import check_outputs
 
-    if args.domain_id is not None and not 0 <= args.domain_id <= MAX_DOMAIN_ID:
-        raise TugwarInputError(f"--domain-id = {args.domain_id} is out of range; allowed: 0..{MAX_DOMAIN_ID}")
+    if args.domain_id is not None:
+        DOMAIN_ID.check(args.domain_id, "", "--domain-id")
     if args.params_dir is not None and not Path(args.params_dir).is_dir():
         raise TugwarInputError(f"--params-dir {args.params_dir}: no such directory; allowed: a directory of "
                                "<node>_params.yaml files")
     environment = os.environ.get("ROS_DOMAIN_ID", "")
     if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
-        raise TugwarInputError(f"ROS_DOMAIN_ID = {environment[:20]!r} is invalid; allowed: 0..{MAX_DOMAIN_ID}")
+        raise TugwarInputError(problem_line("", "ROS_DOMAIN_ID", environment[:20], "is invalid", DOMAIN_ID.allowed()))
     check_outputs(args)
-    from tugwar_ros.cli.output import check_distinct_files, check_output
-    from tugwar_ros.io.lab_file import default_lab_path
+    from tugwar_ros.cli.output import check_output
 
     check_output(args.save_calibration, "--save-calibration")
-    # a recording, a calibration or the lab file is never lost under another output of the run
-    check_distinct_files([("--record", None if args.no_record else args.record), ("--json", args.json),
-                          ("--plot", args.plot), ("--save-calibration", args.save_calibration)],
-                         inputs=[("--lab", args.lab or default_lab_path()), ("--calibration", args.calibration)],
-                         may_replace={("--save-calibration", "--calibration")})
     if args.calibration is not None:
         from tugwar_ros.io.schema import checked_path, is_file
 
@@ -102,119 +103,96 @@ def check_lab_arguments(args) -> None:
                                    "(an earlier run's --save-calibration)")
 
 
+def check_inputs_kept(args, lab) -> None:
+    """One line for two options naming one file, or an output naming a file the run reads (the lab
+    file, a motor file of its fleet, a params file, the calibration): a recording, a calibration or an
+    input is never lost under another output of the run.  ``--save-calibration`` alone may replace
+    ``--calibration`` (read at the start, written whole at the end)."""
+    from tugwar_ros.cli.output import check_distinct_files
+    from tugwar_ros.nodes.composition import lab_params_files
+
+    inputs = [("--lab", lab.path), ("--calibration", args.calibration)]
+    inputs += [(f"the motor file of '{member.name}'", member.motor_path) for member in lab.fleet]
+    inputs += [("a --params-dir file" if args.params_dir else "a params file", path)
+               for path in lab_params_files(args.params_dir)]
+    check_distinct_files([("--record", None if args.no_record else args.record), ("--json", args.json),
+                          ("--plot", args.plot), ("--save-calibration", args.save_calibration)],
+                         inputs=inputs, may_replace={("--save-calibration", "--calibration")})
+
+
 def check_calibration(args, lab) -> None:
     """A --calibration of another fleet is one line before any node starts (the selector reads it again)."""
     if args.calibration is not None:
+        from tugwar_ros.fleets import lab_fleet_model
         from tugwar_ros.io.calibration_file import read_calibration
-        from tugwar_ros.io.lab_file import lab_fabrication, lab_fleet_model
+        from tugwar_ros.io.lab_file import lab_fabrication
 
         read_calibration(args.calibration, lab_fleet_model(lab), lab_fabrication(lab))
 
 
 def run(args) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    """The lab run the options ask for: checked, run in one :class:`LabSession`, then its verdict."""
+    from tugwar_ros.nodes.composition import LabSession
 
+    lab = checked_lab(args)
+    with LabSession(lab, **session_options(args)) as session:
+        outcome = session.run(args.timeout)
+    return conclude(args, lab, outcome)
+
+
+def checked_lab(args):
+    """The lab file to run, with every option checked first: a bad one is one line, no node started."""
     from tugwar_ros.io.lab_file import load_lab
+    from tugwar_ros.nodes.swimmer_simulator import TIME_SCALE
 
-    if not (math.isfinite(args.time_scale) and 0.01 <= args.time_scale <= 1000):
-        raise TugwarInputError(f"--time-scale = {args.time_scale!r} is out of range; allowed: 0.01 .. 1000")
-    if not (math.isfinite(args.timeout) and args.timeout > 0):
-        raise TugwarInputError(f"--timeout = {args.timeout!r} is out of range; allowed: > 0 s")
+    TIME_SCALE.check(time_scale(args), "", "--time-scale")  # the simulator's own bounds
+    TIMEOUT.check(args.timeout, "", "--timeout")
     check_lab_arguments(args)
     lab = load_lab(args.lab)
+    check_inputs_kept(args, lab)
     missing = [m.name for m in lab.fleet if m.goal is None]
     if missing:
         raise TugwarInputError(f"{lab.path}: motor '{missing[0]}' has no goal; allowed: every fleet entry with a "
                                "goal for `tugwar lab`")
     check_calibration(args, lab)
+    return lab
+
+
+def time_scale(args) -> float:
+    """``--time-scale``, else real time with ``--live`` and x10 without."""
+    if args.time_scale is not None:
+        return args.time_scale
+    return LIVE_TIME_SCALE if args.live is not None else DEFAULT_TIME_SCALE
+
+
+def session_options(args) -> dict:
+    """The :class:`LabSession` keywords of the options; DDS on this machine unless the environment
+    says otherwise."""
     import os
 
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-    from rclpy.signals import SignalHandlerOptions
+    return dict(time_scale=time_scale(args), params_dir=args.params_dir,
+                selector_overrides={"model": args.model} if args.model else {}, calibration=args.calibration,
+                save_calibration=args.save_calibration, record=None if args.no_record else args.record,
+                live_port=args.live, domain_id=domain)
 
-    from tugwar_ros.signals import StopSignals
 
-    context = rclpy.Context()
-    # no rclpy signal handler: SIGINT, SIGTERM and SIGHUP stop the spin loop below (StopSignals),
-    # the recording is finished, and further signals are ignored while the lab is torn down
-    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
-    nodes, executor, recorder = [], None, None
-    recording = Recording()
-    stop = StopSignals()
-    try:
-        stop.__enter__()
-        selector_overrides = {"model": args.model} if args.model else {}
-        if args.calibration:
-            selector_overrides["calibration_file"] = str(Path(args.calibration).expanduser().absolute())
-        if args.save_calibration:
-            selector_overrides["save_calibration"] = str(Path(args.save_calibration).expanduser().absolute())
-        extra = []  # the live view before the recorder: a port it cannot take leaves no empty recording
-        if args.live is not None:
-            from tugwar_ros.live import check_port
-            from tugwar_ros.nodes.live_view import live_view_factory
-
-            extra.append(live_view_factory(check_port(args.live)))
-        if not args.no_record:
-            extra.append(recorder_factory(lab, args.record))
-        nodes = build_lab_nodes(context, lab, time_scale=args.time_scale, params_dir=args.params_dir,
-                                selector_overrides=selector_overrides, extra_nodes=extra)
-        from tugwar_ros.nodes.recorder import RecorderNode
-
-        recorder = next((node for node in nodes if isinstance(node, RecorderNode)), None)
-        if recorder is not None:
-            for node in nodes:
-                if node is not recorder:
-                    recorder.add_node_parameters(node)
-            if args.calibration:  # what the run started from, beside the lab and motor files
-                recorder.add_file(args.calibration, "files/calibration_start.json", "application/json")
-        nodes.append(make_observer(context, recording, lab.names))
-        executor = SingleThreadedExecutor(context=context)
-        for node in nodes:
-            executor.add_node(node)
-        start = time.monotonic()
-        from tugwar_ros.nodes.swimmer_simulator import SwimmerSimulator
-
-        simulator = next(node for node in nodes if isinstance(node, SwimmerSimulator))
-        while (recording.mode not in ("done", "failed") and time.monotonic() - start < args.timeout
-               and not stop.received and not (recorder is not None and recorder.failed)):
-            executor.spin_once(timeout_sec=0.05)
-        wall = time.monotonic() - start
-        sim_time = simulator.now
-        if recorder is not None:  # what is in flight (the status that ended the run) goes in the file too
-            recorder.drain(settle=0.1)
-        selector = next(node for node in nodes if node.get_name() == "selector")
-        tolerance = float(selector.config["goal_tolerance"])
-        stop.teardown()
-        if args.save_calibration:  # the selector saves at done and failed; a timeout or a stop saves here
-            saved = selector.calibration_saved or selector.save_calibration()[0]
-            if recorder is not None and saved and not recorder.failed:
-                recorder.add_file(Path(args.save_calibration).expanduser(), "files/calibration_end.json",
-                                  "application/json")
-        if recorder is not None:
-            recorder.raise_if_failed()  # disk full: the file finished as far as possible, one line
-            recorder.close()
-            print(f"tugwar lab: recorded {recorder.message_count} messages to {recorder.output_path} "
-                  f"(tugwar report {recorder.output_path})", file=sys.stderr)
-        if stop.received:
-            print("tugwar lab: interrupted" if stop.name == "SIGINT" else f"tugwar lab: stopped by {stop.name}",
-                  file=sys.stderr)
-            return stop.exit_status
-    except (KeyboardInterrupt, ExternalShutdownException):
+def conclude(args, lab, outcome: LabRun) -> int:
+    """What was recorded, then how the run was stopped (128 + N for signal N, 130 for a shutdown
+    from outside) or, when it ran to its end, :func:`report`."""
+    if outcome.recording_path is not None:
+        print(f"tugwar lab: recorded {outcome.recorded_messages} messages to {outcome.recording_path} "
+              f"(tugwar report {outcome.recording_path})", file=sys.stderr)
+    stop = outcome.stop
+    if stop.received:
+        print("tugwar lab: interrupted" if stop.name == "SIGINT" else f"tugwar lab: stopped by {stop.name}",
+              file=sys.stderr)
+        return stop.exit_status
+    if outcome.ended is SpinEnd.SHUTDOWN:
         print("tugwar lab: interrupted", file=sys.stderr)
         return 130
-    finally:
-        stop.teardown()
-        if recorder is not None:
-            recorder.close()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        for node in nodes:
-            node.destroy_node()
-        context.try_shutdown()
-        stop.__exit__(None, None, None)
-    return report(args, lab, recording, tolerance, wall, sim_time)
+    return report(args, lab, outcome.recording, outcome.goal_tolerance, outcome.wall_time, outcome.sim_time)
 
 
 def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_time: float) -> int:

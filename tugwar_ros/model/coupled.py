@@ -32,9 +32,8 @@ window and over each of its halves, independently.  The error estimate has two p
   drift from the fifth-order one: its bias of each mean rate, and an estimate from above of the
   fifth-order run's (which is reported).  It holds in the asymptotic regime: no step advances a
   phase by more than ``MAX_ADVANCE`` rad (at 2.5 rad it fell short 5x on the random family).
-  (The previous integrator, RK4 with a shadow run at twice the step for Richardson's estimate,
-  spent a third of its work on the shadow and had the shadow's stability and asymptotic regime
-  to respect at twice the step.)
+  (RK4 with a shadow run at twice the step for Richardson's estimate would spend a third of its
+  work on the shadow, and need the shadow's stability and asymptotic regime at twice the step.)
 
 The decoupled guess can be off, most of all near a critical frequency, where the slip period
 diverges, so a window is accepted only if
@@ -67,11 +66,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import TugwarInputError, is_integer
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.analytic import checked_frequencies
 from tugwar_ros.model.coefficients import MotorCoefficients
+from tugwar_ros.validation import Range
 
 TWO_PI = 2.0 * np.pi
+SOLVER_SETTING = Range(0.0, low_open=True)  # tolerance, step
+SOLVER_COUNT = Range(1, integer=True)  # min_cycles, max_steps
 # first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
 # before the first window as a fraction of it
 SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 1.0, 0.25
@@ -294,12 +296,15 @@ class _Batch:
 
     def advance(self, max_steps: int):
         """Every case to the end of its window (see :func:`coupled_kernel.advance`)."""
-        # imported here: numba costs its import only to processes that average the coupled model
-        from tugwar_ros.model.coupled_kernel import advance
+        # imported here: the kernel (built ahead, else numba's JIT) costs its loading only to processes
+        # that average the coupled model
+        from tugwar_ros.model.kernel_ahead import kernel
 
-        advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt, self.window_start,
-                 self.window, self.time, self.phase, self.turns, self.rate, self.sums, self.weights,
-                 self.error_sum, self.peak_rate, self.steps, max_steps)
+        advance, first_use = kernel()
+        with first_use():  # the JIT's cold cache compiles: said on stderr, and Ctrl-C kept
+            advance(self.gain, self.correction, self.propulsion, self.drive, self.helices, self.dt,
+                    self.window_start, self.window, self.time, self.phase, self.turns, self.rate, self.sums,
+                    self.weights, self.error_sum, self.peak_rate, self.steps, max_steps)
 
     def locks(self, full, crossings, bias):
         """Which helices that did not slip in the window are locked (or harmless), and which
@@ -394,12 +399,9 @@ def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2
     if not np.array_equal(coefficients.mask, np.arange(width) < coefficients.mask.sum(axis=1, keepdims=True)):
         raise ValueError("coefficients.mask must list each motor's helices first and its padded slots after")
     for name, value in (("tolerance", tolerance), ("step", step)):
-        if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
-                or not (np.isfinite(value) and value > 0):
-            raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: a finite number > 0")
+        SOLVER_SETTING.check(value, "coupled model", name)
     for name, value in (("min_cycles", min_cycles), ("max_steps", max_steps)):
-        if not is_integer(value) or value < 1:
-            raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: an integer >= 1")
+        SOLVER_COUNT.check(value, "coupled model", name)
 
 
 def coupled_velocity(
@@ -473,7 +475,7 @@ def coupled_velocity(
     # The warm-up lets the transient go, at the step of the a-priori rate bound; its sums are
     # dropped.  The first window's step then counts each helix the decoupled picture has slipping
     # at its a-priori bound (f + its row sum of |G|), the others at the fastest rate the warm-up
-    # saw: a strong helix that is locked no longer holds the step down as if it could slip.
+    # saw, so that a strong helix that is locked does not hold the step down as if it could slip.
     batch.advance(max_steps)
     slipping_bound = magnitude + np.where(above, row_sums, 0.0).max(axis=1)
     rate_estimate = np.maximum.reduce([batch.peak_rate, slipping_bound, magnitude])

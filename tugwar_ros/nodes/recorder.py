@@ -22,7 +22,6 @@ import weakref
 from datetime import datetime
 from pathlib import Path
 
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
@@ -30,6 +29,7 @@ from rclpy.node import Node
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
+from tugwar_ros.recording import MAX_TOPICS
 from tugwar_ros.recording import metadata as mcap_metadata
 from tugwar_ros.recording import qos as mcap_qos
 from tugwar_ros.recording import schema as mcap_schema
@@ -108,7 +108,8 @@ class _ChannelSink:
 SPECS = (  # every one read-only: a recording's settings are fixed when its file opens
     Spec("output", "", "MCAP file to write; empty: runs/<date-time>.mcap", read_only=True,
          constraint="an MCAP file path that does not exist yet, or empty"),
-    Spec("topics", [""], "topics to record (relative names resolve in this node's namespace); empty: all",
+    Spec("topics", [""], "topics to record (relative names resolve in this node's namespace); empty: all (a "
+         "recorder in a namespace: all of its namespace, so that two labs on one domain record only their own)",
          read_only=True, constraint="a list of topic names"),
     Spec("topic_regex", "", "record topics whose full name matches this regex (with `topics`: either)",
          read_only=True, constraint="a Python regular expression, or empty"),
@@ -317,8 +318,13 @@ class RecorderNode(Node):
         if self._exclude is not None and self._exclude.fullmatch(topic) and topic not in self._topics:
             return False
         if not self._topics and self._topic_regex is None:
-            return True
+            return self._in_own_namespace(topic)
         return topic in self._topics or bool(self._topic_regex and self._topic_regex.fullmatch(topic))
+
+    def _in_own_namespace(self, name: str) -> bool:
+        """Whether a topic or node's full name is under this recorder's namespace (all are, at /)."""
+        namespace = self.get_namespace().rstrip("/")
+        return not namespace or name.startswith(namespace + "/")
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
@@ -337,6 +343,10 @@ class RecorderNode(Node):
         for topic, types in self.get_topic_names_and_types():
             if topic in self._channels or not self._selected(topic):
                 continue
+            if len(self._channels) >= MAX_TOPICS:  # a peer flooding the graph cannot make the recorder fall behind
+                self._warn_once("max_topics", f"not recording {topic} nor any further topic: at most {MAX_TOPICS} "
+                                "topics are recorded (choose with topics / topic_regex)")
+                break
             if len(types) != 1:
                 self._warn_once(topic, f"not recording {topic}: it has several types {types}")
                 continue
@@ -376,7 +386,8 @@ class RecorderNode(Node):
         own = self.get_fully_qualified_name()
         for name, namespace in self.get_node_names_and_namespaces():
             full_name = f"{namespace.rstrip('/')}/{name}"
-            if full_name == own or full_name in self._known_nodes or name.startswith("_"):
+            if (full_name == own or full_name in self._known_nodes or name.startswith("_")
+                    or not self._in_own_namespace(full_name)):
                 continue
             self._known_nodes.add(full_name)
             self._parameter_requests[full_name] = (
@@ -427,38 +438,17 @@ def _close_open_recorders() -> None:
 
 
 def run(parameter_overrides=None, args=None, duration: float | None = None, context=None) -> Path:
-    """Record until SIGINT/SIGTERM/SIGHUP (or ``duration`` seconds); return the file written.
+    """Record until SIGINT/SIGTERM/SIGHUP (or ``duration`` seconds, or a failed write); return the
+    file written.  After the first signal further ones are ignored until the file is finished."""
+    from tugwar_ros.nodes.runtime import Runtime
 
-    After the first signal further ones are ignored until the file is finished.
-    """
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from tugwar_ros.signals import StopSignals
-
-    own_context = context is None
-    with StopSignals() as stop:
-        if own_context:
-            context = rclpy.Context()
-            rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
-        recorder = None
-        try:
-            recorder = RecorderNode(context=context, parameter_overrides=parameter_overrides or [])
-            executor = SingleThreadedExecutor(context=context)
-            executor.add_node(recorder)
-            deadline = None if duration is None else time.monotonic() + duration
-            while (not stop.received and context.ok() and not recorder.failed
-                   and (deadline is None or time.monotonic() < deadline)):
-                executor.spin_once(timeout_sec=0.1)
-            recorder.raise_if_failed()
-            return recorder.output_path
-        finally:
-            stop.teardown()
-            if recorder is not None:
-                recorder.close()
-                recorder.destroy_node()
-            if own_context:
-                context.try_shutdown()
+    with Runtime(args=args, context=context) as runtime:
+        recorder = runtime.add(RecorderNode(context=runtime.context, parameter_overrides=parameter_overrides or []))
+        runtime.spin(until=lambda: recorder.failed, timeout=duration)
+        runtime.ignore_signals()
+        recorder.raise_if_failed()
+        recorder.close()
+        return recorder.output_path
 
 
 def main(args=None) -> int:
