@@ -374,9 +374,9 @@ class _Batch:
         doubtful = np.zeros(full.shape[0], dtype=bool)
         for block in range(0, full.shape[0], VERDICT_BLOCK):  # bounded memory: (block, K) at a time
             rows = slice(block, block + VERDICT_BLOCK)
-            slowest_beat[rows], doubtful[rows] = _slowest_beat(full[rows], uncertainty[rows], moving[rows], self.own_gain[rows],
-                                               self.frequency[rows], self.propulsion[rows], coupling[rows],
-                                               combinations, tolerance)
+            slowest_beat[rows], doubtful[rows] = _slowest_beat(
+                full[rows], uncertainty[rows], moving[rows], self.own_gain[rows], self.frequency[rows],
+                self.propulsion[rows], coupling[rows], combinations, tolerance)
         needed = BEAT_CYCLES * TWO_PI / slowest_beat
         trusted &= ~doubtful
         # A slipping helix's mean rate feels the step's shift of its drive amplified near its
@@ -402,6 +402,72 @@ def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2
         SOLVER_SETTING.check(value, "coupled model", name)
     for name, value in (("min_cycles", min_cycles), ("max_steps", max_steps)):
         SOLVER_COUNT.check(value, "coupled model", name)
+
+
+def _first_window(magnitude, mask, critical, stiffness, dt, max_steps):
+    """Each case's first window, from the decoupled picture (Adler): a helix above its critical
+    frequency slips at the lag rate nu = sqrt(f^2 - f_c^2), one below relaxes at sqrt(f_c^2 - f^2);
+    two slipping helices beat at |nu_i - nu_k|.  The window covers enough of each of these time
+    scales, and fits the budget at the a-priori step ``dt``."""
+    above = mask & (magnitude[:, None] > critical)
+    gap = np.sqrt(np.abs(magnitude[:, None] ** 2 - critical**2))
+    gap = np.maximum(gap, 1e-3 * np.maximum(magnitude[:, None], critical))
+    slip_time = np.where(above, SLIP_CYCLES * TWO_PI / gap, 0.0).max(axis=1)
+    relax_time = np.where(mask & ~above, RELAX / gap, 0.0).max(axis=1)
+    beat = np.abs(gap[:, :, None] - gap[:, None, :])
+    beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
+    beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
+    window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
+    return np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM)), above
+
+
+def _started_batch(coefficients, motor_of, magnitude, index, tolerance, step, max_steps) -> _Batch:
+    """The batch of cases that need integrating, warmed up and at the start of its first window."""
+    response = coefficients.response[motor_of]
+    mask = coefficients.mask[motor_of]
+    row_sums = _last_axis_sum(np.abs(response))  # |G| by rows: what can drive each helix's phase
+    stiffness = row_sums.max(axis=1)
+    dt = np.minimum(step, MAX_ADVANCE) / (magnitude + stiffness)  # the a-priori bound on a phase's rate
+    window, above = _first_window(magnitude, mask, coefficients.critical_frequencies[motor_of], stiffness, dt,
+                                  max_steps)
+    lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
+    batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of],
+                   coefficients.propulsion[motor_of], response, mask, magnitude, stiffness, dt, WARM * window,
+                   lock_threshold, index)
+    # The warm-up lets the transient go, at the step of the a-priori rate bound; its sums are
+    # dropped.  The first window's step then counts each helix the decoupled picture has slipping
+    # at its a-priori bound (f + its row sum of |G|), the others at the fastest rate the warm-up
+    # saw, so that a strong helix that is locked does not hold the step down as if it could slip.
+    batch.advance(max_steps)
+    slipping_bound = magnitude + np.where(above, row_sums, 0.0).max(axis=1)
+    rate_estimate = np.maximum.reduce([batch.peak_rate, slipping_bound, magnitude])
+    first_dt = np.minimum(np.minimum(step, MAX_ADVANCE) / rate_estimate, MAX_STIFF_STEP / stiffness)
+    batch.restart(np.ones(index.size, dtype=bool), window, first_dt)
+    return batch
+
+
+def _next_window(batch, needed, trusted, step_error, refine, tolerance, max_steps):
+    """The next window and step of every case (those that pass or run out are dropped after).
+
+    The window: twice as long, or as long as the slowest beat asks if that fits the budget (a
+    beat read off rates that are still converging, a weak helix still settling into a lock with a
+    strong one, may vanish in a longer window: only doubling finds out).
+
+    The step: the estimated bias goes as dt^4 (the embedded fourth-order solution's), so aim it at
+    a quarter of the tolerance, within two limits: dt times the stiffness (Gershgorin's bound on
+    the Jacobian of Eq 18) stays inside Dormand-Prince's stability interval, and no step advances a
+    phase by more than MAX_ADVANCE rad at the fastest rate the window saw.  Halve a step whose bias
+    alone took half the tolerance, and one that may make a lock of its own (``refine``)."""
+    beat_fits = batch.steps + needed / batch.dt <= max_steps
+    next_window = np.where(trusted & beat_fits, np.clip(needed, 2.0 * batch.window, 64.0 * batch.window),
+                           2.0 * batch.window)
+    with np.errstate(divide="ignore"):
+        aim = np.clip((0.25 * tolerance / step_error) ** 0.25, 0.5, 4.0)
+    limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / np.maximum(batch.peak_rate, batch.frequency))
+    next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
+    next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
+    next_dt = np.where(refine, np.minimum(next_dt, 0.5 * batch.dt), next_dt)
+    return next_window, next_dt
 
 
 def coupled_velocity(
@@ -449,39 +515,7 @@ def coupled_velocity(
     flat_rates[locked] = np.where(coefficients.mask[motor_of[locked]], magnitude[locked, None], 0.0)
     motor_of, magnitude = motor_of[index], magnitude[index]
 
-    response = coefficients.response[motor_of]
-    propulsion = coefficients.propulsion[motor_of]
-    mask = coefficients.mask[motor_of]
-    critical = coefficients.critical_frequencies[motor_of]
-    # First window from the decoupled picture (Adler): a helix above its critical frequency slips
-    # at the lag rate nu = sqrt(f^2 - f_c^2), one below relaxes at sqrt(f_c^2 - f^2); two slipping
-    # helices beat at |nu_i - nu_k|.  The window covers enough of each of these time scales.
-    above = mask & (magnitude[:, None] > critical)
-    gap = np.sqrt(np.abs(magnitude[:, None] ** 2 - critical**2))
-    gap = np.maximum(gap, 1e-3 * np.maximum(magnitude[:, None], critical))
-    slip_time = np.where(above, SLIP_CYCLES * TWO_PI / gap, 0.0).max(axis=1)
-    relax_time = np.where(mask & ~above, RELAX / gap, 0.0).max(axis=1)
-    beat = np.abs(gap[:, :, None] - gap[:, None, :])
-    beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
-    beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
-    window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
-    row_sums = _last_axis_sum(np.abs(response))  # |G| by rows: what can drive each helix's phase
-    stiffness = row_sums.max(axis=1)
-    dt = np.minimum(step, MAX_ADVANCE) / (magnitude + stiffness)  # the a-priori bound on a phase's rate
-    window = np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM))  # the first window fits the budget
-    lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
-    batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, response, mask,
-                   magnitude, stiffness, dt, WARM * window, lock_threshold, index)
-    # The warm-up lets the transient go, at the step of the a-priori rate bound; its sums are
-    # dropped.  The first window's step then counts each helix the decoupled picture has slipping
-    # at its a-priori bound (f + its row sum of |G|), the others at the fastest rate the warm-up
-    # saw, so that a strong helix that is locked does not hold the step down as if it could slip.
-    batch.advance(max_steps)
-    slipping_bound = magnitude + np.where(above, row_sums, 0.0).max(axis=1)
-    rate_estimate = np.maximum.reduce([batch.peak_rate, slipping_bound, magnitude])
-    first_dt = np.minimum(np.minimum(step, MAX_ADVANCE) / rate_estimate, MAX_STIFF_STEP / stiffness)
-    batch.restart(np.ones(index.size, dtype=bool), window, first_dt)
-
+    batch = _started_batch(coefficients, motor_of, magnitude, index, tolerance, step, max_steps)
     combinations = combination_vectors(width)
     while batch.index.size:
         batch.advance(max_steps)  # every case is at the end of its window now (or out of steps)
@@ -494,23 +528,7 @@ def coupled_velocity(
         error = averaging_error + step_error
         long_enough = batch.window >= needed
         passed = trusted & long_enough & (error <= tolerance)
-        # the next window: twice as long, or as long as the slowest beat asks if that fits the
-        # budget (a beat read off rates that are still converging, a weak helix still settling into
-        # a lock with a strong one, may vanish in a longer window: only doubling finds out)
-        beat_fits = batch.steps + needed / batch.dt <= max_steps
-        next_window = np.where(trusted & beat_fits, np.clip(needed, 2.0 * batch.window, 64.0 * batch.window),
-                               2.0 * batch.window)
-        # The step of the next window: the estimated bias goes as dt^4 (the embedded fourth-order
-        # solution's), so aim it at a quarter of the tolerance, within two limits: dt times the
-        # stiffness (Gershgorin's bound on the Jacobian of Eq 18) stays inside Dormand-Prince's
-        # stability interval, and no step advances a phase by more than MAX_ADVANCE rad at the
-        # fastest rate the window saw.  Halve a step whose bias alone took half the tolerance.
-        with np.errstate(divide="ignore"):
-            aim = np.clip((0.25 * tolerance / step_error) ** 0.25, 0.5, 4.0)
-        limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / np.maximum(batch.peak_rate, batch.frequency))
-        next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
-        next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
-        next_dt = np.where(refine, np.minimum(next_dt, 0.5 * batch.dt), next_dt)  # a lock the step may make
+        next_window, next_dt = _next_window(batch, needed, trusted, step_error, refine, tolerance, max_steps)
         fits = batch.steps + next_window / next_dt + 2.0 <= max_steps
         exhausted = ~passed & (~fits | (batch.steps >= max_steps))
         done = passed | exhausted
