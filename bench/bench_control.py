@@ -130,9 +130,9 @@ def lp_bound(velocity: np.ndarray, displacement: np.ndarray) -> float:
 
 
 def placed(result, goals, tolerance: float) -> bool:
-    """Success as the benchmarks count it: the planner said ``done`` and the truth agrees, every
+    """Success as the benchmarks count it: the run ended placed (``holding``) and the truth agrees, every
     motor within ``tolerance`` (m) of its goal (a run that gave up is no success, wherever it stopped)."""
-    return result.mode is Mode.DONE and bool(np.all(np.abs(result.final_truth - goals) <= tolerance))
+    return result.ended is Mode.HOLDING and bool(np.all(np.abs(result.final_truth - goals) <= tolerance))
 
 
 def first_within(result, goals, distance: float) -> float:

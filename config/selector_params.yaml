@@ -18,6 +18,7 @@ selector:
     min_selectivity: 5.0
     rest_frequency: -1.0       # Hz; < 0 automatic
     settle_time: 0.5           # s
+    hold_window: 2.0           # s: once placed, each motor is judged on its mean position over this long (corrected if out)
     max_corrections: 8
     max_passes: 3
     autostart: true
@@ -32,4 +33,4 @@ selector:
     time_limit: 1200.0         # s of control before giving up (mode failed)
     max_pose_age: 1.0          # s: poses older than this by the node's clock are skipped (a lagging selector); 0 off
     calibration_file: ""       # an earlier run's save_calibration to learn from at start ("" none)
-    save_calibration: ""       # write what was measured of the fleet here at done / failed ("" none)
+    save_calibration: ""       # write what was measured of the fleet here when placed / failed ("" none)

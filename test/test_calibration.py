@@ -32,7 +32,7 @@ def lab():
 def calibrated(lab):
     """The shipped lab swept (20 frequencies, both senses) and placed in the mean-field form."""
     planner, result = closed_loop(lab, CALIBRATED)
-    assert result.mode is Mode.DONE
+    assert result.mode is Mode.HOLDING
     return planner
 
 
@@ -279,11 +279,11 @@ def test_the_rests_after_a_run_ends_are_not_measured(lab):
     """After done nothing is learned (no segments, no fits) until new goals: a lab left at rest for
     hours would otherwise fill the learner's window, and the calibration, with rests."""
     planner, result = closed_loop(lab, Settings())
-    assert result.mode is Mode.DONE
+    assert result.mode is Mode.HOLDING
     count, fitted = planner.measurements.count, planner.last_fit
     positions, stamp = result.measured[-1], result.stamps[-1]
     for k in range(1, 200):  # 10 s more at rest
-        assert planner.step(positions, stamp + k / 20, lab.reference_field).mode is Mode.DONE
+        assert planner.step(positions, stamp + k / 20, lab.reference_field).mode is Mode.HOLDING
     assert planner.measurements.count == count and planner.learner.count == count and planner.last_fit == fitted
     planner.set_goals(planner.goals + 3e-6)
     for k in range(200, 240):

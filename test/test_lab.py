@@ -32,7 +32,7 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert [line.split()[0] for line in lines[1:4]] == ["low", "mid", "high"]
     assert "every motor within 2 um of its goal" in lines[4]
     data = json.loads(results.read_text())
-    assert data["finished"] is True and data["mode"] == "done" and data["failed_motors"] == []
+    assert data["finished"] is True and data["mode"] == "holding" and data["failed_motors"] == []
     assert data["sim_time_s"] < 200 and data["wall_time_s"] < 60
     for motor in data["motors"]:
         assert motor["error_m"] <= 2.0e-6  # goal_tolerance in selector_params.yaml
@@ -67,11 +67,11 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     for message in iter_messages(mcap, topics=["/selector/status"]):
         last = message
     values = {value.key: value.value for value in deserialize_message(last.data, DiagnosticArray).status[0].values}
-    assert values["mode"] == "done" and float(values["decision_stamp_s"]) <= data["sim_time_s"] + 0.1
+    assert values["mode"] == "holding" and float(values["decision_stamp_s"]) <= data["sim_time_s"] + 0.1
     from tugwar_ros.report import build_report
 
     selector = build_report(mcap, tmp_path / "report")["selector"]  # what tugwar report says of the same run
-    assert selector["mode"] == "done" and selector["failed_motors"] == [] and selector["stale_poses"] == 0
+    assert selector["mode"] == "holding" and selector["failed_motors"] == [] and selector["stale_poses"] == 0
     assert selector["decisions"] > 100 and selector["decision_latency_s"]["median"] >= 0.0
 
 
@@ -131,7 +131,7 @@ def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path):
 
 
 def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, domain_id):
-    """--save-calibration writes what the selector measured when it is done; --calibration starts
+    """--save-calibration writes what the selector measured when it places the fleet; --calibration starts
     the next run of the same fleet from it (learned at once; the recording holds both files); a
     calibration of another fleet is refused in one line before the lab starts."""
     first, second, mcap = tmp_path / "first.json", tmp_path / "second.json", tmp_path / "run.mcap"
@@ -204,7 +204,7 @@ def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
     assert "NOT finished within --timeout 3 s" in result.stdout
     assert "every motor within" not in result.stdout
     data = json.loads(results.read_text())
-    assert data["finished"] is False and data["mode"] not in ("done", "failed")
+    assert data["finished"] is False and data["mode"] not in ("holding", "failed")
     assert 0 < data["sim_time_s"] < 10
 
 
@@ -264,9 +264,10 @@ def test_a_lab_session_tears_down_on_every_way_out(tmp_path, domain_id):
     assert signal.getsignal(signal.SIGINT) is handler
 
 
-def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, capsys):
-    """The selector decides on measured poses; the lab's verdict is the truth's.  A run whose
-    selector says done with a motor truly off its goal exits 1 and names the motor."""
+def test_placed_by_the_selector_but_off_by_the_truth_at_the_end_is_not_finished(tmp_path, capsys):
+    """The selector decides on measured poses; the lab's verdict is the truth's, at the end of the run
+    (the last poses), and says so.  A run whose selector holds the fleet as placed with a motor truly
+    off its goal at the end exits 1 and names the motor; the others, off at the start, are reached."""
     from argparse import Namespace
 
     from tugwar_ros.cli.lab import report
@@ -278,17 +279,22 @@ def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, cap
     truth = goals.copy()
     truth[1] += 3.0e-6 * lab.rotation_axis  # 'mid' 3 um past its goal; the others on theirs
     recording = Recording(time=[0.0, 1.0], positions=[goals, goals], true_time=[0.0, 1.0],
-                          true_positions=[lab.positions(), truth], mode="done")
+                          true_positions=[lab.positions(), truth], mode="holding")
     results = tmp_path / "run.json"
     arguments = Namespace(timeout=120.0, json=str(results), plot=None)
     assert report(arguments, lab, recording, tolerance=2.0e-6, wall=1.0, sim_time=1.0) == 1
     out = capsys.readouterr().out
-    assert "NOT finished: the selector says done, but mid are off their goals" in out
-    assert "; by the true poses (swimmers/true_poses):" in out
+    assert "NOT finished: the selector holds the fleet as placed, but mid are off their goals" in out
+    assert "; at the end of the run, by the true poses (swimmers/true_poses):" in out
     assert [line.split()[5:7] for line in out.splitlines()[1:4]] == [["yes", "nan"], ["NO", "*"], ["yes", "nan"]]
     data = json.loads(results.read_text())
-    assert data["finished"] is False and data["mode"] == "done"
+    assert data["finished"] is False and data["mode"] == "holding"
     assert [motor["reached"] for motor in data["motors"]] == [True, False, True]
+    # placed at the end (a motor off at the start, on its goal at the end): finished, by the end of the run
+    recording.true_positions[-1] = goals
+    assert report(arguments, lab, recording, tolerance=2.0e-6, wall=1.0, sim_time=1.0) == 0
+    assert ("every motor within 2 um of its goal; at the end of the run, by the true poses "
+            "(swimmers/true_poses)") in capsys.readouterr().out
 
 
 def test_no_poses_from_a_camera_too_slow_for_the_run_blames_the_camera(capsys):
@@ -412,7 +418,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     node.create_subscription(DiagnosticArray, "selector/status",
                              lambda m: modes.extend(s.message for s in m.status if s.name == "selector"), 10)
     try:
-        spin([node], until=lambda: bool(modes) and modes[-1] == "done", timeout=60.0)
+        spin([node], until=lambda: bool(modes) and modes[-1] == "holding", timeout=60.0)
     finally:
         node.destroy_node()
         outputs = {}
@@ -420,7 +426,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
             process.send_signal(signal.SIGINT)
         for name, process in processes.items():
             outputs[name] = process.communicate(timeout=20)
-    assert modes and modes[-1] == "done", (modes[-3:], outputs["selector"][1][-3000:])
+    assert modes and modes[-1] == "holding", (modes[-3:], outputs["selector"][1][-3000:])
     for name, process in processes.items():
         assert process.returncode == 0, (name, outputs[name][1][-2000:])
         assert "Traceback" not in outputs[name][1], name

@@ -29,7 +29,7 @@ CAMERA = CameraSpec(**SHIPPED_CAMERA)
 def test_three_motors_reach_their_goals_by_the_truth_through_a_camera(strategy):
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner, result = closed_loop(lab, Settings(strategy=strategy))
-    assert result.mode is Mode.DONE and math.isfinite(result.end_time) and result.end_time < 120
+    assert result.mode is Mode.HOLDING and math.isfinite(result.end_time) and result.end_time < 120
     goals = lab.goals() @ lab.rotation_axis
     assert np.all(np.abs(result.final_truth - goals) <= planner.settings.goal_tolerance)
     assert planner.reached.all() and np.all(planner.reached_time <= result.end_time)
@@ -56,23 +56,23 @@ def test_identical_motors_to_different_goals_fail_naming_both(strategy):
     reason, rows = planner.failure
     assert rows == (0, 1) and reason
     assert not planner.reached.any()
-    assert result.modes.count(Mode.DONE) == 0  # never claimed
+    assert result.modes.count(Mode.HOLDING) == 0  # never claimed
 
 
-def test_done_only_when_every_motor_is_within_tolerance():
-    """A tolerance below the camera's reach cannot be met: the planner gives up, it does not say done."""
+def test_placed_only_when_every_motor_is_within_tolerance():
+    """A tolerance below the camera's reach cannot be met: the planner gives up, it does not say placed."""
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner, result = closed_loop(lab, Settings(goal_tolerance=1e-8, max_corrections=2), duration=200.0)
     assert result.mode is Mode.FAILED
     assert "corrections" in planner.failure[0] and len(planner.failure[1]) >= 1
-    assert Mode.DONE not in result.modes
+    assert Mode.HOLDING not in result.modes
 
 
 def test_time_limit_fails_naming_the_motors_still_out():
     """Out of time is failed, not done: the reason says which limit, and the motors out of tolerance are named."""
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner, result = closed_loop(lab, Settings(time_limit=5.0), duration=30.0)
-    assert result.mode is Mode.FAILED and Mode.DONE not in result.modes
+    assert result.mode is Mode.FAILED and Mode.HOLDING not in result.modes
     reason, rows = planner.failure
     assert reason == "time_limit 5 s reached" and len(rows) >= 1
     assert result.stamps[result.modes.index(Mode.FAILED)] == pytest.approx(5.0 + planner.started, abs=0.11)
@@ -84,7 +84,7 @@ def test_sequential_gives_up_after_max_passes():
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner, result = closed_loop(lab, Settings(strategy="sequential", goal_tolerance=1e-8, max_corrections=0,
                                                 max_passes=1), duration=600.0)
-    assert result.mode is Mode.FAILED and Mode.DONE not in result.modes
+    assert result.mode is Mode.FAILED and Mode.HOLDING not in result.modes
     assert planner.failure == ("gave up after 1 passes", (0, 1, 2))
     assert planner.passes == 2
 
@@ -517,7 +517,7 @@ def test_a_calibration_sweep_runs_once_per_fleet_over_the_lps_columns():
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner, result = closed_loop(lab, Settings(model="mean-field", identify=True, identify_dwell=0.5,
                                                 identify_points=20))
-    assert result.mode is Mode.DONE and planner.learner.form == "mean-field"
+    assert result.mode is Mode.HOLDING and planner.learner.form == "mean-field"
     truth = np.abs(np.array(result.final_truth) - lab.goals() @ lab.rotation_axis)
     assert np.all(truth <= planner.settings.goal_tolerance)
     texts = [text for _, _, text in result.log]
@@ -580,7 +580,7 @@ def test_identification_sweep_visits_each_motors_fastest_frequency_both_ways():
         head, _, motors = text.partition(": ")
         assert re.fullmatch(r"learned from \d+ segments", head), text
         assert all(motor.fullmatch(part) for part in motors.split("; ")), text
-    assert result.mode is Mode.DONE
+    assert result.mode is Mode.HOLDING
 
 
 def test_fleet_takes_motors_and_arrays_not_the_lab_file():
@@ -643,12 +643,13 @@ def test_the_coupled_table_is_not_corrected_for_its_own_coupling(model):
     np.testing.assert_allclose(planner.learned_table.velocity, planner.model_table.velocity, atol=0.05e-6)
 
 
-def test_a_settled_mean_near_the_tolerance_is_not_done_until_it_is_sure():
-    """Done needs every motor within tolerance with its measurement's uncertainty: 1.9 um off by
-    the mean of noisy frames (three standard errors 0.8 um) is a correction, not done; the same mean
-    from steady frames is done."""
+def test_a_settled_mean_near_the_tolerance_is_not_placed_until_it_is_sure():
+    """Placed (holding) needs every motor within tolerance with its measurement's uncertainty: 1.9 um
+    off by the mean of noisy frames (three standard errors 0.8 um) is a correction, not placed; the
+    same mean from steady frames is placed."""
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner = Planner(lab_fleet_model(lab), lab.goals() @ lab.rotation_axis, Settings())
+    planner.ensure_table(lab.reference_field, [])
     planner.now = 10.0
     offset = np.zeros(planner.goals.size)
     offset[0] = 1.9e-6
@@ -662,7 +663,7 @@ def test_a_settled_mean_near_the_tolerance_is_not_done_until_it_is_sure():
         assert uncertainty[0] == pytest.approx(3 * spread * math.sqrt(6 / 5) / math.sqrt(6))
         log = []
         assert planner.finish_if_placed(settled, uncertainty, log) is placed
-        assert (planner.mode is Mode.DONE) is placed
+        assert (planner.mode is Mode.HOLDING) is placed
 
 
 def test_the_planner_plans_on_the_table_design_table_gives_it():

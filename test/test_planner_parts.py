@@ -244,7 +244,7 @@ def test_a_new_steering_plugs_into_the_mode_machine(lab):
     planner.steering = Hold(planner)
     goals = planner.goals
     first = planner.step(goals, 0.0, lab.reference_field)  # at the goals: settle, and the steering finishes
-    assert first.mode is Mode.DONE and (Level.INFO, "every motor is at its goal already") in first.log
+    assert first.mode is Mode.HOLDING and (Level.INFO, "every motor is at its goal already") in first.log
     start = goals - 10e-6
     planner.set_goals(goals)
     steps = [planner.step(start, 1.0 + 0.05 * k, lab.reference_field) for k in range(4)]

@@ -177,7 +177,7 @@ def test_context_shutdown_finalizes_the_file(tmp_path, domain_id):
 
 
 def test_messages_waiting_when_the_spinning_stops_go_in_the_file(ros_context, tmp_path):
-    """A run that stops spinning on the message that ends it (tugwar lab on the selector's `done`)
+    """A run that stops spinning on the message that ends it (tugwar lab on the selector's `holding`)
     still records what waits in the recorder's queues: ``drain`` and ``close`` take it."""
     from rclpy.node import Node
     from rclpy.qos import QoSProfile

@@ -264,7 +264,7 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
     assert live.returncode == 0, live.stderr[-2000:]
     recorded = _decisions(deserialize_message(message.data, DiagnosticArray)
                           for message in iter_messages(recording, topics=["/selector/status"]))
-    assert len(recorded) > 100 and recorded[-1][1] == "done"
+    assert len(recorded) > 100 and recorded[-1][1] == "holding"
 
     lab = load_lab(None)
     selector = Selector(lab=lab, context=ros_context, parameter_overrides=node_parameters(
@@ -295,7 +295,7 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
     assert first_difference is None, (f"first different decision: #{first_difference}; live "
                                       f"{recorded[max(first_difference - 2, 0):first_difference + 3]}, replayed "
                                       f"{replayed[max(first_difference - 2, 0):first_difference + 3]}")
-    assert recorded[-1][1] == replayed[len(recorded) - 1 if len(replayed) >= len(recorded) else -1][1] == "done"
+    assert recorded[-1][1] == replayed[len(recorded) - 1 if len(replayed) >= len(recorded) else -1][1] == "holding"
     # the decisions move the motors: both senses of rotation, several times over
     senses = [int(np.sign(float(command))) for _, _, command in recorded if abs(float(command)) > 1.0]
     assert sum(1 for k in range(1, len(senses)) if senses[k] != senses[k - 1]) >= 2

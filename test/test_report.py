@@ -1,5 +1,6 @@
 """``tugwar report`` on a synthetic lab run: summary, per-motor results, bands, plots, HTML."""
 
+import html
 import json
 from pathlib import Path
 
@@ -477,3 +478,24 @@ def test_a_fleet_too_large_to_label_gets_a_note_instead_of_a_legend():
             assert notes == ([] if count <= MAX_LEGEND_ENTRIES else [f"{count} motors: too many to label"])
         finally:
             plt.close(figure)
+
+
+def test_the_verdict_judges_the_end_of_the_recording_and_says_so(tmp_path, capsys):
+    """Every motor is judged by its last pose (here 90 % of the way: 3, 2.5 and 2 um short, all far off
+    at the start) against the recorded goal_tolerance; the line says it is the end and whose poses."""
+    from tugwar_ros.cli.main import main
+    from tugwar_ros.report import build_report
+
+    where = "at the end of the recording (the last poses), by the per-motor poses (swimmers/<name>/pose): "
+    for tolerance, verdict in (("2.6e-06", "NOT every motor within 2.6 um of its goal: low 3.00 um off"),
+                               ("5.0e-06", "every motor within 5 um of its goal")):
+        path = tmp_path / f"run{tolerance}.mcap"
+        write_lab_run(path, seconds=1.0, selector_parameters={"goal_tolerance": tolerance})
+        result = build_report(path, tmp_path / f"report{tolerance}")
+        assert result["verdict"] == where + verdict
+        assert main(["report", str(path), "--out", str(tmp_path / f"again{tolerance}")]) == 0
+        assert where + verdict in capsys.readouterr().out.splitlines()
+        assert html.escape(where + verdict) in (tmp_path / f"again{tolerance}" / "index.html").read_text()
+    write_statuses(tmp_path / "statuses.mcap", [_status("holding", 1.0, "1.0")])
+    assert build_report(tmp_path / "statuses.mcap", tmp_path / "none")["verdict"] == (
+        "at the end of the recording: no motor with both a goal and poses, nothing judged")

@@ -6,10 +6,12 @@ recorder spin in one executor, over DDS on this machine (a
 recorder writes every topic of the run to one MCAP file (``runs/<date-time>.mcap`` or ``--record
 FILE``) with the lab file, the motor files and every node's parameters.  The lab's observer
 records poses (the truth too, when the simulator publishes ``swimmers/true_poses``), frequency and
-the selector's status, until the selector is ``done`` or ``failed``; at the end a table per motor
-is printed (start, goal, final, error, reached, time, largest drift while others were selected;
-from the truth where recorded, and it says so), optionally with a plot and a JSON.  Exit 0 only
-when the selector is done and every motor is within its ``goal_tolerance``; 1 otherwise.
+the selector's status, until the selector has placed the fleet (``holding``) or ``failed``; at
+the end a table per motor is printed (start, goal, final, error, reached, time, largest drift
+while others were selected; from the truth where recorded, and it says so), optionally with a
+plot and a JSON.  The verdict judges the end of the run (the last poses), and says so.  Exit 0
+only when the selector holds the fleet and every motor is within its ``goal_tolerance`` at the
+end of the run; 1 otherwise.
 Each node takes its parameters from ``config/<node>_params.yaml`` (the same files
 ``--ros-args --params-file`` uses), then sim time and the options given here.
 """
@@ -23,11 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from tugwar_ros.analysis import MEASURED_POSES, TRUE_POSES, analyse_run
+from tugwar_ros.control.records import Mode
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.profile import MODELS
 from tugwar_ros.nodes.composition import LabRun, Recording
 from tugwar_ros.nodes.runtime import SpinEnd
 from tugwar_ros.validation import Range
+
+PLACED = Mode.HOLDING.value  # the selector's mode once it has placed the fleet (and holds it there)
 
 DEFAULT_TIME_SCALE = 10.0  # sim seconds per wall second: the default lab in a few wall seconds
 LIVE_TIME_SCALE = 1.0  # with --live: real time, a run a person can follow in Foxglove (x10 ends in seconds)
@@ -55,7 +60,7 @@ def register(subparsers) -> None:
                         help="start from this calibration of the fleet (an earlier run's --save-calibration): "
                              "its measurements are learned from at once, a sweep in it is not run again")
     parser.add_argument("--save-calibration", metavar="FILE.json", default=None,
-                        help="write what was measured of the fleet here when the selector is done or gives up "
+                        help="write what was measured of the fleet here when the selector places the fleet or gives up "
                              "(replaced whole; the recording holds a copy)")
     parser.add_argument("--plot", metavar="FILE.png", help="plot positions and frequency against time")
     parser.add_argument("--json", metavar="FILE.json", help="write the results as JSON")
@@ -195,7 +200,8 @@ def conclude(args, lab, outcome: LabRun) -> int:
 
 
 def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_time: float) -> int:
-    """The table, the verdict, the JSON and the plot; 0 only if done and every motor within tolerance."""
+    """The table, the verdict, the JSON and the plot; 0 only if the selector holds the fleet and every
+    motor is within tolerance at the end of the run (the last poses)."""
     names = lab.names
     if not recording.positions:
         camera = lab.camera
@@ -213,7 +219,7 @@ def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_t
     analysis = analyse_run(names, times, positions, start=lab.positions(), goals=lab.goals(), axis=lab.rotation_axis,
                            tolerance=tolerance, selected=selected, reached_time=recording.reached_time,
                            source=TRUE_POSES if truth else MEASURED_POSES)
-    finished = recording.mode == "done" and analysis.all_reached
+    finished = recording.mode == PLACED and analysis.all_reached
     print(f"{'motor':<10} {'start um':>9} {'goal um':>9} {'final um':>9} {'error um':>9} {'reached':>7} {'time s':>8} "
           f"{'drift um':>9}")
     for motor in analysis.motors:
@@ -225,14 +231,15 @@ def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_t
         verdict = f"every motor within {tolerance * 1e6:g} um of its goal"
     elif recording.mode == "failed":
         verdict = f"FAILED: {recording.failure or 'the selector gave up'}"
-    elif recording.mode == "done":
-        verdict = f"NOT finished: the selector says done, but {', '.join(analysis.missed)} are off their goals"
+    elif recording.mode == PLACED:
+        verdict = (f"NOT finished: the selector holds the fleet as placed, but {', '.join(analysis.missed)} "
+                   "are off their goals")
     else:
         verdict = f"NOT finished within --timeout {args.timeout:g} s"
     if not finished and analysis.missed:
         verdict += f" (* out of tolerance: {', '.join(analysis.missed)})"
-    print(f"{verdict}; by the {analysis.source}: {sim_time:.1f} s of sim time in {wall:.1f} s wall "
-          f"(x{sim_time / max(wall, 1e-9):.1f})")
+    print(f"{verdict}; at the end of the run, by the {analysis.source}: {sim_time:.1f} s of sim time in "
+          f"{wall:.1f} s wall (x{sim_time / max(wall, 1e-9):.1f})")
     if recording.foreign_poses:
         print(f"tugwar lab: ignored {recording.foreign_poses} pose messages whose shape does not match the fleet of "
               f"{len(names)} (another process on this ROS domain?)", file=sys.stderr)

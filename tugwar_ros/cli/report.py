@@ -32,6 +32,7 @@ def run(args) -> int:
             f"{'n/a' if error is None else f'{error * 1e6:.2f} um'}, band {format_bands(result['bands_hz'].get(name))}"
         )
     print(selector_line(result["selector"]))
+    print(result["verdict"])
     out = Path(args.out) if args.out else Path(args.file).with_name(Path(args.file).stem + "_report")
     print(f"report: {out / 'index.html'}")
     return 0

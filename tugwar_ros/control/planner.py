@@ -3,19 +3,22 @@
 :class:`Planner` is fed, once per control slot, the measured positions of every motor along the
 rotation axis (m), their stamp (s) and the field amplitude (T); :meth:`Planner.step` returns the
 frequency command (Hz, signed), the mode, the selected motors and the log lines.  It is the mode
-machine (waiting, identifying, moving, settling, done or failed) over its parts:
+machine (waiting, identifying, moving, settling, holding or failed) over its parts:
 
 - :class:`~.table_state.TableState`: the velocity tables at the field amplitude (the design's,
   decoupled Eq 31 or coupled Eq 18, SI through Eq 15, corrected by what was learned);
 - :class:`~.segments.SegmentCutter` and :class:`~.segments.LearnerFeed`: the commands cut into
   measured segments, filed in the fleet's measurements and fitted by the learner;
-- :class:`~.settler.Settler` and :class:`~.settler.Placement`: when a rest is over, where the motors
-  settled, which are placed;
+- :class:`~.settler.Settler`, :class:`~.settler.Watch` and :class:`~.settler.Placement`: when a rest
+  is over, where the motors settled, which are placed now;
 - a :class:`~.strategies.Steering` (``sequential`` or ``simultaneous``) for ``moving`` and ``settling``;
 - :class:`~.identification.Sweep`: the identification sweep (``identify``).
 
-``done`` means every motor within ``goal_tolerance`` by the measured positions (averaged over the
-last half of the settling rest); otherwise the planner ends in ``failed`` with the motors and the reason.
+A run ends ``holding`` once every motor is within ``goal_tolerance`` by the measured positions
+(averaged over the last half of the settling rest), or ``failed`` with the motors and the reason.
+Holding, the field rests where the learned table moves every motor slowest and the fleet is judged
+every slot on the mean of the last ``hold_window`` of positions; a motor out of its tolerance is
+corrected with the strategy (``moving``, ``settling``, back to ``holding``).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from tugwar_ros.control.identification import Sweep
 from tugwar_ros.control.records import ENDED, FleetModel, Level, Mode, Step
 from tugwar_ros.control.segments import FIT_INTERVAL, LEARN_TRANSIENT, SEGMENT_LENGTH, LearnerFeed, SegmentCutter
 from tugwar_ros.control.settings import DEFAULT_STRATEGY, STRATEGIES, Settings, Strategy
-from tugwar_ros.control.settler import SETTLE_EXTENSIONS, Placement, Settler
+from tugwar_ros.control.settler import SETTLE_EXTENSIONS, Placement, Settler, Watch
 from tugwar_ros.control.strategies import STEERING, Steering
 from tugwar_ros.control.table_state import AMPLITUDE_TOLERANCE, TableState, bands_line, diagnose, table_coupling
 from tugwar_ros.control.tables import Decision, VelocityTable, check_table_size, velocity_table
@@ -87,6 +90,7 @@ class Planner:
         self.failure = None  # (reason, motor rows)
         self.placement = Placement(len(self.fleet.names))
         self.settler = Settler()
+        self.watch = Watch()
         self.cutter = SegmentCutter()
         self.sweep: Sweep | None = None
         self.feed.restart()
@@ -157,8 +161,12 @@ class Planner:
             self.feed.measurements.identified = True  # a sweep cut short by a restart runs again
             self.fit(log, force=True)
             self.begin(error, log)
+        if self.mode is Mode.HOLDING and not self.correct_if_out(log):
+            return self.output(self.rest, log)
         if self.mode in ENDED:
             return self.output(self.rest, log)
+        if self.mode is Mode.MOVING:  # placed is the present: a motor measured clearly out is not placed
+            self.placement.leave(np.abs(error) > c.goal_tolerance + 3 * c.position_noise)
         if self.now - self.started > c.time_limit:
             out = tuple(int(r) for r in np.flatnonzero(np.abs(error) > c.goal_tolerance))
             self.fail(f"time_limit {c.time_limit:g} s reached", out or tuple(range(len(self.fleet.names))), log)
@@ -176,6 +184,31 @@ class Planner:
             self.set_mode(Mode.IDENTIFYING)
         else:
             self.begin(error, log)
+
+    def correct_if_out(self, log: list) -> bool:
+        """Holding: judge every motor on the mean of the last ``hold_window`` of positions; if one is
+        out of tolerance (its uncertainty included), start a correction with the strategy (True),
+        timed afresh for ``time_limit`` and with its ``max_corrections``; else keep holding."""
+        c = self.settings
+        self.watch.add(self.now, self.positions, c.hold_window)
+        judged = self.watch.judged(self.now, self.goals, c.hold_window)
+        if judged is None:
+            return False
+        error, uncertainty = judged
+        if self.placement.update(self.now, error, uncertainty, c.goal_tolerance).all():
+            return False
+        out = np.flatnonzero(~self.placement.reached)
+        log.append((Level.INFO, "holding: " + ", ".join(
+            f"'{self.fleet.names[r]}' {error[r] * 1e6:+.2f} +- {uncertainty[r] * 1e6:.2f} um" for r in out)
+            + f" from the goal, out of goal_tolerance {c.goal_tolerance * 1e6:g} um: correcting"))
+        self.started = self.now
+        self.steering.reset()
+        if np.all(np.abs(error) <= c.goal_tolerance):  # within, but not for sure: a rest judges it again
+            self.settle()
+        else:
+            self.steering.begin(error)
+            self.move()
+        return True
 
     def begin(self, error: np.ndarray, log: list) -> None:
         if np.all(np.abs(error) <= self.settings.goal_tolerance):
@@ -201,6 +234,8 @@ class Planner:
         self.mode_since = self.now
         if mode is Mode.MOVING:
             self.steering.moving()
+        elif mode in ENDED:  # the run's rests are over: rest where the motors were seen to move slowest
+            self.tables.choose_hold_rest(self.settings)
 
     # the transitions a strategy makes (strategies.Machine) -----------------------------------
     def move(self) -> None:
@@ -219,12 +254,18 @@ class Planner:
                                 for r in rows)))
 
     def finish_if_placed(self, error: np.ndarray, uncertainty: np.ndarray, log: list) -> bool:
-        """After a rest: done if every motor is within tolerance by the measured positions, their
+        """After a rest: holding if every motor is within tolerance by the measured positions, their
         uncertainty included (:meth:`~.settler.Settler.settled_error`)."""
         tolerance = self.settings.goal_tolerance
         if self.placement.update(self.now, error, uncertainty, tolerance).all():
-            log.append((Level.INFO, f"every motor within {tolerance * 1e6:g} um of its goal: done"))
-            self.set_mode(Mode.DONE)
+            self.set_mode(Mode.HOLDING)
+            self.watch.start(self.now)
+            tables = self.tables
+            creep = np.abs(tables.learned.velocity[:, tables.rest_index]).max()
+            log.append((Level.INFO, f"every motor within {tolerance * 1e6:g} um of its goal: holding at "
+                                    f"{tables.hold_rest:g} Hz (learned: every motor at most "
+                                    f"{tables.hold_speed * 1e6:.3g} um/s there, {creep * 1e6:.3g} um/s at the "
+                                    f"design's rest {tables.rest:g} Hz)"))
             return True
         return False
 
@@ -270,7 +311,9 @@ class Planner:
 
     @property
     def rest(self) -> float:
-        return self.tables.rest
+        """The rest frequency now: between moves the design's (:attr:`~.table_state.TableState.rest`),
+        once the run has ended the learned table's quietest (``hold_rest``)."""
+        return self.tables.hold_rest if self.mode in ENDED else self.tables.rest
 
     @property
     def passes(self) -> int:

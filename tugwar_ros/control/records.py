@@ -14,11 +14,13 @@ class Mode(Enum):
     IDENTIFYING = "identifying"
     MOVING = "moving"
     SETTLING = "settling"
-    DONE = "done"
+    HOLDING = "holding"  # every motor placed; the field rests and a motor that leaves its tolerance is corrected
     FAILED = "failed"
 
 
-ENDED = (Mode.DONE, Mode.FAILED)
+# A run ends placed (``holding``: from then on the planner keeps the fleet there, correcting a motor
+# that leaves its tolerance, which moves again through ``moving`` and ``settling``) or ``failed``.
+ENDED = (Mode.HOLDING, Mode.FAILED)
 
 
 class Level(StrEnum):

@@ -96,6 +96,9 @@ class Settings:
     rest_frequency: float = setting(-1.0, "field frequency between moves", "Hz", closed(-1.0, 1000.0),
                                     note="< 0: automatic (below every band, or 0)")
     settle_time: float = setting(0.5, "rest between moves before checking the goal again", "s", closed(0.0, 60.0))
+    hold_window: float = setting(2.0, "holding (every motor placed): each motor is judged by the mean of its "
+                                 "measured positions over this long; one out of goal_tolerance (the mean's "
+                                 "uncertainty included) is corrected", "s", closed(0.1, 600.0))
     robustness: float = setting(0.05, "trust the model only to +- this fraction of the frequency (fabrication "
                                 "error)", limits=closed(0.0, 0.5))
     progress_window: float = setting(1.5, "sequential: a move that makes less than progress_fraction of its "

@@ -3,12 +3,16 @@
 After a move the field rests and the planner waits for the motors to stop (a slipping helix
 re-locks with a kick, the camera is noisy) before it judges where they are.  :class:`Settler`
 collects the measured positions of the rest and says when it is over and what the settled error
-is, with its uncertainty; :class:`Placement` keeps which motors are within tolerance, and since when.
+is, with its uncertainty; :class:`Placement` keeps which motors are within tolerance now, and since
+when.  Once the fleet is placed, :class:`Watch` judges the held fleet continuously: the mean of the
+last ``hold_window`` of measured positions, so a motor that creeps or diffuses out of its tolerance
+is seen and corrected.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
@@ -73,14 +77,44 @@ class Settler:
         half = now - 0.5 * settings.settle_time
         recent = np.array([p for t, p in self.samples if t >= half] or [positions])
         if len(recent) >= 2:
-            uncertainty = 3.0 * recent.std(axis=0, ddof=1) / math.sqrt(len(recent))
-        else:
-            uncertainty = np.full(recent.shape[1], 3.0 * settings.position_noise)
-        return goals - recent.mean(axis=0), uncertainty
+            return mean_error(goals, recent)
+        return goals - recent.mean(axis=0), np.full(recent.shape[1], 3.0 * settings.position_noise)
+
+
+def mean_error(goals: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Error by the mean of ``points`` (K, M) m and how far that mean may be off: three standard errors
+    of the samples' own spread (K >= 2)."""
+    return goals - points.mean(axis=0), 3.0 * points.std(axis=0, ddof=1) / math.sqrt(len(points))
+
+
+class Watch:
+    """The held fleet's judgement: the measured positions of the last ``hold_window`` s, judged
+    once the window has filled since holding began (the rest that placed the fleet judged it until then)."""
+
+    def __init__(self):
+        self.start(None)
+
+    def start(self, now: float | None) -> None:
+        self.started = now
+        self.samples: deque[tuple[float, np.ndarray]] = deque()
+
+    def add(self, now: float, positions: np.ndarray, window: float) -> None:
+        self.samples.append((now, positions))
+        while self.samples and self.samples[0][0] < now - window:
+            self.samples.popleft()
+
+    def judged(self, now: float, goals: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """(error, uncertainty) (M,) m by the window's mean (:func:`mean_error`); None until the window
+        has filled."""
+        if self.started is None or now - self.started < window or len(self.samples) < 2:
+            return None
+        return mean_error(goals, np.array([p for _, p in self.samples]))
 
 
 class Placement:
-    """Which motors are within tolerance (uncertainty included) by the last judged rest, and since when."""
+    """Which motors are within tolerance (uncertainty included) now, and since when: judged at the end of
+    each rest and, while the fleet is held, every slot (:class:`Watch`); a moving motor measured clearly
+    out of tolerance is no longer placed (:meth:`leave`)."""
 
     def __init__(self, count: int):
         self.reached = np.zeros(count, dtype=bool)
@@ -92,3 +126,8 @@ class Placement:
         self.reached_time[~inside] = math.nan
         self.reached = inside
         return inside
+
+    def leave(self, out: np.ndarray) -> None:
+        """The motors of mask ``out`` are not placed (measured out of tolerance while moving)."""
+        self.reached = self.reached & ~out
+        self.reached_time[out] = math.nan

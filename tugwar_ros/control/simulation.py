@@ -46,15 +46,17 @@ class ClosedLoopResult:
     frequency: list = field(default_factory=list)  # Hz commanded
     modes: list = field(default_factory=list)
     log: list = field(default_factory=list)  # (stamp, level, text)
-    end_time: float = math.nan  # s: when the planner reached done or failed (NaN: not within the duration)
+    end_time: float = math.nan  # s: when the run ended, placed (holding) or failed (NaN: not within the duration)
+    ended: Mode | None = None  # how it ended: Mode.HOLDING (placed) or Mode.FAILED (None: it did not)
     final_truth: np.ndarray | None = None  # (M,) m at the end
-    mode: Mode = Mode.WAITING
+    mode: Mode = Mode.WAITING  # the planner's mode at the end (holding may be correcting a motor then)
 
 
 def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude: float, duration: float,
                     step: float = NODE_DEFAULTS.step, slew_rate: float = NODE_DEFAULTS.slew_rate,
                     linger: float = 0.0) -> ClosedLoopResult:
-    """Run until the planner is done or failed (plus ``linger`` s), at most ``duration`` s of sim time."""
+    """Run until the run ends, placed (``holding``) or failed, plus ``linger`` s (the planner holding
+    the fleet, or resting it after a failure), at most ``duration`` s of sim time."""
     result = ClosedLoopResult()
     axis = fleet.axis
     start_axial = fleet.start @ axis
@@ -83,7 +85,7 @@ def run_closed_loop(planner: Planner, fleet: Fleet, camera: Camera, *, amplitude
             result.modes.append(decided.mode)
             result.log.extend((frame.stamp, level, text) for level, text in decided.log)
             if decided.mode in ENDED and math.isnan(result.end_time):
-                result.end_time = frame.stamp
+                result.end_time, result.ended = frame.stamp, decided.mode
         if not math.isnan(result.end_time) and t >= result.end_time + linger + slot_length:
             break
     result.final_truth = start_axial + fleet.displacement()

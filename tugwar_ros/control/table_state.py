@@ -4,7 +4,8 @@
 mean-field closure, SI through Eq 15), the ``learned`` one (the design corrected by what the
 learner fitted and saw), the ``robust`` one (the learned table trusted only to +-``robustness``
 x F) and what follows from them at each new amplitude: the rest frequency and the columns the LP
-may use.  :func:`diagnose` and :func:`bands_line` say at start what the tables allow.
+may use, and the rest the fleet is held at once it is placed (from the learned table).
+:func:`diagnose` and :func:`bands_line` say at start what the tables allow.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from tugwar_ros.control.settings import Settings, Strategy
 from tugwar_ros.control.tables import (
     VelocityTable,
     operating_band,
+    quietest_rest,
     rest_frequency,
     robust_table,
     selectivity_text,
@@ -71,6 +73,18 @@ class TableState:
         self.rest = rest_frequency(self.robust) if settings.rest_frequency < 0 else settings.rest_frequency
         self.rest_index = int(np.argmin(np.abs(self.robust.frequencies - self.rest)))
         self.columns = offered_columns(self.robust.frequencies, self.robust.velocity)
+        self.choose_hold_rest(settings)
+
+    def choose_hold_rest(self, settings: Settings) -> None:
+        """The rest after a run (``holding``, ``failed``): where the learned table, the motors as
+        they were seen to move, says every motor is slowest (:func:`~.tables.quietest_rest`; the
+        rests between moves stay at :attr:`rest`, chosen from the design's table), and the largest
+        speed it predicts there (m/s).  A ``rest_frequency`` set by hand is kept."""
+        if settings.rest_frequency >= 0:
+            self.hold_rest = settings.rest_frequency
+            self.hold_speed = float(np.abs(self.learned.velocity[:, self.rest_index]).max())
+        else:
+            self.hold_rest, self.hold_speed = quietest_rest(self.learned, self.rest)
 
 
 def table_coupling(fleet: FleetModel, model: VelocityTable, omega: float, settings: Settings,

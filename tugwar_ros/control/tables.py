@@ -205,6 +205,29 @@ def rest_frequency(table: VelocityTable, fraction: float = 0.5, quiet: float = 1
     return 0.0
 
 
+def quietest_rest(table: VelocityTable, preferred: float, quiet: float = 1e-3) -> tuple[float, float]:
+    """The rest where ``table`` (the learned one: the realized motors as observed) moves every motor
+    slowest, and that largest speed (m/s): ``preferred`` Hz (the design's rest) while every motor is
+    nearly still there (at most ``quiet`` x the fastest speed of the table, the rule of
+    :func:`rest_frequency`), else the column at or below the lowest step-out frequency that minimizes
+    max_m |U_m(F)|, the smallest |F| on a tie.  0 Hz (no rotation) moves nothing, so where the
+    fabricated motors creep at the preferred rest (below every step-out U = F x the motor's Sigma A,
+    linear in F) the quietest rest is 0 Hz."""
+    frequencies = table.frequencies
+    speed = np.abs(table.velocity).max(axis=0)
+    speed[frequencies == 0] = 0.0  # a field that does not turn propels no helix, whatever was learned
+    at_preferred = int(np.argmin(np.abs(frequencies - preferred)))
+    fastest = float(speed.max())
+    if speed[at_preferred] <= quiet * fastest:
+        return float(frequencies[at_preferred]), float(speed[at_preferred])
+    lowest = float(np.nanmin(table.critical_frequencies))
+    candidates = np.flatnonzero(np.abs(frequencies) <= lowest)
+    if candidates.size == 0:
+        return float(frequencies[at_preferred]), float(speed[at_preferred])
+    order = candidates[np.lexsort((np.abs(frequencies[candidates]), speed[candidates]))]
+    return float(frequencies[order[0]]), float(speed[order[0]])
+
+
 def candidate_mask(table: VelocityTable, row: int, error: float, min_speed: float) -> np.ndarray:
     """Frequencies at which motor ``row`` is predicted to move toward its goal at >= ``min_speed``."""
     velocity = table.velocity[row]

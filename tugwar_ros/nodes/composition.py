@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from tugwar_ros.control.records import ENDED
 from tugwar_ros.nodes.runtime import Runtime, SpinEnd
 from tugwar_ros.signals import StopSignals
 
@@ -178,7 +179,7 @@ def recorder_factory(lab, output: str, parameters: dict | None = None):
     return make
 
 
-ENDED_MODES = ("done", "failed")  # the selector's modes that end a lab run
+ENDED_MODES = tuple(mode.value for mode in ENDED)  # the selector's modes that end a lab run: placed, failed
 
 
 @dataclass
@@ -289,11 +290,12 @@ class LabSession:
         return self.recording.mode in ENDED_MODES or (self.recorder is not None and self.recorder.failed)
 
     def run(self, timeout: float) -> LabRun:
-        """The run as ``tugwar lab`` makes it: spin until the selector is done or failed, ``timeout``
-        wall seconds pass, a stop signal comes or the recording fails; then the recording takes what
-        is still in flight (the status that ended the run), the selector's calibration is saved
-        (``save_calibration``: the selector saves at done and failed, a timeout or a stop saves here)
-        and the recording is finished (a failed write raises its one line)."""
+        """The run as ``tugwar lab`` makes it: spin until the fleet is placed (the selector holding it)
+        or the run failed, ``timeout`` wall seconds pass, a stop signal comes or the recording fails;
+        then the recording takes what is still in flight (the status that ended the run), the
+        selector's calibration is saved (``save_calibration``: the selector saves when it places the
+        fleet and when it fails, a timeout or a stop saves here) and the recording is finished (a
+        failed write raises its one line)."""
         start = time.monotonic()
         ended = self.spin(until=self._ended, timeout=timeout)
         run = LabRun(ended, self.recording, float(self.selector.config["goal_tolerance"]),

@@ -8,11 +8,13 @@ selected and failed motors on ``selector/status`` (diagnostic_msgs/DiagnosticArr
 ``simultaneous`` (every motor at once, minimum-time dwell times, re-planned every slot) or
 ``sequential`` (one motor at a time in its band).  Goals: the lab file, the ``goals`` parameter or
 ``swimmers/<name>/goal`` (geometry_msgs/PointStamped); service ``selector/restart``
-(std_srvs/Trigger) starts over.  What it measured of the fleet can start the next run:
-``calibration_file`` is read at start, ``save_calibration`` written at every done or failed and on
-service ``selector/save_calibration`` (std_srvs/Trigger).  Poses whose shape does not fit the
-fleet are ignored and counted, and so are poses older than ``max_pose_age`` by the node's clock (a
-selector lagging its clock decides on fresh ones).
+(std_srvs/Trigger) starts over.  Once every motor is placed the mode is ``holding``: the planner
+keeps the fleet there (a motor that leaves its tolerance is corrected), and each motor's
+``reached`` on the status is whether it is within tolerance now.  What it measured of the fleet can
+start the next run: ``calibration_file`` is read at start, ``save_calibration`` written whenever the
+fleet is placed or the run fails and on service ``selector/save_calibration`` (std_srvs/Trigger).
+Poses whose shape does not fit the fleet are ignored and counted, and so are poses older than
+``max_pose_age`` by the node's clock (a selector lagging its clock decides on fresh ones).
 """
 
 from __future__ import annotations
@@ -77,8 +79,9 @@ SPECS = (
     Spec("calibration_file", "", "calibration JSON of this fleet (an earlier run's save_calibration) to learn from "
          "at start; a sweep in it is not run again (empty: none)", read_only=True,
          constraint="a calibration file path, or empty"),
-    Spec("save_calibration", "", "write what was measured of the fleet here (JSON, replaced whole) at every done or "
-         "failed and on selector/save_calibration (empty: not written)", constraint="a file path, or empty"),
+    Spec("save_calibration", "", "write what was measured of the fleet here (JSON, replaced whole) whenever the fleet "
+         "is placed (holding) or the run fails, and on selector/save_calibration (empty: not written)",
+         constraint="a file path, or empty"),
 )
 PLANNER_KEYS = {spec.name for spec in PLANNER_SPECS}
 

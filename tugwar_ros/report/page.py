@@ -39,6 +39,7 @@ td,th{{border:1px solid #ccc;padding:3px 8px}}</style>
 ({html.escape(summary.compression)}),
 {summary.size_bytes / 1024:.1f} KiB</p>
 <p>{html.escape(selector_line(result["selector"]))}</p>
+<p>{html.escape(result["verdict"])}</p>
 <h2>Topics</h2><table><tr><th>topic</th><th>type</th><th>count</th><th>rate (Hz)</th></tr>{topic_rows}</table>
 <h2>Motors</h2><table><tr><th>motor</th><th>start (m)</th><th>goal (m)</th><th>final (m)</th>
 <th>final error (m)</th><th>band (Hz)</th></tr>{motor_rows}</table>

@@ -36,6 +36,21 @@ def summary_text(summary: mcap_reader.RecordingSummary) -> str:
     return "\n".join(lines)
 
 
+def verdict_line(result: dict) -> str:
+    """The report's verdict: each motor judged at the end of the recording (its last pose) against
+    the selector's goal_tolerance, and where the positions come from; what happened before the end
+    (a motor placed, then crept off) does not count."""
+    judged = {name: motor for name, motor in result["motors"].items() if motor["reached"] is not None}
+    tolerance = result["goal_tolerance_m"]
+    if not judged:
+        return "at the end of the recording: no motor with both a goal and poses, nothing judged"
+    where = f"at the end of the recording (the last poses), by the {result['positions_source']}"
+    missed = [f"{name} {motor['final_error_m'] * 1e6:.2f} um" for name, motor in judged.items() if not motor["reached"]]
+    if not missed:
+        return f"{where}: every motor within {tolerance * 1e6:g} um of its goal"
+    return f"{where}: NOT every motor within {tolerance * 1e6:g} um of its goal: " + ", ".join(missed) + " off"
+
+
 def build_report(path, out=None) -> dict:
     """Write the report files into ``out`` (default: ``<file>_report/``); return the summary dict."""
     summary = mcap_reader.read_summary(path)
@@ -96,6 +111,7 @@ def build_report(path, out=None) -> dict:
             "final_error_m": error,
             "reached": (error <= result["goal_tolerance_m"]) if error is not None else None,
         }
+    result["verdict"] = verdict_line(result)
     summary_json = json.dumps(result, indent=2, allow_nan=False) + "\n"  # strict JSON: no NaN from a recording
     for name, text in (("summary.json", summary_json), ("index.html", html_page(summary, result))):
         try:
