@@ -453,3 +453,44 @@ def test_the_heartbeat_rests_the_field_when_no_fresh_poses_are_decided_on(ros_co
         assert sent[-1] == selector.planner.rest and selector.pacing.resting
     finally:
         selector.destroy_node()
+
+
+def test_the_status_says_holding_and_reached_is_the_present(ros_context, lab):
+    """Placed, the status says ``holding`` and every motor ``reached``; a motor pushed 3 um off its goal
+    is ``reached: false`` within hold_window (2 s of stamps) while the selector corrects it, and
+    ``true`` again once it is back and a rest has judged it (the status as published, no DDS needed)."""
+    selector = Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("learn", value=False)])
+    selector.timer.cancel()
+    published = []
+    selector.status_publisher.publish = published.append
+    try:
+        selector.amplitude = lab.reference_field
+        selector.pacing.field_arrived(0.5)
+        stamp = [1.0]
+
+        def tick_until(positions, condition, seconds):
+            selector.positions = positions
+            for _ in range(int(seconds * 20)):
+                selector.pacing.decision_time = stamp[0]
+                stamp[0] += 0.05
+                selector.tick()
+                summary = {v.key: v.value for v in published[-1].status[0].values}
+                reached = {s.name.split("/")[1]: {v.key: v.value for v in s.values}["reached"]
+                           for s in published[-1].status[1:]}
+                if condition(summary["mode"], reached):
+                    return summary["mode"], reached
+            raise AssertionError(f"not within {seconds} s of stamps: {summary['mode']}, {reached}")
+
+        goals = lab.goals()
+        mode, reached = tick_until(goals, lambda mode, reached: mode == "holding", 5.0)
+        assert reached == {name: "true" for name in lab.names}
+        pushed = goals.copy()
+        pushed[1] += 3e-6 * lab.rotation_axis
+        started = stamp[0]
+        mode, reached = tick_until(pushed, lambda mode, reached: reached["mid"] == "false", 5.0)
+        assert stamp[0] - started <= 2.0 + 0.1 and mode == "moving"
+        assert reached == {"low": "true", "mid": "false", "high": "true"}
+        mode, reached = tick_until(goals, lambda mode, reached: mode == "holding", 10.0)
+        assert reached == {name: "true" for name in lab.names}
+    finally:
+        selector.destroy_node()
