@@ -7,8 +7,9 @@ stops, up to R |A_j| pi, stays below the 2 um goal tolerance) and U3 chosen so t
 = 0 (no 1/f tail above f3), random goals within +-30 um, 5 % fabrication error (3 sigma, every
 design feature), thermal noise at 293 K (Eq 46), a camera at 30 fps with 0.2 um noise and 50 ms
 latency. The planner sees only the camera; success is judged by the truth. Per fleet size and
-strategy it prints: success rate (the planner said done, and every motor is within goal_tolerance
-by the true positions at the end), median and 95th percentile sim time to done (successful runs), median final error (all motors
+strategy it prints: success rate (the planner placed the fleet, mode holding, and every motor is within
+goal_tolerance by the true positions then), median and 95th percentile sim time to that first placement
+(successful runs), median final error (all motors
 of all runs), and the time as a ratio to the LP optimum on the realized (true, coupled Eq 18)
 velocity table on the planner's own frequency grid, the lower bound for piecewise-constant inputs
 the planner can command; beside it the analytic one-frequency-per-swimmer square solve of Amoudruz
@@ -199,7 +200,7 @@ def trial(size: int, seed: int, strategies, settings=None) -> dict:
                                  duration=SIM_LIMIT + calibration)
         error = np.abs(result.final_truth - goals)
         outcome[strategy] = {"success": placed(result, goals, planner.settings.goal_tolerance),
-                             "mode": result.mode.value, "time": result.end_time, "errors": error,
+                             "mode": (result.ended or result.mode).value, "time": result.end_time, "errors": error,
                              "within": first_within(result, goals, APPROACHED), "wall": time.perf_counter() - started}
         if calibration:  # from the sweep's end: the time, and the bound from the true positions then
             end = next(k for k, mode in enumerate(result.modes) if mode.value not in ("waiting", "identifying"))

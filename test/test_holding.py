@@ -121,8 +121,9 @@ def placed_at_the_goals(settings: Settings):
     return lab, planner, stamp
 
 
-def test_reached_is_the_present_a_pushed_motor_is_not_reached_until_corrected():
-    lab, planner, stamp = placed_at_the_goals(Settings(learn=False))
+@pytest.mark.parametrize("strategy", ["simultaneous", "sequential"])
+def test_reached_is_the_present_a_pushed_motor_is_not_reached_until_corrected(strategy):
+    lab, planner, stamp = placed_at_the_goals(Settings(learn=False, strategy=strategy))
     assert planner.reached.all()
     pushed = planner.goals.copy()
     pushed[1] += 3e-6  # 'mid' pushed 3 um off its goal (tolerance 2 um)
