@@ -69,7 +69,7 @@ def test_placed_only_when_every_motor_is_within_tolerance():
 
 
 def test_time_limit_fails_naming_the_motors_still_out():
-    """Out of time is failed, not done: the reason says which limit, and the motors out of tolerance are named."""
+    """Out of time is failed, not placed: the reason says which limit, and the motors out of tolerance are named."""
     lab = load_lab(REPO / "config" / "lab.yaml")
     planner, result = closed_loop(lab, Settings(time_limit=5.0), duration=30.0)
     assert result.mode is Mode.FAILED and Mode.HOLDING not in result.modes

@@ -222,7 +222,7 @@ class Planner:
         self.command = float(frequency)
         selected = self.failure[1] if self.mode is Mode.FAILED else self.steering.selected(self.mode)
         if self.mode in ENDED:
-            self.cutter.drop()  # the rests after done or failed are not measured: they would crowd out
+            self.cutter.drop()  # the rests of holding or failed are not measured: they would crowd out
         elif self.settings.learn and self.now is not None:  # the informative segments (the learner's
             measured = self.cutter.track(self.now, self.command, self.positions)  # window, a calibration)
             if measured is not None:

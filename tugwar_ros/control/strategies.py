@@ -184,7 +184,7 @@ class Sequential(Steering):
         self.move_on(settled, uncertainty, log)
 
     def move_on(self, settled: np.ndarray, uncertainty: np.ndarray, log: list) -> None:
-        """The next motor out of tolerance (a wrap-around starts a new pass); done when there is
+        """The next motor out of tolerance (a wrap-around starts a new pass); holding when there is
         none and every motor is placed, failed when only unplaceable ones are left or the passes
         are used up."""
         machine, c = self.machine, self.machine.settings
@@ -303,7 +303,7 @@ class Simultaneous(Steering):
         return self.drive(error, log)
 
     def judge_rest(self, log: list) -> bool:
-        """Once every motor has stopped: done if every one is placed, else a correction (True: move
+        """Once every motor has stopped: holding if every one is placed, else a correction (True: move
         on now) up to ``max_corrections``, then failed."""
         machine, c = self.machine, self.machine.settings
         machine.settler.add(machine.now, machine.positions)
