@@ -262,10 +262,11 @@ class Planner:
             self.watch.start(self.now)
             tables = self.tables
             creep = np.abs(tables.learned.velocity[:, tables.rest_index]).max()
+            besides = (f", {creep * 1e6:.3g} um/s at the design's rest {tables.rest:g} Hz"
+                       if tables.hold_rest != tables.rest else "")
             log.append((Level.INFO, f"every motor within {tolerance * 1e6:g} um of its goal: holding at "
                                     f"{tables.hold_rest:g} Hz (learned: every motor at most "
-                                    f"{tables.hold_speed * 1e6:.3g} um/s there, {creep * 1e6:.3g} um/s at the "
-                                    f"design's rest {tables.rest:g} Hz)"))
+                                    f"{tables.hold_speed * 1e6:.3g} um/s there{besides})"))
             return True
         return False
 
