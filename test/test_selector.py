@@ -152,11 +152,11 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
                 tracks.append(simulator.fleet.displacement().copy())
                 moving = selector.mode == "moving" and selector.step is not None
                 selected.append([lab.names[k] for k in selector.step.selected] if moving else [])
-            return selector.mode in ("done", "failed")
+            return selector.mode in ("holding", "failed")
 
         ended = session.spin(until=done, timeout=60.0)
         assert ended is SpinEnd.CONDITION, f"not done: mode {selector.mode}, sim time {simulator.now:.1f} s"
-        assert selector.mode == "done"
+        assert selector.mode == "holding"
         final = simulator.fleet.positions()
         error = np.linalg.norm(final - lab.goals(), axis=1)
         assert np.all(error <= 2.0e-6), error  # the selector's goal_tolerance
@@ -167,7 +167,7 @@ def test_brings_three_motors_to_their_goals_in_sim_time(ros_context, tmp_path):
         assert np.all(travel > 1.5e-5)
         assert np.all(drift < 0.25 * travel), (drift, travel)  # bounded: far less than its own trip
         assert np.all(drift > 0)  # they did drift a little: the model is not the simulator
-        reported = session.spin(until=lambda: status.get("selector", {}).get("mode") == "done", timeout=5.0)
+        reported = session.spin(until=lambda: status.get("selector", {}).get("mode") == "holding", timeout=5.0)
         assert reported is SpinEnd.CONDITION
         assert all(status[f"selector/{n}"]["reached"] == "true" for n in lab.names)
         assert simulator.now < 200.0  # sim seconds
@@ -452,5 +452,46 @@ def test_the_heartbeat_rests_the_field_when_no_fresh_poses_are_decided_on(ros_co
         selector.pacing.last_decision_clock = selector.clock_seconds() - POSE_SILENCE - 0.5
         selector.heartbeat()
         assert sent[-1] == selector.planner.rest and selector.pacing.resting
+    finally:
+        selector.destroy_node()
+
+
+def test_the_status_says_holding_and_reached_is_the_present(ros_context, lab):
+    """Placed, the status says ``holding`` and every motor ``reached``; a motor pushed 3 um off its goal
+    is ``reached: false`` within hold_window (2 s of stamps) while the selector corrects it, and
+    ``true`` again once it is back and a rest has judged it (the status as published, no DDS needed)."""
+    selector = Selector(lab=lab, context=ros_context, parameter_overrides=[Parameter("learn", value=False)])
+    selector.timer.cancel()
+    published = []
+    selector.status_publisher.publish = published.append
+    try:
+        selector.amplitude = lab.reference_field
+        selector.pacing.field_arrived(0.5)
+        stamp = [1.0]
+
+        def tick_until(positions, condition, seconds):
+            selector.positions = positions
+            for _ in range(int(seconds * 20)):
+                selector.pacing.decision_time = stamp[0]
+                stamp[0] += 0.05
+                selector.tick()
+                summary = {v.key: v.value for v in published[-1].status[0].values}
+                reached = {s.name.split("/")[1]: {v.key: v.value for v in s.values}["reached"]
+                           for s in published[-1].status[1:]}
+                if condition(summary["mode"], reached):
+                    return summary["mode"], reached
+            raise AssertionError(f"not within {seconds} s of stamps: {summary['mode']}, {reached}")
+
+        goals = lab.goals()
+        mode, reached = tick_until(goals, lambda mode, reached: mode == "holding", 5.0)
+        assert reached == {name: "true" for name in lab.names}
+        pushed = goals.copy()
+        pushed[1] += 3e-6 * lab.rotation_axis
+        started = stamp[0]
+        mode, reached = tick_until(pushed, lambda mode, reached: reached["mid"] == "false", 5.0)
+        assert stamp[0] - started <= 2.0 + 0.1 and mode == "moving"
+        assert reached == {"low": "true", "mid": "false", "high": "true"}
+        mode, reached = tick_until(goals, lambda mode, reached: mode == "holding", 10.0)
+        assert reached == {name: "true" for name in lab.names}
     finally:
         selector.destroy_node()
