@@ -227,14 +227,15 @@ def test_a_record_of_an_unknown_kind_is_skipped_not_counted_as_damage(tmp_path):
 
 
 def test_the_footer_is_taken_after_a_resynchronization(tmp_path):
-    """Damage just before the footer: the scan resynchronizes onto the footer, and the file is complete."""
+    """Damage just before the footer: the scan resynchronizes onto the footer; the summary's CRC says it
+    was damaged (the recovered file gets a new one)."""
     variant, data = _ten_messages(tmp_path)
     footer = len(data) - 8 - 29
     path = tmp_path / "damaged_summary.mcap"
     path.write_bytes(data[:footer - 26] + b"\xff" * 26 + data[footer:])  # the last summary offset record
     report = recover(path, tmp_path / "out.mcap")
-    assert report.had_footer and report.reason == "complete file" and report.messages == 10
-    assert report.skipped_regions == 1
+    assert report.had_footer and report.footer_damage == "summary CRC does not match its bytes"
+    assert report.messages == 10 and report.skipped_regions == 1
 
 
 def test_recover_keeps_the_header_and_the_attachment_times(tmp_path):

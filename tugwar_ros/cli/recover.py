@@ -31,8 +31,7 @@ def run(args) -> int:
             stop.teardown()
             print(f"tugwar recover: stopped by {stop.name}; {args.output} was not written", file=sys.stderr)
             return stop.exit_status
-    state = "it was complete" if report.had_footer else f"it was cut short ({report.reason})"
     print(f"recovered {report.messages} messages in {report.chunks} chunks on {report.channels} channels, "
           f"{report.metadata} metadata records and {report.attachments} attachments into {args.output}; "
-          f"{state}{report.damage()}")
+          f"{report.state()}{report.damage()}")
     return 0

@@ -126,12 +126,19 @@ def _layout(path: Path, stream) -> _Layout:
     """The header and the (optional) summary of an open file, one line on a damaged one."""
     from mcap.reader import SeekingReader
 
+    size = os.fstat(stream.fileno()).st_size
+    footer_offset = size - len(MAGIC) - FOOTER_RECORD_SIZE  # check_file found a footer record there
+    problem = records.footer_problem(lambda offset, count: os.pread(stream.fileno(), count, offset), footer_offset,
+                                     os.pread(stream.fileno(), 20, footer_offset + records.RECORD_HEADER.size))
+    if problem:  # checked here, so that the mcap library never seeks where a damaged footer points
+        raise TugwarInputError(f"{path}: corrupted MCAP footer ({problem}); {_recover_hint(path)}")
     try:
-        reader = SeekingReader(stream, validate_crcs=True, record_size_limit=os.fstat(stream.fileno()).st_size)
+        reader = SeekingReader(stream, validate_crcs=True, record_size_limit=size)
         return _Layout(reader.get_header(), reader.get_summary())
     except Exception as error:  # noqa: BLE001 - any parse failure of the header, summary or footer
-        raise TugwarInputError(f"{path}: corrupted MCAP summary ({type(error).__name__}: {error}); "
-                               f"{_recover_hint(path)}") from None
+        # an OSError's text (an errno) says nothing about the file: its kind is named instead
+        detail = "a read past its end" if isinstance(error, OSError) else f"{type(error).__name__}: {error}"
+        raise TugwarInputError(f"{path}: corrupted MCAP summary ({detail}); {_recover_hint(path)}") from None
 
 
 def _indexed(summary) -> bool:

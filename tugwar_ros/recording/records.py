@@ -87,6 +87,27 @@ def check_attachment_crc(read_at: Callable[[int, int], bytes], head: AttachmentH
         raise DamagedAttachment("attachment CRC mismatch")
 
 
+def footer_problem(read_at: Callable[[int, int], bytes], footer_offset: int, body: bytes) -> str:
+    """What is wrong with the Footer record at ``footer_offset`` (its ``body`` the 20 bytes of known
+    fields), or '' for a sound one: the summary must start after the magic and before the footer,
+    its offsets group within the summary, and a nonzero summary CRC must match (the specification's
+    CRC of the summary section through the footer's summary_offset_start)."""
+    summary_start, summary_offset_start, summary_crc = struct.unpack_from("<QQI", body)
+    if summary_start == 0:
+        return "" if summary_offset_start == 0 else (
+            f"summary offsets start at {summary_offset_start} but the summary start is 0, no summary")
+    if not 8 <= summary_start <= footer_offset:
+        return f"summary start {summary_start} is outside the file; allowed: 8 to the footer's byte {footer_offset}"
+    if summary_offset_start and not summary_start <= summary_offset_start <= footer_offset:
+        return (f"summary offsets start {summary_offset_start} is outside the summary; allowed: "
+                f"{summary_start} to {footer_offset}")
+    if summary_crc:
+        covered = read_at(summary_start, footer_offset + RECORD_HEADER.size + 16 - summary_start)
+        if zlib.crc32(covered) != summary_crc:
+            return "summary CRC does not match its bytes"
+    return ""
+
+
 def decompressed_records(body) -> bytes:
     """The records inside one Chunk record body, CRC-checked; raises ValueError on any damage.
 

@@ -52,9 +52,21 @@ class RecoveryReport:
     skipped_bytes: int = 0  # bytes the scan passed over to resynchronize
     skipped_regions: int = 0
     had_footer: bool = False
+    footer_damage: str = ""  # what was wrong with the footer found (its summary is rebuilt either way)
     stopped_at: int = 0
     file_size: int = 0
     reason: str = ""
+
+    @property
+    def complete(self) -> bool:
+        """True if the input ended with a sound footer (its summary was there to be rebuilt)."""
+        return self.had_footer and not self.footer_damage
+
+    def state(self) -> str:
+        """``it was complete``, ``its footer/summary was damaged (...)`` or ``it was cut short (...)``."""
+        if self.footer_damage:
+            return f"its footer/summary was damaged ({self.footer_damage}); the summary was rebuilt"
+        return "it was complete" if self.had_footer else f"it was cut short ({self.reason})"
 
     def damage(self) -> str:
         """``, skipped ...`` for the one-line summary, or '' for an undamaged file."""
@@ -176,7 +188,9 @@ class _Scanner:
             yield opcode, parsed
             if opcode == records.FOOTER:
                 report.had_footer = True
-                report.reason = "complete file"
+                report.footer_damage = records.footer_problem(self.read_at, position - 9 - length,
+                                                              self.data[position - length:position - length + 20])
+                report.reason = f"damaged footer: {report.footer_damage}" if report.footer_damage else "complete file"
                 return
         if not report.reason:
             report.reason = "end of file"
@@ -219,6 +233,15 @@ def _check_paths(source: Path, destination: Path, force: bool) -> None:
     parent = destination.parent
     if not parent.is_dir():
         raise TugwarInputError(f"{destination}: no such directory {parent}; allowed: a path in an existing directory")
+
+
+def _sync_file(path: Path) -> None:
+    """Make the finished output durable (once, before the rename) rather than record by record."""
+    descriptor = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(descriptor)
+    finally:
+        os.close(descriptor)
 
 
 class RecoveryStopped(Exception):
@@ -269,10 +292,12 @@ def recover(source, destination, *, force: bool = False, should_stop=None, **wri
             if writer is not None:
                 return
             profile, library = (header.profile, header.library) if header is not None else (PROFILE, "tugwar_ros")
-            # a ros2 file gets rosbag2's metadata record rebuilt with the counts it really holds; others get none
+            # a ros2 file gets rosbag2's metadata record rebuilt with the counts it really holds; others get none.
+            # No fsync per record (one per channel made a file of 60,000 channels take minutes): the temporary
+            # is synced once, whole, before it is renamed into place
             writer = McapRecordingWriter(temporary, library=f"{library} (recovered)".lstrip(), profile=profile,
                                          rosbag2_metadata=profile == PROFILE, overwrite=True,  # its own temporary
-                                         **writer_options)
+                                         **{"fsync": False, **writer_options})
 
         def copy(opcode, record):
             nonlocal header
@@ -341,6 +366,7 @@ def recover(source, destination, *, force: bool = False, should_stop=None, **wri
             raise TugwarInputError(f"{source}: nothing to recover (no readable MCAP record after the magic bytes)")
         open_writer()  # a file of a header only (valid: no data) is copied as that
         writer.close()
+        _sync_file(temporary)
         os.chmod(temporary, replaced_file_mode(destination))  # not mkstemp's 0600
         os.replace(temporary, destination)
     except BaseException:

@@ -17,6 +17,7 @@ METADATA_NAME = "rosbag2"
 METADATA_KEY = "serialized_metadata"
 VERSION = 9  # rosbag2_storage::BagMetadata::version in Jazzy
 DEFAULT_DISTRO = "jazzy"
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 
 
 def ros_distro() -> str:
@@ -67,5 +68,6 @@ def bag_metadata(file_name: str, topics, start_time: int, end_time: int, message
 
 def serialized_metadata(*args, **kwargs) -> dict[str, str]:
     """The ``rosbag2`` Metadata record's string map: ``{"serialized_metadata": <YAML>}``."""
-    text = yaml.safe_dump(bag_metadata(*args, **kwargs), sort_keys=False, default_flow_style=False)
+    # libyaml's dumper when built in: the same text, ~10x faster for a file of thousands of topics
+    text = yaml.dump(bag_metadata(*args, **kwargs), Dumper=_DUMPER, sort_keys=False, default_flow_style=False)
     return {METADATA_KEY: text}
