@@ -3,6 +3,8 @@ channel, a lying Statistics record.  Each file is built here, byte by byte, and 
 
 import os
 import struct
+import subprocess
+import sys
 
 import pytest
 import yaml
@@ -109,3 +111,61 @@ def test_recover_still_calls_a_sound_file_complete(tmp_path):
     path.write_bytes(unindexed(SCHEMA, channel(1), message(1, 5)))
     report = recover(path, tmp_path / "fixed.mcap")
     assert report.complete and report.state() == "it was complete"
+
+
+# -- F8: a message before its channel ------------------------------------------------------------------
+@pytest.mark.parametrize("body", [
+    (SCHEMA, message(1, 1), channel(1), message(1, 2)),  # the channel comes after its first message
+    (SCHEMA, channel(1), message(1, 1), message(77, 2), message(1, 3)),  # channel 77 never comes
+], ids=["channel_after_message", "unknown_channel"])
+def test_report_and_reader_both_refuse_a_message_before_its_channel(tmp_path, body):
+    """The MCAP specification: a Channel record occurs before any message on it.  The count path
+    (read_summary) refused nothing and said "Messages: 2"; the message path refused the file."""
+    path = tmp_path / "early.mcap"
+    path.write_bytes(unindexed(*body))
+    refusals = []
+    for read in (mcap_reader.read_summary, lambda p: list(mcap_reader.iter_messages(p))):
+        with pytest.raises(TugwarInputError) as caught:
+            read(path)
+        refusals.append(str(caught.value))
+    assert refusals[0] == refusals[1]
+    assert "before its Channel record; allowed: a Channel record first" in refusals[0]
+
+
+# -- F12: a lying Statistics record --------------------------------------------------------------------
+def lying_statistics_file(tmp_path, count: int, per_channel: int):
+    path = tmp_path / "lying.mcap"
+    data = MAGIC + HEADER + SCHEMA + channel(1) + message(1, 1) + DATA_END
+    statistics = (struct.pack("<QHIIIIQQ", count, 1, 1, 0, 0, 0, 1, 1)
+                  + struct.pack("<I", 10) + struct.pack("<HQ", 1, per_channel))
+    path.write_bytes(data + SCHEMA + channel(1) + record(0x0B, statistics) + footer(len(data)) + MAGIC)
+    return path
+
+
+@pytest.mark.parametrize(("count", "per_channel", "why"), [
+    (2**63 - 1, 2**63 - 1, "messages are more than"),
+    (5, 1, "are not the sum of its per-channel counts (1)"),
+], ids=["more_than_the_file_holds", "not_the_sum"])
+def test_a_statistics_count_the_file_cannot_hold_is_not_believed(tmp_path, count, per_channel, why):
+    from tugwar_ros.report.summary import summary_text
+
+    summary = mcap_reader.read_summary(lying_statistics_file(tmp_path, count, per_channel))
+    assert summary.message_count == 1 and summary.topics[0].message_count == 1
+    assert summary.count_source == mcap_reader.CountSource.SCAN and why in summary.statistics_refused
+    line = next(line for line in summary_text(summary).splitlines() if line.startswith("Messages:"))
+    assert line.startswith("Messages:          1 (from a scan of every message; the Statistics record's ")
+
+
+def test_a_believable_statistics_record_is_still_used(tmp_path):
+    summary = mcap_reader.read_summary(lying_statistics_file(tmp_path, 1, 1))
+    assert summary.count_source == mcap_reader.CountSource.STATISTICS and summary.statistics_refused == ""
+
+
+# -- F11: the mode of recover's output -----------------------------------------------------------------
+def test_recover_writes_its_output_with_the_umask_mode_not_0600(tmp_path):
+    source = tmp_path / "sound.mcap"
+    source.write_bytes(unindexed(SCHEMA, channel(1), message(1, 5)))
+    script = ("import os, sys; os.umask(0o022); from tugwar_ros.recording.recover import recover; "
+              "recover(sys.argv[1], sys.argv[2])")
+    subprocess.run([sys.executable, "-c", script, str(source), str(tmp_path / "fixed.mcap")], check=True)
+    assert (tmp_path / "fixed.mcap").stat().st_mode & 0o777 == 0o644

@@ -25,7 +25,7 @@ from typing import NamedTuple
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.schema import checked_path, open_regular_file
 from tugwar_ros.recording import records
-from tugwar_ros.recording.records import FOOTER_RECORD_SIZE
+from tugwar_ros.recording.records import FOOTER_RECORD_SIZE, MESSAGE_RECORD_MIN_BYTES
 from tugwar_ros.recording.writer import MAGIC
 
 
@@ -67,6 +67,7 @@ class RecordingSummary:
     metadata_names: list[str] = field(default_factory=list)
     attachment_names: list[str] = field(default_factory=list)
     count_source: CountSource | None = None  # where message_count and the times come from
+    statistics_refused: str = ""  # why a Statistics record was not believed ('' if believed or absent)
 
     @property
     def duration_seconds(self) -> float:
@@ -141,6 +142,29 @@ def _layout(path: Path, stream) -> _Layout:
         raise TugwarInputError(f"{path}: corrupted MCAP summary ({detail}); {_recover_hint(path)}") from None
 
 
+def _unbelievable_statistics(statistics, summary, file_size: int) -> str:
+    """Why the Statistics record's counts cannot be true, or '' if they can.
+
+    A message record takes at least ``MESSAGE_RECORD_MIN_BYTES`` bytes, outside chunks in the file
+    and inside chunks in their uncompressed records (each at most ``MAX_CHUNK_BYTES``, as read);
+    a count more than the file and its chunks can hold, or one that is not the sum of the
+    per-channel counts, is not believed.  (A record that also lies about its chunk count can
+    still raise the bound: this is a sanity check, not a proof.)"""
+    indexes = summary.chunk_indexes if summary is not None else []
+    unindexed_chunks = max(statistics.chunk_count - len(indexes), 0)
+    room = (file_size + sum(min(index.uncompressed_size, records.MAX_CHUNK_BYTES) for index in indexes)
+            + unindexed_chunks * records.MAX_CHUNK_BYTES)
+    most = room // MESSAGE_RECORD_MIN_BYTES
+    per_channel = statistics.channel_message_counts
+    if statistics.message_count > most or any(count > most for count in per_channel.values()):
+        return (f"the Statistics record's {statistics.message_count} messages are more than "
+                f"{file_size} bytes can hold; allowed: at most {most}")
+    if per_channel and sum(per_channel.values()) != statistics.message_count:
+        return (f"the Statistics record's {statistics.message_count} messages are not the sum of its "
+                f"per-channel counts ({sum(per_channel.values())})")
+    return ""
+
+
 def _indexed(summary) -> bool:
     """True if the summary's chunk indexes lead to every chunk (the seeking path); else the stream path."""
     return summary is not None and bool(summary.chunk_indexes)
@@ -206,13 +230,24 @@ def _stream_records(path: Path, stream, damage: ReadDamage | None = None) -> Ite
                                f"{_recover_hint(path)}") from None
 
 
-def _scan(path: Path, stream) -> _Scan:
+def _message_before_channel(path, channel_id: int) -> TugwarInputError:
+    """The MCAP specification: a Channel record must occur in the file before any message on it."""
+    return TugwarInputError(f"{path}: corrupted MCAP data (message on channel {channel_id} before its Channel "
+                            f"record; allowed: a Channel record first); {_recover_hint(path)}")
+
+
+def _scan(path: Path, stream, known_channels=()) -> _Scan:
+    """Counts, channels and names front to back; a message on a channel neither in ``known_channels``
+    (the summary's, which the indexed message path also uses) nor earlier in the file is refused."""
     from mcap.records import Channel, Message, Metadata, Schema
 
     scan = _Scan()
     first, last = None, None
     for record in _stream_records(path, stream):
         if isinstance(record, Message):
+            if record.channel_id not in scan.channels and record.channel_id not in known_channels:
+                # what iter_messages refuses is not counted either
+                raise _message_before_channel(path, record.channel_id)
             scan.counts[record.channel_id] = scan.counts.get(record.channel_id, 0) + 1
             first = record.log_time if first is None else min(first, record.log_time)
             last = record.log_time if last is None else max(last, record.log_time)
@@ -273,6 +308,10 @@ def read_summary(path) -> RecordingSummary:
         statistics = summary.statistics if summary else None
         counts, source, scan = None, CountSource.SCAN, None
         start_time = end_time = 0
+        size = os.fstat(stream.fileno()).st_size
+        statistics_refused = _unbelievable_statistics(statistics, summary, size) if statistics is not None else ""
+        if statistics_refused:
+            statistics = None  # counted from the indexes or a scan instead, and the report says why
         if statistics is not None:
             counts, source = dict(statistics.channel_message_counts), CountSource.STATISTICS
             start_time, end_time = statistics.message_start_time, statistics.message_end_time
@@ -290,7 +329,7 @@ def read_summary(path) -> RecordingSummary:
         missing_channels = counts is None or any(channel_id not in channels for channel_id in counts) or (
             statistics is not None and statistics.channel_count > len(channels))
         if missing_channels or any(c.schema_id and c.schema_id not in schemas for c in channels.values()):
-            scan = _scan(path, stream)
+            scan = _scan(path, stream, channels if _indexed(summary) else ())
             for channel_id, channel in scan.channels.items():
                 channels.setdefault(channel_id, channel)
             for schema_id, schema in scan.schemas.items():
@@ -322,7 +361,8 @@ def read_summary(path) -> RecordingSummary:
         start_time=start_time, end_time=end_time,
         chunk_count=statistics.chunk_count if statistics else len(chunk_indexes),
         compression=",".join(compressions) or "none",
-        topics=topics, metadata_names=metadata_names, attachment_names=attachment_names, count_source=source)
+        topics=topics, metadata_names=metadata_names, attachment_names=attachment_names, count_source=source,
+        statistics_refused=statistics_refused)
 
 
 @dataclass
@@ -400,8 +440,7 @@ def _streamed_messages(path, stream, wanted, start_time, end_time, damage):
         if isinstance(record, Message):
             channel = channels.get(record.channel_id)
             if channel is None:
-                raise TugwarInputError(f"{path}: corrupted MCAP data (message on channel {record.channel_id} "
-                                       f"before its Channel record); {_recover_hint(path)}")
+                raise _message_before_channel(path, record.channel_id)
             if (wanted is None or channel.topic in wanted) and _in_window(record.log_time, start_time, end_time):
                 schema = schemas.get(channel.schema_id)
                 yield RecordedMessage(channel.topic, schema.name if schema else "", record.log_time,

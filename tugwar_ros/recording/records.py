@@ -24,6 +24,7 @@ MAX_CHUNK_BYTES = 1 << 30  # decompressed size of one chunk: a corrupted size fi
 RECORD_HEADER = struct.Struct("<BQ")  # opcode, length
 MESSAGE_FIXED = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
 FOOTER_RECORD_SIZE = RECORD_HEADER.size + 20
+MESSAGE_RECORD_MIN_BYTES = RECORD_HEADER.size + MESSAGE_FIXED.size  # a Message record with no data: 31 bytes
 COPIED_KINDS = (HEADER, SCHEMA, CHANNEL, MESSAGE, METADATA, ATTACHMENT)  # what a file's content is made of
 
 

@@ -26,7 +26,8 @@ def summary_text(summary: mcap_reader.RecordingSummary) -> str:
         f"Duration:          {summary.duration_seconds:.3f}s",
         f"Start:             {summary.start_time / 1e9:.3f}",
         f"End:               {summary.end_time / 1e9:.3f}",
-        f"Messages:          {summary.message_count} (from {summary.count_source.value})",
+        f"Messages:          {summary.message_count} (from {summary.count_source.value}"
+        f"{'; ' + summary.statistics_refused if summary.statistics_refused else ''})",
         f"Chunks:            {summary.chunk_count} ({summary.compression})",
         "Topic information:",
     ]
