@@ -111,7 +111,8 @@ def test_displacement_over_constant_frequency_matches_the_model_mean_velocity(tm
 
 def test_topics_clock_markers_and_reset(tmp_path, running):
     lab = make_lab(tmp_path, ["fig5", "fig6"])
-    executor, generator, simulator, watcher = running(lab, 7.0, publish_markers=True, marker_rate=5.0)
+    executor, generator, simulator, watcher = running(lab, 7.0, publish_markers=True, marker_rate=5.0,
+                                                         field_timeout=30.0)  # a stall never means no field
     # until the field turns the helices (on a loaded machine the first field states can come late)
     assert spin_until(executor, lambda: len(watcher.markers) >= 2 and len(watcher.poses) > 10
                       and all(watcher.helices.get(n) for n in lab.names)
@@ -211,8 +212,8 @@ def test_sim_time_integrates_at_most_its_step_budget_a_tick(tmp_path, ros_contex
 
 def test_stale_field_is_no_field_and_nan_field_state_is_rejected(tmp_path, running):
     lab = make_lab(tmp_path, ["lab_mid"])
-    executor, generator, simulator, watcher = running(lab, 3.8, field_timeout=0.5)
-    # at x20 the 0.5 s timeout is 25 ms of wall time: a loaded machine may flag a gap for a moment
+    executor, generator, simulator, watcher = running(lab, 3.8, time_scale=5.0, field_timeout=0.5)
+    # at x5 the 0.5 s timeout is 100 ms of wall time: a loaded machine may flag a gap for a moment
     assert spin_until(executor, lambda: simulator.state_time > 3.0 and not simulator.field_stale, 20.0)
     executor.remove_node(generator)
     generator.destroy_node()

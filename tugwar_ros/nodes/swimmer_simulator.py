@@ -19,8 +19,16 @@ integration lands exactly on every exposure; Gaussian noise per axis, seeded fro
 published ``latency`` after the exposure, stamped with the exposure time), and the truth goes to
 ``swimmers/true_poses`` at ``publish_rate``.  Per-motor topics and markers always show the truth.
 
+Every sample at its time: each tick the integration lands on every sample time it spans (the grid
+k / ``publish_rate``, k >= 1, and the camera's exposures) and publishes that sample there with its own
+stamp, so at any time scale the topics come at their rates of ROS time, several samples a tick when
+the loop is slower than the samples.
+
 Sim time: with ``use_sim_time`` true this node is the clock: it advances time by ``time_scale`` x
 the wall time every 1 / ``clock_rate`` wall seconds and publishes ``/clock``; the other nodes follow.
+A tick advances at most SAMPLE_QUEUE samples of the fastest topic and MAX_STEPS_PER_TICK steps, and
+a stalled tick counts at most two periods: where the machine cannot publish every sample at
+``time_scale``, sim time runs slower (said once in a while), it never drops a sample.
 """
 
 from __future__ import annotations
@@ -54,6 +62,11 @@ TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
 MAX_STEPS_PER_CALL = 10_000  # RK4 steps integrated at once: bounds the field samples' arrays (~0.5 MB)
 MAX_STEPS_PER_TICK = 5_000  # sim time: at most this many steps a tick (time_scale beyond it is not kept up)
+# samples of one topic a tick may publish, and the depth of the sample topics' queues: a tick's burst
+# fits a publisher's history (a KEEP_LAST queue shorter than a burst loses its oldest samples)
+SAMPLE_QUEUE = 100
+PACE_WINDOW = 2.0  # s of wall time over which the sim time's pace is measured against time_scale
+PACE_MARGIN = 0.8  # sim time slower than this fraction of time_scale is said (a warning, throttled)
 
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet (empty: the shipped config/lab.yaml)", read_only=True,
@@ -61,7 +74,8 @@ SPECS = (
     Spec("publish_rate", 50.0, "rate of swimmers/* topics, Hz (of ROS time: sim time when use_sim_time)",
          0.1, 1000.0),
     Spec("max_step", 0.004, "fixed RK4 step of the phase dynamics, s", 1e-5, 0.1),
-    Spec("time_scale", 1.0, "with use_sim_time: sim seconds per wall second", 0.01, 1000.0),
+    Spec("time_scale", 1.0, "with use_sim_time: sim seconds per wall second (at most: sim time waits for every "
+         "sample)", 0.01, 1000.0),
     Spec("clock_rate", 100.0, "wall-clock rate of the integration loop (and of /clock with use_sim_time), Hz",
          1.0, 5000.0),
     Spec("field_timeout", 1.0, "a field/state older than this counts as no field, s", 1e-3, 60.0),
@@ -114,27 +128,30 @@ class SwimmerSimulator(Node):
         self.resets, self.last_reset_s = 0, None  # calls of the reset service; state time of the last
         self.state_time = 0.0  # s since origin: the time the fleet state is at
         self.last_wall = None
-        self.last_publish = -math.inf
+        self.pace_wall, self.pace_sim = None, 0.0  # start of the window the sim time's pace is measured over
+        # samples lie on the grid k / publish_rate (k >= 1: a stamp of 0 is ROS's "unstamped", which the
+        # selector times on arrival); the index is counted, not summed, so the grid does not drift
+        self.sample_rate = self.config["publish_rate"]
+        self.sample_index = 1
         self.last_markers = -math.inf
         self.last_field_time = None  # for the stale warning
-        # a camera's frames come in bursts, all those a tick delivered: a deeper queue keeps them for a slow reader
-        self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses",
-                                                     10 if self.lab.camera is None else 100)
+        # every sample of a tick goes out in one burst: queues as deep as a tick's samples (SAMPLE_QUEUE)
+        self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses", SAMPLE_QUEUE)
         self.camera = None  # with a camera: swimmers/poses are its frames, swimmers/true_poses the truth
         self.true_poses_publisher = None
-        self.frames: list[Frame] = []  # delivered, to publish at the end of this tick
         if self.lab.camera is not None:
             # the first exposure at 1 / frame_rate: a frame stamped 0 would read as unstamped (ROS's zero time)
             spec = self.lab.camera
             self.camera = Camera(spec, seed=camera_seed(self.lab.seed), start=spec.frame_period)
-            self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", 10)
-        self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", 10)
+            self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", SAMPLE_QUEUE)
+        self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", SAMPLE_QUEUE)
         self.status_publisher = self.create_publisher(DiagnosticArray, "swimmers/status", 10)
         self.pose_publishers, self.helix_publishers = [], []
         if self.config["per_motor_topics"]:
             for name in self.names:
-                self.pose_publishers.append(self.create_publisher(PoseStamped, f"swimmers/{name}/pose", 10))
-                self.helix_publishers.append(self.create_publisher(JointState, f"swimmers/{name}/helices", 10))
+                self.pose_publishers.append(self.create_publisher(PoseStamped, f"swimmers/{name}/pose", SAMPLE_QUEUE))
+                self.helix_publishers.append(self.create_publisher(JointState, f"swimmers/{name}/helices",
+                                                                   SAMPLE_QUEUE))
         self.create_subscription(JointState, "field/state", self.on_field, 20)
         self.create_service(Empty, "reset", self.on_reset)
         orientation = axis_quaternion(self.lab.rotation_axis)
@@ -177,6 +194,9 @@ class SwimmerSimulator(Node):
         self.config = params.values(self, SPECS)
         if any(parameter.name == "frame_id" for parameter in parameters):
             self.set_frame(self.config["frame_id"])
+        if any(parameter.name == "publish_rate" for parameter in parameters):  # the grid from here on
+            self.sample_rate = self.config["publish_rate"]
+            self.sample_index = math.floor(self.state_time * self.sample_rate + TIME_TOLERANCE) + 1
         if any(parameter.name == "clock_rate" for parameter in parameters):
             self.timer.cancel()
             self.destroy_timer(self.timer)
@@ -221,39 +241,49 @@ class SwimmerSimulator(Node):
             if self.last_wall is not None:
                 # a stall slows sim time, never jumps it
                 elapsed = min(wall - self.last_wall, 2.0 / self.config["clock_rate"])
-                advance = self.config["time_scale"] * elapsed
-                budget = MAX_STEPS_PER_TICK * self.config["max_step"]
-                if advance > budget:  # sim time runs slower than asked rather than a tick never ending
-                    self.get_logger().warning(
-                        f"sim time runs slower than time_scale {self.config['time_scale']:g}: a tick integrates at "
-                        f"most {MAX_STEPS_PER_TICK} steps of max_step {self.config['max_step']:g} s; raise max_step "
-                        "or clock_rate, or lower time_scale", throttle_duration_sec=10.0)
-                    advance = budget
-                self.now += advance
+                self.now += min(self.config["time_scale"] * elapsed, self.tick_budget())
+                self.check_pace(wall)
             self.last_wall = wall
             self.clock_publisher.publish(ClockMsg(clock=stamp_of(self.now, self.origin_ns)))
         else:
             self.now = (self.get_clock().now().nanoseconds - self.origin_ns) * 1e-9
         span, started = self.now - self.state_time, time.monotonic()
-        self.advance_to(self.now)
+        self.advance_to(self.now)  # every sample on the way is published at its time
         if not self.sim_time_mode and span > 0.05 and time.monotonic() - started > span:
             self.get_logger().warning(
                 f"the integration is slower than real time ({span:.3g} s took {time.monotonic() - started:.3g} s): "
                 f"raise max_step ({self.config['max_step']:g} s) or run in sim time", throttle_duration_sec=10.0)
         if self.camera is not None:
-            self.frames += self.camera.deliver(self.state_time)
-            for frame in self.frames:
+            for frame in self.camera.deliver(self.state_time):
                 self.publish_frame(frame)
-            self.frames.clear()
-        # never at sim time's first instant: a stamp of 0 is ROS's "unstamped", which the selector
-        # times on arrival (and then saw the next poses go back in time); they come one step later
-        stamped = self.origin_ns > 0 or self.state_time > 0  # sim time's origin is 0 ns
-        if stamped and self.now - self.last_publish >= 1.0 / self.config["publish_rate"] - 1e-9:
-            self.last_publish = self.now
-            self.publish()
         if self.now - self.last_status >= STATUS_PERIOD - 1e-9:
             self.last_status = self.now
             self.publish_status()
+
+    def tick_budget(self) -> float:
+        """The most sim time one tick may advance, s: MAX_STEPS_PER_TICK steps, and at most
+        SAMPLE_QUEUE samples of the fastest topic (so no queue drops a sample of the tick's burst)."""
+        fastest = self.config["publish_rate"] if self.camera is None else max(self.config["publish_rate"],
+                                                                              self.camera.spec.frame_rate)
+        return min(MAX_STEPS_PER_TICK * self.config["max_step"], SAMPLE_QUEUE / fastest)
+
+    def check_pace(self, wall: float) -> None:
+        """Say (throttled) when sim time runs slower than ``time_scale``: it waits for every sample,
+        and for the integration, rather than dropping them."""
+        if self.pace_wall is None or wall < self.pace_wall:
+            self.pace_wall, self.pace_sim = wall, self.now
+            return
+        if wall - self.pace_wall < PACE_WINDOW:
+            return
+        pace = (self.now - self.pace_sim) / (wall - self.pace_wall)
+        self.pace_wall, self.pace_sim = wall, self.now
+        scale = self.config["time_scale"]
+        if pace < PACE_MARGIN * scale:
+            self.get_logger().warning(
+                f"sim time runs at x{pace:.3g}, slower than time_scale {scale:g}: every sample is published at its "
+                f"sim time, so the clock waits for them (a tick advances at most {self.tick_budget():.3g} s: "
+                f"{MAX_STEPS_PER_TICK} steps of max_step, {SAMPLE_QUEUE} samples); fewer topics, fewer motors or a "
+                "lower time_scale keep it", throttle_duration_sec=30.0)
 
     def advance_to(self, now: float) -> None:
         """Integrate up to the newest field sample; beyond it, and once it is stale, with no field."""
@@ -272,13 +302,38 @@ class SwimmerSimulator(Node):
             self._integrate(now, with_field=False)
         self.field.forget_before(self.state_time)
 
+    @property
+    def next_sample(self) -> float:
+        """Time of the next sample of swimmers/poses (or true_poses), per-motor topics and markers, s."""
+        return self.sample_index / self.sample_rate
+
     def _integrate(self, target: float, with_field: bool) -> None:
-        """Advance the fleet to ``target`` (at most one step short), exposing every camera frame on the way."""
-        if self.camera is not None:
-            while self.camera.next_exposure <= target + TIME_TOLERANCE:
-                self._steps(self.camera.next_exposure, with_field, land=True)
-                self.frames += self.camera.observe(self.state_time, self.fleet.positions())
+        """Advance the fleet to ``target`` (at most one step short), landing on every sample time and
+        camera exposure on the way and publishing there: each sample at its own time and stamp."""
+        while True:
+            event = self.next_sample
+            if self.camera is not None:
+                event = min(event, self.camera.next_exposure)
+            if event > target + TIME_TOLERANCE:
+                break
+            self._steps(event, with_field, land=True)
+            self.publish_due()
         self._steps(target, with_field)
+
+    def publish_due(self) -> None:
+        """At a landed time: the camera's exposure and the frames whose latency has passed (before the
+        truth of the same time), then the sample of the grid."""
+        now = self.state_time
+        if self.camera is not None:
+            if now >= self.camera.next_exposure - TIME_TOLERANCE:
+                frames = self.camera.observe(now, self.fleet.positions())
+            else:
+                frames = self.camera.deliver(now)
+            for frame in frames:
+                self.publish_frame(frame)
+        if now >= self.next_sample - TIME_TOLERANCE:
+            self.sample_index = math.floor(now * self.sample_rate + TIME_TOLERANCE) + 1
+            self.publish()
 
     def _steps(self, target: float, with_field: bool, land: bool = False) -> None:
         """RK4 steps of ``max_step`` up to ``target``; with ``land``, equal steps of at most
@@ -327,7 +382,8 @@ class SwimmerSimulator(Node):
                 helices.position = angles[row][:count]
                 helices.velocity = rates[row][:count]
                 self.helix_publishers[row].publish(helices)
-        if self.config["publish_markers"] and self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"]:
+        if (self.config["publish_markers"]
+                and self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"] - TIME_TOLERANCE):
             self.last_markers = self.state_time
             self.markers_publisher.publish(self.markers(stamp))
 
