@@ -1,0 +1,44 @@
+"""The simulator's CDR from numpy (tugwar_ros.nodes.wire) is rclpy's serializer's, byte for byte."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion  # noqa: E402
+from rclpy.serialization import serialize_message  # noqa: E402
+
+from tugwar_ros.nodes.wire import PoseArrayWire, PoseStampedWire  # noqa: E402
+
+ORIENTATION = (0.1, -0.2, 0.3, 0.927)
+
+
+def same(ours: bytes, theirs: bytes, padding) -> bool:
+    """Equal byte for byte but at the alignment padding (rclpy leaves it as it finds it; ours is zeros)."""
+    theirs = bytearray(theirs)
+    for at in padding:
+        assert ours[at] == 0
+        theirs[at] = 0
+    return ours == bytes(theirs)
+
+
+def pose(xyz):
+    return Pose(position=Point(x=xyz[0], y=xyz[1], z=xyz[2]),
+                orientation=Quaternion(x=ORIENTATION[0], y=ORIENTATION[1], z=ORIENTATION[2], w=ORIENTATION[3]))
+
+
+@pytest.mark.parametrize("frame_id", ["", "lab", "ab", "abc", "world/x"])  # every padding after the string
+@pytest.mark.parametrize("count", [0, 1, 3, 17])
+def test_pose_array_and_pose_stamped_bytes_are_rclpys(frame_id, count):
+    rng = np.random.default_rng(count)
+    positions = rng.normal(scale=1e-5, size=(count, 3))
+    wire, stamped = PoseArrayWire(count, frame_id, ORIENTATION), PoseStampedWire(count, frame_id, ORIENTATION)
+    for sec, nanosec in ((1, 20_000_000), (2**31 - 1, 999_999_999)):  # each sample rewrites the template
+        message = PoseArray(poses=[pose(p) for p in positions.tolist()])
+        message.header.frame_id, message.header.stamp.sec, message.header.stamp.nanosec = frame_id, sec, nanosec
+        assert same(wire.serialize(sec, nanosec, positions), serialize_message(message), wire.padding)
+        for row, data in enumerate(stamped.serialize(sec, nanosec, positions)):
+            one = PoseStamped(pose=pose(positions[row].tolist()))
+            one.header = message.header
+            assert same(data, serialize_message(one), stamped.padding)
+        positions = positions + 1e-6

@@ -1,0 +1,108 @@
+"""Messages serialized from the state arrays: the CDR bytes of the swimmer simulator's poses,
+built with numpy instead of a Python object per motor (rclpy's ``Publisher.publish`` takes the bytes).
+
+Each message is a fixed template made once (its header, frame id, names and sequence lengths never
+change between samples); a sample writes only its stamp and numbers into the template through numpy
+views at their offsets.  The layout is XCDR1 little-endian, as rmw serializes ROS 2 messages: a 4-byte
+encapsulation header (0x00 0x01 0, 0), then each field aligned to its own size counted from the end of
+that header; a string is a uint32 length (with its NUL) and its bytes; a sequence a uint32 count and
+its elements.  ``test_wire.py`` checks every template byte for byte against
+``rclpy.serialization.serialize_message`` (all but the alignment padding, which rclpy's serializer
+leaves as it finds it and this one writes as zeros; :attr:`Writer.padding` lists those bytes).
+"""
+
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR, little-endian, no options
+POSE_DOUBLES = 7  # position x, y, z; orientation x, y, z, w
+
+
+class Writer:
+    """A growing CDR buffer; ``offset`` counts from the end of the encapsulation header."""
+
+    def __init__(self):
+        self.data = bytearray(ENCAPSULATION)
+        self.padding: list[int] = []  # indices in ``data`` of alignment bytes (no meaning; zeros here)
+
+    @property
+    def offset(self) -> int:
+        return len(self.data) - len(ENCAPSULATION)
+
+    def align(self, size: int) -> None:
+        gap = -self.offset % size
+        self.padding += range(len(self.data), len(self.data) + gap)
+        self.data += b"\x00" * gap
+
+    def uint32(self, value: int) -> int:
+        """Write ``value``; return its offset in ``data``."""
+        self.align(4)
+        at = len(self.data)
+        self.data += struct.pack("<I", value)
+        return at
+
+    def string(self, text: str) -> None:
+        encoded = text.encode() + b"\x00"
+        self.uint32(len(encoded))
+        self.data += encoded
+
+    def header(self, frame_id: str) -> int:
+        """A std_msgs/Header with a zero stamp; return the stamp's offset in ``data``."""
+        at = self.uint32(0)
+        self.uint32(0)
+        self.string(frame_id)
+        return at
+
+    def doubles(self, count: int) -> int:
+        """``count`` float64 zeros, aligned; return their offset in ``data``."""
+        if count:
+            self.align(8)
+        at = len(self.data)
+        self.data += b"\x00" * (8 * count)
+        return at
+
+
+def write_stamp(data: bytearray, at: int, sec: int, nanosec: int) -> None:
+    struct.pack_into("<iI", data, at, sec, nanosec)
+
+
+class PoseArrayWire:
+    """geometry_msgs/PoseArray of ``count`` poses, all with ``orientation`` (x, y, z, w)."""
+
+    def __init__(self, count: int, frame_id: str, orientation):
+        writer = Writer()
+        self.stamp_at = writer.header(frame_id)
+        writer.uint32(count)
+        at = writer.doubles(POSE_DOUBLES * count)
+        self.data, self.padding = writer.data, writer.padding
+        self.poses = np.frombuffer(self.data, dtype="<f8", count=POSE_DOUBLES * count, offset=at).reshape(count, 7)
+        self.poses[:, 3:] = np.asarray(orientation, float)
+
+    def serialize(self, sec: int, nanosec: int, positions: np.ndarray) -> bytes:
+        """The message stamped ``sec``/``nanosec`` with ``positions`` (count, 3), m."""
+        write_stamp(self.data, self.stamp_at, sec, nanosec)
+        self.poses[:, :3] = positions
+        return bytes(self.data)
+
+
+class PoseStampedWire:
+    """geometry_msgs/PoseStamped, one per motor: all ``count`` messages in one (count, size) array."""
+
+    def __init__(self, count: int, frame_id: str, orientation):
+        writer = Writer()
+        self.stamp_at = writer.header(frame_id)
+        at = writer.doubles(POSE_DOUBLES)
+        self.padding = writer.padding
+        self.rows = np.tile(np.frombuffer(bytes(writer.data), dtype=np.uint8), (count, 1))
+        self.pose = self.rows[:, at:at + 8 * POSE_DOUBLES].view("<f8")  # (count, 7)
+        self.stamp = self.rows[:, self.stamp_at:self.stamp_at + 8]
+        self.pose[:, 3:] = np.asarray(orientation, float)
+
+    def serialize(self, sec: int, nanosec: int, positions: np.ndarray) -> list[bytes]:
+        """Each motor's message stamped ``sec``/``nanosec`` at its row of ``positions`` (count, 3), m."""
+        self.stamp[:] = np.frombuffer(struct.pack("<iI", sec, nanosec), dtype=np.uint8)
+        self.pose[:, :3] = positions
+        return [row.tobytes() for row in self.rows]
