@@ -9,5 +9,6 @@ swimmer_simulator:
     field_timeout: 1.0         # s: older field/state = no field
     frame_id: lab
     per_motor_topics: true
+    per_motor_limit: 16        # motors: a larger fleet has no per-motor topics
     publish_markers: true
     marker_rate: 10.0          # Hz

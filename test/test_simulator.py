@@ -131,9 +131,11 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     assert all(m.type == m.LINE_STRIP and len(m.points) > 8 for m in markers)
     # turning: the line strips' orientations change from publish to publish (over all of them: on a
     # loaded machine two in a row can come from one integrated state)
-    assert spin_until(executor, lambda: len({stamp(array.markers[0]) for array in watcher.markers}) >= 3, 20.0)
-    orientations = np.array([[m.pose.orientation.z for m in array.markers] for array in watcher.markers])
-    assert np.ptp(orientations, axis=0).max() > 1e-3
+    def orientations():
+        return np.array([[m.pose.orientation.z for m in array.markers] for array in watcher.markers])
+
+    assert spin_until(executor, lambda: len({stamp(array.markers[0]) for array in watcher.markers}) >= 3
+                      and np.ptp(orientations(), axis=0).max() > 1e-3, 20.0)
     assert all(abs(m.pose.orientation.x ** 2 + m.pose.orientation.y ** 2 + m.pose.orientation.z ** 2
                    + m.pose.orientation.w ** 2 - 1.0) < 1e-9 for m in markers)
     assert [m.ns for m in markers] == ["m0", "m0", "m1", "m1", "m1"]

@@ -19,7 +19,13 @@ Instead of ``characteristic_frequency`` a lab may give the physical parameters o
 available.  The optional ``camera`` block makes the simulator publish ``swimmers/poses`` as a
 microscope camera sees them (:class:`~tugwar_ros.model.camera.CameraSpec`: ``frame_rate`` Hz
 required, ``position_noise`` m and ``latency`` s default 0); without it the poses are the truth.
-Motor paths are relative to the lab file, or to the shipped ``config/`` directory.
+Motor paths are relative to the lab file, or to the shipped ``config/`` directory; each motor file
+is read once per lab, however many motors use it.
+
+A fleet entry may stand for many motors of one design (the compact form): ``positions: [[x, y, z],
+...]`` (with an optional ``goals`` list of the same length) or ``grid: {origin: [x, y, z], spacing:
+[dx, dy, dz], count: [nx, ny, nz]}`` (x fastest) instead of ``position``; its motors are named
+``<name>_1``, ``<name>_2``, ... in that order and share ``motor`` and ``fabrication_error``.
 Every error is one :class:`TugwarInputError` line naming the file, the key, the value and what is
 allowed.
 """
@@ -44,11 +50,16 @@ from tugwar_ros.model.units import WATER_VISCOSITY, PhysicalScales
 LAB_KEYS = ("length_scale", "characteristic_frequency", "reference_field", "physical", "rotation_axis",
             "temperature", "seed", "camera", "fleet", "description")
 FLEET_KEYS = ("name", "motor", "position", "goal", "fabrication_error")
+COMPACT_KEYS = ("name", "motor", "fabrication_error", "positions", "goals", "grid")  # an entry of many motors
+GRID_KEYS = ("origin", "spacing", "count")
 PHYSICAL_KEYS = ("magnetization", "wire_radius", "viscosity")
 CAMERA_KEYS = ("frame_rate", "position_noise", "latency")
 NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")  # a valid ROS topic name token
 AXIS_TOLERANCE = 1e-9  # m: how far off its swimming line a goal may lie
 MAX_FLEET = 10_000  # motors in one lab (the simulator runs 1000 at ~6x real time; the file cap bounds it too)
+# a lab file's size cap: MAX_FLEET motors written plainly, one entry each (name, motor, position, goal,
+# fabrication_error: ~200 bytes), fit; schema's MAX_NODES holds their ~22 values each
+MAX_LAB_BYTES = 4 << 20
 MAX_DISTANCE = 1.0  # m: positions and goals lie within a metre of the origin (the lab is micrometres)
 # the lab's scales, SI: wide around micro-swimmers (um, mT, rad/s), narrow enough that Eq (15) and
 # everything after it stay finite in doubles (1e300 overflowed, 1e-300 divided by zero)
@@ -234,7 +245,8 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
     if len(fleet_data) > MAX_FLEET:
         raise TugwarInputError(f"{source}: fleet has {len(fleet_data)} motors; allowed: 1..{MAX_FLEET}")
     fleet, seen = [], set()
-    for index, entry in enumerate(fleet_data, start=1):
+    motors: dict = {}  # a motor entry's value -> (path, Motor): each motor file read once per lab
+    for index, entry in fleet_entries(fleet_data, source):
         here = f"{source}: fleet[{index}]"
         if not isinstance(entry, dict):
             raise TugwarInputError(f"{here}: must be a mapping with keys name, motor, position")
@@ -248,11 +260,14 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
             raise TugwarInputError(f"{here}: name = {name!r} is used twice; allowed: distinct names")
         seen.add(name)
         here = f"{source}: fleet[{index}] '{name}'"
-        if motor_loader is None:
-            motor_path = _resolve_motor(entry["motor"], path, here)
-            motor = load_motor(motor_path)
-        else:
-            motor_path, motor = motor_loader(entry["motor"], here)
+        key = entry["motor"] if isinstance(entry["motor"], str) else repr(entry["motor"])
+        if key not in motors:
+            if motor_loader is None:
+                motor_path = _resolve_motor(entry["motor"], path, here)
+                motors[key] = motor_path, load_motor(motor_path)
+            else:
+                motors[key] = motor_loader(entry["motor"], here)
+        motor_path, motor = motors[key]
         position = _vector(entry["position"], here, "position")
         goal = None
         if entry.get("goal") is not None:
@@ -274,6 +289,61 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
                temperature=temperature, seed=seed, camera=camera, description=str(data.get("description", "")))
 
 
+def fleet_entries(fleet_data: list, source: str):
+    """(index, plain entry) of every motor: a compact entry (``positions`` or ``grid``, no
+    ``position``) becomes one plain entry per motor, named ``<name>_<k>``; at most MAX_FLEET in all."""
+    count = 0
+    for index, entry in enumerate(fleet_data, start=1):
+        if isinstance(entry, dict) and "position" not in entry and ("positions" in entry or "grid" in entry):
+            here = f"{source}: fleet[{index}]"
+            check_keys(entry, here, COMPACT_KEYS, required=("name", "motor"))
+            if "positions" in entry and "grid" in entry:
+                raise TugwarInputError(f"{here}: gives both positions and grid; allowed: one of them")
+            placed = _compact_placements(entry, here)
+            shared = {key: entry[key] for key in ("motor", "fabrication_error") if key in entry}
+            name = entry["name"]
+            members = [{"name": f"{name}_{k}" if isinstance(name, str) else name, **shared, "position": position,
+                        "goal": goal} for k, (position, goal) in enumerate(placed, start=1)]
+        else:
+            members = [entry]
+        count += len(members)
+        if count > MAX_FLEET:
+            raise TugwarInputError(f"{source}: fleet has more than {MAX_FLEET} motors; allowed: 1..{MAX_FLEET}")
+        for member in members:
+            yield index, member
+
+
+def _compact_placements(entry: dict, here: str) -> list:
+    """(position, goal) of each motor of a compact fleet entry, in order (a grid's x fastest)."""
+    if "positions" in entry:
+        positions, goals = entry["positions"], entry.get("goals")
+        if not isinstance(positions, list) or not positions or len(positions) > MAX_FLEET:
+            raise TugwarInputError(f"{here}: positions = {str(positions)[:60]} is invalid; allowed: a list of "
+                                   f"1..{MAX_FLEET} positions [x, y, z] (m)")
+        if goals is not None and (not isinstance(goals, list) or len(goals) != len(positions)):
+            raise TugwarInputError(f"{here}: goals = {str(goals)[:60]} is invalid; allowed: a list of as many "
+                                   f"goals [x, y, z] (m) as positions ({len(positions)})")
+        return list(zip(positions, goals if goals is not None else [None] * len(positions)))
+    if "goals" in entry:
+        raise TugwarInputError(f"{here}: goals = ... with a grid; allowed: goals only with positions")
+    grid, where = entry["grid"], f"{here}: grid"
+    if not isinstance(grid, dict):
+        raise TugwarInputError(f"{where} = {str(grid)[:60]} is invalid; allowed: a mapping with keys "
+                               f"{', '.join(GRID_KEYS)}")
+    check_keys(grid, where, GRID_KEYS, required=GRID_KEYS)
+    origin, spacing = _vector(grid["origin"], where, "origin"), _vector(grid["spacing"], where, "spacing")
+    count = grid["count"]
+    if not isinstance(count, list) or len(count) != 3:
+        raise TugwarInputError(f"{where}: count = {str(count)[:60]} is invalid; allowed: [nx, ny, nz], integers >= 1")
+    counts = [integer(n, where, "count", 1, MAX_FLEET) for n in count]
+    if math.prod(counts) > MAX_FLEET:
+        raise TugwarInputError(f"{where}: count = {count!r} is {math.prod(counts)} motors; allowed: at most "
+                               f"{MAX_FLEET} in all")
+    iz, iy, ix = np.meshgrid(*(np.arange(n) for n in counts[::-1]), indexing="ij")
+    offsets = np.stack([ix.ravel(), iy.ravel(), iz.ravel()], axis=1) * spacing
+    return [((origin + offset).tolist(), None) for offset in offsets]
+
+
 def default_lab_path() -> Path:
     return config_directory() / "lab.yaml"
 
@@ -281,7 +351,7 @@ def default_lab_path() -> Path:
 def load_lab(path: Path | str | None = None) -> Lab:
     """Read and validate a lab file (default: the shipped ``config/lab.yaml``)."""
     path = default_lab_path() if path in (None, "") else checked_path(path, "lab file")
-    return lab_from_mapping(read_yaml(path, "lab file"), path)
+    return lab_from_mapping(read_yaml(path, "lab file", MAX_LAB_BYTES), path)
 
 
 def lab_fabrication(lab: Lab) -> dict:

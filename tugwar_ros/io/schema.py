@@ -29,7 +29,7 @@ from tugwar_ros.errors import TugwarInputError
 MAX_YAML_BYTES = 1 << 20  # 1 MiB: a lab, motor or params file is a few kB
 MAX_PATH_BYTES = 4096     # a path in all (Linux's PATH_MAX)
 MAX_DEPTH = 64            # nesting levels of mappings and lists
-MAX_NODES = 200_000       # scalars, lists and mappings in one document
+MAX_NODES = 400_000       # scalars, lists and mappings in one document (a plain 10,000-motor lab: ~220,000)
 MAX_NAME_LENGTH = 200     # characters of a motor's or a fleet member's name (topics take 247 in all)
 
 # YAML 1.2 (and rcl's parameter parser) floats: 1e-6, 1.0e300, .5, -.inf, .nan

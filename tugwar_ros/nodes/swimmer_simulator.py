@@ -39,7 +39,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
+from geometry_msgs.msg import Point, PoseArray, PoseStamped, Quaternion
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -56,7 +56,8 @@ from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_stat
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import stamp_of
-from tugwar_ros.stamps import header_nanoseconds
+from tugwar_ros.nodes.wire import PoseArrayWire, PoseStampedWire
+from tugwar_ros.stamps import header_nanoseconds, nanoseconds_after, stamp_parts
 
 TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
@@ -65,6 +66,9 @@ MAX_STEPS_PER_TICK = 5_000  # sim time: at most this many steps a tick (time_sca
 # samples of one topic a tick may publish, and the depth of the sample topics' queues: a tick's burst
 # fits a publisher's history (a KEEP_LAST queue shorter than a burst loses its oldest samples)
 SAMPLE_QUEUE = 100
+# per-motor topics cost two publishes per motor and sample (~50 us each): 16 motors at 50 Hz are ~0.1 s a sim
+# second; a larger fleet is read from swimmers/poses (one message, serialized from the state arrays)
+PER_MOTOR_LIMIT = 16
 PACE_WINDOW = 2.0  # s of wall time over which the sim time's pace is measured against time_scale
 PACE_MARGIN = 0.8  # sim time slower than this fraction of time_scale is said (a warning, throttled)
 
@@ -80,7 +84,10 @@ SPECS = (
          1.0, 5000.0),
     Spec("field_timeout", 1.0, "a field/state older than this counts as no field, s", 1e-3, 60.0),
     Spec("frame_id", "lab", "frame of every pose and marker", frame=True),
-    Spec("per_motor_topics", True, "also publish swimmers/<name>/pose and swimmers/<name>/helices", read_only=True),
+    Spec("per_motor_topics", True, "also publish swimmers/<name>/pose and swimmers/<name>/helices (fleets of at "
+         "most per_motor_limit motors)", read_only=True),
+    Spec("per_motor_limit", PER_MOTOR_LIMIT, "the largest fleet with per-motor topics: each costs two publishes per "
+         "motor and sample", 0, 10_000, read_only=True),
     Spec("publish_markers", True, "publish swimmers/markers (helices as line strips)"),
     Spec("marker_rate", 10.0, "rate of swimmers/markers, Hz (they go out with the poses: at most publish_rate)", 0.1,
          100.0),
@@ -147,25 +154,24 @@ class SwimmerSimulator(Node):
         self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", SAMPLE_QUEUE)
         self.status_publisher = self.create_publisher(DiagnosticArray, "swimmers/status", 10)
         self.pose_publishers, self.helix_publishers = [], []
-        if self.config["per_motor_topics"]:
+        self.per_motor = self.config["per_motor_topics"] and len(self.names) <= self.config["per_motor_limit"]
+        if self.config["per_motor_topics"] and not self.per_motor:
+            self.get_logger().info(f"no per-motor topics: {len(self.names)} motors are more than per_motor_limit "
+                                   f"{self.config['per_motor_limit']} (the fleet is on swimmers/poses)")
+        if self.per_motor:
             for name in self.names:
                 self.pose_publishers.append(self.create_publisher(PoseStamped, f"swimmers/{name}/pose", SAMPLE_QUEUE))
                 self.helix_publishers.append(self.create_publisher(JointState, f"swimmers/{name}/helices",
                                                                    SAMPLE_QUEUE))
         self.create_subscription(JointState, "field/state", self.on_field, 20)
         self.create_service(Empty, "reset", self.on_reset)
-        orientation = axis_quaternion(self.lab.rotation_axis)
-        self.pose_array = PoseArray()
-        self.pose_array.poses = [Pose(orientation=orientation) for _ in self.names]
-        self.frame_array = PoseArray()  # reused for every camera frame
-        self.frame_array.poses = [Pose(orientation=orientation) for _ in self.names]
         self.helix_names = [[f"{name}/helix_{k + 1}" for k in np.flatnonzero(self.fleet.mask[row])]
                             for row, name in enumerate(self.names)]
         self.motor_messages = []  # reused each publish: only stamps and numbers change
         for row in range(len(self.names)):
-            pose, helices = PoseStamped(), JointState()
+            helices = JointState()
             helices.name = self.helix_names[row]
-            self.motor_messages.append((pose, helices))
+            self.motor_messages.append(helices)
         self.set_frame(self.config["frame_id"])
         q = axis_quaternion(self.lab.rotation_axis)
         self.axis_rotation = np.array([q.x, q.y, q.z, q.w])
@@ -185,9 +191,12 @@ class SwimmerSimulator(Node):
 
     def set_frame(self, frame: str) -> None:
         """Every message's frame_id (``frame_id`` may change at run time); the markers are rebuilt."""
-        self.pose_array.header.frame_id = self.frame_array.header.frame_id = frame
-        for pose, helices in self.motor_messages:
-            pose.header.frame_id = helices.header.frame_id = frame
+        q = axis_quaternion(self.lab.rotation_axis)
+        orientation = (q.x, q.y, q.z, q.w)
+        self.pose_wire = PoseArrayWire(len(self.names), frame, orientation)  # poses, true poses and frames
+        self.motor_pose_wire = PoseStampedWire(len(self.names), frame, orientation) if self.per_motor else None
+        for helices in self.motor_messages:
+            helices.header.frame_id = frame
         self.marker_array = None  # built at the next markers publish
 
     def _apply(self, parameters) -> None:
@@ -362,21 +371,18 @@ class SwimmerSimulator(Node):
 
     # outputs ------------------------------------------------------------------------------
     def publish(self) -> None:
-        stamp = stamp_of(self.state_time, self.origin_ns)
-        positions = self.fleet.positions().tolist()
-        self.pose_array.header.stamp = stamp
-        for pose, (x, y, z) in zip(self.pose_array.poses, positions):
-            point = pose.position
-            point.x, point.y, point.z = x, y, z
+        """The sample at ``state_time``: the truth's poses, per-motor topics, markers when due."""
+        sec, nanosec = stamp_parts(nanoseconds_after(self.origin_ns, self.state_time))
+        positions = self.fleet.positions()
         truth = self.poses_publisher if self.true_poses_publisher is None else self.true_poses_publisher
-        truth.publish(self.pose_array)
-        if self.pose_publishers:
+        truth.publish(self.pose_wire.serialize(sec, nanosec, positions))
+        if self.per_motor:
+            stamp = stamp_of(self.state_time, self.origin_ns)
             angles = self.fleet.angle.tolist()
             rates = self.fleet.rate.tolist()
-            for row, (pose, helices) in enumerate(self.motor_messages):
-                pose.header.stamp = stamp
-                pose.pose = self.pose_array.poses[row]
-                self.pose_publishers[row].publish(pose)
+            for publisher, data in zip(self.pose_publishers, self.motor_pose_wire.serialize(sec, nanosec, positions)):
+                publisher.publish(data)
+            for row, helices in enumerate(self.motor_messages):
                 count = len(self.helix_names[row])
                 helices.header.stamp = stamp
                 helices.position = angles[row][:count]
@@ -385,7 +391,7 @@ class SwimmerSimulator(Node):
         if (self.config["publish_markers"]
                 and self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"] - TIME_TOLERANCE):
             self.last_markers = self.state_time
-            self.markers_publisher.publish(self.markers(stamp))
+            self.markers_publisher.publish(self.markers(stamp_of(self.state_time, self.origin_ns)))
 
     def publish_status(self) -> None:
         """swimmers/status: the field's state, ignored field/state messages by reason, camera frames."""
@@ -414,11 +420,8 @@ class SwimmerSimulator(Node):
 
     def publish_frame(self, frame: Frame) -> None:
         """One camera frame on swimmers/poses, stamped with its exposure time."""
-        self.frame_array.header.stamp = stamp_of(frame.stamp, self.origin_ns)
-        for pose, (x, y, z) in zip(self.frame_array.poses, frame.positions.tolist()):
-            point = pose.position
-            point.x, point.y, point.z = x, y, z
-        self.poses_publisher.publish(self.frame_array)
+        sec, nanosec = stamp_parts(nanoseconds_after(self.origin_ns, frame.stamp))
+        self.poses_publisher.publish(self.pose_wire.serialize(sec, nanosec, frame.positions))
 
     def _make_markers(self) -> MarkerArray:
         """One LINE_STRIP per real helix, its points fixed in the helix's own frame (z = swimming
