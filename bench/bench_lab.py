@@ -5,6 +5,9 @@ Prints, all measured in this run:
     three-helix motors (lab_mid, 2 % fabrication error each), field samples at 200 Hz, fixed
     RK4 step ``max_step``, publishing over DDS at 50 Hz of sim time: every topic
     (swimmers/poses, per-motor pose and helices, markers at 10 Hz), and swimmers/poses only;
+  - bytes per lab-second the simulator publishes (what a recorder of every topic receives), the
+    process's peak RSS, and the poses message's cost: serialized from numpy (nodes/wire.py) against
+    the baseline of building it from Python objects and rclpy's serializer, as before;
   - the baseline: the same physics one motor at a time (the RK4 loop over motors the simulator
     avoids), and the speed-up of the vectorized step;
   - the selector's decision latency (one control tick: feedback, learning, choice, command and
@@ -15,16 +18,22 @@ Prints, all measured in this run:
 The simulator node's own code runs (``advance_to`` on ``FieldHistory`` samples, ``publish``); its
 wall timer is not spun, so the numbers are the node's work, not the executor's idle time.
 
-Usage: OMP_NUM_THREADS=1 python bench/bench_lab.py [--sim-seconds 4] [--counts 10,100,1000]
+Usage: OMP_NUM_THREADS=1 python bench/bench_lab.py [--sim-seconds 4] [--counts 10,100,1000,10000]
        [--naive-seconds 0.2] [--decisions 300]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import math
 import os
+import resource
+import subprocess
+import sys
 import time
+from dataclasses import dataclass
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -49,24 +58,153 @@ def fleet_lab(count: int):
                   for k in range(count)]}, "bench")
 
 
-def simulate(simulator, sim_seconds: float, publish: bool = True) -> float:
-    """Wall seconds the node spends on ``sim_seconds``: field samples in, integration, publishing."""
+def simulate(simulator, sim_seconds: float, publish: bool = True, legacy: bool = False) -> float:
+    """Wall seconds the node spends on ``sim_seconds``: field samples in, integration, publishing
+    (the node publishes every sample on the way; a ``legacy`` node, which published once a call,
+    is made to publish after each publishing period, the same samples)."""
     omega = 2 * math.pi * FREQUENCY
     field_step, publish_step = 1.0 / FIELD_RATE, 1.0 / PUBLISH_RATE
     t_field = simulator.field.last_time or 0.0
     now = simulator.state_time
+    if not publish:  # the model alone: the node's integration, nothing sent
+        simulator.publish = lambda: None
     started = time.perf_counter()
     end = now + sim_seconds
-    while now < end - 1e-12:
-        now += publish_step
-        while t_field < now - 1e-12:
-            t_field += field_step
-            simulator.field.append(t_field, math.fmod(omega * t_field, 2 * math.pi), omega, 0.005)
-        simulator.now = now
-        simulator.advance_to(now)
-        if publish:
-            simulator.publish()
+    try:
+        while now < end - 1e-12:
+            now += publish_step
+            while t_field < now - 1e-12:
+                t_field += field_step
+                simulator.field.append(t_field, math.fmod(omega * t_field, 2 * math.pi), omega, 0.005)
+            simulator.now = now
+            simulator.advance_to(now)
+            if legacy and publish:
+                simulator.publish()
+    finally:
+        if not publish:
+            del simulator.publish
     return time.perf_counter() - started
+
+
+def bytes_per_sim_second(simulator, sim_seconds: float, legacy: bool = False) -> float:
+    """Serialized bytes the simulator publishes per sim second on every topic it has."""
+    from rclpy.serialization import serialize_message
+
+    total = [0]
+    publishers = [simulator.poses_publisher, simulator.markers_publisher, simulator.status_publisher,
+                  *simulator.pose_publishers, *simulator.helix_publishers]
+    originals = [publisher.publish for publisher in publishers]
+
+    def counting(publish):
+        def counted(message):
+            total[0] += len(message) if isinstance(message, bytes) else len(serialize_message(message))
+            publish(message)
+        return counted
+
+    for publisher, publish in zip(publishers, originals):
+        publisher.publish = counting(publish)
+    try:
+        simulate(simulator, sim_seconds, legacy=legacy)
+    finally:
+        for publisher, publish in zip(publishers, originals):
+            publisher.publish = publish
+    return total[0] / sim_seconds
+
+
+def poses_message_seconds(count: int, repeats: int = 20) -> tuple[float, float]:
+    """(wire, objects): seconds to make one serialized PoseArray of ``count`` motors from numpy
+    (nodes/wire.py) and, the baseline, from a Pose object per motor and rclpy's serializer."""
+    from geometry_msgs.msg import Pose, PoseArray
+    from rclpy.serialization import serialize_message
+
+    from tugwar_ros.nodes.wire import PoseArrayWire
+
+    positions = np.random.default_rng(1).normal(size=(count, 3))
+    wire = PoseArrayWire(count, "lab", (0.0, 0.0, 0.0, 1.0))
+    started = time.perf_counter()
+    for _ in range(repeats):
+        wire.serialize(1, 0, positions)
+    fast = (time.perf_counter() - started) / repeats
+    message = PoseArray()
+    message.poses = [Pose() for _ in range(count)]
+    started = time.perf_counter()
+    for _ in range(max(1, repeats // 4)):
+        for pose, (x, y, z) in zip(message.poses, positions.tolist()):
+            pose.position.x, pose.position.y, pose.position.z = x, y, z
+        serialize_message(message)
+    return fast, (time.perf_counter() - started) / max(1, repeats // 4)
+
+
+@dataclass
+class Row:
+    factor: float  # sim s per wall s, every sample published
+    physics: float  # sim s per wall s, the model alone
+    sent: float  # bytes per sim second
+
+
+def measure(simulator, sim_seconds: float, legacy: bool = False) -> Row:
+    simulate(simulator, 0.2, legacy=legacy)  # warm up
+    factor = sim_seconds / simulate(simulator, sim_seconds, legacy=legacy)
+    physics = sim_seconds / simulate(simulator, sim_seconds, publish=False)
+    return Row(factor, physics, bytes_per_sim_second(simulator, min(1.0, sim_seconds), legacy=legacy))
+
+
+def load_baseline(path: Path):
+    """The SwimmerSimulator class of another version of nodes/swimmer_simulator.py (a file)."""
+    spec = importlib.util.spec_from_file_location("swimmer_simulator_baseline", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.SwimmerSimulator
+
+
+def start_subscriber() -> subprocess.Popen:
+    """Another process subscribing to every swimmers/* topic (raw bytes, as a recorder does)."""
+    return subprocess.Popen([sys.executable, __file__, "--subscribe"])
+
+
+def wait_for_subscriber(simulator, timeout: float = 30.0) -> None:
+    """Until the subscriber process matched every publisher of the node's samples."""
+    publishers = [simulator.poses_publisher, simulator.markers_publisher, simulator.status_publisher,
+                  *simulator.pose_publishers, *simulator.helix_publishers]
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if all(publisher.get_subscription_count() > 0 for publisher in publishers):
+            return
+        time.sleep(0.05)
+    raise SystemExit("bench_lab: the subscriber process never subscribed to the simulator's topics")
+
+
+def subscribe_to_everything() -> None:
+    """The subscriber process: raw subscriptions to every swimmers/* topic as it appears, spun until killed."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseArray, PoseStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from visualization_msgs.msg import MarkerArray
+
+    types = {"geometry_msgs/msg/PoseArray": PoseArray, "geometry_msgs/msg/PoseStamped": PoseStamped,
+             "sensor_msgs/msg/JointState": JointState, "visualization_msgs/msg/MarkerArray": MarkerArray,
+             "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray}
+    rclpy.init(domain_id=int(os.environ.get("ROS_DOMAIN_ID", "0") or 0))
+    node = rclpy.create_node("bench_subscriber")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    subscribed = set()
+    try:
+        while rclpy.ok():
+            for topic, names in node.get_topic_names_and_types():
+                if topic.startswith("/swimmers/") and topic not in subscribed and names[0] in types:
+                    node.create_subscription(types[names[0]], topic, lambda data: None, 100, raw=True)
+                    subscribed.add(topic)
+            deadline = time.monotonic() + 0.2
+            while time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+    except Exception:  # terminated: rclpy's signal handler shut the context down under the executor
+        if rclpy.ok():
+            raise
+    finally:
+        rclpy.try_shutdown()
 
 
 def naive_seconds_per_sim_second(simulator, sim_seconds: float) -> float:
@@ -102,10 +240,18 @@ def main() -> None:
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--sim-seconds", type=float, default=4.0, help="sim time per measurement (default 4)")
-    parser.add_argument("--counts", default="10,100,1000", help="fleet sizes (default 10,100,1000)")
+    parser.add_argument("--counts", default="10,100,1000,10000", help="fleet sizes (default 10,100,1000,10000)")
     parser.add_argument("--naive-seconds", type=float, default=0.2, help="sim time of the naive baseline")
     parser.add_argument("--decisions", type=int, default=300, help="selector ticks timed (default 300)")
+    parser.add_argument("--baseline", type=Path, default=None,
+                        help="a swimmer_simulator.py of an earlier commit to measure beside this one, e.g. `git show "
+                        "fef5b49:tugwar_ros/nodes/swimmer_simulator.py > /tmp/simulator_before.py`")
+    parser.add_argument("--baseline-max", type=int, default=1000, help="largest fleet the baseline runs (default 1000)")
+    parser.add_argument("--no-subscriber", action="store_true", help="measure without a subscriber")
+    parser.add_argument("--subscribe", action="store_true", help=argparse.SUPPRESS)  # the subscriber process
     args = parser.parse_args()
+    if args.subscribe:
+        return subscribe_to_everything()
     check_float(parser, "--sim-seconds", args.sim_seconds, 1.0 / PUBLISH_RATE, MAX_SECONDS,
                 unit=f" s (at least one publishing period, 1/{PUBLISH_RATE:g} Hz)")
     counts = int_list(parser, "--counts", args.counts, 1, MAX_FLEET, allowed=f"fleets of 1 .. {MAX_FLEET} motors "
@@ -119,26 +265,54 @@ def main() -> None:
     try:
         print(f"swimmer_simulator: three-helix motors (lab_mid), field {FREQUENCY:g} Hz sampled at {FIELD_RATE:g} Hz, "
               f"publishing at {PUBLISH_RATE:g} Hz, {args.sim_seconds:g} s of sim time, one core")
-        print(f"{'motors':>7} {'topics':>8} {'step ms':>8} {'real-time factor':>17} {'physics only':>13} "
-              f"{'naive physics':>14} {'physics: vectorized / naive':>28}")
-        for count in counts:
-            lab = fleet_lab(count)
-            naive = None
-            for topics in ("all", "poses"):
-                overrides = [Parameter("use_sim_time", value=True)]
-                if topics == "poses":
-                    overrides += [Parameter("per_motor_topics", value=False), Parameter("publish_markers", value=False)]
-                simulator = SwimmerSimulator(lab=lab, context=context, parameter_overrides=overrides)
-                simulator.timer.cancel()
-                simulate(simulator, 0.2)  # warm up
-                wall = simulate(simulator, args.sim_seconds)
-                factor = args.sim_seconds / wall
-                physics = args.sim_seconds / simulate(simulator, args.sim_seconds, publish=False)
-                if naive is None:
-                    naive = 1.0 / naive_seconds_per_sim_second(simulator, args.naive_seconds)
-                print(f"{count:7d} {topics:>8} {simulator.config['max_step'] * 1e3:8.3g} {factor:16.1f}x "
-                      f"{physics:12.1f}x {naive:13.2f}x {physics / naive:27.1f}x")
-                simulator.destroy_node()
+        print(f"columns: up = s to read the lab and make the node; real-time factor (sim s per wall s) with "
+              f"{'no subscriber' if args.no_subscriber else 'a subscriber on every topic (another process)'}; "
+              "the model alone; the naive one-motor-at-a-time model; MB sent per lab-second; peak RSS MB; one "
+              "swimmers/poses message from numpy / from Pose objects, ms; with --baseline: factor now / "
+              "baseline's, bytes baseline's / now")
+        print(f"{'motors':>7} {'topics':>6} {'up s':>6} {'real time':>11} {'model':>10} {'naive':>9} {'vec/nv':>9} "
+              f"{'MB/lab-s':>10} {'RSS MB':>8} {'msg ms':>8} {'obj ms':>8} {'factor':>10} {'bytes':>10}")
+        subscriber = None if args.no_subscriber else start_subscriber()
+        baseline = None if args.baseline is None else load_baseline(args.baseline)
+        try:
+            for count in counts:
+                started = time.perf_counter()
+                lab = fleet_lab(count)
+                naive = None
+                for topics in ("all", "poses"):
+                    overrides = [Parameter("use_sim_time", value=True)]
+                    if topics == "poses":
+                        overrides += [Parameter("per_motor_topics", value=False),
+                                      Parameter("publish_markers", value=False)]
+                    simulator = SwimmerSimulator(lab=lab, context=context, parameter_overrides=overrides)
+                    simulator.timer.cancel()
+                    up = time.perf_counter() - started  # the lab read and the node made (its first /clock)
+                    if subscriber is not None:
+                        wait_for_subscriber(simulator)
+                    row = measure(simulator, args.sim_seconds)
+                    if naive is None:
+                        naive = 1.0 / naive_seconds_per_sim_second(simulator, args.naive_seconds)
+                    simulator.destroy_node()
+                    ratio = ""
+                    if baseline is not None and count <= args.baseline_max:
+                        old = baseline(lab=lab, context=context, parameter_overrides=overrides)
+                        old.timer.cancel()
+                        if subscriber is not None:
+                            wait_for_subscriber(old)
+                        before = measure(old, args.sim_seconds, legacy=True)
+                        old.destroy_node()
+                        ratio = (f"{row.factor / before.factor:9.2f}x {before.sent / max(row.sent, 1):9.2f}x "
+                                 f"(baseline {before.factor:.3g}x, {before.sent / 1e6:.3g} MB)")
+                    wire, objects = poses_message_seconds(count)
+                    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
+                    print(f"{count:7d} {topics:>6} {up:6.2f} {row.factor:10.2f}x {row.physics:9.2f}x {naive:8.2f}x "
+                          f"{row.physics / naive:8.1f}x {row.sent / 1e6:10.3f} {rss:8.0f} "
+                          f"{wire * 1e3:8.3f} {objects * 1e3:8.3f} {ratio}", flush=True)
+                    started = time.perf_counter()
+        finally:
+            if subscriber is not None:
+                subscriber.terminate()
+                subscriber.wait(timeout=10)
 
         lab = load_lab()
         selector = Selector(lab=lab, context=context)
