@@ -13,6 +13,7 @@ from geometry_msgs.msg import PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from visualization_msgs.msg import MarkerArray  # noqa: E402
 
 from tugwar_ros.io.lab_file import load_lab  # noqa: E402
@@ -50,8 +51,9 @@ def start_lab(context, lab, time_scale: float, selector: bool = False):
 
 @pytest.mark.parametrize("time_scale", [1.0, 20.0, 100.0])
 def test_poses_markers_and_per_motor_topics_come_at_their_rates_of_sim_time(ros_context, time_scale):
-    """The shipped lab: swimmers/poses and swimmers/<name>/pose at publish_rate (50 Hz), markers at
-    marker_rate (10 Hz) of sim time, every grid time once, none missing, at x1, x20 and x100."""
+    """The shipped lab: swimmers/poses and swimmers/<name>/pose at publish_rate (50 Hz), the markers'
+    motion (helix_poses) at marker_rate (10 Hz) of sim time, every grid time once, none missing, at x1,
+    x20 and x100; their geometry once."""
     lab = load_lab()
     executor, nodes = start_lab(ros_context, lab, time_scale)
     simulator = nodes[1]
@@ -60,8 +62,10 @@ def test_poses_markers_and_per_motor_topics_come_at_their_rates_of_sim_time(ros_
     watcher.create_subscription(PoseArray, "swimmers/poses", lambda m: poses.append(seconds(m.header)), DEEP)
     watcher.create_subscription(PoseStamped, f"swimmers/{lab.names[0]}/pose",
                                 lambda m: pose.append(seconds(m.header)), DEEP)
-    watcher.create_subscription(MarkerArray, "swimmers/markers",
-                                lambda m: markers.append(seconds(m.markers[0].header)), DEEP)
+    watcher.create_subscription(PoseArray, "swimmers/helix_poses", lambda m: markers.append(seconds(m.header)), DEEP)
+    geometry = []
+    watcher.create_subscription(MarkerArray, "swimmers/markers", geometry.append,
+                                QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     executor.add_node(watcher)
     try:
         sim_seconds = {1.0: 2.0, 20.0: 6.0, 100.0: 12.0}[time_scale]
@@ -80,6 +84,7 @@ def test_poses_markers_and_per_motor_topics_come_at_their_rates_of_sim_time(ros_
         index = grid_indices(markers, 50.0)
         assert np.array_equal(np.diff(index), np.full(len(index) - 1, 5))  # 10 Hz: every fifth sample, from the first
         assert len(markers) >= 10 * sim_seconds - 1
+        assert len(geometry) == 1 and len(geometry[0].markers) == 9  # the markers' geometry once: 3 x 3 helices
     finally:
         executor.shutdown(timeout_sec=1.0)
         for node in nodes + [watcher]:
@@ -134,7 +139,7 @@ def test_the_selector_sees_every_camera_frame_at_the_cameras_rate(ros_context):
         assert spin_until(executor, lambda: len(seen) == simulator.camera.delivered, 60.0)
         index = grid_indices(seen, 30.0)
         assert np.array_equal(index, np.arange(1, len(index) + 1))
-        assert len(seen) >= 6 * 30
+        assert len(seen) >= math.floor((6.0 - lab.camera.latency) * 30)  # delivered by sim time 6
     finally:
         executor.shutdown(timeout_sec=1.0)
         for node in nodes + [selector]:

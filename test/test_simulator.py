@@ -13,6 +13,7 @@ from geometry_msgs.msg import PoseArray, PoseStamped  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Empty  # noqa: E402
@@ -43,11 +44,13 @@ def make_lab(tmp_path, motors, **extra):
 class Watcher:
     def __init__(self, context, names):
         self.node = Node("sim_watcher", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
-        self.poses, self.clock, self.markers = [], [], []
+        self.poses, self.clock, self.markers, self.helix_poses = [], [], [], []
         self.pose, self.helices = {}, {}
         self.node.create_subscription(PoseArray, "swimmers/poses", self.poses.append, 100)
         self.node.create_subscription(Clock, "/clock", self.clock.append, 10)
-        self.node.create_subscription(MarkerArray, "swimmers/markers", self.markers.append, 10)
+        self.node.create_subscription(MarkerArray, "swimmers/markers", self.markers.append, QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))  # the geometry, sent once
+        self.node.create_subscription(PoseArray, "swimmers/helix_poses", self.helix_poses.append, 100)
         for name in names:
             self.node.create_subscription(PoseStamped, f"swimmers/{name}/pose",
                                           lambda m, name=name: self.pose.setdefault(name, []).append(m), 10)
@@ -114,7 +117,7 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     executor, generator, simulator, watcher = running(lab, 7.0, publish_markers=True, marker_rate=5.0,
                                                          field_timeout=30.0)  # a stall never means no field
     # until the field turns the helices (on a loaded machine the first field states can come late)
-    assert spin_until(executor, lambda: len(watcher.markers) >= 2 and len(watcher.poses) > 10
+    assert spin_until(executor, lambda: watcher.markers and len(watcher.helix_poses) >= 2 and len(watcher.poses) > 10
                       and all(watcher.helices.get(n) for n in lab.names)
                       and any(v != 0 for v in watcher.helices["m1"][-1].velocity), 20.0)
     assert watcher.clock and watcher.clock[-1].clock.sec + 1e-9 * watcher.clock[-1].clock.nanosec > 1.0
@@ -129,16 +132,20 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     markers = watcher.markers[-1].markers
     assert len(markers) == 5  # 2 + 3 helices, each a line strip
     assert all(m.type == m.LINE_STRIP and len(m.points) > 8 for m in markers)
-    # turning: the line strips' orientations change from publish to publish (over all of them: on a
-    # loaded machine two in a row can come from one integrated state)
+    # turning: the line strips' poses (swimmers/helix_poses, one per marker) change from sample to sample
     def orientations():
-        return np.array([[m.pose.orientation.z for m in array.markers] for array in watcher.markers])
+        return np.array([[p.orientation.z for p in array.poses] for array in watcher.helix_poses])
 
-    assert spin_until(executor, lambda: len({stamp(array.markers[0]) for array in watcher.markers}) >= 3
-                      and np.ptp(orientations(), axis=0).max() > 1e-3, 20.0)
+    assert spin_until(executor, lambda: len(watcher.helix_poses) >= 3 and np.ptp(orientations(), axis=0).max() > 1e-3,
+                      20.0)
+    poses = watcher.helix_poses[-1].poses
+    assert len(poses) == len(markers)
+    assert all(abs(p.orientation.x ** 2 + p.orientation.y ** 2 + p.orientation.z ** 2 + p.orientation.w ** 2 - 1.0)
+               < 1e-9 for p in poses)
     assert all(abs(m.pose.orientation.x ** 2 + m.pose.orientation.y ** 2 + m.pose.orientation.z ** 2
                    + m.pose.orientation.w ** 2 - 1.0) < 1e-9 for m in markers)
     assert [m.ns for m in markers] == ["m0", "m0", "m1", "m1", "m1"]
+    assert len(watcher.markers) == 1  # the geometry went out once: a redraw is not a resend
     assert simulator.camera is None and "/swimmers/true_poses" not in dict(watcher.node.get_topic_names_and_types())
     assert np.abs(simulator.fleet.displacement()).max() > 1e-6
     # reset service: every motor back at its start (Fleet.reset, tested alone below).  The field keeps
@@ -159,12 +166,13 @@ def test_a_frame_id_set_at_run_time_is_the_frame_of_every_message_after_it(tmp_p
     lab = make_lab(tmp_path, ["fig5", "fig6"])
     executor, generator, simulator, watcher = running(lab, 7.0, publish_markers=True, marker_rate=5.0)
     assert spin_until(executor, lambda: watcher.markers and watcher.poses and watcher.pose.get("m1")
-                      and watcher.helices.get("m1"), 20.0)
+                      and watcher.helices.get("m1") and watcher.helix_poses, 20.0)
     assert simulator.set_parameters([Parameter("frame_id", value="world")])[0].successful
-    counts = len(watcher.poses), len(watcher.markers)
-    assert spin_until(executor, lambda: len(watcher.poses) > counts[0] + 20 and len(watcher.markers) > counts[1] + 3,
-                      20.0)
-    newest = [watcher.poses[-1], watcher.pose["m1"][-1], watcher.helices["m1"][-1]] + list(watcher.markers[-1].markers)
+    counts = len(watcher.poses), len(watcher.markers), len(watcher.helix_poses)
+    assert spin_until(executor, lambda: len(watcher.poses) > counts[0] + 20 and len(watcher.markers) > counts[1]
+                      and len(watcher.helix_poses) > counts[2] + 3, 20.0)
+    newest = [watcher.poses[-1], watcher.pose["m1"][-1], watcher.helices["m1"][-1], watcher.helix_poses[-1]]
+    newest += list(watcher.markers[-1].markers)  # the geometry again, in the new frame
     assert {message.header.frame_id for message in newest} == {"world"}
 
 

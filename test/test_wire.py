@@ -7,8 +7,9 @@ pytest.importorskip("rclpy")
 
 from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
-from tugwar_ros.nodes.wire import PoseArrayWire, PoseStampedWire  # noqa: E402
+from tugwar_ros.nodes.wire import JointStateWire, PoseArrayWire, PoseStampedWire  # noqa: E402
 
 ORIENTATION = (0.1, -0.2, 0.3, 0.927)
 
@@ -42,3 +43,14 @@ def test_pose_array_and_pose_stamped_bytes_are_rclpys(frame_id, count):
             one.header = message.header
             assert same(data, serialize_message(one), stamped.padding)
         positions = positions + 1e-6
+
+
+@pytest.mark.parametrize("frame_id", ["lab", "abcd"])
+@pytest.mark.parametrize("names", [[], ["m/helix_1"], ["low/helix_1", "low/helix_2", "low/helix_3"]])
+def test_joint_state_bytes_are_rclpys(frame_id, names):
+    wire = JointStateWire(frame_id, names)
+    for sec, nanosec, shift in ((7, 123, 0.0), (8, 5, 0.5)):
+        position, velocity = np.arange(len(names)) * 1.5 - 2.0 + shift, np.arange(len(names)) * -0.25 - shift
+        message = JointState(name=names, position=position.tolist(), velocity=velocity.tolist())
+        message.header.frame_id, message.header.stamp.sec, message.header.stamp.nanosec = frame_id, sec, nanosec
+        assert same(wire.serialize(sec, nanosec, position, velocity), serialize_message(message), wire.padding)

@@ -19,6 +19,12 @@ integration lands exactly on every exposure; Gaussian noise per axis, seeded fro
 published ``latency`` after the exposure, stamped with the exposure time), and the truth goes to
 ``swimmers/true_poses`` at ``publish_rate``.  Per-motor topics and markers always show the truth.
 
+Markers: ``swimmers/markers`` carries each helix's geometry (a LINE_STRIP in the helix's own frame)
+once, transient local (a late subscriber gets it; sent again only when ``frame_id`` changes), posed
+where the helix was then; the motion goes on ``swimmers/helix_poses`` at ``marker_rate``: one pose
+per marker, in the markers' order (its motor's position, turned by Theta_i about the swimming axis),
+so a redraw moves marker i to pose i instead of resending every point.
+
 Every sample at its time: each tick the integration lands on every sample time it spans (the grid
 k / ``publish_rate``, k >= 1, and the camera's exposures) and publishes that sample there with its own
 stamp, so at any time scale the topics come at their rates of ROS time, several samples a tick when
@@ -42,7 +48,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseArray, PoseStamped, Quaternion
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA
@@ -56,7 +62,7 @@ from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_stat
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import stamp_of
-from tugwar_ros.nodes.wire import PoseArrayWire, PoseStampedWire
+from tugwar_ros.nodes.wire import JointStateWire, PoseArrayWire, PoseStampedWire
 from tugwar_ros.stamps import header_nanoseconds, nanoseconds_after, stamp_parts
 
 TWO_PI = 2.0 * math.pi
@@ -88,8 +94,9 @@ SPECS = (
          "most per_motor_limit motors)", read_only=True),
     Spec("per_motor_limit", PER_MOTOR_LIMIT, "the largest fleet with per-motor topics: each costs two publishes per "
          "motor and sample", 0, 10_000, read_only=True),
-    Spec("publish_markers", True, "publish swimmers/markers (helices as line strips)"),
-    Spec("marker_rate", 10.0, "rate of swimmers/markers, Hz (they go out with the poses: at most publish_rate)", 0.1,
+    Spec("publish_markers", True, "publish swimmers/markers (helices as line strips, once) and swimmers/helix_poses"),
+    Spec("marker_rate", 10.0, "rate of swimmers/helix_poses (the markers' motion), Hz (with the poses: at most "
+         "publish_rate)", 0.1,
          100.0),
 )
 
@@ -151,7 +158,11 @@ class SwimmerSimulator(Node):
             spec = self.lab.camera
             self.camera = Camera(spec, seed=camera_seed(self.lab.seed), start=spec.frame_period)
             self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", SAMPLE_QUEUE)
-        self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", SAMPLE_QUEUE)
+        # the geometry once, kept for late subscribers; its motion on helix_poses
+        self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE))
+        self.helix_poses_publisher = self.create_publisher(PoseArray, "swimmers/helix_poses", SAMPLE_QUEUE)
+        self.marker_rows, self.marker_helices = np.nonzero(self.fleet.mask)  # marker i: motor row, helix k
         self.status_publisher = self.create_publisher(DiagnosticArray, "swimmers/status", 10)
         self.pose_publishers, self.helix_publishers = [], []
         self.per_motor = self.config["per_motor_topics"] and len(self.names) <= self.config["per_motor_limit"]
@@ -167,11 +178,6 @@ class SwimmerSimulator(Node):
         self.create_service(Empty, "reset", self.on_reset)
         self.helix_names = [[f"{name}/helix_{k + 1}" for k in np.flatnonzero(self.fleet.mask[row])]
                             for row, name in enumerate(self.names)]
-        self.motor_messages = []  # reused each publish: only stamps and numbers change
-        for row in range(len(self.names)):
-            helices = JointState()
-            helices.name = self.helix_names[row]
-            self.motor_messages.append(helices)
         self.set_frame(self.config["frame_id"])
         q = axis_quaternion(self.lab.rotation_axis)
         self.axis_rotation = np.array([q.x, q.y, q.z, q.w])
@@ -195,9 +201,9 @@ class SwimmerSimulator(Node):
         orientation = (q.x, q.y, q.z, q.w)
         self.pose_wire = PoseArrayWire(len(self.names), frame, orientation)  # poses, true poses and frames
         self.motor_pose_wire = PoseStampedWire(len(self.names), frame, orientation) if self.per_motor else None
-        for helices in self.motor_messages:
-            helices.header.frame_id = frame
-        self.marker_array = None  # built at the next markers publish
+        self.helix_wires = [JointStateWire(frame, names) for names in self.helix_names] if self.per_motor else []
+        self.helix_pose_wire = PoseArrayWire(len(self.marker_rows), frame, (0.0, 0.0, 0.0, 1.0))
+        self.marker_array = None  # built (and sent) at the next sample
 
     def _apply(self, parameters) -> None:
         self.config = params.values(self, SPECS)
@@ -377,21 +383,18 @@ class SwimmerSimulator(Node):
         truth = self.poses_publisher if self.true_poses_publisher is None else self.true_poses_publisher
         truth.publish(self.pose_wire.serialize(sec, nanosec, positions))
         if self.per_motor:
-            stamp = stamp_of(self.state_time, self.origin_ns)
-            angles = self.fleet.angle.tolist()
-            rates = self.fleet.rate.tolist()
             for publisher, data in zip(self.pose_publishers, self.motor_pose_wire.serialize(sec, nanosec, positions)):
                 publisher.publish(data)
-            for row, helices in enumerate(self.motor_messages):
-                count = len(self.helix_names[row])
-                helices.header.stamp = stamp
-                helices.position = angles[row][:count]
-                helices.velocity = rates[row][:count]
-                self.helix_publishers[row].publish(helices)
-        if (self.config["publish_markers"]
-                and self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"] - TIME_TOLERANCE):
-            self.last_markers = self.state_time
+            mask, angle, rate = self.fleet.mask, self.fleet.angle, self.fleet.rate
+            for row, (publisher, wire) in enumerate(zip(self.helix_publishers, self.helix_wires)):
+                publisher.publish(wire.serialize(sec, nanosec, angle[row][mask[row]], rate[row][mask[row]]))
+        if not self.config["publish_markers"]:
+            return
+        if self.marker_array is None:  # the geometry, once (again after a frame_id change)
             self.markers_publisher.publish(self.markers(stamp_of(self.state_time, self.origin_ns)))
+        if self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"] - TIME_TOLERANCE:
+            self.last_markers = self.state_time
+            self.helix_poses_publisher.publish(self.helix_pose_wire.serialize_poses(sec, nanosec, self.helix_poses()))
 
     def publish_status(self) -> None:
         """swimmers/status: the field's state, ignored field/state messages by reason, camera frames."""
@@ -425,10 +428,10 @@ class SwimmerSimulator(Node):
 
     def _make_markers(self) -> MarkerArray:
         """One LINE_STRIP per real helix, its points fixed in the helix's own frame (z = swimming
-        axis, lengths in m); each publish only moves and turns the marker's pose by Theta_i."""
+        axis, lengths in m); swimmers/helix_poses move and turn it by Theta_i."""
         arrays, length = self.fleet.helix_arrays, self.lab.length_scale
         palette = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74)]
-        array, rows, helices = MarkerArray(), [], []
+        array = MarkerArray()
         for row in range(self.fleet.count):
             offset = 0.0
             for k in np.flatnonzero(self.fleet.mask[row]):
@@ -447,15 +450,22 @@ class SwimmerSimulator(Node):
                 marker.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
                 marker.points = [Point(x=x, y=y, z=z) for x, y, z in local.tolist()]
                 array.markers.append(marker)
-                rows.append(row)
-                helices.append(int(k))
-        self.marker_rows, self.marker_helices = np.array(rows, dtype=int), np.array(helices, dtype=int)
         return array
 
     def markers(self, stamp) -> MarkerArray:
-        """Each helix as a LINE_STRIP, turned by its angle Theta_i and moved with its motor."""
+        """Each helix as a LINE_STRIP, posed where it is now (:meth:`helix_poses`)."""
         if self.marker_array is None:
             self.marker_array = self._make_markers()
+        for marker, (px, py, pz, qx, qy, qz, qw) in zip(self.marker_array.markers, self.helix_poses().tolist()):
+            marker.header.stamp = stamp
+            pose = marker.pose
+            pose.position.x, pose.position.y, pose.position.z = px, py, pz
+            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = qx, qy, qz, qw
+        return self.marker_array
+
+    def helix_poses(self) -> np.ndarray:
+        """(helices, 7) pose of each marker's helix: its motor's position, and the rotation taking z to
+        the swimming axis after a turn by Theta_i about z (x, y, z, qx, qy, qz, qw)."""
         rows, helices = self.marker_rows, self.marker_helices
         positions = self.fleet.positions()[rows]
         half = 0.5 * self.fleet.angle[rows, helices]
@@ -465,13 +475,7 @@ class SwimmerSimulator(Node):
         y = a[3] * turn[:, 1] - a[0] * turn[:, 2] + a[1] * turn[:, 3] + a[2] * turn[:, 0]
         z = a[3] * turn[:, 2] + a[0] * turn[:, 1] - a[1] * turn[:, 0] + a[2] * turn[:, 3]
         w = a[3] * turn[:, 3] - a[0] * turn[:, 0] - a[1] * turn[:, 1] - a[2] * turn[:, 2]
-        for marker, (px, py, pz), qx, qy, qz, qw in zip(self.marker_array.markers, positions.tolist(), x.tolist(),
-                                                        y.tolist(), z.tolist(), w.tolist()):
-            marker.header.stamp = stamp
-            pose = marker.pose
-            pose.position.x, pose.position.y, pose.position.z = px, py, pz
-            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = qx, qy, qz, qw
-        return self.marker_array
+        return np.concatenate([positions, np.stack([x, y, z, w], axis=1)], axis=1)
 
 
 def main(args=None) -> int:

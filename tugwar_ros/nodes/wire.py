@@ -1,4 +1,4 @@
-"""Messages serialized from the state arrays: the CDR bytes of the swimmer simulator's poses,
+"""Messages serialized from the state arrays: the CDR bytes of the swimmer simulator's samples,
 built with numpy instead of a Python object per motor (rclpy's ``Publisher.publish`` takes the bytes).
 
 Each message is a fixed template made once (its header, frame id, names and sequence lengths never
@@ -27,6 +27,7 @@ class Writer:
     def __init__(self):
         self.data = bytearray(ENCAPSULATION)
         self.padding: list[int] = []  # indices in ``data`` of alignment bytes (no meaning; zeros here)
+        self.unwritten = 0  # alignment rmw's serializer counts in the size but does not write (see doubles)
 
     @property
     def offset(self) -> int:
@@ -56,13 +57,24 @@ class Writer:
         self.string(frame_id)
         return at
 
-    def doubles(self, count: int) -> int:
-        """``count`` float64 zeros, aligned; return their offset in ``data``."""
+    def doubles(self, count: int, array: bool = False) -> int:
+        """``count`` float64 zeros, aligned; return their offset in ``data``.  An empty ``array`` of
+        doubles (sequence<float64>) is not aligned in the bytes, but rmw's serializer counts its
+        alignment in the message's size: :meth:`finish` appends that much at the end."""
+        if not count and array:
+            self.unwritten += -(self.offset + self.unwritten) % 8
         if count:
             self.align(8)
         at = len(self.data)
         self.data += b"\x00" * (8 * count)
         return at
+
+
+    def finish(self) -> None:
+        """The bytes counted but not written (trailing, no meaning): the message's length is rmw's."""
+        self.padding += range(len(self.data), len(self.data) + self.unwritten)
+        self.data += b"\x00" * self.unwritten
+        self.unwritten = 0
 
 
 def write_stamp(data: bytearray, at: int, sec: int, nanosec: int) -> None:
@@ -87,6 +99,12 @@ class PoseArrayWire:
         self.poses[:, :3] = positions
         return bytes(self.data)
 
+    def serialize_poses(self, sec: int, nanosec: int, poses: np.ndarray) -> bytes:
+        """The message stamped ``sec``/``nanosec`` with whole ``poses`` (count, 7): x, y, z, qx, qy, qz, qw."""
+        write_stamp(self.data, self.stamp_at, sec, nanosec)
+        self.poses[:] = poses
+        return bytes(self.data)
+
 
 class PoseStampedWire:
     """geometry_msgs/PoseStamped, one per motor: all ``count`` messages in one (count, size) array."""
@@ -106,3 +124,32 @@ class PoseStampedWire:
         self.stamp[:] = np.frombuffer(struct.pack("<iI", sec, nanosec), dtype=np.uint8)
         self.pose[:, :3] = positions
         return [row.tobytes() for row in self.rows]
+
+
+class JointStateWire:
+    """sensor_msgs/JointState with fixed ``names``, their position and velocity, no effort."""
+
+    def __init__(self, frame_id: str, names):
+        writer = Writer()
+        self.stamp_at = writer.header(frame_id)
+        count = len(names)
+        writer.uint32(count)
+        for name in names:
+            writer.string(name)
+        writer.uint32(count)
+        position = writer.doubles(count, array=True)
+        writer.uint32(count)
+        velocity = writer.doubles(count, array=True)
+        writer.uint32(0)  # effort: empty
+        writer.doubles(0, array=True)
+        writer.finish()
+        self.data, self.padding = writer.data, writer.padding
+        self.position = np.frombuffer(self.data, dtype="<f8", count=count, offset=position)
+        self.velocity = np.frombuffer(self.data, dtype="<f8", count=count, offset=velocity)
+
+    def serialize(self, sec: int, nanosec: int, position, velocity) -> bytes:
+        """The message stamped ``sec``/``nanosec`` with the helices' angles (rad) and rates (rad/s)."""
+        write_stamp(self.data, self.stamp_at, sec, nanosec)
+        self.position[:] = position
+        self.velocity[:] = velocity
+        return bytes(self.data)
