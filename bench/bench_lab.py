@@ -93,6 +93,7 @@ def bytes_per_sim_second(simulator, sim_seconds: float, legacy: bool = False) ->
     total = [0]
     publishers = [simulator.poses_publisher, simulator.markers_publisher, simulator.status_publisher,
                   *simulator.pose_publishers, *simulator.helix_publishers]
+    publishers += [simulator.helix_poses_publisher] if hasattr(simulator, "helix_poses_publisher") else []
     originals = [publisher.publish for publisher in publishers]
 
     def counting(publish):

@@ -67,3 +67,24 @@ def test_a_bad_compact_entry_is_one_line(tmp_path, entry, says):
     with pytest.raises(TugwarInputError, match=says) as error:
         load_lab(write(tmp_path, [{"name": "m", "motor": "lab_mid", **entry}]))
     assert "\n" not in str(error.value)
+
+
+@pytest.mark.parametrize("edge", [False, True])  # True: a draw falls outside and is drawn again
+def test_a_fleet_fabricated_at_once_is_the_motor_by_motor_fabrication(edge):
+    from tugwar_ros.io.motor_file import load_motor
+    from tugwar_ros.model.coefficients import HelixArrays
+    from tugwar_ros.model.fleet import fabricate_fleet
+    from tugwar_ros.model.montecarlo import fabricate
+    from tugwar_ros.model.motor import Helix, Motor
+
+    mid, low = load_motor(MOTORS / "lab_mid.yaml"), load_motor(MOTORS / "lab_low.yaml")
+    motors = [mid, low, mid, mid, low] * 20
+    errors = np.array([0.02, 0.0, 0.3, 0.1, 0.05] * 20)
+    if edge:
+        motors[7] = Motor("edge", (Helix(1, 0.6, 1e4, 1.0), Helix(-1, 0.7, 1e-3, 2.0, radius=1e3)))
+    at_once = fabricate_fleet(motors, errors, np.random.default_rng(11))
+    rng = np.random.default_rng(11)
+    one_by_one = HelixArrays.from_motors([fabricate(m, 1, float(e), rng).motor(0, m.name) if e > 0 else m
+                                          for m, e in zip(motors, errors)])
+    for name in ("radius", "turns", "pitch_angle", "wire_radius", "magnetization", "chirality", "mask", "drag"):
+        assert np.array_equal(getattr(at_once, name), getattr(one_by_one, name)), name

@@ -19,6 +19,7 @@ generator's own: amplitude 0 <= B <= MAX_FIELD_AMPLITUDE, |F| <= MAX_FIELD_FREQU
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -26,8 +27,8 @@ import numpy as np
 
 from tugwar_ros.model.coefficients import HelixArrays, compute_coefficients
 from tugwar_ros.model.coupled import helix_rates
-from tugwar_ros.model.montecarlo import fabricate
-from tugwar_ros.model.motor import Motor
+from tugwar_ros.model.montecarlo import DESIGN_FEATURES, fabricate
+from tugwar_ros.model.motor import Motor, within_range
 from tugwar_ros.model.units import PhysicalScales, brownian_covariance
 
 TWO_PI = 2.0 * math.pi
@@ -91,6 +92,52 @@ def keep_finite(angle: np.ndarray, previous: np.ndarray) -> tuple[np.ndarray, in
     if finite.all():
         return angle, 0
     return np.where(finite[:, None], angle, previous), int(np.count_nonzero(~finite))
+
+
+def helix_arrays_of(motors: Sequence[Motor]) -> HelixArrays:
+    """``HelixArrays.from_motors(motors)``, each distinct Motor object read once (a lab's motors share
+    the object of their motor file: 10,000 motors of one design are one row, repeated)."""
+    groups: dict[int, tuple[Motor, list[int]]] = {}
+    for row, motor in enumerate(motors):
+        groups.setdefault(id(motor), (motor, []))[1].append(row)
+    if len(groups) == len(motors):
+        return HelixArrays.from_motors(motors)
+    distinct = HelixArrays.from_motors([motor for motor, _ in groups.values()])
+    order = np.empty(len(motors), dtype=int)
+    for group, (_, rows) in enumerate(groups.values()):
+        order[rows] = group
+    return HelixArrays(**{f.name: getattr(distinct, f.name)[order] for f in dataclasses.fields(HelixArrays)})
+
+
+def fabricate_fleet(motors: Sequence[Motor], errors: np.ndarray, rng: np.random.Generator) -> HelixArrays:
+    """Each motor fabricated once with its error (3 sigma, relative; 0: the design itself), in fleet
+    order: exactly what ``fabricate(motor, 1, error, rng)`` motor after motor draws, drawn at once
+    (one stream of standard normals, feature after feature within a motor, as ``fabricate`` takes
+    them).  A draw outside a feature's range, which ``fabricate`` would redraw, sends the whole fleet
+    back to that motor-by-motor path from the same generator state, so the result never differs."""
+    design = helix_arrays_of(motors)
+    fabricated = np.flatnonzero(errors > 0)
+    if fabricated.size == 0:
+        return design
+    state = rng.bit_generator.state
+    counts = design.mask[fabricated].sum(axis=1)  # helices of each fabricated motor
+    draws = rng.standard_normal(len(DESIGN_FEATURES) * int(counts.sum()))
+    starts = len(DESIGN_FEATURES) * (np.cumsum(counts) - counts)  # each motor's block of draws
+    rows = np.repeat(fabricated, counts)
+    helices = np.arange(rows.size) - np.repeat(np.cumsum(counts) - counts, counts)  # 0 .. count - 1 per motor
+    error = np.repeat(errors[fabricated], counts)
+    features = {}
+    for index, name in enumerate(DESIGN_FEATURES):
+        values = getattr(design, name).copy()
+        mean = values[rows, helices]
+        drawn = mean * (1.0 + error / 3.0 * draws[np.repeat(starts + index * counts, counts) + helices])
+        if not within_range(drawn, name).all():  # a redraw: fabricate's own order of draws
+            rng.bit_generator.state = state
+            return HelixArrays.from_motors([fabricate(motor, 1, float(errors[row]), rng).motor(0, motor.name)
+                                            if errors[row] > 0 else motor for row, motor in enumerate(motors)])
+        values[rows, helices] = drawn
+        features[name] = values
+    return dataclasses.replace(design, **features)
 
 
 class FieldHistory:
@@ -175,31 +222,30 @@ class Fleet:
         self.seed = int(seed)
         rng = np.random.default_rng(self.seed)
         errors = np.zeros(len(motors)) if fabrication_errors is None else np.asarray(fabrication_errors, float)
-        names = list(names) if names is not None else [motor.name for motor in motors]
-        realized = []
-        for motor, error, name in zip(motors, errors, names):
-            if error > 0:
-                arrays = fabricate(motor, 1, float(error), rng)
-                realized.append(arrays.motor(0, name))
-            else:
-                realized.append(motor)
-        self.realized_motors = realized
-        self.helix_arrays = HelixArrays.from_motors(realized)
+        self.designs, self.errors = list(motors), errors
+        self.names = list(names) if names is not None else [motor.name for motor in motors]
+        self.helix_arrays = fabricate_fleet(self.designs, errors, rng)
         self.coefficients = compute_coefficients(self.helix_arrays)
         self.response = self.coefficients.response
         self.propulsion = self.coefficients.propulsion
         self.mask = self.coefficients.mask
-        self.start = np.asarray(positions, dtype=float).reshape(len(realized), 3)  # (M, 3) m
+        self.start = np.asarray(positions, dtype=float).reshape(len(self.designs), 3)  # (M, 3) m
         self.axis = np.asarray(axis, dtype=float)
         self.length_scale = float(length_scale)
         self.omega_per_tesla = float(omega_per_tesla)  # Omega_B / B, rad/(s T)
         self.noise_factor = None
         if temperature > 0:
             covariance = brownian_covariance(self.helix_arrays, physical, temperature)  # (M, N+1, N+1)
-            keep = np.concatenate([np.ones((len(realized), 1), bool), self.mask], axis=1)
+            keep = np.concatenate([np.ones((len(self.designs), 1), bool), self.mask], axis=1)
             padded = covariance + np.eye(keep.shape[1]) * (~keep)[:, None, :]  # keep Cholesky defined
             self.noise_factor = np.linalg.cholesky(padded) * keep[:, :, None]
         self.reset()
+
+    @property
+    def realized_motors(self) -> list[Motor]:
+        """Each motor as fabricated (the design itself where its error is 0), named as in the fleet."""
+        return [self.helix_arrays.motor(row, name) if error > 0 else motor
+                for row, (motor, error, name) in enumerate(zip(self.designs, self.errors, self.names))]
 
     @property
     def count(self) -> int:
