@@ -51,9 +51,10 @@ MAX_NAIVE_SECONDS, MAX_DECISIONS = 60.0, 100_000  # what one run may ask for
 
 
 def fleet_lab(count: int):
+    motor = str(motor_directory() / "lab_mid.yaml")
     return lab_from_mapping({
         "length_scale": 1e-6, "characteristic_frequency": 2 * math.pi, "reference_field": 0.005, "seed": 1,
-        "fleet": [{"name": f"m{k}", "motor": str(motor_directory() / "lab_mid.yaml"),
+        "fleet": [{"name": f"m{k}", "motor": motor,
                    "position": [1e-5 * (k % 100), 1e-5 * (k // 100), 0.0], "fabrication_error": 0.02}
                   for k in range(count)]}, "bench")
 

@@ -54,3 +54,30 @@ def test_joint_state_bytes_are_rclpys(frame_id, names):
         message = JointState(name=names, position=position.tolist(), velocity=velocity.tolist())
         message.header.frame_id, message.header.stamp.sec, message.header.stamp.nanosec = frame_id, sec, nanosec
         assert same(wire.serialize(sec, nanosec, position, velocity), serialize_message(message), wire.padding)
+
+
+@pytest.mark.parametrize("frame_id", ["lab", "world", "ab", "abc"])  # every alignment after the strings
+@pytest.mark.parametrize("count", [0, 1, 3])
+def test_marker_array_bytes_are_rclpys(count, frame_id):
+    from geometry_msgs.msg import Point
+    from std_msgs.msg import ColorRGBA
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from tugwar_ros.nodes.wire import LineStrip, marker_array_bytes
+
+    rng = np.random.default_rng(count)
+    strips = [LineStrip(f"m{k}" * (k + 1), k, rng.normal(size=7), 0.3e-6, (0.12, 0.47, 0.71, 1.0),
+                        rng.normal(size=(9 * k, 3))) for k in range(count)]
+    data, padding = marker_array_bytes(frame_id, 3, 40, strips)
+    array = MarkerArray()
+    for strip in strips:
+        marker = Marker(ns=strip.ns, id=strip.id, type=Marker.LINE_STRIP, action=Marker.ADD)
+        marker.header.frame_id, marker.header.stamp.sec, marker.header.stamp.nanosec = frame_id, 3, 40
+        p = strip.pose.tolist()
+        marker.pose = Pose(position=Point(x=p[0], y=p[1], z=p[2]), orientation=Quaternion(x=p[3], y=p[4], z=p[5],
+                                                                                          w=p[6]))
+        marker.scale.x = strip.scale_x
+        marker.color = ColorRGBA(r=0.12, g=0.47, b=0.71, a=1.0)
+        marker.points = [Point(x=x, y=y, z=z) for x, y, z in strip.points.tolist()]
+        array.markers.append(marker)
+    assert same(data, serialize_message(array), padding)

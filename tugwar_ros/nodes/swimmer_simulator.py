@@ -45,15 +45,14 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PoseArray, PoseStamped, Quaternion
+from geometry_msgs.msg import PoseArray, PoseStamped, Quaternion
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Empty
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from tugwar_ros.fleets import lab_fleet
 from tugwar_ros.io.lab_file import Lab, load_lab
@@ -62,7 +61,7 @@ from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_stat
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import stamp_of
-from tugwar_ros.nodes.wire import JointStateWire, PoseArrayWire, PoseStampedWire
+from tugwar_ros.nodes.wire import JointStateWire, LineStrip, PoseArrayWire, PoseStampedWire, marker_array_bytes
 from tugwar_ros.stamps import header_nanoseconds, nanoseconds_after, stamp_parts
 
 TWO_PI = 2.0 * math.pi
@@ -163,6 +162,7 @@ class SwimmerSimulator(Node):
             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE))
         self.helix_poses_publisher = self.create_publisher(PoseArray, "swimmers/helix_poses", SAMPLE_QUEUE)
         self.marker_rows, self.marker_helices = np.nonzero(self.fleet.mask)  # marker i: motor row, helix k
+        self.marker_geometry = None  # (ns, id, color, points) of each marker, made at the first markers
         self.status_publisher = self.create_publisher(DiagnosticArray, "swimmers/status", 10)
         self.pose_publishers, self.helix_publishers = [], []
         self.per_motor = self.config["per_motor_topics"] and len(self.names) <= self.config["per_motor_limit"]
@@ -203,7 +203,7 @@ class SwimmerSimulator(Node):
         self.motor_pose_wire = PoseStampedWire(len(self.names), frame, orientation) if self.per_motor else None
         self.helix_wires = [JointStateWire(frame, names) for names in self.helix_names] if self.per_motor else []
         self.helix_pose_wire = PoseArrayWire(len(self.marker_rows), frame, (0.0, 0.0, 0.0, 1.0))
-        self.marker_array = None  # built (and sent) at the next sample
+        self.markers_sent = False  # sent at the next sample
 
     def _apply(self, parameters) -> None:
         self.config = params.values(self, SPECS)
@@ -390,8 +390,9 @@ class SwimmerSimulator(Node):
                 publisher.publish(wire.serialize(sec, nanosec, angle[row][mask[row]], rate[row][mask[row]]))
         if not self.config["publish_markers"]:
             return
-        if self.marker_array is None:  # the geometry, once (again after a frame_id change)
-            self.markers_publisher.publish(self.markers(stamp_of(self.state_time, self.origin_ns)))
+        if not self.markers_sent:  # the geometry, once (again after a frame_id change)
+            self.markers_publisher.publish(self.markers(sec, nanosec))
+            self.markers_sent = True
         if self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"] - TIME_TOLERANCE:
             self.last_markers = self.state_time
             self.helix_poses_publisher.publish(self.helix_pose_wire.serialize_poses(sec, nanosec, self.helix_poses()))
@@ -426,42 +427,43 @@ class SwimmerSimulator(Node):
         sec, nanosec = stamp_parts(nanoseconds_after(self.origin_ns, frame.stamp))
         self.poses_publisher.publish(self.pose_wire.serialize(sec, nanosec, frame.positions))
 
-    def _make_markers(self) -> MarkerArray:
-        """One LINE_STRIP per real helix, its points fixed in the helix's own frame (z = swimming
-        axis, lengths in m); swimmers/helix_poses move and turn it by Theta_i."""
+    def _marker_geometry(self) -> list[tuple[str, int, tuple, np.ndarray]]:
+        """(ns, id, color, points) of one LINE_STRIP per real helix, its points (n, 3) fixed in the
+        helix's own frame (z = swimming axis, lengths in m; the helices of a motor one after another
+        along z); swimmers/helix_poses move and turn it by Theta_i.  Made for all helices with the
+        same number of points at once."""
         arrays, length = self.fleet.helix_arrays, self.lab.length_scale
         palette = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74)]
-        array = MarkerArray()
-        for row in range(self.fleet.count):
-            offset = 0.0
-            for k in np.flatnonzero(self.fleet.mask[row]):
-                radius, turns = arrays.radius[row, k], arrays.turns[row, k]
-                wavelength = TWO_PI * radius / math.tan(arrays.pitch_angle[row, k])
-                s = np.linspace(0.0, turns, max(8, int(16 * turns)) + 1)
-                turn = TWO_PI * s * arrays.chirality[row, k]
-                local = length * np.stack([radius * np.cos(turn), radius * np.sin(turn), offset + wavelength * s], 1)
-                offset += wavelength * turns
-                marker = Marker()
-                marker.header.frame_id = self.config["frame_id"]
-                marker.ns, marker.id = self.names[row], int(k)
-                marker.type, marker.action = Marker.LINE_STRIP, Marker.ADD
-                marker.scale.x = 0.3 * length
-                r, g, b = palette[row % len(palette)]
-                marker.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
-                marker.points = [Point(x=x, y=y, z=z) for x, y, z in local.tolist()]
-                array.markers.append(marker)
-        return array
+        rows, helices = self.marker_rows, self.marker_helices
+        wavelengths = TWO_PI * arrays.radius / np.tan(arrays.pitch_angle)
+        spans = np.where(self.fleet.mask, wavelengths * arrays.turns, 0.0)
+        offsets = (np.cumsum(spans, axis=1) - spans)[rows, helices]  # where each helix starts along z
+        radius, turns = arrays.radius[rows, helices], arrays.turns[rows, helices]
+        wavelength, chirality = wavelengths[rows, helices], arrays.chirality[rows, helices]
+        counts = np.maximum(8, (16 * turns).astype(int)) + 1  # points of each line strip
+        points: list = [None] * rows.size
+        for count in np.unique(counts):
+            group = np.flatnonzero(counts == count)
+            s = np.arange(count)[None, :] * (turns[group] / (count - 1))[:, None]  # 0 .. turns, as linspace
+            s[:, -1] = turns[group]
+            turn = TWO_PI * s * chirality[group, None]
+            r = radius[group, None]
+            local = length * np.stack([r * np.cos(turn), r * np.sin(turn),
+                                       offsets[group, None] + wavelength[group, None] * s], axis=2)
+            for marker, strip in zip(group.tolist(), local):
+                points[marker] = strip
+        return [(self.names[row], helix, (*palette[row % len(palette)], 1.0), strip)
+                for row, helix, strip in zip(rows.tolist(), helices.tolist(), points)]
 
-    def markers(self, stamp) -> MarkerArray:
-        """Each helix as a LINE_STRIP, posed where it is now (:meth:`helix_poses`)."""
-        if self.marker_array is None:
-            self.marker_array = self._make_markers()
-        for marker, (px, py, pz, qx, qy, qz, qw) in zip(self.marker_array.markers, self.helix_poses().tolist()):
-            marker.header.stamp = stamp
-            pose = marker.pose
-            pose.position.x, pose.position.y, pose.position.z = px, py, pz
-            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = qx, qy, qz, qw
-        return self.marker_array
+    def markers(self, sec: int, nanosec: int) -> bytes:
+        """The MarkerArray (serialized) of every helix as a LINE_STRIP, posed where it is now
+        (:meth:`helix_poses`), stamped ``sec``/``nanosec``."""
+        if self.marker_geometry is None:
+            self.marker_geometry = self._marker_geometry()
+        width = 0.3 * self.lab.length_scale
+        strips = [LineStrip(ns, marker_id, pose, width, color, points)
+                  for (ns, marker_id, color, points), pose in zip(self.marker_geometry, self.helix_poses())]
+        return marker_array_bytes(self.config["frame_id"], sec, nanosec, strips)[0]
 
     def helix_poses(self) -> np.ndarray:
         """(helices, 7) pose of each marker's helix: its motor's position, and the rotation taking z to

@@ -14,6 +14,7 @@ leaves as it finds it and this one writes as zeros; :attr:`Writer.padding` lists
 from __future__ import annotations
 
 import struct
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -153,3 +154,88 @@ class JointStateWire:
         self.position[:] = position
         self.velocity[:] = velocity
         return bytes(self.data)
+
+
+@dataclass(frozen=True)
+class LineStrip:
+    """One visualization_msgs/Marker LINE_STRIP: ``ns``/``id``, ``pose`` (7,), line width
+    ``scale_x`` m, ``color`` (r, g, b, a) and ``points`` (n, 3) m in the marker's frame."""
+
+    ns: str
+    id: int
+    pose: np.ndarray
+    scale_x: float
+    color: tuple
+    points: np.ndarray
+
+
+LINE_STRIP, ADD = 4, 0  # visualization_msgs/Marker type and action
+
+
+def _marker_tail() -> tuple[bytes, list[int]]:
+    """The bytes of a Marker after its points, the same for every marker (it starts 4-aligned and
+    holds nothing 8-aligned): no colors, texture, uv coordinates, text or mesh; with its padding."""
+    writer = Writer()
+    writer.uint32(0)  # colors
+    writer.string("")  # texture_resource
+    writer.header("")  # texture: CompressedImage header, format, data
+    writer.string("")
+    writer.uint32(0)
+    writer.uint32(0)  # uv_coordinates
+    writer.string("")  # text
+    writer.string("")  # mesh_resource
+    writer.string("")  # mesh_file: filename, data
+    writer.uint32(0)
+    writer.data += b"\x00"  # mesh_use_embedded_materials false
+    skip = len(ENCAPSULATION)
+    return bytes(writer.data[skip:]), [at - skip for at in writer.padding]
+
+
+MARKER_TAIL, MARKER_TAIL_PADDING = _marker_tail()
+
+
+def marker_array_bytes(frame_id: str, sec: int, nanosec: int, strips) -> tuple[bytes, list[int]]:
+    """(CDR of a visualization_msgs/MarkerArray of ``strips``, its padding indices): every marker
+    stamped ``sec``/``nanosec`` in ``frame_id``, no lifetime, no texture, text or mesh.  Made as one
+    list of byte strings (a 10,000-motor fleet has 30,000 markers), the offset counted by hand."""
+    frame = frame_id.encode() + b"\x00"
+    stamp_and_frame = struct.pack("<iII", sec, nanosec, len(frame)) + frame
+    parts, padding = [ENCAPSULATION, struct.pack("<I", len(strips))], []
+    offset = 4  # from the end of the encapsulation header
+
+    def pad(size: int) -> None:
+        nonlocal offset
+        gap = -offset % size
+        if gap:
+            padding.extend(range(offset + 4, offset + 4 + gap))
+            parts.append(b"\x00" * gap)
+            offset += gap
+
+    for strip in strips:
+        pad(4)
+        parts.append(stamp_and_frame)
+        offset += len(stamp_and_frame)
+        pad(4)
+        ns = strip.ns.encode() + b"\x00"
+        parts.append(struct.pack("<I", len(ns)) + ns)
+        offset += 4 + len(ns)
+        pad(4)
+        parts.append(struct.pack("<iii", strip.id, LINE_STRIP, ADD))
+        offset += 12
+        pad(8)
+        points = np.ascontiguousarray(strip.points, "<f8")
+        body = (np.asarray(strip.pose, "<f8").tobytes() + struct.pack("<ddd", strip.scale_x, 0.0, 0.0)
+                + struct.pack("<ffff", *strip.color) + struct.pack("<iI", 0, 0) + b"\x00")  # lifetime 0, not locked
+        parts.append(body)
+        offset += len(body)
+        pad(4)
+        parts.append(struct.pack("<I", len(points)))
+        offset += 4
+        if len(points):
+            pad(8)
+            parts.append(points.tobytes())
+            offset += points.nbytes
+        padding.extend(offset + 4 + at for at in MARKER_TAIL_PADDING)
+        parts.append(MARKER_TAIL)
+        offset += len(MARKER_TAIL)
+    return b"".join(parts), padding
