@@ -309,7 +309,7 @@ def main() -> None:
                     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
                     print(f"{count:7d} {topics:>6} {up:6.2f} {row.factor:10.2f}x {row.physics:9.2f}x {naive:8.2f}x "
                           f"{row.physics / naive:8.1f}x {row.sent / 1e6:10.3f} {rss:8.0f} "
-                          f"{wire * 1e3:8.3f} {objects * 1e3:8.3f} {ratio}", flush=True)
+                          f"{wire * 1e3:8.3f} {objects * 1e3:8.3f} {ratio}".rstrip(), flush=True)
                     started = time.perf_counter()
         finally:
             if subscriber is not None:
