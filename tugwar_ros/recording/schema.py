@@ -158,11 +158,15 @@ def message_decoder(topic: str, name: str, encoding: str, data: bytes):
     if encoding != SCHEMA_ENCODING:
         raise TugwarInputError(f"{topic}: schema {name!r} has encoding {encoding!r}; "
                                f"only {SCHEMA_ENCODING} is supported")
+    import contextlib
+    import io
+
     try:
         from mcap_ros2._dynamic import generate_dynamic
 
         text = bytes(data).decode("utf-8")
-        decoders = generate_dynamic(name, text)
+        with contextlib.redirect_stderr(io.StringIO()):  # its parser prints "Error with: ..." before raising
+            decoders = generate_dynamic(name, text)
         if name not in decoders:
             raise ValueError("root type missing")
     except Exception as error:  # noqa: BLE001 - any parse failure of the definition text
