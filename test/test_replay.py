@@ -272,9 +272,10 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, d
     listener = Node("status_listener", context=ros_context, parameter_overrides=[Parameter("use_sim_time", value=True)])
     statuses = []
     listener.create_subscription(DiagnosticArray, "selector/status", statuses.append, 1000)
-    # at 4x the recording (the live run went at 10x): the replayed selector must keep up with its
-    # inputs on a loaded 2-core machine, or it skips stale poses the live one decided on
-    replay = ReplayNode(recording, rate=4.0, topics=["/clock", "/field/state", "/swimmers/poses"],
+    # at 2x the recording (the live run went at 10x; it holds every pose, 50 per sim second): the
+    # replayed selector must keep up with its inputs on a loaded 2-core machine, or it skips stale
+    # poses the live one decided on
+    replay = ReplayNode(recording, rate=2.0, topics=["/clock", "/field/state", "/swimmers/poses"],
                         context=ros_context)
     with spinning(ros_context, selector, listener, replay):
         assert replay.wait_for_subscribers(10)

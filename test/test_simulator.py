@@ -120,7 +120,8 @@ def test_topics_clock_markers_and_reset(tmp_path, running):
     assert spin_until(executor, lambda: watcher.markers and len(watcher.helix_poses) >= 2 and len(watcher.poses) > 10
                       and all(watcher.helices.get(n) for n in lab.names)
                       and any(v != 0 for v in watcher.helices["m1"][-1].velocity), 20.0)
-    assert watcher.clock and watcher.clock[-1].clock.sec + 1e-9 * watcher.clock[-1].clock.nanosec > 1.0
+    assert spin_until(executor, lambda: watcher.clock
+                      and watcher.clock[-1].clock.sec + 1e-9 * watcher.clock[-1].clock.nanosec > 1.0, 20.0)
     last = watcher.poses[-1]
     assert last.header.frame_id == "lab" and len(last.poses) == 2
     # never stamped 0 (ROS's "unstamped", which the selector times on arrival), not even at sim time 0

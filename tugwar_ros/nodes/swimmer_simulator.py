@@ -32,9 +32,10 @@ the loop is slower than the samples.
 
 Sim time: with ``use_sim_time`` true this node is the clock: it advances time by ``time_scale`` x
 the wall time every 1 / ``clock_rate`` wall seconds and publishes ``/clock``; the other nodes follow.
-A tick advances at most SAMPLE_QUEUE samples of the fastest topic and MAX_STEPS_PER_TICK steps, and
-a stalled tick counts at most two periods: where the machine cannot publish every sample at
-``time_scale``, sim time runs slower (said once in a while), it never drops a sample.
+A tick advances at most one tick's worth (time_scale / clock_rate), SAMPLE_QUEUE samples of the
+fastest topic and MAX_STEPS_PER_TICK steps; a late tick is made up by the next ones, a stall is
+not: where the machine cannot publish every sample at ``time_scale``, sim time runs slower (said
+once in a while), it never drops a sample.
 """
 
 from __future__ import annotations
@@ -141,6 +142,7 @@ class SwimmerSimulator(Node):
         self.resets, self.last_reset_s = 0, None  # calls of the reset service; state time of the last
         self.state_time = 0.0  # s since origin: the time the fleet state is at
         self.last_wall = None
+        self.schedule = 0.0  # s: where sim time should be by time_scale (see tick)
         self.pace_wall, self.pace_sim = None, 0.0  # start of the window the sim time's pace is measured over
         # samples lie on the grid k / publish_rate (k >= 1: a stamp of 0 is ROS's "unstamped", which the
         # selector times on arrival); the index is counted, not summed, so the grid does not drift
@@ -254,9 +256,15 @@ class SwimmerSimulator(Node):
         if self.sim_time_mode:
             wall = time.monotonic()
             if self.last_wall is not None:
-                # a stall slows sim time, never jumps it
-                elapsed = min(wall - self.last_wall, 2.0 / self.config["clock_rate"])
-                self.now += min(self.config["time_scale"] * elapsed, self.tick_budget())
+                # sim time follows its schedule (time_scale x wall), one tick's worth a tick at most: a
+                # late tick is made up by the early ones after it, but a stall or a loop that cannot keep
+                # up slows sim time (the schedule runs at most two ticks ahead), never jumps it; so a
+                # tick never publishes more samples than its share, which its readers in one executor
+                # (one message per subscription a cycle) would fall behind on
+                period = self.config["time_scale"] / self.config["clock_rate"]
+                self.schedule = min(self.schedule + self.config["time_scale"] * (wall - self.last_wall),
+                                    self.now + 2.0 * period)
+                self.now += max(0.0, min(self.schedule - self.now, period, self.tick_budget()))
                 self.check_pace(wall)
             self.last_wall = wall
             self.clock_publisher.publish(ClockMsg(clock=stamp_of(self.now, self.origin_ns)))
