@@ -91,20 +91,45 @@ def run(script, arguments, domain_id, timeout=120):
                           capture_output=True, text=True, timeout=timeout)
 
 
-@pytest.mark.parametrize("script, arguments, option", BAD, ids=[f"{s}:{' '.join(a)}" for s, a, _ in BAD])
-def test_a_bad_value_is_refused_in_one_line(script, arguments, option, domain_id):
-    result = run(script, arguments, domain_id)
-    lines = result.stderr.strip().splitlines()
-    assert result.returncode == 2, result.stderr + result.stdout
-    assert "Traceback" not in result.stderr and result.stdout == ""
+# each script's first case runs as `python bench/<script>.py ...` (its command-line wiring, and no
+# traceback on the way); the others call its main() in this process, which parses the same way at a
+# fraction of a process start
+AS_A_PROCESS = {next(k for k, (script, _, _) in enumerate(BAD) if script == name) for name, _, _ in BAD}
+
+
+def refusal(script, arguments, domain_id, as_process, monkeypatch, capsys):
+    """(exit status, stdout, stderr) of ``bench/<script>.py arguments``: as a process, or its main() here."""
+    import importlib
+
+    if as_process:
+        result = run(script, arguments, domain_id)
+        return result.returncode, result.stdout, result.stderr
+    module = importlib.import_module(script)
+    monkeypatch.setattr(sys, "argv", [f"bench/{script}.py", *arguments])  # argparse's prog: the script's name
+    with pytest.raises(SystemExit) as exit:
+        module.main()
+    out, err = capsys.readouterr()
+    return exit.value.code, out, err
+
+
+@pytest.mark.subprocess
+@pytest.mark.parametrize("case", range(len(BAD)), ids=[f"{s}:{' '.join(a)}" for s, a, _ in BAD])
+def test_a_bad_value_is_refused_in_one_line(case, domain_id, monkeypatch, capsys):
+    script, arguments, option = BAD[case]
+    status, out, err = refusal(script, arguments, domain_id, case in AS_A_PROCESS, monkeypatch, capsys)
+    lines = err.strip().splitlines()
+    assert status == 2, err + out
+    assert "Traceback" not in err and out == ""
     error, usage = lines[-1], lines[:-1]  # argparse's usage (wrapped) and one error line
-    assert usage[0].startswith("usage: ") and all(line.startswith(" ") for line in usage[1:]), result.stderr
+    assert usage[0].startswith("usage: ") and all(line.startswith(" ") for line in usage[1:]), err
     assert error.startswith(f"{script}.py: error: ") and option in error, error
     assert "allowed" in error or option == "--lab", error  # the lab file's own error says what is wrong
     value = arguments[arguments.index(option) + 1] if option in arguments else None
     assert value is None or value in error or str(float(value)) in error, error
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_the_smallest_family_run_still_runs_and_judges(domain_id):
     result = run("bench_model", ["--parts", "family", "--motors", "1", "--frequencies", "2", "--sample", "2",
                                  "--naive-sample", "1", "--reference-window", "10"], domain_id, timeout=300)
@@ -131,6 +156,7 @@ def test_workers_are_no_more_than_the_tasks():
     assert limits.workers(parser, 2, 60) == 2  # the shipped default runs on any machine
 
 
+@pytest.mark.subprocess
 def test_the_learning_benchmark_prints_both_forms_against_its_baseline(domain_id):
     result = run("bench_learning", ["--motors", "2", "--segments", "40", "--fleets", "1", "--repeat", "1"], domain_id)
     assert result.returncode == 0, result.stderr
@@ -140,6 +166,8 @@ def test_the_learning_benchmark_prints_both_forms_against_its_baseline(domain_id
     assert decoupled[0] == "decoupled" and decoupled[3] == "1.00x" and mean_field[0] == "mean-field"
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_the_closed_loop_benchmarks_name_the_machine_and_the_stack_they_ran_on(monkeypatch, tmp_path):
     """A trial's time depends on the machine (numba compiles for the host CPU): bench_control,
     bench_paired and bench_plan_sensitivity print the versions, the CPU and its vector extension."""

@@ -21,6 +21,8 @@ def run_lab(domain_id, *arguments, timeout=90):
                           capture_output=True, text=True, timeout=timeout, env=environment)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path, domain_id):
     results, plot, mcap = tmp_path / "lab.json", tmp_path / "lab.png", tmp_path / "run.mcap"
     result = run_lab(domain_id, "--time-scale", "20", "--json", str(results), "--plot", str(plot),
@@ -32,8 +34,10 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert [line.split()[0] for line in lines[1:4]] == ["low", "mid", "high"]
     assert "every motor within 2 um of its goal" in lines[4]
     data = json.loads(results.read_text())
-    assert data["finished"] is True and data["mode"] == "done" and data["failed_motors"] == []
-    assert data["sim_time_s"] < 200 and data["wall_time_s"] < 60
+    assert data["finished"] is True and data["mode"] == "holding" and data["failed_motors"] == []
+    # how long the run took in wall seconds is the machine's business (a loaded one is slower): only
+    # that it is reported, and within the --timeout (default 120 s) that "finished" implies
+    assert data["sim_time_s"] < 200 and 0 < data["wall_time_s"] <= 120
     for motor in data["motors"]:
         assert motor["error_m"] <= 2.0e-6  # goal_tolerance in selector_params.yaml
         assert abs(motor["final_m"] - motor["goal_m"]) <= 2.0e-6
@@ -67,14 +71,16 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     for message in iter_messages(mcap, topics=["/selector/status"]):
         last = message
     values = {value.key: value.value for value in deserialize_message(last.data, DiagnosticArray).status[0].values}
-    assert values["mode"] == "done" and float(values["decision_stamp_s"]) <= data["sim_time_s"] + 0.1
+    assert values["mode"] == "holding" and float(values["decision_stamp_s"]) <= data["sim_time_s"] + 0.1
     from tugwar_ros.report import build_report
 
     selector = build_report(mcap, tmp_path / "report")["selector"]  # what tugwar report says of the same run
-    assert selector["mode"] == "done" and selector["failed_motors"] == [] and selector["stale_poses"] == 0
+    assert selector["mode"] == "holding" and selector["failed_motors"] == [] and selector["stale_poses"] == 0
     assert selector["decisions"] > 100 and selector["decision_latency_s"]["median"] >= 0.0
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
     del data["characteristic_frequency"]
@@ -91,6 +97,7 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     assert all(m["error_m"] <= 2.0e-6 for m in json.loads(results.read_text())["motors"])
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("arguments, words", [
     (["--time-scale", "0"], ["--time-scale", "allowed"]),
     (["--lab", "/nonexistent/lab.yaml"], ["no such lab file"]),
@@ -115,23 +122,34 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     (["--no-record", "--json", str(REPO / "config" / "swimmer_simulator_params.yaml")],
      ["--json and a params file name the same file"]),
 ])
-def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path):
+def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path, capsys):
+    from tugwar_ros.cli.main import main
+
     (tmp_path / "lab.yaml").write_text((REPO / "config" / "lab.yaml").read_text())
     (tmp_path / "link.png").symlink_to(tmp_path / "lab.yaml")
     (tmp_path / "params").mkdir()
     for name in ("field_generator", "selector"):
         (tmp_path / "params" / f"{name}_params.yaml").write_text((REPO / "config" / f"{name}_params.yaml").read_text())
-    result = run_lab(domain_id, *[argument.format(tmp=tmp_path) for argument in arguments], timeout=30)
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
+    arguments = [argument.format(tmp=tmp_path) for argument in arguments]
+    if arguments == ["--time-scale", "0"]:  # one as the user runs it, a process; the others in this process
+        result = run_lab(domain_id, *arguments, timeout=30)
+        status, stderr = result.returncode, result.stderr
+    else:
+        recording = [] if "--record" in arguments else ["--no-record"]
+        status = main(["lab", "--domain-id", str(domain_id), *recording, *arguments])
+        stderr = capsys.readouterr().err
+    assert status == 2
+    assert "Traceback" not in stderr
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("tugwar lab: error:")
     for word in words:
         assert word in lines[0]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, domain_id):
-    """--save-calibration writes what the selector measured when it is done; --calibration starts
+    """--save-calibration writes what the selector measured when it places the fleet; --calibration starts
     the next run of the same fleet from it (learned at once; the recording holds both files); a
     calibration of another fleet is refused in one line before the lab starts."""
     first, second, mcap = tmp_path / "first.json", tmp_path / "second.json", tmp_path / "run.mcap"
@@ -162,6 +180,7 @@ def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, d
     assert lines[0].startswith("tugwar lab: error:") and "a calibration of motors other, mid, high" in lines[0]
 
 
+@pytest.mark.subprocess
 def test_an_uncontrollable_fleet_fails_naming_its_motors(tmp_path, domain_id):
     """Two identical motors sent to different goals: no field places them independently.  The
     selector says so at start and gives up; tugwar lab exits 1, marks them, and claims nothing."""
@@ -194,6 +213,7 @@ def test_the_lab_clock_ticks_50_times_a_sim_second_within_100_to_1000_hz():
     assert [lab_clock_rate(scale) for scale in (0.5, 1.0, 2.0, 10.0, 20.0, 40.0)] == [100, 100, 100, 500, 1000, 1000]
 
 
+@pytest.mark.subprocess
 def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
     """--timeout passes long before the default lab can be placed (x1, 3 s of wall time): exit 1,
     the verdict says so, and the JSON has "finished": false."""
@@ -204,7 +224,7 @@ def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
     assert "NOT finished within --timeout 3 s" in result.stdout
     assert "every motor within" not in result.stdout
     data = json.loads(results.read_text())
-    assert data["finished"] is False and data["mode"] not in ("done", "failed")
+    assert data["finished"] is False and data["mode"] not in ("holding", "failed")
     assert 0 < data["sim_time_s"] < 10
 
 
@@ -264,9 +284,10 @@ def test_a_lab_session_tears_down_on_every_way_out(tmp_path, domain_id):
     assert signal.getsignal(signal.SIGINT) is handler
 
 
-def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, capsys):
-    """The selector decides on measured poses; the lab's verdict is the truth's.  A run whose
-    selector says done with a motor truly off its goal exits 1 and names the motor."""
+def test_placed_by_the_selector_but_off_by_the_truth_at_the_end_is_not_finished(tmp_path, capsys):
+    """The selector decides on measured poses; the lab's verdict is the truth's, at the end of the run
+    (the last poses), and says so.  A run whose selector holds the fleet as placed with a motor truly
+    off its goal at the end exits 1 and names the motor; the others, off at the start, are reached."""
     from argparse import Namespace
 
     from tugwar_ros.cli.lab import report
@@ -278,17 +299,22 @@ def test_done_by_the_selector_but_off_by_the_truth_is_not_finished(tmp_path, cap
     truth = goals.copy()
     truth[1] += 3.0e-6 * lab.rotation_axis  # 'mid' 3 um past its goal; the others on theirs
     recording = Recording(time=[0.0, 1.0], positions=[goals, goals], true_time=[0.0, 1.0],
-                          true_positions=[lab.positions(), truth], mode="done")
+                          true_positions=[lab.positions(), truth], mode="holding")
     results = tmp_path / "run.json"
     arguments = Namespace(timeout=120.0, json=str(results), plot=None)
     assert report(arguments, lab, recording, tolerance=2.0e-6, wall=1.0, sim_time=1.0) == 1
     out = capsys.readouterr().out
-    assert "NOT finished: the selector says done, but mid are off their goals" in out
-    assert "; by the true poses (swimmers/true_poses):" in out
+    assert "NOT finished: the selector holds the fleet as placed, but mid are off their goals" in out
+    assert "; at the end of the run, by the true poses (swimmers/true_poses):" in out
     assert [line.split()[5:7] for line in out.splitlines()[1:4]] == [["yes", "nan"], ["NO", "*"], ["yes", "nan"]]
     data = json.loads(results.read_text())
-    assert data["finished"] is False and data["mode"] == "done"
+    assert data["finished"] is False and data["mode"] == "holding"
     assert [motor["reached"] for motor in data["motors"]] == [True, False, True]
+    # placed at the end (a motor off at the start, on its goal at the end): finished, by the end of the run
+    recording.true_positions[-1] = goals
+    assert report(arguments, lab, recording, tolerance=2.0e-6, wall=1.0, sim_time=1.0) == 0
+    assert ("every motor within 2 um of its goal; at the end of the run, by the true poses "
+            "(swimmers/true_poses)") in capsys.readouterr().out
 
 
 def test_no_poses_from_a_camera_too_slow_for_the_run_blames_the_camera(capsys):
@@ -313,6 +339,8 @@ def test_no_poses_from_a_camera_too_slow_for_the_run_blames_the_camera(capsys):
         report(arguments, lab, Recording(), tolerance=2e-6, wall=3.0, sim_time=28.9)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path):
     """Another process publishing swimmers/poses with the wrong number of poses: the lab runs on."""
     import time
@@ -346,6 +374,8 @@ def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path)
     assert count > 0 and f"ignored {count} pose messages whose shape does not match the fleet of 3" in err
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_report_of_a_run_without_per_motor_topics_has_trajectories_from_swimmers_poses(tmp_path, domain_id):
     """per_motor_topics:=false leaves only swimmers/poses: the report's trajectories and errors come
     from it (fleet order from the saved lab file), and it says so; tugwar lab's table agrees."""
@@ -373,6 +403,7 @@ def test_report_of_a_run_without_per_motor_topics_has_trajectories_from_swimmers
         assert motor["final_error_m"] == pytest.approx(lab[name]["error_m"], abs=0.2e-6)
 
 
+@pytest.mark.subprocess
 def test_lab_without_goals_is_refused(tmp_path, domain_id):
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
     for entry in data["fleet"]:
@@ -384,6 +415,8 @@ def test_lab_without_goals_is_refused(tmp_path, domain_id):
     assert result.returncode == 2 and "motor 'mid' has no goal" in result.stderr
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_the_same_experiment_as_three_processes_with_params_files(ros_context, domain_id):
     """docs/lab.md's separate-process recipe as it is written (each node with its params file, sim
     time x10, /clock at 500 Hz), then Ctrl-C.  At x20 on a loaded machine the selector's process lags
@@ -412,7 +445,7 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     node.create_subscription(DiagnosticArray, "selector/status",
                              lambda m: modes.extend(s.message for s in m.status if s.name == "selector"), 10)
     try:
-        spin([node], until=lambda: bool(modes) and modes[-1] == "done", timeout=60.0)
+        spin([node], until=lambda: bool(modes) and modes[-1] == "holding", timeout=60.0)
     finally:
         node.destroy_node()
         outputs = {}
@@ -420,16 +453,18 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
             process.send_signal(signal.SIGINT)
         for name, process in processes.items():
             outputs[name] = process.communicate(timeout=20)
-    assert modes and modes[-1] == "done", (modes[-3:], outputs["selector"][1][-3000:])
+    assert modes and modes[-1] == "holding", (modes[-3:], outputs["selector"][1][-3000:])
     for name, process in processes.items():
         assert process.returncode == 0, (name, outputs[name][1][-2000:])
         assert "Traceback" not in outputs[name][1], name
     assert "every motor within" in outputs["selector"][1]
 
 
-def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
+@pytest.mark.subprocess
+def test_ctrl_c_stops_tugwar_lab_cleanly(ros_context, tmp_path, domain_id):
     import signal
-    import time
+
+    from conftest import wait_for_recorded_poses
 
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     mcap, log = tmp_path / "interrupted.mcap", tmp_path / "stderr.txt"
@@ -437,13 +472,13 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
         process = subprocess.Popen([TUGWAR, "lab", "--time-scale", "1", "--domain-id", str(domain_id),
                                     "--record", str(mcap)], stdout=subprocess.PIPE, stderr=stderr, text=True,
                                    env=environment)
-        deadline = time.monotonic() + 60  # a fresh venv compiles every module on first import
-        while "[selector]" not in log.read_text() and time.monotonic() < deadline and process.poll() is None:
-            time.sleep(0.1)
-        time.sleep(1.0)  # the lab is running: the selector is moving motors
-        process.send_signal(signal.SIGINT)
-        out, _ = process.communicate(timeout=20)
+        try:
+            running = wait_for_recorded_poses(ros_context, process)  # the lab is running, its poses recorded
+        finally:
+            process.send_signal(signal.SIGINT)
+            out, _ = process.communicate(timeout=20)
     err = log.read_text()
+    assert running, err[-3000:]
     assert process.returncode == 130, err[-3000:]
     assert "Traceback" not in err and "tugwar lab: interrupted" in err.splitlines()
     # nothing recorded is lost: the file was finished and reads back whole
@@ -452,6 +487,7 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
     assert read_summary(mcap).topic("/swimmers/poses").message_count > 0
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("command, arguments, words", [
     ("swimmer_simulator", ["-p", "lab_file:=/nonexistent/lab.yaml"], ["no such lab file"]),
     ("swimmer_simulator", ["-p", "max_step:=0.5"], ["max_step", "0.5"]),

@@ -14,7 +14,9 @@ import pytest
 from tugwar_ros.recording import reader as mcap_reader
 
 sys.path.insert(0, str(Path(__file__).parent))
-from conftest import wait_for  # noqa: E402
+from conftest import wait_for, wait_for_recorded_poses  # noqa: E402
+
+pytestmark = pytest.mark.subprocess
 
 BIN = Path(sys.executable).parent
 
@@ -80,7 +82,7 @@ def test_lab_record_finishes_the_file_on_every_stop_signal(probe, domain_id, tmp
     process = start([str(BIN / "tugwar"), "lab", "--record", str(path), "--timeout", "600", "--time-scale", "1",
                      "--domain-id", str(domain_id)], domain_id)
     wait_for_publisher(probe, "/swimmers/poses", process)
-    time.sleep(1.0)  # a second of the run recorded
+    assert wait_for_recorded_poses(probe.context, process)  # some of the run recorded
     sent = getattr(signal, how)
     signal_burst(process, sent, repeats=(signal.SIGINT, signal.SIGTERM, signal.SIGHUP) * 2)
     _, errors = finish(process)
@@ -127,6 +129,7 @@ def test_record_process_finishes_the_file_under_a_signal_burst(ros_context, doma
     assert [message.log_time > 0 for message in mcap_reader.iter_messages(path)] == [True] * 50
 
 
+@pytest.mark.slow
 def test_lab_on_a_full_disk_stops_the_run_with_one_line(ros_context, domain_id, tmp_path):
     """`tugwar lab --record` whose file may not grow past 96 KiB (RLIMIT_FSIZE: EFBIG, as a full disk):
     one error line, no traceback, exit 2, and a file that reads back (or recovers) up to its last chunk.

@@ -66,11 +66,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tugwar_ros.errors import TugwarInputError, is_integer
+from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.model.analytic import checked_frequencies
 from tugwar_ros.model.coefficients import MotorCoefficients
+from tugwar_ros.validation import Range
 
 TWO_PI = 2.0 * np.pi
+SOLVER_SETTING = Range(0.0, low_open=True)  # tolerance, step
+SOLVER_COUNT = Range(1, integer=True)  # min_cycles, max_steps
 # first-window sizing, in slip cycles, relaxation times (e-folds) and beat periods; warm-up
 # before the first window as a fraction of it
 SLIP_CYCLES, RELAX, BEAT_CYCLES, WARM = 8, 25.0, 1.0, 0.25
@@ -86,6 +89,8 @@ VERDICT_BLOCK, MAX_HELICES = 256, 6
 # negative real axis, about 3.3), and as the phase advance at the fastest rate a case's phases
 # reach, rad (the embedded estimate's asymptotic regime: at 2.5 it fell short on the family)
 MAX_STIFF_STEP, MAX_ADVANCE = 3.0, 1.5
+# a lock must stand this many times the step's bias clear of its step-out (see _Batch.locks)
+STEP_SHIFT = 4.0
 
 
 @dataclass(frozen=True)
@@ -194,7 +199,8 @@ def combination_vectors(width: int, order: int = COMBINATION_ORDER, pair_order: 
 
 
 def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, coupling, combinations, tolerance):
-    """The slowest beat k . nu each case must resolve, (B,); inf where none.
+    """The slowest beat k . nu each case must resolve, (B,), inf where none, and whether a
+    combination is still in doubt, (B,).
 
     Slipping helices beat at every combination k . nu of their mean lag rates with small integers
     (near p:q the slow beat is p nu_i - q nu_k, not nu_i - nu_k); the average has converged only
@@ -230,8 +236,13 @@ def _slowest_beat(full, uncertainty, moving, own_gain, frequency, propulsion, co
     reach = _row_dot(np.abs(propulsion), np.ones_like(full)) * coupling
     with np.errstate(divide="ignore"):
         significant = np.log(np.maximum(reach, 1e-300))[:, None] + log_reach > np.log(BEAT_SIGNIFICANCE * tolerance)
-    resolved = valid & significant & (beat > BEAT_CLEARANCE * spread) & (beat > 1e-8 * scale)
-    return np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf)
+    candidate = valid & significant & (beat > 1e-8 * scale)  # not a lock to rounding
+    resolved = candidate & (beat > BEAT_CLEARANCE * spread)
+    # a combination within its uncertainty of zero but not at rounding is a lock still settling,
+    # or a beat slower than the window can yet tell (at a locking band's edge the beat phase
+    # crawls through the ghost of the lock): neither is known until a longer window says which
+    doubtful = (candidate & ~resolved).any(axis=1)
+    return np.where(resolved, beat, np.inf).min(axis=1, initial=np.inf), doubtful
 
 
 class _Batch:
@@ -252,6 +263,8 @@ class _Batch:
         self.drive = np.where(mask, frequency[:, None], 0.0)  # padded slots stay still
         self.helices = mask.sum(axis=1)  # real helices come first, padded slots after
         self.own_gain = np.where(mask, gain - correction * propulsion * gain, 1.0)  # G_jj
+        # sum_k |G_jk| over k != j: how hard the other helices can drive helix j
+        self.cross_drive = np.where(mask, _last_axis_sum(np.abs(response)) - np.abs(self.own_gain), 0.0)
         self.time = np.zeros(count)
         self.phase = np.zeros((count, width))  # every helix starts aligned with the field
         self.rate = self.drive.copy()  # dphi/dtau at phi = 0
@@ -293,6 +306,46 @@ class _Batch:
                     self.window_start, self.window, self.time, self.phase, self.turns, self.rate, self.sums,
                     self.weights, self.error_sum, self.peak_rate, self.steps, max_steps)
 
+    def locks(self, full, crossings, bias):
+        """Which helices that did not slip in the window are locked (or harmless), and which
+        cases must refine their step before that can be told, (B, N) and (B,).
+
+        A helix that did not slip is either locked or crawling through a slip bottleneck.  In
+        the Adler picture dphi/dtau = f - f_c sin(phi), a bottleneck approached with stiffness
+        kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c), while a locked helix only
+        relaxes towards zero mean rate: it is locked when its mean rate is far below that bound
+        and too small to bias U_hat.  Two things can fool that bound, and each is ruled out:
+
+        - the other helices drive this one by up to sum_k |G_jk| (k != j), which moves its
+          effective step-out by as much: just past that step-out a helix crawls through the
+          ghost of its lock, with a stiffness at its present phase that the bound calls a lock,
+          for longer than a window (the passage takes ~ 1/sqrt(F - F_step-out)).  The bound
+          decides only a lock stiffer than that drive can undo (kappa^2 > 2 G_jj sum_k |G_jk|);
+        - the step: the discrete solution sees each helix's drive off by up to its bias, so a
+          lock within STEP_SHIFT |bias| of its step-out (kappa^2 / (2 G_jj), the Adler margin)
+          may be the step's, not Eq (18)'s.
+
+        The rest must pass the sound test, which needs no stiffness: at or near a step-out a
+        helix whose lag rate stays below delta in a bottleneck has a mean lag rate of at most
+        sqrt(2 f_c delta) (Adler), so whether it slips or not cannot move U_hat by more than
+        |A_j| sqrt(2 f_c delta); delta is at most the measured mean rate plus the step's shift.
+        A case that would pass but for the step's shift refines its step.
+        """
+        calm = crossings == 0
+        stiffness = self.own_gain * np.cos(self.phase)
+        margin = stiffness**2 / (2.0 * self.own_gain)  # the Adler distance from the step-out
+        shift = STEP_SHIFT * np.abs(bias)
+        small = np.abs(self.propulsion * full) <= self.lock_threshold
+        adler = calm & (stiffness > 0) & (np.abs(full) <= 0.01 * margin) & small \
+            & (stiffness**2 > 2.0 * self.own_gain * self.cross_drive)
+
+        def harmless(delta):
+            return calm & (np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * delta) <= self.lock_threshold)
+
+        locked = (adler & (margin > shift)) | harmless(np.abs(full) + shift)
+        refine = np.any(self.mask & ~locked & (adler | harmless(np.abs(full))), axis=1)
+        return locked, refine
+
     def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):
         """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the
         window the slowest resolved beat asks for."""
@@ -305,41 +358,34 @@ class _Batch:
         uncertainty = np.maximum(np.abs(full - first), np.abs(full - second))
         crossings = np.abs(self.turns - self.window_level)  # the slips in the window
         slipped = crossings >= min_cycles
-        # A helix that did not slip is either locked or crawling through a slip bottleneck.  In
-        # the Adler picture dphi/dtau = f - f_c sin(phi), a bottleneck approached with stiffness
-        # kappa = f_c cos(phi) > 0 has dphi/dtau >= kappa^2 / (2 f_c), while a locked helix only
-        # relaxes towards zero mean rate: call it locked when its mean rate is far below that
-        # bound and too small to bias U_hat.
-        stiffness = self.own_gain * np.cos(self.phase)
-        bottleneck_rate = stiffness**2 / (2.0 * self.own_gain)
-        locked = ((crossings == 0) & (stiffness > 0) & (np.abs(full) <= 0.01 * bottleneck_rate)
-                  & (np.abs(self.propulsion * full) <= self.lock_threshold))
-        # At a critical frequency itself the ghost of the locked state has no stiffness and the
-        # slip may never come.  A helix whose lag rate stays below delta in a bottleneck has a
-        # mean lag rate of at most sqrt(2 f_c delta) (Adler), so whether it slips or not cannot
-        # move U_hat by more than |A_j| sqrt(2 f_c delta): accept it when that is negligible.
-        harmless = (crossings == 0) & (
-            np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * np.abs(full)) <= self.lock_threshold)
-        locked = locked | harmless
-        trusted = np.all(~self.mask | slipped | locked, axis=1)
-        # the beats between the helices that slip (see _slowest_beat)
-        moving = self.mask & ~locked
-        pairs = moving[:, :, None] & moving[:, None, :] & ~np.eye(moving.shape[1], dtype=bool)
-        coupling = np.where(pairs, np.abs(self.response), 0.0).max(axis=(1, 2), initial=0.0)
-        slowest_beat = np.full(full.shape[0], np.inf)
-        for block in range(0, full.shape[0], VERDICT_BLOCK):  # bounded memory: (block, K) at a time
-            rows = slice(block, block + VERDICT_BLOCK)
-            slowest_beat[rows] = _slowest_beat(full[rows], uncertainty[rows], moving[rows], self.own_gain[rows],
-                                               self.frequency[rows], self.propulsion[rows], coupling[rows],
-                                               combinations, tolerance)
-        needed = BEAT_CYCLES * TWO_PI / slowest_beat
         # The step's bias of a mean rate: local errors accumulate along the phases (across them
         # they relax), so the weighted mean of the embedded fourth-order solution's local errors
         # per unit time is its drift from the fifth-order one, an estimate (from above, in the
         # asymptotic regime) of the fifth-order run's bias
         with np.errstate(invalid="ignore", divide="ignore"):
             bias = self.error_sum / (self.weights[:, 0] * self.dt)[:, None]
-        return full, uncertainty, bias, trusted, needed
+        locked, refine = self.locks(full, crossings, bias)
+        trusted = np.all(~self.mask | slipped | locked, axis=1)
+        # the beats between the helices that slip (see _slowest_beat)
+        moving = self.mask & ~locked
+        pairs = moving[:, :, None] & moving[:, None, :] & ~np.eye(moving.shape[1], dtype=bool)
+        coupling = np.where(pairs, np.abs(self.response), 0.0).max(axis=(1, 2), initial=0.0)
+        slowest_beat = np.full(full.shape[0], np.inf)
+        doubtful = np.zeros(full.shape[0], dtype=bool)
+        for block in range(0, full.shape[0], VERDICT_BLOCK):  # bounded memory: (block, K) at a time
+            rows = slice(block, block + VERDICT_BLOCK)
+            slowest_beat[rows], doubtful[rows] = _slowest_beat(
+                full[rows], uncertainty[rows], moving[rows], self.own_gain[rows], self.frequency[rows],
+                self.propulsion[rows], coupling[rows], combinations, tolerance)
+        needed = BEAT_CYCLES * TWO_PI / slowest_beat
+        trusted &= ~doubtful
+        # A slipping helix's mean rate feels the step's shift of its drive amplified near its
+        # step-out: it crawls through a bottleneck whose depth delta the shift moves, and its
+        # rate nu = sqrt(2 G_jj delta) (Adler) moves by G_jj / nu times the shift
+        with np.errstate(divide="ignore", invalid="ignore"):
+            amplification = np.where(moving, np.maximum(1.0, self.own_gain / np.abs(full)), 1.0)
+        bias = bias * np.where(np.isfinite(amplification), amplification, 1.0)
+        return full, uncertainty, bias, trusted, needed, refine
 
 
 def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2e-4, step: float = 1.5,
@@ -353,12 +399,75 @@ def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2
     if not np.array_equal(coefficients.mask, np.arange(width) < coefficients.mask.sum(axis=1, keepdims=True)):
         raise ValueError("coefficients.mask must list each motor's helices first and its padded slots after")
     for name, value in (("tolerance", tolerance), ("step", step)):
-        if isinstance(value, bool) or not isinstance(value, int | float | np.number) \
-                or not (np.isfinite(value) and value > 0):
-            raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: a finite number > 0")
+        SOLVER_SETTING.check(value, "coupled model", name)
     for name, value in (("min_cycles", min_cycles), ("max_steps", max_steps)):
-        if not is_integer(value) or value < 1:
-            raise TugwarInputError(f"coupled model: {name} = {value!r} is out of range; allowed: an integer >= 1")
+        SOLVER_COUNT.check(value, "coupled model", name)
+
+
+def _first_window(magnitude, mask, critical, stiffness, dt, max_steps):
+    """Each case's first window, from the decoupled picture (Adler): a helix above its critical
+    frequency slips at the lag rate nu = sqrt(f^2 - f_c^2), one below relaxes at sqrt(f_c^2 - f^2);
+    two slipping helices beat at |nu_i - nu_k|.  The window covers enough of each of these time
+    scales, and fits the budget at the a-priori step ``dt``."""
+    above = mask & (magnitude[:, None] > critical)
+    gap = np.sqrt(np.abs(magnitude[:, None] ** 2 - critical**2))
+    gap = np.maximum(gap, 1e-3 * np.maximum(magnitude[:, None], critical))
+    slip_time = np.where(above, SLIP_CYCLES * TWO_PI / gap, 0.0).max(axis=1)
+    relax_time = np.where(mask & ~above, RELAX / gap, 0.0).max(axis=1)
+    beat = np.abs(gap[:, :, None] - gap[:, None, :])
+    beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
+    beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
+    window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
+    return np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM)), above
+
+
+def _started_batch(coefficients, motor_of, magnitude, index, tolerance, step, max_steps) -> _Batch:
+    """The batch of cases that need integrating, warmed up and at the start of its first window."""
+    response = coefficients.response[motor_of]
+    mask = coefficients.mask[motor_of]
+    row_sums = _last_axis_sum(np.abs(response))  # |G| by rows: what can drive each helix's phase
+    stiffness = row_sums.max(axis=1)
+    dt = np.minimum(step, MAX_ADVANCE) / (magnitude + stiffness)  # the a-priori bound on a phase's rate
+    window, above = _first_window(magnitude, mask, coefficients.critical_frequencies[motor_of], stiffness, dt,
+                                  max_steps)
+    lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
+    batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of],
+                   coefficients.propulsion[motor_of], response, mask, magnitude, stiffness, dt, WARM * window,
+                   lock_threshold, index)
+    # The warm-up lets the transient go, at the step of the a-priori rate bound; its sums are
+    # dropped.  The first window's step then counts each helix the decoupled picture has slipping
+    # at its a-priori bound (f + its row sum of |G|), the others at the fastest rate the warm-up
+    # saw, so that a strong helix that is locked does not hold the step down as if it could slip.
+    batch.advance(max_steps)
+    slipping_bound = magnitude + np.where(above, row_sums, 0.0).max(axis=1)
+    rate_estimate = np.maximum.reduce([batch.peak_rate, slipping_bound, magnitude])
+    first_dt = np.minimum(np.minimum(step, MAX_ADVANCE) / rate_estimate, MAX_STIFF_STEP / stiffness)
+    batch.restart(np.ones(index.size, dtype=bool), window, first_dt)
+    return batch
+
+
+def _next_window(batch, needed, trusted, step_error, refine, tolerance, max_steps):
+    """The next window and step of every case (those that pass or run out are dropped after).
+
+    The window: twice as long, or as long as the slowest beat asks if that fits the budget (a
+    beat read off rates that are still converging, a weak helix still settling into a lock with a
+    strong one, may vanish in a longer window: only doubling finds out).
+
+    The step: the estimated bias goes as dt^4 (the embedded fourth-order solution's), so aim it at
+    a quarter of the tolerance, within two limits: dt times the stiffness (Gershgorin's bound on
+    the Jacobian of Eq 18) stays inside Dormand-Prince's stability interval, and no step advances a
+    phase by more than MAX_ADVANCE rad at the fastest rate the window saw.  Halve a step whose bias
+    alone took half the tolerance, and one that may make a lock of its own (``refine``)."""
+    beat_fits = batch.steps + needed / batch.dt <= max_steps
+    next_window = np.where(trusted & beat_fits, np.clip(needed, 2.0 * batch.window, 64.0 * batch.window),
+                           2.0 * batch.window)
+    with np.errstate(divide="ignore"):
+        aim = np.clip((0.25 * tolerance / step_error) ** 0.25, 0.5, 4.0)
+    limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / np.maximum(batch.peak_rate, batch.frequency))
+    next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
+    next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
+    next_dt = np.where(refine, np.minimum(next_dt, 0.5 * batch.dt), next_dt)
+    return next_window, next_dt
 
 
 def coupled_velocity(
@@ -406,43 +515,11 @@ def coupled_velocity(
     flat_rates[locked] = np.where(coefficients.mask[motor_of[locked]], magnitude[locked, None], 0.0)
     motor_of, magnitude = motor_of[index], magnitude[index]
 
-    response = coefficients.response[motor_of]
-    propulsion = coefficients.propulsion[motor_of]
-    mask = coefficients.mask[motor_of]
-    critical = coefficients.critical_frequencies[motor_of]
-    # First window from the decoupled picture (Adler): a helix above its critical frequency slips
-    # at the lag rate nu = sqrt(f^2 - f_c^2), one below relaxes at sqrt(f_c^2 - f^2); two slipping
-    # helices beat at |nu_i - nu_k|.  The window covers enough of each of these time scales.
-    above = mask & (magnitude[:, None] > critical)
-    gap = np.sqrt(np.abs(magnitude[:, None] ** 2 - critical**2))
-    gap = np.maximum(gap, 1e-3 * np.maximum(magnitude[:, None], critical))
-    slip_time = np.where(above, SLIP_CYCLES * TWO_PI / gap, 0.0).max(axis=1)
-    relax_time = np.where(mask & ~above, RELAX / gap, 0.0).max(axis=1)
-    beat = np.abs(gap[:, :, None] - gap[:, None, :])
-    beating = above[:, :, None] & above[:, None, :] & (beat > 1e-3 * magnitude[:, None, None])
-    beat_time = BEAT_CYCLES * TWO_PI / np.where(beating, beat, np.inf).min(axis=(1, 2))
-    window = np.clip(np.maximum.reduce([slip_time, relax_time, beat_time]), 8 * TWO_PI / magnitude, 2e3)
-    row_sums = _last_axis_sum(np.abs(response))  # |G| by rows: what can drive each helix's phase
-    stiffness = row_sums.max(axis=1)
-    dt = np.minimum(step, MAX_ADVANCE) / (magnitude + stiffness)  # the a-priori bound on a phase's rate
-    window = np.minimum(window, 0.9 * max_steps * dt / (1.0 + WARM))  # the first window fits the budget
-    lock_threshold = tolerance / (2.0 * mask.sum(axis=1, keepdims=True))  # per helix, in U_hat
-    batch = _Batch(coefficients.isolated_gain[motor_of], coefficients.correction[motor_of], propulsion, response, mask,
-                   magnitude, stiffness, dt, WARM * window, lock_threshold, index)
-    # The warm-up lets the transient go, at the step of the a-priori rate bound; its sums are
-    # dropped.  The first window's step then counts each helix the decoupled picture has slipping
-    # at its a-priori bound (f + its row sum of |G|), the others at the fastest rate the warm-up
-    # saw, so that a strong helix that is locked does not hold the step down as if it could slip.
-    batch.advance(max_steps)
-    slipping_bound = magnitude + np.where(above, row_sums, 0.0).max(axis=1)
-    rate_estimate = np.maximum.reduce([batch.peak_rate, slipping_bound, magnitude])
-    first_dt = np.minimum(np.minimum(step, MAX_ADVANCE) / rate_estimate, MAX_STIFF_STEP / stiffness)
-    batch.restart(np.ones(index.size, dtype=bool), window, first_dt)
-
+    batch = _started_batch(coefficients, motor_of, magnitude, index, tolerance, step, max_steps)
     combinations = combination_vectors(width)
     while batch.index.size:
         batch.advance(max_steps)  # every case is at the end of its window now (or out of steps)
-        full, uncertainty, bias, trusted, needed = batch.verdict(min_cycles, combinations, tolerance)
+        full, uncertainty, bias, trusted, needed, refine = batch.verdict(min_cycles, combinations, tolerance)
         velocity = _row_dot(batch.propulsion, batch.frequency[:, None] - full)
         # each helix's rate uncertainty counts in full: rates that err together (a mutual lock)
         # must not cancel in the estimate
@@ -451,22 +528,7 @@ def coupled_velocity(
         error = averaging_error + step_error
         long_enough = batch.window >= needed
         passed = trusted & long_enough & (error <= tolerance)
-        # the next window: twice as long, or as long as the slowest beat asks if that fits the
-        # budget (a beat read off rates that are still converging, a weak helix still settling into
-        # a lock with a strong one, may vanish in a longer window: only doubling finds out)
-        beat_fits = batch.steps + needed / batch.dt <= max_steps
-        next_window = np.where(trusted & beat_fits, np.clip(needed, 2.0 * batch.window, 64.0 * batch.window),
-                               2.0 * batch.window)
-        # The step of the next window: the estimated bias goes as dt^4 (the embedded fourth-order
-        # solution's), so aim it at a quarter of the tolerance, within two limits: dt times the
-        # stiffness (Gershgorin's bound on the Jacobian of Eq 18) stays inside Dormand-Prince's
-        # stability interval, and no step advances a phase by more than MAX_ADVANCE rad at the
-        # fastest rate the window saw.  Halve a step whose bias alone took half the tolerance.
-        with np.errstate(divide="ignore"):
-            aim = np.clip((0.25 * tolerance / step_error) ** 0.25, 0.5, 4.0)
-        limit = np.minimum(MAX_STIFF_STEP / batch.stiffness, MAX_ADVANCE / np.maximum(batch.peak_rate, batch.frequency))
-        next_dt = np.where(trusted, np.minimum(aim * batch.dt, limit), batch.dt)
-        next_dt = np.where(trusted & (step_error > 0.5 * tolerance), 0.5 * batch.dt, next_dt)
+        next_window, next_dt = _next_window(batch, needed, trusted, step_error, refine, tolerance, max_steps)
         fits = batch.steps + next_window / next_dt + 2.0 <= max_steps
         exhausted = ~passed & (~fits | (batch.steps >= max_steps))
         done = passed | exhausted

@@ -64,6 +64,7 @@ from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import stamp_of
 from tugwar_ros.nodes.wire import JointStateWire, LineStrip, PoseArrayWire, PoseStampedWire, marker_array_bytes
 from tugwar_ros.stamps import header_nanoseconds, nanoseconds_after, stamp_parts
+from tugwar_ros.validation import Range
 
 TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
@@ -77,6 +78,7 @@ SAMPLE_QUEUE = 100
 PER_MOTOR_LIMIT = 16
 PACE_WINDOW = 2.0  # s of wall time over which the sim time's pace is measured against time_scale
 PACE_MARGIN = 0.8  # sim time slower than this fraction of time_scale is said (a warning, throttled)
+TIME_SCALE = Range(0.01, 1000.0)  # sim seconds per wall second (`tugwar lab --time-scale` too)
 
 SPECS = (
     Spec("lab_file", "", "lab YAML with the fleet (empty: the shipped config/lab.yaml)", read_only=True,
@@ -85,7 +87,7 @@ SPECS = (
          0.1, 1000.0),
     Spec("max_step", 0.004, "fixed RK4 step of the phase dynamics, s", 1e-5, 0.1),
     Spec("time_scale", 1.0, "with use_sim_time: sim seconds per wall second (at most: sim time waits for every "
-         "sample)", 0.01, 1000.0),
+         "sample)", TIME_SCALE.low, TIME_SCALE.high),
     Spec("clock_rate", 100.0, "wall-clock rate of the integration loop (and of /clock with use_sim_time), Hz",
          1.0, 5000.0),
     Spec("field_timeout", 1.0, "a field/state older than this counts as no field, s", 1e-3, 60.0),
