@@ -28,7 +28,7 @@ import numpy as np
 from tugwar_ros.model.coefficients import HelixArrays, compute_coefficients
 from tugwar_ros.model.coupled import helix_rates
 from tugwar_ros.model.montecarlo import DESIGN_FEATURES, fabricate
-from tugwar_ros.model.motor import Motor, within_range
+from tugwar_ros.model.motor import HELIX_RANGES, Motor
 from tugwar_ros.model.units import PhysicalScales, brownian_covariance
 from tugwar_ros.validation import Range, problem_line
 
@@ -132,7 +132,7 @@ def fabricate_fleet(motors: Sequence[Motor], errors: np.ndarray, rng: np.random.
         values = getattr(design, name).copy()
         mean = values[rows, helices]
         drawn = mean * (1.0 + error / 3.0 * draws[np.repeat(starts + index * counts, counts) + helices])
-        if not within_range(drawn, name).all():  # a redraw: fabricate's own order of draws
+        if not HELIX_RANGES[name].contains_all(drawn).all():  # a redraw: fabricate's own order of draws
             rng.bit_generator.state = state
             return HelixArrays.from_motors([fabricate(motor, 1, float(errors[row]), rng).motor(0, motor.name)
                                             if errors[row] > 0 else motor for row, motor in enumerate(motors)])
