@@ -293,6 +293,7 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
 
     from tugwar_ros.io.lab_file import load_lab
     from tugwar_ros.nodes.composition import LabSession
+    from tugwar_ros.recording.qos import subscription_profile
     from tugwar_ros.report import build_report
 
     lab = load_lab(REPO / "config" / "lab.yaml")
@@ -309,9 +310,13 @@ def test_live_lab_run_recorded_exactly(ros_context, tmp_path):
                 for topic, types in listener.get_topic_names_and_types():
                     if topic not in heard and topic not in ("/rosout", "/parameter_events") and len(types) == 1:
                         heard[topic] = []
+                        # durable where every publisher is, as a recorder subscribes (the markers' geometry
+                        # goes out once, transient local)
+                        offered = [info.qos_profile for info in listener.get_publishers_info_by_topic(topic)]
                         listener.create_subscription(mcap_schema.message_class(types[0]), topic,
                                                      lambda data, info, topic=topic: heard[topic].append(data),
-                                                     QoSProfile(depth=1000), raw=True)
+                                                     subscription_profile(offered, 1000) if offered
+                                                     else QoSProfile(depth=1000), raw=True)
                 return len(heard) >= 10
 
             assert wait_for(subscribe_new, 10, interval=0.05)
