@@ -34,9 +34,9 @@ Every parameter has a description and its allowed values (`ros2 param describe`:
 numbers, `additional_constraints` for strings, booleans and arrays), loads from
 `config/<node>_params.yaml` (installed as `share/tugwar_ros/config/`) with
 `--ros-args --params-file`, and is checked again when set at run time: a rejected value comes back
-with the reason (`ros2 param set /field_generator frame_id ""` → `frame_id = '' is empty; allowed:
-a non-empty string`). Parameters are typed: write `100.0`, not `100`, for a float. A bad value at
-start-up is one line on stderr and exit status 2. Units are SI.
+with the reason (`ros2 param set /field_generator frame_id ""` → `{refusal}`). Parameters are
+typed: write `100.0`, not `100`, for a float. A bad value at start-up is one line on stderr and
+exit status 2. Units are SI.
 """
 
 
@@ -62,8 +62,10 @@ def _cell(text: str) -> str:
 
 def render() -> str:
     """The whole of docs/parameters.md."""
-    parts = [HEADER]
-    for node, specs in node_specs().items():
+    specs_of = node_specs()
+    frame_id = next(spec for spec in specs_of["field_generator"] if spec.name == "frame_id")
+    parts = [HEADER.format(refusal=frame_id.problem(""))]  # the node's own words, not a copy of them
+    for node, specs in specs_of.items():
         params_file = f"config/{node}_params.yaml"
         source = f"`{params_file}`" if (REPO / params_file).is_file() else "no params file: `-p name:=value`"
         parts.append(f"\n## {node}\n\n{source}\n\n"
