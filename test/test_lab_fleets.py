@@ -20,6 +20,7 @@ def write(tmp_path, fleet, name="lab.yaml"):
     return path
 
 
+@pytest.mark.slow  # a 1.6 MB YAML file parsed in Python: ~45 s on a loaded machine
 def test_a_plain_lab_of_max_fleet_motors_loads_reading_its_motor_file_once(tmp_path, monkeypatch):
     reads = []
     real = lab_file.load_motor

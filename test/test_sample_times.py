@@ -49,6 +49,7 @@ def start_lab(context, lab, time_scale: float, selector: bool = False):
     return executor, nodes
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("time_scale", [1.0, 20.0, 100.0])
 def test_poses_markers_and_per_motor_topics_come_at_their_rates_of_sim_time(ros_context, time_scale):
     """The shipped lab: swimmers/poses and swimmers/<name>/pose at publish_rate (50 Hz), the markers'
@@ -113,6 +114,7 @@ def test_a_tick_that_spans_many_samples_publishes_each_at_its_own_stamp(ros_cont
         simulator.destroy_node()
 
 
+@pytest.mark.slow
 def test_the_selector_sees_every_camera_frame_at_the_cameras_rate(ros_context):
     """config/lab_camera.yaml (30 fps, 50 ms latency) at x20: every frame the camera exposes reaches
     the selector's poses callback, stamped on the exposure grid k / 30, none missing."""
