@@ -19,8 +19,23 @@ integration lands exactly on every exposure; Gaussian noise per axis, seeded fro
 published ``latency`` after the exposure, stamped with the exposure time), and the truth goes to
 ``swimmers/true_poses`` at ``publish_rate``.  Per-motor topics and markers always show the truth.
 
+Markers: ``swimmers/markers`` carries each helix's geometry (a LINE_STRIP in the helix's own frame)
+once, transient local (a late subscriber gets it; sent again only when ``frame_id`` changes), posed
+where the helix was then; the motion goes on ``swimmers/helix_poses`` at ``marker_rate``: one pose
+per marker, in the markers' order (its motor's position, turned by Theta_i about the swimming axis),
+so a redraw moves marker i to pose i instead of resending every point.
+
+Every sample at its time: each tick the integration lands on every sample time it spans (the grid
+k / ``publish_rate``, k >= 1, and the camera's exposures) and publishes that sample there with its own
+stamp, so at any time scale the topics come at their rates of ROS time, several samples a tick when
+the loop is slower than the samples.
+
 Sim time: with ``use_sim_time`` true this node is the clock: it advances time by ``time_scale`` x
 the wall time every 1 / ``clock_rate`` wall seconds and publishes ``/clock``; the other nodes follow.
+A tick advances at most one tick's worth (time_scale / clock_rate), SAMPLE_QUEUE samples of the
+fastest topic and MAX_STEPS_PER_TICK steps; a late tick is made up by the next ones, a stall is
+not: where the machine cannot publish every sample at ``time_scale``, sim time runs slower (said
+once in a while), it never drops a sample.
 """
 
 from __future__ import annotations
@@ -31,15 +46,14 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion
+from geometry_msgs.msg import PoseArray, PoseStamped, Quaternion
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import ColorRGBA
 from std_srvs.srv import Empty
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
 from tugwar_ros.fleets import lab_fleet
 from tugwar_ros.io.lab_file import Lab, load_lab
@@ -48,13 +62,22 @@ from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_stat
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import stamp_of
-from tugwar_ros.stamps import header_nanoseconds
+from tugwar_ros.nodes.wire import JointStateWire, LineStrip, PoseArrayWire, PoseStampedWire, marker_array_bytes
+from tugwar_ros.stamps import header_nanoseconds, nanoseconds_after, stamp_parts
 from tugwar_ros.validation import Range
 
 TWO_PI = 2.0 * math.pi
 STATUS_PERIOD = 1.0  # s of ROS time between swimmers/status messages
 MAX_STEPS_PER_CALL = 10_000  # RK4 steps integrated at once: bounds the field samples' arrays (~0.5 MB)
 MAX_STEPS_PER_TICK = 5_000  # sim time: at most this many steps a tick (time_scale beyond it is not kept up)
+# samples of one topic a tick may publish, and the depth of the sample topics' queues: a tick's burst
+# fits a publisher's history (a KEEP_LAST queue shorter than a burst loses its oldest samples)
+SAMPLE_QUEUE = 100
+# per-motor topics cost two publishes per motor and sample (~50 us each): 16 motors at 50 Hz are ~0.1 s a sim
+# second; a larger fleet is read from swimmers/poses (one message, serialized from the state arrays)
+PER_MOTOR_LIMIT = 16
+PACE_WINDOW = 2.0  # s of wall time over which the sim time's pace is measured against time_scale
+PACE_MARGIN = 0.8  # sim time slower than this fraction of time_scale is said (a warning, throttled)
 TIME_SCALE = Range(0.01, 1000.0)  # sim seconds per wall second (`tugwar lab --time-scale` too)
 
 SPECS = (
@@ -63,14 +86,19 @@ SPECS = (
     Spec("publish_rate", 50.0, "rate of swimmers/* topics, Hz (of ROS time: sim time when use_sim_time)",
          0.1, 1000.0),
     Spec("max_step", 0.004, "fixed RK4 step of the phase dynamics, s", 1e-5, 0.1),
-    Spec("time_scale", 1.0, "with use_sim_time: sim seconds per wall second", TIME_SCALE.low, TIME_SCALE.high),
+    Spec("time_scale", 1.0, "with use_sim_time: sim seconds per wall second (at most: sim time waits for every "
+         "sample)", TIME_SCALE.low, TIME_SCALE.high),
     Spec("clock_rate", 100.0, "wall-clock rate of the integration loop (and of /clock with use_sim_time), Hz",
          1.0, 5000.0),
     Spec("field_timeout", 1.0, "a field/state older than this counts as no field, s", 1e-3, 60.0),
     Spec("frame_id", "lab", "frame of every pose and marker", frame=True),
-    Spec("per_motor_topics", True, "also publish swimmers/<name>/pose and swimmers/<name>/helices", read_only=True),
-    Spec("publish_markers", True, "publish swimmers/markers (helices as line strips)"),
-    Spec("marker_rate", 10.0, "rate of swimmers/markers, Hz (they go out with the poses: at most publish_rate)", 0.1,
+    Spec("per_motor_topics", True, "also publish swimmers/<name>/pose and swimmers/<name>/helices (fleets of at "
+         "most per_motor_limit motors)", read_only=True),
+    Spec("per_motor_limit", PER_MOTOR_LIMIT, "the largest fleet with per-motor topics: each costs two publishes per "
+         "motor and sample", 0, 10_000, read_only=True),
+    Spec("publish_markers", True, "publish swimmers/markers (helices as line strips, once) and swimmers/helix_poses"),
+    Spec("marker_rate", 10.0, "rate of swimmers/helix_poses (the markers' motion), Hz (with the poses: at most "
+         "publish_rate)", 0.1,
          100.0),
 )
 
@@ -116,41 +144,44 @@ class SwimmerSimulator(Node):
         self.resets, self.last_reset_s = 0, None  # calls of the reset service; state time of the last
         self.state_time = 0.0  # s since origin: the time the fleet state is at
         self.last_wall = None
-        self.last_publish = -math.inf
+        self.schedule = 0.0  # s: where sim time should be by time_scale (see tick)
+        self.pace_wall, self.pace_sim = None, 0.0  # start of the window the sim time's pace is measured over
+        # samples lie on the grid k / publish_rate (k >= 1: a stamp of 0 is ROS's "unstamped", which the
+        # selector times on arrival); the index is counted, not summed, so the grid does not drift
+        self.sample_rate = self.config["publish_rate"]
+        self.sample_index = 1
         self.last_markers = -math.inf
         self.last_field_time = None  # for the stale warning
-        # a camera's frames come in bursts, all those a tick delivered: a deeper queue keeps them for a slow reader
-        self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses",
-                                                     10 if self.lab.camera is None else 100)
+        # every sample of a tick goes out in one burst: queues as deep as a tick's samples (SAMPLE_QUEUE)
+        self.poses_publisher = self.create_publisher(PoseArray, "swimmers/poses", SAMPLE_QUEUE)
         self.camera = None  # with a camera: swimmers/poses are its frames, swimmers/true_poses the truth
         self.true_poses_publisher = None
-        self.frames: list[Frame] = []  # delivered, to publish at the end of this tick
         if self.lab.camera is not None:
             # the first exposure at 1 / frame_rate: a frame stamped 0 would read as unstamped (ROS's zero time)
             spec = self.lab.camera
             self.camera = Camera(spec, seed=camera_seed(self.lab.seed), start=spec.frame_period)
-            self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", 10)
-        self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", 10)
+            self.true_poses_publisher = self.create_publisher(PoseArray, "swimmers/true_poses", SAMPLE_QUEUE)
+        # the geometry once, kept for late subscribers; its motion on helix_poses
+        self.markers_publisher = self.create_publisher(MarkerArray, "swimmers/markers", QoSProfile(
+            depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE))
+        self.helix_poses_publisher = self.create_publisher(PoseArray, "swimmers/helix_poses", SAMPLE_QUEUE)
+        self.marker_rows, self.marker_helices = np.nonzero(self.fleet.mask)  # marker i: motor row, helix k
+        self.marker_geometry = None  # (ns, id, color, points) of each marker, made at the first markers
         self.status_publisher = self.create_publisher(DiagnosticArray, "swimmers/status", 10)
         self.pose_publishers, self.helix_publishers = [], []
-        if self.config["per_motor_topics"]:
+        self.per_motor = self.config["per_motor_topics"] and len(self.names) <= self.config["per_motor_limit"]
+        if self.config["per_motor_topics"] and not self.per_motor:
+            self.get_logger().info(f"no per-motor topics: {len(self.names)} motors are more than per_motor_limit "
+                                   f"{self.config['per_motor_limit']} (the fleet is on swimmers/poses)")
+        if self.per_motor:
             for name in self.names:
-                self.pose_publishers.append(self.create_publisher(PoseStamped, f"swimmers/{name}/pose", 10))
-                self.helix_publishers.append(self.create_publisher(JointState, f"swimmers/{name}/helices", 10))
+                self.pose_publishers.append(self.create_publisher(PoseStamped, f"swimmers/{name}/pose", SAMPLE_QUEUE))
+                self.helix_publishers.append(self.create_publisher(JointState, f"swimmers/{name}/helices",
+                                                                   SAMPLE_QUEUE))
         self.create_subscription(JointState, "field/state", self.on_field, 20)
         self.create_service(Empty, "reset", self.on_reset)
-        orientation = axis_quaternion(self.lab.rotation_axis)
-        self.pose_array = PoseArray()
-        self.pose_array.poses = [Pose(orientation=orientation) for _ in self.names]
-        self.frame_array = PoseArray()  # reused for every camera frame
-        self.frame_array.poses = [Pose(orientation=orientation) for _ in self.names]
         self.helix_names = [[f"{name}/helix_{k + 1}" for k in np.flatnonzero(self.fleet.mask[row])]
                             for row, name in enumerate(self.names)]
-        self.motor_messages = []  # reused each publish: only stamps and numbers change
-        for row in range(len(self.names)):
-            pose, helices = PoseStamped(), JointState()
-            helices.name = self.helix_names[row]
-            self.motor_messages.append((pose, helices))
         self.set_frame(self.config["frame_id"])
         q = axis_quaternion(self.lab.rotation_axis)
         self.axis_rotation = np.array([q.x, q.y, q.z, q.w])
@@ -170,15 +201,21 @@ class SwimmerSimulator(Node):
 
     def set_frame(self, frame: str) -> None:
         """Every message's frame_id (``frame_id`` may change at run time); the markers are rebuilt."""
-        self.pose_array.header.frame_id = self.frame_array.header.frame_id = frame
-        for pose, helices in self.motor_messages:
-            pose.header.frame_id = helices.header.frame_id = frame
-        self.marker_array = None  # built at the next markers publish
+        q = axis_quaternion(self.lab.rotation_axis)
+        orientation = (q.x, q.y, q.z, q.w)
+        self.pose_wire = PoseArrayWire(len(self.names), frame, orientation)  # poses, true poses and frames
+        self.motor_pose_wire = PoseStampedWire(len(self.names), frame, orientation) if self.per_motor else None
+        self.helix_wires = [JointStateWire(frame, names) for names in self.helix_names] if self.per_motor else []
+        self.helix_pose_wire = PoseArrayWire(len(self.marker_rows), frame, (0.0, 0.0, 0.0, 1.0))
+        self.markers_sent = False  # sent at the next sample
 
     def _apply(self, parameters) -> None:
         self.config = params.values(self, SPECS)
         if any(parameter.name == "frame_id" for parameter in parameters):
             self.set_frame(self.config["frame_id"])
+        if any(parameter.name == "publish_rate" for parameter in parameters):  # the grid from here on
+            self.sample_rate = self.config["publish_rate"]
+            self.sample_index = math.floor(self.state_time * self.sample_rate + TIME_TOLERANCE) + 1
         if any(parameter.name == "clock_rate" for parameter in parameters):
             self.timer.cancel()
             self.destroy_timer(self.timer)
@@ -221,41 +258,57 @@ class SwimmerSimulator(Node):
         if self.sim_time_mode:
             wall = time.monotonic()
             if self.last_wall is not None:
-                # a stall slows sim time, never jumps it
-                elapsed = min(wall - self.last_wall, 2.0 / self.config["clock_rate"])
-                advance = self.config["time_scale"] * elapsed
-                budget = MAX_STEPS_PER_TICK * self.config["max_step"]
-                if advance > budget:  # sim time runs slower than asked rather than a tick never ending
-                    self.get_logger().warning(
-                        f"sim time runs slower than time_scale {self.config['time_scale']:g}: a tick integrates at "
-                        f"most {MAX_STEPS_PER_TICK} steps of max_step {self.config['max_step']:g} s; raise max_step "
-                        "or clock_rate, or lower time_scale", throttle_duration_sec=10.0)
-                    advance = budget
-                self.now += advance
+                # sim time follows its schedule (time_scale x wall), one tick's worth a tick at most: a
+                # late tick is made up by the early ones after it, but a stall or a loop that cannot keep
+                # up slows sim time (the schedule runs at most two ticks ahead), never jumps it; so a
+                # tick never publishes more samples than its share, which its readers in one executor
+                # (one message per subscription a cycle) would fall behind on
+                period = self.config["time_scale"] / self.config["clock_rate"]
+                self.schedule = min(self.schedule + self.config["time_scale"] * (wall - self.last_wall),
+                                    self.now + 2.0 * period)
+                self.now += max(0.0, min(self.schedule - self.now, period, self.tick_budget()))
+                self.check_pace(wall)
             self.last_wall = wall
             self.clock_publisher.publish(ClockMsg(clock=stamp_of(self.now, self.origin_ns)))
         else:
             self.now = (self.get_clock().now().nanoseconds - self.origin_ns) * 1e-9
         span, started = self.now - self.state_time, time.monotonic()
-        self.advance_to(self.now)
+        self.advance_to(self.now)  # every sample on the way is published at its time
         if not self.sim_time_mode and span > 0.05 and time.monotonic() - started > span:
             self.get_logger().warning(
                 f"the integration is slower than real time ({span:.3g} s took {time.monotonic() - started:.3g} s): "
                 f"raise max_step ({self.config['max_step']:g} s) or run in sim time", throttle_duration_sec=10.0)
         if self.camera is not None:
-            self.frames += self.camera.deliver(self.state_time)
-            for frame in self.frames:
+            for frame in self.camera.deliver(self.state_time):
                 self.publish_frame(frame)
-            self.frames.clear()
-        # never at sim time's first instant: a stamp of 0 is ROS's "unstamped", which the selector
-        # times on arrival (and then saw the next poses go back in time); they come one step later
-        stamped = self.origin_ns > 0 or self.state_time > 0  # sim time's origin is 0 ns
-        if stamped and self.now - self.last_publish >= 1.0 / self.config["publish_rate"] - 1e-9:
-            self.last_publish = self.now
-            self.publish()
         if self.now - self.last_status >= STATUS_PERIOD - 1e-9:
             self.last_status = self.now
             self.publish_status()
+
+    def tick_budget(self) -> float:
+        """The most sim time one tick may advance, s: MAX_STEPS_PER_TICK steps, and at most
+        SAMPLE_QUEUE samples of the fastest topic (so no queue drops a sample of the tick's burst)."""
+        fastest = self.config["publish_rate"] if self.camera is None else max(self.config["publish_rate"],
+                                                                              self.camera.spec.frame_rate)
+        return min(MAX_STEPS_PER_TICK * self.config["max_step"], SAMPLE_QUEUE / fastest)
+
+    def check_pace(self, wall: float) -> None:
+        """Say (throttled) when sim time runs slower than ``time_scale``: it waits for every sample,
+        and for the integration, rather than dropping them."""
+        if self.pace_wall is None or wall < self.pace_wall:
+            self.pace_wall, self.pace_sim = wall, self.now
+            return
+        if wall - self.pace_wall < PACE_WINDOW:
+            return
+        pace = (self.now - self.pace_sim) / (wall - self.pace_wall)
+        self.pace_wall, self.pace_sim = wall, self.now
+        scale = self.config["time_scale"]
+        if pace < PACE_MARGIN * scale:
+            self.get_logger().warning(
+                f"sim time runs at x{pace:.3g}, slower than time_scale {scale:g}: every sample is published at its "
+                f"sim time, so the clock waits for them (a tick advances at most {self.tick_budget():.3g} s: "
+                f"{MAX_STEPS_PER_TICK} steps of max_step, {SAMPLE_QUEUE} samples); fewer topics, fewer motors or a "
+                "lower time_scale keep it", throttle_duration_sec=30.0)
 
     def advance_to(self, now: float) -> None:
         """Integrate up to the newest field sample; beyond it, and once it is stale, with no field."""
@@ -274,13 +327,38 @@ class SwimmerSimulator(Node):
             self._integrate(now, with_field=False)
         self.field.forget_before(self.state_time)
 
+    @property
+    def next_sample(self) -> float:
+        """Time of the next sample of swimmers/poses (or true_poses), per-motor topics and markers, s."""
+        return self.sample_index / self.sample_rate
+
     def _integrate(self, target: float, with_field: bool) -> None:
-        """Advance the fleet to ``target`` (at most one step short), exposing every camera frame on the way."""
-        if self.camera is not None:
-            while self.camera.next_exposure <= target + TIME_TOLERANCE:
-                self._steps(self.camera.next_exposure, with_field, land=True)
-                self.frames += self.camera.observe(self.state_time, self.fleet.positions())
+        """Advance the fleet to ``target`` (at most one step short), landing on every sample time and
+        camera exposure on the way and publishing there: each sample at its own time and stamp."""
+        while True:
+            event = self.next_sample
+            if self.camera is not None:
+                event = min(event, self.camera.next_exposure)
+            if event > target + TIME_TOLERANCE:
+                break
+            self._steps(event, with_field, land=True)
+            self.publish_due()
         self._steps(target, with_field)
+
+    def publish_due(self) -> None:
+        """At a landed time: the camera's exposure and the frames whose latency has passed (before the
+        truth of the same time), then the sample of the grid."""
+        now = self.state_time
+        if self.camera is not None:
+            if now >= self.camera.next_exposure - TIME_TOLERANCE:
+                frames = self.camera.observe(now, self.fleet.positions())
+            else:
+                frames = self.camera.deliver(now)
+            for frame in frames:
+                self.publish_frame(frame)
+        if now >= self.next_sample - TIME_TOLERANCE:
+            self.sample_index = math.floor(now * self.sample_rate + TIME_TOLERANCE) + 1
+            self.publish()
 
     def _steps(self, target: float, with_field: bool, land: bool = False) -> None:
         """RK4 steps of ``max_step`` up to ``target``; with ``land``, equal steps of at most
@@ -309,29 +387,25 @@ class SwimmerSimulator(Node):
 
     # outputs ------------------------------------------------------------------------------
     def publish(self) -> None:
-        stamp = stamp_of(self.state_time, self.origin_ns)
-        positions = self.fleet.positions().tolist()
-        self.pose_array.header.stamp = stamp
-        for pose, (x, y, z) in zip(self.pose_array.poses, positions):
-            point = pose.position
-            point.x, point.y, point.z = x, y, z
+        """The sample at ``state_time``: the truth's poses, per-motor topics, markers when due."""
+        sec, nanosec = stamp_parts(nanoseconds_after(self.origin_ns, self.state_time))
+        positions = self.fleet.positions()
         truth = self.poses_publisher if self.true_poses_publisher is None else self.true_poses_publisher
-        truth.publish(self.pose_array)
-        if self.pose_publishers:
-            angles = self.fleet.angle.tolist()
-            rates = self.fleet.rate.tolist()
-            for row, (pose, helices) in enumerate(self.motor_messages):
-                pose.header.stamp = stamp
-                pose.pose = self.pose_array.poses[row]
-                self.pose_publishers[row].publish(pose)
-                count = len(self.helix_names[row])
-                helices.header.stamp = stamp
-                helices.position = angles[row][:count]
-                helices.velocity = rates[row][:count]
-                self.helix_publishers[row].publish(helices)
-        if self.config["publish_markers"] and self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"]:
+        truth.publish(self.pose_wire.serialize(sec, nanosec, positions))
+        if self.per_motor:
+            for publisher, data in zip(self.pose_publishers, self.motor_pose_wire.serialize(sec, nanosec, positions)):
+                publisher.publish(data)
+            mask, angle, rate = self.fleet.mask, self.fleet.angle, self.fleet.rate
+            for row, (publisher, wire) in enumerate(zip(self.helix_publishers, self.helix_wires)):
+                publisher.publish(wire.serialize(sec, nanosec, angle[row][mask[row]], rate[row][mask[row]]))
+        if not self.config["publish_markers"]:
+            return
+        if not self.markers_sent:  # the geometry, once (again after a frame_id change)
+            self.markers_publisher.publish(self.markers(sec, nanosec))
+            self.markers_sent = True
+        if self.state_time - self.last_markers >= 1.0 / self.config["marker_rate"] - TIME_TOLERANCE:
             self.last_markers = self.state_time
-            self.markers_publisher.publish(self.markers(stamp))
+            self.helix_poses_publisher.publish(self.helix_pose_wire.serialize_poses(sec, nanosec, self.helix_poses()))
 
     def publish_status(self) -> None:
         """swimmers/status: the field's state, ignored field/state messages by reason, camera frames."""
@@ -360,45 +434,50 @@ class SwimmerSimulator(Node):
 
     def publish_frame(self, frame: Frame) -> None:
         """One camera frame on swimmers/poses, stamped with its exposure time."""
-        self.frame_array.header.stamp = stamp_of(frame.stamp, self.origin_ns)
-        for pose, (x, y, z) in zip(self.frame_array.poses, frame.positions.tolist()):
-            point = pose.position
-            point.x, point.y, point.z = x, y, z
-        self.poses_publisher.publish(self.frame_array)
+        sec, nanosec = stamp_parts(nanoseconds_after(self.origin_ns, frame.stamp))
+        self.poses_publisher.publish(self.pose_wire.serialize(sec, nanosec, frame.positions))
 
-    def _make_markers(self) -> MarkerArray:
-        """One LINE_STRIP per real helix, its points fixed in the helix's own frame (z = swimming
-        axis, lengths in m); each publish only moves and turns the marker's pose by Theta_i."""
+    def _marker_geometry(self) -> list[tuple[str, int, tuple, np.ndarray]]:
+        """(ns, id, color, points) of one LINE_STRIP per real helix, its points (n, 3) fixed in the
+        helix's own frame (z = swimming axis, lengths in m; the helices of a motor one after another
+        along z); swimmers/helix_poses move and turn it by Theta_i.  Made for all helices with the
+        same number of points at once."""
         arrays, length = self.fleet.helix_arrays, self.lab.length_scale
         palette = [(0.12, 0.47, 0.71), (1.0, 0.5, 0.05), (0.17, 0.63, 0.17), (0.84, 0.15, 0.16), (0.58, 0.4, 0.74)]
-        array, rows, helices = MarkerArray(), [], []
-        for row in range(self.fleet.count):
-            offset = 0.0
-            for k in np.flatnonzero(self.fleet.mask[row]):
-                radius, turns = arrays.radius[row, k], arrays.turns[row, k]
-                wavelength = TWO_PI * radius / math.tan(arrays.pitch_angle[row, k])
-                s = np.linspace(0.0, turns, max(8, int(16 * turns)) + 1)
-                turn = TWO_PI * s * arrays.chirality[row, k]
-                local = length * np.stack([radius * np.cos(turn), radius * np.sin(turn), offset + wavelength * s], 1)
-                offset += wavelength * turns
-                marker = Marker()
-                marker.header.frame_id = self.config["frame_id"]
-                marker.ns, marker.id = self.names[row], int(k)
-                marker.type, marker.action = Marker.LINE_STRIP, Marker.ADD
-                marker.scale.x = 0.3 * length
-                r, g, b = palette[row % len(palette)]
-                marker.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
-                marker.points = [Point(x=x, y=y, z=z) for x, y, z in local.tolist()]
-                array.markers.append(marker)
-                rows.append(row)
-                helices.append(int(k))
-        self.marker_rows, self.marker_helices = np.array(rows, dtype=int), np.array(helices, dtype=int)
-        return array
+        rows, helices = self.marker_rows, self.marker_helices
+        wavelengths = TWO_PI * arrays.radius / np.tan(arrays.pitch_angle)
+        spans = np.where(self.fleet.mask, wavelengths * arrays.turns, 0.0)
+        offsets = (np.cumsum(spans, axis=1) - spans)[rows, helices]  # where each helix starts along z
+        radius, turns = arrays.radius[rows, helices], arrays.turns[rows, helices]
+        wavelength, chirality = wavelengths[rows, helices], arrays.chirality[rows, helices]
+        counts = np.maximum(8, (16 * turns).astype(int)) + 1  # points of each line strip
+        points: list = [None] * rows.size
+        for count in np.unique(counts):
+            group = np.flatnonzero(counts == count)
+            s = np.arange(count)[None, :] * (turns[group] / (count - 1))[:, None]  # 0 .. turns, as linspace
+            s[:, -1] = turns[group]
+            turn = TWO_PI * s * chirality[group, None]
+            r = radius[group, None]
+            local = length * np.stack([r * np.cos(turn), r * np.sin(turn),
+                                       offsets[group, None] + wavelength[group, None] * s], axis=2)
+            for marker, strip in zip(group.tolist(), local):
+                points[marker] = strip
+        return [(self.names[row], helix, (*palette[row % len(palette)], 1.0), strip)
+                for row, helix, strip in zip(rows.tolist(), helices.tolist(), points)]
 
-    def markers(self, stamp) -> MarkerArray:
-        """Each helix as a LINE_STRIP, turned by its angle Theta_i and moved with its motor."""
-        if self.marker_array is None:
-            self.marker_array = self._make_markers()
+    def markers(self, sec: int, nanosec: int) -> bytes:
+        """The MarkerArray (serialized) of every helix as a LINE_STRIP, posed where it is now
+        (:meth:`helix_poses`), stamped ``sec``/``nanosec``."""
+        if self.marker_geometry is None:
+            self.marker_geometry = self._marker_geometry()
+        width = 0.3 * self.lab.length_scale
+        strips = [LineStrip(ns, marker_id, pose, width, color, points)
+                  for (ns, marker_id, color, points), pose in zip(self.marker_geometry, self.helix_poses())]
+        return marker_array_bytes(self.config["frame_id"], sec, nanosec, strips)[0]
+
+    def helix_poses(self) -> np.ndarray:
+        """(helices, 7) pose of each marker's helix: its motor's position, and the rotation taking z to
+        the swimming axis after a turn by Theta_i about z (x, y, z, qx, qy, qz, qw)."""
         rows, helices = self.marker_rows, self.marker_helices
         positions = self.fleet.positions()[rows]
         half = 0.5 * self.fleet.angle[rows, helices]
@@ -408,13 +487,7 @@ class SwimmerSimulator(Node):
         y = a[3] * turn[:, 1] - a[0] * turn[:, 2] + a[1] * turn[:, 3] + a[2] * turn[:, 0]
         z = a[3] * turn[:, 2] + a[0] * turn[:, 1] - a[1] * turn[:, 0] + a[2] * turn[:, 3]
         w = a[3] * turn[:, 3] - a[0] * turn[:, 0] - a[1] * turn[:, 1] - a[2] * turn[:, 2]
-        for marker, (px, py, pz), qx, qy, qz, qw in zip(self.marker_array.markers, positions.tolist(), x.tolist(),
-                                                        y.tolist(), z.tolist(), w.tolist()):
-            marker.header.stamp = stamp
-            pose = marker.pose
-            pose.position.x, pose.position.y, pose.position.z = px, py, pz
-            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = qx, qy, qz, qw
-        return self.marker_array
+        return np.concatenate([positions, np.stack([x, y, z, w], axis=1)], axis=1)
 
 
 def main(args=None) -> int:
