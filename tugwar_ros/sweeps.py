@@ -38,8 +38,12 @@ from tugwar_ros.errors import TugwarInputError, is_integer
 from tugwar_ros.model.coefficients import MotorCoefficients
 from tugwar_ros.model.profile import Profile, check_profile_input, velocity_profile
 
-DEFAULT_CHUNK_CASES = 256
+DEFAULT_CHUNK_CASES = 256  # without a cluster's size to aim at (a plain ChunkedProfile)
 MAX_CHUNK_CASES = 1_000_000
+# a cluster's chunks when --chunk-cases is not given: CHUNKS_PER_WORKER per worker (the last ones
+# even out the workers' ends), each of MIN_CHUNK_CASES at least: a chunk of 256 cases spends ~30 %
+# more CPU per case than one batch of all of them (the window loop's numpy calls are per batch)
+CHUNKS_PER_WORKER, MIN_CHUNK_CASES, MAX_AUTO_CHUNK_CASES = 4, 2048, 65_536
 CONNECT_TIMEOUT = 10.0  # s, default for reaching an existing scheduler
 MAX_CONNECT_TIMEOUT = 300.0
 LOOPBACK = "127.0.0.1"
@@ -125,12 +129,22 @@ def serial_runner(tasks: Sequence[tuple]) -> list[tuple]:
     return [solve_chunk(*task) for task in tasks]
 
 
-class ChunkedProfile:
-    """:func:`velocity_profile` computed in chunks of at most ``chunk_cases`` cases by ``runner``."""
+def auto_chunk_cases(cases: int, workers: int) -> int:
+    """Cases per chunk for a sweep of ``cases`` on ``workers`` when none is asked for: about
+    CHUNKS_PER_WORKER chunks per worker, none smaller than MIN_CHUNK_CASES (small batches cost more
+    per case), none larger than MAX_AUTO_CHUNK_CASES (a bounded memory per worker)."""
+    wanted = math.ceil(cases / (CHUNKS_PER_WORKER * max(workers, 1)))
+    return int(min(max(wanted, MIN_CHUNK_CASES), MAX_AUTO_CHUNK_CASES))
 
-    def __init__(self, runner: Runner = serial_runner, chunk_cases: int = DEFAULT_CHUNK_CASES):
-        self.runner = runner
-        self.chunk_cases = validate_chunk_cases(chunk_cases)
+
+class ChunkedProfile:
+    """:func:`velocity_profile` computed in chunks of at most ``chunk_cases`` cases by ``runner``
+    (``chunk_cases`` None: :func:`auto_chunk_cases` for ``workers``)."""
+
+    def __init__(self, runner: Runner = serial_runner, chunk_cases: int | None = DEFAULT_CHUNK_CASES,
+                 workers: int = 1):
+        self.runner, self.workers = runner, workers
+        self.chunk_cases = None if chunk_cases is None else validate_chunk_cases(chunk_cases)
 
     def __call__(self, coefficients: MotorCoefficients, frequencies, *, model: str = "coupled",
                  **solver) -> Profile:
@@ -142,7 +156,8 @@ class ChunkedProfile:
         """``__call__`` on input :func:`check_profile_input` has already passed."""
         frequencies = np.asarray(frequencies, dtype=float)
         motors = coefficients.propulsion.shape[0]
-        chunks = plan_chunks(motors, frequencies.size, self.chunk_cases)
+        chunk_cases = self.chunk_cases or auto_chunk_cases(motors * frequencies.size, self.workers)
+        chunks = plan_chunks(motors, frequencies.size, chunk_cases)
         tasks = [(select_rows(coefficients, chunk.rows), frequencies[chunk.columns], model, solver)
                  for chunk in chunks]
         answers = self.runner(tasks) if tasks else []
@@ -248,6 +263,47 @@ def cluster_options(*, workers: int | None = None, scheduler: str | None = None,
                 dashboard=bool(dashboard), connect_timeout=validate_connect_timeout(connect_timeout))
 
 
+# what the workers of the local cluster get in their environment before they start, in place of
+# distributed's own (distributed.nanny.pre-spawn-environ): no MALLOC_TRIM_THRESHOLD_ (distributed
+# sets 65536, which also fixes glibc's mmap threshold, so that the solver's temporaries are
+# unmapped and faulted back at every window: +40 % CPU per case), one thread per library (the
+# cluster's parallelism is its worker processes)
+WORKER_ENVIRONMENT = {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
+                      "OPENBLAS_NUM_THREADS": 1, "NUMBA_NUM_THREADS": 1}
+# The workers are forked from one server process that has imported numpy, distributed and the
+# solver once (FORKSERVER_PRELOAD), instead of each starting a Python of its own and importing
+# them (spawn: ~1.3 s of CPU per worker).  And the local cluster's own housekeeping, lighter: no
+# statistical profiler walking the worker's stack every 10 ms, and the event-loop tick and
+# resource monitors polled less often (together ~10 % of a worker's CPU per case, and most of the
+# calling process's while it waits)
+CLUSTER_CONFIG = {"distributed.worker.multiprocessing-method": "forkserver",
+                  "distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                  "distributed.worker.memory.monitor-interval": "1s",
+                  "distributed.admin.system-monitor.interval": "5s"}
+FORKSERVER_PRELOAD = ["distributed", "numpy", "scipy", "tugwar_ros.sweeps", "tugwar_ros.model.coupled_kernel"]
+
+
+def _preload_forkserver() -> None:
+    """Have the forkserver (started with the first worker) import FORKSERVER_PRELOAD.  distributed
+    sets its own preload list the first time it asks for the context; this one replaces it (it
+    includes distributed's).  A forkserver already running keeps what it has."""
+    import multiprocessing
+
+    import dask
+    from distributed.utils import get_mp_context
+
+    with dask.config.set(CLUSTER_CONFIG):
+        get_mp_context()  # distributed's list first, so that it is not set again over ours
+    multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
+
+
+def cluster_config() -> dict:
+    """The dask config of the local cluster: ``CLUSTER_CONFIG``, and ``WORKER_ENVIRONMENT`` in its
+    workers' environment (None: unset)."""
+    return CLUSTER_CONFIG | {f"distributed.nanny.pre-spawn-environ.{name}": value
+                             for name, value in WORKER_ENVIRONMENT.items()}
+
+
 @contextlib.contextmanager
 def open_cluster(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
                  connect_timeout: float = CONNECT_TIMEOUT) -> Iterator:
@@ -268,6 +324,8 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
 
     with contextlib.ExitStack() as stack:
         if workers is not None:
+            stack.enter_context(dask.config.set(cluster_config()))
+            _preload_forkserver()
             if dashboard:
                 http = dict(dashboard_address=DASHBOARD_ADDRESS)
             else:
@@ -294,7 +352,7 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
 
 @contextlib.contextmanager
 def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
-               connect_timeout: float = CONNECT_TIMEOUT, chunk_cases: int = DEFAULT_CHUNK_CASES,
+               connect_timeout: float = CONNECT_TIMEOUT, chunk_cases: int | None = None,
                progress: bool = True, label: str = "chunks") -> Iterator[Callable[..., Profile]]:
     """A :func:`velocity_profile` look-alike on a cluster (see :func:`open_cluster`).
 
@@ -303,7 +361,7 @@ def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dash
     """
     options = cluster_options(workers=workers, scheduler=scheduler, dashboard=dashboard,
                               connect_timeout=connect_timeout)
-    chunk_cases = validate_chunk_cases(chunk_cases)
+    chunk_cases = None if chunk_cases is None else validate_chunk_cases(chunk_cases)
     with contextlib.ExitStack() as stack:
         opened: list[ChunkedProfile] = []
 
@@ -313,7 +371,8 @@ def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dash
             check_profile_input(coefficients, frequencies, **solver)
             if not opened:
                 client = stack.enter_context(open_cluster(**options))
-                opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label), chunk_cases))
+                size = options["workers"] or sum(client.nthreads().values())  # the threads that take chunks
+                opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label), chunk_cases, size))
             return opened[0].solve_checked(coefficients, frequencies, **solver)
 
         yield solve

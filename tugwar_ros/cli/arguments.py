@@ -195,7 +195,8 @@ def add_cluster_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--dashboard", action="store_true",
                        help="with --workers: serve the dask dashboard on 127.0.0.1:8787 (needs bokeh)")
     group.add_argument("--chunk-cases", metavar="C",
-                       help="cases (motors x frequencies) per chunk (default: 256)")
+                       help="cases (motors x frequencies) per chunk (default: about 4 chunks per worker, "
+                            "of 2048 cases at least)")
     group.add_argument("--connect-timeout", metavar="SECONDS",
                        help="with --scheduler: how long to wait for the scheduler and a worker (default: 10)")
 
@@ -222,6 +223,6 @@ def cluster_profile(args, label: str = "chunks"):
     with sweeps.open_sweep(
             workers=workers, scheduler=args.scheduler, dashboard=args.dashboard,
             connect_timeout=connect_timeout if connect_timeout is not None else sweeps.CONNECT_TIMEOUT,
-            chunk_cases=chunk_cases if chunk_cases is not None else sweeps.DEFAULT_CHUNK_CASES,
+            chunk_cases=chunk_cases,
             label=label) as solve:
         yield solve
