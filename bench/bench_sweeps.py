@@ -1,122 +1,113 @@
-"""Benchmark: a sweep in chunks on a local dask cluster, 2 workers against 1, same run.
+"""Benchmark: the whole ``tugwar montecarlo`` command, serially and with ``--workers 2``, as a user runs it.
 
-The sweep: a seeded random motor family (``tugwar_ros.model.reference.random_family``: 2-4 helices;
-pitch 0.3-1.2 rad, turns 1-16, radius 0.3-2, magnetization 0.3-15 drawn log-uniformly, so weak
-helices are common; random chirality),
-each motor at FREQUENCIES evenly spaced nondimensional frequencies up to 1.5 x its own top
-step-out frequency (Eq 28), coupled model.  Every motor's grid is cut by
-``tugwar_ros.sweeps.plan_chunks``; all chunks of all motors go to the cluster at once.
+Issue 28's goal: ``--workers 2`` at least 1.6x faster than the serial command, whole process timed,
+for jobs of 10 s or more serially on two cores; below the size where workers cannot pay, the command
+says so in one line and solves serially (no cluster that makes it slower).
 
-Prints, all measured in this run:
-  - serial: the cases without a cluster, one velocity_profile call per motor (the bytes every
-    cluster run must reproduce);
-  - the same chunks on a local cluster of 1 worker and of 2 workers (cluster start-up reported
-    apart), whether each gives the serial bytes, how many cores the workers kept busy on average
-    (their CPU seconds over the wall time), the speed-up of 2 workers over 1, and the ratio of
-    their CPU seconds (what splitting the sweep itself costs).
+Every size runs as separate processes, serial and ``--workers 2`` in turn (S W S W ...), and the ratio
+is taken pair by pair (pairing keeps it meaningful when the machine's speed drifts); the median over
+the pairs is quoted.  Every run's output must be the same bytes as the first serial run's.
 
-Usage: python bench/bench_sweeps.py [--motors 60] [--frequencies 120] [--chunk-cases 128] [--tolerance 1e-3]
-       [--seed 4]
+The sweep: ``tugwar montecarlo MOTOR --count K --error 0.05 --seed 5 --range 0.2 12 120`` for the
+issue's sizes K = 200, 400, 800, plus K = 50, which is too small for workers to pay: its line must
+say so (and its time is then the serial one).  MOTOR is fig6 (shipped, three helices; its serial
+times match the issue's figures for its motor: about 8 / 14.5 / 26 s on a quiet machine).
+
+The load average is printed at the start and the end: other programs on the machine take cores,
+and the ratio only means what it says on a quiet one.
+
+Usage: python bench/bench_sweeps.py [--pairs 3] [--motor fig6] [--counts 200,400,800] [--small 50]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shutil
+import statistics
+import subprocess
+import sys
 import time
 
-import numpy as np
-import psutil
-from limits import check_float, check_int, check_seed
+from limits import check_int
 
-from tugwar_ros.model import motor_coefficients, velocity_profile
-from tugwar_ros.model.reference import random_family  # the family bench_model.py and the tests use
-from tugwar_ros.sweeps import DaskRunner, open_cluster, plan_chunks, select_rows
+GOAL_RATIO, GOAL_SERIAL_SECONDS = 1.6, 10.0  # issue 28: >= 1.6x for jobs of >= 10 s serially
+MAX_PAIRS, MAX_COUNT = 20, 100_000
 
-MAX_MOTORS, MAX_FREQUENCIES, MAX_CHUNK_CASES = 1000, 10_000, 1_000_000  # what one run may ask for
+
+def command(motor: str, count: int, workers: int | None) -> list[str]:
+    """The command as a user types it: the ``tugwar`` executable next to this Python, else on PATH."""
+    beside = os.path.join(os.path.dirname(sys.executable), "tugwar")
+    tugwar = beside if os.access(beside, os.X_OK) else shutil.which("tugwar") or "tugwar"
+    argv = [tugwar, "montecarlo", motor, "--count", str(count), "--error",
+            "0.05", "--seed", "5", "--range", "0.2", "12", "120"]
+    return argv + (["--workers", str(workers)] if workers else [])
+
+
+def timed(argv: list[str]) -> tuple[float, bytes, str]:
+    """Wall seconds of the whole process, its stdout and its stderr."""
+    start = time.perf_counter()
+    done = subprocess.run(argv, capture_output=True, timeout=1800)
+    seconds = time.perf_counter() - start
+    if done.returncode != 0:
+        sys.exit(f"bench_sweeps: {' '.join(argv[1:])} failed (exit {done.returncode}):\n{done.stderr.decode()[-2000:]}")
+    return seconds, done.stdout, done.stderr.decode()
+
+
+def load() -> str:
+    return "load average " + ", ".join(f"{value:.2f}" for value in os.getloadavg()) + f" on {os.cpu_count()} cores"
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--motors", type=int, default=60, help="motors in the family (default 60)")
-    parser.add_argument("--frequencies", type=int, default=120, help="frequencies per motor (default 120)")
-    parser.add_argument("--chunk-cases", type=int, default=128, help="cases per chunk (default 128)")
-    parser.add_argument("--tolerance", type=float, default=1e-3, help="coupled model tolerance (default 1e-3)")
-    parser.add_argument("--seed", type=int, default=4, help="seed of the random motors (default 4)")
+    parser.add_argument("--pairs", type=int, default=3, help="serial/--workers 2 pairs per size (default 3)")
+    parser.add_argument("--motor", default="fig6", help="shipped motor name or motor file (default fig6)")
+    parser.add_argument("--counts", default="200,400,800", help="realizations per size (default 200,400,800)")
+    parser.add_argument("--small", type=int, default=50, help="a count too small to pay (default 50; 0: skip)")
     args = parser.parse_args()
-    check_int(parser, "--motors", args.motors, 1, MAX_MOTORS)
-    check_int(parser, "--frequencies", args.frequencies, 1, MAX_FREQUENCIES)
-    check_int(parser, "--chunk-cases", args.chunk_cases, 1, MAX_CHUNK_CASES)
-    check_float(parser, "--tolerance", args.tolerance, 0.0, 1.0, low_open=True)
-    check_seed(parser, "--seed", args.seed)
+    check_int(parser, "--pairs", args.pairs, 1, MAX_PAIRS)
+    check_int(parser, "--small", args.small, 0, MAX_COUNT)
+    try:
+        counts = [int(text) for text in args.counts.split(",")]
+    except ValueError:
+        parser.error(f"--counts = {args.counts!r} is not a comma-separated list of integers")
+    for count in counts:
+        check_int(parser, "--counts", count, 1, MAX_COUNT)
 
-    motors = random_family(args.motors, np.random.default_rng(args.seed))
-    coefficients = motor_coefficients(motors)
-    top = np.where(coefficients.mask, coefficients.critical_frequencies, 0.0).max(axis=1)
-    fractions = np.linspace(1.5 / args.frequencies, 1.5, args.frequencies)
-    solver = {"tolerance": args.tolerance}
-    problems, tasks, placed = [], [], []  # placed: (motor, chunk) of each task
-    for row in range(len(motors)):
-        one = select_rows(coefficients, np.array([row]))
-        frequencies = fractions * top[row]
-        problems.append((one, frequencies))
-        for chunk in plan_chunks(1, frequencies.size, args.chunk_cases):
-            tasks.append((one, frequencies[chunk.columns], "coupled", solver))
-            placed.append((row, chunk))
+    print(f"tugwar montecarlo {args.motor} --count K --error 0.05 --seed 5 --range 0.2 12 120, whole commands: "
+          f"serial vs --workers 2, {args.pairs} pair(s) each; {load()}")
+    if args.small:
+        serial, reference, _ = timed(command(args.motor, args.small, None))
+        workers, output, err = timed(command(args.motor, args.small, 2))
+        said = [line for line in err.splitlines() if line.startswith("tugwar: --workers 2:")]
+        print(f"  K = {args.small:4d} (too small to pay): serial {serial:6.2f} s, --workers 2 {workers:6.2f} s "
+              f"({'same bytes' if output == reference else 'DIFFERENT bytes'}); "
+              f"{'said: ' + said[0] if said else 'NOT SAID: a cluster was started'}")
+    verdicts = []
+    for count in counts:
+        serial_times, worker_times, same = [], [], True
+        reference = None
+        for _ in range(args.pairs):
+            seconds, output, _ = timed(command(args.motor, count, None))
+            reference = output if reference is None else reference
+            serial_times.append(seconds)
+            same &= output == reference
+            seconds, output, err = timed(command(args.motor, count, 2))
+            worker_times.append(seconds)
+            same &= output == reference
+        ratios = [s / w for s, w in zip(serial_times, worker_times)]
+        ratio, serial = statistics.median(ratios), statistics.median(serial_times)
+        counted = serial >= GOAL_SERIAL_SECONDS
+        if counted:
+            verdicts.append(ratio >= GOAL_RATIO)
+        print(f"  K = {count:4d}: serial {serial:6.2f} s, --workers 2 {statistics.median(worker_times):6.2f} s "
+              f"(medians); serial / --workers 2 pair by pair: {' '.join(f'{r:.2f}' for r in ratios)} -> "
+              f"{ratio:.2f}x ({'same bytes' if same else 'DIFFERENT bytes'})"
+              + ("" if counted else f"  [serial < {GOAL_SERIAL_SECONDS:g} s: not in the goal]"))
+    print(f"  {load()}")
+    goal = "meets" if verdicts and all(verdicts) else ("MISSES" if verdicts else "no size of >= 10 s serially")
+    print(f"  goal (>= {GOAL_RATIO}x for jobs of >= {GOAL_SERIAL_SECONDS:g} s serially): {goal}")
 
-    def table(answers) -> bytes:
-        """The chunks' answers put back in place: velocity, error, converged of every motor."""
-        parts = [np.zeros((len(motors), args.frequencies)), np.zeros((len(motors), args.frequencies)),
-                 np.zeros((len(motors), args.frequencies), dtype=bool)]
-        for (row, chunk), answer in zip(placed, answers, strict=True):
-            for part, value in zip(parts, answer):
-                part[row, chunk.columns] = value[0]
-        return b"".join(part.tobytes() for part in parts)
-
-    cases = len(motors) * args.frequencies
-    print(f"random family (seed {args.seed}): {len(motors)} motors, "
-          f"{sum(m.helix_count for m in motors)} helices, top step-out frequencies "
-          f"{top.min():.2f}..{top.max():.2f}; {args.frequencies} frequencies each up to 1.5 x its top "
-          f"= {cases} cases in {len(tasks)} chunks of <= {args.chunk_cases}, coupled model, "
-          f"tolerance {args.tolerance:g}")
-
-    start = time.perf_counter()
-    whole = [velocity_profile(one, frequencies, **solver) for one, frequencies in problems]
-    serial_time = time.perf_counter() - start
-    reference = b"".join(np.vstack([getattr(profile, name) for profile in whole]).tobytes()
-                         for name in ("velocity", "error", "converged"))
-    print(f"  serial, no cluster (one velocity_profile call per motor): {serial_time:8.2f} s")
-
-    times, cpu = {}, {}
-    for workers in (1, 2):
-        start = time.perf_counter()
-        with open_cluster(workers=workers) as client:
-            processes = [psutil.Process(pid) for pid in client.run(os.getpid).values()]
-            cpu_before = sum(busy(process) for process in processes)
-            ready = time.perf_counter()
-            answers = DaskRunner(client, progress=False)(tasks)
-            times[workers] = time.perf_counter() - ready
-            cpu[workers] = sum(busy(process) for process in processes) - cpu_before
-            cores = cpu[workers] / times[workers]
-        closed = time.perf_counter()
-        same = "same bytes as serial" if table(answers) == reference else "DIFFERENT bytes from serial"
-        print(f"  local cluster, {workers} worker{'s' if workers > 1 else ' '}:                          "
-              f"{times[workers]:8.2f} s  ({same}; workers' CPU {cpu[workers]:.1f} s, {cores:.2f} cores busy; "
-              f"start-up {ready - start:.1f} s, shut-down {closed - ready - times[workers]:.1f} s)")
-        if workers == 2 and cores < 1.6:
-            print("  note: the 2 workers kept fewer than 1.6 cores busy: other programs held the CPU (Linux "
-                  "shares it per session, sched_autogroup, so more processes in this one get no more of it), "
-                  "or a long chunk ran alone at the end")
-    speed_up = times[1] / times[2]
-    print(f"  speed-up of 2 workers over 1: {speed_up:.2f}x (serial / 2 workers: {serial_time / times[2]:.2f}x)")
-    print(f"  CPU seconds of 2 workers over 1: {cpu[2] / cpu[1]:.2f} (1.00: splitting the sweep costs no extra work)")
-    print(f"  goal (>= 1.6x): {'meets' if speed_up >= 1.6 else 'MISSES'}")
-
-
-def busy(process) -> float:
-    """CPU seconds a process has used so far."""
-    times = process.cpu_times()
-    return times.user + times.system
 
 if __name__ == "__main__":
     main()

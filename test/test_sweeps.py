@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from tugwar_ros import sweeps
 from tugwar_ros.cli.main import main
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
@@ -25,13 +26,15 @@ def run(capsys, *argv):
 
 def children():
     """Live child processes of this test process (a local cluster's workers would be some), but
-    multiprocessing's resource tracker: the first spawned process starts it, for the parent's life."""
+    multiprocessing's resource tracker and forkserver: the first cluster starts them, for the
+    parent's life (the forkserver forks the workers of every later cluster)."""
     import psutil
 
     live = []
     for child in psutil.Process().children(recursive=True):
         try:
-            if child.status() != psutil.STATUS_ZOMBIE and "resource_tracker" not in " ".join(child.cmdline()):
+            if child.status() != psutil.STATUS_ZOMBIE and not any(
+                    helper in " ".join(child.cmdline()) for helper in ("resource_tracker", "forkserver")):
                 live.append(child)
         except psutil.NoSuchProcess:
             pass
@@ -176,8 +179,14 @@ CASES = {
 }
 
 
+@pytest.fixture
+def always_pays(monkeypatch):
+    """Small sweeps on a cluster all the same: no sweep is too small for the workers to pay."""
+    monkeypatch.setattr(sweeps, "PAYING_SECONDS", 0.0)
+
+
 @pytest.mark.parametrize("command", sorted(CASES))
-def test_workers_2_prints_the_serial_bytes(capsys, command):
+def test_workers_2_prints_the_serial_bytes(capsys, always_pays, command):
     code, serial, _ = run(capsys, *CASES[command])
     assert code == 0
     code, clustered, _ = run(capsys, *CASES[command], "--workers", "2", "--chunk-cases", "4")
@@ -186,7 +195,7 @@ def test_workers_2_prints_the_serial_bytes(capsys, command):
     assert not children(), "the local cluster's processes outlived the command"
 
 
-def test_figures_with_workers_2_write_the_serial_files(capsys, tmp_path):
+def test_figures_with_workers_2_write_the_serial_files(capsys, always_pays, tmp_path):
     # two figures through one cluster; Fig. 8's Monte Carlo goes through the montecarlo command's test
     code, serial_list, _ = run(capsys, "figures", "--out", str(tmp_path / "serial"), "--only", "3,5")
     assert code == 0
@@ -199,6 +208,52 @@ def test_figures_with_workers_2_write_the_serial_files(capsys, tmp_path):
     for name in names:
         assert (tmp_path / "cluster" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
     assert cluster_list.replace("cluster", "serial") == serial_list
+    assert not children()
+
+
+def test_a_sweep_too_small_to_pay_is_solved_serially_and_said_in_one_line(capsys, monkeypatch):
+    def no_cluster(**options):
+        raise AssertionError("a cluster was started")
+
+    argv = CASES["montecarlo"]
+    code, serial, serial_err = run(capsys, *argv)
+    assert code == 0
+    monkeypatch.setattr(sweeps, "open_cluster", no_cluster)
+    code, small, err = run(capsys, *argv, "--workers", "2")
+    assert code == 0 and small == serial
+    said = [line for line in err.splitlines() if line not in serial_err.splitlines()]
+    assert len(said) == 1 and said[0].startswith("tugwar: --workers 2: about "), err
+    assert "too little for 2 workers to pay back a cluster's start-up" in said[0]
+    assert said[0].endswith("solved here, serially")
+
+
+def test_the_pilot_estimates_the_whole_grid_from_a_spread_of_cases():
+    pilot = sweeps.pilot_chunk(401, 120)  # about 1 case in 64: every 8th realization x every 8th frequency
+    assert pilot.rows.tolist() == list(range(0, 401, 8)) and pilot.columns.tolist() == list(range(0, 120, 8))
+    assert sweeps.pilot_chunk(1, 9).size == 1 and sweeps.pilot_chunk(2, 200).rows.tolist() == [0]
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig6.yaml")] * 16)
+    seconds = sweeps.estimate_serial_seconds(coefficients, np.linspace(0.5, 12.0, 64), "coupled",
+                                             {"tolerance": 1e-3})
+    assert 0 < seconds < sweeps.PAYING_SECONDS
+
+
+def test_chunks_for_a_cluster_are_a_few_per_worker_and_not_small():
+    assert sweeps.auto_chunk_cases(401 * 120, 2) == 6015  # 8 chunks
+    assert sweeps.auto_chunk_cases(1000, 2) == sweeps.MIN_CHUNK_CASES
+    assert sweeps.auto_chunk_cases(10**9, 2) == sweeps.MAX_AUTO_CHUNK_CASES
+
+
+def test_workers_of_the_local_cluster_do_not_trim_malloc_and_run_one_thread():
+    import os
+
+    with open_cluster(workers=2) as client:
+        # distributed's own default would be MALLOC_TRIM_THRESHOLD_=65536 (the solver's temporaries
+        # unmapped and faulted back at every window)
+        assert set(client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_").values()) == {None}
+        for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+            assert set(client.run(os.environ.get, name).values()) == {"1"}, name
+        assert set(client.run(lambda: __import__("dask").config.get("distributed.worker.profile.enabled"))
+                   .values()) == {False}
     assert not children()
 
 

@@ -43,7 +43,7 @@ MAX_CHUNK_CASES = 1_000_000
 # a cluster's chunks when --chunk-cases is not given: CHUNKS_PER_WORKER per worker (the last ones
 # even out the workers' ends), each of MIN_CHUNK_CASES at least: a chunk of 256 cases spends ~30 %
 # more CPU per case than one batch of all of them (the window loop's numpy calls are per batch)
-CHUNKS_PER_WORKER, MIN_CHUNK_CASES, MAX_AUTO_CHUNK_CASES = 4, 2048, 65_536
+CHUNKS_PER_WORKER, MIN_CHUNK_CASES, MAX_AUTO_CHUNK_CASES = 8, 2048, 65_536
 CONNECT_TIMEOUT = 10.0  # s, default for reaching an existing scheduler
 MAX_CONNECT_TIMEOUT = 300.0
 LOOPBACK = "127.0.0.1"
@@ -196,6 +196,31 @@ class DaskRunner:
             self.client.cancel(futures)
 
 
+class WhileStarting:
+    """The first sweep on a local cluster: this process solves chunks, from the last one back,
+    while the cluster starts in a thread (a second or two in which the workers could not help);
+    then the cluster takes the chunks left.  ``start`` returns (context manager, client)."""
+
+    def __init__(self, start: Callable[[], tuple], progress: bool = True, label: str = "chunks"):
+        self.start, self.progress, self.label = start, progress, label
+        self.started: tuple | None = None
+
+    def __call__(self, tasks: Sequence[tuple]) -> list[tuple]:
+        from concurrent.futures import ThreadPoolExecutor
+
+        answers: list = [None] * len(tasks)
+        left = len(tasks)
+        with ThreadPoolExecutor(1, thread_name_prefix="tugwar-cluster-start") as pool:
+            starting = pool.submit(self.start)
+            while left and not starting.done():
+                left -= 1
+                answers[left] = solve_chunk(*tasks[left])
+            self.started = starting.result()  # the start's error, if any, is raised here
+        if left:
+            answers[:left] = DaskRunner(self.started[1], self.progress, self.label)(tasks[:left])
+        return answers
+
+
 def validate_workers(workers) -> int:
     limit = max_workers()
     if not is_integer(workers) or not 1 <= workers <= limit:
@@ -280,6 +305,12 @@ CLUSTER_CONFIG = {"distributed.worker.multiprocessing-method": "forkserver",
                   "distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
                   "distributed.worker.memory.monitor-interval": "1s",
                   "distributed.admin.system-monitor.interval": "5s"}
+# Whether a local cluster pays: before starting one, a pilot solves about 1 case in PILOT_SHARE,
+# spread over the grid (after one case that loads the compiled solver), and scales its CPU time
+# to the whole grid.  Below PAYING_SECONDS of solving the cluster's start-up (~1 s on two quiet
+# cores) and shut-down eat most of what the workers save: the sweep is solved here, serially, and
+# one line says so.
+PILOT_SHARE, PAYING_SECONDS = 64, 4.0
 FORKSERVER_PRELOAD = ["distributed", "numpy", "scipy", "tugwar_ros.sweeps", "tugwar_ros.model.coupled_kernel"]
 
 
@@ -295,6 +326,16 @@ def _preload_forkserver() -> None:
     with dask.config.set(CLUSTER_CONFIG):
         get_mp_context()  # distributed's list first, so that it is not set again over ours
     multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
+
+
+def _stop_forkserver() -> None:
+    """Stop the forkserver (and reap it, with the CPU time of the workers it forked): otherwise it
+    outlives the command by a moment, a process left behind.  The next cluster starts another."""
+    import multiprocessing.forkserver
+
+    stop = getattr(multiprocessing.forkserver._forkserver, "_stop", None)  # CPython's, since 3.8
+    if stop is not None:
+        stop()
 
 
 def cluster_config() -> dict:
@@ -326,6 +367,7 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
         if workers is not None:
             stack.enter_context(dask.config.set(cluster_config()))
             _preload_forkserver()
+            stack.callback(_stop_forkserver)  # after the cluster has closed its workers
             if dashboard:
                 http = dict(dashboard_address=DASHBOARD_ADDRESS)
             else:
@@ -336,7 +378,10 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
             cluster = stack.enter_context(LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, host=LOOPBACK,
                 silence_logs=logging.CRITICAL, **http))  # a task's error reaches the caller
-            client = stack.enter_context(Client(cluster))
+            # closed, not exited: a Client's __exit__ must run in the thread (context) that entered
+            # it, and the local cluster may be started in a thread of its own (WhileStarting)
+            client = Client(cluster)
+            stack.callback(client.close)
             if dashboard:
                 print(f"tugwar: dask dashboard at {cluster.dashboard_link}", file=sys.stderr)
         else:
@@ -348,6 +393,31 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
             stack.enter_context(client)
             _check_workers(client, scheduler, timeout)
         yield client
+
+
+def pilot_chunk(motors: int, frequencies: int, share: int = PILOT_SHARE) -> Chunk:
+    """About 1 case in ``share`` of a ``motors`` x ``frequencies`` grid, every few rows x every few
+    columns (a spread of motors or realizations, and of cheap and slow frequencies)."""
+    row_stride = max(1, min(motors, round(math.sqrt(share))))
+    column_stride = max(1, min(frequencies, math.ceil(share / row_stride)))
+    return Chunk(np.arange(0, motors, row_stride), np.arange(0, frequencies, column_stride))
+
+
+def estimate_serial_seconds(coefficients: MotorCoefficients, frequencies: np.ndarray, model: str,
+                            solver: dict) -> float:
+    """CPU seconds this process would take to solve the whole grid, from a pilot (:func:`pilot_chunk`)."""
+    import time
+
+    motors = coefficients.propulsion.shape[0]
+    pilot = pilot_chunk(motors, frequencies.size)
+    if model == "coupled":  # load the compiled solver first: one case above every helix's locking
+        from tugwar_ros.model.coupled import locking_frequency
+
+        first = select_rows(coefficients, pilot.rows[:1])
+        solve_chunk(first, 2.0 * locking_frequency(first) + 1.0, model, solver)
+    start = time.process_time()
+    solve_chunk(select_rows(coefficients, pilot.rows), frequencies[pilot.columns], model, solver)
+    return (time.process_time() - start) * (motors * frequencies.size) / pilot.size
 
 
 @contextlib.contextmanager
@@ -365,14 +435,38 @@ def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dash
     with contextlib.ExitStack() as stack:
         opened: list[ChunkedProfile] = []
 
-        def solve(coefficients: MotorCoefficients, frequencies, **solver) -> Profile:
+        def solve(coefficients: MotorCoefficients, frequencies, *, model: str = "coupled", **solver) -> Profile:
             # what the model refuses up front is refused before a cluster starts (and in one line,
             # not as a worker's traceback)
-            check_profile_input(coefficients, frequencies, **solver)
+            check_profile_input(coefficients, frequencies, model=model, **solver)
+            if not opened and options["workers"] is not None:  # a local cluster to start: does it pay?
+                frequencies = np.asarray(frequencies, dtype=float)
+                seconds = estimate_serial_seconds(coefficients, frequencies, model, solver)
+                if seconds < PAYING_SECONDS:
+                    workers, what = options["workers"], "" if label == "chunks" else f" ({label})"
+                    print(f"tugwar: --workers {workers}: about {seconds:.1f} s of solving{what}, too little for "
+                          f"{workers} worker{'s' if workers > 1 else ''} to pay back a cluster's start-up (from "
+                          f"about {PAYING_SECONDS:g} s); solved here, serially", file=sys.stderr)
+                    return velocity_profile(coefficients, frequencies, model=model, **solver)
+            if not opened and options["workers"] is not None:
+                def start():
+                    cluster = open_cluster(**options)
+                    return cluster, cluster.__enter__()
+
+                runner = WhileStarting(start, progress=progress, label=label)
+                try:
+                    return ChunkedProfile(runner, chunk_cases, options["workers"]).solve_checked(
+                        coefficients, frequencies, model=model, **solver)
+                finally:
+                    if runner.started is not None:  # closed with the sweep; later calls use it
+                        cluster, client = runner.started
+                        stack.push(cluster.__exit__)
+                        opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label),
+                                                     chunk_cases, options["workers"]))
             if not opened:
                 client = stack.enter_context(open_cluster(**options))
-                size = options["workers"] or sum(client.nthreads().values())  # the threads that take chunks
+                size = sum(client.nthreads().values())  # the threads that take chunks
                 opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label), chunk_cases, size))
-            return opened[0].solve_checked(coefficients, frequencies, **solver)
+            return opened[0].solve_checked(coefficients, frequencies, model=model, **solver)
 
         yield solve
