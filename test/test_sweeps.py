@@ -25,16 +25,15 @@ def run(capsys, *argv):
 
 
 def children():
-    """Live child processes of this test process (a local cluster's workers would be some), but
-    multiprocessing's resource tracker and forkserver: the first cluster starts them, for the
-    parent's life (the forkserver forks the workers of every later cluster)."""
+    """Live child processes of this test process (a local cluster's workers and the forkserver
+    that forks them would be some), but multiprocessing's resource tracker: the first spawned
+    process starts it, for the parent's life."""
     import psutil
 
     live = []
     for child in psutil.Process().children(recursive=True):
         try:
-            if child.status() != psutil.STATUS_ZOMBIE and not any(
-                    helper in " ".join(child.cmdline()) for helper in ("resource_tracker", "forkserver")):
+            if child.status() != psutil.STATUS_ZOMBIE and "resource_tracker" not in " ".join(child.cmdline()):
                 live.append(child)
         except psutil.NoSuchProcess:
             pass
@@ -238,7 +237,7 @@ def test_the_pilot_estimates_the_whole_grid_from_a_spread_of_cases():
 
 
 def test_chunks_for_a_cluster_are_a_few_per_worker_and_not_small():
-    assert sweeps.auto_chunk_cases(401 * 120, 2) == 6015  # 8 chunks
+    assert sweeps.auto_chunk_cases(401 * 120, 2) == 3008  # 16 chunks, 8 a worker
     assert sweeps.auto_chunk_cases(1000, 2) == sweeps.MIN_CHUNK_CASES
     assert sweeps.auto_chunk_cases(10**9, 2) == sweeps.MAX_AUTO_CHUNK_CASES
 
