@@ -26,7 +26,7 @@ def summary_text(summary: mcap_reader.RecordingSummary) -> str:
         f"Duration:          {summary.duration_seconds:.3f}s",
         f"Start:             {summary.start_time / 1e9:.3f}",
         f"End:               {summary.end_time / 1e9:.3f}",
-        f"Messages:          {summary.message_count}",
+        f"Messages:          {summary.message_count} (from {summary.count_source.value})",
         f"Chunks:            {summary.chunk_count} ({summary.compression})",
         "Topic information:",
     ]
@@ -45,7 +45,7 @@ def build_report(path, out=None) -> dict:
     except OSError as error:
         raise TugwarInputError(f"--out {out}: {error.strerror or error}") from None
     metadata = mcap_reader.read_metadata(path)
-    attachments = mcap_reader.read_attachments(path)
+    attachments = mcap_reader.read_attachments(path, prefixes=(mcap_metadata.LAB_PREFIX, mcap_metadata.MOTOR_PREFIX))
     lab = [name for name in attachments if name.startswith(mcap_metadata.LAB_PREFIX)]
     experiment = read_experiment(path, summary, lab_names(attachments[lab[0]]) if lab else ())
     if lab:
@@ -73,7 +73,7 @@ def build_report(path, out=None) -> dict:
         "topics": [{"topic": t.topic, "type": t.type_name, "count": t.message_count,
                     "rate_hz": t.rate(summary.duration_seconds)} for t in summary.topics],
         "run": metadata.get(mcap_metadata.RUN_METADATA, {}),
-        "attachments": sorted(attachments),
+        "attachments": sorted(set(summary.attachment_names)),  # every one, read or not
         "parameters": {name[len(mcap_metadata.PARAMETERS_PREFIX):]: values for name, values in metadata.items()
                        if name.startswith(mcap_metadata.PARAMETERS_PREFIX + "/")},
         "motors": {},
