@@ -8,7 +8,7 @@ that decides a result happens on the caller's side and depends only on the grid:
 - the cases (for a Monte Carlo, the realizations, drawn once from the seed) are fixed before any
   chunk is cut, and every chunk carries its own rows of the coefficients;
 - the chunks come from :func:`plan_chunks`, a function of the grid's shape and the chunk size
-  alone (not of the number of workers): motor rows in contiguous blocks, frequency columns dealt
+  alone (not of which worker is free): motor rows in contiguous blocks, frequency columns dealt
   out round-robin, so that every chunk gets a mix of cheap and slow frequencies;
 - the answers are gathered in chunk order and written into their (row, column) slots.
 
@@ -428,6 +428,10 @@ def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dash
 
     The options are checked at once; the cluster itself starts at the first call, so that input
     the model rejects (checked before it solves anything) never waits for a cluster to start.
+    A local cluster (``workers``) starts only for a sweep whose pilot
+    (:func:`estimate_serial_seconds`) says it pays, i.e. at least ``PAYING_SECONDS`` of solving;
+    a smaller one is solved here, serially, and one line on stderr says so.  While the local
+    cluster starts, this process solves chunks itself (:class:`WhileStarting`).
     """
     options = cluster_options(workers=workers, scheduler=scheduler, dashboard=dashboard,
                               connect_timeout=connect_timeout)
