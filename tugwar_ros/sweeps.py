@@ -329,16 +329,15 @@ def _preload_forkserver() -> None:
 
 
 def _stop_forkserver() -> None:
-    """Stop the forkserver (and reap it, with the CPU time of the workers it forked) and
-    multiprocessing's resource tracker: otherwise they outlive the command by a moment, processes
-    left behind.  The next cluster starts them again."""
+    """Stop the forkserver (and reap it, with the CPU time of the workers it forked): otherwise it
+    outlives the command by a moment, a process left behind.  The next cluster starts another.
+    (Not multiprocessing's resource tracker: other processes of the caller may still use it; it
+    ends by itself when the caller does.)"""
     import multiprocessing.forkserver
-    import multiprocessing.resource_tracker
 
-    for helper in (multiprocessing.forkserver._forkserver, multiprocessing.resource_tracker._resource_tracker):
-        stop = getattr(helper, "_stop", None)  # CPython's, since 3.8
-        if stop is not None:
-            stop()
+    stop = getattr(multiprocessing.forkserver._forkserver, "_stop", None)  # CPython's, since 3.8
+    if stop is not None:
+        stop()
 
 
 def cluster_config() -> dict:
