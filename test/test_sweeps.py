@@ -242,6 +242,40 @@ def test_chunks_for_a_cluster_are_a_few_per_worker_and_not_small():
     assert sweeps.auto_chunk_cases(10**9, 2) == sweeps.MAX_AUTO_CHUNK_CASES
 
 
+def test_this_process_solves_chunks_while_the_cluster_starts(monkeypatch):
+    import threading
+
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml"), load_motor(MOTORS / "fig6.yaml")])
+    frequencies = np.linspace(0.5, 12.0, 6)
+    whole = velocity_profile(coefficients, frequencies, tolerance=1e-3)
+    solved, all_solved = [], threading.Event()
+    solve_chunk = sweeps.solve_chunk
+
+    def counted(*task):
+        answer = solve_chunk(*task)
+        solved.append(task)
+        if len(solved) == 4:  # 2 motors x 6 frequencies in chunks of 3: 4 chunks
+            all_solved.set()
+        return answer
+
+    def start():  # a cluster that comes up only once this process has solved every chunk
+        all_solved.wait()
+        return "cluster", "client"
+
+    monkeypatch.setattr(sweeps, "solve_chunk", counted)
+    runner = sweeps.WhileStarting(start, progress=False)
+    chunked = ChunkedProfile(runner, 3)(coefficients, frequencies, tolerance=1e-3)
+    assert len(solved) == 4 and runner.started == ("cluster", "client")
+    for name in ("velocity", "error", "converged"):
+        assert getattr(chunked, name).tobytes() == getattr(whole, name).tobytes(), name
+
+    def fails():
+        raise RuntimeError("no cluster today")
+
+    with pytest.raises(RuntimeError, match="no cluster today"):
+        ChunkedProfile(sweeps.WhileStarting(fails, progress=False), 3)(coefficients, frequencies, tolerance=1e-3)
+
+
 def test_workers_of_the_local_cluster_do_not_trim_malloc_and_run_one_thread():
     import os
 

@@ -212,10 +212,12 @@ class WhileStarting:
         left = len(tasks)
         with ThreadPoolExecutor(1, thread_name_prefix="tugwar-cluster-start") as pool:
             starting = pool.submit(self.start)
-            while left and not starting.done():
-                left -= 1
-                answers[left] = solve_chunk(*tasks[left])
-            self.started = starting.result()  # the start's error, if any, is raised here
+            try:
+                while left and not starting.done():
+                    left -= 1
+                    answers[left] = solve_chunk(*tasks[left])
+            finally:  # even if a chunk failed here: the cluster, once up, is closed with the sweep
+                self.started = starting.result()  # the start's error, if any, is raised here
         if left:
             answers[:left] = DaskRunner(self.started[1], self.progress, self.label)(tasks[:left])
         return answers
