@@ -70,7 +70,7 @@ def main() -> None:
     try:
         counts = [int(text) for text in args.counts.split(",")]
     except ValueError:
-        parser.error(f"--counts = {args.counts!r} is not a comma-separated list of integers")
+        parser.error(f"--counts {args.counts}: allowed comma-separated integers 1 .. {MAX_COUNT}")
     for count in counts:
         check_int(parser, "--counts", count, 1, MAX_COUNT)
 

@@ -227,9 +227,11 @@ def test_a_sweep_too_small_to_pay_is_solved_serially_and_said_in_one_line(capsys
 
 
 def test_the_pilot_estimates_the_whole_grid_from_a_spread_of_cases():
-    pilot = sweeps.pilot_chunk(401, 120)  # about 1 case in 64: every 8th realization x every 8th frequency
-    assert pilot.rows.tolist() == list(range(0, 401, 8)) and pilot.columns.tolist() == list(range(0, 120, 8))
-    assert sweeps.pilot_chunk(1, 9).size == 1 and sweeps.pilot_chunk(2, 200).rows.tolist() == [0]
+    pilot = sweeps.pilot_chunk(801, 120)  # about 1 case in 64: every 8th realization x every 8th frequency
+    assert pilot.rows.tolist() == list(range(0, 801, 8)) and pilot.columns.tolist() == list(range(0, 120, 8))
+    pilot = sweeps.pilot_chunk(201, 120)  # 1 in 64 would be 376 cases: 1024 at least, 1 in 23.55
+    assert pilot.rows.tolist() == list(range(0, 201, 5)) and pilot.columns.tolist() == list(range(0, 120, 5))
+    assert sweeps.pilot_chunk(4, 200).size == 200 and sweeps.pilot_chunk(1, 1).size == 1  # small: a quarter
     coefficients = motor_coefficients([load_motor(MOTORS / "fig6.yaml")] * 16)
     seconds = sweeps.estimate_serial_seconds(coefficients, np.linspace(0.5, 12.0, 64), "coupled",
                                              {"tolerance": 1e-3})

@@ -307,12 +307,12 @@ CLUSTER_CONFIG = {"distributed.worker.multiprocessing-method": "forkserver",
                   "distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
                   "distributed.worker.memory.monitor-interval": "1s",
                   "distributed.admin.system-monitor.interval": "5s"}
-# Whether a local cluster pays: before starting one, a pilot solves about 1 case in PILOT_SHARE,
-# spread over the grid (after one case that loads the compiled solver), and scales its CPU time
-# to the whole grid.  Below PAYING_SECONDS of solving the cluster's start-up (~1 s on two quiet
-# cores) and shut-down eat most of what the workers save: the sweep is solved here, serially, and
-# one line says so.
-PILOT_SHARE, PAYING_SECONDS = 64, 4.0
+# Whether a local cluster pays: before starting one, a pilot solves about 1 case in PILOT_SHARE
+# (at least PILOT_MIN_CASES), spread over the grid (after one case that loads the compiled
+# solver), and scales its CPU time to the whole grid.  Below PAYING_SECONDS of solving the
+# cluster's start-up (~1 s on two quiet cores) and shut-down eat most of what the workers save:
+# the sweep is solved here, serially, and one line says so.
+PILOT_SHARE, PILOT_MIN_CASES, PAYING_SECONDS = 64, 1024, 4.0
 FORKSERVER_PRELOAD = ["distributed", "numpy", "scipy", "tugwar_ros.sweeps", "tugwar_ros.model.coupled_kernel"]
 
 
@@ -399,11 +399,15 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
         yield client
 
 
-def pilot_chunk(motors: int, frequencies: int, share: int = PILOT_SHARE) -> Chunk:
-    """About 1 case in ``share`` of a ``motors`` x ``frequencies`` grid, every few rows x every few
-    columns (a spread of motors or realizations, and of cheap and slow frequencies)."""
+def pilot_chunk(motors: int, frequencies: int) -> Chunk:
+    """About 1 case in PILOT_SHARE of a ``motors`` x ``frequencies`` grid, but at least
+    PILOT_MIN_CASES or a quarter of the grid (a small batch costs more per case: a smaller pilot
+    would overrate a small sweep), every few rows x every few columns (a spread of motors or realizations, and of cheap
+    and slow frequencies)."""
+    cases = motors * frequencies
+    share = cases / max(cases // PILOT_SHARE, min(cases // 4, PILOT_MIN_CASES), 1)
     row_stride = max(1, min(motors, round(math.sqrt(share))))
-    column_stride = max(1, min(frequencies, math.ceil(share / row_stride)))
+    column_stride = max(1, min(frequencies, round(share / row_stride)))
     return Chunk(np.arange(0, motors, row_stride), np.arange(0, frequencies, column_stride))
 
 
