@@ -134,11 +134,12 @@ def set_segment(key, value):
     return edit(lambda d: d["segments"].__setitem__(key, value))
 
 
+HUGE = int("9" * 4000)
 BAD_DOCUMENTS = [
     (edit(lambda d: d.__setitem__("format", "rosbag")), "not a calibration file; allowed: JSON with \"format\""),
     (edit(lambda d: d.__setitem__("version", 2)), "version = 2; allowed: 1"),
     (edit(lambda d: d.__setitem__("version", True)), "version = true; allowed: 1"),
-    (edit(lambda d: d.__setitem__("identified", "yes")), 'identified = "yes"; allowed: true or false'),
+    (edit(lambda d: d.__setitem__("identified", "yes")), "identified = 'yes' is not allowed; allowed: true or false"),
     (edit(lambda d: d.__setitem__("extra", 1)), "unknown key 'extra'; allowed: format, version"),
     (edit(lambda d: d.pop("segments")), "missing key 'segments'"),
     (edit(lambda d: d["motors"].pop()), "a calibration of motors"),
@@ -146,16 +147,25 @@ BAD_DOCUMENTS = [
     (edit(lambda d: d["motors"][1].__setitem__("design", "0" * 16)), "calibrated with other designs of"),
     (edit(lambda d: d.__setitem__("motors", "e1")), "motors: allowed: a list of"),
     (set_segment("frequency", [2.0]), "2 amplitudes, 1 frequencies, 2 durations and 2 displacement rows"),
-    (set_segment("frequency", [2.0, "3"]), "frequency is not a list of numbers"),
-    (set_segment("duration", [1.0, True]), "duration is not a list of numbers"),
-    (set_segment("duration", [1.0, -1.0]), "duration[1] = -1.0 is out of range; allowed: > 0 and <= 3600"),
-    (set_segment("field_amplitude", [0.005, 2.0]), "field_amplitude[1] = 2.0 is out of range; allowed: > 0 and <= 1"),
+    (set_segment("frequency", [2.0, "3"]), "frequency[1] = '3' is not a finite number; allowed: -1000 .. 1000 Hz"),
+    (set_segment("duration", [1.0, True]), "duration[1] = True is not a finite number"),
+    (set_segment("duration", [1.0, -1.0]), "duration[1] = -1.0 is out of range; allowed: a number > 0 and <= 3600 s"),
+    (set_segment("field_amplitude", [0.005, 2.0]), "field_amplitude[1] = 2.0 is out of range; allowed: a number > 0 and <= 1 T"),
     (set_segment("frequency", [2.0, 1e300]), "frequency[1] = 1e+300 is out of range"),
     (set_segment("displacement", [[0.0, 0.0], [0.0, 0.0, 0.0]]), "rows of 3 numbers (one per motor, m)"),
     (set_segment("displacement", [[0.0] * 3] * (MAX_SEGMENTS + 1)), "a list of at most 1500 rows"),
     (set_segment("displacement", [[0.0, 0.0, 5.0], [0.0] * 3]), "displacement[2] = 5.0 is out of range"),
-    (edit(lambda d: d.__setitem__("fabrication", {"seed": -1, "fabrication_error": {}})), "fabrication: allowed:"),
-    (edit(lambda d: d.__setitem__("fabrication", {"seed": 1})), "fabrication: allowed:"),
+    (edit(lambda d: d.__setitem__("fabrication", {"seed": -1, "fabrication_error": {}})),
+     "fabrication: seed = -1 is out of range; allowed: 0 .. 4294967295, whole"),
+    (edit(lambda d: d.__setitem__("fabrication", {"seed": 1})), "fabrication: allowed: {\"seed\": 0 .. 4294967295"),
+    # a 4000-digit integer (Python reads up to 4300) overflowed float() in a traceback
+    (set_segment("frequency", [2.0, HUGE]), "frequency[1] = <an integer of about 4001 digits> is not a finite number"),
+    (set_segment("displacement", [[0.0, 0.0, HUGE], [0.0] * 3]), "displacement[2] = <an integer of about 4001 digits>"),
+    (edit(lambda d: d.__setitem__("version", HUGE)), "version = 9999999999999999999999999999999999999..."),
+    (edit(lambda d: d.__setitem__("fabrication", {"seed": HUGE, "fabrication_error": {}})),
+     "fabrication: seed = <an integer of about 4001 digits> is out of range"),
+    (edit(lambda d: d.__setitem__("fabrication", {"seed": 1, "fabrication_error": {"e1": HUGE}})),
+     "fabrication: fabrication_error: e1 = <an integer of about 4001 digits> is not a finite number"),
 ]
 
 
@@ -230,24 +240,52 @@ def test_writing_replaces_the_file_whole_and_refuses_a_directory(lab, tmp_path):
         write_calibration("/dev/null", fleet, record)
 
 
+def test_a_key_given_twice_is_refused_in_one_line(lab, tmp_path):
+    """json lets the last of two equal keys win silently (the YAML reader refuses them): one line."""
+    text = json.dumps(small_document(lab))
+    for twice, key in ((text.replace('"identified": true', '"identified": false, "identified": true'), "identified"),
+                       (text.replace('"frequency": [', '"duration": [1.0, 1.0], "frequency": ['), "duration")):
+        path = tmp_path / "twice.json"
+        path.write_text(twice)
+        with pytest.raises(TugwarInputError) as raised:
+            read_calibration(path, lab_fleet_model(lab))
+        assert str(raised.value) == f"{path}: not a calibration file: duplicate key '{key}' (allowed: each key once)"
+
+
+def test_a_replaced_calibration_keeps_its_mode_and_a_new_one_follows_the_umask(lab, tmp_path):
+    """mkstemp makes its file 0600: a replaced 0644 calibration became unreadable to the group."""
+    fleet, record = lab_fleet_model(lab), Measurements(3)
+    for mode in (0o644, 0o640, 0o664):
+        path = tmp_path / f"fleet-{mode:o}.json"
+        path.write_text("{}")
+        path.chmod(mode)
+        write_calibration(path, fleet, record)
+        assert path.stat().st_mode & 0o777 == mode
+    mask = os.umask(0o027)
+    try:
+        new = write_calibration(tmp_path / "new.json", fleet, record)
+    finally:
+        os.umask(mask)
+    assert new.stat().st_mode & 0o777 == 0o640  # 0666 less the umask, as open() makes a new file
+
+
 def test_a_save_calibration_the_selector_cannot_write_is_refused_when_it_is_set(ros_context, lab, tmp_path):
     """A save_calibration inside a regular file was accepted and failed only at done; now the
-    parameter is refused with the reason, and the old value stays.  (A folder the file system
-    refuses although its modes allow it, /proc as root, is still found only when written.)"""
+    parameter (fixed at start) is refused with the reason when the selector starts.  (A folder
+    the file system refuses although its modes allow it, /proc as root, is still found only when
+    written.)"""
     from rclpy.parameter import Parameter
 
     from tugwar_ros.nodes.selector import Selector
 
     plain = tmp_path / "plain"
     plain.write_text("a file, not a folder\n")
-    selector = Selector(lab=lab, context=ros_context)
-    try:
-        result = selector.set_parameters([Parameter("save_calibration", value=str(plain / "x.json"))])[0]
-        assert not result.successful
-        assert f"x.json: cannot write into {plain} (not a writable directory)" in result.reason
-        assert selector.get_parameter("save_calibration").value == ""
-    finally:
-        selector.destroy_node()
+    # the value is shown cut to 80 characters (pytest-xdist's longer tmp_path cuts "x.json"): the
+    # match is on the folder and the reason
+    with pytest.raises(TugwarInputError, match=f"save_calibration .*: cannot write into {plain} "
+                                               "\\(not a writable directory\\)"):
+        Selector(lab=lab, context=ros_context,
+                 parameter_overrides=[Parameter("save_calibration", value=str(plain / "x.json"))])
 
 
 def test_a_calibration_of_another_draw_of_the_simulated_motors_is_refused(lab, tmp_path):

@@ -35,6 +35,7 @@ def assert_honest(result, reference, tolerance):
     assert abs(value - reference) <= 3.0 * estimate, (value, reference, estimate)
 
 
+@pytest.mark.slow
 def test_fig6_near_one_to_two_is_within_its_estimate():
     """2 nu_2 - nu_3 = 0.094: a beat of period 67 that the pairwise test missed (issue 10: the
     estimate was 6.5e-5 for a true error of 1e-3)."""
@@ -46,6 +47,7 @@ def test_fig6_near_one_to_two_is_within_its_estimate():
     assert abs(2 * rates[1] - rates[2]) < 0.1  # the case is what it claims to be
 
 
+@pytest.mark.slow
 def test_weak_helix_point_is_cheap_and_honest():
     """f = 10: the weak helix is dragged along by its strong neighbour (a mutual lock, not a beat
     to resolve: the old window test asked for 1200 time units and spent 27,568 steps)."""
@@ -53,11 +55,12 @@ def test_weak_helix_point_is_cheap_and_honest():
     result = coupled_velocity(coefficients, [10.0])
     rates = result.rotation_rates[0, 0]
     assert rates[0] == pytest.approx(rates[1], abs=1e-5) and abs(rates[2] - rates[1]) > 1.0
-    assert result.steps[0, 0] < 6000
+    assert result.steps[0, 0] < 10_000  # the lock is waited for until it holds to rounding (7,622 steps)
     reference = reference_velocity(coefficients, 0, 10.0, settle=100.0, window=800.0, rtol=1e-9)
     assert_honest(result, reference, 2e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", range(4))
 def test_random_family_cases_are_within_three_estimates(case):
     """Seeded draws from the benchmark's family (2-4 helices, weak helices common)."""
@@ -106,6 +109,7 @@ def test_a_first_order_beat_between_fast_helices_is_resolved():
     assert result.converged[0, 0] and result.error[0, 0] <= 2e-4
 
 
+@pytest.mark.slow
 def test_a_high_order_lock_near_a_critical_frequency_is_waited_for():
     """Motor 7 of random_family(12, default_rng(13)) at f = 10.53: helix 0 just above its
     critical frequency (10.40) slips with harmonics that hardly fall off and settles into a 1:6
@@ -121,6 +125,7 @@ def test_a_high_order_lock_near_a_critical_frequency_is_waited_for():
     assert_honest(result, reference, 2e-4)
 
 
+@pytest.mark.slow
 def test_step_bias_is_in_the_estimate():
     """A coarse first step (step=2.0 is held at MAX_ADVANCE): the estimate counts the step's bias
     (the embedded fourth-order solution's drift), so the result stays within it, and a fine step
@@ -134,6 +139,7 @@ def test_step_bias_is_in_the_estimate():
     assert fine.error[0, 0] < coarse.error[0, 0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("budget", [1000, 3000])
 def test_a_budget_too_small_gives_unconverged_not_a_small_error(budget):
     """With a step budget too small for the 1:2 beat the case says so: unconverged, and an error
@@ -211,3 +217,38 @@ def test_solver_settings_out_of_range_are_one_clear_error(setting, message):
     coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml")])
     with pytest.raises(TugwarInputError, match=re.escape(message)):
         coupled_velocity(coefficients, [7.0, 10.0], **setting)
+
+
+EDGE_MOTOR = {"name": "edge", "drag_ratio": 0.5, "helices": [
+    {"chirality": 1, "pitch_angle": 0.75, "turns": 4, "radius": 1, "wire_radius": 1, "magnetization": 3, "drag": 1},
+    {"chirality": -1, "pitch_angle": 0.55, "turns": 4, "radius": 1, "wire_radius": 1, "magnetization": 7, "drag": 1}]}
+DESIGN = ("design", "--frequencies", "2.2,4.1,6.5", "--velocities", "0,-0.25,0.45", "--pitch-angle", "0.7")
+
+
+@pytest.mark.parametrize("frequency, reference", [
+    (8.495471074031858, -1.5060773099478972),  # just past the second helix's step-out: a slip every 1,350 units
+    (9.6407, -0.8608998791447945),  # the edges of a 1:2 locking band: 2 nu_1 - nu_0 beats slowly
+    (9.613, -0.8536901942452515),
+])
+def test_a_bottleneck_or_a_slow_beat_is_not_taken_for_a_lock(frequency, reference):
+    """Issue 28's reproducers, each once a converged value 5-110x off its estimate: now within
+    three estimates of the reference (bench/coupled_edges.reference, RK4 at 0.01, Birkhoff over
+    200,000 units) or reported unconverged."""
+    from tugwar_ros.io.motor_file import motor_from_mapping
+
+    result = coupled_velocity(motor_coefficients([motor_from_mapping(EDGE_MOTOR)]), [frequency])
+    error = abs(result.velocity[0, 0] - reference)
+    assert not result.converged[0, 0] or error <= 3 * result.error[0, 0], (result.velocity, result.error)
+
+
+def test_a_design_just_past_a_step_out_is_honest(capsys, tmp_path):
+    """tugwar design's motor at f = 6.43139, 1e-4 below its third transition: once 0.491451
+    with an estimate of 2.5e-5 (reference 0.4910059, 18x); now honest or unconverged."""
+    from tugwar_ros.cli.main import main
+    from tugwar_ros.io.motor_file import load_motor
+
+    path = tmp_path / "design.yaml"
+    assert main([*DESIGN, "--out", str(path)]) == 0
+    result = coupled_velocity(motor_coefficients([load_motor(path)]), [6.4313888058150095])
+    error = abs(result.velocity[0, 0] - 0.4910058508257733)
+    assert not result.converged[0, 0] or error <= 3 * result.error[0, 0], (result.velocity, result.error)

@@ -21,6 +21,8 @@ def run_lab(domain_id, *arguments, timeout=90):
                           capture_output=True, text=True, timeout=timeout, env=environment)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path, domain_id):
     results, plot, mcap = tmp_path / "lab.json", tmp_path / "lab.png", tmp_path / "run.mcap"
     result = run_lab(domain_id, "--time-scale", "20", "--json", str(results), "--plot", str(plot),
@@ -33,7 +35,9 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert "every motor within 2 um of its goal" in lines[4]
     data = json.loads(results.read_text())
     assert data["finished"] is True and data["mode"] == "done" and data["failed_motors"] == []
-    assert data["sim_time_s"] < 200 and data["wall_time_s"] < 60
+    # how long the run took in wall seconds is the machine's business (a loaded one is slower): only
+    # that it is reported, and within the --timeout (default 120 s) that "finished" implies
+    assert data["sim_time_s"] < 200 and 0 < data["wall_time_s"] <= 120
     for motor in data["motors"]:
         assert motor["error_m"] <= 2.0e-6  # goal_tolerance in selector_params.yaml
         assert abs(motor["final_m"] - motor["goal_m"]) <= 2.0e-6
@@ -75,6 +79,8 @@ def test_default_lab_reaches_every_goal_and_writes_table_json_and_plot(tmp_path,
     assert selector["decisions"] > 100 and selector["decision_latency_s"]["median"] >= 0.0
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
     del data["characteristic_frequency"]
@@ -91,6 +97,7 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     assert all(m["error_m"] <= 2.0e-6 for m in json.loads(results.read_text())["motors"])
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("arguments, words", [
     (["--time-scale", "0"], ["--time-scale", "allowed"]),
     (["--lab", "/nonexistent/lab.yaml"], ["no such lab file"]),
@@ -115,21 +122,32 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     (["--no-record", "--json", str(REPO / "config" / "swimmer_simulator_params.yaml")],
      ["--json and a params file name the same file"]),
 ])
-def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path):
+def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path, capsys):
+    from tugwar_ros.cli.main import main
+
     (tmp_path / "lab.yaml").write_text((REPO / "config" / "lab.yaml").read_text())
     (tmp_path / "link.png").symlink_to(tmp_path / "lab.yaml")
     (tmp_path / "params").mkdir()
     for name in ("field_generator", "selector"):
         (tmp_path / "params" / f"{name}_params.yaml").write_text((REPO / "config" / f"{name}_params.yaml").read_text())
-    result = run_lab(domain_id, *[argument.format(tmp=tmp_path) for argument in arguments], timeout=30)
-    assert result.returncode == 2
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
+    arguments = [argument.format(tmp=tmp_path) for argument in arguments]
+    if arguments == ["--time-scale", "0"]:  # one as the user runs it, a process; the others in this process
+        result = run_lab(domain_id, *arguments, timeout=30)
+        status, stderr = result.returncode, result.stderr
+    else:
+        recording = [] if "--record" in arguments else ["--no-record"]
+        status = main(["lab", "--domain-id", str(domain_id), *recording, *arguments])
+        stderr = capsys.readouterr().err
+    assert status == 2
+    assert "Traceback" not in stderr
+    lines = stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("tugwar lab: error:")
     for word in words:
         assert word in lines[0]
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, domain_id):
     """--save-calibration writes what the selector measured when it is done; --calibration starts
     the next run of the same fleet from it (learned at once; the recording holds both files); a
@@ -162,6 +180,7 @@ def test_a_run_saves_its_calibration_and_the_next_run_starts_from_it(tmp_path, d
     assert lines[0].startswith("tugwar lab: error:") and "a calibration of motors other, mid, high" in lines[0]
 
 
+@pytest.mark.subprocess
 def test_an_uncontrollable_fleet_fails_naming_its_motors(tmp_path, domain_id):
     """Two identical motors sent to different goals: no field places them independently.  The
     selector says so at start and gives up; tugwar lab exits 1, marks them, and claims nothing."""
@@ -194,6 +213,7 @@ def test_the_lab_clock_ticks_50_times_a_sim_second_within_100_to_1000_hz():
     assert [lab_clock_rate(scale) for scale in (0.5, 1.0, 2.0, 10.0, 20.0, 40.0)] == [100, 100, 100, 500, 1000, 1000]
 
 
+@pytest.mark.subprocess
 def test_a_lab_out_of_time_exits_1_and_claims_nothing(tmp_path, domain_id):
     """--timeout passes long before the default lab can be placed (x1, 3 s of wall time): exit 1,
     the verdict says so, and the JSON has "finished": false."""
@@ -313,6 +333,8 @@ def test_no_poses_from_a_camera_too_slow_for_the_run_blames_the_camera(capsys):
         report(arguments, lab, Recording(), tolerance=2e-6, wall=3.0, sim_time=28.9)
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path):
     """Another process publishing swimmers/poses with the wrong number of poses: the lab runs on."""
     import time
@@ -346,6 +368,8 @@ def test_foreign_poses_are_ignored_and_counted(ros_context, domain_id, tmp_path)
     assert count > 0 and f"ignored {count} pose messages whose shape does not match the fleet of 3" in err
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_report_of_a_run_without_per_motor_topics_has_trajectories_from_swimmers_poses(tmp_path, domain_id):
     """per_motor_topics:=false leaves only swimmers/poses: the report's trajectories and errors come
     from it (fleet order from the saved lab file), and it says so; tugwar lab's table agrees."""
@@ -373,6 +397,7 @@ def test_report_of_a_run_without_per_motor_topics_has_trajectories_from_swimmers
         assert motor["final_error_m"] == pytest.approx(lab[name]["error_m"], abs=0.2e-6)
 
 
+@pytest.mark.subprocess
 def test_lab_without_goals_is_refused(tmp_path, domain_id):
     data = yaml.safe_load((REPO / "config" / "lab.yaml").read_text())
     for entry in data["fleet"]:
@@ -384,6 +409,8 @@ def test_lab_without_goals_is_refused(tmp_path, domain_id):
     assert result.returncode == 2 and "motor 'mid' has no goal" in result.stderr
 
 
+@pytest.mark.slow
+@pytest.mark.subprocess
 def test_the_same_experiment_as_three_processes_with_params_files(ros_context, domain_id):
     """docs/lab.md's separate-process recipe as it is written (each node with its params file, sim
     time x10, /clock at 500 Hz), then Ctrl-C.  At x20 on a loaded machine the selector's process lags
@@ -427,9 +454,11 @@ def test_the_same_experiment_as_three_processes_with_params_files(ros_context, d
     assert "every motor within" in outputs["selector"][1]
 
 
-def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
+@pytest.mark.subprocess
+def test_ctrl_c_stops_tugwar_lab_cleanly(ros_context, tmp_path, domain_id):
     import signal
-    import time
+
+    from conftest import wait_for_recorded_poses
 
     environment = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(domain_id))
     mcap, log = tmp_path / "interrupted.mcap", tmp_path / "stderr.txt"
@@ -437,13 +466,13 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
         process = subprocess.Popen([TUGWAR, "lab", "--time-scale", "1", "--domain-id", str(domain_id),
                                     "--record", str(mcap)], stdout=subprocess.PIPE, stderr=stderr, text=True,
                                    env=environment)
-        deadline = time.monotonic() + 60  # a fresh venv compiles every module on first import
-        while "[selector]" not in log.read_text() and time.monotonic() < deadline and process.poll() is None:
-            time.sleep(0.1)
-        time.sleep(1.0)  # the lab is running: the selector is moving motors
-        process.send_signal(signal.SIGINT)
-        out, _ = process.communicate(timeout=20)
+        try:
+            running = wait_for_recorded_poses(ros_context, process)  # the lab is running, its poses recorded
+        finally:
+            process.send_signal(signal.SIGINT)
+            out, _ = process.communicate(timeout=20)
     err = log.read_text()
+    assert running, err[-3000:]
     assert process.returncode == 130, err[-3000:]
     assert "Traceback" not in err and "tugwar lab: interrupted" in err.splitlines()
     # nothing recorded is lost: the file was finished and reads back whole
@@ -452,6 +481,7 @@ def test_ctrl_c_stops_tugwar_lab_cleanly(tmp_path, domain_id):
     assert read_summary(mcap).topic("/swimmers/poses").message_count > 0
 
 
+@pytest.mark.subprocess
 @pytest.mark.parametrize("command, arguments, words", [
     ("swimmer_simulator", ["-p", "lab_file:=/nonexistent/lab.yaml"], ["no such lab file"]),
     ("swimmer_simulator", ["-p", "max_step:=0.5"], ["max_step", "0.5"]),
