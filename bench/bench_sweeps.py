@@ -8,15 +8,16 @@ Every size runs as separate processes, serial and ``--workers 2`` in turn (S W S
 is taken pair by pair (pairing keeps it meaningful when the machine's speed drifts); the median over
 the pairs is quoted.  Every run's output must be the same bytes as the first serial run's.
 
-The sweep: ``tugwar montecarlo MOTOR --count K --error 0.05 --seed 5 --range 0.2 12 120`` for the
-issue's sizes K = 200, 400, 800, plus K = 50, which is too small for workers to pay: its line must
-say so (and its time is then the serial one).  MOTOR is fig6 (shipped, three helices; its serial
-times match the issue's figures for its motor: about 8 / 14.5 / 26 s on a quiet machine).
+The sweep: ``tugwar montecarlo MOTOR --count K --error 0.05 --seed 5 --range 0.2 12 120`` for
+K = 100, 200, 400, plus K = 20, which is too small for workers to pay: its line must say so (and
+its time is then the serial one).  MOTOR is fig6 (shipped, three helices; the issue's ``d2`` is not
+shipped).  Its serial times on the current coupled model are of the issue's sizes (8 / 14.5 / 26 s):
+about 9.5 s of CPU for K = 100 on the loaded machine.
 
 The load average is printed at the start and the end: other programs on the machine take cores,
 and the ratio only means what it says on a quiet one.
 
-Usage: python bench/bench_sweeps.py [--pairs 3] [--motor fig6] [--counts 200,400,800] [--small 50]
+Usage: python bench/bench_sweeps.py [--pairs 3] [--motor fig6] [--counts 100,200,400] [--small 20]
 """
 
 from __future__ import annotations
@@ -62,8 +63,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--pairs", type=int, default=3, help="serial/--workers 2 pairs per size (default 3)")
     parser.add_argument("--motor", default="fig6", help="shipped motor name or motor file (default fig6)")
-    parser.add_argument("--counts", default="200,400,800", help="realizations per size (default 200,400,800)")
-    parser.add_argument("--small", type=int, default=50, help="a count too small to pay (default 50; 0: skip)")
+    parser.add_argument("--counts", default="100,200,400", help="realizations per size (default 100,200,400)")
+    parser.add_argument("--small", type=int, default=20, help="a count too small to pay (default 20; 0: skip)")
     args = parser.parse_args()
     check_int(parser, "--pairs", args.pairs, 1, MAX_PAIRS)
     check_int(parser, "--small", args.small, 0, MAX_COUNT)
