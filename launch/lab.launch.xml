@@ -41,7 +41,7 @@
   <arg name="calibration_file" default=""
        description="the selector starts from this calibration JSON (empty: none)"/>
   <arg name="save_calibration" default=""
-       description="the selector writes what it measured here at done / failed (empty: not)"/>
+       description="the selector writes what it measured here when placed (holding) / failed (empty: not)"/>
 
   <include file="$(find-pkg-share tugwar_ros)/launch/lab_required.launch.py"/>
   <node pkg="tugwar_ros" exec="swimmer_simulator" name="swimmer_simulator" namespace="$(var namespace)"

@@ -327,7 +327,7 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, s
     live_statuses = [deserialize_message(message.data, DiagnosticArray)
                      for message in iter_messages(recording, topics=["/selector/status"])]
     recorded = _decisions(live_statuses)
-    assert len(recorded) > 100 and recorded[-1][1] == "done"
+    assert len(recorded) > 100 and recorded[-1][1] == "holding"
     live_stale = {value.key: value.value for value in live_statuses[-1].status[0].values}["stale_poses"]
     assert live_stale == "0", f"the live selector lagged and skipped {live_stale} stale poses: nothing to compare"
 
@@ -345,8 +345,8 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, s
     with spinning(ros_context, selector, listener, replay):
         assert replay.wait_for_subscribers(10)
         replay.play()
-        # its last decisions heard: those up to its "done" (selector/status comes in order)
-        wait_for(lambda: any(mode == "done" for _, mode, _ in _decisions(statuses)), 60)
+        # its last decisions heard: those up to its "holding" (selector/status comes in order)
+        wait_for(lambda: any(mode == "holding" for _, mode, _ in _decisions(statuses)), 60)
     replay.destroy_node()
     listener.destroy_node()
     stale = selector.pacing.stale_poses
@@ -362,7 +362,7 @@ def test_replay_drives_the_selector_as_the_live_run_did(ros_context, tmp_path, s
     assert first_difference is None, (f"first different decision: #{first_difference}; live "
                                       f"{recorded[max(first_difference - 2, 0):first_difference + 3]}, replayed "
                                       f"{replayed[max(first_difference - 2, 0):first_difference + 3]}")
-    assert recorded[-1][1] == replayed[len(recorded) - 1 if len(replayed) >= len(recorded) else -1][1] == "done"
+    assert recorded[-1][1] == replayed[len(recorded) - 1 if len(replayed) >= len(recorded) else -1][1] == "holding"
     # the decisions move the motors: both senses of rotation, several times over
     senses = [int(np.sign(float(command))) for _, _, command in recorded if abs(float(command)) > 1.0]
     assert sum(1 for k in range(1, len(senses)) if senses[k] != senses[k - 1]) >= 2
