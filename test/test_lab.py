@@ -111,16 +111,15 @@ def test_lab_with_thermal_noise_in_physical_units(tmp_path, domain_id):
     (["--no-record", "--save-calibration", "{tmp}/out.json", "--json", "{tmp}/out.json"],
      ["--json and --save-calibration name the same file"]),
     (["--no-record", "--lab", "{tmp}/lab.yaml", "--plot", "{tmp}/link.png"], ["--plot and --lab name the same file"]),
-    (["--no-record", "--json", str(REPO / "config" / "lab.yaml")], ["--json and --lab name the same file"]),
-    # nor over any other file the run reads: a motor file of the fleet, a params file
-    (["--no-record", "--json", str(REPO / "config" / "motors" / "lab_mid.yaml")],
-     ["--json and the motor file of 'mid' name the same file", "lab_mid.yaml"]),
+    (["--no-record", "--lab", "{tmp}/lab.yaml", "--json", "{tmp}/lab.yaml"], ["--json and --lab name the same file"]),
+    # nor over a shipped file of the package (read by this run or not), nor into the --params-dir
+    (["--no-record", "--json", str(REPO / "config" / "lab.yaml")], ["--json", "shipped", "allowed"]),
+    (["--no-record", "--json", str(REPO / "config" / "motors" / "lab_mid.yaml")], ["--json", "shipped", "allowed"]),
     (["--no-record", "--params-dir", "{tmp}/params", "--save-calibration", "{tmp}/params/selector_params.yaml"],
-     ["--save-calibration and a --params-dir file name the same file", "selector_params.yaml"]),
+     ["--save-calibration", "is in the --params-dir", "allowed"]),
     (["--record", "{tmp}/params/../params/field_generator_params.yaml", "--params-dir", "{tmp}/params"],
-     ["--record and a --params-dir file name the same file"]),
-    (["--no-record", "--json", str(REPO / "config" / "swimmer_simulator_params.yaml")],
-     ["--json and a params file name the same file"]),
+     ["--record", "is in the --params-dir"]),
+    (["--no-record", "--json", str(REPO / "config" / "swimmer_simulator_params.yaml")], ["--json", "shipped"]),
 ])
 def test_bad_options_are_one_line_errors(domain_id, arguments, words, tmp_path, capsys):
     from tugwar_ros.cli.main import main
@@ -306,7 +305,7 @@ def test_placed_by_the_selector_but_off_by_the_truth_at_the_end_is_not_finished(
     out = capsys.readouterr().out
     assert "NOT finished: the selector holds the fleet as placed, but mid are off their goals" in out
     assert "; at the end of the run, by the true poses (swimmers/true_poses):" in out
-    assert [line.split()[5:7] for line in out.splitlines()[1:4]] == [["yes", "nan"], ["NO", "*"], ["yes", "nan"]]
+    assert [line.split()[5:7] for line in out.splitlines()[1:4]] == [["yes", "-"], ["NO", "*"], ["yes", "-"]]
     data = json.loads(results.read_text())
     assert data["finished"] is False and data["mode"] == "holding"
     assert [motor["reached"] for motor in data["motors"]] == [True, False, True]

@@ -500,3 +500,22 @@ def test_the_verdict_judges_the_end_of_the_recording_and_says_so(tmp_path, capsy
     write_statuses(tmp_path / "statuses.mcap", [_status("holding", 1.0, "1.0")])
     assert build_report(tmp_path / "statuses.mcap", tmp_path / "none")["verdict"] == (
         "at the end of the recording: no motor with both a goal and poses, nothing judged")
+
+
+def test_a_rate_needs_three_messages_over_a_microsecond_at_least():
+    """Two messages 1 ns apart are not 1 GHz: the summary shows '-' (and summary.json null) for a
+    topic with fewer than three messages or a recording shorter than a microsecond."""
+    from tugwar_ros.recording.reader import CountSource, RecordingSummary, TopicSummary
+    from tugwar_ros.report.summary import summary_text, topic_rate
+
+    def topic(name, count):
+        return TopicSummary(name, "std_msgs/msg/Float64", count, 1, "ros2msg", "cdr")
+
+    pair, many = topic("/pair", 2), topic("/many", 401)
+    instant = RecordingSummary(Path("x.mcap"), 1, "ros2", "tugwar", 2, 0, 1, 1, "zstd", [pair], count_source=CountSource.SCAN)
+    assert "| count 2 | - Hz" in summary_text(instant) and topic_rate(pair, instant.duration_seconds) is None
+    run = RecordingSummary(Path("x.mcap"), 1, "ros2", "tugwar", 403, 0, 4_000_000_000, 1, "zstd", [pair, many],
+                           count_source=CountSource.SCAN)
+    assert topic_rate(pair, run.duration_seconds) is None and topic_rate(many, run.duration_seconds) == 100.0
+    assert "/many | std_msgs/msg/Float64 | count 401 | 100.0 Hz" in summary_text(run)
+    assert topic_rate(many, 1e-9) is None

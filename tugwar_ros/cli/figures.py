@@ -31,8 +31,10 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from tqdm import tqdm
 
+    from tugwar_ros.cli.output import check_output_directory
     from tugwar_ros.figures import FIGURE_NUMBERS, compute_figure, parse_selection, write_figure
 
+    check_output_directory(args.out, "--out")  # before any figure is computed
     numbers = parse_selection(args.only) if args.only is not None else FIGURE_NUMBERS
     directory = Path(args.out)
     try:

@@ -18,7 +18,6 @@ Each node takes its parameters from ``config/<node>_params.yaml`` (the same file
 
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
@@ -64,7 +63,7 @@ def register(subparsers) -> None:
     parser.add_argument("--plot", metavar="FILE.png", help="plot positions and frequency against time")
     parser.add_argument("--json", metavar="FILE.json", help="write the results as JSON")
     recording = parser.add_mutually_exclusive_group()
-    recording.add_argument("--record", metavar="FILE.mcap", default="",
+    recording.add_argument("--record", metavar="FILE.mcap", default=None,
                            help="record the run here (default: runs/<date-time>.mcap)")
     recording.add_argument("--no-record", action="store_true", help="do not record the run")
     parser.add_argument("--live", type=int, nargs="?", const=8765, default=None, metavar="PORT",
@@ -84,7 +83,7 @@ def check_lab_arguments(args) -> None:
     """One line for a bad --domain-id, --params-dir, --json, --plot or --calibration, before anything starts."""
     import os
 
-    from tugwar_ros.cli.output import check_outputs
+    from tugwar_ros.cli.output import EMPTY_PATH, check_outputs
 
     if args.domain_id is not None:
         DOMAIN_ID.check(args.domain_id, "", "--domain-id")
@@ -94,10 +93,17 @@ def check_lab_arguments(args) -> None:
     environment = os.environ.get("ROS_DOMAIN_ID", "")
     if args.domain_id is None and environment and not (environment.isdigit() and int(environment) <= MAX_DOMAIN_ID):
         raise TugwarInputError(problem_line("", "ROS_DOMAIN_ID", environment[:20], "is invalid", DOMAIN_ID.allowed()))
+    for option in ("lab", "params_dir", "calibration"):
+        if getattr(args, option) == "":
+            raise TugwarInputError(f"--{option.replace('_', '-')} '': {EMPTY_PATH}")
     check_outputs(args)
     from tugwar_ros.cli.output import check_output
 
     check_output(args.save_calibration, "--save-calibration")
+    if not args.no_record:
+        check_output(args.record, "--record")
+    if args.params_dir is not None:
+        check_not_in_params_dir(args)
     if args.calibration is not None:
         from tugwar_ros.io.schema import checked_path, is_file
 
@@ -106,6 +112,22 @@ def check_lab_arguments(args) -> None:
             problem = "is not a regular file" if os.path.exists(path) else "no such file"
             raise TugwarInputError(f"--calibration {args.calibration}: {problem}; allowed: a calibration file "
                                    "(an earlier run's --save-calibration)")
+
+
+def lab_outputs(args) -> list:
+    """(option, path or None) of every file the run writes."""
+    return [("--record", None if args.no_record else args.record), ("--json", args.json), ("--plot", args.plot),
+            ("--save-calibration", args.save_calibration)]
+
+
+def check_not_in_params_dir(args) -> None:
+    """One line for an output in the --params-dir: its files are the nodes' parameters (read by this run
+    or not), never replaced by a result."""
+    directory = Path(args.params_dir).resolve()
+    for option, path in lab_outputs(args):
+        if path and Path(path).expanduser().resolve().is_relative_to(directory):
+            raise TugwarInputError(f"{option} {path}: is in the --params-dir {args.params_dir}; allowed: a path "
+                                   "outside the --params-dir")
 
 
 def check_inputs_kept(args, lab) -> None:
@@ -120,9 +142,7 @@ def check_inputs_kept(args, lab) -> None:
     inputs += [(f"the motor file of '{member.name}'", member.motor_path) for member in lab.fleet]
     inputs += [("a --params-dir file" if args.params_dir else "a params file", path)
                for path in lab_params_files(args.params_dir)]
-    check_distinct_files([("--record", None if args.no_record else args.record), ("--json", args.json),
-                          ("--plot", args.plot), ("--save-calibration", args.save_calibration)],
-                         inputs=inputs, may_replace={("--save-calibration", "--calibration")})
+    check_distinct_files(lab_outputs(args), inputs=inputs, may_replace={("--save-calibration", "--calibration")})
 
 
 def check_calibration(args, lab) -> None:
@@ -179,7 +199,8 @@ def session_options(args) -> dict:
     domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", "0") or 0)
     return dict(time_scale=time_scale(args), params_dir=args.params_dir,
                 selector_overrides={"model": args.model} if args.model else {}, calibration=args.calibration,
-                save_calibration=args.save_calibration, record=None if args.no_record else args.record,
+                save_calibration=args.save_calibration,
+                record=None if args.no_record else (args.record or ""),  # '': runs/<date-time>.mcap
                 live_port=args.live, domain_id=domain)
 
 
@@ -225,9 +246,10 @@ def report(args, lab, recording: Recording, tolerance: float, wall: float, sim_t
           f"{'drift um':>9}")
     for motor in analysis.motors:
         mark = "yes" if motor.reached else "NO *"
-        when = motor.time_s if motor.time_s is not None else math.nan
+        # '-': no time the selector saw it reach its goal (a run that timed out, a motor placed by the truth)
+        when = f"{motor.time_s:8.2f}" if motor.time_s is not None else f"{'-':>8}"
         print(f"{motor.name:<10} {motor.start_m * 1e6:9.2f} {motor.goal_m * 1e6:9.2f} {motor.final_m * 1e6:9.2f} "
-              f"{motor.error_m * 1e6:9.3f} {mark:>7} {when:8.2f} {motor.largest_drift_m * 1e6:9.3f}")
+              f"{motor.error_m * 1e6:9.3f} {mark:>7} {when} {motor.largest_drift_m * 1e6:9.3f}")
     if finished:
         verdict = f"every motor within {tolerance * 1e6:g} um of its goal"
     elif recording.mode == "failed":

@@ -38,18 +38,56 @@ def json_text(data) -> str:
                                "inputs where the model gives finite values (or --format csv)") from None
 
 
+EMPTY_PATH = "an empty path; allowed: a path (or leave the option out for its default)"
+
+
 def check_output(path, option: str, suffixes=None) -> None:
-    """Refuse, before any work, an output path that is a directory, a device, or has a suffix no
-    writer knows (``--plot x.nosuchext``); one line naming the option."""
-    if not path:
+    """Refuse, before any work, an output path that is empty, a directory, a device, a shipped file
+    of the package, in a folder that takes no new file, or has a suffix no writer knows
+    (``--plot x.nosuchext``); one line naming the option.  None: the option was not given."""
+    if path is None:
         return
+    if path == "":
+        raise TugwarInputError(f"{option} '': {EMPTY_PATH}")
     path = Path(path)
     problem = output_file_problem(path)  # the writers create missing folders: the nearest existing one must take them
     if problem:
         raise TugwarInputError(f"{option} {path}: {problem}")
+    check_not_shipped(path, option)
     if suffixes is not None and path.suffix.lower().lstrip(".") not in suffixes:
         raise TugwarInputError(f"{option} {path}: unknown file type {path.suffix or '(none)'!r}; allowed: "
                                f"{', '.join('.' + suffix for suffix in sorted(suffixes))}")
+
+
+def check_not_shipped(path, option: str) -> None:
+    """Refuse an output under the package's shipped config/ or launch/ directory (a tracked file of
+    the checkout, or the installed share/tugwar_ros)."""
+    from tugwar_ros.io.paths import shipped_directory_of
+
+    directory = shipped_directory_of(path)
+    if directory is not None:
+        raise TugwarInputError(f"{option} {path}: is under the package's shipped {directory}; allowed: a path "
+                               "outside the package's config/ and launch/ directories")
+
+
+def check_output_directory(path, option: str) -> None:
+    """Refuse, before any work, an output directory that is empty, an existing non-directory, a shipped
+    directory of the package, or one that would not take a new file (tried for real in it, or in its
+    nearest existing parent when it is to be created)."""
+    if path is None:
+        return
+    if path == "":
+        raise TugwarInputError(f"{option} '': an empty path; allowed: a directory path")
+    directory = Path(path)
+    allowed = "allowed: a directory (created if missing)"
+    if directory.exists() and not directory.is_dir():
+        raise TugwarInputError(f"{option} {path}: exists and is not a directory; {allowed}")
+    problem = output_file_problem(directory / ".tugwar-output")
+    if problem:
+        where = problem.split(";", 1)[0]
+        raise TugwarInputError(f"{option} {path}: {where}; allowed: a directory that can be written in "
+                               "(created if missing)")
+    check_not_shipped(directory / ".tugwar-output", option)
 
 
 def plot_suffixes() -> set:
@@ -64,7 +102,7 @@ def check_outputs(args) -> None:
     a writable file path, and no two of them one file."""
     for option in ("out", "json"):
         check_output(getattr(args, option, None), f"--{option}")
-    if getattr(args, "plot", None):
+    if getattr(args, "plot", None) is not None:
         check_output(args.plot, "--plot", plot_suffixes())
     check_distinct_files([(f"--{option}", getattr(args, option, None)) for option in ("out", "json", "plot")])
 

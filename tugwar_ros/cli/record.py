@@ -45,6 +45,9 @@ def run(args) -> int:
     number(args.chunk_seconds, "tugwar record", "--chunk-seconds", chunk.low, chunk.high)  # the node's own bounds
     integer(args.queue_depth, "tugwar record", "--queue-depth", int(depth.low), int(depth.high))
     check_topic_names(args.topics)
+    check_topic_regex(args.regex, "--regex")
+    if args.exclude is not None:
+        check_topic_regex(args.exclude, "--exclude")
     overrides = [Parameter("output", value=args.output), Parameter("topic_regex", value=args.regex),
                  Parameter("lab_file", value=args.lab), Parameter("compression", value=args.compression),
                  Parameter("chunk_seconds", value=float(args.chunk_seconds)),
@@ -70,3 +73,16 @@ def check_topic_names(topics) -> None:
         reason = topic_name_problem(topic)
         if reason is not None:
             raise TugwarInputError(f"--topics: {topic[:80]!r} is not a valid ROS topic name ({reason})")
+
+
+def check_topic_regex(pattern: str, option: str) -> None:
+    """One line for a regex Python's ``re`` does not compile (``(``), before the recorder starts."""
+    import re
+
+    from tugwar_ros.errors import TugwarInputError
+
+    try:
+        re.compile(pattern)
+    except re.error as error:
+        raise TugwarInputError(f"{option} {pattern[:80]!r}: not a regular expression ({error}); allowed: a Python "
+                               "regular expression matched against full topic names, e.g. '/swimmers/.*'") from None

@@ -21,9 +21,11 @@ def run(args) -> int:
     left, one line says so, and the exit status is 128 + the signal number."""
     import sys
 
+    from tugwar_ros.cli.output import check_not_shipped
     from tugwar_ros.recording.recover import RecoveryStopped, recover
     from tugwar_ros.signals import StopSignals
 
+    check_not_shipped(args.output, "OUT")  # recover checks the rest of OUT itself, before it reads IN
     with StopSignals() as stop:
         try:
             report = recover(args.input, args.output, force=args.force, should_stop=lambda: stop.received)

@@ -17,12 +17,14 @@ def register(subparsers) -> None:
 def run(args) -> int:
     from pathlib import Path
 
+    from tugwar_ros.cli.output import check_output_directory
     from tugwar_ros.recording.reader import read_summary
     from tugwar_ros.report import build_report
     from tugwar_ros.report.bands import format_bands
     from tugwar_ros.report.selector import selector_line
     from tugwar_ros.report.summary import summary_text
 
+    check_output_directory(args.out, "--out")  # before the recording is read
     result = build_report(args.file, args.out)
     print(summary_text(read_summary(args.file)))
     for name, motor in result["motors"].items():

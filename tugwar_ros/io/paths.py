@@ -29,6 +29,25 @@ def config_directory() -> Path:
     return share_directory() / "config"
 
 
+SHIPPED_DIRECTORIES = ("config", "launch")  # the package's own files: never an output of a run
+
+
+def shipped_directory_of(path: Path | str) -> Path | None:
+    """The shipped directory (config/ or launch/ of :func:`share_directory`, or of the source checkout
+    this code runs from) that ``path`` lies in, links resolved, else None."""
+    source = Path(__file__).resolve().parents[2]
+    roots = [share_directory()] + ([source] if (source / "package.xml").is_file() else [])
+    try:
+        resolved = Path(path).expanduser().resolve(strict=False)
+        for root in roots:
+            for name in SHIPPED_DIRECTORIES:
+                if resolved.is_relative_to(root.resolve(strict=False) / name):
+                    return root / name
+    except (OSError, RuntimeError, ValueError):  # a loop of links, a name the system refuses
+        return None
+    return None
+
+
 def motor_directory() -> Path:
     return config_directory() / "motors"
 

@@ -148,9 +148,11 @@ def checked_path(value, what: str = "file") -> Path:
 
 def output_file_problem(path: Path) -> str | None:
     """Why a file cannot be written at ``path`` and what is allowed ("is a directory; allowed: a file
-    path"): a directory, a device or other non-regular file, or no writable folder to create it in
-    (missing folders count as creatable); None if it can."""
-    import os
+    path"): a directory, a device or other non-regular file, or no folder that takes a new file
+    (missing folders count as creatable); None if it can.  The nearest existing folder is tried for
+    real, with an empty uniquely named file created and removed at once: the permission bits alone
+    say yes to root on /proc, /sys or a read-only mount."""
+    import tempfile
 
     if path.is_dir():
         return "is a directory; allowed: a file path"
@@ -159,8 +161,18 @@ def output_file_problem(path: Path) -> str | None:
     folder = path.absolute().parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
+    refused = f"cannot write into {folder} (not a writable directory); allowed: a file path in a writable directory"
     if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
-        return f"cannot write into {folder} (not a writable directory); allowed: a file path in a writable directory"
+        return refused
+    try:
+        descriptor, probe = tempfile.mkstemp(prefix=".tugwar-probe-", dir=folder)
+    except OSError:
+        return refused
+    os.close(descriptor)
+    try:
+        os.unlink(probe)
+    except OSError:
+        pass
     return None
 
 

@@ -18,8 +18,11 @@ def html_page(summary: mcap_reader.RecordingSummary, result: dict) -> str:
             return ", ".join(f"{v:.3g}" if isinstance(v, float) else html.escape(str(v)) for v in value)
         return html.escape("" if value is None else str(value))
 
+    def rate(value) -> str:  # None: too few messages, or too short a recording, for a rate
+        return "-" if value is None else f"{value:.1f}"
+
     topic_rows = "".join(f"<tr><td>{cell(t['topic'])}</td><td>{cell(t['type'])}</td><td>{t['count']}</td>"
-                         f"<td>{t['rate_hz']:.1f}</td></tr>" for t in result["topics"])
+                         f"<td>{rate(t['rate_hz'])}</td></tr>" for t in result["topics"])
     motor_rows = "".join(
         f"<tr><td>{cell(name)}</td><td>{cell(m['start_m'])}</td><td>{cell(m['goal_m'])}</td><td>{cell(m['final_m'])}</td>"
         f"<td>{cell(m['final_error_m'])}</td><td>{cell(format_bands(result['bands_hz'].get(name)))}</td></tr>"

@@ -31,9 +31,21 @@ def summary_text(summary: mcap_reader.RecordingSummary) -> str:
         "Topic information:",
     ]
     for topic in summary.topics:
+        rate = topic_rate(topic, summary.duration_seconds)
         lines.append(f"  {topic.topic} | {topic.type_name} | count {topic.message_count} | "
-                     f"{topic.rate(summary.duration_seconds):.1f} Hz")
+                     f"{'-' if rate is None else f'{rate:.1f}'} Hz")
     return "\n".join(lines)
+
+
+RATE_MIN_MESSAGES = 3  # fewer messages are not a rate (two of them 1 ns apart would read 1 GHz)
+RATE_MIN_SPAN_S = 1e-6  # nor is a recording shorter than this
+
+
+def topic_rate(topic: mcap_reader.TopicSummary, duration_seconds: float) -> float | None:
+    """The topic's mean message rate over the recording (Hz), None where there is no rate to speak of."""
+    if topic.message_count < RATE_MIN_MESSAGES or duration_seconds < RATE_MIN_SPAN_S:
+        return None
+    return topic.rate(duration_seconds)
 
 
 def verdict_line(result: dict) -> str:
@@ -86,7 +98,7 @@ def build_report(path, out=None) -> dict:
         "unreadable_messages": experiment.unreadable.unreadable_messages,
         "compression": summary.compression, "profile": summary.profile,
         "topics": [{"topic": t.topic, "type": t.type_name, "count": t.message_count,
-                    "rate_hz": t.rate(summary.duration_seconds)} for t in summary.topics],
+                    "rate_hz": topic_rate(t, summary.duration_seconds)} for t in summary.topics],
         "run": metadata.get(mcap_metadata.RUN_METADATA, {}),
         "attachments": sorted(set(summary.attachment_names)),  # every one, read or not
         "parameters": {name[len(mcap_metadata.PARAMETERS_PREFIX):]: values for name, values in metadata.items()
