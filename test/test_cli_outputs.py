@@ -157,3 +157,10 @@ def test_record_refuses_a_bad_regex_before_the_recorder_starts(capsys, monkeypat
 
     monkeypatch.setattr(recorder, "run", refuse_work)
     refused(capsys, ["record", option, "("], option, "regular expression")
+
+
+def test_report_checks_its_default_directory_before_reading(capsys, monkeypatch):
+    import tugwar_ros.report as report
+
+    monkeypatch.setattr(report, "build_report", refuse_work)
+    refused(capsys, ["report", "/proc/run.mcap"], "the report directory", "/proc/run_report")

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from tugwar_ros.errors import TugwarInputError
-from tugwar_ros.io.schema import output_file_problem
+from tugwar_ros.io.schema import checked_path, output_file_problem
 
 
 def csv_text(header: list[str], columns: list) -> str:
@@ -49,7 +49,8 @@ def check_output(path, option: str, suffixes=None) -> None:
         return
     if path == "":
         raise TugwarInputError(f"{option} '': {EMPTY_PATH}")
-    path = Path(path)
+    checked_path(path, option)  # a NUL byte, a name longer than the file system takes
+    path = Path(path)  # as the writers take it (no ~ expansion)
     problem = output_file_problem(path)  # the writers create missing folders: the nearest existing one must take them
     if problem:
         raise TugwarInputError(f"{option} {path}: {problem}")
@@ -78,6 +79,7 @@ def check_output_directory(path, option: str) -> None:
         return
     if path == "":
         raise TugwarInputError(f"{option} '': an empty path; allowed: a directory path")
+    checked_path(path, option)
     directory = Path(path)
     allowed = "allowed: a directory (created if missing)"
     if directory.exists() and not directory.is_dir():

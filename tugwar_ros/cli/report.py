@@ -24,7 +24,13 @@ def run(args) -> int:
     from tugwar_ros.report.selector import selector_line
     from tugwar_ros.report.summary import summary_text
 
-    check_output_directory(args.out, "--out")  # before the recording is read
+    recording = Path(args.file)
+    # the default: <FILE>_report next to the file (build_report's own); a file without a name is refused there
+    out = Path(args.out) if args.out else recording.with_name(recording.stem + "_report") if recording.name else None
+    if args.out is not None:  # before the recording is read
+        check_output_directory(args.out, "--out")
+    else:
+        check_output_directory(out, "the report directory (no --out given)")
     result = build_report(args.file, args.out)
     print(summary_text(read_summary(args.file)))
     for name, motor in result["motors"].items():
@@ -35,6 +41,5 @@ def run(args) -> int:
         )
     print(selector_line(result["selector"]))
     print(result["verdict"])
-    out = Path(args.out) if args.out else Path(args.file).with_name(Path(args.file).stem + "_report")
     print(f"report: {out / 'index.html'}")
     return 0
