@@ -121,7 +121,9 @@ def test_a_high_order_lock_near_a_critical_frequency_is_waited_for():
     result = coupled_velocity(coefficients, [frequency])
     lag_rates = frequency - result.rotation_rates[0, 0]
     assert abs(6 * lag_rates[0] - lag_rates[2]) < 1e-3  # the case is what it claims to be
-    reference = reference_velocity(coefficients, 0, frequency, settle=300.0, window=600.0, rtol=1e-9)
+    # a 600-unit reference is 4e-5 off here (the lock settles slowly): 3000 units agree with a
+    # 100,000-unit RK4 average (bench/coupled_edges.reference) to 1e-7
+    reference = reference_velocity(coefficients, 0, frequency, settle=300.0, window=3000.0, rtol=1e-9)
     assert_honest(result, reference, 2e-4)
 
 
@@ -200,15 +202,15 @@ def test_too_many_helices_is_one_clear_error():
 
 
 @pytest.mark.parametrize("setting, message", [
-    (dict(step=0.0), "step = 0.0 is out of range; allowed: a finite number > 0"),
+    (dict(step=0.0), "step = 0.0 is out of range; allowed: a number > 0"),
     (dict(step=-1.0), "step = -1.0 is out of range"),
-    (dict(step=math.nan), "step = nan is out of range"),
-    (dict(step=math.inf), "step = inf is out of range"),
+    (dict(step=math.nan), "step = nan is not a finite number"),
+    (dict(step=math.inf), "step = inf is not a finite number"),
     (dict(tolerance=-1.0), "tolerance = -1.0 is out of range"),
-    (dict(tolerance=math.nan), "tolerance = nan is out of range"),
+    (dict(tolerance=math.nan), "tolerance = nan is not a finite number"),
     (dict(tolerance=0.0), "tolerance = 0.0 is out of range"),
     (dict(max_steps=0), "max_steps = 0 is out of range; allowed: an integer >= 1"),
-    (dict(max_steps=2.5), "max_steps = 2.5 is out of range"),
+    (dict(max_steps=2.5), "max_steps = 2.5 is not a whole number; allowed: an integer >= 1"),
     (dict(min_cycles=0), "min_cycles = 0 is out of range; allowed: an integer >= 1"),
 ])
 def test_solver_settings_out_of_range_are_one_clear_error(setting, message):
