@@ -307,8 +307,9 @@ class _Batch:
                     self.weights, self.error_sum, self.peak_rate, self.steps, max_steps)
 
     def locks(self, full, crossings, bias):
-        """Which helices that did not slip in the window are locked (or harmless), and which
-        cases must refine their step before that can be told, (B, N) and (B,).
+        """Which helices that did not slip in the window are locked (or harmless), which cases
+        must refine their step before that can be told, and how far the harmless ones could still
+        move U_hat, (B, N), (B,) and (B,).
 
         A helix that did not slip is either locked or crawling through a slip bottleneck.  In
         the Adler picture dphi/dtau = f - f_c sin(phi), a bottleneck approached with stiffness
@@ -339,12 +340,16 @@ class _Batch:
         adler = calm & (stiffness > 0) & (np.abs(full) <= 0.01 * margin) & small \
             & (stiffness**2 > 2.0 * self.own_gain * self.cross_drive)
 
-        def harmless(delta):
-            return calm & (np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * delta) <= self.lock_threshold)
+        def reach(delta):  # how far U_hat could move if the helix slips after all (Adler)
+            return np.abs(self.propulsion) * np.sqrt(2.0 * self.own_gain * delta)
 
-        locked = (adler & (margin > shift)) | harmless(np.abs(full) + shift)
-        refine = np.any(self.mask & ~locked & (adler | harmless(np.abs(full))), axis=1)
-        return locked, refine
+        stiff_lock = adler & (margin > shift)
+        harmless = calm & (reach(np.abs(full) + shift) <= self.lock_threshold)
+        locked = stiff_lock | harmless
+        refine = np.any(self.mask & ~locked & (adler | (calm & (reach(np.abs(full)) <= self.lock_threshold))), axis=1)
+        # what a helix accepted only as harmless could still do to U_hat belongs in the estimate
+        slack = np.where(self.mask & harmless & ~stiff_lock, reach(np.abs(full) + shift), 0.0)
+        return locked, refine, _last_axis_sum(slack)
 
     def verdict(self, min_cycles: int, combinations: np.ndarray, tolerance: float):
         """Lag-rate estimates and their uncertainty, whether the window may be trusted, and the
@@ -364,7 +369,7 @@ class _Batch:
         # asymptotic regime) of the fifth-order run's bias
         with np.errstate(invalid="ignore", divide="ignore"):
             bias = self.error_sum / (self.weights[:, 0] * self.dt)[:, None]
-        locked, refine = self.locks(full, crossings, bias)
+        locked, refine, slack = self.locks(full, crossings, bias)
         trusted = np.all(~self.mask | slipped | locked, axis=1)
         # the beats between the helices that slip (see _slowest_beat)
         moving = self.mask & ~locked
@@ -385,7 +390,7 @@ class _Batch:
         with np.errstate(divide="ignore", invalid="ignore"):
             amplification = np.where(moving, np.maximum(1.0, self.own_gain / np.abs(full)), 1.0)
         bias = bias * np.where(np.isfinite(amplification), amplification, 1.0)
-        return full, uncertainty, bias, trusted, needed, refine
+        return full, uncertainty, bias, trusted, needed, refine, slack
 
 
 def check_coupled_input(coefficients: MotorCoefficients, *, tolerance: float = 2e-4, step: float = 1.5,
@@ -519,13 +524,13 @@ def coupled_velocity(
     combinations = combination_vectors(width)
     while batch.index.size:
         batch.advance(max_steps)  # every case is at the end of its window now (or out of steps)
-        full, uncertainty, bias, trusted, needed, refine = batch.verdict(min_cycles, combinations, tolerance)
+        full, uncertainty, bias, trusted, needed, refine, slack = batch.verdict(min_cycles, combinations, tolerance)
         velocity = _row_dot(batch.propulsion, batch.frequency[:, None] - full)
         # each helix's rate uncertainty counts in full: rates that err together (a mutual lock)
         # must not cancel in the estimate
         averaging_error = _row_dot(np.abs(batch.propulsion), uncertainty)
         step_error = _row_dot(np.abs(batch.propulsion), np.abs(bias))
-        error = averaging_error + step_error
+        error = averaging_error + step_error + slack
         long_enough = batch.window >= needed
         passed = trusted & long_enough & (error <= tolerance)
         next_window, next_dt = _next_window(batch, needed, trusted, step_error, refine, tolerance, max_steps)
