@@ -11,6 +11,7 @@ import sys
 
 from tugwar_ros import __version__
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.nodes.runtime import CallbackFaultError
 
 # each module has register(subparsers), which adds its parser and sets ``func``
 SUBCOMMANDS = (
@@ -57,6 +58,9 @@ def _main(argv=None) -> int:
     except TugwarInputError as error:
         print(f"{command}: error: {error}", file=sys.stderr)
         return 2
+    except CallbackFaultError as error:  # a callback error that kept repeating ended the run
+        print(f"{command}: error: {error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"{command}: interrupted", file=sys.stderr)
         return 130

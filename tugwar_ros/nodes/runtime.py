@@ -19,6 +19,9 @@ from enum import Enum
 from tugwar_ros.errors import TugwarInputError
 
 SPIN_PERIOD = 0.05  # s: how long one spin_once waits for work, so how soon a stop or a condition is seen
+MAX_REPEATED_FAULTS = 1000  # the same callback error (type and line) this many times ends the spin: it will not heal
+# where rclpy itself refuses a peer's message inside a callback: (end of the file name, function)
+PEER_MESSAGE_SITES = frozenset({("rclpy/time_source.py", "clock_callback")})
 
 
 class SpinEnd(Enum):
@@ -30,12 +33,94 @@ class SpinEnd(Enum):
     SHUTDOWN = "shutdown"  # the context was shut down from outside
 
 
+class CallbackFaultError(RuntimeError):
+    """One callback error repeated ``MAX_REPEATED_FAULTS`` times: the run ends, in one line."""
+
+
+def _site(error: BaseException) -> tuple[str, str, int]:
+    """Where ``error`` was raised: (file, function, line) of its innermost frame."""
+    traceback, site = error.__traceback__, ("?", "?", 0)
+    while traceback is not None:
+        code = traceback.tb_frame.f_code
+        site = (code.co_filename.replace("\\", "/"), code.co_name, traceback.tb_lineno)
+        traceback = traceback.tb_next
+    return site
+
+
+def _frames(error: BaseException):
+    traceback = error.__traceback__
+    while traceback is not None:
+        code = traceback.tb_frame.f_code
+        yield code.co_filename.replace("\\", "/"), code.co_name
+        traceback = traceback.tb_next
+
+
+class CallbackFaults:
+    """What :func:`spin` does with an exception a callback raised: it never ends the spin by itself.
+
+    A peer's message that rclpy refuses inside its own callback (a ``/clock`` with a negative time
+    makes the time source raise ``ValueError``) is ignored: counted, and warned about at the 1st,
+    10th, 100th, ... time.  Any other exception is a bug here, or one a peer's message exposed:
+    counted, and one error line (the exception and where it was raised) at the 1st, 10th, 100th, ...
+    time of each; the same one (type and line) ``MAX_REPEATED_FAULTS`` times raises
+    :class:`CallbackFaultError` (one line), since it will not heal.
+    """
+
+    def __init__(self, logger=None):
+        self.logger = logger
+        self.peer_messages = 0  # peer messages rclpy refused
+        self.errors = 0  # other callback exceptions
+        self._counts: dict[tuple, int] = {}  # (type, file, line) -> how many times
+
+    @staticmethod
+    def is_peer_message(error: BaseException) -> bool:
+        """Whether rclpy raised ``error`` refusing a peer's message (see ``PEER_MESSAGE_SITES``)."""
+        return any(file.endswith(suffix) and function == name
+                   for file, function in _frames(error) for suffix, name in PEER_MESSAGE_SITES)
+
+    def _say(self, level: str, line: str) -> None:
+        if self.logger is not None:
+            getattr(self.logger, level)(line)
+        else:
+            print(line, file=sys.stderr)
+
+    def note(self, error: Exception) -> None:
+        """Count ``error`` and say it (the 1st, 10th, 100th, ... time of each); raise
+        :class:`CallbackFaultError` when the same one has come ``MAX_REPEATED_FAULTS`` times."""
+        what = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"[:300]
+        if self.is_peer_message(error):
+            self.peer_messages += 1
+            if _is_power_of_ten(self.peer_messages):
+                self._say("warning", f"ignored a peer's message that rclpy refused ({what}); "
+                          f"{self.peer_messages} so far")
+            return
+        self.errors += 1
+        file, function, line = _site(error)
+        key = (type(error), file, line)
+        count = self._counts[key] = self._counts.get(key, 0) + 1
+        where = f"{file}:{line} in {function}"
+        if count >= MAX_REPEATED_FAULTS:
+            raise CallbackFaultError(f"a callback raised {what} (at {where}) {count} times; stopping") from None
+        if _is_power_of_ten(count):
+            self._say("error", f"a callback raised {what} (at {where}); {count} time(s), {self.errors} "
+                      "callback error(s) in all")
+
+
+def _is_power_of_ten(count: int) -> bool:
+    while count % 10 == 0:
+        count //= 10
+    return count == 1
+
+
 def spin(nodes: Iterable, *, until: Callable[[], bool] | None = None, stop=None, timeout: float | None = None,
-         context=None) -> SpinEnd:
+         context=None, faults: CallbackFaults | None = None) -> SpinEnd:
     """Spin ``nodes`` in one executor until ``until()`` holds, ``stop`` (a StopSignals) has received
     a signal, ``timeout`` wall seconds pass, or the context is shut down; say which.
 
     ``context`` defaults to the first node's.  The executor is shut down on return (its nodes stay).
+    An exception from a callback does not end the spin (:class:`CallbackFaults`, ``faults``: a
+    peer's message rclpy refuses is ignored and counted, anything else said in one line and counted)
+    unless it repeats without end; KeyboardInterrupt and SystemExit are not caught.
     """
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
@@ -45,6 +130,8 @@ def spin(nodes: Iterable, *, until: Callable[[], bool] | None = None, stop=None,
     for node in nodes:
         executor.add_node(node)
     deadline = None if timeout is None else time.monotonic() + timeout
+    if faults is None:
+        faults = CallbackFaults(nodes[0].get_logger() if nodes else None)
     try:
         while True:
             if stop is not None and stop.received:
@@ -55,14 +142,17 @@ def spin(nodes: Iterable, *, until: Callable[[], bool] | None = None, stop=None,
                 return SpinEnd.SHUTDOWN
             if deadline is not None and time.monotonic() >= deadline:
                 return SpinEnd.TIMEOUT
-            executor.spin_once(timeout_sec=SPIN_PERIOD)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return SpinEnd.SHUTDOWN
-    except RuntimeError:
-        # a shutdown from outside under a running executor can fail inside a message take
-        # ("Unable to convert call argument ..."): that is shutdown, not an error
-        if context.ok():
-            raise
+            try:
+                executor.spin_once(timeout_sec=SPIN_PERIOD)
+            except ExternalShutdownException:
+                return SpinEnd.SHUTDOWN
+            except Exception as error:  # a callback's (rclpy re-raises it from spin_once)
+                # a shutdown from outside under a running executor can fail inside a message take
+                # ("Unable to convert call argument ..."): that is shutdown, not an error
+                if not context.ok():
+                    return SpinEnd.SHUTDOWN
+                faults.note(error)
+    except KeyboardInterrupt:
         return SpinEnd.SHUTDOWN
     finally:
         executor.shutdown(timeout_sec=1.0)
@@ -83,6 +173,7 @@ class Runtime:
         self.context = context
         self.nodes: list = []
         self.stop = None
+        self.faults = None  # CallbackFaults, counted across every spin of this runtime
 
     def __enter__(self) -> Runtime:
         import rclpy
@@ -109,7 +200,10 @@ class Runtime:
 
     def spin(self, *, until: Callable[[], bool] | None = None, timeout: float | None = None) -> SpinEnd:
         """:func:`spin` of every added node, stopped by a stop signal too."""
-        return spin(self.nodes, until=until, stop=self.stop, timeout=timeout, context=self.context)
+        if self.faults is None:
+            self.faults = CallbackFaults(self.nodes[0].get_logger() if self.nodes else None)
+        return spin(self.nodes, until=until, stop=self.stop, timeout=timeout, context=self.context,
+                    faults=self.faults)
 
     def ignore_signals(self) -> None:
         """From now on every stop signal is ignored (the run is finishing)."""
@@ -146,6 +240,9 @@ def run_node(node_class: Callable, program: str, args=None) -> int:
     except TugwarInputError as error:
         print(f"{program}: error: {without_prefix(str(error), program)}", file=sys.stderr)
         status = 2
+    except CallbackFaultError as error:
+        print(f"{program}: error: {error}", file=sys.stderr)
+        status = 1
     finally:
         ignore_stop_signals()  # the process exits now: a late signal must not turn a clean exit into -2
     return status
