@@ -59,6 +59,9 @@ def make_observer(context, recording: Recording, names: list[str]):
 
     # hidden (a leading '_'): not a lab node, so the recorder does not save its parameters as one
     node = Node("_lab_observer", context=context, parameter_overrides=[Parameter("use_sim_time", value=True)])
+    from tugwar_ros.nodes.parameters import guard_start_only
+
+    guard_start_only(node)
     state = {"selected": ""}
 
     def poses_into(times, positions, selected):

@@ -47,6 +47,7 @@ class LiveViewNode(Node):
     def __init__(self, node_name: str = "live_view", **kwargs):
         super().__init__(node_name, **kwargs)
         params.declare(self, SPECS)
+        params.guard_start_only(self)
         self.config = params.values(self, SPECS)
         try:
             self._exclude = re.compile(self.config["exclude_regex"])

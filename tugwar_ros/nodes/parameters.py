@@ -140,14 +140,46 @@ def values(node, specs: Sequence[Spec]) -> dict:
     return result
 
 
+# ROS's own parameters a lab node takes at start only.  ``use_sim_time`` switches the node's clock
+# between sim and wall time: a peer flipping it at run time makes the selector judge a pose stamped
+# 1e9 s (sim) against wall time, and every time limit against the wrong clock.  (rclpy's other own
+# parameter, start_type_description_service, is read-only already.)
+START_ONLY = frozenset({"use_sim_time"})
+
+
+def start_only_problem(parameters) -> str | None:
+    """Why setting ``parameters`` at run time is refused (one of ``START_ONLY``), or None."""
+    for parameter in parameters:
+        if parameter.name in START_ONLY:
+            return (f"{parameter.name} is set at start only (-p {parameter.name}:=..., a params file, the launch "
+                    "argument); allowed at run time: the node's other parameters")
+    return None
+
+
+def guard_start_only(node) -> None:
+    """Refuse ``START_ONLY`` parameters at run time on a node without a :func:`validator`.
+
+    The callback runs before rclpy's time source's (rclpy calls the newest first), so a refused
+    ``use_sim_time`` never reaches the clock."""
+    def callback(parameters) -> SetParametersResult:
+        problem = start_only_problem(parameters)
+        return SetParametersResult(successful=problem is None, reason=problem or "")
+
+    node.add_on_set_parameters_callback(callback)
+
+
 def validator(specs: Sequence[Spec], check: Callable[[dict], str | None] | None = None):
-    """An on-set-parameters callback: each Spec's rule, then ``check(new_values)`` across parameters.
+    """An on-set-parameters callback: ``START_ONLY`` refused, each Spec's rule, then
+    ``check(new_values)`` across parameters.
 
     ``check`` receives only the parameters being set (name -> value) and returns a reason or None.
     """
     by_name = {spec.name: spec for spec in specs}
 
     def callback(parameters) -> SetParametersResult:
+        problem = start_only_problem(parameters)
+        if problem:
+            return SetParametersResult(successful=False, reason=problem)
         changed = {}
         for parameter in parameters:
             spec = by_name.get(parameter.name)

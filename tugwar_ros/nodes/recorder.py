@@ -142,6 +142,7 @@ class RecorderNode(Node):
         super().__init__(node_name, **kwargs)
 
         params.declare(self, SPECS)
+        params.guard_start_only(self)
         value = params.values(self, SPECS)
         output = value["output"]
         self._topics = [self._absolute(name) for name in value["topics"] if name]
