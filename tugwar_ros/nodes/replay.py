@@ -33,7 +33,7 @@ MAX_CLOCK_FREQUENCY = 10000.0  # Hz of /clock
 MAX_DELAY = 3600.0  # s to wait for subscribers
 MAX_START_OFFSET = 1e9  # s (31 years) into a recording: in ns it stays an int64
 DEFAULT_DELAY = 5.0  # s: at most this long for the replayed topics to match their subscribers
-SETTLE_SECONDS = 0.2  # after matching: discovery is two-sided, let the subscribers match us back
+ACKNOWLEDGE_TIMEOUT = 10.0  # s: at most this long, after the last message, for every reliable subscriber's ack
 MAX_WAIT_SLICE = 0.1  # s: the longest sleep between messages before a stop is looked at again
 
 
@@ -69,6 +69,7 @@ class ReplayStatistics:
     late_seconds: list = field(default_factory=list)  # publish time - schedule, per message (s)
     unreadable: mcap_reader.ReadDamage = field(default_factory=mcap_reader.ReadDamage)  # damaged chunks skipped
     unmatched_topics: list = field(default_factory=list)  # topics with no subscriber when playback began
+    unacknowledged_topics: list = field(default_factory=list)  # reliable topics not acked by every subscriber
 
 
 class ReplayNode(Node):
@@ -166,20 +167,38 @@ class ReplayNode(Node):
         """Wait until every replayed topic has matched its subscribers, at most ``timeout`` s.
 
         A topic counts as matched when its publisher has matched at least one subscription and
-        every subscription the ROS graph knows on that topic.  Then ``SETTLE_SECONDS`` more (within
-        the timeout), since the subscribers discover the publisher independently.  Returns True if
-        every topic matched; ``statistics.unmatched_topics`` lists the others.
+        every subscription the ROS graph knows on that topic: with volatile durability a message
+        published before the publisher matched a subscription never reaches it.  (A subscription
+        that has not yet matched the publisher back, discovery being two-sided, gets what it missed
+        by the reliable protocol's repair, which :meth:`wait_for_acknowledgement` waits for.)
+        Returns True if every topic matched; ``statistics.unmatched_topics`` lists the others.
         """
         deadline = time.monotonic() + timeout
         unmatched = self.unmatched_topics()
         while unmatched and time.monotonic() < deadline and not self._stop.is_set():
             time.sleep(0.01)
             unmatched = self.unmatched_topics()
-        if not unmatched and self.publishers_by_topic:
-            settle = min(SETTLE_SECONDS, max(deadline - time.monotonic(), 0.0))
-            self._stop.wait(settle)
         self.statistics.unmatched_topics = unmatched
         return not unmatched
+
+    def wait_for_acknowledgement(self, timeout: float = ACKNOWLEDGE_TIMEOUT) -> bool:
+        """Wait until every subscriber of every reliable replayed topic has acknowledged every message,
+        at most ``timeout`` s in all (best-effort topics count as acknowledged).
+
+        Until then a message may still be on its way (a subscription that matched the publisher
+        late asks for what it missed): leaving earlier loses the last messages.  Returns True if
+        all were acknowledged; ``statistics.unacknowledged_topics`` lists the others.
+        """
+        from rclpy.duration import Duration
+
+        deadline = time.monotonic() + timeout
+        unacknowledged = []
+        for topic, publisher in self.publishers_by_topic.items():
+            remaining = max(deadline - time.monotonic(), 0.0)
+            if not publisher.wait_for_all_acked(Duration(nanoseconds=int(remaining * 1e9))):
+                unacknowledged.append(topic)
+        self.statistics.unacknowledged_topics = unacknowledged
+        return not unacknowledged
 
     def stop(self) -> None:
         """Ask a running ``play()`` to return after the current message."""
@@ -296,7 +315,12 @@ def run(args, context=None) -> ReplayStatistics:
                 print(f"replay: warning: {line}", file=sys.stderr)
             if not stop.received:
                 node.wait_for_subscribers(args.delay)
-            return node.play() if not stop.received else node.statistics
+            if stop.received:
+                return node.statistics
+            statistics = node.play()
+            if not stop.received:  # complete only once every reliable subscriber has it all
+                node.wait_for_acknowledgement()
+            return statistics
         finally:
             stop.teardown()
             if node is not None:
@@ -335,6 +359,10 @@ def summary_line(statistics: ReplayStatistics) -> str:
     if statistics.unmatched_topics:
         shown = ", ".join(statistics.unmatched_topics[:5]) + (", ..." if len(statistics.unmatched_topics) > 5 else "")
         line += f"; no subscriber matched {shown} before playback began"
+    if statistics.unacknowledged_topics:
+        topics = statistics.unacknowledged_topics
+        shown = ", ".join(topics[:5]) + (", ..." if len(topics) > 5 else "")
+        line += f"; not every subscriber acknowledged every message of {shown} within {ACKNOWLEDGE_TIMEOUT:g} s"
     return line
 
 
