@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from tugwar_ros import sweeps
 from tugwar_ros.cli.main import main
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.io.motor_file import load_motor
@@ -24,8 +25,9 @@ def run(capsys, *argv):
 
 
 def children():
-    """Live child processes of this test process (a local cluster's workers would be some), but
-    multiprocessing's resource tracker: the first spawned process starts it, for the parent's life."""
+    """Live child processes of this test process (a local cluster's workers and the forkserver
+    that forks them would be some), but multiprocessing's resource tracker: the first spawned
+    process starts it, for the parent's life."""
     import psutil
 
     live = []
@@ -193,9 +195,15 @@ CASES = {
 }
 
 
+@pytest.fixture
+def always_pays(monkeypatch):
+    """Small sweeps on a cluster all the same: no sweep is too small for the workers to pay."""
+    monkeypatch.setattr(sweeps, "PAYING_SECONDS", 0.0)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("command", sorted(CASES))
-def test_workers_2_prints_the_serial_bytes(capsys, command):
+def test_workers_2_prints_the_serial_bytes(capsys, always_pays, command):
     code, serial, _ = run(capsys, *CASES[command])
     assert code == 0
     code, clustered, _ = run(capsys, *CASES[command], "--workers", "2", "--chunk-cases", "4")
@@ -205,7 +213,7 @@ def test_workers_2_prints_the_serial_bytes(capsys, command):
 
 
 @pytest.mark.slow
-def test_figures_with_workers_2_write_the_serial_files(capsys, tmp_path):
+def test_figures_with_workers_2_write_the_serial_files(capsys, always_pays, tmp_path):
     # two figures through one cluster; Fig. 8's Monte Carlo goes through the montecarlo command's test
     code, serial_list, _ = run(capsys, "figures", "--out", str(tmp_path / "serial"), "--only", "3,5")
     assert code == 0
@@ -218,6 +226,88 @@ def test_figures_with_workers_2_write_the_serial_files(capsys, tmp_path):
     for name in names:
         assert (tmp_path / "cluster" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
     assert cluster_list.replace("cluster", "serial") == serial_list
+    assert not children()
+
+
+def test_a_sweep_too_small_to_pay_is_solved_serially_and_said_in_one_line(capsys, monkeypatch):
+    def no_cluster(**options):
+        raise AssertionError("a cluster was started")
+
+    argv = CASES["montecarlo"]
+    code, serial, serial_err = run(capsys, *argv)
+    assert code == 0
+    monkeypatch.setattr(sweeps, "open_cluster", no_cluster)
+    code, small, err = run(capsys, *argv, "--workers", "2")
+    assert code == 0 and small == serial
+    said = [line for line in err.splitlines() if line not in serial_err.splitlines()]
+    assert len(said) == 1 and said[0].startswith("tugwar: --workers 2: about "), err
+    assert "too little for 2 workers to pay back a cluster's start-up" in said[0]
+    assert said[0].endswith("solved here, serially")
+
+
+def test_the_pilot_estimates_the_whole_grid_from_a_spread_of_cases():
+    pilot = sweeps.pilot_chunk(801, 120)  # about 1 case in 64: every 8th realization x every 8th frequency
+    assert pilot.rows.tolist() == list(range(0, 801, 8)) and pilot.columns.tolist() == list(range(0, 120, 8))
+    pilot = sweeps.pilot_chunk(201, 120)  # 1 in 64 would be 376 cases: 1024 at least, 1 in 23.55
+    assert pilot.rows.tolist() == list(range(0, 201, 5)) and pilot.columns.tolist() == list(range(0, 120, 5))
+    assert sweeps.pilot_chunk(4, 200).size == 200 and sweeps.pilot_chunk(1, 1).size == 1  # small: a quarter
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig6.yaml")] * 16)
+    seconds = sweeps.estimate_serial_seconds(coefficients, np.linspace(0.5, 12.0, 64), "coupled",
+                                             {"tolerance": 1e-3})
+    assert 0 < seconds < sweeps.PAYING_SECONDS
+
+
+def test_chunks_for_a_cluster_are_a_few_per_worker_and_not_small():
+    assert sweeps.auto_chunk_cases(401 * 120, 2) == 3008  # 16 chunks, 8 a worker
+    assert sweeps.auto_chunk_cases(1000, 2) == sweeps.MIN_CHUNK_CASES
+    assert sweeps.auto_chunk_cases(10**9, 2) == sweeps.MAX_AUTO_CHUNK_CASES
+
+
+def test_this_process_solves_chunks_while_the_cluster_starts(monkeypatch):
+    import threading
+
+    coefficients = motor_coefficients([load_motor(MOTORS / "fig5.yaml"), load_motor(MOTORS / "fig6.yaml")])
+    frequencies = np.linspace(0.5, 12.0, 6)
+    whole = velocity_profile(coefficients, frequencies, tolerance=1e-3)
+    solved, all_solved = [], threading.Event()
+    solve_chunk = sweeps.solve_chunk
+
+    def counted(*task):
+        answer = solve_chunk(*task)
+        solved.append(task)
+        if len(solved) == 4:  # 2 motors x 6 frequencies in chunks of 3: 4 chunks
+            all_solved.set()
+        return answer
+
+    def start():  # a cluster that comes up only once this process has solved every chunk
+        all_solved.wait()
+        return "cluster", "client"
+
+    monkeypatch.setattr(sweeps, "solve_chunk", counted)
+    runner = sweeps.WhileStarting(start, progress=False)
+    chunked = ChunkedProfile(runner, 3)(coefficients, frequencies, tolerance=1e-3)
+    assert len(solved) == 4 and runner.started == ("cluster", "client")
+    for name in ("velocity", "error", "converged"):
+        assert getattr(chunked, name).tobytes() == getattr(whole, name).tobytes(), name
+
+    def fails():
+        raise RuntimeError("no cluster today")
+
+    with pytest.raises(RuntimeError, match="no cluster today"):
+        ChunkedProfile(sweeps.WhileStarting(fails, progress=False), 3)(coefficients, frequencies, tolerance=1e-3)
+
+
+def test_workers_of_the_local_cluster_do_not_trim_malloc_and_run_one_thread():
+    import os
+
+    with open_cluster(workers=2) as client:
+        # distributed's own default would be MALLOC_TRIM_THRESHOLD_=65536 (the solver's temporaries
+        # unmapped and faulted back at every window)
+        assert set(client.run(os.environ.get, "MALLOC_TRIM_THRESHOLD_").values()) == {None}
+        for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMBA_NUM_THREADS"):
+            assert set(client.run(os.environ.get, name).values()) == {"1"}, name
+        assert set(client.run(lambda: __import__("dask").config.get("distributed.worker.profile.enabled"))
+                   .values()) == {False}
     assert not children()
 
 

@@ -8,7 +8,7 @@ that decides a result happens on the caller's side and depends only on the grid:
 - the cases (for a Monte Carlo, the realizations, drawn once from the seed) are fixed before any
   chunk is cut, and every chunk carries its own rows of the coefficients;
 - the chunks come from :func:`plan_chunks`, a function of the grid's shape and the chunk size
-  alone (not of the number of workers): motor rows in contiguous blocks, frequency columns dealt
+  alone (not of which worker is free): motor rows in contiguous blocks, frequency columns dealt
   out round-robin, so that every chunk gets a mix of cheap and slow frequencies;
 - the answers are gathered in chunk order and written into their (row, column) slots.
 
@@ -47,8 +47,12 @@ from tugwar_ros.model.coefficients import MotorCoefficients
 from tugwar_ros.model.profile import Profile, check_profile_input, velocity_profile
 from tugwar_ros.validation import Range
 
-DEFAULT_CHUNK_CASES = 256
+DEFAULT_CHUNK_CASES = 256  # without a cluster's size to aim at (a plain ChunkedProfile)
 MAX_CHUNK_CASES = 1_000_000
+# a cluster's chunks when --chunk-cases is not given: CHUNKS_PER_WORKER per worker (the last ones
+# even out the workers' ends), each of MIN_CHUNK_CASES at least: a chunk of 256 cases spends ~30 %
+# more CPU per case than one batch of all of them (the window loop's numpy calls are per batch)
+CHUNKS_PER_WORKER, MIN_CHUNK_CASES, MAX_AUTO_CHUNK_CASES = 8, 2048, 65_536
 CONNECT_TIMEOUT = 10.0  # s, default for reaching an existing scheduler
 MAX_CONNECT_TIMEOUT = 300.0
 CONNECT_TIMEOUT_RANGE = Range(0.0, MAX_CONNECT_TIMEOUT, low_open=True, unit="s")
@@ -135,12 +139,22 @@ def serial_runner(tasks: Sequence[tuple]) -> list[tuple]:
     return [solve_chunk(*task) for task in tasks]
 
 
-class ChunkedProfile:
-    """:func:`velocity_profile` computed in chunks of at most ``chunk_cases`` cases by ``runner``."""
+def auto_chunk_cases(cases: int, workers: int) -> int:
+    """Cases per chunk for a sweep of ``cases`` on ``workers`` when none is asked for: about
+    CHUNKS_PER_WORKER chunks per worker, none smaller than MIN_CHUNK_CASES (small batches cost more
+    per case), none larger than MAX_AUTO_CHUNK_CASES (a bounded memory per worker)."""
+    wanted = math.ceil(cases / (CHUNKS_PER_WORKER * max(workers, 1)))
+    return int(min(max(wanted, MIN_CHUNK_CASES), MAX_AUTO_CHUNK_CASES))
 
-    def __init__(self, runner: Runner = serial_runner, chunk_cases: int = DEFAULT_CHUNK_CASES):
-        self.runner = runner
-        self.chunk_cases = validate_chunk_cases(chunk_cases)
+
+class ChunkedProfile:
+    """:func:`velocity_profile` computed in chunks of at most ``chunk_cases`` cases by ``runner``
+    (``chunk_cases`` None: :func:`auto_chunk_cases` for ``workers``)."""
+
+    def __init__(self, runner: Runner = serial_runner, chunk_cases: int | None = DEFAULT_CHUNK_CASES,
+                 workers: int = 1):
+        self.runner, self.workers = runner, workers
+        self.chunk_cases = None if chunk_cases is None else validate_chunk_cases(chunk_cases)
 
     def __call__(self, coefficients: MotorCoefficients, frequencies, *, model: str = "coupled",
                  **solver) -> Profile:
@@ -152,7 +166,8 @@ class ChunkedProfile:
         """``__call__`` on input :func:`check_profile_input` has already passed."""
         frequencies = np.asarray(frequencies, dtype=float)
         motors = coefficients.propulsion.shape[0]
-        chunks = plan_chunks(motors, frequencies.size, self.chunk_cases)
+        chunk_cases = self.chunk_cases or auto_chunk_cases(motors * frequencies.size, self.workers)
+        chunks = plan_chunks(motors, frequencies.size, chunk_cases)
         tasks = [(select_rows(coefficients, chunk.rows), frequencies[chunk.columns], model, solver)
                  for chunk in chunks]
         answers = self.runner(tasks) if tasks else []
@@ -218,6 +233,33 @@ class DaskRunner:
         import dask
 
         return int(dask.config.get("distributed.scheduler.allowed-failures")) + 1
+
+
+class WhileStarting:
+    """The first sweep on a local cluster: this process solves chunks, from the last one back,
+    while the cluster starts in a thread (a second or two in which the workers could not help);
+    then the cluster takes the chunks left.  ``start`` returns (context manager, client)."""
+
+    def __init__(self, start: Callable[[], tuple], progress: bool = True, label: str = "chunks"):
+        self.start, self.progress, self.label = start, progress, label
+        self.started: tuple | None = None
+
+    def __call__(self, tasks: Sequence[tuple]) -> list[tuple]:
+        from concurrent.futures import ThreadPoolExecutor
+
+        answers: list = [None] * len(tasks)
+        left = len(tasks)
+        with ThreadPoolExecutor(1, thread_name_prefix="tugwar-cluster-start") as pool:
+            starting = pool.submit(self.start)
+            try:
+                while left and not starting.done():
+                    left -= 1
+                    answers[left] = solve_chunk(*tasks[left])
+            finally:  # even if a chunk failed here: the cluster, once up, is closed with the sweep
+                self.started = starting.result()  # the start's error, if any, is raised here
+        if left:
+            answers[:left] = DaskRunner(self.started[1], self.progress, self.label)(tasks[:left])
+        return answers
 
 
 def validate_workers(workers) -> int:
@@ -376,6 +418,65 @@ def cluster_options(*, workers: int | None = None, scheduler: str | None = None,
                 dashboard=bool(dashboard), connect_timeout=validate_connect_timeout(connect_timeout), tls=tls)
 
 
+# what the workers of the local cluster get in their environment before they start, in place of
+# distributed's own (distributed.nanny.pre-spawn-environ): no MALLOC_TRIM_THRESHOLD_ (distributed
+# sets 65536, which also fixes glibc's mmap threshold, so that the solver's temporaries are
+# unmapped and faulted back at every window: +40 % CPU per case), one thread per library (the
+# cluster's parallelism is its worker processes)
+WORKER_ENVIRONMENT = {"MALLOC_TRIM_THRESHOLD_": None, "OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1,
+                      "OPENBLAS_NUM_THREADS": 1, "NUMBA_NUM_THREADS": 1}
+# The workers are forked from one server process that has imported numpy, distributed and the
+# solver once (FORKSERVER_PRELOAD), instead of each starting a Python of its own and importing
+# them (spawn: ~1.3 s of CPU per worker).  And the local cluster's own housekeeping, lighter: no
+# statistical profiler walking the worker's stack every 10 ms, and the event-loop tick and
+# resource monitors polled less often (together ~10 % of a worker's CPU per case, and most of the
+# calling process's while it waits)
+CLUSTER_CONFIG = {"distributed.worker.multiprocessing-method": "forkserver",
+                  "distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                  "distributed.worker.memory.monitor-interval": "1s",
+                  "distributed.admin.system-monitor.interval": "5s"}
+# Whether a local cluster pays: before starting one, a pilot solves about 1 case in PILOT_SHARE
+# (at least PILOT_MIN_CASES), spread over the grid (after one case that loads the compiled
+# solver), and scales its CPU time to the whole grid.  Below PAYING_SECONDS of solving the
+# cluster's start-up (~1 s on two quiet cores) and shut-down eat most of what the workers save:
+# the sweep is solved here, serially, and one line says so.
+PILOT_SHARE, PILOT_MIN_CASES, PAYING_SECONDS = 64, 1024, 4.0
+FORKSERVER_PRELOAD = ["distributed", "numpy", "scipy", "tugwar_ros.sweeps", "tugwar_ros.model.coupled_kernel"]
+
+
+def _preload_forkserver() -> None:
+    """Have the forkserver (started with the first worker) import FORKSERVER_PRELOAD.  distributed
+    sets its own preload list the first time it asks for the context; this one replaces it (it
+    includes distributed's).  A forkserver already running keeps what it has."""
+    import multiprocessing
+
+    import dask
+    from distributed.utils import get_mp_context
+
+    with dask.config.set(CLUSTER_CONFIG):
+        get_mp_context()  # distributed's list first, so that it is not set again over ours
+    multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
+
+
+def _stop_forkserver() -> None:
+    """Stop the forkserver (and reap it, with the CPU time of the workers it forked): otherwise it
+    outlives the command by a moment, a process left behind.  The next cluster starts another.
+    (Not multiprocessing's resource tracker: other processes of the caller may still use it; it
+    ends by itself when the caller does.)"""
+    import multiprocessing.forkserver
+
+    stop = getattr(multiprocessing.forkserver._forkserver, "_stop", None)  # CPython's, since 3.8
+    if stop is not None:
+        stop()
+
+
+def cluster_config() -> dict:
+    """The dask config of the local cluster: ``CLUSTER_CONFIG``, and ``WORKER_ENVIRONMENT`` in its
+    workers' environment (None: unset)."""
+    return CLUSTER_CONFIG | {f"distributed.nanny.pre-spawn-environ.{name}": value
+                             for name, value in WORKER_ENVIRONMENT.items()}
+
+
 @contextlib.contextmanager
 def open_cluster(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
                  connect_timeout: float = CONNECT_TIMEOUT, tls: dict | None = None, insecure: bool = False) -> Iterator:
@@ -398,6 +499,9 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
 
     with contextlib.ExitStack() as stack:
         if workers is not None:
+            stack.enter_context(dask.config.set(cluster_config()))
+            _preload_forkserver()
+            stack.callback(_stop_forkserver)  # after the cluster has closed its workers
             if dashboard:
                 http = dict(dashboard_address=DASHBOARD_ADDRESS)
             else:
@@ -408,7 +512,10 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
             cluster = stack.enter_context(LocalCluster(
                 n_workers=workers, threads_per_worker=1, processes=True, host=LOOPBACK,
                 silence_logs=logging.CRITICAL, **http))  # a task's error reaches the caller
-            client = stack.enter_context(Client(cluster))
+            # closed, not exited: a Client's __exit__ must run in the thread (context) that entered
+            # it, and the local cluster may be started in a thread of its own (WhileStarting)
+            client = Client(cluster)
+            stack.callback(client.close)
             if dashboard:
                 print(f"tugwar: dask dashboard at {cluster.dashboard_link}", file=sys.stderr)
         else:
@@ -424,32 +531,90 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
         yield client
 
 
+def pilot_chunk(motors: int, frequencies: int) -> Chunk:
+    """About 1 case in PILOT_SHARE of a ``motors`` x ``frequencies`` grid, but at least
+    PILOT_MIN_CASES or a quarter of the grid (a small batch costs more per case: a smaller pilot
+    would overrate a small sweep), every few rows x every few columns (a spread of motors or
+    realizations, and of cheap and slow frequencies)."""
+    cases = motors * frequencies
+    share = cases / max(cases // PILOT_SHARE, min(cases // 4, PILOT_MIN_CASES), 1)
+    row_stride = max(1, min(motors, round(math.sqrt(share))))
+    column_stride = max(1, min(frequencies, round(share / row_stride)))
+    return Chunk(np.arange(0, motors, row_stride), np.arange(0, frequencies, column_stride))
+
+
+def estimate_serial_seconds(coefficients: MotorCoefficients, frequencies: np.ndarray, model: str,
+                            solver: dict) -> float:
+    """CPU seconds this process would take to solve the whole grid, from a pilot (:func:`pilot_chunk`)."""
+    import time
+
+    motors = coefficients.propulsion.shape[0]
+    pilot = pilot_chunk(motors, frequencies.size)
+    if model == "coupled":  # load the compiled solver first: one case above every helix's locking
+        from tugwar_ros.model.coupled import locking_frequency
+
+        first = select_rows(coefficients, pilot.rows[:1])
+        solve_chunk(first, 2.0 * locking_frequency(first) + 1.0, model, solver)
+    start = time.process_time()
+    solve_chunk(select_rows(coefficients, pilot.rows), frequencies[pilot.columns], model, solver)
+    return (time.process_time() - start) * (motors * frequencies.size) / pilot.size
+
+
 @contextlib.contextmanager
 def open_sweep(*, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False,
-               connect_timeout: float = CONNECT_TIMEOUT, chunk_cases: int = DEFAULT_CHUNK_CASES,
+               connect_timeout: float = CONNECT_TIMEOUT, chunk_cases: int | None = None,
                progress: bool = True, label: str = "chunks", tls: dict | None = None,
                insecure: bool = False) -> Iterator[Callable[..., Profile]]:
     """A :func:`velocity_profile` look-alike on a cluster (see :func:`open_cluster`).
 
     The options are checked at once; the cluster itself starts at the first call, so that input
     the model rejects (checked before it solves anything) never waits for a cluster to start.
+    A local cluster (``workers``) starts only for a sweep whose pilot
+    (:func:`estimate_serial_seconds`) says it pays, i.e. at least ``PAYING_SECONDS`` of solving;
+    a smaller one is solved here, serially, and one line on stderr says so.  While the local
+    cluster starts, this process solves chunks itself (:class:`WhileStarting`).
     """
     tls = tls or {}
     options = cluster_options(workers=workers, scheduler=scheduler, dashboard=dashboard,
                               connect_timeout=connect_timeout, tls_ca=tls.get("ca"), tls_cert=tls.get("cert"),
                               tls_key=tls.get("key"), insecure=insecure)
     options["insecure"] = bool(insecure)
-    chunk_cases = validate_chunk_cases(chunk_cases)
+    chunk_cases = None if chunk_cases is None else validate_chunk_cases(chunk_cases)
     with contextlib.ExitStack() as stack:
         opened: list[ChunkedProfile] = []
 
-        def solve(coefficients: MotorCoefficients, frequencies, **solver) -> Profile:
+        def solve(coefficients: MotorCoefficients, frequencies, *, model: str = "coupled", **solver) -> Profile:
             # what the model refuses up front is refused before a cluster starts (and in one line,
             # not as a worker's traceback)
-            check_profile_input(coefficients, frequencies, **solver)
+            check_profile_input(coefficients, frequencies, model=model, **solver)
+            if not opened and options["workers"] is not None:  # a local cluster to start: does it pay?
+                frequencies = np.asarray(frequencies, dtype=float)
+                seconds = estimate_serial_seconds(coefficients, frequencies, model, solver)
+                if seconds < PAYING_SECONDS:
+                    workers, what = options["workers"], "" if label == "chunks" else f" ({label})"
+                    print(f"tugwar: --workers {workers}: about {seconds:.1f} s of solving{what}, too little for "
+                          f"{workers} worker{'s' if workers > 1 else ''} to pay back a cluster's start-up (from "
+                          f"about {PAYING_SECONDS:g} s); solved here, serially", file=sys.stderr)
+                    return velocity_profile(coefficients, frequencies, model=model, **solver)
+            if not opened and options["workers"] is not None:
+                def start():
+                    cluster = open_cluster(**options)
+                    return cluster, cluster.__enter__()
+
+                runner = WhileStarting(start, progress=progress, label=label)
+                try:
+                    return ChunkedProfile(runner, chunk_cases, options["workers"]).solve_checked(
+                        coefficients, frequencies, model=model, **solver)
+                finally:
+                    if runner.started is not None:  # closed with the sweep; later calls use it
+                        cluster, client = runner.started
+                        stack.push(cluster.__exit__)
+                        opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label),
+                                                     chunk_cases, options["workers"]))
             if not opened:
                 client = stack.enter_context(open_cluster(**options))
-                opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label), chunk_cases))
-            return opened[0].solve_checked(coefficients, frequencies, **solver)
+                size = sum(client.nthreads().values())  # the threads that take chunks
+                opened.append(ChunkedProfile(DaskRunner(client, progress=progress, label=label), chunk_cases, size))
+            return opened[0].solve_checked(coefficients, frequencies, model=model, **solver)
 
         yield solve
