@@ -454,6 +454,7 @@ def run(parameter_overrides=None, args=None, duration: float | None = None, cont
 
 def main(args=None) -> int:
     """``ros2 run tugwar_ros recorder --ros-args -p output:=run.mcap -p lab_file:=config/lab.yaml``."""
+    from tugwar_ros.nodes.runtime import CallbackFaultError
     from tugwar_ros.signals import ignore_stop_signals
 
     try:
@@ -461,6 +462,9 @@ def main(args=None) -> int:
     except TugwarInputError as error:
         print(f"recorder: error: {error}", file=sys.stderr)
         return 2
+    except CallbackFaultError as error:  # a callback error that kept repeating ended the recording
+        print(f"recorder: error: {error}", file=sys.stderr)
+        return 1
     finally:
         ignore_stop_signals()  # the process exits now: a late signal must not turn a clean exit into -2
     print(path)
