@@ -53,6 +53,30 @@ def test_a_negative_clock_from_a_peer_is_ignored_and_counted(ros_context):
         peer.destroy_node()
 
 
+def test_a_set_parameters_request_with_no_such_type_is_ignored_and_counted(ros_context):
+    from rcl_interfaces.msg import Parameter as ParameterMessage
+    from rcl_interfaces.msg import ParameterValue
+
+    target = Node("parameter_target", context=ros_context)
+    peer = Node("parameter_peer", context=ros_context)
+    client = peer.create_client(SetParameters, "/parameter_target/set_parameters")
+    faults = CallbackFaults()
+    sent = []
+
+    def send_bad_type():
+        if client.service_is_ready() and len(sent) < 5:
+            sent.append(client.call_async(SetParameters.Request(parameters=[ParameterMessage(
+                name="use_sim_time", value=ParameterValue(type=200))])))
+
+    peer.create_timer(0.02, send_bad_type)
+    try:
+        ended = spin([target, peer], until=lambda: faults.peer_messages >= 3, timeout=60.0, faults=faults)
+        assert ended is SpinEnd.CONDITION and faults.errors == 0
+    finally:
+        target.destroy_node()
+        peer.destroy_node()
+
+
 def test_a_callback_error_is_one_line_counted_and_ends_the_run_only_if_it_repeats(ros_context, monkeypatch, capsys):
     monkeypatch.setattr(runtime, "MAX_REPEATED_FAULTS", 20)
     node = Node("buggy", context=ros_context)

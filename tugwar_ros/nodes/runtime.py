@@ -20,8 +20,10 @@ from tugwar_ros.errors import TugwarInputError
 
 SPIN_PERIOD = 0.05  # s: how long one spin_once waits for work, so how soon a stop or a condition is seen
 MAX_REPEATED_FAULTS = 1000  # the same callback error (type and line) this many times ends the spin: it will not heal
-# where rclpy itself refuses a peer's message inside a callback: (end of the file name, function)
-PEER_MESSAGE_SITES = frozenset({("rclpy/time_source.py", "clock_callback")})
+# where rclpy itself refuses a peer's message inside a callback: (end of the file name, function or
+# None for any): its time source a /clock with a negative time, its parameter services a request
+# naming no parameter type (Parameter.Type(value=200) raises ValueError)
+PEER_MESSAGE_SITES = frozenset({("rclpy/time_source.py", "clock_callback"), ("rclpy/parameter_service.py", None)})
 
 
 class SpinEnd(Enum):
@@ -75,7 +77,7 @@ class CallbackFaults:
     @staticmethod
     def is_peer_message(error: BaseException) -> bool:
         """Whether rclpy raised ``error`` refusing a peer's message (see ``PEER_MESSAGE_SITES``)."""
-        return any(file.endswith(suffix) and function == name
+        return any(file.endswith(suffix) and name in (None, function)
                    for file, function in _frames(error) for suffix, name in PEER_MESSAGE_SITES)
 
     def _say(self, level: str, line: str) -> None:
