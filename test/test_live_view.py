@@ -90,7 +90,8 @@ def test_live_view_streams_a_running_lab_to_a_foxglove_client(running_lab):
                     stray.append(subscription)
                 else:
                     received.setdefault(subscriptions[subscription], []).append((log_time, frame[13:]))
-            return all(len(received.get(topic, [])) >= 5 for topic in WATCHED)
+            # the marker geometry goes out once (transient local): a client gets it when it subscribes
+            return all(len(received.get(topic, [])) >= (1 if topic == "/swimmers/markers" else 5) for topic in WATCHED)
 
         assert receive_until(connection, on_data, 60.0), {topic: len(m) for topic, m in received.items()}
     assert not stray, "messages of channels the client did not subscribe to"

@@ -24,6 +24,18 @@ def check_port(port) -> int:
     return PORT.check(port, "", "live view port")
 
 
+def _latched_resend(server: LiveServer):
+    """The server listener: a client that subscribes to a latched topic gets its last message
+    (foxglove's ServerListener gives the other callbacks; imported here, as foxglove is)."""
+    from foxglove.websocket import ServerListener
+
+    class LatchedResend(ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            server.resend_latched(channel.topic)
+
+    return LatchedResend()
+
+
 class LiveServer:
     """One Foxglove WebSocket server with a channel per forwarded topic."""
 
@@ -37,11 +49,13 @@ class LiveServer:
         self.max_topics = max_topics
         self.channels: dict[str, object] = {}
         self.message_counts: dict[str, int] = {}
+        self._latched: dict[str, tuple[bytes, int] | None] = {}  # topic -> its last message, sent on subscribe
         self._foxglove = foxglove
         self._context = foxglove.Context()
         try:
             self._server = foxglove.start_server(name=name, host=host, port=check_port(port), context=self._context,
-                                                 message_backlog_size=MESSAGE_BACKLOG)
+                                                 message_backlog_size=MESSAGE_BACKLOG,
+                                                 server_listener=_latched_resend(self))
         except RuntimeError as error:
             reason = " ".join(str(error).split())[:160]
             raise TugwarInputError(f"live view: cannot listen on host {host!r}, port {port} ({reason}); allowed: a "
@@ -54,8 +68,10 @@ class LiveServer:
         host = f"[{self.host}]" if ":" in self.host else self.host  # an IPv6 address in a URL: brackets
         return f"ws://{host}:{self.port}"
 
-    def add_topic(self, topic: str, type_name: str) -> bool:
-        """Advertise ``topic``; False if it is already there or the topic limit is reached.
+    def add_topic(self, topic: str, type_name: str, latched: bool = False) -> bool:
+        """Advertise ``topic``; False if it is already there or the topic limit is reached.  A
+        ``latched`` topic (published transient local: marker geometry, sent once) keeps its last
+        message for every client that subscribes later, as a late ROS subscriber would get it.
 
         Raises TugwarInputError if the type's definition cannot be found (not installed).
         """
@@ -68,6 +84,8 @@ class LiveServer:
                                                       message_encoding=mcap_schema.MESSAGE_ENCODING,
                                                       context=self._context)
         self.message_counts[topic] = 0
+        if latched:
+            self._latched[topic] = None
         return True
 
     def forward(self, topic: str, data: bytes, log_time: int) -> None:
@@ -76,7 +94,15 @@ class LiveServer:
         if channel is None:
             return
         self.message_counts[topic] += 1
+        if topic in self._latched:
+            self._latched[topic] = (bytes(data), int(log_time))
         channel.log(bytes(data), log_time=int(log_time))
+
+    def resend_latched(self, topic: str) -> None:
+        """Send a latched topic's last message again (a client has just subscribed to it)."""
+        last = self._latched.get(topic)
+        if last is not None:
+            self.channels[topic].log(last[0], log_time=last[1])
 
     def close(self) -> None:
         for channel in self.channels.values():

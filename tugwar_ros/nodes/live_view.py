@@ -18,6 +18,7 @@ from __future__ import annotations
 import re
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy
 
 from tugwar_ros.errors import TugwarInputError
 from tugwar_ros.live import DEFAULT_HOST, DEFAULT_PORT, MAX_TOPICS, LiveServer
@@ -87,7 +88,8 @@ class LiveViewNode(Node):
                 from tugwar_ros.recording.schema import message_class
 
                 message_type = message_class(types[0])
-                if not self.server.add_topic(topic, types[0]):
+                latched = any(info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for info in publishers)
+                if not self.server.add_topic(topic, types[0], latched=latched):
                     self._skip(topic, f"the live view forwards {self.server.max_topics} topics at most (max_topics)")
                     continue
             except TugwarInputError as error:
