@@ -248,6 +248,119 @@ class RecoveryStopped(Exception):
     """``recover`` was asked to stop (a signal): nothing was written, the temporary file is gone."""
 
 
+class _Copier:
+    """Copies the records the scan finds into a new file: schemas when a channel needs them,
+    channels once each, messages on known channels, metadata and attachments; counts them in
+    the report.  The writer opens at the first record after the Header, whose profile and library
+    the copy keeps."""
+
+    def __init__(self, temporary: Path, report: RecoveryReport, read_at, writer_options: dict):
+        self.temporary, self.report, self.read_at, self.writer_options = temporary, report, read_at, writer_options
+        self.writer = None
+        self.header = None
+        self.schema_map: dict[int, int] = {}
+        self.channel_map: dict[int, int] = {}
+        self.pending_schemas: dict = {}
+
+    def open_writer(self) -> None:
+        from tugwar_ros.recording.writer import PROFILE, McapRecordingWriter
+
+        if self.writer is not None:
+            return
+        header = self.header
+        profile, library = (header.profile, header.library) if header is not None else (PROFILE, "tugwar_ros")
+        # a ros2 file gets rosbag2's metadata record rebuilt with the counts it really holds; others get none.
+        # No fsync per record (one per channel made a file of 60,000 channels take minutes): the temporary
+        # is synced once, whole, before it is renamed into place
+        self.writer = McapRecordingWriter(self.temporary, library=f"{library} (recovered)".lstrip(), profile=profile,
+                                          rosbag2_metadata=profile == PROFILE, overwrite=True,  # its own temporary
+                                          **{"fsync": False, **self.writer_options})
+
+    def copy(self, opcode, record) -> None:
+        if opcode == records.HEADER:
+            if self.writer is None and self.header is None:
+                self.header = record
+            return
+        self.open_writer()
+        if opcode == records.SCHEMA:
+            self.pending_schemas[record.id] = record
+        elif opcode == records.CHANNEL:
+            self.channel(record)
+        elif opcode == records.MESSAGE:
+            channel = self.channel_map.get(record.channel_id)
+            if channel is None:
+                self.report.orphan_messages += 1
+                return
+            self.writer.add_message(channel, record.log_time, record.publish_time, record.data, record.sequence)
+            self.report.messages += 1
+        elif opcode == records.METADATA:
+            if record.name == rosbag2.METADATA_NAME and self.writer.rosbag2_metadata:
+                return  # the recovered file gets its own, with the counts it really holds
+            self.writer.add_metadata(record.name, dict(record.metadata))
+            self.report.metadata += 1
+        elif opcode == records.ATTACHMENT:
+            self.attachment(record)
+
+    def channel(self, record) -> None:
+        if record.id in self.channel_map:
+            return
+        schema_id = 0
+        if record.schema_id:
+            if record.schema_id not in self.schema_map:
+                schema = self.pending_schemas.get(record.schema_id)
+                if schema is None:
+                    return
+                self.schema_map[record.schema_id] = self.writer.add_schema(schema.name, schema.encoding, schema.data)
+            schema_id = self.schema_map[record.schema_id]
+        self.channel_map[record.id] = self.writer.add_channel(record.topic, record.message_encoding, schema_id,
+                                                              dict(record.metadata))
+        self.report.channels += 1
+
+    def attachment(self, record) -> None:
+        if isinstance(record, records.AttachmentHead):  # top level: copied a piece at a time
+            size, pieces = record.data_size, records.attachment_pieces(self.read_at, record)
+        else:  # one found inside a chunk is already in memory
+            size, pieces = len(record.data), [record.data]
+        self.writer.add_attachment_pieces(record.name, record.media_type, record.create_time, record.log_time,
+                                          size, pieces)
+        self.report.attachments += 1
+
+    def copy_chunk(self, chunk) -> None:
+        try:
+            contents = [(inner_opcode, parse(inner_opcode, inner)) for inner_opcode, inner in inner_records(chunk)
+                        if inner_opcode in records.COPIED_KINDS]
+        except Exception:  # noqa: BLE001 - a CRC-valid chunk whose records do not parse
+            self.report.damaged_chunks += 1
+            return
+        self.report.chunks += 1
+        for inner_opcode, record in contents:
+            self.copy(inner_opcode, record)
+
+
+def _mapped_source(source: Path) -> tuple[mmap.mmap, int]:
+    """The source mapped read-only, and its size; one line if it is no MCAP file or an empty one."""
+    with open(source, "rb") as stream:
+        size = os.fstat(stream.fileno()).st_size
+        if stream.read(len(MAGIC)) != MAGIC:
+            raise TugwarInputError(f"{source}: not an MCAP file (it does not start with the MCAP magic bytes)")
+        if size <= len(MAGIC):
+            raise TugwarInputError(f"{source}: nothing to recover (an MCAP file of {size} bytes)")
+        return mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ), size
+
+
+def _temporary_beside(destination: Path) -> Path:
+    """An empty temporary file beside the output (renamed onto it at the end); a short prefix keeps
+    its name legal."""
+    try:
+        descriptor, temporary_name = tempfile.mkstemp(prefix=f".{destination.name[:64]}.", suffix=".partial",
+                                                      dir=destination.parent)
+    except OSError as error:
+        raise TugwarInputError(f"{destination}: cannot write ({error.strerror or error}); allowed: a path in a "
+                               "writable directory") from None
+    os.close(descriptor)
+    return Path(temporary_name)
+
+
 def recover(source, destination, *, force: bool = False, should_stop=None, **writer_options) -> RecoveryReport:
     """Rewrite ``source`` (truncated, killed mid-run, or with damaged records) into ``destination``.
 
@@ -255,123 +368,42 @@ def recover(source, destination, *, force: bool = False, should_stop=None, **wri
     (a callable) is asked between records; once it says True the work is abandoned, the temporary
     file removed and :class:`RecoveryStopped` raised.
     """
-    from tugwar_ros.recording.writer import PROFILE, McapRecordingWriter
-
     source, destination = checked_path(source, "recording"), checked_path(destination, "output")
     _check_paths(source, destination, force)
-    with open(source, "rb") as stream:
-        size = os.fstat(stream.fileno()).st_size
-        report = RecoveryReport(file_size=size)
-        if stream.read(len(MAGIC)) != MAGIC:
-            raise TugwarInputError(f"{source}: not an MCAP file (it does not start with the MCAP magic bytes)")
-        if size <= len(MAGIC):
-            raise TugwarInputError(f"{source}: nothing to recover (an MCAP file of {size} bytes)")
-        data = mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ)
-    try:  # beside the output (renamed onto it at the end); a short prefix keeps its name legal
-        descriptor, temporary_name = tempfile.mkstemp(prefix=f".{destination.name[:64]}.", suffix=".partial",
-                                                      dir=destination.parent)
-    except OSError as error:
-        raise TugwarInputError(f"{destination}: cannot write ({error.strerror or error}); allowed: a path in a "
-                               "writable directory") from None
-    os.close(descriptor)
-    temporary = Path(temporary_name)
-    writer = None
+    data, size = _mapped_source(source)
+    report = RecoveryReport(file_size=size)
+    try:
+        temporary = _temporary_beside(destination)
+    except BaseException:
+        data.close()
+        raise
     source_descriptor = os.open(source, os.O_RDONLY)
 
     def read_at(offset: int, size: int) -> bytes:
         return os.pread(source_descriptor, size, offset)
 
+    copier = _Copier(temporary, report, read_at, writer_options)
     try:
-        header = None  # the input's Header record: its profile and library are kept
-        schema_map: dict[int, int] = {}
-        channel_map: dict[int, int] = {}
-        pending_schemas: dict = {}
-
-        def open_writer():
-            nonlocal writer
-            if writer is not None:
-                return
-            profile, library = (header.profile, header.library) if header is not None else (PROFILE, "tugwar_ros")
-            # a ros2 file gets rosbag2's metadata record rebuilt with the counts it really holds; others get none.
-            # No fsync per record (one per channel made a file of 60,000 channels take minutes): the temporary
-            # is synced once, whole, before it is renamed into place
-            writer = McapRecordingWriter(temporary, library=f"{library} (recovered)".lstrip(), profile=profile,
-                                         rosbag2_metadata=profile == PROFILE, overwrite=True,  # its own temporary
-                                         **{"fsync": False, **writer_options})
-
-        def copy(opcode, record):
-            nonlocal header
-            if opcode == records.HEADER:
-                if writer is None and header is None:
-                    header = record
-                return
-            open_writer()
-            if opcode == records.SCHEMA:
-                pending_schemas[record.id] = record
-            elif opcode == records.CHANNEL:
-                if record.id in channel_map:
-                    return
-                schema_id = 0
-                if record.schema_id:
-                    if record.schema_id not in schema_map:
-                        schema = pending_schemas.get(record.schema_id)
-                        if schema is None:
-                            return
-                        schema_map[record.schema_id] = writer.add_schema(schema.name, schema.encoding, schema.data)
-                    schema_id = schema_map[record.schema_id]
-                channel_map[record.id] = writer.add_channel(record.topic, record.message_encoding, schema_id,
-                                                            dict(record.metadata))
-                report.channels += 1
-            elif opcode == records.MESSAGE:
-                channel = channel_map.get(record.channel_id)
-                if channel is None:
-                    report.orphan_messages += 1
-                    return
-                writer.add_message(channel, record.log_time, record.publish_time, record.data, record.sequence)
-                report.messages += 1
-            elif opcode == records.METADATA:
-                if record.name == rosbag2.METADATA_NAME and writer.rosbag2_metadata:
-                    return  # the recovered file gets its own, with the counts it really holds
-                writer.add_metadata(record.name, dict(record.metadata))
-                report.metadata += 1
-            elif opcode == records.ATTACHMENT:
-                if isinstance(record, records.AttachmentHead):  # top level: copied a piece at a time
-                    size, pieces = record.data_size, records.attachment_pieces(read_at, record)
-                else:  # one found inside a chunk is already in memory
-                    size, pieces = len(record.data), [record.data]
-                writer.add_attachment_pieces(record.name, record.media_type, record.create_time, record.log_time,
-                                             size, pieces)
-                report.attachments += 1
-
         with data:
             for opcode, parsed in _Scanner(data, report, read_at).records():
                 if should_stop is not None and should_stop():
                     raise RecoveryStopped()
                 if parsed is None:
                     continue
-                if opcode != records.CHUNK:
-                    copy(opcode, parsed)
-                    continue
-                try:
-                    contents = [(inner_opcode, parse(inner_opcode, inner))
-                                for inner_opcode, inner in inner_records(parsed)
-                                if inner_opcode in records.COPIED_KINDS]
-                except Exception:  # noqa: BLE001 - a CRC-valid chunk whose records do not parse
-                    report.damaged_chunks += 1
-                    continue
-                report.chunks += 1
-                for inner_opcode, record in contents:
-                    copy(inner_opcode, record)
-        if writer is None and header is None:
+                if opcode == records.CHUNK:
+                    copier.copy_chunk(parsed)
+                else:
+                    copier.copy(opcode, parsed)
+        if copier.writer is None and copier.header is None:
             raise TugwarInputError(f"{source}: nothing to recover (no readable MCAP record after the magic bytes)")
-        open_writer()  # a file of a header only (valid: no data) is copied as that
-        writer.close()
+        copier.open_writer()  # a file of a header only (valid: no data) is copied as that
+        copier.writer.close()
         _sync_file(temporary)
         os.chmod(temporary, replaced_file_mode(destination))  # not mkstemp's 0600
         os.replace(temporary, destination)
     except BaseException:
-        if writer is not None:
-            writer.abandon()
+        if copier.writer is not None:
+            copier.writer.abandon()
         temporary.unlink(missing_ok=True)
         raise
     finally:
