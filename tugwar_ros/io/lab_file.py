@@ -183,6 +183,105 @@ def _resolve_motor(value, lab_path: Path, where: str) -> Path:
                            f"{config_directory()}); allowed: a motor file path or a shipped motor name")
 
 
+def _time_scale(data: dict, source: str, length_scale: float, reference_field: float):
+    """Omega (Eq 15) as given, or from the ``physical`` block, and the physical scales (or None):
+    exactly one of the two."""
+    if ("characteristic_frequency" in data) == ("physical" in data):
+        raise TugwarInputError(f"{source}: give exactly one of 'characteristic_frequency' (rad/s) or 'physical' "
+                               "(magnetization, wire_radius, viscosity)")
+    if "physical" not in data:
+        return _scale(data, "characteristic_frequency", source), None
+    block, here = data["physical"], f"{source}: physical"
+    if not isinstance(block, dict):
+        raise TugwarInputError(f"{here}: must be a mapping with keys {', '.join(PHYSICAL_KEYS)}")
+    check_keys(block, here, PHYSICAL_KEYS)
+    physical = PhysicalScales(
+        field=reference_field, length_scale=length_scale,
+        magnetization=_scale(block, "magnetization", here),
+        wire_radius=_scale(block, "wire_radius", here),
+        viscosity=_scale(block, "viscosity", here, default=WATER_VISCOSITY))
+    try:
+        characteristic_frequency = physical.characteristic_frequency
+    except TugwarInputError as error:
+        raise TugwarInputError(f"{here}: {error}") from None
+    except ArithmeticError:
+        characteristic_frequency = math.inf
+    allowed = SCALE_LIMITS["characteristic_frequency"]
+    if allowed.problem(characteristic_frequency) is not None:
+        raise TugwarInputError(problem_line(here, "Omega (Eq 15)", characteristic_frequency,
+                                            "is out of range", allowed.allowed()))
+    return characteristic_frequency, physical
+
+
+def _rotation_axis(data: dict, source: str) -> np.ndarray:
+    """The field's rotation axis, normalized (default z)."""
+    axis = DIRECTION.check(data.get("rotation_axis", [0.0, 0.0, 1.0]), source, "rotation_axis")
+    if np.linalg.norm(axis) < 1e-12:
+        raise TugwarInputError(f"{source}: rotation_axis = {data['rotation_axis']!r} is zero; "
+                               "allowed: a nonzero vector")
+    return axis / np.linalg.norm(axis)
+
+
+def _member_name(entry: dict, here: str, seen: set) -> str:
+    name = entry["name"]
+    if not isinstance(name, str) or not NAME_PATTERN.match(name) or len(name) > MAX_NAME_LENGTH:
+        shown = repr(name if not isinstance(name, str) or len(name) <= 60 else name[:57] + "...")
+        raise TugwarInputError(f"{here}: name = {shown} is invalid; allowed: a letter followed by letters, "
+                               f"digits or '_', at most {MAX_NAME_LENGTH} characters (it becomes a topic name)")
+    if name in seen:
+        raise TugwarInputError(f"{here}: name = {name!r} is used twice; allowed: distinct names")
+    seen.add(name)
+    return name
+
+
+def _member_goal(entry: dict, here: str, position: np.ndarray, axis: np.ndarray):
+    """The entry's goal, on the motor's swimming line (position + s * axis), or None."""
+    if entry.get("goal") is None:
+        return None
+    goal = POSITION.check(entry["goal"], here, "goal")
+    offset = goal - position
+    off_axis = np.linalg.norm(offset - (offset @ axis) * axis)
+    if off_axis > AXIS_TOLERANCE:
+        raise TugwarInputError(
+            f"{here}: goal = {entry['goal']!r} is {off_axis:.3g} m off the motor's swimming line "
+            f"(motors swim along rotation_axis {axis.round(6).tolist()}); "
+            "allowed: position + s * rotation_axis")
+    return goal
+
+
+def _fleet(data: dict, source: str, path: Path, axis: np.ndarray, motor_loader) -> tuple[FleetMember, ...]:
+    """The fleet's members, each motor file read once per lab."""
+    fleet_data = data.get("fleet")
+    if not isinstance(fleet_data, list) or not fleet_data:
+        raise TugwarInputError(f"{source}: fleet = {str(fleet_data)[:60]} is invalid; allowed: a non-empty list of "
+                               f"mappings with keys {', '.join(FLEET_KEYS)}")
+    if len(fleet_data) > MAX_FLEET:
+        raise TugwarInputError(f"{source}: fleet has {len(fleet_data)} motors; allowed: 1..{MAX_FLEET}")
+    fleet, seen = [], set()
+    motors: dict = {}  # a motor entry's value -> (path, Motor)
+    for index, entry in fleet_entries(fleet_data, source):
+        here = f"{source}: fleet[{index}]"
+        if not isinstance(entry, dict):
+            raise TugwarInputError(f"{here}: must be a mapping with keys name, motor, position")
+        check_keys(entry, here, FLEET_KEYS, required=("name", "motor", "position"))
+        name = _member_name(entry, here, seen)
+        here = f"{source}: fleet[{index}] '{name}'"
+        key = entry["motor"] if isinstance(entry["motor"], str) else repr(entry["motor"])
+        if key not in motors:
+            if motor_loader is None:
+                motor_path = _resolve_motor(entry["motor"], path, here)
+                motors[key] = motor_path, load_motor(motor_path)
+            else:
+                motors[key] = motor_loader(entry["motor"], here)
+        motor_path, motor = motors[key]
+        position = POSITION.check(entry["position"], here, "position")
+        goal = _member_goal(entry, here, position, axis)
+        error = _value(entry, "fabrication_error", here, FABRICATION_ERROR, default=0.0)
+        fleet.append(FleetMember(name=name, motor=motor, motor_path=motor_path, position=position, goal=goal,
+                                 fabrication_error=error))
+    return tuple(fleet)
+
+
 def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
     """Build a :class:`Lab` from parsed YAML; every error names ``path``.
 
@@ -198,37 +297,8 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
     check_keys(data, source, LAB_KEYS)
     length_scale = _scale(data, "length_scale", source)
     reference_field = _scale(data, "reference_field", source)
-    physical = None
-    if ("characteristic_frequency" in data) == ("physical" in data):
-        raise TugwarInputError(f"{source}: give exactly one of 'characteristic_frequency' (rad/s) or 'physical' "
-                               "(magnetization, wire_radius, viscosity)")
-    if "physical" in data:
-        block, here = data["physical"], f"{source}: physical"
-        if not isinstance(block, dict):
-            raise TugwarInputError(f"{here}: must be a mapping with keys {', '.join(PHYSICAL_KEYS)}")
-        check_keys(block, here, PHYSICAL_KEYS)
-        physical = PhysicalScales(
-            field=reference_field, length_scale=length_scale,
-            magnetization=_scale(block, "magnetization", here),
-            wire_radius=_scale(block, "wire_radius", here),
-            viscosity=_scale(block, "viscosity", here, default=WATER_VISCOSITY))
-        try:
-            characteristic_frequency = physical.characteristic_frequency
-        except TugwarInputError as error:
-            raise TugwarInputError(f"{here}: {error}") from None
-        except ArithmeticError:
-            characteristic_frequency = math.inf
-        allowed = SCALE_LIMITS["characteristic_frequency"]
-        if allowed.problem(characteristic_frequency) is not None:
-            raise TugwarInputError(problem_line(here, "Omega (Eq 15)", characteristic_frequency,
-                                                "is out of range", allowed.allowed()))
-    else:
-        characteristic_frequency = _scale(data, "characteristic_frequency", source)
-    axis = DIRECTION.check(data.get("rotation_axis", [0.0, 0.0, 1.0]), source, "rotation_axis")
-    if np.linalg.norm(axis) < 1e-12:
-        raise TugwarInputError(f"{source}: rotation_axis = {data['rotation_axis']!r} is zero; "
-                               "allowed: a nonzero vector")
-    axis = axis / np.linalg.norm(axis)
+    characteristic_frequency, physical = _time_scale(data, source, length_scale, reference_field)
+    axis = _rotation_axis(data, source)
     temperature = _scale(data, "temperature", source, default=0.0)
     if temperature > 0 and physical is None:
         raise TugwarInputError(f"{source}: temperature = {temperature:g} K needs physical units for the "
@@ -237,52 +307,9 @@ def lab_from_mapping(data, path: Path | str = "lab", motor_loader=None) -> Lab:
                                "or temperature: 0")
     seed = SEED.check(data.get("seed", 0), source, "seed")
     camera = _camera(data["camera"], source) if data.get("camera") is not None else None
-    fleet_data = data.get("fleet")
-    if not isinstance(fleet_data, list) or not fleet_data:
-        raise TugwarInputError(f"{source}: fleet = {str(fleet_data)[:60]} is invalid; allowed: a non-empty list of "
-                               f"mappings with keys {', '.join(FLEET_KEYS)}")
-    if len(fleet_data) > MAX_FLEET:
-        raise TugwarInputError(f"{source}: fleet has {len(fleet_data)} motors; allowed: 1..{MAX_FLEET}")
-    fleet, seen = [], set()
-    motors: dict = {}  # a motor entry's value -> (path, Motor): each motor file read once per lab
-    for index, entry in fleet_entries(fleet_data, source):
-        here = f"{source}: fleet[{index}]"
-        if not isinstance(entry, dict):
-            raise TugwarInputError(f"{here}: must be a mapping with keys name, motor, position")
-        check_keys(entry, here, FLEET_KEYS, required=("name", "motor", "position"))
-        name = entry["name"]
-        if not isinstance(name, str) or not NAME_PATTERN.match(name) or len(name) > MAX_NAME_LENGTH:
-            shown = repr(name if not isinstance(name, str) or len(name) <= 60 else name[:57] + "...")
-            raise TugwarInputError(f"{here}: name = {shown} is invalid; allowed: a letter followed by letters, "
-                                   f"digits or '_', at most {MAX_NAME_LENGTH} characters (it becomes a topic name)")
-        if name in seen:
-            raise TugwarInputError(f"{here}: name = {name!r} is used twice; allowed: distinct names")
-        seen.add(name)
-        here = f"{source}: fleet[{index}] '{name}'"
-        key = entry["motor"] if isinstance(entry["motor"], str) else repr(entry["motor"])
-        if key not in motors:
-            if motor_loader is None:
-                motor_path = _resolve_motor(entry["motor"], path, here)
-                motors[key] = motor_path, load_motor(motor_path)
-            else:
-                motors[key] = motor_loader(entry["motor"], here)
-        motor_path, motor = motors[key]
-        position = POSITION.check(entry["position"], here, "position")
-        goal = None
-        if entry.get("goal") is not None:
-            goal = POSITION.check(entry["goal"], here, "goal")
-            offset = goal - position
-            off_axis = np.linalg.norm(offset - (offset @ axis) * axis)
-            if off_axis > AXIS_TOLERANCE:
-                raise TugwarInputError(
-                    f"{here}: goal = {entry['goal']!r} is {off_axis:.3g} m off the motor's swimming line "
-                    f"(motors swim along rotation_axis {axis.round(6).tolist()}); "
-                    "allowed: position + s * rotation_axis")
-        error = _value(entry, "fabrication_error", here, FABRICATION_ERROR, default=0.0)
-        fleet.append(FleetMember(name=name, motor=motor, motor_path=motor_path, position=position, goal=goal,
-                                 fabrication_error=error))
+    fleet = _fleet(data, source, path, axis, motor_loader)
     return Lab(path=path, length_scale=length_scale, characteristic_frequency=float(characteristic_frequency),
-               reference_field=reference_field, rotation_axis=axis, fleet=tuple(fleet), physical=physical,
+               reference_field=reference_field, rotation_axis=axis, fleet=fleet, physical=physical,
                temperature=temperature, seed=seed, camera=camera, description=str(data.get("description", "")))
 
 
