@@ -54,7 +54,8 @@ def generate_launch_description():
         DeclareLaunchArgument("calibration_file", default_value="",
                               description="the selector starts from this calibration JSON (empty: none)"),
         DeclareLaunchArgument("save_calibration", default_value="",
-                              description="the selector writes what it measured here when placed (holding) / failed (empty: not)"),
+                              description="the selector writes what it measured here when placed (holding) / "
+                                          "failed (empty: not)"),
     ]
     sim_time = {"use_sim_time": LaunchConfiguration("use_sim_time")}
     lab_file = {"lab_file": LaunchConfiguration("lab_file")}

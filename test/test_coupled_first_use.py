@@ -44,7 +44,16 @@ def interrupt_inside_a_ctypes_callback():
 
 
 def test_a_sigint_swallowed_by_a_ctypes_callback_is_raised_after_the_first_use(monkeypatch):
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    # Python's own SIGINT handler, whatever this process inherited (a command started in the
+    # background by a non-interactive shell inherits SIGINT ignored)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        check_a_swallowed_sigint_is_raised(monkeypatch)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def check_a_swallowed_sigint_is_raised(monkeypatch):
     swallowed = []
     monkeypatch.setattr(sys, "unraisablehook", lambda unraisable: swallowed.append(unraisable.exc_type))
     interrupt_inside_a_ctypes_callback()  # the premise: without the guard the interrupt is lost
