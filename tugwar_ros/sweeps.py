@@ -470,6 +470,31 @@ def _stop_forkserver() -> None:
         stop()
 
 
+@contextlib.contextmanager
+def _worker_process_environment():
+    """os.environ as WORKER_ENVIRONMENT says, while the local cluster starts its workers.  They are
+    forked from a forkserver that this process starts, and the forkserver's environment is the one
+    every worker starts with (glibc reads MALLOC_TRIM_THRESHOLD_ once, at start), whatever an
+    earlier cluster of this process left in os.environ (distributed's nanny sets its pre-spawn
+    variables there).  Restored afterwards."""
+    import os
+
+    saved = {name: os.environ.get(name) for name in WORKER_ENVIRONMENT}
+    try:
+        for name, value in WORKER_ENVIRONMENT.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = str(value)
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
 def cluster_config() -> dict:
     """The dask config of the local cluster: ``CLUSTER_CONFIG``, and ``WORKER_ENVIRONMENT`` in its
     workers' environment (None: unset)."""
@@ -500,6 +525,8 @@ def open_cluster(*, workers: int | None = None, scheduler: str | None = None, da
     with contextlib.ExitStack() as stack:
         if workers is not None:
             stack.enter_context(dask.config.set(cluster_config()))
+            stack.enter_context(_worker_process_environment())  # while the cluster runs: restarts too
+            _stop_forkserver()  # one an earlier cluster started has that cluster's environment
             _preload_forkserver()
             stack.callback(_stop_forkserver)  # after the cluster has closed its workers
             if dashboard:
