@@ -20,17 +20,18 @@ from tugwar_ros.control.pacing import Pacing, Verdict
 from tugwar_ros.control.planner import Planner
 from tugwar_ros.control.records import ENDED, Mode
 from tugwar_ros.model.camera import Camera
-from tugwar_ros.model.field import slew_step
-from tugwar_ros.model.fleet import Fleet
+from tugwar_ros.model.field import DEFAULT_SLEW_RATE, slew_step
+from tugwar_ros.model.fleet import DEFAULT_STEP, Fleet
 
 
 @dataclass(frozen=True)
 class NodeDefaults:
-    """What the closed loop copies of the lab's nodes: the swimmer simulator's fixed RK4 step
-    (its ``max_step``) and the field generator's slew limit (its ``max_slew_rate``)."""
+    """What the closed loop shares with the lab's nodes: the swimmer simulator's fixed RK4 step
+    (its ``max_step``) and the field generator's slew limit (its ``max_slew_rate``), both defined
+    once in model/ and read by the nodes' parameter specs too."""
 
-    step: float = 0.004  # s
-    slew_rate: float = 50.0  # Hz/s
+    step: float = DEFAULT_STEP  # s
+    slew_rate: float = DEFAULT_SLEW_RATE  # Hz/s
 
 
 NODE_DEFAULTS = NodeDefaults()

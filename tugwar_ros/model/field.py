@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
+DEFAULT_SLEW_RATE = 50.0  # Hz/s: the field generator's max_slew_rate, and the closed loop's
 
 
 def rotation_basis(axis) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

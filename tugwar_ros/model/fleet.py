@@ -38,6 +38,7 @@ TWO_PI = 2.0 * math.pi
 # (Hz to tens of Hz) and keeps the phase per 5 ms field sample, 2 pi F dt <= 31 rad, finite and
 # exactly representable.  Within them nothing in Eq (18) can overflow: |dTheta/dt| <= Omega_B |G|.
 MAX_FIELD_AMPLITUDE = 1.0  # T
+DEFAULT_STEP = 0.004  # s: the fixed RK4 step, the swimmer simulator's max_step and the closed loop's
 MAX_FIELD_FREQUENCY = 1000.0  # Hz
 FIELD_AMPLITUDE = Range(0.0, MAX_FIELD_AMPLITUDE, unit="T")  # B = 0: a field that is off
 ANGULAR_FREQUENCY = Range(-TWO_PI * MAX_FIELD_FREQUENCY, TWO_PI * MAX_FIELD_FREQUENCY, unit="rad/s")  # 2 pi F

@@ -26,7 +26,7 @@ from sensor_msgs.msg import JointState, MagneticField
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
-from tugwar_ros.model.field import rotation_basis, slew_step
+from tugwar_ros.model.field import DEFAULT_SLEW_RATE, rotation_basis, slew_step
 from tugwar_ros.model.fleet import MAX_FIELD_AMPLITUDE, MAX_FIELD_FREQUENCY
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
@@ -38,7 +38,7 @@ SPECS = (
     Spec("publish_rate", 200.0, "rate of field/state, field/frequency and field/vector, Hz", 1.0, 5000.0),
     Spec("max_frequency", 15.0, "largest magnitude of the rotation frequency, Hz; commands beyond are clamped",
          0.0, MAX_FIELD_FREQUENCY),
-    Spec("max_slew_rate", 50.0, "largest rate of change of the rotation frequency, Hz/s", 1e-3, 1e6),
+    Spec("max_slew_rate", DEFAULT_SLEW_RATE, "largest rate of change of the rotation frequency, Hz/s", 1e-3, 1e6),
     Spec("amplitude", 0.005, "field amplitude B (= mu0 times the field strength), T", 0.0, MAX_FIELD_AMPLITUDE),
     Spec("rotation_axis", [0.0, 0.0, 1.0], "axis the field turns about (right-handed for F > 0), lab frame, "
          "3 numbers, normalized", vector_length=3),

@@ -58,7 +58,7 @@ from visualization_msgs.msg import MarkerArray
 from tugwar_ros.fleets import lab_fleet
 from tugwar_ros.io.lab_file import Lab, load_lab
 from tugwar_ros.model.camera import TIME_TOLERANCE, Camera, Frame, camera_seed
-from tugwar_ros.model.fleet import FIELD_STATE_REASONS, FieldHistory, field_state_problem
+from tugwar_ros.model.fleet import DEFAULT_STEP, FIELD_STATE_REASONS, FieldHistory, field_state_problem
 from tugwar_ros.nodes import parameters as params
 from tugwar_ros.nodes.parameters import Spec
 from tugwar_ros.nodes.stamps import stamp_of
@@ -85,7 +85,7 @@ SPECS = (
          constraint="a lab YAML path, or empty"),
     Spec("publish_rate", 50.0, "rate of swimmers/* topics, Hz (of ROS time: sim time when use_sim_time)",
          0.1, 1000.0),
-    Spec("max_step", 0.004, "fixed RK4 step of the phase dynamics, s", 1e-5, 0.1),
+    Spec("max_step", DEFAULT_STEP, "fixed RK4 step of the phase dynamics, s", 1e-5, 0.1),
     Spec("time_scale", 1.0, "with use_sim_time: sim seconds per wall second (at most: sim time waits for every "
          "sample)", TIME_SCALE.low, TIME_SCALE.high),
     Spec("clock_rate", 100.0, "wall-clock rate of the integration loop (and of /clock with use_sim_time), Hz",
