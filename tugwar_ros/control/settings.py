@@ -16,6 +16,7 @@ from enum import Enum, StrEnum
 from tugwar_ros.control.lp import MAX_COLUMNS
 from tugwar_ros.control.tables import DEFAULT_FREQUENCY_RESOLUTION, DEFAULT_MAX_FREQUENCY, DEFAULT_MIN_SELECTIVITY
 from tugwar_ros.errors import TugwarInputError
+from tugwar_ros.model.fleet import MAX_FIELD_FREQUENCY
 from tugwar_ros.model.profile import Model
 from tugwar_ros.validation import Range, problem_line
 
@@ -68,7 +69,7 @@ class Settings:
                                  "horizon); sequential: one motor at a time in its band")
     model: Model = setting(Model.DECOUPLED, "model of the velocity tables; mean-field: the learner fits that form too")
     max_frequency: float = setting(DEFAULT_MAX_FREQUENCY, "largest frequency magnitude the selector commands "
-                                   "(table range)", "Hz", closed(0.1, 1000.0))
+                                   "(table range)", "Hz", closed(0.1, MAX_FIELD_FREQUENCY))
     frequency_resolution: float = setting(DEFAULT_FREQUENCY_RESOLUTION, "spacing of the velocity table", "Hz",
                                           closed(1e-4, 10.0))
     goal_tolerance: float = setting(2.0e-6, "a motor within this distance of its goal is there", "m",
@@ -93,7 +94,7 @@ class Settings:
                                         limits=closed(1.0, 1e9))
     min_selectivity: float = setting(DEFAULT_MIN_SELECTIVITY, "a motor's operating band: where its selectivity is "
                                      "at least this; sequential moves never run below it", limits=closed(1.0, 1e9))
-    rest_frequency: float = setting(-1.0, "field frequency between moves", "Hz", closed(-1.0, 1000.0),
+    rest_frequency: float = setting(-1.0, "field frequency between moves", "Hz", closed(-1.0, MAX_FIELD_FREQUENCY),
                                     note="< 0: automatic (below every band, or 0)")
     settle_time: float = setting(0.5, "rest between moves before checking the goal again", "s", closed(0.0, 60.0))
     hold_window: float = setting(2.0, "holding (every motor placed): each motor is judged by the mean of its "
